@@ -1,0 +1,30 @@
+"""flexcert.sim — the flexible-joint plant, the controllers of the paper and the reference simulator."""
+
+from .errors import InputError
+from .robots import (RobotModel, DynamicsTerms, SingleJoint, PlanarChain, UrdfRobot, planar_2r, planar_3r,
+                     builtin_urdf, euler_zyx_rate_matrix)
+from .gains import GainSet, as_matrix
+from .scenarios import (ConstantTarget, RestToRest, Sinusoid, NoForce, ConstantForce, SmoothRandomForce,
+                        PassiveWall, Scenario)
+from .control import (desired_torque, external_torque, compensation, singular_perturbation_torque_control,
+                      decoupling_torque_control, torque_loop_matrix, TorqueJet, desired_torque_jet,
+                      desired_torque_jet_error)
+from .simulate import CONTROLLERS, SimResult, simulate, simulate_ideal, initial_state
+from .checks import (CascadeCheck, LyapunovCheck, PassivityCheck, ConvergenceCheck, predicted_torque_error,
+                     cascade_residual, lyapunov_matrix, lyapunov_function, lyapunov_decrease, passivity_balance,
+                     convergence)
+
+__all__ = [
+    "InputError",
+    "RobotModel", "DynamicsTerms", "SingleJoint", "PlanarChain", "UrdfRobot", "planar_2r", "planar_3r",
+    "builtin_urdf", "euler_zyx_rate_matrix",
+    "GainSet", "as_matrix",
+    "ConstantTarget", "RestToRest", "Sinusoid", "NoForce", "ConstantForce", "SmoothRandomForce", "PassiveWall",
+    "Scenario",
+    "desired_torque", "external_torque", "compensation", "singular_perturbation_torque_control",
+    "decoupling_torque_control", "torque_loop_matrix", "TorqueJet", "desired_torque_jet", "desired_torque_jet_error",
+    "CONTROLLERS", "SimResult", "simulate", "simulate_ideal", "initial_state",
+    "CascadeCheck", "LyapunovCheck", "PassivityCheck", "ConvergenceCheck", "predicted_torque_error",
+    "cascade_residual", "lyapunov_matrix", "lyapunov_function", "lyapunov_decrease", "passivity_balance",
+    "convergence",
+]

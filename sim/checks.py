@@ -1,0 +1,201 @@
+"""Numerical checks of the paper's claims along simulated trajectories.
+
+- the exact cascade: with the decoupling controller (11) the torque error
+  obeys (13) whatever the link motion does;
+- Lyapunov decrease: ``V_c`` of (28) does not increase for ``F_ext = 0`` (Prop. 1);
+- passivity: ``V_c(t) − V_c(0) ≤ ∫₀ᵗ ė_xᵀ F_ext dt`` for ``ẋ_d = 0`` (Prop. 2, (29));
+- convergence of ``e_x`` and ``z``.
+
+None of them reuses the controller's derivative estimates along the
+trajectory: ``z`` is ``τ − τ_d(q, q̇, t)`` from the simulated states.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, asdict
+
+import control
+import numpy as np
+
+from .control import torque_loop_matrix
+from .gains import GainSet
+from .robots import RobotModel
+from .simulate import SimResult
+
+__all__ = [
+    "CascadeCheck",
+    "LyapunovCheck",
+    "PassivityCheck",
+    "ConvergenceCheck",
+    "predicted_torque_error",
+    "cascade_residual",
+    "lyapunov_matrix",
+    "lyapunov_function",
+    "lyapunov_decrease",
+    "passivity_balance",
+    "convergence",
+]
+
+
+@dataclass
+class CascadeCheck:
+    """Residual of (13) along a trajectory.
+
+    Attributes
+    ----------
+    residual : float
+        ``max_t ‖z_sim(t) − z_pred(t)‖ / max_t ‖z_pred(t)‖`` (relative to
+        ``max ‖τ_d‖`` when the predicted error is identically zero).
+    max_abs : float
+        ``max_t ‖z_sim(t) − z_pred(t)‖``, N m.
+    scale : float
+        The denominator used.
+    """
+
+    residual: float
+    max_abs: float
+    scale: float
+
+    def to_dict(self):
+        return asdict(self)
+
+
+def predicted_torque_error(robot: RobotModel, gains: GainSet, t: np.ndarray, w0: np.ndarray) -> np.ndarray:
+    """``z_pred(t) = [I 0] exp(A t) w(0)``, the solution of (13), via python-control.
+
+    ``t`` must be uniformly spaced from 0 (a terminal event may append one
+    last sample, which is then propagated separately).
+    """
+    n = robot.n
+    A = torque_loop_matrix(robot, gains)
+    sys = control.ss(A, np.zeros((2 * n, 1)), np.hstack([np.eye(n), np.zeros((n, n))]), np.zeros((n, 1)))
+    t = np.asarray(t, dtype=float)
+    uniform = t.size > 2 and np.allclose(np.diff(t[:-1]), t[1] - t[0], rtol=1e-9, atol=1e-12)
+    tt = t if uniform and np.isclose(t[-1] - t[-2], t[1] - t[0]) else t[:-1]
+    resp = control.initial_response(sys, T=tt, X0=w0)
+    z = np.atleast_2d(resp.outputs).reshape(n, -1).T
+    if tt.size < t.size:
+        import scipy.linalg
+
+        last = (np.hstack([np.eye(n), np.zeros((n, n))]) @ scipy.linalg.expm(A * t[-1]) @ w0)[None, :]
+        z = np.vstack([z, last])
+    return z
+
+
+def cascade_residual(result: SimResult, robot: RobotModel, gains: GainSet) -> CascadeCheck:
+    """Check (13) along a simulated trajectory (meaningful for the decoupling controller).
+
+    ``z_sim = τ − τ_d(q, q̇, t)`` comes from the states; ``z_pred`` solves
+    (13) from ``w(0) = (z(0), ż(0))``.
+    """
+    w0 = np.concatenate([result.z[0], result.z_dot[0]])
+    z_pred = predicted_torque_error(robot, gains, result.t, w0)
+    diff = np.linalg.norm(result.z - z_pred, axis=1)
+    scale = float(np.max(np.linalg.norm(z_pred, axis=1)))
+    if not scale > 0:
+        scale = float(np.max(np.linalg.norm(result.tau_d, axis=1)))
+    max_abs = float(np.max(diff))
+    return CascadeCheck(max_abs / scale, max_abs, scale)
+
+
+def lyapunov_matrix(robot: RobotModel, gains: GainSet, Q: np.ndarray) -> np.ndarray:
+    """P with ``AᵀP + PA = −Q`` (Lemma 2), via ``control.lyap(Aᵀ, Q)``.
+
+    ``control.lyap(A, Q)`` solves ``AX + XAᵀ + Q = 0``; passing ``Aᵀ`` gives
+    the paper's form.
+    """
+    A = torque_loop_matrix(robot, gains)
+    P = control.lyap(A.T, np.asarray(Q, dtype=float))
+    return 0.5 * (P + P.T)
+
+
+def lyapunov_function(result: SimResult, P: np.ndarray) -> np.ndarray:
+    """``V_c(t) = ½ ė_xᵀΛė_x + ½ e_xᵀK_d e_x + ½ wᵀPw`` (28), ``w = (z, ż)``."""
+    w = np.hstack([result.z, result.z_dot])
+    return result.kinetic_energy + result.potential_energy + 0.5 * np.einsum("ti,ij,tj->t", w, P, w)
+
+
+@dataclass
+class LyapunovCheck:
+    """``V_c`` along a trajectory.
+
+    Attributes
+    ----------
+    max_increase : float
+        Largest rise ``V_c(t_k) − min_{j<k} V_c(t_j)``, relative to ``V_c(0)``.
+    initial, final : float
+        ``V_c(0)`` and ``V_c(T)``.
+    """
+
+    max_increase: float
+    initial: float
+    final: float
+
+    def to_dict(self):
+        return asdict(self)
+
+
+def lyapunov_decrease(result: SimResult, P: np.ndarray) -> LyapunovCheck:
+    """How much ``V_c`` (28) ever rises along the trajectory (Prop. 1: it must not)."""
+    V = lyapunov_function(result, P)
+    running_min = np.minimum.accumulate(V)
+    rise = float(np.max(V - running_min))
+    return LyapunovCheck(rise / max(V[0], 1e-300), float(V[0]), float(V[-1]))
+
+
+@dataclass
+class PassivityCheck:
+    """The passivity inequality (29), ``V_c(t) − V_c(0) ≤ ∫₀ᵗ ė_xᵀF_ext``.
+
+    Attributes
+    ----------
+    max_violation : float
+        ``max_t [V_c(t) − V_c(0) − ∫₀ᵗ ė_xᵀF_ext]`` relative to the energy scale
+        (``V_c(0)`` plus the largest absolute supplied energy); ≤ 0 up to
+        integration error.
+    dissipated : float
+        ``∫ ė_xᵀF_ext − (V_c(T) − V_c(0))`` at the end, J (≥ 0).
+    supplied : float
+        ``∫₀ᵀ ė_xᵀF_ext``, J.
+    scale : float
+    """
+
+    max_violation: float
+    dissipated: float
+    supplied: float
+    scale: float
+
+    def to_dict(self):
+        return asdict(self)
+
+
+def passivity_balance(result: SimResult, P: np.ndarray) -> PassivityCheck:
+    """Energy balance of Prop. 2 along a trajectory with ``ẋ_d = 0``."""
+    V = lyapunov_function(result, P)
+    S = result.supplied_energy
+    gap = (V - V[0]) - S
+    scale = max(abs(V[0]) + float(np.max(np.abs(S))) + float(np.max(np.abs(V - V[0]))), 1e-300)
+    return PassivityCheck(float(np.max(gap)) / scale, float(-gap[-1]), float(S[-1]), scale)
+
+
+@dataclass
+class ConvergenceCheck:
+    """Final errors relative to their peaks."""
+
+    final_error: float
+    max_error: float
+    final_torque_error: float
+    max_torque_error: float
+    error_ratio: float
+    torque_error_ratio: float
+
+    def to_dict(self):
+        return asdict(self)
+
+
+def convergence(result: SimResult) -> ConvergenceCheck:
+    """How far ``e_x`` and ``z`` have decayed at the end of a simulation."""
+    en = np.linalg.norm(result.e, axis=1)
+    zn = np.linalg.norm(result.z, axis=1)
+    return ConvergenceCheck(float(en[-1]), float(en.max()), float(zn[-1]), float(zn.max()),
+                            float(en[-1] / max(en.max(), 1e-300)), float(zn[-1] / max(zn.max(), 1e-300)))

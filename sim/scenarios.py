@@ -1,0 +1,260 @@
+"""Desired trajectories, external forces and simulation scenarios.
+
+The decoupling controller (11) needs ``τ̈_d``, and ``τ_d`` (21) contains
+``ẍ_d``, so a desired trajectory must be C⁴ (DESIGN §1 errata); every
+trajectory here gives ``x_d`` and its first four derivatives.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = [
+    "ConstantTarget",
+    "RestToRest",
+    "Sinusoid",
+    "NoForce",
+    "ConstantForce",
+    "SmoothRandomForce",
+    "PassiveWall",
+    "Scenario",
+]
+
+
+class ConstantTarget:
+    """Constant ``x_d`` (a step when it differs from the initial pose)."""
+
+    constant = True
+    rate = 0.0
+
+    def __init__(self, target):
+        self.target = np.asarray(target, dtype=float).reshape(-1)
+
+    def jet(self, t: float) -> np.ndarray:
+        """``x_d`` and its derivatives at ``t``: shape (5, m)."""
+        out = np.zeros((5, self.target.size))
+        out[0] = self.target
+        return out
+
+
+class RestToRest:
+    """Rest-to-rest motion from ``start`` to ``goal`` in ``duration`` seconds.
+
+    Uses the degree-9 polynomial ``s(τ) = 126τ⁵ − 420τ⁶ + 540τ⁷ − 315τ⁸ + 70τ⁹``
+    whose first four derivatives vanish at both ends, so ``x_d ∈ C⁴``.
+    """
+
+    constant = False
+    _c = np.array([126.0, -420.0, 540.0, -315.0, 70.0])
+    _p = np.array([5, 6, 7, 8, 9])
+
+    def __init__(self, start, goal, duration: float, t0: float = 0.0):
+        self.start = np.asarray(start, dtype=float).reshape(-1)
+        self.goal = np.asarray(goal, dtype=float).reshape(-1)
+        if not duration > 0:
+            raise InputError("simulation.trajectory.duration", "expected a positive duration")
+        self.T, self.t0 = float(duration), float(t0)
+        self.rate = 1.0 / self.T
+
+    def _s(self, tau):
+        out = np.zeros(5)
+        if tau <= 0.0:
+            return out
+        if tau >= 1.0:
+            out[0] = 1.0
+            return out
+        for k in range(5):
+            coef, pw = self._c.copy(), self._p.copy()
+            for _ in range(k):
+                coef, pw = coef * pw, pw - 1
+            out[k] = np.sum(coef * tau ** pw.astype(float)) / self.T ** k
+        return out
+
+    def jet(self, t):
+        s = self._s((t - self.t0) / self.T)
+        d = self.goal - self.start
+        out = np.outer(s, d)
+        out[0] += self.start
+        return out
+
+
+class Sinusoid:
+    """``x_d(t) = center + amplitude ⊙ sin(ω t + phase)`` (C^∞)."""
+
+    constant = False
+
+    def __init__(self, center, amplitude, frequency_hz, phase=0.0):
+        self.center = np.asarray(center, dtype=float).reshape(-1)
+        self.amplitude = np.broadcast_to(np.asarray(amplitude, dtype=float), self.center.shape).copy()
+        self.omega = 2 * math.pi * np.broadcast_to(np.asarray(frequency_hz, dtype=float), self.center.shape)
+        self.phase = np.broadcast_to(np.asarray(phase, dtype=float), self.center.shape)
+        self.rate = float(np.max(self.omega))
+
+    def jet(self, t):
+        arg = self.omega * t + self.phase
+        s, c = np.sin(arg), np.cos(arg)
+        w, a = self.omega, self.amplitude
+        return np.array([self.center + a * s, a * w * c, -a * w ** 2 * s, -a * w ** 3 * c, a * w ** 4 * s])
+
+
+class NoForce:
+    """``F_ext = 0``."""
+
+    present = False
+    rate = 0.0
+
+    def force(self, t, x, xdot):
+        return np.zeros_like(x)
+
+    def energy(self, x):
+        return 0.0
+
+
+class ConstantForce:
+    """A constant task-space force (for example a payload)."""
+
+    present = True
+    rate = 0.0
+
+    def __init__(self, value):
+        self.value = np.asarray(value, dtype=float).reshape(-1)
+
+    def force(self, t, x, xdot):
+        return self.value.copy()
+
+    def energy(self, x):
+        return 0.0
+
+
+class SmoothRandomForce:
+    """A smooth random task-space force: a sum of sinusoids with random amplitudes and phases.
+
+    ``F_i(t) = Σ_k a_ik sin(2π f_ik t + φ_ik)``, C^∞ with known derivatives.
+
+    Parameters
+    ----------
+    dim : int
+        Task dimension.
+    amplitude : float
+        Scale of each component (N or N m).
+    max_frequency_hz : float
+    seed : int
+    components : int
+    """
+
+    present = True
+
+    def __init__(self, dim: int, amplitude: float = 5.0, max_frequency_hz: float = 2.0, seed: int = 0, components: int = 3):
+        rng = np.random.default_rng(seed)
+        self.a = amplitude * rng.uniform(-1, 1, size=(dim, components)) / math.sqrt(components)
+        self.w = 2 * math.pi * rng.uniform(0.1, max_frequency_hz, size=(dim, components))
+        self.phi = rng.uniform(0, 2 * math.pi, size=(dim, components))
+        self.rate = float(self.w.max())
+
+    def force(self, t, x, xdot):
+        return np.sum(self.a * np.sin(self.w * t + self.phi), axis=1)
+
+    def derivative(self, t):
+        """``Ḟ_ext(t)``."""
+        return np.sum(self.a * self.w * np.cos(self.w * t + self.phi), axis=1)
+
+    def energy(self, x):
+        return 0.0
+
+
+class PassiveWall:
+    """A task-space wall that pushes back only when penetrated.
+
+    With unit normal ``n`` and the wall at ``n·x = offset``, the penetration is
+    ``δ = offset − n·x``. The force on the robot is the Hunt–Crossley law
+    ``F = n · max(0, δ (k + λ δ̇))`` for ``δ > 0`` and zero otherwise: continuous
+    in the state, and passive with storage ``½ k δ²`` (the power the robot puts
+    into the wall, ``−ẋ·F``, is at least ``d/dt ½kδ²``).
+
+    Parameters
+    ----------
+    normal : sequence of float
+        Wall normal, pointing out of the wall (task coordinates).
+    offset : float
+        Wall position along the normal.
+    stiffness : float
+        k, N/m.
+    damping : float
+        λ, N s/m² (Hunt–Crossley damping per unit penetration).
+    """
+
+    present = True
+    rate = 0.0
+
+    def __init__(self, normal, offset: float, stiffness: float, damping: float = 0.0):
+        nrm = np.asarray(normal, dtype=float).reshape(-1)
+        if not np.linalg.norm(nrm) > 0:
+            raise InputError("simulation.wall.normal", "expected a non-zero vector")
+        if not stiffness > 0 or damping < 0:
+            raise InputError("simulation.wall.stiffness", "expected stiffness > 0 and damping >= 0")
+        self.normal = nrm / np.linalg.norm(nrm)
+        self.offset, self.k, self.lam = float(offset), float(stiffness), float(damping)
+
+    def penetration(self, x):
+        return self.offset - float(self.normal @ x)
+
+    def force(self, t, x, xdot):
+        delta = self.penetration(x)
+        if delta <= 0:
+            return np.zeros_like(x, dtype=float)
+        ddelta = -float(self.normal @ xdot)
+        return self.normal * max(0.0, delta * (self.k + self.lam * ddelta))
+
+    def energy(self, x):
+        """Energy stored in the wall, ``½ k δ²`` for ``δ > 0``."""
+        delta = self.penetration(x)
+        return 0.5 * self.k * delta ** 2 if delta > 0 else 0.0
+
+
+@dataclass
+class Scenario:
+    """What to simulate.
+
+    Parameters
+    ----------
+    trajectory : ConstantTarget, RestToRest or Sinusoid
+        The desired task trajectory ``x_d(t)``.
+    q0 : ndarray
+        Initial link position.
+    duration : float
+        Simulated time, s.
+    force : object, optional
+        External force model (``NoForce`` by default).
+    v0 : ndarray, optional
+        Initial link velocity (default 0).
+    theta0, theta_dot0 : ndarray, optional
+        Initial motor position and velocity. By default the joint torque is
+        at static equilibrium, ``τ(0) = g(q0)`` (``θ0 = q0 + K⁻¹ g(q0)``),
+        and ``θ̇0 = q̇0``.
+    samples : int
+        Number of output samples (uniform in time).
+    """
+
+    trajectory: object
+    q0: np.ndarray
+    duration: float
+    force: object = field(default_factory=NoForce)
+    v0: np.ndarray | None = None
+    theta0: np.ndarray | None = None
+    theta_dot0: np.ndarray | None = None
+    samples: int = 601
+
+    def __post_init__(self):
+        self.q0 = np.asarray(self.q0, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(self.q0)):
+            raise InputError("simulation.q0", "expected finite numbers")
+        if not (isinstance(self.duration, (int, float)) and math.isfinite(self.duration) and self.duration > 0):
+            raise InputError("simulation.duration", "expected a positive number of seconds")
+        if int(self.samples) < 2:
+            raise InputError("simulation.samples", "expected at least 2 output samples")
+        self.samples = int(self.samples)

@@ -1,0 +1,362 @@
+"""Reference simulator of the flexible-joint robot (1)-(3) under either torque controller.
+
+The plant is integrated in ``(q, q̇, θ, θ̇)``; the controller sees ``(q, q̇, τ, τ̇)``
+with ``τ = K(θ − q)``, ``τ̇ = K(θ̇ − q̇)``, and the external torque ``τ_ext`` and
+its rate (measured, as the paper assumes). A divergence never raises: the
+integration stops at a bound and the result says so.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .control import (
+    compensation,
+    decoupling_torque_control,
+    desired_torque,
+    desired_torque_jet,
+    external_torque,
+    singular_perturbation_torque_control,
+)
+from .errors import InputError
+from .gains import GainSet
+from .robots import RobotModel
+from .scenarios import Scenario
+
+__all__ = ["CONTROLLERS", "SimResult", "simulate", "simulate_ideal", "initial_state"]
+
+CONTROLLERS = ("decoupling", "singular-perturbation")
+
+_SERIES = ("t", "q", "q_dot", "theta", "theta_dot", "tau", "tau_d", "tau_d_dot", "z", "z_dot", "x", "x_d",
+           "e", "e_dot", "tau_ext", "F_ext", "power", "supplied_energy", "kinetic_energy", "potential_energy",
+           "environment_energy")
+
+
+@dataclass
+class SimResult:
+    """Result of :func:`simulate`, in the manner of ``scipy.integrate.solve_ivp``.
+
+    Attributes
+    ----------
+    controller : str
+    success : bool
+        True if the integration reached the end without diverging.
+    status : int
+        0 reached the end, 1 stopped by the divergence bound, −1 integrator failure.
+    message : str
+    diverged : bool
+    t : ndarray (N,)
+    q, q_dot, theta, theta_dot, tau, tau_d, tau_d_dot, z, z_dot, tau_ext : ndarray (N, n)
+    x, x_d, e, e_dot, F_ext : ndarray (N, m)
+    power : ndarray (N,)
+        Port power ``ė_xᵀ F_ext``.
+    supplied_energy : ndarray (N,)
+        ``∫₀ᵗ ė_xᵀ F_ext dt``, integrated with the state.
+    kinetic_energy, potential_energy : ndarray (N,)
+        ``½ ė_xᵀ Λ ė_x`` and ``½ e_xᵀ K_d e_x``, the first terms of V_c (28).
+    environment_energy : ndarray (N,)
+        Energy stored in a passive environment.
+    nfev : int
+    wall_time : float
+        Seconds of wall-clock time for the integration.
+    x_ideal : ndarray (N, m) or None
+        Solution of the desired impedance (20) (``z ≡ 0``) from the same initial state.
+    """
+
+    controller: str
+    success: bool
+    status: int
+    message: str
+    diverged: bool
+    nfev: int
+    wall_time: float
+    t: np.ndarray
+    q: np.ndarray
+    q_dot: np.ndarray
+    theta: np.ndarray
+    theta_dot: np.ndarray
+    tau: np.ndarray
+    tau_d: np.ndarray
+    tau_d_dot: np.ndarray
+    z: np.ndarray
+    z_dot: np.ndarray
+    x: np.ndarray
+    x_d: np.ndarray
+    e: np.ndarray
+    e_dot: np.ndarray
+    tau_ext: np.ndarray
+    F_ext: np.ndarray
+    power: np.ndarray
+    supplied_energy: np.ndarray
+    kinetic_energy: np.ndarray
+    potential_energy: np.ndarray
+    environment_energy: np.ndarray
+    x_ideal: np.ndarray | None = None
+    metrics: dict = field(default_factory=dict)
+
+    @property
+    def final_error(self) -> float:
+        return float(np.linalg.norm(self.e[-1]))
+
+    @property
+    def max_error(self) -> float:
+        return float(np.max(np.linalg.norm(self.e, axis=1)))
+
+    @property
+    def max_torque_error(self) -> float:
+        return float(np.max(np.linalg.norm(self.z, axis=1)))
+
+    @property
+    def ideal_deviation(self) -> float | None:
+        if self.x_ideal is None:
+            return None
+        n = min(len(self.x_ideal), len(self.x))
+        return float(np.max(np.linalg.norm(self.x[:n] - self.x_ideal[:n], axis=1)))
+
+    def summary(self) -> dict:
+        """The summary fields of DESIGN §5 (plus any metrics added by checks)."""
+        out = {"controller": self.controller, "success": self.success, "status": self.status,
+               "message": self.message, "diverged": self.diverged, "final_error": self.final_error,
+               "max_error": self.max_error, "max_torque_error": self.max_torque_error,
+               "ideal_deviation": self.ideal_deviation, "t_end": float(self.t[-1]), "nfev": self.nfev,
+               "wall_time": self.wall_time}
+        out.update(self.metrics)
+        return out
+
+    def to_dict(self, series: bool = True) -> dict:
+        """Plain-JSON form: the summary and, if ``series``, the time series."""
+        out = self.summary()
+        if series:
+            out["series"] = {name: np.asarray(getattr(self, name)).tolist() for name in _SERIES}
+            if self.x_ideal is not None:
+                out["series"]["x_ideal"] = self.x_ideal.tolist()
+        return out
+
+
+def initial_state(robot: RobotModel, scenario: Scenario) -> np.ndarray:
+    """``(q, q̇, θ, θ̇)`` at t = 0: by default at rest with ``τ(0) = g(q0)``."""
+    n = robot.n
+    if scenario.q0.shape != (n,):
+        raise InputError("simulation.q0", f"expected {n} numbers, got {scenario.q0.size}")
+    v0 = np.zeros(n) if scenario.v0 is None else np.asarray(scenario.v0, dtype=float).reshape(-1)
+    if v0.shape != (n,):
+        raise InputError("simulation.v0", f"expected {n} numbers, got {v0.size}")
+    if scenario.theta0 is None:
+        theta0 = scenario.q0 + robot.gravity(scenario.q0) / robot.K
+    else:
+        theta0 = np.asarray(scenario.theta0, dtype=float).reshape(-1)
+    theta_dot0 = v0.copy() if scenario.theta_dot0 is None else np.asarray(scenario.theta_dot0, dtype=float).reshape(-1)
+    for name, arr in (("simulation.theta0", theta0), ("simulation.theta_dot0", theta_dot0)):
+        if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+            raise InputError(name, f"expected {n} finite numbers")
+    return np.concatenate([scenario.q0, v0, theta0, theta_dot0])
+
+
+def _check_inputs(robot, gains, scenario, controller):
+    if controller not in CONTROLLERS:
+        raise InputError("simulation.controller", f"expected one of {', '.join(CONTROLLERS)}, got {controller!r}")
+    gains.check_dimensions(robot.n, robot.task_dim)
+    xd = scenario.trajectory.jet(0.0)
+    if xd.shape[1] != robot.task_dim:
+        raise InputError("simulation.target", f"expected {robot.task_dim} task coordinates, got {xd.shape[1]}")
+
+
+def _divergence_limit(robot, scenario, y0, limit):
+    if limit is not None:
+        return float(limit)
+    n = robot.n
+    xd0 = scenario.trajectory.jet(0.0)[0]
+    e0 = np.linalg.norm(robot.task_error(robot.task_position(y0[:n]), xd0))
+    span = max(np.linalg.norm(scenario.trajectory.jet(t)[0] - xd0) for t in np.linspace(0, scenario.duration, 21))
+    return 100.0 * max(e0, span, 1e-2)
+
+
+def simulate(robot: RobotModel, gains: GainSet, controller: str, scenario: Scenario, *, method: str = "LSODA",
+             rtol: float = 1e-10, atol: float = 1e-12, max_step: float = np.inf, divergence_limit: float | None = None,
+             ideal: bool = True) -> SimResult:
+    """Simulate the flexible-joint robot under the impedance law (21) and a torque controller.
+
+    Parameters
+    ----------
+    robot : RobotModel
+    gains : GainSet
+    controller : {"decoupling", "singular-perturbation"}
+        Torque controller (11) or (10), both after the compensation (6).
+    scenario : Scenario
+    method : str
+        ``solve_ivp`` method; the default LSODA switches to BDF when the
+        problem turns stiff. Radau and BDF work too.
+    rtol, atol : float
+        Integration tolerances (the torque is ``K(θ − q)``, so angle errors are
+        amplified by K: keep ``atol`` small).
+    max_step : float
+    divergence_limit : float, optional
+        Stop and report divergence when ‖e_x‖ exceeds this (default: 100 times
+        the larger of the initial error and the trajectory's span, at least 1).
+    ideal : bool
+        Also integrate the desired impedance (20) for ``x_ideal``.
+
+    Returns
+    -------
+    SimResult
+    """
+    _check_inputs(robot, gains, scenario, controller)
+    n = robot.n
+    y0 = np.concatenate([initial_state(robot, scenario), [0.0]])
+    traj, force = scenario.trajectory, scenario.force
+    constant = bool(getattr(traj, "constant", False))
+    K, B = robot.K, robot.B
+    limit = _divergence_limit(robot, scenario, y0, divergence_limit)
+
+    def rhs(t, y):
+        q, v, th, thd = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n]
+        tau, tau_dot = K * (th - q), K * (thd - v)
+        if controller == "decoupling":
+            jet = desired_torque_jet(robot, gains, traj, force, t, q, v, tau, tau_dot)
+            tau_ext, F, qdd = jet.tau_ext, jet.F_ext, jet.qddot
+            z, z_dot = tau - jet.tau_d, tau_dot - jet.tau_d_dot
+            u = decoupling_torque_control(robot, gains, jet.tau_d, jet.tau_d_ddot, z, z_dot)
+        else:
+            tau_ext, F = external_torque(robot, force, t, q, v)
+            qdd = robot.forward_dynamics(q, v, tau + tau_ext)
+            tau_d = desired_torque(robot, gains, q, v, traj.jet(t), constant)
+            u = singular_perturbation_torque_control(robot, gains, tau_d, tau_dot, tau - tau_d)
+        tau_m = u + compensation(robot, q, v, tau, tau_ext, qddot=qdd)
+        power = float(v @ tau_ext - traj.jet(t)[1] @ F) if getattr(force, "present", False) else 0.0
+        return np.concatenate([v, qdd, thd, (tau_m - tau) / B, [power]])
+
+    def diverging(t, y):
+        q = y[:n]
+        if not np.all(np.isfinite(y)):
+            return -1.0
+        return limit - float(np.linalg.norm(robot.task_error(robot.task_position(q), traj.jet(t)[0])))
+
+    diverging.terminal = True
+    diverging.direction = -1
+    t_eval = np.linspace(0.0, scenario.duration, scenario.samples)
+    start = time.perf_counter()
+    with np.errstate(all="ignore"):
+        try:
+            sol = solve_ivp(rhs, (0.0, scenario.duration), y0, method=method, t_eval=t_eval, rtol=rtol, atol=atol,
+                            max_step=max_step, events=diverging)
+        except np.linalg.LinAlgError as exc:
+            sol = None
+            failure = f"integration failed: {exc}"
+    wall = time.perf_counter() - start
+    if sol is None or sol.t.size == 0:
+        return _failed_result(robot, controller, y0, failure if sol is None else sol.message, wall)
+    hit = sol.status == 1 and len(sol.t_events[0]) > 0
+    diverged = bool(hit or sol.status == -1 or not np.all(np.isfinite(sol.y)))
+    if hit:
+        message = (f"diverged: |e| exceeded the bound {limit:.3g} at t = {sol.t_events[0][0]:.3f} s "
+                   f"({controller} controller)")
+    elif sol.status == -1:
+        message = f"diverged: the integrator failed at t = {sol.t[-1]:.3f} s ({sol.message})"
+    else:
+        message = "reached the end of the simulation"
+    Y = sol.y.T
+    if hit:  # add the state at the bound
+        Y = np.vstack([Y, sol.y_events[0][0]])
+        times = np.append(sol.t, sol.t_events[0][0])
+    else:
+        times = sol.t
+    result = _post_process(robot, gains, scenario, controller, times, Y)
+    result.success = not diverged
+    result.status = 1 if hit else (-1 if sol.status == -1 else 0)
+    result.message = message
+    result.diverged = diverged
+    result.nfev = int(sol.nfev)
+    result.wall_time = wall
+    if ideal:
+        result.x_ideal = simulate_ideal(robot, gains, scenario, times, rtol=rtol, atol=atol)
+    return result
+
+
+def _failed_result(robot, controller, y0, message, wall):
+    n, m = robot.n, robot.task_dim
+    one = lambda k: np.zeros((1, k))
+    return SimResult(controller, False, -1, message, True, 0, wall, np.zeros(1), y0[None, :n], y0[None, n:2 * n],
+                     y0[None, 2 * n:3 * n], y0[None, 3 * n:4 * n], one(n), one(n), one(n), one(n), one(n), one(m),
+                     one(m), one(m), one(m), one(n), one(m), np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1),
+                     np.zeros(1))
+
+
+def _post_process(robot, gains, scenario, controller, times, Y) -> SimResult:
+    """Evaluate the controller's signals at the output samples from the states alone."""
+    n = robot.n
+    traj, force = scenario.trajectory, scenario.force
+    constant = bool(getattr(traj, "constant", False))
+    K = robot.K
+    q, v, th, thd = Y[:, :n], Y[:, n:2 * n], Y[:, 2 * n:3 * n], Y[:, 3 * n:4 * n]
+    tau, tau_dot = K * (th - q), K * (thd - v)
+    N = len(times)
+    m = robot.task_dim
+    arrays = {name: np.zeros((N, n)) for name in ("tau_d", "tau_d_dot", "tau_ext")}
+    arrays.update({name: np.zeros((N, m)) for name in ("x", "x_d", "e", "e_dot", "F_ext")})
+    kin, pot, env, power = np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N)
+    with np.errstate(all="ignore"):
+        for k, t in enumerate(times):
+            if not np.all(np.isfinite(Y[k])):
+                for arr in arrays.values():
+                    arr[k] = np.nan
+                kin[k] = pot[k] = env[k] = power[k] = np.nan
+                continue
+            xd = traj.jet(t)
+            arrays["tau_d"][k] = desired_torque(robot, gains, q[k], v[k], xd, constant)
+            try:
+                jet = desired_torque_jet(robot, gains, traj, force, t, q[k], v[k], tau[k], tau_dot[k])
+                arrays["tau_d_dot"][k] = jet.tau_d_dot
+            except np.linalg.LinAlgError:
+                arrays["tau_d_dot"][k] = np.nan
+            x, J, _ = robot.kinematics(q[k])
+            e = robot.task_error(x, xd[0])
+            edot = J @ v[k] - xd[1]
+            tau_ext, F = external_torque(robot, force, t, q[k], v[k])
+            Jinv = np.linalg.inv(J)
+            Lam = Jinv.T @ robot.mass_matrix(q[k]) @ Jinv
+            arrays["x"][k], arrays["x_d"][k], arrays["e"][k], arrays["e_dot"][k] = x, xd[0], e, edot
+            arrays["tau_ext"][k], arrays["F_ext"][k] = tau_ext, F
+            kin[k] = 0.5 * edot @ Lam @ edot
+            pot[k] = 0.5 * e @ gains.Kd @ e
+            env[k] = force.energy(x) if hasattr(force, "energy") else 0.0
+            power[k] = edot @ F
+    z = tau - arrays["tau_d"]
+    z_dot = tau_dot - arrays["tau_d_dot"]
+    return SimResult(controller, True, 0, "", False, 0, 0.0, np.asarray(times), q, v, th, thd, tau,
+                     arrays["tau_d"], arrays["tau_d_dot"], z, z_dot, arrays["x"], arrays["x_d"], arrays["e"],
+                     arrays["e_dot"], arrays["tau_ext"], arrays["F_ext"], power, Y[:, 4 * n], kin, pot, env)
+
+
+def simulate_ideal(robot: RobotModel, gains: GainSet, scenario: Scenario, times: np.ndarray, *,
+                   rtol: float = 1e-10, atol: float = 1e-12) -> np.ndarray:
+    """Task trajectory of the desired impedance (20), i.e. the loop with ``z ≡ 0``.
+
+    Integrates the rigid robot ``M q̈ + C q̇ + g = τ_d + τ_ext`` under the same
+    impedance law (21) from the same ``(q0, q̇0)``, which in task coordinates
+    is (20). Returns ``x_ideal`` at ``times`` (NaN after a failure).
+    """
+    n = robot.n
+    traj, force = scenario.trajectory, scenario.force
+    constant = bool(getattr(traj, "constant", False))
+    y0 = initial_state(robot, scenario)[:2 * n]
+
+    def rhs(t, y):
+        q, v = y[:n], y[n:]
+        tau_ext, _ = external_torque(robot, force, t, q, v)
+        tau_d = desired_torque(robot, gains, q, v, traj.jet(t), constant)
+        return np.concatenate([v, robot.forward_dynamics(q, v, tau_d + tau_ext)])
+
+    out = np.full((len(times), robot.task_dim), np.nan)
+    with np.errstate(all="ignore"):
+        try:
+            sol = solve_ivp(rhs, (0.0, float(times[-1])), y0, method="DOP853", t_eval=times, rtol=rtol, atol=atol)
+        except np.linalg.LinAlgError:
+            return out
+    for k in range(sol.t.size):
+        out[k] = robot.task_position(sol.y[:n, k])
+    return out
