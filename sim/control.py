@@ -161,8 +161,9 @@ def desired_torque_jet(robot: RobotModel, gains: GainSet, trajectory, force, t: 
     Method: with ``q̈`` from (1), ``q⃛`` is the derivative at ``s = 0`` of
     ``s ↦ q̈(q + q̇s + q̈s²/2, q̇ + q̈s, τ + τ̇s, t + s)``; then ``τ̇_d`` and
     ``τ̈_d`` are the first two derivatives at ``s = 0`` of
-    ``s ↦ τ_d(q(s), q̇(s), t + s)`` on the cubic Taylor arc
-    ``q(s) = q + q̇s + q̈s²/2 + q⃛s³/6``. Both arcs agree with the true motion
+    ``s ↦ τ_d(q(s), q̇(s), x_d(s))`` on the cubic Taylor arc
+    ``q(s) = q + q̇s + q̈s²/2 + q⃛s³/6`` and the quartic Taylor polynomial
+    ``x_d(s)`` of the trajectory at t (from its exact jet). The arcs agree with the true motion
     to the order that the derivative needs, so the results are exact up to
     the difference error: fourth-order central differences with a step
     proportional to the time scale of the motion (see
@@ -196,10 +197,17 @@ def desired_torque_jet(robot: RobotModel, gains: GainSet, trajectory, force, t: 
     h = step_scale * _STEP_ACCEL * _time_scale(vmax, float(np.sqrt(np.max(np.abs(qdd)))), rate_force, rate_traj)
     qddd = (accel(-2 * h) - 8 * accel(-h) + 8 * accel(h) - accel(2 * h)) / (12 * h)
 
+    xd = trajectory.jet(t)  # x_d, ẋ_d, ẍ_d, x_d⁽³⁾, x_d⁽⁴⁾ (exact)
+
     def torque(s):
         qs = q + s * (v + s * (0.5 * qdd + s * qddd / 6.0))
         vs = v + s * (qdd + 0.5 * s * qddd)
-        return desired_torque(robot, gains, qs, vs, trajectory.jet(t + s), constant)
+        # the desired trajectory enters through its Taylor polynomial at t, exact to the order
+        # that τ̈_d needs (this is why x_d must be C⁴), and smooth even where x_d⁽⁵⁾ jumps
+        xs = np.array([xd[0] + s * (xd[1] + s * (xd[2] / 2 + s * (xd[3] / 6 + s * xd[4] / 24))),
+                       xd[1] + s * (xd[2] + s * (xd[3] / 2 + s * xd[4] / 6)),
+                       xd[2] + s * (xd[3] + s * xd[4] / 2)])
+        return desired_torque(robot, gains, qs, vs, xs, constant)
 
     H = step_scale * _STEP_TORQUE * _time_scale(vmax, float(np.sqrt(np.max(np.abs(qdd)))),
                                                 float(np.cbrt(np.max(np.abs(qddd)))), rate_force, rate_traj)

@@ -178,7 +178,7 @@ def _divergence_limit(robot, scenario, y0, limit):
 
 def simulate(robot: RobotModel, gains: GainSet, controller: str, scenario: Scenario, *, method: str = "LSODA",
              rtol: float = 1e-10, atol: float = 1e-12, max_step: float = np.inf, divergence_limit: float | None = None,
-             ideal: bool = True) -> SimResult:
+             torque_error_limit: float | None = None, speed_limit: float = 100.0, ideal: bool = True) -> SimResult:
     """Simulate the flexible-joint robot under the impedance law (21) and a torque controller.
 
     Parameters
@@ -198,6 +198,13 @@ def simulate(robot: RobotModel, gains: GainSet, controller: str, scenario: Scena
     divergence_limit : float, optional
         Stop and report divergence when ‖e_x‖ exceeds this (default: 100 times
         the larger of the initial error and the trajectory's span, at least 1).
+    torque_error_limit : float, optional
+        Stop and report divergence when ‖z‖ exceeds this (default: 100 times
+        the larger of ‖z(0)‖, ‖τ_d(0)‖ and 1 N m).
+    speed_limit : float
+        Stop and report divergence when a joint speed exceeds this (rad/s).
+        A bound on ‖e_x‖ alone misses divergence in Cartesian tasks: the
+        position error is bounded by the reach and angle errors are wrapped.
     ideal : bool
         Also integrate the desired impedance (20) for ``x_ideal``.
 
@@ -212,6 +219,10 @@ def simulate(robot: RobotModel, gains: GainSet, controller: str, scenario: Scena
     constant = bool(getattr(traj, "constant", False))
     K, B = robot.K, robot.B
     limit = _divergence_limit(robot, scenario, y0, divergence_limit)
+    tau0 = K * (y0[2 * n:3 * n] - y0[:n])
+    tau_d0 = desired_torque(robot, gains, y0[:n], y0[n:2 * n], traj.jet(0.0), constant)
+    z_limit = (100.0 * max(float(np.linalg.norm(tau0 - tau_d0)), float(np.linalg.norm(tau_d0)), 1.0)
+               if torque_error_limit is None else float(torque_error_limit))
 
     def rhs(t, y):
         q, v, th, thd = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n]
@@ -231,10 +242,14 @@ def simulate(robot: RobotModel, gains: GainSet, controller: str, scenario: Scena
         return np.concatenate([v, qdd, thd, (tau_m - tau) / B, [power]])
 
     def diverging(t, y):
-        q = y[:n]
+        """Positive while the state is within all bounds (a margin in units of each bound)."""
+        q, v = y[:n], y[n:2 * n]
         if not np.all(np.isfinite(y)):
             return -1.0
-        return limit - float(np.linalg.norm(robot.task_error(robot.task_position(q), traj.jet(t)[0])))
+        e = float(np.linalg.norm(robot.task_error(robot.task_position(q), traj.jet(t)[0])))
+        tau = K * (y[2 * n:3 * n] - q)
+        z = float(np.linalg.norm(tau - desired_torque(robot, gains, q, v, traj.jet(t), constant)))
+        return min(1.0 - e / limit, 1.0 - z / z_limit, 1.0 - float(np.max(np.abs(v))) / speed_limit)
 
     diverging.terminal = True
     diverging.direction = -1
@@ -253,8 +268,8 @@ def simulate(robot: RobotModel, gains: GainSet, controller: str, scenario: Scena
     hit = sol.status == 1 and len(sol.t_events[0]) > 0
     diverged = bool(hit or sol.status == -1 or not np.all(np.isfinite(sol.y)))
     if hit:
-        message = (f"diverged: |e| exceeded the bound {limit:.3g} at t = {sol.t_events[0][0]:.3f} s "
-                   f"({controller} controller)")
+        message = (f"diverged: the state left the bounds (|e| < {limit:.3g}, |z| < {z_limit:.3g} N m, "
+                   f"|q_dot| < {speed_limit:.3g} rad/s) at t = {sol.t_events[0][0]:.3f} s ({controller} controller)")
     elif sol.status == -1:
         message = f"diverged: the integrator failed at t = {sol.t[-1]:.3f} s ({sol.message})"
     else:

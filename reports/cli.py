@@ -1,0 +1,121 @@
+"""The ``flexcert`` command line.
+
+Exit codes: 0 certified / ok, 1 not certified (or a simulation diverged),
+2 bad input or failure, with one line on stderr and no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+import sim
+from sim import InputError
+
+from . import config as cfgmod
+from .output import atomic_write, toolkit_version, write_json
+
+__all__ = ["main", "run_simulations"]
+
+SIMULATION_FORMAT = "flexcert-simulation/1"
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2
+        self.exit(2, f"flexcert: error: {message}\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="flexcert", description="Stability certificates, tuning and simulation for "
+                                             "decoupling-based impedance control of flexible-joint robots.")
+    p.add_argument("--version", action="version", version=f"flexcert {toolkit_version()}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    s = sub.add_parser("simulate", help="simulate the closed loop with one or both torque controllers")
+    s.add_argument("config")
+    s.add_argument("--controller", choices=["decoupling", "singular-perturbation", "both"])
+    s.add_argument("--json", metavar="F", help="write the results as JSON")
+    s.add_argument("--plot", metavar="F", help="write x, x_ideal and z for each controller (PNG, SVG or PDF)")
+    s.add_argument("--quiet", action="store_true")
+    return p
+
+
+def run_simulations(robot, gains, scenario, controllers, P=None) -> list[dict]:
+    """Simulate each controller and add the claim checks to its summary."""
+    out = []
+    for name in controllers:
+        res = sim.simulate(robot, gains, name, scenario)
+        res.metrics["cascade_residual"] = sim.cascade_residual(res, robot, gains).residual
+        if P is None:
+            P = default_lyapunov_matrix(robot, gains, scenario.q0)
+        res.metrics["lyapunov_max_increase"] = sim.lyapunov_decrease(res, P).max_increase
+        res.metrics["passivity_max_violation"] = sim.passivity_balance(res, P).max_violation
+        out.append(res)
+    return out
+
+
+def default_lyapunov_matrix(robot, gains, q0=None):
+    """P of (28) for the simulation checks: the Lyapunov solution for ``Q = q I``.
+
+    With ``Q = qI``, N ≻ 0 at a pose iff ``2 JᵀD_dJ ≻ q⁻¹ I`` (DESIGN §1); ``q`` is
+    twice the smallest value that makes N positive definite at ``q0`` (the
+    start pose). The certificate (``verify``) gives the optimised P instead.
+    """
+    n = robot.n
+    q0 = np.zeros(n) if q0 is None else np.asarray(q0, dtype=float)
+    J = robot.task_jacobian(q0)
+    D = 0.5 * (gains.damping(q0) + gains.damping(q0).T)
+    lam = max(float(np.min(np.linalg.eigvalsh(J.T @ D @ J))), 1e-9)
+    return sim.lyapunov_matrix(robot, gains, np.eye(2 * n) * (1.0 / lam))
+
+
+def _cmd_simulate(args) -> int:
+    cfg = cfgmod.load_config(args.config)
+    robot = cfgmod.build_robot(cfg)
+    gains = cfgmod.build_gains(cfg, robot)
+    gains.check_dimensions(robot.n, robot.task_dim)
+    scenario = cfgmod.build_scenario(cfg, robot)
+    controllers = cfgmod.simulation_controllers(cfg, args.controller)
+    results = run_simulations(robot, gains, scenario, controllers)
+    if args.json:
+        write_json(args.json, {"format": SIMULATION_FORMAT, "toolkit_version": toolkit_version(),
+                               "input_sha256": cfg.sha256, "robot": robot.describe(), "gains": gains.to_dict(),
+                               "results": [r.to_dict(series=True) for r in results]})
+    if args.plot:
+        from .plots import simulation_figure
+
+        fig = simulation_figure(results)
+        fmt = args.plot.rsplit(".", 1)[-1].lower() if "." in args.plot else "png"
+        atomic_write(args.plot, b"", writer=lambda tmp: fig.savefig(tmp, format=fmt, dpi=120))
+    if not args.quiet:
+        for r in results:
+            s = r.summary()
+            print(f"{s['controller']:>22}: {'DIVERGED' if s['diverged'] else 'ok':8} final |e| = {s['final_error']:.3e}  "
+                  f"max |z| = {s['max_torque_error']:.3e}  cascade residual = {s['cascade_residual']:.2e}  "
+                  f"ideal deviation = {s['ideal_deviation']:.3e}  ({s['message']})")
+    return 1 if any(r.diverged for r in results) else 0
+
+
+_COMMANDS = {"simulate": _cmd_simulate}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``flexcert`` console script; returns the exit code."""
+    args = _parser().parse_args(argv)
+    try:
+        return _COMMANDS[args.command](args)
+    except InputError as exc:
+        print(f"flexcert: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("flexcert: interrupted", file=sys.stderr)
+        return 2
+    except Exception as exc:  # a failure, not a traceback
+        msg = str(exc).splitlines()[0] if str(exc) else ""
+        print(f"flexcert: error: {type(exc).__name__}: {msg}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,76 @@
+"""Writing output files atomically (a temporary file in the same folder, then a rename)."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["atomic_write", "write_json", "toolkit_version"]
+
+
+def toolkit_version() -> str:
+    """Installed version of flexcert."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("flexcert")
+    except PackageNotFoundError:  # running from a source tree
+        return "0+unknown"
+
+
+def atomic_write(path, data: bytes | str, writer=None) -> Path:
+    """Write ``data`` (or call ``writer(tmp_path)``) to ``path`` via a temporary file and rename.
+
+    An interrupted run leaves the old file (or none), never a half-written one.
+    """
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path(".")
+    if not directory.is_dir():
+        from sim import InputError
+
+        raise InputError("output", f"folder does not exist: {directory}")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+    try:
+        if writer is None:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data.encode() if isinstance(data, str) else data)
+        else:
+            os.close(fd)
+            writer(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return path
+
+
+def _default(obj):
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.floating, np.integer, np.bool_)):
+        return obj.item()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def _finite(obj):
+    """Replace NaN/inf by None so the JSON is standard."""
+    if isinstance(obj, float):
+        return obj if np.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def write_json(path, obj) -> Path:
+    """Write ``obj`` as standard JSON (NaN becomes null), atomically."""
+    text = json.dumps(_finite(json.loads(json.dumps(obj, default=_default))), indent=1, allow_nan=False)
+    return atomic_write(path, text + "\n")
