@@ -70,8 +70,9 @@ def desired_torque(robot: RobotModel, gains: GainSet, q: np.ndarray, v: np.ndarr
     edot = terms.J @ v - xd_jet[1]
     tau_d = terms.g - terms.J.T @ (gains.damping(q) @ edot + gains.Kd @ e)
     if tracking:
-        qr_dot = np.linalg.solve(terms.J, xd_jet[1])
-        qr_ddot = np.linalg.solve(terms.J, xd_jet[2] - terms.Jdot @ qr_dot)
+        Jinv = np.linalg.inv(terms.J)
+        qr_dot = Jinv @ xd_jet[1]
+        qr_ddot = Jinv @ (xd_jet[2] - terms.Jdot @ qr_dot)
         tau_d = tau_d + terms.M @ qr_ddot + terms.C @ qr_dot
     return tau_d
 

@@ -354,6 +354,13 @@ def euler_zyx_rate_matrix(angles: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -sa, ca * cb], [0.0, ca, sa * cb], [1.0, 0.0, -sb]])
 
 
+def _euler_zyx_rate_matrix_inverse(angles):
+    """Closed-form ``T⁻¹`` (valid for ``cos β ≠ 0``)."""
+    a, b = angles[0], angles[1]
+    ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
+    return np.array([[ca * sb / cb, sa * sb / cb, 1.0], [-sa, ca, 0.0], [ca / cb, sa / cb, 0.0]])
+
+
 def _euler_zyx_rate_matrix_dot(angles, rates):
     a, b = angles[0], angles[1]
     ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
@@ -403,6 +410,7 @@ class UrdfRobot(RobotModel):
             raise InputError("robot.urdf", "expected a serial chain of 1-DoF revolute or prismatic joints")
         self.model = model
         self.data = model.createData()
+        self._lower = np.tril_indices(model.nv, -1)
         self.urdf_path = path
         super().__init__(model.nv, stiffness, motor_inertia, task)
         self.name = f"urdf:{path.name}"
@@ -423,8 +431,9 @@ class UrdfRobot(RobotModel):
             self._frame = model.getFrameId(tip)
 
     def mass_matrix(self, q):
-        M = self._pin.crba(self.model, self.data, np.asarray(q, dtype=float))
-        return np.triu(M) + np.triu(M, 1).T
+        M = self._pin.crba(self.model, self.data, np.asarray(q, dtype=float)).copy()
+        M[self._lower] = M.T[self._lower]  # crba fills the upper triangle
+        return M
 
     def coriolis_matrix(self, q, v):
         return self._pin.computeCoriolisMatrix(self.model, self.data, np.asarray(q, dtype=float), np.asarray(v, dtype=float)).copy()
@@ -439,9 +448,10 @@ class UrdfRobot(RobotModel):
     def _cartesian_kinematics(self, q, v, need_dot):
         pin = self._pin
         q = np.asarray(q, dtype=float)
-        if need_dot:
+        if need_dot:  # also computes the joint Jacobians and the forward kinematics
             pin.computeJointJacobiansTimeVariation(self.model, self.data, q, np.asarray(v, dtype=float))
-        pin.computeJointJacobians(self.model, self.data, q)
+        else:
+            pin.computeJointJacobians(self.model, self.data, q)
         pin.updateFramePlacement(self.model, self.data, self._frame)
         frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         Jw = pin.getFrameJacobian(self.model, self.data, self._frame, frame)
@@ -451,15 +461,15 @@ class UrdfRobot(RobotModel):
         if self.n == 3:
             return p, Jw[:3].copy(), (Jwdot[:3].copy() if need_dot else None)
         angles = pin.rpy.matrixToRpy(oMf.rotation)[::-1].copy()        # (α, β, γ) for Rz Ry Rx
-        T = euler_zyx_rate_matrix(angles)
+        Tinv = _euler_zyx_rate_matrix_inverse(angles)
         J = Jw.copy()
-        J[3:] = np.linalg.solve(T, Jw[3:])
+        J[3:] = Tinv @ Jw[3:]
         Jdot = None
         if need_dot:
             rates = J[3:] @ v
             Tdot = _euler_zyx_rate_matrix_dot(angles, rates)
             Jdot = Jwdot.copy()
-            Jdot[3:] = np.linalg.solve(T, Jwdot[3:] - Tdot @ J[3:])
+            Jdot[3:] = Tinv @ (Jwdot[3:] - Tdot @ J[3:])
         return np.concatenate([p, angles]), J, Jdot
 
     def dynamics_terms(self, q, v, full=True):

@@ -60,6 +60,12 @@ class RestToRest:
             raise InputError("simulation.trajectory.duration", "expected a positive duration")
         self.T, self.t0 = float(duration), float(t0)
         self.rate = 1.0 / self.T
+        # coefficients and powers of the k-th derivative of s, scaled by 1/T^k
+        coef, pw = self._c.copy(), self._p.astype(float)
+        self._deriv = []
+        for k in range(5):
+            self._deriv.append((coef / self.T ** k, pw.copy()))
+            coef, pw = coef * pw, pw - 1
 
     def _s(self, tau):
         out = np.zeros(5)
@@ -68,11 +74,8 @@ class RestToRest:
         if tau >= 1.0:
             out[0] = 1.0
             return out
-        for k in range(5):
-            coef, pw = self._c.copy(), self._p.copy()
-            for _ in range(k):
-                coef, pw = coef * pw, pw - 1
-            out[k] = np.sum(coef * tau ** pw.astype(float)) / self.T ** k
+        for k, (coef, pw) in enumerate(self._deriv):
+            out[k] = coef @ tau ** pw
         return out
 
     def jet(self, t):

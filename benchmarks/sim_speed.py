@@ -1,0 +1,84 @@
+"""Simulated seconds per wall-clock second of the reference simulator.
+
+Side by side, in one run:
+  (1) the paper's single joint, decoupling controller, step response;
+  (2) the UR5-class 6-joint arm, Cartesian impedance, decoupling controller,
+      tracking a rest-to-rest motion (examples/ur5_cartesian.toml);
+  (3) baseline: a plain rigid-body simulation of the same arm with Pinocchio's
+      ABA (joint PD + gravity compensation), same integrator and tolerances.
+
+Target: (2) at least real time (ratio >= 1) on a 2-core machine.
+Usage: python benchmarks/sim_speed.py [--rtol 1e-10] [--method LSODA]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from scipy.integrate import solve_ivp
+
+import sim
+from reports import config as cfgmod
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def flexible(path: Path, duration: float, method: str, rtol: float, atol: float):
+    cfg = cfgmod.load_config(path)
+    robot = cfgmod.build_robot(cfg)
+    gains = cfgmod.build_gains(cfg, robot)
+    sc = cfgmod.build_scenario(cfg, robot)
+    sc.duration, sc.samples = duration, 11
+    t0 = time.perf_counter()
+    res = sim.simulate(robot, gains, "decoupling", sc, method=method, rtol=rtol, atol=atol, ideal=False)
+    total = time.perf_counter() - t0
+    return res.wall_time, total, res.nfev, res.success
+
+
+def rigid_aba(duration: float, method: str, rtol: float, atol: float):
+    model = pin.buildModelFromUrdf(str(sim.builtin_urdf("ur5")))
+    data = model.createData()
+    q0 = np.array([0.0, -1.2, 1.4, -1.6, 1.5, -1.57])
+    qd = q0 + 0.05
+    kp, kd = np.array([900.0] * 3 + [60.0] * 3), np.array([60.0] * 3 + [3.0] * 3)
+
+    def rhs(t, y):
+        q, v = y[:6], y[6:]
+        tau = pin.computeGeneralizedGravity(model, data, q) - kp * (q - qd) - kd * v
+        return np.concatenate([v, pin.aba(model, data, q, v, tau)])
+
+    t0 = time.perf_counter()
+    sol = solve_ivp(rhs, (0, duration), np.concatenate([q0, np.zeros(6)]), method=method, rtol=rtol, atol=atol)
+    return time.perf_counter() - t0, sol.nfev, sol.success
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--method", default="LSODA")
+    ap.add_argument("--rtol", type=float, default=1e-10)
+    ap.add_argument("--atol", type=float, default=1e-12)
+    ap.add_argument("--duration", type=float, default=1.0)
+    args = ap.parse_args()
+    T = args.duration
+    rows = []
+    wall, total, nfev, ok = flexible(ROOT / "examples/single_joint.toml", T, args.method, args.rtol, args.atol)
+    rows.append(("single joint, decoupling (flexible)", T / wall, T / total, nfev, ok))
+    wall, total, nfev, ok = flexible(ROOT / "examples/ur5_cartesian.toml", T, args.method, args.rtol, args.atol)
+    arm = T / wall
+    rows.append(("UR5 6-joint, Cartesian, decoupling (flexible)", arm, T / total, nfev, ok))
+    wall, nfev, ok = rigid_aba(T, args.method, args.rtol, args.atol)
+    base = T / wall
+    rows.append(("UR5 6-joint rigid, Pinocchio ABA (baseline)", base, base, nfev, ok))
+    print(f"method {args.method}, rtol {args.rtol:g}, atol {args.atol:g}, {T:g} s simulated")
+    print(f"{'case':48} {'sim-s/wall-s':>13} {'incl. setup':>12} {'nfev':>8} {'ok':>4}")
+    for name, ratio, ratio_total, nfev, ok in rows:
+        print(f"{name:48} {ratio:13.2f} {ratio_total:12.2f} {nfev:8d} {str(ok):>4}")
+    print(f"UR5 flexible decoupling vs real time: {arm:.2f}x (target >= 1); vs rigid ABA baseline: {arm / base:.3f}x")
+
+
+if __name__ == "__main__":
+    main()

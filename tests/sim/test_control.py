@@ -1,0 +1,110 @@
+"""The impedance law (21) and the derivative jets of τ_d against exact references."""
+
+import math
+
+import numpy as np
+import pytest
+import sympy as sp
+
+import sim
+from conftest import table1_gains
+
+
+def exact_single_joint_jet(m, mgl, kd, dd, xd, q, v, tau, tau_dot):
+    """By hand: τ_d = mgl sin q − d v − k(q − x_d), q̈ = (τ − mgl sin q)/m."""
+    qdd = (tau - mgl * math.sin(q)) / m
+    qddd = (tau_dot - mgl * math.cos(q) * v) / m
+    t1 = mgl * math.cos(q) * v - dd * qdd - kd * v
+    t2 = -mgl * math.sin(q) * v ** 2 + mgl * math.cos(q) * qdd - dd * qddd - kd * qdd
+    return t1, t2, qddd
+
+
+@pytest.mark.parametrize("state", [(0.3, 1.2, 20.0, 300.0), (0.1745, 0.0, 8.5, 0.0), (-1.0, 4.0, -50.0, 3000.0)])
+def test_single_joint_jet_matches_hand_derivatives(single_joint, state):
+    gains = table1_gains()
+    q, v, tau, tau_dot = state
+    jet = sim.desired_torque_jet(single_joint, gains, sim.ConstantTarget([0.2]), sim.NoForce(), 0.0,
+                                 np.array([q]), np.array([v]), np.array([tau]), np.array([tau_dot]))
+    t1, t2, qddd = exact_single_joint_jet(2.5, 49.05, gains.Kd[0, 0], gains.Dd[0, 0], 0.2, q, v, tau, tau_dot)
+    assert abs(jet.tau_d_dot[0] - t1) <= 1e-8 * max(1.0, abs(t1))
+    assert abs(jet.tau_d_ddot[0] - t2) <= 1e-8 * max(1.0, abs(t2))
+    assert abs(jet.qdddot[0] - qddd) <= 1e-8 * max(1.0, abs(qddd))
+
+
+@pytest.fixture(scope="module")
+def sympy_planar_2r_cartesian():
+    """An independent symbolic 2R (point masses at the link ends, gravity −y), Cartesian
+    regulation law τ_d = g − Jᵀ(D J q̇ + K (f − x_d)) and its exact time derivatives."""
+    l1, l2, m1, m2, g0 = 0.5, 0.4, 3.0, 2.0, 9.81
+    q1, q2, v1, v2, t1, t2, td1, td2 = sp.symbols("q1 q2 v1 v2 t1 t2 td1 td2")
+    q, v, tau, taud = sp.Matrix([q1, q2]), sp.Matrix([v1, v2]), sp.Matrix([t1, t2]), sp.Matrix([td1, td2])
+    p1 = sp.Matrix([l1 * sp.cos(q1), l1 * sp.sin(q1)])
+    p2 = p1 + sp.Matrix([l2 * sp.cos(q1 + q2), l2 * sp.sin(q1 + q2)])
+    J1, J2 = p1.jacobian(q), p2.jacobian(q)
+    M = m1 * J1.T * J1 + m2 * J2.T * J2
+    U = g0 * (m1 * p1[1] + m2 * p2[1])
+    g = sp.Matrix([sp.diff(U, s) for s in q])
+    C = sp.zeros(2, 2)
+    for k in range(2):
+        for j in range(2):
+            C[k, j] = sum(sp.Rational(1, 2) * (sp.diff(M[k, j], q[i]) + sp.diff(M[k, i], q[j]) - sp.diff(M[i, j], q[k])) * v[i]
+                          for i in range(2))
+    Kd, Dd, xd = sp.diag(900, 700), sp.Matrix([[60, 5], [5, 40]]), sp.Matrix([0.5, 0.45])
+    tau_d = g - J2.T * (Dd * J2 * v + Kd * (p2 - xd))
+    qdd = M.LUsolve(tau - C * v - g)
+
+    def ddt(expr):  # d/dt along q̇ = v, v̇ = q̈, τ̇ = td
+        return expr.jacobian(q) * v + expr.jacobian(v) * qdd + expr.jacobian(tau) * taud
+
+    d1 = ddt(tau_d)
+    d2 = ddt(d1)
+    args = (q1, q2, v1, v2, t1, t2, td1, td2)
+    f = sp.lambdify(args, [tau_d, d1, d2], "numpy")
+    robot = sim.PlanarChain([l1, l2], [m1, m2], [8000.0, 5000.0], [0.4, 0.3], "cartesian", g0)
+    gains = sim.GainSet(np.diag([900.0, 700.0]), np.array([[60.0, 5.0], [5.0, 40.0]]), [45.0, 45.0], [-7000.0, -3000.0])
+    return f, robot, gains, np.array([0.5, 0.45])
+
+
+def test_planar_2r_jet_matches_sympy(sympy_planar_2r_cartesian):
+    f, robot, gains, xd = sympy_planar_2r_cartesian
+    rng = np.random.default_rng(2)
+    for _ in range(8):
+        q = rng.uniform([-0.5, 0.5], [0.8, 2.0])
+        v = rng.normal(scale=1.5, size=2)
+        tau, tau_dot = rng.normal(scale=20, size=2), rng.normal(scale=500, size=2)
+        ref = [np.asarray(a, dtype=float).reshape(-1) for a in f(*q, *v, *tau, *tau_dot)]
+        jet = sim.desired_torque_jet(robot, gains, sim.ConstantTarget(xd), sim.NoForce(), 0.0, q, v, tau, tau_dot)
+        np.testing.assert_allclose(jet.tau_d, ref[0], rtol=1e-12, atol=1e-10)
+        np.testing.assert_allclose(jet.tau_d_dot, ref[1], rtol=1e-8, atol=1e-8 * np.abs(ref[1]).max())
+        np.testing.assert_allclose(jet.tau_d_ddot, ref[2], rtol=1e-7, atol=1e-7 * np.abs(ref[2]).max())
+        err = sim.desired_torque_jet_error(robot, gains, sim.ConstantTarget(xd), sim.NoForce(), 0.0, q, v, tau, tau_dot)
+        # the measured error bounds the true error (it includes round-off of the half step)
+        assert np.abs(jet.tau_d_ddot - ref[2]).max() <= max(err["tau_d_ddot"], 1e-9 * np.abs(ref[2]).max())
+        assert err["relative_tau_d_ddot"] < 1e-6
+
+
+def test_tracking_law_equals_the_task_space_form_of_21(ur5_cartesian):
+    """g + M q̈_r + C q̇_r − Jᵀ(Dė + Ke) equals g + Jᵀ(Λẍ_d + μẋ_d − Dė − Ke) with Λ, μ of (18)."""
+    robot = ur5_cartesian
+    rng = np.random.default_rng(4)
+    q = np.array([0.1, -1.1, 1.3, -1.5, 1.4, -1.5])
+    v = rng.normal(size=6)
+    xd_jet = np.vstack([robot.task_position(q) + 0.01, rng.normal(size=(2, 6))])
+    gains = sim.GainSet(np.diag([1500.0] * 3 + [60.0] * 3), np.diag([90.0] * 3 + [3.0] * 3), [75.0] * 6, [0.0] * 6)
+    tau_d = sim.desired_torque(robot, gains, q, v, xd_jet)
+    x, J, _ = robot.kinematics(q)
+    e = robot.task_error(x, xd_jet[0])
+    edot = J @ v - xd_jet[1]
+    expected = robot.gravity(q) + J.T @ (robot.task_inertia(q) @ xd_jet[2] + robot.task_coriolis(q, v) @ xd_jet[1]
+                                         - gains.Dd @ edot - gains.Kd @ e)
+    np.testing.assert_allclose(tau_d, expected, rtol=1e-10, atol=1e-9)
+
+
+def test_configuration_dependent_damping_is_used(single_joint):
+    base = table1_gains()
+    varying = sim.GainSet(base.Kd, base.Dd, base.Ks, base.Kt, damping_of_q=lambda q: base.Dd * (1 + q[0] ** 2))
+    q, v = np.array([0.5]), np.array([1.0])
+    xd = sim.ConstantTarget([0.5]).jet(0)
+    d_const = sim.desired_torque(single_joint, base, q, v, xd, True)
+    d_var = sim.desired_torque(single_joint, varying, q, v, xd, True)
+    np.testing.assert_allclose(d_const - d_var, base.Dd[0, 0] * 0.25 * v, rtol=1e-12)

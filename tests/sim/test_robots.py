@@ -1,0 +1,139 @@
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import sim
+from conftest import UR5_Q0
+
+
+def pinocchio_planar_chain(robot: sim.PlanarChain):
+    """The same point-mass chain built directly in Pinocchio (an independent model)."""
+    model = pin.Model()
+    parent, placement = 0, pin.SE3.Identity()
+    for i, (length, mass) in enumerate(zip(robot.lengths, robot.masses)):
+        jid = model.addJoint(parent, pin.JointModelRZ(), placement, f"j{i}")
+        model.appendBodyToJoint(jid, pin.Inertia(mass, np.array([length, 0.0, 0.0]), np.zeros((3, 3))), pin.SE3.Identity())
+        parent, placement = jid, pin.SE3(np.eye(3), np.array([length, 0.0, 0.0]))
+    model.gravity.linear = np.array([0.0, -robot.g0, 0.0])
+    return model, model.createData()
+
+
+def robots():
+    return [sim.SingleJoint(2.5, 49.05, 12000.0, 0.5), sim.planar_2r(), sim.planar_2r(task="cartesian"),
+            sim.planar_3r(), sim.planar_3r(task="cartesian"),
+            sim.UrdfRobot("builtin:ur5", [1e4] * 6, [0.5] * 6, "cartesian", "tool0")]
+
+
+@pytest.mark.parametrize("maker", [sim.planar_2r, sim.planar_3r])
+def test_planar_chain_matches_pinocchio(maker):
+    robot = maker()
+    model, data = pinocchio_planar_chain(robot)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q, v, a = rng.normal(size=(3, robot.n)) * 2
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        np.testing.assert_allclose(robot.mass_matrix(q), M, atol=1e-12)
+        np.testing.assert_allclose(robot.coriolis_matrix(q, v), pin.computeCoriolisMatrix(model, data, q, v), atol=1e-12)
+        np.testing.assert_allclose(robot.gravity(q), pin.computeGeneralizedGravity(model, data, q), atol=1e-12)
+        tau = pin.rnea(model, data, q, v, a)
+        np.testing.assert_allclose(robot.forward_dynamics(q, v, tau), a, atol=1e-9)
+
+
+@pytest.mark.parametrize("robot", robots(), ids=lambda r: f"{r.name}-{r.task}")
+def test_mass_matrix_spd_and_skew_property(robot):
+    rng = np.random.default_rng(5)
+    h = 1e-6
+    for _ in range(10):
+        q, v = rng.uniform(-2, 2, size=(2, robot.n))
+        M = robot.mass_matrix(q)
+        np.testing.assert_allclose(M, M.T, atol=1e-14)
+        assert np.linalg.eigvalsh(M).min() > 0
+        Mdot = (robot.mass_matrix(q + h * v) - robot.mass_matrix(q - h * v)) / (2 * h)
+        S = Mdot - 2 * robot.coriolis_matrix(q, v)
+        np.testing.assert_allclose(S, -S.T, atol=1e-7 * max(1.0, np.abs(Mdot).max()))
+
+
+@pytest.mark.parametrize("robot", [r for r in robots() if r.task == "cartesian"], ids=lambda r: r.name)
+def test_jacobian_and_its_derivative_by_differentiation(robot):
+    rng = np.random.default_rng(7)
+    h = 1e-6
+    q = UR5_Q0 if robot.n == 6 else rng.uniform(0.3, 1.2, robot.n)
+    for _ in range(5):
+        q = q + rng.normal(scale=0.1, size=robot.n)
+        v = rng.normal(size=robot.n)
+        x, J, Jdot = robot.kinematics(q, v, need_dot=True)
+        Jfd = np.column_stack([robot.task_error(robot.task_position(q + h * e), robot.task_position(q - h * e)) / (2 * h)
+                               for e in np.eye(robot.n)])
+        np.testing.assert_allclose(J, Jfd, atol=1e-8)
+        Jdot_fd = (robot.task_jacobian(q + h * v) - robot.task_jacobian(q - h * v)) / (2 * h)
+        np.testing.assert_allclose(Jdot, Jdot_fd, atol=1e-7)
+
+
+def test_euler_rate_matrix_maps_angle_rates_to_angular_velocity():
+    """ω = T(α, β)·(α̇, β̇, γ̇) for R = Rz(α)Ry(β)Rx(γ), checked against Ṙ Rᵀ."""
+    def R(ang):
+        return pin.rpy.rpyToMatrix(ang[2], ang[1], ang[0])
+
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        ang, rate = rng.uniform(-1.2, 1.2, 3), rng.normal(size=3)
+        h = 1e-6
+        Rdot = (R(ang + h * rate) - R(ang - h * rate)) / (2 * h)
+        W = Rdot @ R(ang).T
+        omega = np.array([W[2, 1], W[0, 2], W[1, 0]])
+        np.testing.assert_allclose(sim.euler_zyx_rate_matrix(ang) @ rate, omega, atol=1e-8)
+
+
+@pytest.mark.parametrize("robot", [r for r in robots() if r.task == "cartesian"], ids=lambda r: r.name)
+def test_task_inertia_and_coriolis_satisfy_property_3(robot):
+    """Λ̇ − 2μ is skew-symmetric for Λ, μ of (18) (the paper's property 3)."""
+    rng = np.random.default_rng(11)
+    q = UR5_Q0 if robot.n == 6 else rng.uniform(0.4, 1.1, robot.n)
+    v = rng.normal(size=robot.n)
+    h = 1e-6
+    Lam = robot.task_inertia(q)
+    np.testing.assert_allclose(Lam, Lam.T, atol=1e-9 * np.abs(Lam).max())
+    Lam_dot = (robot.task_inertia(q + h * v) - robot.task_inertia(q - h * v)) / (2 * h)
+    S = Lam_dot - 2 * robot.task_coriolis(q, v)
+    np.testing.assert_allclose(S, -S.T, atol=1e-6 * max(1.0, np.abs(Lam_dot).max()))
+
+
+def test_builtin_urdf_carries_the_published_ur5_masses():
+    model = pin.buildModelFromUrdf(str(sim.builtin_urdf("ur5")))
+    masses = [model.inertias[i].mass for i in range(1, model.njoints)]
+    np.testing.assert_allclose(masses, [3.7, 8.393, 2.275, 1.219, 1.219, 0.1879])
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, np.zeros(6))
+    # stretched-out reach along the arm: a2 + a3 + d6 = 0.425 + 0.39225 + ... (UR5 DH)
+    p = data.oMf[model.getFrameId("tool0")].translation
+    np.testing.assert_allclose(p[0], 0.425 + 0.39225, atol=1e-9)
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    (dict(stiffness=[1e4] * 5, motor_inertia=[0.5] * 6), "joints.stiffness"),
+    (dict(stiffness=[1e4] * 6, motor_inertia=[0.5] * 5 + [0.0]), "joints.motor_inertia"),
+    (dict(stiffness=[1e4] * 5 + [float("nan")], motor_inertia=[0.5] * 6), "joints.stiffness"),
+    (dict(stiffness=[1e4] * 6, motor_inertia=[0.5] * 6, task="cartesian", tip="no_such_frame"), "robot.tip"),
+    (dict(stiffness=[1e4] * 6, motor_inertia=[0.5] * 6, task="cartesian"), "robot.tip"),
+    (dict(stiffness=[1e4] * 6, motor_inertia=[0.5] * 6, task="operational"), "task.space"),
+])
+def test_urdf_robot_rejects_bad_input(kwargs, field):
+    with pytest.raises(sim.InputError, match=f"^{field}: "):
+        sim.UrdfRobot("builtin:ur5", **kwargs)
+
+
+@pytest.mark.parametrize("args, field", [
+    ((0.0, 49.05, 12000.0, 0.5), "robot.link_inertia"),
+    ((2.5, -1.0, 12000.0, 0.5), "robot.gravity_moment"),
+    ((2.5, 49.05, -12000.0, 0.5), "joints.stiffness"),
+    ((2.5, 49.05, 12000.0, float("inf")), "joints.motor_inertia"),
+])
+def test_single_joint_rejects_bad_input(args, field):
+    with pytest.raises(sim.InputError, match=f"^{field}: "):
+        sim.SingleJoint(*args)
+
+
+def test_planar_chain_rejects_wrong_lengths():
+    with pytest.raises(sim.InputError, match="^robot.masses: expected a list of 2 numbers"):
+        sim.PlanarChain([0.5, 0.4], [1.0, 2.0, 3.0], [1e4, 1e4], [0.5, 0.5])

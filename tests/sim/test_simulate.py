@@ -1,0 +1,208 @@
+"""The reference simulator against the paper's claims."""
+
+import json
+
+import numpy as np
+import pytest
+
+import sim
+from conftest import UR5_Q0, table1_gains, torque_gains
+
+STEP = sim.ConstantTarget([np.deg2rad(10.0)])
+
+
+@pytest.mark.parametrize("wq_hz", [3.5, 6.0])
+def test_single_joint_decoupling_is_an_exact_cascade(single_joint, wq_hz):
+    gains = table1_gains(wq_hz=wq_hz)
+    res = sim.simulate(single_joint, gains, "decoupling", sim.Scenario(STEP, [np.deg2rad(9.0)], 1.0, samples=1001))
+    assert res.success and res.status == 0 and not res.diverged
+    check = sim.cascade_residual(res, single_joint, gains)
+    assert check.residual < 1e-6
+    # the step is a real torque error: z(0) = −k_d·1°
+    np.testing.assert_allclose(res.z[0, 0], -gains.Kd[0, 0] * np.deg2rad(1.0), rtol=1e-3)
+    assert res.final_error < 1e-3 * np.deg2rad(1.0)
+
+
+def test_singular_perturbation_stable_at_table1_and_diverges_at_6hz(single_joint):
+    sc = sim.Scenario(STEP, [np.deg2rad(9.0)], 2.0, samples=401)
+    stable = sim.simulate(single_joint, table1_gains(wq_hz=3.5), "singular-perturbation", sc)
+    assert stable.success and not stable.diverged and stable.final_error < 1e-3 * np.deg2rad(1.0)
+    unstable = sim.simulate(single_joint, table1_gains(wq_hz=6.0), "singular-perturbation", sc)
+    assert unstable.diverged and not unstable.success and unstable.status == 1
+    assert unstable.message.startswith("diverged:") and "singular-perturbation" in unstable.message
+    decoupled = sim.simulate(single_joint, table1_gains(wq_hz=6.0), "decoupling", sc)
+    assert decoupled.success and decoupled.final_error < 1e-6
+
+
+def test_singular_perturbation_is_not_a_cascade(single_joint):
+    gains = table1_gains()
+    res = sim.simulate(single_joint, gains, "singular-perturbation", sim.Scenario(STEP, [np.deg2rad(9.0)], 0.6))
+    assert sim.cascade_residual(res, single_joint, gains).residual > 0.1
+
+
+def planar_2r_tracking_gains(robot):
+    Ks, Kt = torque_gains(robot, 18.0, 0.2)
+    return sim.GainSet([900.0, 900.0], [60.0, 60.0], Ks, Kt)
+
+
+def test_planar_2r_tracking_c4_trajectory_is_an_exact_cascade():
+    robot = sim.planar_2r(task="cartesian")
+    gains = planar_2r_tracking_gains(robot)
+    q0 = np.array([0.2, 1.4])
+    x0 = robot.task_position(q0)
+    traj = sim.RestToRest(x0 + [-0.02, 0.02], x0 + [0.08, -0.1], 0.8, t0=0.1)   # starts with an error
+    res = sim.simulate(robot, gains, "decoupling", sim.Scenario(traj, q0, 1.2, samples=601))
+    assert res.success
+    assert sim.cascade_residual(res, robot, gains).residual < 1e-6
+    assert res.ideal_deviation < 5e-3 and res.final_error < 1e-5
+
+
+def test_ur5_cartesian_tracking_is_an_exact_cascade(ur5_cartesian, exhaustive):
+    robot = ur5_cartesian
+    Ks, Kt = torque_gains(robot)
+    gains = sim.GainSet([1500.0] * 3 + [60.0] * 3, [90.0] * 3 + [3.0] * 3, Ks, Kt)
+    x0 = robot.task_position(UR5_Q0)
+    offset = np.array([0.01, -0.01, 0.01, 0.02, -0.02, 0.02])
+    traj = sim.RestToRest(x0 + offset, x0 + np.array([0.05, -0.04, 0.03, 0.1, -0.05, 0.08]), 0.5, t0=0.05)
+    duration = 0.8 if exhaustive else 0.3
+    res = sim.simulate(robot, gains, "decoupling", sim.Scenario(traj, UR5_Q0, duration, samples=151), ideal=False)
+    assert res.success
+    assert np.linalg.norm(res.z[0]) > 10.0
+    assert sim.cascade_residual(res, robot, gains).residual < 1e-6
+
+
+def joint_space_P(robot, gains):
+    """Q = E₁(2D_d)⁻¹E₁ᵀ + I makes N ≻ 0 everywhere for J = I (DESIGN §2)."""
+    n = robot.n
+    Q = np.eye(2 * n)
+    Q[:n, :n] += np.linalg.inv(2 * gains.Dd)
+    return sim.lyapunov_matrix(robot, gains, Q)
+
+
+@pytest.mark.slow
+def test_lyapunov_function_never_increases_from_random_states(exhaustive):
+    robot = sim.planar_2r(task="joint")
+    Ks, Kt = torque_gains(robot, 18.0, 0.2)
+    gains = sim.GainSet([300.0, 200.0], [40.0, 25.0], Ks, Kt)
+    P = joint_space_P(robot, gains)
+    rng = np.random.default_rng(0)
+    for _ in range(8 if exhaustive else 3):
+        q0 = rng.uniform(-1.5, 1.5, 2)
+        v0 = rng.normal(size=2)
+        theta0 = q0 + (robot.gravity(q0) + rng.normal(scale=20, size=2)) / robot.K
+        sc = sim.Scenario(sim.ConstantTarget(rng.uniform(-1, 1, 2)), q0, 1.0, v0=v0, theta0=theta0, samples=801)
+        res = sim.simulate(robot, gains, "decoupling", sc, ideal=False)
+        check = sim.lyapunov_decrease(res, P)
+        assert res.success
+        assert check.max_increase < 1e-7
+        assert check.final < 0.05 * check.initial
+
+
+def test_lyapunov_check_detects_an_increase():
+    """The check can fail: with the singular-perturbation controller V_c rises."""
+    robot = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5)
+    gains = table1_gains()
+    P = joint_space_P(robot, gains)
+    res = sim.simulate(robot, gains, "singular-perturbation", sim.Scenario(STEP, [np.deg2rad(9.0)], 0.3, samples=601),
+                       ideal=False)
+    assert sim.lyapunov_decrease(res, P).max_increase > 1e-3
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_passivity_with_random_external_force(seed):
+    robot = sim.planar_2r(task="joint")
+    Ks, Kt = torque_gains(robot, 18.0, 0.2)
+    gains = sim.GainSet([300.0, 200.0], [40.0, 25.0], Ks, Kt)
+    P = joint_space_P(robot, gains)
+    force = sim.SmoothRandomForce(2, amplitude=10.0, max_frequency_hz=3.0, seed=seed)
+    sc = sim.Scenario(sim.ConstantTarget([0.3, 0.8]), [0.2, 0.9], 1.5, force=force, samples=751)
+    res = sim.simulate(robot, gains, "decoupling", sc, ideal=False)
+    check = sim.passivity_balance(res, P)
+    assert res.success
+    assert check.max_violation < 1e-7
+    assert check.dissipated > 0
+
+
+def test_passivity_in_contact_with_a_passive_wall():
+    robot = sim.planar_2r(task="cartesian")
+    Ks, Kt = torque_gains(robot, 18.0, 0.2)
+    gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], Ks, Kt)
+    q0 = np.array([0.2, 1.4])
+    x0 = robot.task_position(q0)
+    wall = sim.PassiveWall([-1.0, 0.0], offset=-(x0[0] + 0.02), stiffness=5000.0, damping=200.0)  # wall at x = x0 + 2 cm
+    sc = sim.Scenario(sim.ConstantTarget(x0 + [0.06, 0.0]), q0, 1.0, force=wall, samples=1001)
+    res = sim.simulate(robot, gains, "decoupling", sc, ideal=False)
+    assert res.success
+    assert np.max([wall.penetration(x) for x in res.x]) > 1e-3        # it did touch the wall
+    # P with N ≻ 0 along the whole trajectory: Q = q I with 2 JᵀDJ ≻ q⁻¹ I
+    lam = min(np.linalg.eigvalsh(robot.task_jacobian(q).T @ gains.Dd @ robot.task_jacobian(q)).min() for q in res.q)
+    P = sim.lyapunov_matrix(robot, gains, np.eye(4) / lam)
+    check = sim.passivity_balance(res, P)
+    assert check.max_violation < 1e-7
+    # the wall stores energy: V_c + wall energy balance is dissipative too
+    assert res.environment_energy[-1] > 0
+
+
+def test_divergence_detected_in_a_cartesian_task():
+    """The 3R's orientation error is wrapped and its position bounded: divergence is caught by z and speed bounds."""
+    robot = sim.planar_3r(task="cartesian")
+    Ks, Kt = torque_gains(robot, 18.0, 0.2)
+    gains = sim.GainSet([900.0, 900.0, 40.0], [60.0, 60.0, 3.0], Ks, Kt)
+    q0 = np.array([0.2, 1.2, -1.0])
+    sc = sim.Scenario(sim.ConstantTarget([0.72, 0.50, 0.45]), q0, 1.0, samples=101)
+    res = sim.simulate(robot, gains, "singular-perturbation", sc, ideal=False)
+    assert res.diverged and res.t[-1] < 0.5
+    ok = sim.simulate(robot, gains, "decoupling", sc, ideal=False)
+    assert ok.success and sim.cascade_residual(ok, robot, gains).residual < 1e-6
+
+
+def test_result_is_plain_json(single_joint):
+    res = sim.simulate(single_joint, table1_gains(), "decoupling", sim.Scenario(STEP, [np.deg2rad(9.0)], 0.1, samples=11))
+    d = json.loads(json.dumps(res.to_dict()))
+    for key in ("controller", "success", "status", "message", "diverged", "final_error", "max_error",
+                "max_torque_error", "ideal_deviation"):
+        assert key in d
+    assert len(d["series"]["t"]) == 11 and len(d["series"]["x_ideal"]) == 11
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    (dict(controller="pid"), "simulation.controller"),
+    (dict(scenario=sim.Scenario(STEP, [0.1, 0.2], 0.1)), "simulation.q0"),
+    (dict(scenario=sim.Scenario(sim.ConstantTarget([0.1, 0.2]), [0.1], 0.1)), "simulation.target"),
+    (dict(gains=sim.GainSet([1.0, 1.0], [1.0, 1.0], [1.0], [1.0])), "impedance.stiffness"),
+])
+def test_simulate_rejects_bad_input(single_joint, kwargs, field):
+    args = dict(robot=single_joint, gains=table1_gains(), controller="decoupling",
+                scenario=sim.Scenario(STEP, [0.1], 0.1))
+    args.update(kwargs)
+    with pytest.raises(sim.InputError, match=f"^{field}: "):
+        sim.simulate(**args)
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    (dict(duration=-1.0), "simulation.duration"),
+    (dict(q0=[float("nan")]), "simulation.q0"),
+    (dict(samples=1), "simulation.samples"),
+])
+def test_scenario_rejects_bad_input(kwargs, field):
+    args = dict(trajectory=STEP, q0=[0.1], duration=1.0)
+    args.update(kwargs)
+    with pytest.raises(sim.InputError, match=f"^{field}: "):
+        sim.Scenario(**args)
+
+
+def test_rest_to_rest_is_c4():
+    traj = sim.RestToRest([0.0], [1.0], 0.8, t0=0.1)
+    h = 1e-6
+    for t in (0.25, 0.5, 0.77):  # interior: each derivative is the derivative of the one before
+        jet = traj.jet(t)
+        for k in range(4):
+            fd = (traj.jet(t + h)[k] - traj.jet(t - h)[k]) / (2 * h)
+            assert abs(fd[0] - jet[k + 1][0]) < 1e-5 * max(1.0, abs(jet[k + 1][0]))
+    for t_end, value in ((0.1, 0.0), (0.9, 1.0)):  # ends: derivatives 0..4 continuous (C⁴); the 5th jumps
+        for eps in (1e-3, 1e-4):
+            before, after = traj.jet(t_end - eps), traj.jet(t_end + eps)
+            np.testing.assert_allclose(before[0], [value], atol=1e-9)
+            np.testing.assert_allclose(after[0], [value], atol=1e-9)
+            # |x⁽ᵏ⁾(t_end ± ε)| = O(ε^(5−k)) on the moving side, 0 on the resting side
+            assert np.abs(np.concatenate([before[1:, 0], after[1:, 0]])).max() < 5e4 * eps
