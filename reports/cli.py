@@ -32,6 +32,10 @@ def _parser() -> argparse.ArgumentParser:
                                              "decoupling-based impedance control of flexible-joint robots.")
     p.add_argument("--version", action="version", version=f"flexcert {toolkit_version()}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    c = sub.add_parser("certify", help="certify a gain set: torque loop, region, LMI, exact re-check")
+    c.add_argument("config")
+    c.add_argument("--json", metavar="F", help="write the certificate JSON")
+    c.add_argument("--quiet", action="store_true")
     s = sub.add_parser("simulate", help="simulate the closed loop with one or both torque controllers")
     s.add_argument("config")
     s.add_argument("--controller", choices=["decoupling", "singular-perturbation", "both"])
@@ -97,7 +101,36 @@ def _cmd_simulate(args) -> int:
     return 1 if any(r.diverged for r in results) else 0
 
 
-_COMMANDS = {"simulate": _cmd_simulate}
+def _cmd_certify(args) -> int:
+    import verify
+
+    cfg = cfgmod.load_config(args.config)
+    robot = cfgmod.build_robot(cfg)
+    gains = cfgmod.build_gains(cfg, robot)
+    gains.check_dimensions(robot.n, robot.task_dim)
+    region = cfgmod.build_region(cfg, robot)
+    opts = cfgmod.certify_options(cfg)
+    cert = verify.certify(robot, gains, region, input_sha256=cfg.sha256, progress=None if not args.quiet else False,
+                          **opts)
+    data = cert.to_dict()
+    data["command"] = "flexcert certify " + str(args.config)
+    if args.json:
+        write_json(args.json, data)
+    if not args.quiet:
+        verdict = "CERTIFIED" if cert.certified else "NOT CERTIFIED"
+        gamma = f", γ = {cert.gamma:.4g}" if cert.gamma is not None else ""
+        print(f"{verdict} (coverage: {cert.coverage}{gamma})")
+        for cond in cert.conditions:
+            mark = "ok  " if cond.passed else ("FAIL" if cond.in_verdict else "note")
+            print(f"  {mark} {cond.name:34} value {cond.value:< 12.5g} threshold {cond.threshold:< 10.3g} {cond.detail}")
+    if not cert.certified:
+        names = ", ".join(f"{c.name} ({c.detail})" for c in cert.failed) or "see the conditions"
+        print(f"flexcert: not certified: {names}", file=sys.stderr)
+        return 1
+    return 0
+
+
+_COMMANDS = {"simulate": _cmd_simulate, "certify": _cmd_certify}
 
 
 def main(argv: list[str] | None = None) -> int:

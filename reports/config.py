@@ -17,7 +17,8 @@ import numpy as np
 import sim
 from sim import InputError
 
-__all__ = ["Config", "load_config", "parse_config", "build_robot", "build_gains", "build_scenario"]
+__all__ = ["Config", "load_config", "parse_config", "build_robot", "build_gains", "build_scenario", "build_region",
+           "certify_options"]
 
 _MODELS = ("single-joint", "planar-2r", "planar-3r", "urdf")
 
@@ -268,3 +269,45 @@ def simulation_controllers(cfg: Config, override: str | None = None) -> list[str
     if choice not in sim.CONTROLLERS:
         raise InputError("simulation.controller", f"expected decoupling, singular-perturbation or both, got {choice!r}")
     return [choice]
+
+
+def build_region(cfg: Config, robot: sim.RobotModel):
+    """The joint-space box of ``[region]`` (None when the section is absent)."""
+    import verify
+
+    reg = cfg.section("region", required=False)
+    if not reg:
+        return None
+    n = robot.n
+    samples = reg.get("samples", 2000)
+    if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
+        raise InputError("region.samples", "expected a positive integer")
+    seed = reg.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool):
+        raise InputError("region.seed", "expected an integer")
+    return verify.Region(vector(reg, "q_min", "region.q_min", n), vector(reg, "q_max", "region.q_max", n),
+                         samples=samples, seed=seed)
+
+
+def certify_options(cfg: Config) -> dict:
+    """Keyword options of ``verify.certify`` from ``[region]`` and ``[verify]``."""
+    reg = cfg.section("region", required=False)
+    ver = cfg.section("verify", required=False)
+    opts = {}
+    if "max_cells" in reg:
+        if not isinstance(reg["max_cells"], int) or reg["max_cells"] < 1:
+            raise InputError("region.max_cells", "expected a positive integer")
+        opts["max_cells"] = reg["max_cells"]
+    if "require_box" in reg:
+        if not isinstance(reg["require_box"], bool):
+            raise InputError("region.require_box", "expected true or false")
+        opts["require_box"] = reg["require_box"]
+    if "sigma_floor" in reg:
+        opts["sigma_floor"] = _number(reg, "sigma_floor", "region.sigma_floor", positive=True)
+    if "rate_hz" in ver:
+        opts["rate_hz"] = _number(ver, "rate_hz", "verify.rate_hz", positive=True)
+    if "margin" in ver:
+        opts["margin"] = _number(ver, "margin", "verify.margin", positive=True)
+    if "region_backoff" in ver:
+        opts["region_backoff"] = _number(ver, "region_backoff", "verify.region_backoff", nonneg=True)
+    return opts

@@ -1,0 +1,309 @@
+"""The stability certificate: every condition of DESIGN §2 with its number and margin.
+
+``certified`` is True only if every condition that is part of the verdict
+holds; a solver status alone never certifies: the solver's P is re-checked in
+float64 (tolerance scaled to the norms) and, for a certified verdict, in exact
+rational arithmetic.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import sim
+from sim import GainSet, InputError, RobotModel, torque_loop_matrix
+
+from . import exact as ex
+from .conditions import Condition, definiteness_condition, float_tolerance
+from .coverage import CoverageResult, cover_box
+from .lmi import MARGIN, LMIResult, N_matrix, sample_margins, solve_lmi
+from .region import Region, RegionSamples, evaluate_samples
+from .torque_loop import torque_loop_conditions
+
+__all__ = ["CERTIFICATE_FORMAT", "Certificate", "certify"]
+
+CERTIFICATE_FORMAT = "flexcert-certificate/1"
+
+#: number of worst-margin samples re-checked exactly in addition to the critical ones
+EXACT_WORST = 8
+
+
+@dataclass
+class Certificate:
+    """Result of :func:`certify`.
+
+    Attributes
+    ----------
+    certified : bool
+    coverage : {"global", "box", "samples"}
+        What the verdict covers: every configuration (joint-space task,
+        constant D_d), every point of the box, or the samples.
+    conditions : list of Condition
+    gamma : float or None
+        Certified torque-error gain ``sqrt(λ_max(P_zz)/λ_min(K_d))``.
+    A, P, Q : ndarray
+    region : dict
+        Samples, worst configurations, σ̲, λ₁, λ₂.
+    lmi : dict
+        Solver name, version, status, iterations, critical samples.
+    rechecks : dict
+        Float and exact re-check results.
+    guarantees : list of str
+    """
+
+    certified: bool
+    coverage: str
+    conditions: list
+    gamma: float | None
+    A: np.ndarray
+    P: np.ndarray | None
+    Q: np.ndarray | None
+    region: dict
+    lmi: dict
+    rechecks: dict
+    guarantees: list
+    robot: dict = field(default_factory=dict)
+    gains: dict = field(default_factory=dict)
+    input_sha256: str | None = None
+    elapsed: float = 0.0
+
+    @property
+    def failed(self) -> list:
+        return [c for c in self.conditions if c.in_verdict and not c.passed]
+
+    def to_dict(self) -> dict:
+        """The versioned JSON certificate (DESIGN §5)."""
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            tv = version("flexcert")
+        except PackageNotFoundError:
+            tv = "0+unknown"
+        mat = lambda M: None if M is None else np.asarray(M).tolist()  # noqa: E731
+        return {"format": CERTIFICATE_FORMAT, "toolkit_version": tv, "input_sha256": self.input_sha256,
+                "certified": self.certified, "coverage": self.coverage, "gamma": self.gamma,
+                "conditions": [c.to_dict() for c in self.conditions],
+                "failed": [c.name for c in self.failed],
+                "matrices": {"A": mat(self.A), "P": mat(self.P), "Q": mat(self.Q)},
+                "solver": self.lmi, "region": self.region, "rechecks": self.rechecks,
+                "guarantees": self.guarantees, "robot": self.robot, "gains": self.gains, "elapsed": self.elapsed}
+
+
+def _input_conditions(robot: RobotModel, gains: GainSet, samples: RegionSamples | None) -> list[Condition]:
+    conds = [
+        Condition("joint_stiffness_K", bool(np.all(robot.K > 0)), float(np.min(robot.K)), 0.0, "K diagonal, every k_i > 0"),
+        Condition("motor_inertia_B", bool(np.all(robot.B > 0)), float(np.min(robot.B)), 0.0, "B diagonal, every b_i > 0"),
+        definiteness_condition("impedance_stiffness_Kd", gains.Kd, "K_d symmetric positive definite"),
+    ]
+    if gains.damping_of_q is None or samples is None:
+        conds.append(definiteness_condition("impedance_damping_Dd", gains.Dd, "D_d symmetric positive definite"))
+    else:
+        worst = min((definiteness_condition("impedance_damping_Dd", gains.damping(q), "D_d(q) symmetric positive "
+                                            "definite at every sample") for q in samples.q), key=lambda c: c.margin)
+        conds.append(worst)
+    asym = float(np.max(np.abs(gains.Kt - gains.Kt.T)))
+    tol = float_tolerance(gains.Kt)
+    conds.append(Condition("torque_stiffness_Kt_symmetric", asym <= tol, -asym, -tol, "K_t symmetric"))
+    return conds
+
+
+def _region_conditions(robot, samples: RegionSamples, sigma_floor: float, chart_floor: float) -> list[Condition]:
+    i = int(np.argmin(samples.sigma_min))
+    conds = [Condition("jacobian_nonsingular", bool(samples.sigma_min[i] >= sigma_floor), float(samples.sigma_min[i]),
+                       sigma_floor, f"σ_min(J(q)) ≥ σ̲ floor at every sample; worst q = "
+                                    f"{np.round(samples.q[i], 6).tolist()}")]
+    lam1, lam2 = float(np.min(samples.lam_min)), float(np.max(samples.lam_max))
+    ok = bool(lam1 > 0 and math.isfinite(lam2))
+    conds.append(Condition("task_inertia_bounded", ok, lam1 if ok else 0.0, 0.0,
+                           f"0 < λ₁ ≤ eig Λ(q) ≤ λ₂ < ∞ at the samples: λ₁ = {lam1:.6g}, λ₂ = {lam2:.6g}"))
+    if robot.task == "cartesian" and len(getattr(robot, "angular", ())) == 3:
+        j = int(np.argmin(samples.chart_margin))
+        conds.append(Condition("euler_chart_nonsingular", bool(samples.chart_margin[j] >= chart_floor),
+                               float(samples.chart_margin[j]), chart_floor,
+                               f"|cos β| of the ZYX Euler angles away from 0 (Euler singularity); worst q = "
+                               f"{np.round(samples.q[j], 6).tolist()}"))
+    return conds
+
+
+def _worst_configurations(samples: RegionSamples, margins: np.ndarray | None, k: int = 5) -> list[dict]:
+    out = []
+    for i in np.argsort(samples.sigma_min)[:k]:
+        out.append({"q": samples.q[i].tolist(), "sigma_min": float(samples.sigma_min[i]),
+                    "lmi_margin": None if margins is None else float(margins[i]), "why": "smallest σ_min(J)"})
+    if margins is not None:
+        for i in np.argsort(margins)[:k]:
+            out.append({"q": samples.q[i].tolist(), "sigma_min": float(samples.sigma_min[i]),
+                        "lmi_margin": float(margins[i]), "why": "smallest LMI margin"})
+    return out
+
+
+def _exact_recheck(A, P, Q, samples: RegionSamples, indices) -> dict:
+    """Exact rational re-check: P ≻ 0, Q = −(AᵀP + PA) ≻ 0, and the LMI blocks at ``indices``."""
+    Pr = ex.to_rational(0.5 * (P + P.T))
+    Ar = ex.to_rational(A)
+    Qr = ex.exact_lyapunov_Q(Ar, Pr)
+    p_ok, p_piv = ex.exact_positive_definite(Pr)
+    q_ok, q_piv = ex.exact_positive_definite(Qr)
+    blocks = []
+    for i in indices:
+        S = samples.S[i]
+        ok, piv = ex.exact_positive_definite(ex.exact_lmi_block(ex.to_rational(0.5 * (S + S.T)), Qr))
+        blocks.append({"sample": int(i), "q": samples.q[i].tolist(), "positive_definite": bool(ok),
+                       "smallest_pivot": float(piv)})
+    return {"P_positive_definite": bool(p_ok), "P_smallest_pivot": float(p_piv),
+            "Q_positive_definite": bool(q_ok), "Q_smallest_pivot": float(q_piv),
+            "blocks": blocks, "all_passed": bool(p_ok and q_ok and all(b["positive_definite"] for b in blocks)),
+            "method": "P rounded to its exact binary rational value; Q = −(AᵀP + PA) and the LMI blocks "
+                      "[[2JᵀD_dJ, E₁ᵀ], [E₁, Q]] in exact rationals (python-flint), LDLᵀ pivots"}
+
+
+def _guarantees(gamma, lam1, lam2, coverage, joint_space) -> list[str]:
+    where = ("for every configuration" if coverage == "global" else
+             "for trajectories that stay in the region R" + (" (every point of the box)" if coverage == "box"
+                                                              else " (checked at the samples)"))
+    return [
+        f"UGAS: the closed loop (22)-(23) with F_ext = 0 is uniformly asymptotically stable {where} (Prop. 1, "
+        f"Lyapunov function V_c of (28) with the certified P).",
+        "Passivity: for ẋ_d = 0 the map F_ext → ė_x is passive with storage V_c (Prop. 2): "
+        "V_c(t) − V_c(0) ≤ ∫ ė_xᵀF_ext dt.",
+        "Error bound: ‖e_x(t)‖ ≤ sqrt(2 V_c(0) / λ_min(K_d)) for all t ≥ 0.",
+        f"Torque-error gain: starting at rest on the target with torque error z₀, ‖e_x(t)‖ ≤ γ ‖z₀‖ with "
+        f"γ = {gamma:.6g} (m or rad per N m)." if gamma is not None else "Torque-error gain: not available.",
+        f"Task inertia bounds used by V_c: λ₁ = {lam1:.6g}, λ₂ = {lam2:.6g}.",
+    ]
+
+
+def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, rate_hz: float | None = None,
+            sigma_floor: float | None = None, chart_floor: float = 0.05, margin: float = MARGIN,
+            max_cells: int = 50000, exact: bool = True, max_iters: int | None = None, progress: bool | None = None,
+            region_backoff: float = 0.2, require_box: bool = True, input_sha256: str | None = None) -> Certificate:
+    """Certify a gain set (DESIGN §2).
+
+    Parameters
+    ----------
+    robot : RobotModel
+    gains : GainSet
+    region : Region, optional
+        Joint-space box. Required for a Cartesian task; for a joint-space task
+        with constant D_d the certificate is global and the region is optional.
+    rate_hz : float, optional
+        Controller rate: adds the Schur-stability condition of the sampled torque loop.
+    sigma_floor : float, optional
+        Lower bound σ̲ that σ_min(J) must keep (default 1e-3 · the median ‖J‖).
+    chart_floor : float
+        Lower bound of |cos β| for a ZYX Euler task.
+    margin : float
+        Relative margin of the strict LMIs.
+    max_cells : int
+        Cell budget of the continuous-region check.
+    exact : bool
+        Run the exact rational re-check (needed for a certified verdict).
+    max_iters : int, optional
+        Clarabel iteration limit (for tests of the inaccurate path).
+    region_backoff : float
+        κ: outside the global case the certified P satisfies
+        ``2JᵀD_dJ ⪰ (1 + κ)(Q⁻¹)_zz`` at the samples, a margin that the
+        continuous-region check carries to the whole box (γ grows a little;
+        ``gamma_samples_infimum`` in the JSON is the value without it).
+    require_box : bool
+        When a rigorous Lipschitz bound exists but the box cannot be covered
+        within ``max_cells``, the verdict is "not certified" (condition
+        ``region_coverage``). With False it is certified on the samples.
+    """
+    start = time.perf_counter()
+    gains.check_dimensions(robot.n, robot.task_dim)
+    joint_space = robot.task == "joint"
+    global_case = joint_space and gains.damping_of_q is None
+    if region is None:
+        if not global_case:
+            raise InputError("region", "a Cartesian task (or configuration-dependent D_d) needs a [region] box")
+        region = Region(np.zeros(robot.n), np.zeros(robot.n), samples=1)
+    samples = evaluate_samples(robot, gains, region, progress=progress)
+    if global_case:  # J ≡ I and constant D_d: one block for every configuration
+        keep = [0]
+        samples = RegionSamples(samples.q[keep], samples.S[keep], samples.sigma_min[keep], samples.J_norm[keep],
+                                samples.lam_min, samples.lam_max, samples.chart_margin[keep], samples.evaluations)
+    if sigma_floor is None:
+        sigma_floor = 1e-3 * float(np.median(samples.J_norm))
+    A = torque_loop_matrix(robot, gains)
+    conds = _input_conditions(robot, gains, samples)
+    conds += torque_loop_conditions(robot, gains, rate_hz)
+    conds += _region_conditions(robot, samples, sigma_floor, chart_floor)
+    prerequisites_ok = all(c.passed for c in conds if c.in_verdict)
+
+    lmi = LMIResult("not_run", None, None, None, message="not run: an earlier condition failed")
+    backoff = 0.0 if global_case else float(region_backoff)
+    gamma_inf = None
+    if prerequisites_ok:
+        lmi = solve_lmi(A, samples.S, gains.Kd, margin=margin, max_iters=max_iters, backoff=backoff)
+        if backoff > 0 and lmi.status == "optimal":
+            gamma_inf = solve_lmi(A, samples.S, gains.Kd, margin=margin, max_iters=max_iters).gamma
+    conds.append(Condition("lmi_solver_status", lmi.status == "optimal", 1.0 if lmi.status == "optimal" else 0.0, 0.5,
+                           f"SDP solved by constraint generation: {lmi.message} after {lmi.iterations} round(s), "
+                           f"{len(lmi.critical)} critical sample(s)"))
+    P, Q = lmi.P, lmi.Q
+    rechecks: dict = {"float": None, "exact": None}
+    margins = None
+    coverage_result = CoverageResult("samples", reason="not run")
+    if P is not None and lmi.status == "optimal":
+        conds.append(definiteness_condition("lyapunov_P_positive", P, "P ≻ 0 (float64 re-check)"))
+        conds.append(definiteness_condition("lyapunov_Q_positive", Q, "Q = −(AᵀP + PA) ≻ 0 (float64 re-check)"))
+        margins = sample_margins(samples.S, Q)
+        tol = max(float_tolerance(S) for S in samples.S[np.argsort(margins)[:EXACT_WORST]])
+        worst = np.argsort(margins)[:EXACT_WORST]
+        n_eigs = [float(np.linalg.eigvalsh(N_matrix(gains.damping(samples.q[i]), _jac(robot, samples.q[i]), Q)).min())
+                  for i in worst]
+        conds.append(Condition("N_positive_on_samples", bool(margins.min() > tol), float(margins.min()), tol,
+                               f"N(q) ≻ 0 at all {samples.count} samples: min λ_min(2JᵀD_dJ − (Q⁻¹)_zz) (Schur "
+                               f"complement of the LMI block); smallest eig N at the worst samples = {min(n_eigs):.6g}"))
+        rechecks["float"] = {"P_min_eig": float(np.linalg.eigvalsh(P).min()), "Q_min_eig": float(np.linalg.eigvalsh(Q).min()),
+                             "N_min_eig_worst_samples": min(n_eigs), "lmi_margin_min": float(margins.min()),
+                             "samples_checked": int(samples.count), "tolerance": tol}
+        if global_case:
+            coverage_result = CoverageResult("global", reason="joint-space task with constant D_d: J ≡ I everywhere")
+        else:
+            coverage_result = cover_box(robot, gains.Dd, Q, region.q_min, region.q_max, sigma_floor, max_cells) \
+                if gains.damping_of_q is None else CoverageResult(
+                    "samples", reason="configuration-dependent D_d: no Lipschitz bound on D_d(q), samples only")
+            if coverage_result.violation is not None:
+                v = coverage_result.violation
+                conds.append(Condition("region_between_samples", False,
+                                       float(v["sigma_min"] if v["what"].startswith("σ") else v["margin"]),
+                                       float(sigma_floor if v["what"].startswith("σ") else 0.0), coverage_result.reason))
+            elif coverage_result.coverage != "box":
+                rigorous = coverage_result.open_cells > 0
+                conds.append(Condition("region_coverage", False, float(coverage_result.covered_cells),
+                                       float(coverage_result.covered_cells + coverage_result.open_cells),
+                                       coverage_result.reason, in_verdict=bool(require_box and rigorous)))
+            else:
+                conds.append(Condition("region_coverage", True, float(coverage_result.margin_lower), 0.0,
+                                       coverage_result.reason))
+        if exact and all(c.passed for c in conds if c.in_verdict):
+            idx = sorted(set(lmi.critical) | set(int(i) for i in worst))
+            rechecks["exact"] = _exact_recheck(A, P, Q, samples, idx)
+            conds.append(Condition("exact_recheck", rechecks["exact"]["all_passed"],
+                                   1.0 if rechecks["exact"]["all_passed"] else 0.0, 0.5,
+                                   f"exact rational LDLᵀ of P, Q and the LMI blocks at {len(idx)} critical/worst samples"))
+        elif not exact:
+            conds.append(Condition("exact_recheck", False, 0.0, 0.5, "exact re-check not run (exact=False)"))
+    certified = all(c.passed for c in conds if c.in_verdict) and lmi.status == "optimal" and rechecks["exact"] is not None
+    coverage = coverage_result.coverage
+    lam1, lam2 = float(np.min(samples.lam_min)), float(np.max(samples.lam_max))
+    region_summary = {"box": region.to_dict(), "samples": int(samples.count), "sigma_floor": sigma_floor,
+                      "sigma_lower": float(np.min(samples.sigma_min)), "lambda_1": lam1, "lambda_2": lam2,
+                      "worst": _worst_configurations(samples, margins), "coverage": coverage_result.to_dict()}
+    solver = lmi.to_dict()
+    solver.pop("P"), solver.pop("Q")
+    solver["region_backoff"] = backoff
+    solver["gamma_samples_infimum"] = gamma_inf if backoff > 0 else lmi.gamma
+    return Certificate(certified, coverage, conds, lmi.gamma, A, P, Q, region_summary, solver, rechecks,
+                       _guarantees(lmi.gamma, lam1, lam2, coverage, joint_space) if certified else [],
+                       robot.describe(), gains.to_dict(), input_sha256, time.perf_counter() - start)
+
+
+def _jac(robot, q):
+    return robot.task_jacobian(q)

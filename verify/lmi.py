@@ -1,0 +1,225 @@
+"""The Lyapunov/LMI part of the certificate (DESIGN §2 item 5).
+
+Find P ≻ 0 with ``Q = −(AᵀP + PA) ≻ 0`` and, at every sample ``q_i``,
+
+    [[2 J_iᵀ D_d J_i, E₁ᵀ], [E₁, Q]] ≻ 0     (⇔ N(q_i) ≻ 0, DESIGN §1),
+
+minimising ``λ_max(P_zz)``, i.e. the torque-error gain
+``γ = sqrt(λ_max(P_zz) / λ_min(K_d))``. Solved with cvxpy + Clarabel by
+constraint generation: the SDP holds the blocks of a few critical samples;
+all samples are tested with a vectorised check (``S_i ≻ (Q⁻¹)_zz``, the
+Schur complement), violators are added, and the loop repeats.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import cvxpy as cp
+import numpy as np
+
+__all__ = ["LMIResult", "N_matrix", "sample_margins", "solve_lmi", "joint_space_lyapunov_bound", "scaling_matrix"]
+
+#: canonical statuses, as in cvxpy: optimal is checked, inaccurate is a warning, infeasible a result
+_STATUS = {cp.OPTIMAL: "optimal", cp.OPTIMAL_INACCURATE: "optimal_inaccurate", cp.INFEASIBLE: "infeasible",
+           cp.INFEASIBLE_INACCURATE: "infeasible_inaccurate", cp.UNBOUNDED: "unbounded",
+           cp.UNBOUNDED_INACCURATE: "unbounded_inaccurate", cp.USER_LIMIT: "user_limit"}
+
+#: relative margin added to the strict inequalities
+MARGIN = 1e-6
+
+
+@dataclass
+class LMIResult:
+    """Outcome of :func:`solve_lmi`.
+
+    Attributes
+    ----------
+    status : str
+        ``optimal``, ``optimal_inaccurate``, ``infeasible``, ``user_limit``,
+        ``solver_error``, ...
+    P, Q : ndarray or None
+    gamma : float or None
+        ``sqrt(λ_max(P_zz) / λ_min(K_d))``.
+    critical : list of int
+        Indices of the samples whose blocks are in the final SDP.
+    iterations : int
+        Constraint-generation rounds.
+    solver_iterations : int
+        Interior-point iterations summed over rounds.
+    message : str
+    """
+
+    status: str
+    P: np.ndarray | None
+    Q: np.ndarray | None
+    gamma: float | None
+    critical: list = field(default_factory=list)
+    iterations: int = 0
+    solver_iterations: int = 0
+    solve_time: float = 0.0
+    message: str = ""
+    solver: str = "CLARABEL"
+    solver_version: str = ""
+
+    def to_dict(self) -> dict:
+        return {"status": self.status, "P": None if self.P is None else self.P.tolist(),
+                "Q": None if self.Q is None else self.Q.tolist(), "gamma": self.gamma, "critical": list(self.critical),
+                "iterations": self.iterations, "solver_iterations": self.solver_iterations,
+                "solve_time": self.solve_time, "message": self.message, "solver": self.solver,
+                "solver_version": self.solver_version}
+
+
+def N_matrix(Dd: np.ndarray, J: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """``N(J) = [[D_d, −½J⁻ᵀE₁ᵀ], [−½E₁J⁻¹, ½Q]]`` (DESIGN §1; the paper's §V-A prints it wrong).
+
+    ``V̇_c = −ξᵀNξ`` with ``ξ = (ė_x, z, ż)``.
+    """
+    n = Dd.shape[0]
+    E1 = np.vstack([np.eye(n), np.zeros((n, n))])
+    Jinv = np.linalg.inv(J)
+    return np.block([[Dd, -0.5 * Jinv.T @ E1.T], [-0.5 * E1 @ Jinv, 0.5 * Q]])
+
+
+def sample_margins(S: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """Vectorised per-sample margin ``λ_min(S_i − (Q⁻¹)_zz)``; N(q_i) ≻ 0 iff it is > 0 (given Q ≻ 0)."""
+    n = S.shape[1]
+    R = np.linalg.inv(Q)[:n, :n]
+    R = 0.5 * (R + R.T)
+    return np.linalg.eigvalsh(S - R)[:, 0]
+
+
+def scaling_matrix(A: np.ndarray) -> np.ndarray:
+    """``T = diag(I, I/ω)`` for the state ``w̃ = (z, ż/ω)``, ω² = ‖K_t + KB⁻¹‖ (conditioning only)."""
+    n = A.shape[0] // 2
+    omega = np.sqrt(max(np.linalg.norm(A[n:, :n], 2), 1e-12))
+    return np.diag(np.concatenate([np.ones(n), np.full(n, 1.0 / omega)]))
+
+
+def joint_space_lyapunov_bound(A: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """Lemma-2 path for a single block S (e.g. J ≡ I): P* with ``AᵀP + PA = −E₁S⁻¹E₁ᵀ``.
+
+    For a fixed Q the Lyapunov equation has one P; P grows with Q in the
+    Loewner order, and the LMI needs ``Q ⪰ E₁S⁻¹E₁ᵀ``, so P* is the infimum of
+    the feasible P (DESIGN §2, "Lemma 2 path").
+    """
+    import control
+
+    n = S.shape[0]
+    E1 = np.vstack([np.eye(n), np.zeros((n, n))])
+    R = E1 @ np.linalg.inv(S) @ E1.T
+    P = control.lyap(A.T, 0.5 * (R + R.T))
+    return 0.5 * (P + P.T)
+
+
+def _solve_sdp(A_s, S_list, Kd_min, margin, max_iters, verbose=False):
+    """One SDP in scaled coordinates on the given blocks. Returns (status, P̃, t, iters, message)."""
+    m = A_s.shape[0]
+    n = m // 2
+    E1 = np.vstack([np.eye(n), np.zeros((n, n))])
+    # normalise P by the Lemma-2 solution at the sample with the weakest damping, so the variables are O(1)
+    worst = min(S_list, key=lambda S: float(np.linalg.eigvalsh(S)[0]))
+    p0 = float(np.linalg.norm(joint_space_lyapunov_bound(A_s, worst), 2))
+    Ph = cp.Variable((m, m), symmetric=True)
+    t = cp.Variable()
+    Qh = -(A_s.T @ Ph + Ph @ A_s)
+    q0 = float(np.linalg.norm(A_s.T @ np.eye(m) + A_s, 2))
+    cons = [Ph >> margin * np.eye(m), Qh >> margin * q0 * np.eye(m), Ph[:n, :n] << t * np.eye(n)]
+    for S in S_list:
+        # congruence diag(a^-½ I, a^½ I) balances the block: [[S/a, E₁ᵀ], [E₁, a Q]] (a = ‖S‖), Q = p0 Q̂
+        a = float(np.linalg.norm(S, 2))
+        blk = cp.bmat([[S / a, E1.T], [E1, (a * p0) * Qh]])
+        cons.append(0.5 * (blk + blk.T) >> margin * np.eye(3 * n))
+    prob = cp.Problem(cp.Minimize(t), cons)
+    opts = {} if max_iters is None else {"max_iter": int(max_iters)}
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            prob.solve(solver=cp.CLARABEL, verbose=verbose, **opts)
+    except cp.error.SolverError as exc:
+        return "solver_error", None, None, 0, f"solver error: {str(exc).splitlines()[0] if str(exc) else 'no message'}"
+    status = _STATUS.get(prob.status, str(prob.status))
+    iters = int(getattr(prob.solver_stats, "num_iters", 0) or 0)
+    if Ph.value is None:
+        return status, None, None, iters, f"solver status {status}"
+    return status, p0 * np.array(Ph.value), p0 * float(t.value), iters, f"solver status {status}"
+
+
+def _gamma(P, kd_min):
+    n = P.shape[0] // 2
+    return float(np.sqrt(max(float(np.linalg.eigvalsh(P[:n, :n]).max()), 0.0) / kd_min))
+
+
+def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int] | None = None,
+              all_samples: bool = False, max_rounds: int = 50, add_per_round: int = 8, margin: float = MARGIN,
+              max_iters: int | None = None, backoff: float = 0.0, progress=None) -> LMIResult:
+    """Minimise γ subject to the LMIs at every sample, by constraint generation.
+
+    Parameters
+    ----------
+    A : ndarray (2n, 2n)
+        Torque-loop matrix.
+    S : ndarray (N, n, n)
+        ``2 J_iᵀ D_d(q_i) J_i`` at the samples.
+    Kd : ndarray (m, m)
+    initial : list of int, optional
+        Samples to start with (default: the sample with the largest ``‖S⁻¹‖``).
+    all_samples : bool
+        Put every sample's block in one SDP (the reference the constraint
+        generation must reproduce; slow for many samples).
+    max_rounds, add_per_round : int
+    margin : float
+        Relative margin of the strict inequalities.
+    max_iters : int, optional
+        Interior-point iteration limit of Clarabel.
+    backoff : float
+        κ ≥ 0: require ``S_i ⪰ (1 + κ)(Q⁻¹)_zz`` instead of ``≻``, a margin
+        the continuous-region check can carry from samples to cells.
+    """
+    import clarabel
+
+    start = time.perf_counter()
+    T = scaling_matrix(A)
+    Tinv = np.linalg.inv(T)
+    A_s = T @ A @ Tinv
+    kd_min = float(np.linalg.eigvalsh(0.5 * (Kd + Kd.T)).min())
+    N = S.shape[0]
+    if all_samples:
+        active = list(range(N))
+    else:
+        inv_norm = np.linalg.eigvalsh(S)[:, 0]
+        active = list(initial) if initial else [int(np.argmin(inv_norm))]
+    total_iters, rounds = 0, 0
+    version = getattr(clarabel, "__version__", "")
+    while True:
+        rounds += 1
+        status, Ps, t, iters, msg = _solve_sdp(A_s, [S[i] / (1.0 + backoff) for i in active], kd_min, margin,
+                                               max_iters)
+        total_iters += iters
+        if progress:
+            progress(rounds, len(active), status)
+        if status != "optimal" or Ps is None:
+            # not certifiable; P and γ are still returned (informational) when the solver gave them
+            P = None if Ps is None else T.T @ (0.5 * (Ps + Ps.T)) @ T
+            Q = None if P is None else -(A.T @ P + P @ A)
+            return LMIResult(status, P, Q, None if P is None else _gamma(P, kd_min), active, rounds, total_iters,
+                             time.perf_counter() - start, msg, solver_version=version)
+        P = T.T @ (0.5 * (Ps + Ps.T)) @ T
+        Q = -(A.T @ P + P @ A)
+        Q = 0.5 * (Q + Q.T)
+        if all_samples:
+            break
+        marg = sample_margins(S / (1.0 + backoff), Q)
+        violated = np.flatnonzero(marg <= 0)
+        violated = [i for i in violated[np.argsort(marg[violated])] if i not in active]
+        if not violated:
+            break
+        if rounds >= max_rounds:
+            return LMIResult("user_limit", P, Q, None, active, rounds, total_iters, time.perf_counter() - start,
+                             f"constraint generation did not converge in {max_rounds} rounds "
+                             f"({len(violated)} samples still violated)", solver_version=version)
+        active += violated[:add_per_round]
+    return LMIResult("optimal", P, Q, _gamma(P, kd_min), active, rounds, total_iters, time.perf_counter() - start,
+                     "solver status optimal", solver_version=version)

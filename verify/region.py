@@ -1,0 +1,159 @@
+"""Sampling a joint-space box: Jacobian, inertia and the per-sample LMI data (DESIGN §2 items 3-4)."""
+
+from __future__ import annotations
+
+import itertools
+import sys
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.stats import qmc
+
+from sim import GainSet, InputError, RobotModel
+
+__all__ = ["Region", "RegionSamples", "sample_region", "evaluate_samples"]
+
+
+@dataclass
+class Region:
+    """A box ``q_min ≤ q ≤ q_max`` in joint space.
+
+    Parameters
+    ----------
+    q_min, q_max : array_like (n,)
+    samples : int
+        Number of low-discrepancy (scrambled Sobol) samples, in addition to
+        the 2ⁿ corners and the centre.
+    seed : int
+    """
+
+    q_min: np.ndarray
+    q_max: np.ndarray
+    samples: int = 2000
+    seed: int = 0
+
+    def __post_init__(self):
+        self.q_min = np.asarray(self.q_min, dtype=float).reshape(-1)
+        self.q_max = np.asarray(self.q_max, dtype=float).reshape(-1)
+        if self.q_min.shape != self.q_max.shape:
+            raise InputError("region.q_max", f"expected {self.q_min.size} numbers like q_min, got {self.q_max.size}")
+        if not (np.all(np.isfinite(self.q_min)) and np.all(np.isfinite(self.q_max))):
+            raise InputError("region.q_min", "expected finite numbers")
+        if np.any(self.q_max < self.q_min):
+            raise InputError("region.q_max", "expected q_max >= q_min in every joint")
+        if not isinstance(self.samples, (int, np.integer)) or self.samples < 1:
+            raise InputError("region.samples", "expected a positive integer")
+        self.samples = int(self.samples)
+
+    @property
+    def n(self) -> int:
+        return self.q_min.size
+
+    def to_dict(self) -> dict:
+        return {"q_min": self.q_min.tolist(), "q_max": self.q_max.tolist(), "samples": self.samples, "seed": self.seed}
+
+
+def sample_region(region: Region, chunk: int = 4096):
+    """Yield chunks of configurations: the centre, the corners, then scrambled Sobol points."""
+    n = region.n
+    lo, hi = region.q_min, region.q_max
+    fixed = [0.5 * (lo + hi)]
+    if n <= 10:
+        fixed += [np.where(np.array(c, dtype=bool), hi, lo) for c in itertools.product((0, 1), repeat=n)]
+    yield np.unique(np.array(fixed), axis=0)
+    sobol = qmc.Sobol(d=n, scramble=True, seed=region.seed)
+    left = region.samples
+    while left > 0:
+        m = min(chunk, left)
+        with warnings.catch_warnings():  # the last chunk need not be a power of two
+            warnings.simplefilter("ignore", UserWarning)
+            pts = sobol.random(m)
+        yield qmc.scale(pts, lo, hi) if np.any(hi > lo) else np.tile(lo, (m, 1))
+        left -= m
+
+
+@dataclass
+class RegionSamples:
+    """Per-sample data over a region.
+
+    Attributes
+    ----------
+    q : ndarray (N, n)
+    S : ndarray (N, n, n)
+        ``2 Jᵀ D_d J`` at each sample (the data of the LMI).
+    sigma_min : ndarray (N,)
+        Smallest singular value of J.
+    J_norm : ndarray (N,)
+        ``‖J‖₂``.
+    lam_min, lam_max : ndarray (N,)
+        Eigenvalue bounds of Λ = J⁻ᵀMJ⁻¹ (inf where J is singular).
+    chart_margin : ndarray (N,)
+        ``|cos β|`` for a ZYX Euler task (distance to the Euler singularity), else 1.
+    """
+
+    q: np.ndarray
+    S: np.ndarray
+    sigma_min: np.ndarray
+    J_norm: np.ndarray
+    lam_min: np.ndarray
+    lam_max: np.ndarray
+    chart_margin: np.ndarray
+    evaluations: int = 0
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def count(self) -> int:
+        return self.q.shape[0]
+
+
+def _chart_margin(robot, x):
+    if robot.task == "cartesian" and len(getattr(robot, "angular", ())) == 3:
+        return np.abs(np.cos(x[..., 4]))
+    return np.ones(x.shape[:-1])
+
+
+def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: int = 4096,
+                     progress: bool | None = None) -> RegionSamples:
+    """J, σ_min(J), Λ bounds and ``S = 2JᵀD_dJ`` at every sample of the region, in chunks."""
+    if region.n != robot.n:
+        raise InputError("region.q_min", f"expected {robot.n} numbers (one per joint), got {region.n}")
+    show = sys.stderr.isatty() if progress is None else progress
+    total = region.samples
+    parts = {k: [] for k in ("q", "S", "sigma_min", "J_norm", "lam_min", "lam_max", "chart")}
+    done = 0
+    joint_space = robot.task == "joint"
+    const_D = gains.damping_of_q is None
+    for qs in sample_region(region, chunk):
+        N = qs.shape[0]
+        if joint_space:
+            Js = np.broadcast_to(np.eye(robot.n), (N, robot.n, robot.n))
+            xs = qs
+        else:
+            kin = [robot.kinematics(q) for q in qs]
+            xs = np.array([k[0] for k in kin])
+            Js = np.array([k[1] for k in kin])
+        Ms = np.array([robot.mass_matrix(q) for q in qs])
+        Ds = np.broadcast_to(gains.Dd, (N,) + gains.Dd.shape) if const_D else np.array([gains.damping(q) for q in qs])
+        sv = np.linalg.svd(Js, compute_uv=False)
+        smin, jn = sv[:, -1], sv[:, 0]
+        S = 2.0 * np.einsum("nki,nkl,nlj->nij", Js, Ds, Js)
+        # eig(Λ) = 1 / eig(J M⁻¹ Jᵀ)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            G = Js @ np.linalg.solve(Ms, np.swapaxes(Js, 1, 2))
+            ev = np.linalg.eigvalsh(0.5 * (G + np.swapaxes(G, 1, 2)))
+            lmin = np.where(ev[:, -1] > 0, 1.0 / ev[:, -1], np.inf)
+            lmax = np.where(ev[:, 0] > 0, 1.0 / ev[:, 0], np.inf)
+        for key, val in (("q", qs), ("S", S), ("sigma_min", smin), ("J_norm", jn), ("lam_min", lmin), ("lam_max", lmax),
+                         ("chart", _chart_margin(robot, xs))):
+            parts[key].append(np.asarray(val))
+        done += N
+        if show:
+            frac = min(1.0, done / max(total, 1))
+            print(f"\rsampling region: {done}/{total + 2 ** min(robot.n, 10) + 1} [{'#' * int(30 * frac):30}]",
+                  end="", file=sys.stderr, flush=True)
+    if show:
+        print(file=sys.stderr)
+    cat = {k: np.concatenate(v) for k, v in parts.items()}
+    return RegionSamples(cat["q"], cat["S"], cat["sigma_min"], cat["J_norm"], cat["lam_min"], cat["lam_max"],
+                         cat["chart"], evaluations=done)
