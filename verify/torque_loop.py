@@ -12,14 +12,23 @@ from .conditions import Condition, definiteness_condition
 __all__ = ["torque_loop_conditions", "discrete_torque_loop_radius"]
 
 
-def discrete_torque_loop_radius(A: np.ndarray, rate_hz: float) -> float:
-    """Spectral radius of the zero-order-hold discretization of ``ẇ = A w`` at ``rate_hz``.
+def discrete_torque_loop_radius(robot: RobotModel, gains: GainSet, rate_hz: float) -> float:
+    """Spectral radius of the sampled-data torque loop at ``rate_hz``.
 
-    Uses ``control.c2d``; the sampled loop is Schur stable iff the radius is < 1.
+    With the compensation (6), (8) reads ``BK⁻¹(z̈ + τ̈_d) + z + τ_d = u``; the
+    decoupling law (11) evaluated at the sampling instants and held (zero-order
+    hold), with exact feed-forward, leaves ``z̈ = −KB⁻¹ z + v`` with
+    ``v = −K_t z_k − K_s ż_k``. Discretizing the plant ``(A_p, B_p)`` with
+    ``control.c2d`` gives ``(Φ, Γ)`` and the loop ``w_{k+1} = (Φ − Γ[K_t, K_s]) w_k``,
+    Schur stable iff the radius is < 1. (Discretizing the closed loop ``ẇ = Aw``
+    instead would always look stable.)
     """
-    m = A.shape[0]
-    sysd = control.c2d(control.ss(A, np.zeros((m, 1)), np.eye(m), np.zeros((m, 1))), 1.0 / rate_hz, method="zoh")
-    return float(np.max(np.abs(np.linalg.eigvals(sysd.A))))
+    n = robot.n
+    Ap = np.block([[np.zeros((n, n)), np.eye(n)], [-np.diag(robot.K / robot.B), np.zeros((n, n))]])
+    Bp = np.vstack([np.zeros((n, n)), np.eye(n)])
+    sysd = control.c2d(control.ss(Ap, Bp, np.eye(2 * n), np.zeros((2 * n, n))), 1.0 / rate_hz, method="zoh")
+    closed = np.asarray(sysd.A) - np.asarray(sysd.B) @ np.hstack([gains.Kt, gains.Ks])
+    return float(np.max(np.abs(np.linalg.eigvals(closed))))
 
 
 def torque_loop_conditions(robot: RobotModel, gains: GainSet, rate_hz: float | None = None) -> list[Condition]:
@@ -43,7 +52,7 @@ def torque_loop_conditions(robot: RobotModel, gains: GainSet, rate_hz: float | N
     paper.in_verdict = False
     conds.append(paper)
     if rate_hz is not None:
-        rho = discrete_torque_loop_radius(A, rate_hz)
+        rho = discrete_torque_loop_radius(robot, gains, rate_hz)
         conds.append(Condition("sampled_torque_loop_schur", rho < 1.0, 1.0 - rho, 0.0,
                                f"zero-order hold at {rate_hz:g} Hz: spectral radius {rho:.6g} < 1 (value is 1 − radius)"))
     return conds

@@ -1,0 +1,45 @@
+import json
+from pathlib import Path
+
+import pytest
+
+from reports.cli import main
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+
+
+def test_certify_paper_example(tmp_path, capsys):
+    out = tmp_path / "cert.json"
+    assert main(["certify", str(EXAMPLES / "single_joint.toml"), "--json", str(out), "--quiet"]) == 0
+    d = json.loads(out.read_text())
+    assert d["format"] == "flexcert-certificate/1" and d["certified"] is True and d["coverage"] == "global"
+    assert len(d["input_sha256"]) == 64 and d["toolkit_version"]
+    assert d["solver"]["solver"] == "CLARABEL" and d["solver"]["status"] == "optimal"
+    for c in d["conditions"]:
+        assert set(c) >= {"name", "passed", "value", "threshold", "detail", "margin"}
+    assert len(d["matrices"]["P"]) == 2 and d["gamma"] > 0
+    for key in ("samples", "worst", "sigma_lower", "lambda_1", "lambda_2"):
+        assert key in d["region"]
+    assert any("UGAS" in g for g in d["guarantees"])
+
+
+def test_not_certified_exits_1_and_lists_the_failed_condition(tmp_path, capsys):
+    text = (EXAMPLES / "planar_2r.toml").read_text().replace("q_min = [-0.6, 0.6]", "q_min = [-0.6, -0.3]")
+    cfg = tmp_path / "singular.toml"
+    cfg.write_text(text)
+    out = tmp_path / "cert.json"
+    assert main(["certify", str(cfg), "--json", str(out), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("flexcert: not certified: jacobian_nonsingular")
+    d = json.loads(out.read_text())
+    assert d["certified"] is False and d["failed"][0] == "jacobian_nonsingular"
+
+
+def test_certify_bad_region_exits_2(tmp_path, capsys):
+    text = (EXAMPLES / "planar_2r.toml").read_text().replace("q_min = [-0.6, 0.6]", "q_min = [-0.6]")
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(text)
+    assert main(["certify", str(cfg), "--json", str(tmp_path / "c.json")]) == 2
+    err = capsys.readouterr().err
+    assert err == "flexcert: error: region.q_min: expected 2 numbers, got 1\n"
+    assert not (tmp_path / "c.json").exists()

@@ -1,0 +1,189 @@
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg
+import sympy as sp
+
+import sim
+import verify
+from conftest import table1_gains
+
+
+def closed_form_gamma_single_joint(kd, dd, ks, w2):
+    """By sympy: P* solves AᵀP + PA = −diag(1/(2d), 0), A = [[0, 1], [−w², −k_s]]; γ = sqrt(P*_zz / k_d)."""
+    p1, p2, p3 = sp.symbols("p1 p2 p3")
+    A = sp.Matrix([[0, 1], [-w2, -ks]])
+    P = sp.Matrix([[p1, p2], [p2, p3]])
+    R = sp.Matrix([[sp.Rational(1, 1) / (2 * dd), 0], [0, 0]])
+    eqs = A.T * P + P * A + R
+    sol = sp.solve([eqs[0, 0], eqs[0, 1], eqs[1, 1]], [p1, p2, p3], dict=True)[0]
+    return math.sqrt(float(sol[p1]) / kd)
+
+
+def test_single_joint_gamma_matches_closed_form(single_joint):
+    gains = table1_gains()
+    cert = verify.certify(single_joint, gains)
+    assert cert.certified and cert.coverage == "global"
+    ref = closed_form_gamma_single_joint(gains.Kd[0, 0], gains.Dd[0, 0], gains.Ks[0, 0], gains.Kt[0, 0] + 24000.0)
+    # the SDP adds a relative margin of 1e-6 to the strict inequalities: γ is within that of the infimum
+    assert cert.gamma == pytest.approx(ref, rel=1e-4)
+    assert cert.gamma >= ref * (1 - 1e-9)
+
+
+def test_joint_space_gamma_matches_lemma_2_path():
+    robot = sim.planar_2r(task="joint")
+    wz = 2 * math.pi * 18
+    gains = sim.GainSet([[300.0, 20.0], [20.0, 200.0]], [[40.0, 5.0], [5.0, 25.0]], [2 * 0.2 * wz] * 2,
+                        wz ** 2 - robot.K / robot.B)
+    cert = verify.certify(robot, gains)
+    assert cert.certified and cert.coverage == "global"
+    A = sim.torque_loop_matrix(robot, gains)
+    E1 = np.vstack([np.eye(2), np.zeros((2, 2))])
+    Pstar = scipy.linalg.solve_continuous_lyapunov(A.T, -E1 @ np.linalg.inv(2 * gains.Dd) @ E1.T)
+    ref = math.sqrt(np.linalg.eigvalsh(Pstar[:2, :2]).max() / np.linalg.eigvalsh(gains.Kd).min())
+    assert cert.gamma == pytest.approx(ref, rel=1e-4) and cert.gamma >= ref * (1 - 1e-9)
+
+
+def planar_2r_setup(samples=500, q_min=(-0.6, 0.6), q_max=(0.9, 2.2)):
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], [45.24, 45.24], [-7209.0, -3876.0])
+    region = verify.Region(q_min, q_max, samples=samples)
+    return robot, gains, region
+
+
+def test_constraint_generation_reaches_the_all_samples_optimum():
+    robot, gains, region = planar_2r_setup(500)
+    samples = verify.evaluate_samples(robot, gains, region, progress=False)
+    A = sim.torque_loop_matrix(robot, gains)
+    cg = verify.solve_lmi(A, samples.S, gains.Kd)
+    full = verify.solve_lmi(A, samples.S, gains.Kd, all_samples=True)
+    assert cg.status == "optimal"
+    assert len(cg.critical) < 20
+    assert abs(cg.gamma - full.gamma) <= 1e-6 * full.gamma
+    # and every sample satisfies the LMI with the constraint-generation answer
+    assert verify.sample_margins(samples.S, cg.Q).min() > 0
+
+
+def test_planar_2r_box_is_covered_and_exactly_rechecked():
+    robot, gains, region = planar_2r_setup(2000)
+    cert = verify.certify(robot, gains, region)
+    assert cert.certified and cert.coverage == "box"
+    assert cert.rechecks["exact"]["all_passed"] and len(cert.rechecks["exact"]["blocks"]) >= 1
+    # independent float check of N at random points of the box (not samples of the certificate)
+    rng = np.random.default_rng(9)
+    for q in rng.uniform(region.q_min, region.q_max, size=(200, 2)):
+        N = verify.N_matrix(gains.Dd, robot.task_jacobian(q), cert.Q)
+        assert np.linalg.eigvalsh(N).min() > 0
+    assert cert.gamma >= cert.lmi["gamma_samples_infimum"]
+
+
+@pytest.mark.parametrize("change, failed", [
+    (dict(Dd=[[60.0, 0.0], [0.0, -1.0]]), "impedance_damping_Dd"),
+    (dict(Dd=[[60.0, 5.0], [0.0, 60.0]]), "impedance_damping_Dd"),
+    (dict(Kd=[[900.0, 0.0], [0.0, -5.0]]), "impedance_stiffness_Kd"),
+    (dict(Kd=[[900.0, 1.0], [0.0, 900.0]]), "impedance_stiffness_Kd"),
+    (dict(Kt=[-20001.0, -3876.0]), "torque_stiffness_Kt_plus_KBinv"),
+])
+def test_refuses_bad_gains_with_the_right_condition(change, failed):
+    robot, gains, region = planar_2r_setup(200)
+    args = dict(Kd=gains.Kd, Dd=gains.Dd, Ks=gains.Ks, Kt=gains.Kt)
+    args.update(change)
+    cert = verify.certify(robot, sim.GainSet(**args), region)
+    assert not cert.certified
+    assert cert.failed[0].name == failed
+    assert cert.guarantees == []
+
+
+def test_refuses_a_region_containing_a_singularity():
+    robot, gains, region = planar_2r_setup(500, q_min=(-0.6, -0.3), q_max=(0.9, 0.9))
+    cert = verify.certify(robot, gains, region)
+    assert not cert.certified and cert.failed[0].name == "jacobian_nonsingular"
+    assert abs(cert.region["worst"][0]["q"][1]) < 0.05
+
+
+def test_refuses_a_singularity_between_the_samples():
+    """q₂ = 0 lies in the box but no sample is near it (corners at −0.4 and 0.6, centre 0.1)."""
+    robot, gains, region = planar_2r_setup(1, q_min=(-0.6, -0.4), q_max=(0.9, 0.6))
+    samples = verify.evaluate_samples(robot, gains, region, progress=False)
+    assert np.abs(samples.q[:, 1]).min() > 0.05           # the samples alone look fine
+    cert = verify.certify(robot, gains, region)
+    assert not cert.certified
+    assert [c.name for c in cert.failed] == ["region_between_samples"]
+    assert abs(cert.region["coverage"]["violation"]["q"][1]) < 0.05
+
+
+def test_inaccurate_solver_answer_is_not_certified():
+    robot, gains, region = planar_2r_setup(200)
+    cert = verify.certify(robot, gains, region, max_iters=2)
+    assert not cert.certified
+    assert cert.lmi["status"] != "optimal"
+    assert "lmi_solver_status" in [c.name for c in cert.failed]
+
+
+def find_float_accepted_indefinite_matrix():
+    """A symmetric float matrix that numpy's Cholesky and eigvalsh accept but is exactly indefinite.
+
+    B Bᵀ with B of rank 2 is singular; rounded to float64 its exact smallest
+    eigenvalue is ±1e-16-ish, and for some seeds negative while float64 says positive.
+    """
+    rng = np.random.default_rng(1)
+    for _ in range(2000):
+        B = rng.normal(size=(3, 2))
+        P = B @ B.T
+        P = 0.5 * (P + P.T)
+        if verify.exact_positive_definite(verify.to_rational(P))[0]:
+            continue
+        try:
+            np.linalg.cholesky(P)
+        except np.linalg.LinAlgError:
+            continue
+        if np.linalg.eigvalsh(P).min() > 0:
+            return P
+    raise AssertionError("no example found")
+
+
+def test_exact_recheck_catches_what_float_accepts():
+    P = find_float_accepted_indefinite_matrix()
+    np.linalg.cholesky(P)                                   # float64 accepts it
+    ok, pivot = verify.exact_positive_definite(verify.to_rational(P))
+    assert not ok and pivot <= 0                            # exact arithmetic does not
+
+
+def test_N_matrix_is_the_corrected_form():
+    Dd, J = np.diag([2.0, 3.0]), np.array([[1.0, 0.5], [0.0, 2.0]])
+    Q = np.diag([1.0, 2.0, 3.0, 4.0])
+    N = verify.N_matrix(Dd, J, Q)
+    Jinv = np.linalg.inv(J)
+    np.testing.assert_allclose(N[:2, 2:4], -0.5 * Jinv.T)
+    np.testing.assert_allclose(N[:2, 4:], 0.0)
+    np.testing.assert_allclose(N[2:, 2:], 0.5 * Q)
+
+
+@pytest.mark.slow
+def test_random_unstable_gain_sets_are_never_certified(exhaustive):
+    """K_t + KB⁻¹ indefinite makes A non-Hurwitz: whatever else, never certified."""
+    robot = sim.planar_2r(task="joint")
+    rng = np.random.default_rng(0)
+    for _ in range(20 if exhaustive else 5):
+        Kt = -robot.K / robot.B * rng.uniform(1.01, 2.0, 2)
+        gains = sim.GainSet(rng.uniform(10, 1000, 2), rng.uniform(1, 100, 2), rng.uniform(1, 100, 2), Kt)
+        assert np.linalg.eigvals(sim.torque_loop_matrix(robot, gains)).real.max() > 0
+        assert not verify.certify(robot, gains).certified
+
+
+def test_cartesian_task_needs_a_region():
+    robot, gains, _ = planar_2r_setup()
+    with pytest.raises(sim.InputError, match="^region: "):
+        verify.certify(robot, gains)
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    (dict(q_min=[0.0, 0.0], q_max=[1.0]), "region.q_max"),
+    (dict(q_min=[0.0, 1.0], q_max=[1.0, 0.5]), "region.q_max"),
+    (dict(q_min=[0.0, float("inf")], q_max=[1.0, 1.0]), "region.q_min"),
+    (dict(q_min=[0.0, 0.0], q_max=[1.0, 1.0], samples=0), "region.samples"),
+])
+def test_region_rejects_bad_input(kwargs, field):
+    with pytest.raises(sim.InputError, match=f"^{field}: "):
+        verify.Region(**kwargs)
