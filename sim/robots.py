@@ -129,6 +129,15 @@ class RobotModel:
             return np.array(q, dtype=float), np.eye(self.n), (np.zeros((self.n, self.n)) if need_dot else None)
         return self._cartesian_kinematics(q, v, need_dot)
 
+    def kinematics_batch(self, qs: np.ndarray):
+        """``(x, J)`` for many configurations at once: arrays (N, m) and (N, m, n)."""
+        kin = [self.kinematics(q) for q in qs]
+        return np.array([k[0] for k in kin]), np.array([k[1] for k in kin])
+
+    def mass_matrix_batch(self, qs: np.ndarray) -> np.ndarray:
+        """``M(q)`` for many configurations: array (N, n, n)."""
+        return np.array([self.mass_matrix(q) for q in qs])
+
     def task_position(self, q: np.ndarray) -> np.ndarray:
         """Task coordinates ``x = f(q)``."""
         return self.kinematics(q)[0]
@@ -471,6 +480,46 @@ class UrdfRobot(RobotModel):
             Jdot = Jwdot.copy()
             Jdot[3:] = Tinv @ (Jwdot[3:] - Tdot @ J[3:])
         return np.concatenate([p, angles]), J, Jdot
+
+    def kinematics_batch(self, qs):
+        """Vectorised over configurations: the Pinocchio calls in a loop, the Euler conversion in numpy."""
+        if self.task == "joint":
+            return super().kinematics_batch(qs)
+        pin, model, data, fid = self._pin, self.model, self.data, self._frame
+        N = qs.shape[0]
+        Jw = np.empty((N, 6, self.n))
+        Rs = np.empty((N, 3, 3))
+        p = np.empty((N, 3))
+        frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        for i, q in enumerate(qs):
+            pin.computeJointJacobians(model, data, q)
+            pin.updateFramePlacement(model, data, fid)
+            Jw[i] = pin.getFrameJacobian(model, data, fid, frame)
+            oMf = data.oMf[fid]
+            Rs[i] = oMf.rotation
+            p[i] = oMf.translation
+        if self.n == 3:
+            return p, Jw[:, :3].copy()
+        # ZYX angles of R = Rz(α) Ry(β) Rx(γ): β = −asin(R20), α = atan2(R10, R00), γ = atan2(R21, R22)
+        beta = -np.arcsin(np.clip(Rs[:, 2, 0], -1.0, 1.0))
+        alpha = np.arctan2(Rs[:, 1, 0], Rs[:, 0, 0])
+        gamma = np.arctan2(Rs[:, 2, 1], Rs[:, 2, 2])
+        ca, sa, cb, sb = np.cos(alpha), np.sin(alpha), np.cos(beta), np.sin(beta)
+        Tinv = np.zeros((N, 3, 3))
+        Tinv[:, 0, 0], Tinv[:, 0, 1], Tinv[:, 0, 2] = ca * sb / cb, sa * sb / cb, 1.0
+        Tinv[:, 1, 0], Tinv[:, 1, 1] = -sa, ca
+        Tinv[:, 2, 0], Tinv[:, 2, 1] = ca / cb, sa / cb
+        J = Jw.copy()
+        J[:, 3:] = Tinv @ Jw[:, 3:]
+        return np.concatenate([p, np.stack([alpha, beta, gamma], axis=1)], axis=1), J
+
+    def mass_matrix_batch(self, qs):
+        M = np.empty((qs.shape[0], self.n, self.n))
+        for i, q in enumerate(qs):
+            M[i] = self._pin.crba(self.model, self.data, q)
+        iu = np.triu_indices(self.n, 1)
+        M[:, iu[1], iu[0]] = M[:, iu[0], iu[1]]
+        return M
 
     def dynamics_terms(self, q, v, full=True):
         x, J, Jdot = self.kinematics(q, v, need_dot=full)

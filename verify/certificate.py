@@ -241,7 +241,8 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
     if prerequisites_ok:
         lmi = solve_lmi(A, samples.S, gains.Kd, margin=margin, max_iters=max_iters, backoff=backoff)
         if backoff > 0 and lmi.status == "optimal":
-            gamma_inf = solve_lmi(A, samples.S, gains.Kd, margin=margin, max_iters=max_iters).gamma
+            gamma_inf = solve_lmi(A, samples.S, gains.Kd, margin=margin, max_iters=max_iters,
+                                  initial=lmi.critical).gamma
     conds.append(Condition("lmi_solver_status", lmi.status == "optimal", 1.0 if lmi.status == "optimal" else 0.0, 0.5,
                            f"SDP solved by constraint generation: {lmi.message} after {lmi.iterations} round(s), "
                            f"{len(lmi.critical)} critical sample(s)"))

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import cvxpy as cp
 import numpy as np
 
-__all__ = ["LMIResult", "N_matrix", "sample_margins", "solve_lmi", "joint_space_lyapunov_bound", "scaling_matrix"]
+__all__ = ["LMIResult", "N_matrix", "sample_margins", "sample_pivots", "solve_lmi", "joint_space_lyapunov_bound", "scaling_matrix"]
 
 #: canonical statuses, as in cvxpy: optimal is checked, inaccurate is a warning, infeasible a result
 _STATUS = {cp.OPTIMAL: "optimal", cp.OPTIMAL_INACCURATE: "optimal_inaccurate", cp.INFEASIBLE: "infeasible",
@@ -89,6 +89,30 @@ def sample_margins(S: np.ndarray, Q: np.ndarray) -> np.ndarray:
     R = np.linalg.inv(Q)[:n, :n]
     R = 0.5 * (R + R.T)
     return np.linalg.eigvalsh(S - R)[:, 0]
+
+
+def sample_pivots(S: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """Smallest LDLᵀ pivot of ``S_i − (Q⁻¹)_zz`` per sample (vectorised): > 0 iff N(q_i) ≻ 0.
+
+    Cheaper than eigenvalues; used to find violated samples in constraint generation.
+    """
+    n = S.shape[1]
+    R = np.linalg.inv(Q)[:n, :n]
+    return _smallest_pivots(S - 0.5 * (R + R.T))
+
+
+def _smallest_pivots(W: np.ndarray) -> np.ndarray:
+    """Smallest LDLᵀ pivot of each symmetric matrix of the batch W (N, n, n)."""
+    n = W.shape[1]
+    W = np.array(W, dtype=float)
+    piv = np.full(W.shape[0], np.inf)
+    for k in range(n):
+        d = W[:, k, k].copy()
+        piv = np.minimum(piv, d)
+        safe = np.where(d > 0, d, 1.0)
+        col = W[:, k + 1:, k] / safe[:, None]
+        W[:, k + 1:, k + 1:] -= col[:, :, None] * W[:, k, k + 1:][:, None, :]
+    return piv
 
 
 def scaling_matrix(A: np.ndarray) -> np.ndarray:
@@ -189,8 +213,9 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
     if all_samples:
         active = list(range(N))
     else:
-        inv_norm = np.linalg.eigvalsh(S)[:, 0]
-        active = list(initial) if initial else [int(np.argmin(inv_norm))]
+        # start from the sample with the weakest damping (smallest eigenvalue of S; a pivot-based
+        # start was measured to need more rounds)
+        active = list(initial) if initial else [int(np.argmin(np.linalg.eigvalsh(S)[:, 0]))]
     total_iters, rounds = 0, 0
     version = getattr(clarabel, "__version__", "")
     while True:
@@ -211,7 +236,7 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
         Q = 0.5 * (Q + Q.T)
         if all_samples:
             break
-        marg = sample_margins(S / (1.0 + backoff), Q)
+        marg = sample_pivots(S / (1.0 + backoff), Q)
         violated = np.flatnonzero(marg <= 0)
         violated = [i for i in violated[np.argsort(marg[violated])] if i not in active]
         if not violated:

@@ -54,14 +54,20 @@ class Region:
         return {"q_min": self.q_min.tolist(), "q_max": self.q_max.tolist(), "samples": self.samples, "seed": self.seed}
 
 
+def _fixed_points(region: Region) -> np.ndarray:
+    """The centre and (up to 10 joints) the 2ⁿ corners of the box, without repeats."""
+    lo, hi = region.q_min, region.q_max
+    fixed = [0.5 * (lo + hi)]
+    if region.n <= 10:
+        fixed += [np.where(np.array(c, dtype=bool), hi, lo) for c in itertools.product((0, 1), repeat=region.n)]
+    return np.unique(np.array(fixed), axis=0)
+
+
 def sample_region(region: Region, chunk: int = 4096):
     """Yield chunks of configurations: the centre, the corners, then scrambled Sobol points."""
     n = region.n
     lo, hi = region.q_min, region.q_max
-    fixed = [0.5 * (lo + hi)]
-    if n <= 10:
-        fixed += [np.where(np.array(c, dtype=bool), hi, lo) for c in itertools.product((0, 1), repeat=n)]
-    yield np.unique(np.array(fixed), axis=0)
+    yield _fixed_points(region)
     sobol = qmc.Sobol(d=n, scramble=True, seed=region.seed)
     left = region.samples
     while left > 0:
@@ -119,41 +125,41 @@ def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: i
     if region.n != robot.n:
         raise InputError("region.q_min", f"expected {robot.n} numbers (one per joint), got {region.n}")
     show = sys.stderr.isatty() if progress is None else progress
-    total = region.samples
-    parts = {k: [] for k in ("q", "S", "sigma_min", "J_norm", "lam_min", "lam_max", "chart")}
+    n = robot.n
+    total = len(_fixed_points(region)) + region.samples
+    # preallocated, so the peak memory is the arrays themselves plus one chunk
+    out = {"q": np.empty((total, n)), "S": np.empty((total, n, n)), "sigma_min": np.empty(total),
+           "J_norm": np.empty(total), "lam_min": np.empty(total), "lam_max": np.empty(total), "chart": np.empty(total)}
     done = 0
     joint_space = robot.task == "joint"
     const_D = gains.damping_of_q is None
     for qs in sample_region(region, chunk):
         N = qs.shape[0]
         if joint_space:
-            Js = np.broadcast_to(np.eye(robot.n), (N, robot.n, robot.n))
+            Js = np.broadcast_to(np.eye(n), (N, n, n))
             xs = qs
         else:
-            kin = [robot.kinematics(q) for q in qs]
-            xs = np.array([k[0] for k in kin])
-            Js = np.array([k[1] for k in kin])
-        Ms = np.array([robot.mass_matrix(q) for q in qs])
+            xs, Js = robot.kinematics_batch(qs)
+        Ms = robot.mass_matrix_batch(qs)
         Ds = np.broadcast_to(gains.Dd, (N,) + gains.Dd.shape) if const_D else np.array([gains.damping(q) for q in qs])
         sv = np.linalg.svd(Js, compute_uv=False)
-        smin, jn = sv[:, -1], sv[:, 0]
-        S = 2.0 * np.einsum("nki,nkl,nlj->nij", Js, Ds, Js)
+        sl = slice(done, done + N)
+        out["q"][sl] = qs
+        out["sigma_min"][sl], out["J_norm"][sl] = sv[:, -1], sv[:, 0]
+        out["S"][sl] = 2.0 * np.einsum("nki,nkl,nlj->nij", Js, Ds, Js, optimize=True)
         # eig(Λ) = 1 / eig(J M⁻¹ Jᵀ)
         with np.errstate(divide="ignore", invalid="ignore"):
             G = Js @ np.linalg.solve(Ms, np.swapaxes(Js, 1, 2))
             ev = np.linalg.eigvalsh(0.5 * (G + np.swapaxes(G, 1, 2)))
-            lmin = np.where(ev[:, -1] > 0, 1.0 / ev[:, -1], np.inf)
-            lmax = np.where(ev[:, 0] > 0, 1.0 / ev[:, 0], np.inf)
-        for key, val in (("q", qs), ("S", S), ("sigma_min", smin), ("J_norm", jn), ("lam_min", lmin), ("lam_max", lmax),
-                         ("chart", _chart_margin(robot, xs))):
-            parts[key].append(np.asarray(val))
+            out["lam_min"][sl] = np.where(ev[:, -1] > 0, 1.0 / ev[:, -1], np.inf)
+            out["lam_max"][sl] = np.where(ev[:, 0] > 0, 1.0 / ev[:, 0], np.inf)
+        out["chart"][sl] = _chart_margin(robot, xs)
         done += N
         if show:
             frac = min(1.0, done / max(total, 1))
-            print(f"\rsampling region: {done}/{total + 2 ** min(robot.n, 10) + 1} [{'#' * int(30 * frac):30}]",
-                  end="", file=sys.stderr, flush=True)
+            print(f"\rsampling region: {done}/{total} [{'#' * int(30 * frac):30}]", end="", file=sys.stderr, flush=True)
     if show:
         print(file=sys.stderr)
-    cat = {k: np.concatenate(v) for k, v in parts.items()}
-    return RegionSamples(cat["q"], cat["S"], cat["sigma_min"], cat["J_norm"], cat["lam_min"], cat["lam_max"],
-                         cat["chart"], evaluations=done)
+    cat = out
+    return RegionSamples(cat["q"][:done], cat["S"][:done], cat["sigma_min"][:done], cat["J_norm"][:done],
+                         cat["lam_min"][:done], cat["lam_max"][:done], cat["chart"][:done], evaluations=done)
