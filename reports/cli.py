@@ -36,6 +36,11 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("config")
     c.add_argument("--json", metavar="F", help="write the certificate JSON")
     c.add_argument("--quiet", action="store_true")
+    t = sub.add_parser("tune", help="gains from bandwidth/damping specs; the singular-perturbation limit")
+    t.add_argument("spec")
+    t.add_argument("-o", "--output", metavar="GAINS.toml", help="write the config with explicit gains")
+    t.add_argument("--json", metavar="F", help="write gains, achieved poles and the SP limit as JSON")
+    t.add_argument("--quiet", action="store_true")
     s = sub.add_parser("simulate", help="simulate the closed loop with one or both torque controllers")
     s.add_argument("config")
     s.add_argument("--controller", choices=["decoupling", "singular-perturbation", "both"])
@@ -130,7 +135,65 @@ def _cmd_certify(args) -> int:
     return 0
 
 
-_COMMANDS = {"simulate": _cmd_simulate, "certify": _cmd_certify}
+def _cmd_tune(args) -> int:
+    import copy
+    import warnings
+
+    import tomli_w
+    import tuning
+
+    cfg = cfgmod.load_config(args.spec)
+    robot = cfgmod.build_robot(cfg)
+    if not cfgmod.has_gain_spec(cfg):
+        raise InputError("impedance.bandwidth_hz", "no spec to tune: [impedance] and [torque] hold explicit gains")
+    kwargs = tuning.spec_from_config(cfg.data, robot)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", tuning.TuningWarning)
+        gains = tuning.tune(robot, **kwargs)
+    q_nom = np.asarray(kwargs.get("nominal_q", np.zeros(robot.n)), dtype=float)
+    modes = tuning.achieved_modes(robot, gains, q_nom)
+    spec_kw = {k: v for k, v in kwargs.items() if k != "impedance_bandwidth_hz" and k != "impedance_stiffness"}
+    bw = kwargs.get("impedance_bandwidth_hz")
+    sp = None
+    if bw is not None:
+        def make(b):
+            return tuning.tune(robot, impedance_bandwidth_hz=b, **{k: v for k, v in spec_kw.items()
+                                                                   if k != "configuration_dependent_damping"})
+        with warnings.catch_warnings():  # the scan re-tunes many times; the spec's own warnings were caught above
+            warnings.simplefilter("ignore", tuning.TuningWarning)
+            sp = tuning.sp_stability_limit(robot, make, np.atleast_1d(bw), q_nom)
+    if args.output:
+        out = copy.deepcopy(cfg.data)
+        out["impedance"] = {"stiffness": gains.Kd.tolist(), "damping": gains.Dd.tolist()}
+        out["torque"] = {"Ks": gains.Ks.tolist(), "Kt": gains.Kt.tolist()}
+        out["tuned_from"] = {"impedance": cfg.data.get("impedance", {}), "torque": cfg.data.get("torque", {})}
+        if cfg.data.get("robot", {}).get("model") == "urdf" and not str(cfg.data["robot"]["urdf"]).startswith("builtin:"):
+            out["robot"]["urdf"] = str((cfg.base_dir / cfg.data["robot"]["urdf"]).resolve())
+        atomic_write(args.output, tomli_w.dumps(out))
+    data = {"format": "flexcert-tuning/1", "toolkit_version": toolkit_version(), "input_sha256": cfg.sha256,
+            "Ks": gains.Ks.tolist(), "Kt": gains.Kt.tolist(), "Kd": gains.Kd.tolist(), "Dd": gains.Dd.tolist(),
+            "spec": gains.spec, "achieved": modes,
+            "sp_limit_hz": None if sp is None or sp.limit_hz is None else (sp.limit_hz[0] if len(sp.limit_hz) == 1
+                                                                          else sp.limit_hz),
+            "sp_scan": None if sp is None else sp.to_dict(), "warnings": [str(w.message) for w in caught]}
+    if args.json:
+        write_json(args.json, data)
+    if not args.quiet:
+        for w in caught:
+            print(f"flexcert: warning: {w.message}", file=sys.stderr)
+        print("achieved closed-loop modes (decoupling controller, linearized at the nominal pose):")
+        for mde in modes:
+            print(f"  omega = {mde['omega_hz']:10.4f} Hz   xi = {mde['damping_ratio']:.4f}")
+        if sp is not None:
+            lim = "none found in the scan" if sp.limit_hz is None else ", ".join(f"{h:.4f}" for h in sp.limit_hz) + " Hz"
+            print(f"singular-perturbation controller: stable up to an impedance bandwidth of {lim} "
+                  f"(decoupling: no limit)")
+        if args.output:
+            print(f"wrote {args.output}")
+    return 0
+
+
+_COMMANDS = {"simulate": _cmd_simulate, "certify": _cmd_certify, "tune": _cmd_tune}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,13 @@
+"""flexcert.tuning — gains from bandwidth and damping specs, and the singular-perturbation limit."""
+
+from .torque import TuningWarning, torque_loop_gains, sampled_torque_loop_radius
+from .impedance import double_diagonalization, impedance_from_bandwidth, damping_for_stiffness, inertia_at
+from .linearization import gravity_jacobian, linearized_closed_loop, SPLimit, sp_stability_limit, max_real_part
+from .spec import tune, achieved_modes, gains_from_config, spec_from_config
+
+__all__ = [
+    "TuningWarning", "torque_loop_gains", "sampled_torque_loop_radius",
+    "double_diagonalization", "impedance_from_bandwidth", "damping_for_stiffness", "inertia_at",
+    "gravity_jacobian", "linearized_closed_loop", "SPLimit", "sp_stability_limit", "max_real_part",
+    "tune", "achieved_modes", "gains_from_config", "spec_from_config",
+]

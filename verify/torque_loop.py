@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import control
 import numpy as np
 
 from sim import GainSet, RobotModel, torque_loop_matrix
+from tuning import sampled_torque_loop_radius
 
 from .conditions import Condition, definiteness_condition
 
@@ -13,22 +13,8 @@ __all__ = ["torque_loop_conditions", "discrete_torque_loop_radius"]
 
 
 def discrete_torque_loop_radius(robot: RobotModel, gains: GainSet, rate_hz: float) -> float:
-    """Spectral radius of the sampled-data torque loop at ``rate_hz``.
-
-    With the compensation (6), (8) reads ``BK⁻¹(z̈ + τ̈_d) + z + τ_d = u``; the
-    decoupling law (11) evaluated at the sampling instants and held (zero-order
-    hold), with exact feed-forward, leaves ``z̈ = −KB⁻¹ z + v`` with
-    ``v = −K_t z_k − K_s ż_k``. Discretizing the plant ``(A_p, B_p)`` with
-    ``control.c2d`` gives ``(Φ, Γ)`` and the loop ``w_{k+1} = (Φ − Γ[K_t, K_s]) w_k``,
-    Schur stable iff the radius is < 1. (Discretizing the closed loop ``ẇ = Aw``
-    instead would always look stable.)
-    """
-    n = robot.n
-    Ap = np.block([[np.zeros((n, n)), np.eye(n)], [-np.diag(robot.K / robot.B), np.zeros((n, n))]])
-    Bp = np.vstack([np.zeros((n, n)), np.eye(n)])
-    sysd = control.c2d(control.ss(Ap, Bp, np.eye(2 * n), np.zeros((2 * n, n))), 1.0 / rate_hz, method="zoh")
-    closed = np.asarray(sysd.A) - np.asarray(sysd.B) @ np.hstack([gains.Kt, gains.Ks])
-    return float(np.max(np.abs(np.linalg.eigvals(closed))))
+    """Spectral radius of the sampled-data torque loop at ``rate_hz`` (see :func:`tuning.sampled_torque_loop_radius`)."""
+    return sampled_torque_loop_radius(robot, gains.Ks, gains.Kt, rate_hz)
 
 
 def torque_loop_conditions(robot: RobotModel, gains: GainSet, rate_hz: float | None = None) -> list[Condition]:

@@ -1,0 +1,39 @@
+import json
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from reports.cli import main
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+
+
+def test_tune_then_simulate_then_certify(tmp_path, capsys):
+    gains, data = tmp_path / "gains.toml", tmp_path / "tune.json"
+    assert main(["tune", str(EXAMPLES / "single_joint_spec.toml"), "-o", str(gains), "--json", str(data)]) == 0
+    out = capsys.readouterr()
+    assert "4.75" in out.out and "K_t < 0" in out.err
+    d = json.loads(data.read_text())
+    assert d["Kd"] == [[pytest.approx(1209.0265, rel=1e-6)]] and 3.5 < d["sp_limit_hz"] < 6.0
+    assert {round(m["omega_hz"], 6) for m in d["achieved"]} == {3.5, 18.0}
+    cfg = tomllib.loads(gains.read_text())
+    assert "bandwidth_hz" not in cfg["impedance"] and cfg["torque"]["Kt"][0][0] < 0
+    assert main(["simulate", str(gains), "--json", str(tmp_path / "sim.json"), "--quiet"]) == 0
+    assert main(["certify", str(gains), "--quiet"]) == 0
+
+
+@pytest.mark.parametrize("old, new, field", [
+    ("damping_ratio = [0.7]", "damping_ratio = [0.0]", "impedance.damping_ratio"),
+    ("bandwidth_hz = [3.5]", "bandwidth_hz = [-3.5]", "impedance.bandwidth_hz"),
+    ("bandwidth_hz = [18.0]", "bandwidth_hz = [18.0, 20.0]", "torque.bandwidth_hz"),
+])
+def test_bad_spec_exits_2(tmp_path, capsys, old, new, field):
+    text = (EXAMPLES / "single_joint_spec.toml").read_text()
+    assert old in text
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(text.replace(old, new, 1))
+    assert main(["tune", str(cfg), "-o", str(tmp_path / "g.toml")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"flexcert: error: {field}: ") and err.count("\n") == 1
+    assert not (tmp_path / "g.toml").exists()

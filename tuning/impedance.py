@@ -1,0 +1,60 @@
+"""Impedance gains K_d, D_d from bandwidth and damping, mass-aware (DESIGN §3).
+
+Double diagonalization: with the inertia H (M in joint space, Λ = J⁻ᵀMJ⁻¹ in
+task space) at a nominal pose and a stiffness K_d, the generalized eigenproblem
+``K_d v = λ H v`` (``scipy.linalg.eigh``) gives V with ``VᵀHV = I`` and
+``VᵀK_dV = diag(λ)``. With ``Φ = V⁻¹`` (``H = ΦᵀΦ``, ``K_d = Φᵀdiag(λ)Φ``) the
+damping ``D_d = Φᵀ diag(2ξ_i√λ_i) Φ`` makes every linear mode of
+``H ë + D_d ė + K_d e = 0`` a second-order system with damping ratio ξ_i and
+frequency √λ_i. ``D_d = 2√K_d`` is right only for unit, diagonal inertia.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.linalg
+
+from sim import InputError, RobotModel
+
+from .torque import _spec
+
+__all__ = ["double_diagonalization", "impedance_from_bandwidth", "damping_for_stiffness", "inertia_at"]
+
+
+def inertia_at(robot: RobotModel, q_nom) -> np.ndarray:
+    """The inertia the impedance acts on: M(q) in joint space, Λ(q) in task space."""
+    q = np.asarray(q_nom, dtype=float)
+    return robot.mass_matrix(q) if robot.task == "joint" else robot.task_inertia(q)
+
+
+def double_diagonalization(K: np.ndarray, H: np.ndarray):
+    """``Φ`` and ``λ`` with ``H = ΦᵀΦ`` and ``K = Φᵀ diag(λ) Φ``."""
+    lam, V = scipy.linalg.eigh(K, H)
+    return np.linalg.inv(V), lam
+
+
+def damping_for_stiffness(K: np.ndarray, H: np.ndarray, damping_ratio) -> np.ndarray:
+    """``D_d = Φᵀ diag(2ξ_i √λ_i) Φ`` for the stiffness K and inertia H."""
+    Phi, lam = double_diagonalization(K, H)
+    if np.any(lam <= 0):
+        raise InputError("impedance.stiffness", "expected a positive definite stiffness")
+    xi = _spec(damping_ratio, K.shape[0], "impedance.damping_ratio")
+    D = Phi.T @ np.diag(2 * xi * np.sqrt(lam)) @ Phi
+    return 0.5 * (D + D.T)
+
+
+def impedance_from_bandwidth(H: np.ndarray, bandwidth_hz, damping_ratio):
+    """``K_d = Φᵀdiag(ω²)Φ`` and ``D_d = Φᵀdiag(2ξω)Φ`` with ``H = ΦᵀΦ`` (Φ = H^½).
+
+    For one joint this is the paper's §VI: ``k_d = mω²``, ``d_d = 2mξω``.
+    """
+    m = H.shape[0]
+    w = 2 * math.pi * _spec(bandwidth_hz, m, "impedance.bandwidth_hz")
+    xi = _spec(damping_ratio, m, "impedance.damping_ratio")
+    ev, V = np.linalg.eigh(0.5 * (H + H.T))
+    Phi = V @ np.diag(np.sqrt(ev)) @ V.T
+    K = Phi.T @ np.diag(w ** 2) @ Phi
+    D = Phi.T @ np.diag(2 * xi * w) @ Phi
+    return 0.5 * (K + K.T), 0.5 * (D + D.T)

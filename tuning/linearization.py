@@ -1,0 +1,155 @@
+r"""Linearized closed loop at an equilibrium, and the singular-perturbation stability limit (DESIGN §3).
+
+At a rest pose ``q*`` on the target (``e = 0``, ``q̇ = 0``, ``τ = g(q*)``), in the
+deviations ``(δq, δq̇, δτ, δτ̇)`` and with ``G = ∂g/∂q``, ``H_q = G − JᵀK_dJ``,
+``H_v = −JᵀD_dJ`` (the derivatives of (21); terms multiplying ``e`` or ``ė`` vanish):
+
+- ``δq̈ = M⁻¹(δτ − Gδq)`` from (1) (``Cq̇`` is quadratic in ``q̇``);
+- ``δτ_d = H_q δq + H_v δq̇``, ``δτ̇_d = H_q δq̇ + H_v δq̈``,
+  ``δτ̈_d = H_q δq̈ + H_v M⁻¹(δτ̇ − Gδq̇)``;
+- the compensated torque dynamics (8): ``τ̈ = KB⁻¹(u − τ)``, with u from (10) or (11):
+  SP: ``δτ̈ = −(K_t + KB⁻¹)(δτ − δτ_d) − K_s δτ̇``;
+  decoupling: ``δτ̈ = δτ̈_d − K_s(δτ̇ − δτ̇_d) − (K_t + KB⁻¹)(δτ − δτ_d)``.
+
+The decoupling loop's poles are those of (20) linearized, ``Λ s² + D_d s + K_d``, and of
+(13): it has no stability limit. The SP loop couples them and loses stability when the
+impedance is too fast for the torque loop.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sim import GainSet, RobotModel
+
+__all__ = ["gravity_jacobian", "linearized_closed_loop", "SPLimit", "sp_stability_limit", "max_real_part"]
+
+
+def gravity_jacobian(robot: RobotModel, q: np.ndarray) -> np.ndarray:
+    """``G = ∂g/∂q``: analytic for the single joint, Pinocchio's derivatives for URDF, else central differences."""
+    q = np.asarray(q, dtype=float)
+    if hasattr(robot, "mgl"):
+        return np.array([[robot.mgl * math.cos(q[0])]])
+    if hasattr(robot, "model"):
+        import pinocchio as pin
+
+        return np.array(pin.computeGeneralizedGravityDerivatives(robot.model, robot.data, q))
+    h = 1e-6
+    return np.column_stack([(robot.gravity(q + h * e) - robot.gravity(q - h * e)) / (2 * h) for e in np.eye(robot.n)])
+
+
+def linearized_closed_loop(robot: RobotModel, gains: GainSet, controller: str, q_eq) -> np.ndarray:
+    """System matrix (4n × 4n) of the loop linearized in ``(δq, δq̇, δτ, δτ̇)`` at the rest pose ``q_eq``."""
+    n = robot.n
+    q = np.asarray(q_eq, dtype=float)
+    M = robot.mass_matrix(q)
+    Minv = np.linalg.inv(M)
+    G = gravity_jacobian(robot, q)
+    J = robot.task_jacobian(q)
+    Hq = G - J.T @ gains.Kd @ J
+    Hv = -J.T @ gains.damping(q) @ J
+    I, Z = np.eye(n), np.zeros((n, n))
+    W2 = gains.Kt + np.diag(robot.K / robot.B)
+    # rows as linear maps of x = (δq, δq̇, δτ, δτ̇)
+    qdd = np.hstack([-Minv @ G, Z, Minv, Z])
+    tau_d = np.hstack([Hq, Hv, Z, Z])
+    tau_d_dot = np.hstack([Z, Hq, Z, Z]) + Hv @ qdd
+    tau_d_ddot = Hq @ qdd + Hv @ np.hstack([Z, -Minv @ G, Z, Minv])
+    tau, tau_dot = np.hstack([Z, Z, I, Z]), np.hstack([Z, Z, Z, I])
+    if controller == "singular-perturbation":
+        tau_ddot = -W2 @ (tau - tau_d) - gains.Ks @ tau_dot
+    elif controller == "decoupling":
+        tau_ddot = tau_d_ddot - gains.Ks @ (tau_dot - tau_d_dot) - W2 @ (tau - tau_d)
+    else:
+        raise ValueError(f"unknown controller {controller!r}")
+    return np.vstack([np.hstack([Z, I, Z, Z]), qdd, tau_dot, tau_ddot])
+
+
+def max_real_part(A: np.ndarray) -> float:
+    return float(np.max(np.linalg.eigvals(A).real))
+
+
+@dataclass
+class SPLimit:
+    """The singular-perturbation stability limit over the impedance bandwidth.
+
+    Attributes
+    ----------
+    limit_scale : float or None
+        Largest factor s on the spec's impedance bandwidths for which the SP
+        loop is stable (None if stable over the whole scan).
+    limit_hz : list of float or None
+        ``s · ω_q/2π`` per mode.
+    scales, sp_max_real, decoupling_max_real : lists
+        The scan, for plots (max real part of the closed-loop poles).
+    poles_sp, poles_decoupling : list of list of complex
+        Poles along the scan, as ``[re, im]`` pairs.
+    """
+
+    limit_scale: float | None
+    limit_hz: list | None
+    scales: list = field(default_factory=list)
+    bandwidths_hz: list = field(default_factory=list)
+    sp_max_real: list = field(default_factory=list)
+    decoupling_max_real: list = field(default_factory=list)
+    poles_sp: list = field(default_factory=list)
+    poles_decoupling: list = field(default_factory=list)
+
+    def to_dict(self):
+        return {"limit_scale": self.limit_scale, "limit_hz": self.limit_hz, "scales": self.scales,
+                "bandwidths_hz": self.bandwidths_hz, "sp_max_real": self.sp_max_real,
+                "decoupling_max_real": self.decoupling_max_real, "poles_sp": self.poles_sp,
+                "poles_decoupling": self.poles_decoupling}
+
+
+def sp_stability_limit(robot: RobotModel, make_gains, bandwidth_hz, q_eq, scales=None, tol: float = 1e-6) -> SPLimit:
+    """Largest impedance bandwidth (as a factor on ``bandwidth_hz``) with a stable SP loop.
+
+    Parameters
+    ----------
+    robot : RobotModel
+    make_gains : callable
+        ``make_gains(bandwidths_hz) -> GainSet``: the tuning with the spec's ξ
+        values and torque loop, at the given impedance bandwidths.
+    bandwidth_hz : sequence of float
+        The spec's impedance bandwidths (the scan multiplies them by a factor).
+    q_eq : array_like
+        Rest pose for the linearization.
+    scales : sequence of float, optional
+        Scan of factors (default: 0.05 to 20, log-spaced).
+    """
+    bw = np.atleast_1d(np.asarray(bandwidth_hz, dtype=float))
+    scales = np.geomspace(0.05, 20.0, 121) if scales is None else np.asarray(scales, dtype=float)
+
+    def sp_alpha(s):
+        return max_real_part(linearized_closed_loop(robot, make_gains(s * bw), "singular-perturbation", q_eq))
+
+    out = SPLimit(None, None)
+    for s in scales:
+        g = make_gains(s * bw)
+        A_sp = linearized_closed_loop(robot, g, "singular-perturbation", q_eq)
+        A_dc = linearized_closed_loop(robot, g, "decoupling", q_eq)
+        e_sp, e_dc = np.linalg.eigvals(A_sp), np.linalg.eigvals(A_dc)
+        out.scales.append(float(s))
+        out.bandwidths_hz.append((s * bw).tolist())
+        out.sp_max_real.append(float(e_sp.real.max()))
+        out.decoupling_max_real.append(float(e_dc.real.max()))
+        out.poles_sp.append([[float(z.real), float(z.imag)] for z in e_sp])
+        out.poles_decoupling.append([[float(z.real), float(z.imag)] for z in e_dc])
+    alpha = np.array(out.sp_max_real)
+    if alpha[0] >= 0:
+        out.limit_scale, out.limit_hz = 0.0, [0.0] * bw.size
+        return out
+    unstable = np.flatnonzero(alpha >= 0)
+    if unstable.size == 0:
+        return out
+    lo, hi = float(scales[unstable[0] - 1]), float(scales[unstable[0]])
+    while hi - lo > tol * hi:  # bisection on the first crossing
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if sp_alpha(mid) < 0 else (lo, mid)
+    out.limit_scale = lo
+    out.limit_hz = (lo * bw).tolist()
+    return out
