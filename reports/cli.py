@@ -79,11 +79,17 @@ def default_lyapunov_matrix(robot, gains, q0=None):
     return sim.lyapunov_matrix(robot, gains, np.eye(2 * n) * (1.0 / lam))
 
 
-def _cmd_simulate(args) -> int:
-    cfg = cfgmod.load_config(args.config)
+def _load(path):
+    """Config, robot and gains of a config file (gains checked against the robot)."""
+    cfg = cfgmod.load_config(path)
     robot = cfgmod.build_robot(cfg)
     gains = cfgmod.build_gains(cfg, robot)
     gains.check_dimensions(robot.n, robot.task_dim)
+    return cfg, robot, gains
+
+
+def _cmd_simulate(args) -> int:
+    cfg, robot, gains = _load(args.config)
     scenario = cfgmod.build_scenario(cfg, robot)
     controllers = cfgmod.simulation_controllers(cfg, args.controller)
     results = run_simulations(robot, gains, scenario, controllers)
@@ -109,10 +115,7 @@ def _cmd_simulate(args) -> int:
 def _cmd_certify(args) -> int:
     import verify
 
-    cfg = cfgmod.load_config(args.config)
-    robot = cfgmod.build_robot(cfg)
-    gains = cfgmod.build_gains(cfg, robot)
-    gains.check_dimensions(robot.n, robot.task_dim)
+    cfg, robot, gains = _load(args.config)
     region = cfgmod.build_region(cfg, robot)
     opts = cfgmod.certify_options(cfg)
     cert = verify.certify(robot, gains, region, input_sha256=cfg.sha256, progress=None if not args.quiet else False,
@@ -165,6 +168,10 @@ def _cmd_tune(args) -> int:
     if args.output:
         out = copy.deepcopy(cfg.data)
         out["impedance"] = {"stiffness": gains.Kd.tolist(), "damping": gains.Dd.tolist()}
+        if gains.damping_of_q is not None:  # keep D_d(q): rebuilt from K_d and ξ at every q
+            out["impedance"].update(configuration_dependent_damping=True,
+                                    damping_ratio=np.broadcast_to(np.asarray(kwargs["impedance_damping_ratio"], float),
+                                                                  (robot.task_dim,)).tolist())
         out["torque"] = {"Ks": gains.Ks.tolist(), "Kt": gains.Kt.tolist()}
         out["tuned_from"] = {"impedance": cfg.data.get("impedance", {}), "torque": cfg.data.get("torque", {})}
         if cfg.data.get("robot", {}).get("model") == "urdf" and not str(cfg.data["robot"]["urdf"]).startswith("builtin:"):

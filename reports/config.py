@@ -201,9 +201,24 @@ def build_gains(cfg: Config, robot: sim.RobotModel) -> sim.GainSet:
     imp = cfg.section("impedance")
     tor = cfg.section("torque")
     m, n = robot.task_dim, robot.n
-    return sim.GainSet(gain_matrix(imp, "stiffness", "impedance.stiffness", m),
-                       gain_matrix(imp, "damping", "impedance.damping", m),
-                       gain_matrix(tor, "Ks", "torque.Ks", n), gain_matrix(tor, "Kt", "torque.Kt", n))
+    Kd = gain_matrix(imp, "stiffness", "impedance.stiffness", m)
+    damping_of_q = None
+    cdd = imp.get("configuration_dependent_damping", False)
+    if not isinstance(cdd, bool):
+        raise InputError("impedance.configuration_dependent_damping", "expected true or false")
+    if cdd:  # D_d(q) by double diagonalization with the inertia at q (as `flexcert tune` wrote it)
+        import tuning
+
+        xi = vector(imp, "damping_ratio", "impedance.damping_ratio", m)
+        if np.any(xi <= 0):
+            raise InputError("impedance.damping_ratio", "expected positive numbers")
+
+        def damping_of_q(q, _K=Kd, _xi=xi):
+            return tuning.damping_for_stiffness(_K, tuning.inertia_at(robot, q), _xi)
+
+    return sim.GainSet(Kd, gain_matrix(imp, "damping", "impedance.damping", m),
+                       gain_matrix(tor, "Ks", "torque.Ks", n), gain_matrix(tor, "Kt", "torque.Kt", n),
+                       damping_of_q=damping_of_q)
 
 
 def _trajectory(simsec: dict, m: int):

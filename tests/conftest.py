@@ -39,3 +39,14 @@ UR5_Q0 = np.array([0.0, -1.2, 1.4, -1.6, 1.5, -1.57])
 def torque_gains(robot, wz_hz=20.0, xi_z=0.3) -> tuple[np.ndarray, np.ndarray]:
     wz = 2 * math.pi * wz_hz
     return np.full(robot.n, 2 * xi_z * wz), wz ** 2 - robot.K / robot.B
+
+
+@pytest.fixture
+def ur5_tracking_state(ur5_cartesian):
+    """A UR5 state off the target while tracking (random ẋ_d, ẍ_d), with Cartesian gains."""
+    rng = np.random.default_rng(4)
+    q = np.array([0.1, -1.1, 1.3, -1.5, 1.4, -1.5])
+    v = rng.normal(size=6)
+    xd_jet = np.vstack([ur5_cartesian.task_position(q) + 0.01, rng.normal(size=(2, 6))])
+    gains = sim.GainSet(np.diag([1500.0] * 3 + [60.0] * 3), np.diag([90.0] * 3 + [3.0] * 3), [75.0] * 6, [0.0] * 6)
+    return q, v, xd_jet, gains

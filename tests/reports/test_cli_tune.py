@@ -37,3 +37,27 @@ def test_bad_spec_exits_2(tmp_path, capsys, old, new, field):
     err = capsys.readouterr().err
     assert err.startswith(f"flexcert: error: {field}: ") and err.count("\n") == 1
     assert not (tmp_path / "g.toml").exists()
+
+
+def test_configuration_dependent_damping_survives_tune_output(tmp_path):
+    import numpy as np
+
+    import tuning
+    from reports import config as cfgmod
+
+    text = (EXAMPLES / "planar_2r_spec.toml").read_text().replace(
+        "nominal_q = [0.2, 1.4]", "nominal_q = [0.2, 1.4]\nconfiguration_dependent_damping = true")
+    spec = tmp_path / "spec.toml"
+    spec.write_text(text)
+    gains_file = tmp_path / "gains.toml"
+    assert main(["tune", str(spec), "-o", str(gains_file), "--quiet"]) == 0
+    cfg = cfgmod.load_config(gains_file)
+    robot = cfgmod.build_robot(cfg)
+    gains = cfgmod.build_gains(cfg, robot)
+    assert gains.damping_of_q is not None
+    q = np.array([0.5, 0.9])
+    expected = tuning.damping_for_stiffness(gains.Kd, robot.task_inertia(q), [0.7, 0.7])
+    np.testing.assert_allclose(gains.damping(q), expected, rtol=1e-12)
+    assert not np.allclose(gains.damping(q), gains.Dd)
+    # the certificate then works on samples (no Lipschitz bound on D_d(q)) and the simulator uses D_d(q)
+    assert main(["certify", str(gains_file), "--quiet"]) == 0

@@ -83,14 +83,10 @@ def test_planar_2r_jet_matches_sympy(sympy_planar_2r_cartesian):
         assert err["relative_tau_d_ddot"] < 1e-6
 
 
-def test_tracking_law_equals_the_task_space_form_of_21(ur5_cartesian):
+def test_tracking_law_equals_the_task_space_form_of_21(ur5_cartesian, ur5_tracking_state):
     """g + M q̈_r + C q̇_r − Jᵀ(Dė + Ke) equals g + Jᵀ(Λẍ_d + μẋ_d − Dė − Ke) with Λ, μ of (18)."""
     robot = ur5_cartesian
-    rng = np.random.default_rng(4)
-    q = np.array([0.1, -1.1, 1.3, -1.5, 1.4, -1.5])
-    v = rng.normal(size=6)
-    xd_jet = np.vstack([robot.task_position(q) + 0.01, rng.normal(size=(2, 6))])
-    gains = sim.GainSet(np.diag([1500.0] * 3 + [60.0] * 3), np.diag([90.0] * 3 + [3.0] * 3), [75.0] * 6, [0.0] * 6)
+    q, v, xd_jet, gains = ur5_tracking_state
     tau_d = sim.desired_torque(robot, gains, q, v, xd_jet)
     x, J, _ = robot.kinematics(q)
     e = robot.task_error(x, xd_jet[0])

@@ -31,14 +31,10 @@ def test_erratum_5_8_torque_dynamics_are_second_order():
         assert np.abs(robot.B / robot.K * tau_dot + tau - u).max() > 1e-3   # the printed form
 
 
-def test_erratum_22_damping_acts_on_the_velocity_error(ur5_cartesian):
+def test_erratum_22_damping_acts_on_the_velocity_error(ur5_cartesian, ur5_tracking_state):
     """The ideal loop (z = 0) obeys Λë + (μ + D)ė + Ke = 0 with ė = ẋ − ẋ_d, not (μ + D)ẋ."""
     robot = ur5_cartesian
-    rng = np.random.default_rng(1)
-    q = np.array([0.1, -1.1, 1.3, -1.5, 1.4, -1.5])
-    v = rng.normal(size=6)
-    xd_jet = np.vstack([robot.task_position(q) + 0.02, rng.normal(size=(2, 6))])
-    gains = sim.GainSet(np.diag([1500.0] * 3 + [60.0] * 3), np.diag([90.0] * 3 + [3.0] * 3), [75.0] * 6, [0.0] * 6)
+    q, v, xd_jet, gains = ur5_tracking_state
     tau_d = sim.desired_torque(robot, gains, q, v, xd_jet)
     qdd = robot.forward_dynamics(q, v, tau_d)
     x, J, Jdot = robot.kinematics(q, v, need_dot=True)
