@@ -295,6 +295,7 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
     coverage = coverage_result.coverage
     lam1, lam2 = float(np.min(samples.lam_min)), float(np.max(samples.lam_max))
     region_summary = {"box": region.to_dict(), "samples": int(samples.count), "sigma_floor": sigma_floor,
+                      "samples_data": _figure_samples(robot, gains, samples, Q if lmi.status == "optimal" else None),
                       "sigma_lower": float(np.min(samples.sigma_min)), "lambda_1": lam1, "lambda_2": lam2,
                       "worst": _worst_configurations(samples, margins), "coverage": coverage_result.to_dict()}
     solver = lmi.to_dict()
@@ -304,6 +305,24 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
     return Certificate(certified, coverage, conds, lmi.gamma, A, P, Q, region_summary, solver, rechecks,
                        _guarantees(lmi.gamma, lam1, lam2, coverage, joint_space) if certified else [],
                        robot.describe(), gains.to_dict(), input_sha256, time.perf_counter() - start)
+
+
+#: configurations kept in the JSON for the region figures
+FIGURE_SAMPLES = 2000
+
+
+def _figure_samples(robot, gains, samples: RegionSamples, Q) -> dict:
+    """A subsample (the worst first, then evenly spread) with σ_min(J) and λ_min(N) for the report's figures."""
+    N = samples.count
+    order = np.argsort(samples.sigma_min)
+    keep = np.unique(np.concatenate([order[:50], np.linspace(0, N - 1, min(N, FIGURE_SAMPLES)).astype(int)]))
+    n_min = None
+    if Q is not None:
+        n_min = [float(np.linalg.eigvalsh(N_matrix(gains.damping(samples.q[i]), _jac(robot, samples.q[i]), Q)).min())
+                 for i in keep]
+    margin = None if Q is None else sample_margins(samples.S[keep], Q).tolist()
+    return {"q": samples.q[keep].tolist(), "sigma_min": samples.sigma_min[keep].tolist(), "N_min_eig": n_min,
+            "lmi_margin": margin}
 
 
 def _jac(robot, q):
