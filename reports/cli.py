@@ -35,7 +35,19 @@ def _parser() -> argparse.ArgumentParser:
     c = sub.add_parser("certify", help="certify a gain set: torque loop, region, LMI, exact re-check")
     c.add_argument("config")
     c.add_argument("--json", metavar="F", help="write the certificate JSON")
+    c.add_argument("--html", metavar="F", help="write the HTML report")
+    c.add_argument("--pdf", metavar="F", help="write the PDF report")
+    c.add_argument("--simulate", action="store_true", help="embed the simulations of [simulation] in the JSON "
+                                                           "(implied by --html and --pdf)")
     c.add_argument("--quiet", action="store_true")
+    r = sub.add_parser("report", help="render the HTML/PDF report of a saved certificate JSON")
+    r.add_argument("certificate")
+    r.add_argument("--html", metavar="F")
+    r.add_argument("--pdf", metavar="F")
+    r.add_argument("--quiet", action="store_true")
+    dm = sub.add_parser("demo", help="the paper's single-joint experiment end to end")
+    dm.add_argument("dir", nargs="?", default="flexcert-demo")
+    dm.add_argument("--quiet", action="store_true")
     t = sub.add_parser("tune", help="gains from bandwidth/damping specs; the singular-perturbation limit")
     t.add_argument("spec")
     t.add_argument("-o", "--output", metavar="GAINS.toml", help="write the config with explicit gains")
@@ -120,12 +132,15 @@ def _cmd_certify(args) -> int:
     opts = cfgmod.certify_options(cfg)
     cert = verify.certify(robot, gains, region, input_sha256=cfg.sha256, progress=None if not args.quiet else False,
                           **opts)
-    data = cert.to_dict()
-    data["command"] = "flexcert certify " + str(args.config)
+    from .report_data import report_data
+
+    simulate = bool(args.simulate or args.html or args.pdf)
+    data = report_data(cert, cfg, robot, gains, simulate=simulate, command=args.command_line)
     if args.json:
         write_json(args.json, data)
+    _write_reports(data, args.html, args.pdf)
     if not args.quiet:
-        verdict = "CERTIFIED" if cert.certified else "NOT CERTIFIED"
+        verdict = _colour("CERTIFIED", "32") if cert.certified else _colour("NOT CERTIFIED", "31")
         gamma = f", γ = {cert.gamma:.4g}" if cert.gamma is not None else ""
         print(f"{verdict} (coverage: {cert.coverage}{gamma})")
         for cond in cert.conditions:
@@ -136,6 +151,71 @@ def _cmd_certify(args) -> int:
         print(f"flexcert: not certified: {names}", file=sys.stderr)
         return 1
     return 0
+
+
+def _colour(text: str, code: str) -> str:
+    """ANSI colour, only when stdout is a terminal."""
+    return f"\033[{code}m{text}\033[0m" if sys.stdout.isatty() else text
+
+
+def _write_reports(data: dict, html: str | None, pdf: str | None, figure_dir=None) -> None:
+    from .render import render_html, render_pdf
+
+    if html:
+        atomic_write(html, render_html(data))
+    if pdf:
+        atomic_write(pdf, render_pdf(data, figure_dir=figure_dir))
+
+
+def _cmd_report(args) -> int:
+    from .render import load_certificate
+
+    data = load_certificate(args.certificate)
+    if not (args.html or args.pdf):
+        raise InputError("report", "nothing to write: give --html F and/or --pdf F")
+    _write_reports(data, args.html, args.pdf)
+    if not args.quiet:
+        for path in (args.html, args.pdf):
+            if path:
+                print(f"wrote {path}")
+    return 0 if data["certified"] else 1
+
+
+def _cmd_demo(args) -> int:
+    """Table I → gains → certificate → both controllers simulated → reports, all in DIR."""
+    import warnings
+    from importlib import resources
+    from pathlib import Path
+
+    import tuning
+    import verify
+
+    from .report_data import report_data
+
+    out = Path(args.dir)
+    out.mkdir(parents=True, exist_ok=True)
+    spec_text = (resources.files("reports") / "templates" / "demo_single_joint.toml").read_bytes()
+    cfg = cfgmod.parse_config(spec_text, out / "spec.toml")
+    robot = cfgmod.build_robot(cfg)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", tuning.TuningWarning)
+        gains = cfgmod.build_gains(cfg, robot)
+    cert = verify.certify(robot, gains, cfgmod.build_region(cfg, robot), input_sha256=cfg.sha256,
+                          progress=False if args.quiet else None)
+    data = report_data(cert, cfg, robot, gains, simulate=True, command=args.command_line)
+    paths = {"spec": out / "spec.toml", "certificate": out / "certificate.json", "html": out / "report.html",
+             "pdf": out / "report.pdf"}
+    atomic_write(paths["spec"], spec_text)
+    write_json(paths["certificate"], data)
+    _write_reports(data, str(paths["html"]), str(paths["pdf"]), figure_dir=out)
+    if not args.quiet:
+        sims = {s["controller"]: s for s in data.get("simulation", [])}
+        print(f"{'CERTIFIED' if cert.certified else 'NOT CERTIFIED'}: gamma = {cert.gamma:.4g}, "
+              f"SP limit {data['sp_scan']['limit_hz'][0]:.3f} Hz; decoupling cascade residual "
+              f"{sims['decoupling']['cascade_residual']:.1e}")
+        for p in list(paths.values()) + sorted(out.glob("fig_*.svg")):
+            print(p)
+    return 0 if cert.certified else 1
 
 
 def _cmd_tune(args) -> int:
@@ -200,12 +280,17 @@ def _cmd_tune(args) -> int:
     return 0
 
 
-_COMMANDS = {"simulate": _cmd_simulate, "certify": _cmd_certify, "tune": _cmd_tune}
+_COMMANDS = {"simulate": _cmd_simulate, "certify": _cmd_certify, "tune": _cmd_tune, "report": _cmd_report,
+             "demo": _cmd_demo}
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``flexcert`` console script; returns the exit code."""
+    import shlex
+
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = _parser().parse_args(argv)
+    args.command_line = "flexcert " + shlex.join(argv)
     try:
         return _COMMANDS[args.command](args)
     except InputError as exc:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_write", "write_json", "toolkit_version"]
+__all__ = ["atomic_write", "write_json", "plain_json", "toolkit_version"]
 
 
 def toolkit_version() -> str:
@@ -70,7 +70,12 @@ def _finite(obj):
     return obj
 
 
+def plain_json(obj):
+    """``obj`` as plain JSON data: numpy values converted, NaN and inf replaced by None."""
+    return _finite(json.loads(json.dumps(obj, default=_default)))
+
+
 def write_json(path, obj) -> Path:
     """Write ``obj`` as standard JSON (NaN becomes null), atomically."""
-    text = json.dumps(_finite(json.loads(json.dumps(obj, default=_default))), indent=1, allow_nan=False)
+    text = json.dumps(plain_json(obj), indent=1, allow_nan=False)
     return atomic_write(path, text + "\n")

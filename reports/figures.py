@@ -1,0 +1,160 @@
+"""Figures of a report, drawn from the certificate JSON alone."""
+
+from __future__ import annotations
+
+import io
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+__all__ = ["report_figures", "figure_svg"]
+
+plt.rcParams.update({"font.size": 9, "axes.grid": True, "grid.alpha": 0.3, "svg.fonttype": "path",
+                     "svg.hashsalt": "flexcert", "figure.dpi": 100})
+
+
+def figure_svg(fig) -> str:
+    """An SVG string (no XML prologue) of a figure, deterministic for the same data."""
+    buf = io.StringIO()
+    fig.savefig(buf, format="svg", bbox_inches="tight", metadata={"Date": None, "Creator": None})
+    plt.close(fig)
+    text = buf.getvalue()
+    return text[text.index("<svg"):]
+
+
+def _region(d):
+    data = d["region"].get("samples_data") or {}
+    q = np.asarray(data.get("q", []), dtype=float)
+    if q.shape[0] < 3 or d.get("coverage") == "global":  # nothing to map (J ≡ I everywhere)
+        return None
+    sig = np.asarray(data["sigma_min"], dtype=float)
+    marg = None if data.get("lmi_margin") is None else np.asarray(data["lmi_margin"], dtype=float)
+    n = q.shape[1]
+    panels = 1 if marg is None else 2
+    fig, axes = plt.subplots(1, panels, figsize=(4.2 * panels, 3.3), squeeze=False, constrained_layout=True)
+    axes = axes[0]
+    values = [(sig, r"$\sigma_{\min}(J(q))$")] + ([] if marg is None else
+                                                   [(marg, r"N margin $\lambda_{\min}(2J^TD_dJ-(Q^{-1})_{zz})$")])
+    for ax, (val, title) in zip(axes, values):
+        if n == 2 and np.ptp(q[:, 0]) > 0 and np.ptp(q[:, 1]) > 0:
+            tc = ax.tricontourf(q[:, 0], q[:, 1], val, levels=20, cmap="viridis")
+            fig.colorbar(tc, ax=ax, shrink=0.85)
+            ax.plot(q[:, 0], q[:, 1], ",", color="k", alpha=0.2)
+            ax.set_xlabel("$q_1$ [rad]")
+            ax.set_ylabel("$q_2$ [rad]")
+        elif n == 1 and np.ptp(q[:, 0]) > 0:
+            o = np.argsort(q[:, 0])
+            ax.plot(q[o, 0], val[o])
+            ax.set_xlabel("$q$ [rad]")
+        else:
+            ax.hist(val, bins=40, color="#3b6ea5")
+            ax.set_xlabel("value")
+            ax.set_ylabel("samples")
+        ax.set_title(title, fontsize=9)
+    return fig
+
+
+def _poles(d):
+    sp = d.get("sp_scan")
+    A = np.asarray(d["matrices"]["A"], dtype=float)
+    fig, ax = plt.subplots(figsize=(4.6, 3.4), constrained_layout=True)
+    ev = np.linalg.eigvals(A)
+    ax.plot(ev.real, ev.imag, "s", mfc="none", ms=9, label="torque loop (13): eig A")
+    if sp:
+        for name, mk in (("decoupling", "o"), ("singular-perturbation", "x")):
+            p = np.asarray(sp["poles_at_gains"][name])
+            ax.plot(p[:, 0], p[:, 1], mk, label=f"closed loop, {name}")
+    ax.axvline(0, color="k", lw=0.8)
+    ax.set_xlabel("Re [1/s]")
+    ax.set_ylabel("Im [rad/s]")
+    ax.set_title("Poles (linearized at the nominal pose)", fontsize=9)
+    ax.legend(fontsize=7)
+    return fig
+
+
+def _sp_limit(d):
+    sp = d.get("sp_scan")
+    if not sp:
+        return None
+    bw = np.asarray([b[0] for b in sp["bandwidths_hz"]])
+    fig, ax = plt.subplots(figsize=(4.6, 3.4), constrained_layout=True)
+    ax.plot(bw, sp["sp_max_real"], label="singular perturbation (10)")
+    ax.plot(bw, sp["decoupling_max_real"], label="decoupling (11)")
+    ax.axhline(0, color="k", lw=0.8)
+    if sp.get("limit_hz"):
+        ax.axvline(sp["limit_hz"][0], color="r", ls="--", lw=1, label=f"SP limit {sp['limit_hz'][0]:.3g} Hz")
+    ax.axvline(sp["nominal_bandwidth_hz"], color="g", ls=":", lw=1, label="these gains")
+    ax.set_xscale("log")
+    ax.set_xlabel(r"impedance bandwidth $\omega_q/2\pi$ [Hz]")
+    ax.set_ylabel("max Re(pole) [1/s]")
+    ax.set_title("Stability limit of the singular-perturbation controller", fontsize=9)
+    ax.legend(fontsize=7)
+    return fig
+
+
+def _sim_series(d):
+    sims = d.get("simulation") or []
+    if not sims:
+        return None
+    fig, axes = plt.subplots(len(sims), 2, figsize=(8.4, 2.8 * len(sims)), squeeze=False, constrained_layout=True)
+    for i, s in enumerate(sims):
+        ser = s["series"]
+        t, x = np.asarray(ser["t"]), np.asarray(ser["x"], dtype=float)
+        ax = axes[i, 0]
+        for j in range(x.shape[1]):
+            ax.plot(t, x[:, j], lw=1.3, label=f"$x_{j + 1}$")
+        if "x_ideal" in ser:
+            xi = np.asarray(ser["x_ideal"], dtype=float)
+            for j in range(xi.shape[1]):
+                ax.plot(t[: len(xi)], xi[:, j], "k--", lw=0.9, label="ideal (20)" if j == 0 else None)
+        ax.set_title(f"{s['controller']}: x vs the ideal impedance", fontsize=9)
+        ax.set_xlabel("t [s]")
+        ax.legend(fontsize=7)
+        ax = axes[i, 1]
+        z = np.asarray(ser["z"], dtype=float)
+        for j in range(z.shape[1]):
+            ax.plot(t, z[:, j], lw=1.1, label=f"$z_{j + 1}$")
+        ax.set_title(f"{s['controller']}: torque error z [N m]", fontsize=9)
+        ax.set_xlabel("t [s]")
+        ax.legend(fontsize=7)
+    return fig
+
+
+def _energy(d):
+    sims = d.get("simulation") or []
+    if not sims:
+        return None
+    fig, axes = plt.subplots(1, 2, figsize=(8.4, 3.0), constrained_layout=True)
+    for s in sims:
+        ser = s["series"]
+        t, V = np.asarray(ser["t"]), np.asarray(ser["V_c"], dtype=float)
+        axes[0].plot(t, V, label=s["controller"])
+        axes[1].plot(t, V - V[0], label=f"{s['controller']}: $V_c(t)-V_c(0)$")
+        axes[1].plot(t, ser["supplied_energy"], "--", label=f"{s['controller']}: " + r"$\int \dot e_x^T F_{ext}$")
+    axes[0].set_title("Lyapunov function $V_c$ (28)", fontsize=9)
+    axes[0].set_yscale("symlog", linthresh=1e-9)
+    axes[1].set_title("Passivity balance (29)", fontsize=9)
+    for ax in axes:
+        ax.set_xlabel("t [s]")
+        ax.legend(fontsize=7)
+    return fig
+
+
+_FIGURES = [("region", "Region: σ_min(J) and the N margin over the sampled configurations", _region),
+            ("poles", "Pole map: torque loop and linearized closed loops", _poles),
+            ("sp_limit", "Singular-perturbation stability limit (max real part of the closed-loop poles)", _sp_limit),
+            ("simulation", "Simulation: x against x_ideal and the torque error z (the paper's Figs. 2-4)", _sim_series),
+            ("energy", "Simulation: V_c over time and the passivity energy balance", _energy)]
+
+
+def report_figures(d: dict) -> list[dict]:
+    """``[{"key", "caption", "svg"}]`` for every figure the data allows, in report order."""
+    out = []
+    for key, caption, make in _FIGURES:
+        fig = make(d)
+        if fig is not None:
+            out.append({"key": key, "caption": caption, "svg": figure_svg(fig)})
+    return out

@@ -1,0 +1,108 @@
+"""Everything a report shows, gathered into the certificate JSON (the JSON is the source of truth)."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from datetime import datetime, timezone
+
+import numpy as np
+
+import sim
+
+__all__ = ["nominal_pose", "sp_scan", "simulation_data", "report_data", "SERIES_POINTS"]
+
+#: points kept per simulated time series in the JSON
+SERIES_POINTS = 400
+
+
+def nominal_pose(cfg, robot) -> np.ndarray:
+    """Pose for linearizations: the spec's nominal_q, else the simulation's q0, else the region's centre."""
+    imp = cfg.data.get("impedance", {}) if cfg else {}
+    for sec, key in ((imp, "nominal_q"), (cfg.data.get("simulation", {}) if cfg else {}, "q0")):
+        if isinstance(sec, dict) and key in sec:
+            return np.asarray(sec[key], dtype=float).reshape(-1)
+    reg = cfg.data.get("region", {}) if cfg else {}
+    if isinstance(reg, dict) and "q_min" in reg and "q_max" in reg:
+        return 0.5 * (np.asarray(reg["q_min"], float) + np.asarray(reg["q_max"], float))
+    return np.zeros(robot.n)
+
+
+def sp_scan(robot, gains, q_nom) -> dict:
+    """The SP stability limit, scanning the impedance bandwidth with ξ kept (K_d·s², D_d·s)."""
+    import tuning
+
+    H = tuning.inertia_at(robot, q_nom)
+    lam = np.linalg.eigvals(np.linalg.solve(H, gains.Kd)).real
+    f0 = float(np.sqrt(max(lam.max(), 1e-12)) / (2 * math.pi))
+
+    def make(bw):
+        s = float(np.atleast_1d(bw)[0]) / f0
+        return sim.GainSet(gains.Kd * s * s, gains.Dd * s, gains.Ks, gains.Kt)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        lim = tuning.sp_stability_limit(robot, make, [f0], q_nom)
+    out = lim.to_dict()
+    out["nominal_bandwidth_hz"] = f0
+    out["nominal_q"] = np.asarray(q_nom).tolist()
+    A = tuning.linearized_closed_loop(robot, gains, "decoupling", q_nom)
+    B = tuning.linearized_closed_loop(robot, gains, "singular-perturbation", q_nom)
+    out["poles_at_gains"] = {"decoupling": [[float(p.real), float(p.imag)] for p in np.linalg.eigvals(A)],
+                             "singular-perturbation": [[float(p.real), float(p.imag)] for p in np.linalg.eigvals(B)],
+                             "torque_loop": [[float(p.real), float(p.imag)] for p in
+                                             np.linalg.eigvals(sim.torque_loop_matrix(robot, gains))]}
+    return out
+
+
+def _downsample(arr, k):
+    arr = np.asarray(arr)
+    if len(arr) <= k:
+        return arr
+    idx = np.unique(np.linspace(0, len(arr) - 1, k).astype(int))
+    return arr[idx]
+
+
+def simulation_data(robot, gains, scenario, P) -> list[dict]:
+    """Both controllers simulated, with the claim checks and downsampled series."""
+    from .cli import default_lyapunov_matrix, run_simulations
+
+    if P is None:
+        P = default_lyapunov_matrix(robot, gains, scenario.q0)
+    out = []
+    for res in run_simulations(robot, gains, scenario, list(sim.CONTROLLERS), P=P):
+        V = sim.lyapunov_function(res, P)
+        series = {"t": res.t, "x": res.x, "x_d": res.x_d, "z": res.z, "V_c": V, "supplied_energy": res.supplied_energy}
+        if res.x_ideal is not None:
+            series["x_ideal"] = res.x_ideal[: len(res.t)]
+        d = res.summary()
+        d["series"] = {k: _downsample(v, SERIES_POINTS).tolist() for k, v in series.items()}
+        out.append(d)
+    return out
+
+
+def report_data(cert, cfg=None, robot=None, gains=None, *, simulate: bool = True, command: str | None = None,
+                timestamp: str | None = None) -> dict:
+    """The certificate JSON with the report's extra data (SP scan, simulations, provenance)."""
+    import control
+    import cvxpy
+    import pinocchio
+
+    d = cert.to_dict()
+    d["generated"] = timestamp or datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
+    d["command"] = command
+    d["versions"] = {"flexcert": d["toolkit_version"], "numpy": np.__version__, "cvxpy": cvxpy.__version__,
+                     "clarabel": d["solver"].get("solver_version", ""), "control": control.__version__,
+                     "pinocchio": pinocchio.__version__}
+    if robot is not None and gains is not None:
+        q_nom = nominal_pose(cfg, robot)
+        d["sp_scan"] = sp_scan(robot, gains, q_nom)
+        if simulate and cfg is not None and "simulation" in cfg.data:
+            from . import config as cfgmod
+
+            scenario = cfgmod.build_scenario(cfg, robot)
+            P = None if cert.P is None else np.asarray(cert.P)
+            d["simulation"] = simulation_data(robot, gains, scenario, P)
+    from .output import plain_json
+
+    return plain_json(d)

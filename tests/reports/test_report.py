@@ -1,0 +1,138 @@
+"""Reports a reviewer reads: HTML (checked in headless Chromium) and PDF (checked with poppler)."""
+
+import json
+import os
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from reports.cli import main
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+IN_CI = os.environ.get("CI") == "true"
+
+
+def need(tool):
+    if shutil.which(tool) is None:
+        if IN_CI:
+            pytest.fail(f"{tool} is missing: .ci/run must install it")
+        pytest.skip(f"{tool} not installed")
+
+
+@pytest.fixture(scope="module")
+def certified_report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    paths = {k: out / f"report.{k}" for k in ("json", "html", "pdf")}
+    code = main(["certify", str(EXAMPLES / "single_joint.toml"), "--json", str(paths["json"]), "--html",
+                 str(paths["html"]), "--pdf", str(paths["pdf"]), "--quiet"])
+    assert code == 0
+    return paths
+
+
+@pytest.fixture(scope="module")
+def refused_report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("refused")
+    cfg = out / "singular.toml"
+    cfg.write_text((EXAMPLES / "planar_2r.toml").read_text().replace("q_min = [-0.6, 0.6]", "q_min = [-0.6, -0.3]"))
+    html = out / "report.html"
+    assert main(["certify", str(cfg), "--html", str(html), "--quiet"]) == 1
+    return html
+
+
+def chromium(*args, timeout=90):
+    profile = subprocess.run(["mktemp", "-d"], capture_output=True, text=True).stdout.strip()
+    cmd = ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+           "--disable-background-networking", "--disable-component-update", "--disable-sync",
+           f"--user-data-dir={profile}", "--enable-logging=stderr", "--v=0", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+
+
+def test_html_renders_in_chromium(certified_report, tmp_path):
+    need("chromium")
+    url = certified_report["html"].resolve().as_uri()
+    shot = tmp_path / "shot.png"
+    proc = chromium("--window-size=1000,1400", f"--screenshot={shot}", url)
+    assert shot.exists() and shot.stat().st_size > 20_000
+    from PIL import Image
+
+    img = Image.open(shot).convert("RGB")
+    colours = img.getcolors(maxcolors=1 << 20)
+    assert colours is not None and len(colours) > 50                  # not a blank page
+    assert any(abs(r - 0x1e) < 8 and abs(g - 0x7b) < 8 and abs(b - 0x34) < 8 for _, (r, g, b) in colours)  # green banner
+    assert "Uncaught" not in proc.stderr and not re.search(r"CONSOLE\(\d+\)", proc.stderr)
+    dom = chromium("--dump-dom", url).stdout
+    assert 'id="verdict"' in dom and "CERTIFIED" in dom and "NOT CERTIFIED" not in dom
+
+
+def test_html_is_self_contained(certified_report):
+    html = certified_report["html"].read_text()
+    assert "<svg" in html and html.count("<figure") >= 4
+    assert not re.search(r"""(src|href)=["']?(https?:)?//""", html)      # no network resources
+    assert "<script" not in html and 'name="viewport"' in html
+
+
+def test_pdf_has_pages_with_their_figures(certified_report, tmp_path):
+    need("pdftoppm")
+    pdf = certified_report["pdf"]
+    info = subprocess.run(["pdfinfo", str(pdf)], capture_output=True, text=True).stdout
+    pages = int(re.search(r"Pages:\s+(\d+)", info).group(1))
+    assert pages >= 4
+    figure_pages = []
+    for p in range(1, pages + 1):
+        text = subprocess.run(["pdftotext", "-f", str(p), "-l", str(p), str(pdf), "-"], capture_output=True,
+                              text=True).stdout
+        assert re.search(rf"page {p} / {pages}", text)                   # page numbers
+        figure_pages += [(p, int(n)) for n in re.findall(r"Figure (\d+):", text)]
+    assert [n for _, n in figure_pages] == list(range(1, len(figure_pages) + 1)) and len(figure_pages) >= 4
+    subprocess.run(["pdftoppm", "-r", "40", "-png", str(pdf), str(tmp_path / "pg")], check=True)
+    from PIL import Image
+
+    for p, _ in figure_pages:       # a page that carries a figure is drawn on, not blank
+        import numpy as np
+
+        img = np.asarray(Image.open(sorted(tmp_path.glob("pg-*.png"))[p - 1]).convert("L"))
+        assert (img < 200).mean() > 0.02
+    text1 = subprocess.run(["pdftotext", "-f", "1", "-l", "1", str(pdf), "-"], capture_output=True, text=True).stdout
+    assert "CERTIFIED" in text1 and "Guarantees" in text1
+
+
+def test_report_from_saved_json_reproduces_the_html(certified_report, tmp_path):
+    again = tmp_path / "again.html"
+    assert main(["report", str(certified_report["json"]), "--html", str(again), "--quiet"]) == 0
+    assert again.read_bytes() == certified_report["html"].read_bytes()
+
+
+def test_not_certified_banner_and_failed_condition_first(refused_report):
+    html = refused_report.read_text()
+    assert re.search(r'class="banner fail".*?NOT CERTIFIED', html, re.S)
+    table = html[html.index('id="conditions"'):]
+    rows = re.findall(r"<tr( class=\"[^\"]*\")?><td>([^<]+)</td>", table)
+    assert rows[0] == (' class="failed"', "jacobian_nonsingular")
+
+
+@pytest.mark.parametrize("content, message", [
+    ("{not json", "flexcert: error: certificate: not valid JSON"),
+    (json.dumps({"format": "flexcert-certificate/99"}), "flexcert: error: certificate.format: expected flexcert-certificate/1"),
+    (json.dumps({"hello": 1}), "flexcert: error: certificate.format: missing"),
+])
+def test_corrupt_or_wrong_version_json_exits_2(tmp_path, capsys, content, message):
+    bad = tmp_path / "bad.json"
+    bad.write_text(content)
+    out = tmp_path / "r.html"
+    assert main(["report", str(bad), "--html", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(message) and err.count("\n") == 1
+    assert not out.exists()
+
+
+def test_demo_writes_everything(tmp_path, capsys):
+    assert main(["demo", str(tmp_path / "demo")]) == 0
+    out = capsys.readouterr().out
+    for name in ("certificate.json", "report.html", "report.pdf", "fig_simulation.svg", "fig_sp_limit.svg"):
+        assert (tmp_path / "demo" / name).exists() and str(tmp_path / "demo" / name) in out
+    d = json.loads((tmp_path / "demo" / "certificate.json").read_text())
+    assert d["certified"] and 3.5 < d["sp_scan"]["limit_hz"][0] < 6.0
+    assert {s["controller"] for s in d["simulation"]} == {"decoupling", "singular-perturbation"}
