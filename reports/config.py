@@ -57,12 +57,10 @@ class Config:
 
 def load_config(path) -> Config:
     """Read and parse a TOML config file."""
+    from .output import read_input
+
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise InputError("config", f"cannot read {path}: {exc.strerror or exc}") from None
-    return parse_config(raw, path)
+    return parse_config(read_input(path, "config"), path)
 
 
 def parse_config(raw: bytes | str, path: Path | None = None) -> Config:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_write", "write_json", "plain_json", "toolkit_version"]
+__all__ = ["atomic_write", "write_json", "plain_json", "read_input", "toolkit_version"]
 
 
 def toolkit_version() -> str:
@@ -20,6 +20,17 @@ def toolkit_version() -> str:
         return version("flexcert")
     except PackageNotFoundError:  # running from a source tree
         return "0+unknown"
+
+
+def read_input(path, field: str) -> bytes:
+    """The bytes of an input file; an unreadable file is an input error naming ``field``."""
+    from sim import InputError
+
+    path = Path(path)
+    try:
+        return path.read_bytes()
+    except OSError as exc:
+        raise InputError(field, f"cannot read {path}: {exc.strerror or exc}") from None
 
 
 def atomic_write(path, data: bytes | str, writer=None) -> Path:

@@ -34,13 +34,11 @@ ASSUMPTIONS = [
 
 def load_certificate(path) -> dict:
     """Read a certificate JSON, checking its format version."""
-    path = Path(path)
+    from .output import read_input
+
+    raw = read_input(path, "certificate")
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise InputError("certificate", f"cannot read {path}: {exc.strerror or exc}") from None
-    try:
-        d = json.loads(text)
+        d = json.loads(raw.decode("utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise InputError("certificate", f"not valid JSON: {exc}") from None
     if not isinstance(d, dict) or "format" not in d:
