@@ -66,6 +66,8 @@ def run_simulations(robot, gains, scenario, controllers, P=None) -> list[dict]:
     """Simulate each controller and add the claim checks to its summary."""
     out = []
     for name in controllers:
+        if sys.stderr.isatty():
+            print(f"simulating ({name}) ...", file=sys.stderr, flush=True)
         res = sim.simulate(robot, gains, name, scenario)
         res.metrics["cascade_residual"] = sim.cascade_residual(res, robot, gains).residual
         if P is None:

@@ -9,6 +9,7 @@ rational arithmetic.
 from __future__ import annotations
 
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 
@@ -238,8 +239,18 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
     lmi = LMIResult("not_run", None, None, None, message="not run: an earlier condition failed")
     backoff = 0.0 if global_case else float(region_backoff)
     gamma_inf = None
+    show = sys.stderr.isatty() if progress is None else bool(progress)
+
+    def report_round(rounds, blocks, status):
+        if show:
+            print(f"\rLMI: constraint-generation round {rounds}, {blocks} block(s), {status}   ", end="",
+                  file=sys.stderr, flush=True)
+
     if prerequisites_ok:
-        lmi = solve_lmi(A, samples.S, gains.Kd, margin=margin, max_iters=max_iters, backoff=backoff)
+        lmi = solve_lmi(A, samples.S, gains.Kd, margin=margin, max_iters=max_iters, backoff=backoff,
+                        progress=report_round)
+        if show:
+            print(file=sys.stderr)
         if backoff > 0 and lmi.status == "optimal":
             gamma_inf = solve_lmi(A, samples.S, gains.Kd, margin=margin, max_iters=max_iters,
                                   initial=lmi.critical).gamma
