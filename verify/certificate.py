@@ -174,7 +174,8 @@ def _guarantees(gamma, lam1, lam2, coverage, joint_space) -> list[str]:
         "Error bound: ‖e_x(t)‖ ≤ sqrt(2 V_c(0) / λ_min(K_d)) for all t ≥ 0.",
         f"Torque-error gain: starting at rest on the target with torque error z₀, ‖e_x(t)‖ ≤ γ ‖z₀‖ with "
         f"γ = {gamma:.6g} (m or rad per N m)." if gamma is not None else "Torque-error gain: not available.",
-        f"Task inertia bounds used by V_c: λ₁ = {lam1:.6g}, λ₂ = {lam2:.6g}.",
+        f"Task inertia bounds used by V_c: λ₁ = {lam1:.6g}, λ₂ = {lam2:.6g} (measured at the samples; over a "
+        f"compact region with J nonsingular Λ is bounded above and below by continuity).",
     ]
 
 
