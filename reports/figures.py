@@ -96,31 +96,12 @@ def _sp_limit(d):
 
 
 def _sim_series(d):
+    from .plots import simulation_figure
+
     sims = d.get("simulation") or []
     if not sims:
         return None
-    fig, axes = plt.subplots(len(sims), 2, figsize=(8.4, 2.8 * len(sims)), squeeze=False, constrained_layout=True)
-    for i, s in enumerate(sims):
-        ser = s["series"]
-        t, x = np.asarray(ser["t"]), np.asarray(ser["x"], dtype=float)
-        ax = axes[i, 0]
-        for j in range(x.shape[1]):
-            ax.plot(t, x[:, j], lw=1.3, label=f"$x_{j + 1}$")
-        if "x_ideal" in ser:
-            xi = np.asarray(ser["x_ideal"], dtype=float)
-            for j in range(xi.shape[1]):
-                ax.plot(t[: len(xi)], xi[:, j], "k--", lw=0.9, label="ideal (20)" if j == 0 else None)
-        ax.set_title(f"{s['controller']}: x vs the ideal impedance", fontsize=9)
-        ax.set_xlabel("t [s]")
-        ax.legend(fontsize=7)
-        ax = axes[i, 1]
-        z = np.asarray(ser["z"], dtype=float)
-        for j in range(z.shape[1]):
-            ax.plot(t, z[:, j], lw=1.1, label=f"$z_{j + 1}$")
-        ax.set_title(f"{s['controller']}: torque error z [N m]", fontsize=9)
-        ax.set_xlabel("t [s]")
-        ax.legend(fontsize=7)
-    return fig
+    return simulation_figure([s["series"] for s in sims], labels=[s["controller"] for s in sims])
 
 
 def _energy(d):

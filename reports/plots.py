@@ -20,7 +20,7 @@ def simulation_figure(results, labels=None):
 
     Parameters
     ----------
-    results : list of SimResult or of their ``to_dict()["series"]``
+    results : list of SimResult, or of series dicts (``t``, ``x``, ``z``, optional ``x_ideal``)
     labels : list of str, optional
         Controller names (taken from the results by default).
 
