@@ -266,8 +266,8 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
         conds.append(definiteness_condition("lyapunov_P_positive", P, "P ≻ 0 (float64 re-check)"))
         conds.append(definiteness_condition("lyapunov_Q_positive", Q, "Q = −(AᵀP + PA) ≻ 0 (float64 re-check)"))
         margins = sample_margins(samples.S, Q)
-        tol = max(float_tolerance(S) for S in samples.S[np.argsort(margins)[:EXACT_WORST]])
         worst = np.argsort(margins)[:EXACT_WORST]
+        tol = max(float_tolerance(S) for S in samples.S[worst])
         n_eigs = [float(np.linalg.eigvalsh(N_matrix(gains.damping(samples.q[i]), _jac(robot, samples.q[i]), Q)).min())
                   for i in worst]
         conds.append(Condition("N_positive_on_samples", bool(margins.min() > tol), float(margins.min()), tol,

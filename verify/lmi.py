@@ -138,7 +138,7 @@ def joint_space_lyapunov_bound(A: np.ndarray, S: np.ndarray) -> np.ndarray:
     return 0.5 * (P + P.T)
 
 
-def _solve_sdp(A_s, S_list, Kd_min, margin, max_iters, verbose=False):
+def _solve_sdp(A_s, S_list, margin, max_iters, verbose=False):
     """One SDP in scaled coordinates on the given blocks. Returns (status, P̃, t, iters, message)."""
     m = A_s.shape[0]
     n = m // 2
@@ -220,8 +220,7 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
     version = getattr(clarabel, "__version__", "")
     while True:
         rounds += 1
-        status, Ps, t, iters, msg = _solve_sdp(A_s, [S[i] / (1.0 + backoff) for i in active], kd_min, margin,
-                                               max_iters)
+        status, Ps, t, iters, msg = _solve_sdp(A_s, [S[i] / (1.0 + backoff) for i in active], margin, max_iters)
         total_iters += iters
         if progress:
             progress(rounds, len(active), status)

@@ -65,10 +65,9 @@ def _fixed_points(region: Region) -> np.ndarray:
 
 def sample_region(region: Region, chunk: int = 4096):
     """Yield chunks of configurations: the centre, the corners, then scrambled Sobol points."""
-    n = region.n
     lo, hi = region.q_min, region.q_max
     yield _fixed_points(region)
-    sobol = qmc.Sobol(d=n, scramble=True, seed=region.seed)
+    sobol = qmc.Sobol(d=region.n, scramble=True, seed=region.seed)
     left = region.samples
     while left > 0:
         m = min(chunk, left)
