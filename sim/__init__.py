@@ -6,7 +6,7 @@ from .robots import (RobotModel, DynamicsTerms, SingleJoint, PlanarChain, UrdfRo
 from .gains import GainSet, as_matrix
 from .scenarios import (ConstantTarget, RestToRest, Sinusoid, NoForce, ConstantForce, SmoothRandomForce,
                         PassiveWall, Scenario)
-from .control import (desired_torque, external_torque, compensation, singular_perturbation_torque_control,
+from .control import (desired_torque, desired_torque_batch, external_torque, compensation, singular_perturbation_torque_control,
                       decoupling_torque_control, torque_loop_matrix, TorqueJet, desired_torque_jet,
                       desired_torque_jet_error)
 from .simulate import CONTROLLERS, SimResult, simulate, simulate_ideal, initial_state
@@ -21,7 +21,7 @@ __all__ = [
     "GainSet", "as_matrix",
     "ConstantTarget", "RestToRest", "Sinusoid", "NoForce", "ConstantForce", "SmoothRandomForce", "PassiveWall",
     "Scenario",
-    "desired_torque", "external_torque", "compensation", "singular_perturbation_torque_control",
+    "desired_torque", "desired_torque_batch", "external_torque", "compensation", "singular_perturbation_torque_control",
     "decoupling_torque_control", "torque_loop_matrix", "TorqueJet", "desired_torque_jet", "desired_torque_jet_error",
     "CONTROLLERS", "SimResult", "simulate", "simulate_ideal", "initial_state",
     "CascadeCheck", "LyapunovCheck", "PassivityCheck", "ConvergenceCheck", "predicted_torque_error",

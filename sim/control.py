@@ -30,6 +30,7 @@ from .robots import RobotModel
 
 __all__ = [
     "desired_torque",
+    "desired_torque_batch",
     "external_torque",
     "compensation",
     "singular_perturbation_torque_control",
@@ -64,16 +65,26 @@ def desired_torque(robot: RobotModel, gains: GainSet, q: np.ndarray, v: np.ndarr
     -------
     ndarray (n,)
     """
+    q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
+    return desired_torque_batch(robot, gains, q[None], v[None], np.asarray(xd_jet)[None, :3], constant_target)[0]
+
+
+def desired_torque_batch(robot: RobotModel, gains: GainSet, qs: np.ndarray, vs: np.ndarray, xd_jets: np.ndarray,
+                         constant_target: bool = False) -> np.ndarray:
+    """:func:`desired_torque` (21) at many states at once: ``qs, vs`` (P, n), ``xd_jets`` (P, 3, m)."""
     tracking = not constant_target
-    terms = robot.dynamics_terms(q, v, full=tracking)
-    e = robot.task_error(terms.x, xd_jet[0])
-    edot = terms.J @ v - xd_jet[1]
-    tau_d = terms.g - terms.J.T @ (gains.damping(q) @ edot + gains.Kd @ e)
+    terms = robot.dynamics_terms_batch(qs, vs, full=tracking)
+    J = terms.J
+    e = robot.task_error(terms.x, xd_jets[:, 0])
+    edot = np.einsum("pij,pj->pi", J, vs) - xd_jets[:, 1]
+    D = gains.damping_batch(qs)
+    wrench = (edot @ D.T if D.ndim == 2 else np.einsum("pij,pj->pi", D, edot)) + e @ gains.Kd.T
+    tau_d = terms.g - np.einsum("pji,pj->pi", J, wrench)
     if tracking:
-        Jinv = np.linalg.inv(terms.J)
-        qr_dot = Jinv @ xd_jet[1]
-        qr_ddot = Jinv @ (xd_jet[2] - terms.Jdot @ qr_dot)
-        tau_d = tau_d + terms.M @ qr_ddot + terms.C @ qr_dot
+        Jinv = np.linalg.inv(J)
+        qr_dot = np.einsum("pij,pj->pi", Jinv, xd_jets[:, 1])
+        qr_ddot = np.einsum("pij,pj->pi", Jinv, xd_jets[:, 2] - np.einsum("pij,pj->pi", terms.Jdot, qr_dot))
+        tau_d = tau_d + np.einsum("pij,pj->pi", terms.M, qr_ddot) + np.einsum("pij,pj->pi", terms.C, qr_dot)
     return tau_d
 
 
@@ -159,8 +170,9 @@ def desired_torque_jet(robot: RobotModel, gains: GainSet, trajectory, force, t: 
                        v: np.ndarray, tau: np.ndarray, tau_dot: np.ndarray, step_scale: float = 1.0) -> TorqueJet:
     """``τ_d``, ``τ̇_d`` and ``τ̈_d`` of (21) along the motion, for the decoupling controller (11).
 
-    Method: with ``q̈`` from (1), ``q⃛`` is the derivative at ``s = 0`` of
-    ``s ↦ q̈(q + q̇s + q̈s²/2, q̇ + q̈s, τ + τ̇s, t + s)``; then ``τ̇_d`` and
+    Method: with ``q̈`` from (1), ``q⃛`` comes from the model's analytic ABA
+    derivatives when it has them (URDF, no external force), else it is the
+    derivative at ``s = 0`` of ``s ↦ q̈(q + q̇s + q̈s²/2, q̇ + q̈s, τ + τ̇s, t + s)``; then ``τ̇_d`` and
     ``τ̈_d`` are the first two derivatives at ``s = 0`` of
     ``s ↦ τ_d(q(s), q̇(s), x_d(s))`` on the cubic Taylor arc
     ``q(s) = q + q̇s + q̈s²/2 + q⃛s³/6`` and the quartic Taylor polynomial
@@ -186,33 +198,35 @@ def desired_torque_jet(robot: RobotModel, gains: GainSet, trajectory, force, t: 
     tau_ext, F_ext = external_torque(robot, force, t, q, v)
     qdd = robot.forward_dynamics(q, v, tau + tau_ext)
 
-    def accel(s):
-        qs = q + v * s + 0.5 * qdd * s * s
-        vs = v + qdd * s
-        ext = external_torque(robot, force, t + s, qs, vs)[0] if has_force else tau_ext
-        return robot.forward_dynamics(qs, vs, tau + tau_dot * s + ext)
-
     rate_force = float(getattr(force, "rate", 0.0))
     rate_traj = float(getattr(trajectory, "rate", 0.0))
     vmax = float(np.max(np.abs(v))) if v.size else 0.0
-    h = step_scale * _STEP_ACCEL * _time_scale(vmax, float(np.sqrt(np.max(np.abs(qdd)))), rate_force, rate_traj)
-    qddd = (accel(-2 * h) - 8 * accel(-h) + 8 * accel(h) - accel(2 * h)) / (12 * h)
+    accel_rate = float(np.sqrt(np.max(np.abs(qdd))))
+    qddd = None if has_force else robot.forward_dynamics_rate(q, v, tau + tau_ext, qdd, tau_dot)
+    if qddd is None:
+        # q⃛ as the derivative of q̈ along the quadratic arc (the force may depend on the state)
+        def accel(s):
+            qs = q + v * s + 0.5 * qdd * s * s
+            vs = v + qdd * s
+            ext = external_torque(robot, force, t + s, qs, vs)[0] if has_force else tau_ext
+            return robot.forward_dynamics(qs, vs, tau + tau_dot * s + ext)
+
+        h = step_scale * _STEP_ACCEL * _time_scale(vmax, accel_rate, rate_force, rate_traj)
+        qddd = (accel(-2 * h) - 8 * accel(-h) + 8 * accel(h) - accel(2 * h)) / (12 * h)
 
     xd = trajectory.jet(t)  # x_d, ẋ_d, ẍ_d, x_d⁽³⁾, x_d⁽⁴⁾ (exact)
-
-    def torque(s):
-        qs = q + s * (v + s * (0.5 * qdd + s * qddd / 6.0))
-        vs = v + s * (qdd + 0.5 * s * qddd)
-        # the desired trajectory enters through its Taylor polynomial at t, exact to the order
-        # that τ̈_d needs (this is why x_d must be C⁴), and smooth even where x_d⁽⁵⁾ jumps
-        xs = np.array([xd[0] + s * (xd[1] + s * (xd[2] / 2 + s * (xd[3] / 6 + s * xd[4] / 24))),
-                       xd[1] + s * (xd[2] + s * (xd[3] / 2 + s * xd[4] / 6)),
-                       xd[2] + s * (xd[3] + s * xd[4] / 2)])
-        return desired_torque(robot, gains, qs, vs, xs, constant)
-
-    H = step_scale * _STEP_TORQUE * _time_scale(vmax, float(np.sqrt(np.max(np.abs(qdd)))),
-                                                float(np.cbrt(np.max(np.abs(qddd)))), rate_force, rate_traj)
-    f0, fp1, fm1, fp2, fm2 = torque(0.0), torque(H), torque(-H), torque(2 * H), torque(-2 * H)
+    H = step_scale * _STEP_TORQUE * _time_scale(vmax, accel_rate, float(np.cbrt(np.max(np.abs(qddd)))),
+                                                rate_force, rate_traj)
+    # the five stencil points s = 0, H, −H, 2H, −2H in one batch; the desired trajectory enters through its
+    # Taylor polynomial at t, exact to the order that τ̈_d needs (this is why x_d must be C⁴), and smooth even
+    # where x_d⁽⁵⁾ jumps
+    s = np.array([0.0, H, -H, 2 * H, -2 * H])[:, None]
+    qs = q + s * (v + s * (0.5 * qdd + s * qddd / 6.0))
+    vs = v + s * (qdd + 0.5 * s * qddd)
+    xs = np.stack([xd[0] + s * (xd[1] + s * (xd[2] / 2 + s * (xd[3] / 6 + s * xd[4] / 24))),
+                   xd[1] + s * (xd[2] + s * (xd[3] / 2 + s * xd[4] / 6)),
+                   xd[2] + s * (xd[3] + s * xd[4] / 2)], axis=1)
+    f0, fp1, fm1, fp2, fm2 = desired_torque_batch(robot, gains, qs, vs, xs, constant)
     d1 = (fm2 - 8 * fm1 + 8 * fp1 - fp2) / (12 * H)
     d2 = (-fm2 + 16 * fm1 - 30 * f0 + 16 * fp1 - fp2) / (12 * H * H)
     return TorqueJet(f0, d1, d2, qdd, qddd, tau_ext, F_ext, H)

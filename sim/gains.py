@@ -79,6 +79,12 @@ class GainSet:
             return self.Dd
         return np.asarray(self.damping_of_q(q), dtype=float)
 
+    def damping_batch(self, qs: np.ndarray) -> np.ndarray:
+        """``D_d`` at many configurations: (m, m) when constant, else (N, m, m)."""
+        if self.damping_of_q is None:
+            return self.Dd
+        return np.array([self.damping(q) for q in qs])
+
     def check_dimensions(self, n: int, m: int) -> None:
         """Raise :class:`InputError` unless the gains fit a robot with n joints and task dimension m."""
         for name, mat, size in (("impedance.stiffness", self.Kd, m), ("impedance.damping", self.Dd, m),

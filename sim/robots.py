@@ -129,6 +129,16 @@ class RobotModel:
             return np.array(q, dtype=float), np.eye(self.n), (np.zeros((self.n, self.n)) if need_dot else None)
         return self._cartesian_kinematics(q, v, need_dot)
 
+    def dynamics_terms_batch(self, qs: np.ndarray, vs: np.ndarray, full: bool = True) -> DynamicsTerms:
+        """:meth:`dynamics_terms` at many states, stacked along a leading axis."""
+        terms = [self.dynamics_terms(q, v, full) for q, v in zip(qs, vs)]
+        stack = lambda name: None if getattr(terms[0], name) is None else np.array([getattr(t, name) for t in terms])  # noqa: E731
+        return DynamicsTerms(stack("M"), stack("C"), stack("g"), stack("x"), stack("J"), stack("Jdot"))
+
+    def forward_dynamics_rate(self, q, v, tau, qddot, tau_rate):
+        """Exact ``q⃛ = d/dt q̈`` given ``τ̇`` (including τ̇_ext), or None when the model has no analytic form."""
+        return None
+
     def kinematics_batch(self, qs: np.ndarray):
         """``(x, J)`` for many configurations at once: arrays (N, m) and (N, m, n)."""
         kin = [self.kinematics(q) for q in qs]
@@ -512,6 +522,68 @@ class UrdfRobot(RobotModel):
         J = Jw.copy()
         J[:, 3:] = Tinv @ Jw[:, 3:]
         return np.concatenate([p, np.stack([alpha, beta, gamma], axis=1)], axis=1), J
+
+    def forward_dynamics_rate(self, q, v, tau, qddot, tau_rate):
+        """``q⃛ = ∂q̈/∂q q̇ + ∂q̈/∂q̇ q̈ + M⁻¹ τ̇`` from Pinocchio's analytic ABA derivatives."""
+        pin = self._pin
+        pin.computeABADerivatives(self.model, self.data, np.asarray(q, float), np.asarray(v, float), np.asarray(tau, float))
+        return self.data.ddq_dq @ v + self.data.ddq_dv @ qddot + self.data.Minv @ tau_rate
+
+    def dynamics_terms_batch(self, qs, vs, full=True):
+        """Pinocchio at each state into preallocated arrays, then the Euler conversion vectorised."""
+        if self.task == "joint":
+            return super().dynamics_terms_batch(qs, vs, full)
+        pin, model, data, fid = self._pin, self.model, self.data, self._frame
+        P, n = qs.shape[0], self.n
+        frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        Jw, Rs, p, g = np.empty((P, 6, n)), np.empty((P, 3, 3)), np.empty((P, 3)), np.empty((P, n))
+        M = C = Jwd = None
+        if full:
+            M, C, Jwd = np.empty((P, n, n)), np.empty((P, n, n)), np.empty((P, 6, n))
+        for i in range(P):
+            q = qs[i]
+            if full:
+                pin.computeJointJacobiansTimeVariation(model, data, q, vs[i])
+            else:
+                pin.computeJointJacobians(model, data, q)
+            pin.updateFramePlacement(model, data, fid)
+            Jw[i] = pin.getFrameJacobian(model, data, fid, frame)
+            oMf = data.oMf[fid]
+            Rs[i], p[i] = oMf.rotation, oMf.translation
+            g[i] = pin.computeGeneralizedGravity(model, data, q)
+            if full:
+                Jwd[i] = pin.getFrameJacobianTimeVariation(model, data, fid, frame)
+                M[i] = pin.crba(model, data, q)
+                C[i] = pin.computeCoriolisMatrix(model, data, q, vs[i])
+        if full:
+            iu = np.triu_indices(n, 1)
+            M[:, iu[1], iu[0]] = M[:, iu[0], iu[1]]
+        if n == 3:
+            return DynamicsTerms(M, C, g, p, Jw[:, :3].copy(), None if Jwd is None else Jwd[:, :3].copy())
+        beta = -np.arcsin(np.clip(Rs[:, 2, 0], -1.0, 1.0))
+        alpha = np.arctan2(Rs[:, 1, 0], Rs[:, 0, 0])
+        gamma = np.arctan2(Rs[:, 2, 1], Rs[:, 2, 2])
+        ca, sa, cb, sb = np.cos(alpha), np.sin(alpha), np.cos(beta), np.sin(beta)
+        Tinv = np.zeros((P, 3, 3))
+        Tinv[:, 0, 0], Tinv[:, 0, 1], Tinv[:, 0, 2] = ca * sb / cb, sa * sb / cb, 1.0
+        Tinv[:, 1, 0], Tinv[:, 1, 1] = -sa, ca
+        Tinv[:, 2, 0], Tinv[:, 2, 1] = ca / cb, sa / cb
+        J = Jw.copy()
+        J[:, 3:] = Tinv @ Jw[:, 3:]
+        Jdot = None
+        if full:
+            rates = np.einsum("pij,pj->pi", J[:, 3:], vs)
+            ra, rb = rates[:, 0], rates[:, 1]
+            Tdot = np.zeros((P, 3, 3))   # ∂T/∂α α̇ + ∂T/∂β β̇, see _euler_zyx_rate_matrix_dot
+            Tdot[:, 0, 1] = -ca * ra
+            Tdot[:, 0, 2] = -sa * cb * ra - ca * sb * rb
+            Tdot[:, 1, 1] = -sa * ra
+            Tdot[:, 1, 2] = ca * cb * ra - sa * sb * rb
+            Tdot[:, 2, 2] = -cb * rb
+            Jdot = Jwd.copy()
+            Jdot[:, 3:] = Tinv @ (Jwd[:, 3:] - Tdot @ J[:, 3:])
+        x = np.concatenate([p, np.stack([alpha, beta, gamma], axis=1)], axis=1)
+        return DynamicsTerms(M, C, g, x, J, Jdot)
 
     def mass_matrix_batch(self, qs):
         M = np.empty((qs.shape[0], self.n, self.n))
