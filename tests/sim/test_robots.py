@@ -137,3 +137,28 @@ def test_single_joint_rejects_bad_input(args, field):
 def test_planar_chain_rejects_wrong_lengths():
     with pytest.raises(sim.InputError, match="^robot.masses: expected a list of 2 numbers"):
         sim.PlanarChain([0.5, 0.4], [1.0, 2.0, 3.0], [1e4, 1e4], [0.5, 0.5])
+
+
+def test_urdf_forward_dynamics_rate_is_the_derivative_of_the_acceleration():
+    robot = sim.UrdfRobot("builtin:ur5", [1e4] * 6, [0.5] * 6, "cartesian", "tool0")
+    rng = np.random.default_rng(8)
+    for _ in range(5):
+        q, v, tau, tau_rate = rng.normal(size=(4, 6))
+        qdd = robot.forward_dynamics(q, v, tau)
+        qddd = robot.forward_dynamics_rate(q, v, tau, qdd, tau_rate)
+        h = 1e-5
+        arc = lambda s: robot.forward_dynamics(q + v * s + 0.5 * qdd * s * s, v + qdd * s, tau + tau_rate * s)  # noqa: E731
+        np.testing.assert_allclose(qddd, (arc(h) - arc(-h)) / (2 * h), rtol=1e-6, atol=1e-6 * np.abs(qddd).max())
+
+
+@pytest.mark.parametrize("full", [True, False])
+def test_batched_dynamics_terms_equal_the_single_ones(full):
+    robot = sim.UrdfRobot("builtin:ur5", [1e4] * 6, [0.5] * 6, "cartesian", "tool0")
+    rng = np.random.default_rng(9)
+    qs = UR5_Q0 + rng.normal(scale=0.2, size=(7, 6))
+    vs = rng.normal(size=(7, 6))
+    batch = robot.dynamics_terms_batch(qs, vs, full)
+    for i in range(7):
+        one = robot.dynamics_terms(qs[i], vs[i], full)
+        for name in ("g", "x", "J") + (("M", "C", "Jdot") if full else ()):
+            np.testing.assert_allclose(getattr(batch, name)[i], getattr(one, name), rtol=1e-12, atol=1e-12)
