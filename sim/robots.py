@@ -388,6 +388,19 @@ def _euler_zyx_rate_matrix_dot(angles, rates):
     return dTa * rates[0] + dTb * rates[1]
 
 
+def _euler_zyx_batch(Rs: np.ndarray):
+    """ZYX angles (α, β, γ) of rotation matrices (N, 3, 3), ``R = Rz(α)Ry(β)Rx(γ)``, and ``T⁻¹`` at each."""
+    beta = -np.arcsin(np.clip(Rs[:, 2, 0], -1.0, 1.0))
+    alpha = np.arctan2(Rs[:, 1, 0], Rs[:, 0, 0])
+    gamma = np.arctan2(Rs[:, 2, 1], Rs[:, 2, 2])
+    ca, sa, cb, sb = np.cos(alpha), np.sin(alpha), np.cos(beta), np.sin(beta)
+    Tinv = np.zeros((Rs.shape[0], 3, 3))
+    Tinv[:, 0, 0], Tinv[:, 0, 1], Tinv[:, 0, 2] = ca * sb / cb, sa * sb / cb, 1.0
+    Tinv[:, 1, 0], Tinv[:, 1, 1] = -sa, ca
+    Tinv[:, 2, 0], Tinv[:, 2, 1] = ca / cb, sa / cb
+    return np.stack([alpha, beta, gamma], axis=1), Tinv
+
+
 def builtin_urdf(name: str = "ur5") -> Path:
     """Path of a URDF shipped with flexcert (``"ur5"``)."""
     ref = resources.files("sim") / "data" / f"{name}.urdf"
@@ -510,18 +523,10 @@ class UrdfRobot(RobotModel):
             p[i] = oMf.translation
         if self.n == 3:
             return p, Jw[:, :3].copy()
-        # ZYX angles of R = Rz(α) Ry(β) Rx(γ): β = −asin(R20), α = atan2(R10, R00), γ = atan2(R21, R22)
-        beta = -np.arcsin(np.clip(Rs[:, 2, 0], -1.0, 1.0))
-        alpha = np.arctan2(Rs[:, 1, 0], Rs[:, 0, 0])
-        gamma = np.arctan2(Rs[:, 2, 1], Rs[:, 2, 2])
-        ca, sa, cb, sb = np.cos(alpha), np.sin(alpha), np.cos(beta), np.sin(beta)
-        Tinv = np.zeros((N, 3, 3))
-        Tinv[:, 0, 0], Tinv[:, 0, 1], Tinv[:, 0, 2] = ca * sb / cb, sa * sb / cb, 1.0
-        Tinv[:, 1, 0], Tinv[:, 1, 1] = -sa, ca
-        Tinv[:, 2, 0], Tinv[:, 2, 1] = ca / cb, sa / cb
+        angles, Tinv = _euler_zyx_batch(Rs)
         J = Jw.copy()
         J[:, 3:] = Tinv @ Jw[:, 3:]
-        return np.concatenate([p, np.stack([alpha, beta, gamma], axis=1)], axis=1), J
+        return np.concatenate([p, angles], axis=1), J
 
     def forward_dynamics_rate(self, q, v, tau, qddot, tau_rate):
         """``q⃛ = ∂q̈/∂q q̇ + ∂q̈/∂q̇ q̈ + M⁻¹ τ̇`` from Pinocchio's analytic ABA derivatives."""
@@ -560,14 +565,8 @@ class UrdfRobot(RobotModel):
             M[:, iu[1], iu[0]] = M[:, iu[0], iu[1]]
         if n == 3:
             return DynamicsTerms(M, C, g, p, Jw[:, :3].copy(), None if Jwd is None else Jwd[:, :3].copy())
-        beta = -np.arcsin(np.clip(Rs[:, 2, 0], -1.0, 1.0))
-        alpha = np.arctan2(Rs[:, 1, 0], Rs[:, 0, 0])
-        gamma = np.arctan2(Rs[:, 2, 1], Rs[:, 2, 2])
-        ca, sa, cb, sb = np.cos(alpha), np.sin(alpha), np.cos(beta), np.sin(beta)
-        Tinv = np.zeros((P, 3, 3))
-        Tinv[:, 0, 0], Tinv[:, 0, 1], Tinv[:, 0, 2] = ca * sb / cb, sa * sb / cb, 1.0
-        Tinv[:, 1, 0], Tinv[:, 1, 1] = -sa, ca
-        Tinv[:, 2, 0], Tinv[:, 2, 1] = ca / cb, sa / cb
+        angles, Tinv = _euler_zyx_batch(Rs)
+        ca, sa, cb, sb = np.cos(angles[:, 0]), np.sin(angles[:, 0]), np.cos(angles[:, 1]), np.sin(angles[:, 1])
         J = Jw.copy()
         J[:, 3:] = Tinv @ Jw[:, 3:]
         Jdot = None
@@ -582,8 +581,7 @@ class UrdfRobot(RobotModel):
             Tdot[:, 2, 2] = -cb * rb
             Jdot = Jwd.copy()
             Jdot[:, 3:] = Tinv @ (Jwd[:, 3:] - Tdot @ J[:, 3:])
-        x = np.concatenate([p, np.stack([alpha, beta, gamma], axis=1)], axis=1)
-        return DynamicsTerms(M, C, g, x, J, Jdot)
+        return DynamicsTerms(M, C, g, np.concatenate([p, angles], axis=1), J, Jdot)
 
     def mass_matrix_batch(self, qs):
         M = np.empty((qs.shape[0], self.n, self.n))
