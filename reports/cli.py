@@ -11,13 +11,13 @@ import sys
 
 import numpy as np
 
-import sim
 from sim import InputError
 
 from . import config as cfgmod
 from .output import atomic_write, toolkit_version, write_json
+from .report_data import report_data, run_simulations
 
-__all__ = ["main", "run_simulations"]
+__all__ = ["main"]
 
 SIMULATION_FORMAT = "flexcert-simulation/1"
 
@@ -62,37 +62,6 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def run_simulations(robot, gains, scenario, controllers, P=None) -> list[dict]:
-    """Simulate each controller and add the claim checks to its summary."""
-    out = []
-    for name in controllers:
-        if sys.stderr.isatty():
-            print(f"simulating ({name}) ...", file=sys.stderr, flush=True)
-        res = sim.simulate(robot, gains, name, scenario)
-        res.metrics["cascade_residual"] = sim.cascade_residual(res, robot, gains).residual
-        if P is None:
-            P = default_lyapunov_matrix(robot, gains, scenario.q0)
-        res.metrics["lyapunov_max_increase"] = sim.lyapunov_decrease(res, P).max_increase
-        res.metrics["passivity_max_violation"] = sim.passivity_balance(res, P).max_violation
-        out.append(res)
-    return out
-
-
-def default_lyapunov_matrix(robot, gains, q0=None):
-    """P of (28) for the simulation checks: the Lyapunov solution for ``Q = q I``.
-
-    With ``Q = qI``, N ≻ 0 at a pose iff ``2 JᵀD_dJ ≻ q⁻¹ I`` (DESIGN §1); ``q`` is
-    twice the smallest value that makes N positive definite at ``q0`` (the
-    start pose). The certificate (``verify``) gives the optimised P instead.
-    """
-    n = robot.n
-    q0 = np.zeros(n) if q0 is None else np.asarray(q0, dtype=float)
-    J = robot.task_jacobian(q0)
-    D = 0.5 * (gains.damping(q0) + gains.damping(q0).T)
-    lam = max(float(np.min(np.linalg.eigvalsh(J.T @ D @ J))), 1e-9)
-    return sim.lyapunov_matrix(robot, gains, np.eye(2 * n) * (1.0 / lam))
-
-
 def _load(path):
     """Config, robot and gains of a config file (gains checked against the robot)."""
     cfg = cfgmod.load_config(path)
@@ -134,8 +103,6 @@ def _cmd_certify(args) -> int:
     opts = cfgmod.certify_options(cfg)
     cert = verify.certify(robot, gains, region, input_sha256=cfg.sha256, progress=None if not args.quiet else False,
                           **opts)
-    from .report_data import report_data
-
     simulate = bool(args.simulate or args.html or args.pdf)
     data = report_data(cert, cfg, robot, gains, simulate=simulate, command=args.command_line)
     if args.json:
@@ -191,8 +158,6 @@ def _cmd_demo(args) -> int:
 
     import tuning
     import verify
-
-    from .report_data import report_data
 
     out = Path(args.dir)
     out.mkdir(parents=True, exist_ok=True)

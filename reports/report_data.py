@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 import warnings
 from datetime import datetime, timezone
 
@@ -10,7 +11,8 @@ import numpy as np
 
 import sim
 
-__all__ = ["nominal_pose", "sp_scan", "simulation_data", "report_data", "SERIES_POINTS"]
+__all__ = ["nominal_pose", "sp_scan", "run_simulations", "default_lyapunov_matrix", "simulation_data", "report_data",
+           "SERIES_POINTS"]
 
 #: points kept per simulated time series in the JSON
 SERIES_POINTS = 400
@@ -55,6 +57,37 @@ def sp_scan(robot, gains, q_nom) -> dict:
     return out
 
 
+def run_simulations(robot, gains, scenario, controllers, P=None) -> list:
+    """Simulate each controller; each ``SimResult`` gets the claim checks in its ``metrics``."""
+    out = []
+    for name in controllers:
+        if sys.stderr.isatty():
+            print(f"simulating ({name}) ...", file=sys.stderr, flush=True)
+        res = sim.simulate(robot, gains, name, scenario)
+        res.metrics["cascade_residual"] = sim.cascade_residual(res, robot, gains).residual
+        if P is None:
+            P = default_lyapunov_matrix(robot, gains, scenario.q0)
+        res.metrics["lyapunov_max_increase"] = sim.lyapunov_decrease(res, P).max_increase
+        res.metrics["passivity_max_violation"] = sim.passivity_balance(res, P).max_violation
+        out.append(res)
+    return out
+
+
+def default_lyapunov_matrix(robot, gains, q0=None):
+    """P of (28) for the simulation checks: the Lyapunov solution for ``Q = q I``.
+
+    With ``Q = qI``, N ≻ 0 at a pose iff ``2 JᵀD_dJ ≻ q⁻¹ I`` (DESIGN §1); ``q`` is
+    twice the smallest value that makes N positive definite at ``q0`` (the
+    start pose). The certificate (``verify``) gives the optimised P instead.
+    """
+    n = robot.n
+    q0 = np.zeros(n) if q0 is None else np.asarray(q0, dtype=float)
+    J = robot.task_jacobian(q0)
+    D = 0.5 * (gains.damping(q0) + gains.damping(q0).T)
+    lam = max(float(np.min(np.linalg.eigvalsh(J.T @ D @ J))), 1e-9)
+    return sim.lyapunov_matrix(robot, gains, np.eye(2 * n) * (1.0 / lam))
+
+
 def _downsample(arr, k):
     arr = np.asarray(arr)
     if len(arr) <= k:
@@ -65,8 +98,6 @@ def _downsample(arr, k):
 
 def simulation_data(robot, gains, scenario, P) -> list[dict]:
     """Both controllers simulated, with the claim checks and downsampled series."""
-    from .cli import default_lyapunov_matrix, run_simulations
-
     if P is None:
         P = default_lyapunov_matrix(robot, gains, scenario.q0)
     out = []
