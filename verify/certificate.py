@@ -268,8 +268,7 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
         margins = sample_margins(samples.S, Q)
         worst = np.argsort(margins)[:EXACT_WORST]
         tol = max(float_tolerance(S) for S in samples.S[worst])
-        n_eigs = [float(np.linalg.eigvalsh(N_matrix(gains.damping(samples.q[i]), _jac(robot, samples.q[i]), Q)).min())
-                  for i in worst]
+        n_eigs = [_N_min_eig(robot, gains, samples.q[i], Q) for i in worst]
         conds.append(Condition("N_positive_on_samples", bool(margins.min() > tol), float(margins.min()), tol,
                                f"N(q) ≻ 0 at all {samples.count} samples: min λ_min(2JᵀD_dJ − (Q⁻¹)_zz) (Schur "
                                f"complement of the LMI block); smallest eig N at the worst samples = {min(n_eigs):.6g}"))
@@ -330,12 +329,12 @@ def _figure_samples(robot, gains, samples: RegionSamples, Q) -> dict:
     keep = np.unique(np.concatenate([order[:50], np.linspace(0, N - 1, min(N, FIGURE_SAMPLES)).astype(int)]))
     n_min = None
     if Q is not None:
-        n_min = [float(np.linalg.eigvalsh(N_matrix(gains.damping(samples.q[i]), _jac(robot, samples.q[i]), Q)).min())
-                 for i in keep]
+        n_min = [_N_min_eig(robot, gains, samples.q[i], Q) for i in keep]
     margin = None if Q is None else sample_margins(samples.S[keep], Q).tolist()
     return {"q": samples.q[keep].tolist(), "sigma_min": samples.sigma_min[keep].tolist(), "N_min_eig": n_min,
             "lmi_margin": margin}
 
 
-def _jac(robot, q):
-    return robot.task_jacobian(q)
+def _N_min_eig(robot, gains, q, Q) -> float:
+    """Smallest eigenvalue of N(J(q)) for the certified Q (float64)."""
+    return float(np.linalg.eigvalsh(N_matrix(gains.damping(q), robot.task_jacobian(q), Q)).min())
