@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 
 import numpy as np
 
 from sim import InputError
+from tuning import TuningWarning
 
 from . import config as cfgmod
 from .output import atomic_write, toolkit_version, write_json
@@ -152,11 +154,9 @@ def _cmd_report(args) -> int:
 
 def _cmd_demo(args) -> int:
     """Table I → gains → certificate → both controllers simulated → reports, all in DIR."""
-    import warnings
     from importlib import resources
     from pathlib import Path
 
-    import tuning
     import verify
 
     out = Path(args.dir)
@@ -164,9 +164,7 @@ def _cmd_demo(args) -> int:
     spec_text = (resources.files("reports") / "templates" / "demo_single_joint.toml").read_bytes()
     cfg = cfgmod.parse_config(spec_text, out / "spec.toml")
     robot = cfgmod.build_robot(cfg)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", tuning.TuningWarning)
-        gains = cfgmod.build_gains(cfg, robot)
+    gains = cfgmod.build_gains(cfg, robot)
     cert = verify.certify(robot, gains, cfgmod.build_region(cfg, robot), input_sha256=cfg.sha256,
                           progress=False if args.quiet else None)
     data = report_data(cert, cfg, robot, gains, simulate=True, command=args.command_line)
@@ -187,7 +185,6 @@ def _cmd_demo(args) -> int:
 
 def _cmd_tune(args) -> int:
     import copy
-    import warnings
 
     import tomli_w
     import tuning
@@ -202,13 +199,14 @@ def _cmd_tune(args) -> int:
         gains = tuning.tune(robot, **kwargs)
     q_nom = np.asarray(kwargs.get("nominal_q", np.zeros(robot.n)), dtype=float)
     modes = tuning.achieved_modes(robot, gains, q_nom)
-    spec_kw = {k: v for k, v in kwargs.items() if k != "impedance_bandwidth_hz" and k != "impedance_stiffness"}
     bw = kwargs.get("impedance_bandwidth_hz")
     sp = None
     if bw is not None:
+        rest = {k: v for k, v in kwargs.items()
+                if k not in ("impedance_bandwidth_hz", "impedance_stiffness", "configuration_dependent_damping")}
+
         def make(b):
-            return tuning.tune(robot, impedance_bandwidth_hz=b, **{k: v for k, v in spec_kw.items()
-                                                                   if k != "configuration_dependent_damping"})
+            return tuning.tune(robot, impedance_bandwidth_hz=b, **rest)
         with warnings.catch_warnings():  # the scan re-tunes many times; the spec's own warnings were caught above
             warnings.simplefilter("ignore", tuning.TuningWarning)
             sp = tuning.sp_stability_limit(robot, make, np.atleast_1d(bw), q_nom)
@@ -247,6 +245,17 @@ def _cmd_tune(args) -> int:
     return 0
 
 
+def _one_line_warning(default, quiet: bool):
+    """``warnings.showwarning`` that prints a tuning warning as one line (``--quiet`` drops it)."""
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, TuningWarning):
+            if not quiet:
+                print(f"flexcert: warning: {message}", file=sys.stderr)
+        else:
+            default(message, category, filename, lineno, file, line)
+    return show
+
+
 _COMMANDS = {"simulate": _cmd_simulate, "certify": _cmd_certify, "tune": _cmd_tune, "report": _cmd_report,
              "demo": _cmd_demo}
 
@@ -259,7 +268,9 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     args.command_line = "flexcert " + shlex.join(argv)
     try:
-        return _COMMANDS[args.command](args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _one_line_warning(warnings.showwarning, quiet=args.quiet)
+            return _COMMANDS[args.command](args)
     except InputError as exc:
         print(f"flexcert: error: {exc}", file=sys.stderr)
         return 2

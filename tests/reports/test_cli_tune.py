@@ -61,3 +61,11 @@ def test_configuration_dependent_damping_survives_tune_output(tmp_path):
     assert not np.allclose(gains.damping(q), gains.Dd)
     # the certificate then works on samples (no Lipschitz bound on D_d(q)) and the simulator uses D_d(q)
     assert main(["certify", str(gains_file), "--quiet"]) == 0
+
+
+def test_spec_config_warning_is_one_line_and_quiet_drops_it(capsys):
+    assert main(["certify", str(EXAMPLES / "single_joint_spec.toml")]) == 0
+    err = capsys.readouterr().err
+    assert err.startswith("flexcert: warning: K_t < 0") and err.count("\n") == 1
+    assert main(["certify", str(EXAMPLES / "single_joint_spec.toml"), "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
