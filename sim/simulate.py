@@ -8,7 +8,6 @@ integration stops at a bound and the result says so.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 

@@ -9,8 +9,8 @@ import numpy as np
 from sim import GainSet, InputError, RobotModel
 
 from .impedance import damping_for_stiffness, impedance_from_bandwidth, inertia_at
-from .linearization import SPLimit, linearized_closed_loop, sp_stability_limit
-from .torque import _spec, torque_loop_gains
+from .linearization import linearized_closed_loop
+from .torque import torque_loop_gains
 
 __all__ = ["tune", "achieved_modes", "gains_from_config", "spec_from_config"]
 

@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-import sim
 from sim import GainSet, InputError, RobotModel, torque_loop_matrix
 
 from . import exact as ex

@@ -1,8 +1,6 @@
 import json
 from pathlib import Path
 
-import pytest
-
 from reports.cli import main
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"

@@ -1,7 +1,6 @@
 """Each erratum of DESIGN §1 pinned: the corrected form holds, the paper's printed form fails."""
 
 import numpy as np
-import pytest
 import scipy.linalg
 
 import sim
