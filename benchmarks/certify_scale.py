@@ -21,9 +21,9 @@ from pathlib import Path
 
 import pinocchio as pin
 
-import sim
-import verify
-from reports import config as cfgmod
+from flexcert import sim
+from flexcert import verify
+from flexcert.reports import config as cfgmod
 
 ROOT = Path(__file__).resolve().parents[1]
 

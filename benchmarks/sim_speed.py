@@ -21,8 +21,8 @@ import numpy as np
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
-import sim
-from reports import config as cfgmod
+from flexcert import sim
+from flexcert.reports import config as cfgmod
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -21,9 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-import sim  # noqa: E402
-import tuning  # noqa: E402
-import verify  # noqa: E402
+from flexcert import sim, tuning, verify  # noqa: E402
 
 ROBOT = sim.SingleJoint(link_inertia=2.5, gravity_moment=49.05, stiffness=12000.0, motor_inertia=0.5)
 STEP = sim.Scenario(sim.ConstantTarget([math.radians(10)]), q0=[math.radians(9)], duration=2.0, samples=401)

@@ -12,8 +12,8 @@ import warnings
 
 import numpy as np
 
-from sim import InputError
-from tuning import TuningWarning
+from flexcert.sim import InputError
+from flexcert.tuning import TuningWarning
 
 from . import config as cfgmod
 from .output import atomic_write, toolkit_version, write_json
@@ -98,7 +98,7 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_certify(args) -> int:
-    import verify
+    from flexcert import verify
 
     cfg, robot, gains = _load(args.config)
     region = cfgmod.build_region(cfg, robot)
@@ -157,11 +157,11 @@ def _cmd_demo(args) -> int:
     from importlib import resources
     from pathlib import Path
 
-    import verify
+    from flexcert import verify
 
     out = Path(args.dir)
     out.mkdir(parents=True, exist_ok=True)
-    spec_text = (resources.files("reports") / "templates" / "demo_single_joint.toml").read_bytes()
+    spec_text = (resources.files("flexcert.reports") / "templates" / "demo_single_joint.toml").read_bytes()
     cfg = cfgmod.parse_config(spec_text, out / "spec.toml")
     robot = cfgmod.build_robot(cfg)
     gains = cfgmod.build_gains(cfg, robot)
@@ -187,7 +187,7 @@ def _cmd_tune(args) -> int:
     import copy
 
     import tomli_w
-    import tuning
+    from flexcert import tuning
 
     cfg = cfgmod.load_config(args.spec)
     robot = cfgmod.build_robot(cfg)

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-import sim
-from sim import InputError
+from flexcert import sim
+from flexcert.sim import InputError
 
 __all__ = ["Config", "load_config", "parse_config", "build_robot", "build_gains", "build_scenario", "build_region",
            "certify_options"]
@@ -193,7 +193,7 @@ def build_gains(cfg: Config, robot: sim.RobotModel) -> sim.GainSet:
     ``tuning`` package.
     """
     if has_gain_spec(cfg):
-        import tuning
+        from flexcert import tuning
 
         return tuning.gains_from_config(cfg.data, robot)
     imp = cfg.section("impedance")
@@ -205,7 +205,7 @@ def build_gains(cfg: Config, robot: sim.RobotModel) -> sim.GainSet:
     if not isinstance(cdd, bool):
         raise InputError("impedance.configuration_dependent_damping", "expected true or false")
     if cdd:  # D_d(q) by double diagonalization with the inertia at q (as `flexcert tune` wrote it)
-        import tuning
+        from flexcert import tuning
 
         xi = vector(imp, "damping_ratio", "impedance.damping_ratio", m)
         if np.any(xi <= 0):
@@ -286,7 +286,7 @@ def simulation_controllers(cfg: Config, override: str | None = None) -> list[str
 
 def build_region(cfg: Config, robot: sim.RobotModel):
     """The joint-space box of ``[region]`` (None when the section is absent)."""
-    import verify
+    from flexcert import verify
 
     reg = cfg.section("region", required=False)
     if not reg:

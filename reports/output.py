@@ -24,7 +24,7 @@ def toolkit_version() -> str:
 
 def read_input(path, field: str) -> bytes:
     """The bytes of an input file; an unreadable file is an input error naming ``field``."""
-    from sim import InputError
+    from flexcert.sim import InputError
 
     path = Path(path)
     try:
@@ -41,7 +41,7 @@ def atomic_write(path, data: bytes | str, writer=None) -> Path:
     path = Path(path)
     directory = path.parent if str(path.parent) else Path(".")
     if not directory.is_dir():
-        from sim import InputError
+        from flexcert.sim import InputError
 
         raise InputError("output", f"folder does not exist: {directory}")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)

@@ -10,7 +10,7 @@ from pathlib import Path
 import jinja2
 import numpy as np
 
-from sim import InputError
+from flexcert.sim import InputError
 
 from .figures import report_figures
 
@@ -74,7 +74,7 @@ def _typ(text) -> str:
 
 
 def _environment() -> jinja2.Environment:
-    env = jinja2.Environment(loader=jinja2.PackageLoader("reports", "templates"), autoescape=jinja2.select_autoescape(["html.j2"]),
+    env = jinja2.Environment(loader=jinja2.PackageLoader("flexcert.reports", "templates"), autoescape=jinja2.select_autoescape(["html.j2"]),
                              undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True)
     env.filters.update(vec=_vec, mat=_mat, typ=_typ)
     return env

@@ -9,7 +9,7 @@ from datetime import datetime, timezone
 
 import numpy as np
 
-import sim
+from flexcert import sim
 
 __all__ = ["nominal_pose", "sp_scan", "run_simulations", "default_lyapunov_matrix", "simulation_data", "report_data",
            "SERIES_POINTS"]
@@ -32,7 +32,7 @@ def nominal_pose(cfg, robot) -> np.ndarray:
 
 def sp_scan(robot, gains, q_nom) -> dict:
     """The SP stability limit, scanning the impedance bandwidth with ξ kept (K_d·s², D_d·s)."""
-    import tuning
+    from flexcert import tuning
 
     H = tuning.inertia_at(robot, q_nom)
     lam = np.linalg.eigvals(np.linalg.solve(H, gains.Kd)).real

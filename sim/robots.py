@@ -403,7 +403,7 @@ def _euler_zyx_batch(Rs: np.ndarray):
 
 def builtin_urdf(name: str = "ur5") -> Path:
     """Path of a URDF shipped with flexcert (``"ur5"``)."""
-    ref = resources.files("sim") / "data" / f"{name}.urdf"
+    ref = resources.files("flexcert.sim") / "data" / f"{name}.urdf"
     if not ref.is_file():
         raise InputError("robot.urdf", f"no built-in URDF named {name!r} (available: ur5)")
     return Path(str(ref))

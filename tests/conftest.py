@@ -3,7 +3,8 @@ import math
 import numpy as np
 import pytest
 
-import sim
+from flexcert import sim
+from helpers import UR5_Q0, table1_gains, torque_gains  # noqa: F401
 
 
 def pytest_addoption(parser):
@@ -16,12 +17,6 @@ def exhaustive(request) -> bool:
     return bool(request.config.getoption("--exhaustive"))
 
 
-def table1_gains(wq_hz=3.5, xi_q=0.7, wz_hz=18.0, xi_z=0.2, m=2.5, k=12000.0, b=0.5) -> sim.GainSet:
-    """The paper's §VI formulas, written out independently of the tuning package."""
-    wq, wz = 2 * math.pi * wq_hz, 2 * math.pi * wz_hz
-    return sim.GainSet([m * wq ** 2], [2 * m * xi_q * wq], [2 * xi_z * wz], [wz ** 2 - k / b])
-
-
 @pytest.fixture
 def single_joint() -> sim.SingleJoint:
     return sim.SingleJoint(2.5, 49.05, 12000.0, 0.5)
@@ -31,14 +26,6 @@ def single_joint() -> sim.SingleJoint:
 def ur5_cartesian() -> sim.UrdfRobot:
     return sim.UrdfRobot("builtin:ur5", [15000.0, 15000.0, 10000.0, 4000.0, 4000.0, 4000.0],
                          [0.6, 0.6, 0.4, 0.12, 0.12, 0.12], "cartesian", "tool0")
-
-
-UR5_Q0 = np.array([0.0, -1.2, 1.4, -1.6, 1.5, -1.57])
-
-
-def torque_gains(robot, wz_hz=20.0, xi_z=0.3) -> tuple[np.ndarray, np.ndarray]:
-    wz = 2 * math.pi * wz_hz
-    return np.full(robot.n, 2 * xi_z * wz), wz ** 2 - robot.K / robot.B
 
 
 @pytest.fixture

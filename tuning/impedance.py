@@ -16,7 +16,7 @@ import math
 import numpy as np
 import scipy.linalg
 
-from sim import InputError, RobotModel
+from flexcert.sim import InputError, RobotModel
 
 from .torque import _spec
 

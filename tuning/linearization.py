@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim import GainSet, RobotModel
+from flexcert.sim import GainSet, RobotModel
 
 __all__ = ["gravity_jacobian", "linearized_closed_loop", "SPLimit", "sp_stability_limit", "max_real_part"]
 

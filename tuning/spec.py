@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from sim import GainSet, InputError, RobotModel
+from flexcert.sim import GainSet, InputError, RobotModel
 
 from .impedance import damping_for_stiffness, impedance_from_bandwidth, inertia_at
 from .linearization import linearized_closed_loop
@@ -36,7 +36,7 @@ def tune(robot: RobotModel, *, torque_bandwidth_hz, torque_damping_ratio, impeda
     configuration_dependent_damping : bool
         Make D_d(q) the double-diagonalization damping at every q (K_d fixed).
     """
-    from sim import as_matrix
+    from flexcert.sim import as_matrix
 
     n, m = robot.n, robot.task_dim
     q_nom = np.zeros(n) if nominal_q is None else np.asarray(nominal_q, dtype=float).reshape(-1)

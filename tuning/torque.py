@@ -8,7 +8,7 @@ import warnings
 import control
 import numpy as np
 
-from sim import InputError, RobotModel
+from flexcert.sim import InputError, RobotModel
 
 __all__ = ["TuningWarning", "torque_loop_gains", "sampled_torque_loop_radius"]
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim import GainSet, InputError, RobotModel, torque_loop_matrix
+from flexcert.sim import GainSet, InputError, RobotModel, torque_loop_matrix
 
 from . import exact as ex
 from .conditions import Condition, definiteness_condition, float_tolerance

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim import PlanarChain, RobotModel
+from flexcert.sim import PlanarChain, RobotModel
 
 __all__ = ["CoverageResult", "jacobian_lipschitz_matrix", "cover_box"]
 

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import qmc
 
-from sim import GainSet, InputError, RobotModel
+from flexcert.sim import GainSet, InputError, RobotModel
 
 __all__ = ["Region", "RegionSamples", "sample_region", "evaluate_samples"]
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim import GainSet, RobotModel, torque_loop_matrix
-from tuning import sampled_torque_loop_radius
+from flexcert.sim import GainSet, RobotModel, torque_loop_matrix
+from flexcert.tuning import sampled_torque_loop_radius
 
 from .conditions import Condition, definiteness_condition
 

@@ -1,7 +1,7 @@
 import json
 from pathlib import Path
 
-from reports.cli import main
+from flexcert.reports.cli import main
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from reports.cli import main
+from flexcert.reports.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
@@ -100,7 +100,7 @@ def test_bad_config_exits_2_with_one_line_naming_the_field(tmp_path, capsys, tex
 
 
 def test_unreadable_config_and_no_traceback_from_the_console_script(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "reports", "simulate", str(tmp_path / "nope.toml")],
+    proc = subprocess.run([sys.executable, "-m", "flexcert", "simulate", str(tmp_path / "nope.toml")],
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert proc.stderr.startswith("flexcert: error: config: cannot read") and proc.stderr.count("\n") == 1

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from reports.cli import main
+from flexcert.reports.cli import main
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
@@ -42,8 +42,8 @@ def test_bad_spec_exits_2(tmp_path, capsys, old, new, field):
 def test_configuration_dependent_damping_survives_tune_output(tmp_path):
     import numpy as np
 
-    import tuning
-    from reports import config as cfgmod
+    from flexcert import tuning
+    from flexcert.reports import config as cfgmod
 
     text = (EXAMPLES / "planar_2r_spec.toml").read_text().replace(
         "nominal_q = [0.2, 1.4]", "nominal_q = [0.2, 1.4]\nconfiguration_dependent_damping = true")

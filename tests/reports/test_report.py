@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from reports.cli import main
+from flexcert.reports.cli import main
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 IN_CI = os.environ.get("CI") == "true"

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import sympy as sp
 
-import sim
-from conftest import table1_gains
+from flexcert import sim
+from helpers import table1_gains
 
 
 def exact_single_joint_jet(m, mgl, kd, dd, xd, q, v, tau, tau_dot):

@@ -3,8 +3,8 @@
 import numpy as np
 import scipy.linalg
 
-import sim
-from conftest import table1_gains
+from flexcert import sim
+from helpers import table1_gains
 
 
 def plant_torque_accel(robot, q, v, theta, theta_dot, tau_m):

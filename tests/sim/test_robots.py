@@ -2,8 +2,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-import sim
-from conftest import UR5_Q0
+from flexcert import sim
+from helpers import UR5_Q0
 
 
 def pinocchio_planar_chain(robot: sim.PlanarChain):

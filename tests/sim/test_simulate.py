@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-import sim
-from conftest import UR5_Q0, table1_gains, torque_gains
+from flexcert import sim
+from helpers import UR5_Q0, table1_gains, torque_gains
 
 STEP = sim.ConstantTarget([np.deg2rad(10.0)])
 

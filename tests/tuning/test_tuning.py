@@ -4,9 +4,9 @@ import warnings
 import numpy as np
 import pytest
 
-import sim
-import tuning
-from conftest import table1_gains
+from flexcert import sim
+from flexcert import tuning
+from helpers import table1_gains
 
 TABLE1 = dict(torque_bandwidth_hz=18.0, torque_damping_ratio=0.2, impedance_bandwidth_hz=3.5,
               impedance_damping_ratio=0.7, nominal_q=[0.1745])

@@ -5,9 +5,9 @@ import pytest
 import scipy.linalg
 import sympy as sp
 
-import sim
-import verify
-from conftest import table1_gains
+from flexcert import sim
+from flexcert import verify
+from helpers import table1_gains
 
 
 def closed_form_gamma_single_joint(kd, dd, ks, w2):

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-import sim
-import verify
-from conftest import table1_gains
+from flexcert import sim
+from flexcert import verify
+from helpers import table1_gains
 
 
 def by_name(conds):

@@ -1,0 +1,7 @@
+"""``python -m flexcert``: the ``flexcert`` command line."""
+
+import sys
+
+from flexcert.reports.cli import main
+
+sys.exit(main())
