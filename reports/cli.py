@@ -1,27 +1,29 @@
-"""The ``flexcert`` command line.
+"""The ``flexcert`` command line: a thin layer over the public API.
 
 Exit codes: 0 certified / ok, 1 not certified (or a simulation diverged),
-2 bad input or failure, with one line on stderr and no traceback.
+2 bad input (one line on stderr naming the field, no traceback, nothing
+written), 70 internal error (a bug: the traceback is shown), 130 interrupted.
+
+Only ``argparse`` is imported at start-up; numpy, cvxpy and Pinocchio load
+when a command needs them, so ``flexcert --help`` is fast.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
-import warnings
 
-import numpy as np
+__all__ = ["main", "EXIT_CODES"]
 
-from flexcert.sim import InputError
-from flexcert.tuning import TuningWarning
-
-from . import config as cfgmod
-from .output import atomic_write, toolkit_version, write_json
-from .report_data import report_data, run_simulations
-
-__all__ = ["main"]
+EXIT_CODES = {0: "certified / every simulation bounded / done",
+              1: "not certified (the failed conditions on stderr), or a simulation diverged",
+              2: "bad input: one line on stderr naming the field; nothing is written",
+              70: "internal error: a bug in flexcert (the traceback is printed; please report it)",
+              130: "interrupted (Ctrl-C): no partial file is left"}
 
 SIMULATION_FORMAT = "flexcert-simulation/1"
+TUNING_FORMAT = "flexcert-tuning/1"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -29,55 +31,108 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"flexcert: error: {message}\n")
 
 
+_EPILOG = "exit codes:\n" + "\n".join(f"  {code:<4} {text}" for code, text in EXIT_CODES.items()) + \
+    "\n\nThe config keys are documented in docs/configuration.md; `flexcert init` writes a starter config."
+
+
+def _sub(sub, name, help_text, description):
+    return sub.add_parser(name, help=help_text, description=description, epilog=_EPILOG,
+                          formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
+def _quiet(p):
+    p.add_argument("-q", "--quiet", action="store_true",
+                   help="print only the one-line verdict (no tables, progress or warnings)")
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="flexcert", description="Stability certificates, tuning and simulation for "
-                                             "decoupling-based impedance control of flexible-joint robots.")
-    p.add_argument("--version", action="version", version=f"flexcert {toolkit_version()}")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    c = sub.add_parser("certify", help="certify a gain set: torque loop, region, LMI, exact re-check")
-    c.add_argument("config")
-    c.add_argument("--json", metavar="F", help="write the certificate JSON")
-    c.add_argument("--html", metavar="F", help="write the HTML report")
-    c.add_argument("--pdf", metavar="F", help="write the PDF report")
-    c.add_argument("--simulate", action="store_true", help="embed the simulations of [simulation] in the JSON "
-                                                           "(implied by --html and --pdf)")
-    c.add_argument("--quiet", action="store_true")
-    r = sub.add_parser("report", help="render the HTML/PDF report of a saved certificate JSON")
-    r.add_argument("certificate")
-    r.add_argument("--html", metavar="F")
-    r.add_argument("--pdf", metavar="F")
-    r.add_argument("--quiet", action="store_true")
-    dm = sub.add_parser("demo", help="the paper's single-joint experiment end to end")
-    dm.add_argument("dir", nargs="?", default="flexcert-demo")
-    dm.add_argument("--quiet", action="store_true")
-    t = sub.add_parser("tune", help="gains from bandwidth/damping specs; the singular-perturbation limit")
-    t.add_argument("spec")
-    t.add_argument("-o", "--output", metavar="GAINS.toml", help="write the config with explicit gains")
+    from flexcert import __version__
+
+    p = _Parser(prog="flexcert", description="Stability certificates, tuning and simulation for decoupling-based "
+                                             "impedance control of flexible-joint robots.",
+                epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=f"flexcert {__version__}", help="print the version")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
+    c = _sub(sub, "certify", "certify a gain set: torque loop, region, LMI, exact re-check",
+             "Certify a gain set: the torque loop, the region, the LMIs (cvxpy + Clarabel), float and exact re-checks.")
+    c.add_argument("config", help="config file (TOML); see docs/configuration.md")
+    c.add_argument("--json", metavar="F", help="write the certificate JSON (the source of truth of the reports)")
+    c.add_argument("--html", metavar="F", help="write the HTML report (implies --simulate)")
+    c.add_argument("--pdf", metavar="F", help="write the PDF report (implies --simulate)")
+    c.add_argument("--simulate", action="store_true", help="embed the simulations of [simulation] in the JSON")
+    _quiet(c)
+    r = _sub(sub, "report", "render the HTML/PDF report of a saved certificate JSON",
+             "Render the report of a certificate JSON written by `flexcert certify --json` (or Certificate.to_dict()).")
+    r.add_argument("certificate", help="certificate JSON")
+    r.add_argument("--html", metavar="F", help="write the HTML report")
+    r.add_argument("--pdf", metavar="F", help="write the PDF report")
+    _quiet(r)
+    d = _sub(sub, "demo", "the paper's single-joint experiment end to end",
+             "Tune the paper's Table I, certify, simulate both torque controllers and write the reports into DIR.")
+    d.add_argument("dir", nargs="?", default="flexcert-demo", help="output folder (default: flexcert-demo)")
+    _quiet(d)
+    t = _sub(sub, "tune", "gains from bandwidth/damping specs; the singular-perturbation limit",
+             "Turn the (ω, ξ) specs of [impedance] and/or [torque] into gains; print the achieved modes and the "
+             "singular-perturbation stability limit.")
+    t.add_argument("spec", help="config file with a spec in [impedance] and/or [torque]")
+    t.add_argument("-o", "--output", metavar="GAINS.toml", help="write the same config with explicit gains")
     t.add_argument("--json", metavar="F", help="write gains, achieved poles and the SP limit as JSON")
-    t.add_argument("--quiet", action="store_true")
-    s = sub.add_parser("simulate", help="simulate the closed loop with one or both torque controllers")
-    s.add_argument("config")
-    s.add_argument("--controller", choices=["decoupling", "singular-perturbation", "both"])
-    s.add_argument("--json", metavar="F", help="write the results as JSON")
+    _quiet(t)
+    s = _sub(sub, "simulate", "simulate the closed loop with one or both torque controllers",
+             "Simulate the flexible-joint robot under the impedance law and the torque controller(s) of "
+             "[simulation], and check the paper's claims along the trajectory.")
+    s.add_argument("config", help="config file with a [simulation] table")
+    s.add_argument("--controller", choices=["decoupling", "singular-perturbation", "both"],
+                   help="override simulation.controller")
+    s.add_argument("--json", metavar="F", help="write the results and time series as JSON")
     s.add_argument("--plot", metavar="F", help="write x, x_ideal and z for each controller (PNG, SVG or PDF)")
-    s.add_argument("--quiet", action="store_true")
+    _quiet(s)
+    i = _sub(sub, "init", "write a commented starter config",
+             "Write a commented starter config for a built-in model; every key comes from the schema.")
+    i.add_argument("output", nargs="?", default="flexcert.toml", help="file to write (default: flexcert.toml; - for "
+                                                                      "standard output)")
+    i.add_argument("--model", default="single-joint", choices=["single-joint", "planar-2r", "urdf"],
+                   help="robot model of the starter (default: single-joint)")
+    i.add_argument("--force", action="store_true", help="overwrite an existing file")
     return p
 
 
+def _colour(text: str, code: str) -> str:
+    """ANSI colour, only on a terminal and when NO_COLOR is not set (https://no-color.org)."""
+    if os.environ.get("NO_COLOR") or not sys.stdout.isatty():
+        return text
+    return f"\033[{code}m{text}\033[0m"
+
+
 def _load(path):
-    """Config, robot and gains of a config file (gains checked against the robot)."""
+    """Config, robot and gains of a config file."""
+    from . import config as cfgmod
+
     cfg = cfgmod.load_config(path)
     robot = cfgmod.build_robot(cfg)
-    gains = cfgmod.build_gains(cfg, robot)
-    gains.check_dimensions(robot.n, robot.task_dim)
-    return cfg, robot, gains
+    return cfg, robot, cfgmod.build_gains(cfg, robot)
+
+
+def _inputs(cfg) -> list:
+    """Files a config reads: itself and a URDF file."""
+    from . import config as cfgmod
+
+    files = [cfg.path]
+    if cfg.section("robot").get("model") == "urdf" and not cfg.section("robot")["urdf"].startswith("builtin:"):
+        files.append(cfgmod.urdf_path(cfg))
+    return files
 
 
 def _cmd_simulate(args) -> int:
+    from . import config as cfgmod
+    from .output import atomic_write, check_outputs, toolkit_version, write_json
+    from .report_data import run_simulations
+
     cfg, robot, gains = _load(args.config)
+    check_outputs({"--json": args.json, "--plot": args.plot}, _inputs(cfg))
     scenario = cfgmod.build_scenario(cfg, robot)
-    controllers = cfgmod.simulation_controllers(cfg, args.controller)
-    results = run_simulations(robot, gains, scenario, controllers)
+    results = run_simulations(robot, gains, scenario, cfgmod.simulation_controllers(cfg, args.controller),
+                              progress=not args.quiet)
     if args.json:
         write_json(args.json, {"format": SIMULATION_FORMAT, "toolkit_version": toolkit_version(),
                                "input_sha256": cfg.sha256, "robot": robot.describe(), "gains": gains.to_dict(),
@@ -88,48 +143,60 @@ def _cmd_simulate(args) -> int:
         fig = simulation_figure(results)
         fmt = args.plot.rsplit(".", 1)[-1].lower() if "." in args.plot else "png"
         atomic_write(args.plot, b"", writer=lambda tmp: fig.savefig(tmp, format=fmt, dpi=120))
-    if not args.quiet:
-        for r in results:
-            s = r.summary()
-            print(f"{s['controller']:>22}: {'DIVERGED' if s['diverged'] else 'ok':8} final |e| = {s['final_error']:.3e}  "
-                  f"max |z| = {s['max_torque_error']:.3e}  cascade residual = {s['cascade_residual']:.2e}  "
-                  f"ideal deviation = {s['ideal_deviation']:.3e}  ({s['message']})")
+    for r in results:
+        s = r.summary()
+        state = _colour("DIVERGED", "31") if s["diverged"] else _colour("ok", "32")
+        line = f"{s['controller']}: {state}"
+        if not args.quiet:
+            line = (f"{s['controller']:>22}: {state:8} final |e| = {s['final_error']:.3e}  max |z| = "
+                    f"{s['max_torque_error']:.3e}  cascade residual = {s['cascade_residual']:.2e}  "
+                    f"ideal deviation = {s['ideal_deviation']:.3e}  ({s['message']})")
+        print(line)
     return 1 if any(r.diverged for r in results) else 0
+
+
+def _verdict_line(cert) -> str:
+    verdict = _colour("CERTIFIED", "32") if cert.certified else _colour("NOT CERTIFIED", "31")
+    gamma = f", γ = {cert.gamma:.4g}" if cert.gamma is not None else ""
+    return f"{verdict} (coverage: {cert.coverage}{gamma})"
 
 
 def _cmd_certify(args) -> int:
     from flexcert import verify
 
+    from . import config as cfgmod
+    from .output import check_outputs, write_json
+    from .report_data import report_data
+
     cfg, robot, gains = _load(args.config)
+    check_outputs({"--json": args.json, "--html": args.html, "--pdf": args.pdf}, _inputs(cfg))
     region = cfgmod.build_region(cfg, robot)
-    opts = cfgmod.certify_options(cfg)
-    cert = verify.certify(robot, gains, region, input_sha256=cfg.sha256, progress=None if not args.quiet else False,
-                          **opts)
+    cert = verify.certify(robot, gains, region, input_sha256=cfg.sha256, progress=False if args.quiet else None,
+                          **cfgmod.certify_options(cfg))
     simulate = bool(args.simulate or args.html or args.pdf)
-    data = report_data(cert, cfg, robot, gains, simulate=simulate, command=args.command_line)
+    data = report_data(cert, cfg, robot, gains, simulate=simulate, command=args.command_line,
+                       progress=not args.quiet)
     if args.json:
         write_json(args.json, data)
     _write_reports(data, args.html, args.pdf)
+    print(_verdict_line(cert))
     if not args.quiet:
-        verdict = _colour("CERTIFIED", "32") if cert.certified else _colour("NOT CERTIFIED", "31")
-        gamma = f", γ = {cert.gamma:.4g}" if cert.gamma is not None else ""
-        print(f"{verdict} (coverage: {cert.coverage}{gamma})")
         for cond in cert.conditions:
             mark = "ok  " if cond.passed else ("FAIL" if cond.in_verdict else "note")
-            print(f"  {mark} {cond.name:34} value {cond.value:< 12.5g} threshold {cond.threshold:< 10.3g} {cond.detail}")
+            print(f"  {mark} {cond.name:34} value {cond.value:< 12.5g} threshold {cond.threshold:< 10.3g} "
+                  f"{cond.detail if cond.passed else cond.finding}")
     if not cert.certified:
-        names = ", ".join(f"{c.name} ({c.detail})" for c in cert.failed) or "see the conditions"
+        names = ", ".join(f"{c.name} ({c.finding})" for c in cert.failed) or "see the conditions"
         print(f"flexcert: not certified: {names}", file=sys.stderr)
         return 1
     return 0
 
 
-def _colour(text: str, code: str) -> str:
-    """ANSI colour, only when stdout is a terminal."""
-    return f"\033[{code}m{text}\033[0m" if sys.stdout.isatty() else text
-
-
 def _write_reports(data: dict, html: str | None, pdf: str | None, figure_dir=None) -> None:
+    from .output import atomic_write
+
+    if not (html or pdf):
+        return
     from .render import render_html, render_pdf
 
     if html:
@@ -139,16 +206,18 @@ def _write_reports(data: dict, html: str | None, pdf: str | None, figure_dir=Non
 
 
 def _cmd_report(args) -> int:
+    from flexcert.sim import InputError
+
+    from .output import check_outputs
     from .render import load_certificate
 
-    data = load_certificate(args.certificate)
     if not (args.html or args.pdf):
         raise InputError("report", "nothing to write: give --html F and/or --pdf F")
+    check_outputs({"--html": args.html, "--pdf": args.pdf}, [args.certificate])
+    data = load_certificate(args.certificate)
     _write_reports(data, args.html, args.pdf)
-    if not args.quiet:
-        for path in (args.html, args.pdf):
-            if path:
-                print(f"wrote {path}")
+    print(f"{'CERTIFIED' if data['certified'] else 'NOT CERTIFIED'} (coverage: {data['coverage']}): "
+          f"wrote {', '.join(p for p in (args.html, args.pdf) if p)}")
     return 0 if data["certified"] else 1
 
 
@@ -159,44 +228,102 @@ def _cmd_demo(args) -> int:
 
     from flexcert import verify
 
+    from . import config as cfgmod
+    from .output import atomic_write, check_outputs, write_json
+    from .report_data import report_data
+
     out = Path(args.dir)
+    if out.exists() and not out.is_dir():
+        raise cfgmod.InputError("dir", f"not a folder: {out}")
     out.mkdir(parents=True, exist_ok=True)
+    paths = {"spec": out / "spec.toml", "certificate": out / "certificate.json", "html": out / "report.html",
+             "pdf": out / "report.pdf"}
+    check_outputs({f"{args.dir}/{p.name}": p for p in paths.values()}, [])
     spec_text = (resources.files("flexcert.reports") / "templates" / "demo_single_joint.toml").read_bytes()
     cfg = cfgmod.parse_config(spec_text, out / "spec.toml")
     robot = cfgmod.build_robot(cfg)
     gains = cfgmod.build_gains(cfg, robot)
     cert = verify.certify(robot, gains, cfgmod.build_region(cfg, robot), input_sha256=cfg.sha256,
                           progress=False if args.quiet else None)
-    data = report_data(cert, cfg, robot, gains, simulate=True, command=args.command_line)
-    paths = {"spec": out / "spec.toml", "certificate": out / "certificate.json", "html": out / "report.html",
-             "pdf": out / "report.pdf"}
+    data = report_data(cert, cfg, robot, gains, simulate=True, command=args.command_line, progress=not args.quiet)
     atomic_write(paths["spec"], spec_text)
     write_json(paths["certificate"], data)
     _write_reports(data, str(paths["html"]), str(paths["pdf"]), figure_dir=out)
+    sims = {s["controller"]: s for s in data.get("simulation", [])}
+    limit = data["sp_scan"]["limit_hz"]
+    print(f"{_verdict_line(cert)}: SP limit {limit[0]:.4g} Hz; decoupling cascade residual "
+          f"{sims['decoupling']['cascade_residual']:.1e}")
     if not args.quiet:
-        sims = {s["controller"]: s for s in data.get("simulation", [])}
-        print(f"{'CERTIFIED' if cert.certified else 'NOT CERTIFIED'}: gamma = {cert.gamma:.4g}, "
-              f"SP limit {data['sp_scan']['limit_hz'][0]:.3f} Hz; decoupling cascade residual "
-              f"{sims['decoupling']['cascade_residual']:.1e}")
         for p in list(paths.values()) + sorted(out.glob("fig_*.svg")):
             print(p)
     return 0 if cert.certified else 1
 
 
-def _cmd_tune(args) -> int:
+def _gains_toml(cfg, gains, robot, source: str, command: str) -> str:
+    """The config with explicit gains, compact, with a header naming its source."""
     import copy
 
-    import tomli_w
-    from flexcert import tuning
+    import numpy as np
+
+    from flexcert import __version__
+
+    from . import config as cfgmod
+    from .schema import toml_dumps, toml_value
+
+    def compact(M):
+        M = np.asarray(M, dtype=float)
+        return np.diag(M).tolist() if np.array_equal(M, np.diag(np.diag(M))) else M.tolist()
+
+    out = copy.deepcopy(cfg.data)
+    imp = {"stiffness": compact(gains.Kd), "damping": compact(gains.Dd)}
+    nominal = (gains.spec or {}).get("nominal_q") or cfg.section("impedance").get("nominal_q")
+    if nominal is not None:
+        imp["nominal_q"] = np.atleast_1d(nominal).tolist()
+    if gains.damping_of_q is not None:  # keep D_d(q): rebuilt from K_d and ξ at every q
+        imp.update(configuration_dependent_damping=True,
+                   damping_ratio=np.broadcast_to(gains.damping_of_q.damping_ratio, (robot.task_dim,)).tolist())
+    out["impedance"] = imp
+    out["torque"] = {"Ks": compact(gains.Ks), "Kt": compact(gains.Kt)}
+    rate = cfg.section("torque").get("rate_hz")
+    if rate is not None:  # the spec's controller rate stays the rate the certificate checks
+        out.setdefault("verify", {})["rate_hz"] = rate
+    if out["robot"].get("model") == "urdf" and not out["robot"]["urdf"].startswith("builtin:"):
+        out["robot"]["urdf"] = cfgmod.urdf_path(cfg)
+    spec = {k: cfg.section(k) for k in ("impedance", "torque")}
+    header = [f"# Explicit gains written by `{command}` (flexcert {__version__})",
+              f"# from {source} (sha256 {cfg.sha256[:16]}…), tuned from:"]
+    header += [f"#   [{k}] " + ", ".join(f"{key} = {toml_value(val)}" for key, val in v.items()) for k, v in spec.items()]
+    return "\n".join(header) + "\n" + toml_dumps(out)
+
+
+def _sp_limit_text(sp) -> str:
+    if sp.limit_hz is None:
+        return "no limit found in the scan"
+    if sp.limit_scale == 0.0:
+        return f"unstable at every bandwidth of the scan (down to {sp.bandwidths_hz[0][0]:.3g} Hz)"
+    return "stable up to an impedance bandwidth of " + ", ".join(f"{h:.4f}" for h in sp.limit_hz) + " Hz"
+
+
+def _cmd_tune(args) -> int:
+    import warnings
+    from pathlib import Path
+
+    import numpy as np
+
+    from flexcert import sim, tuning
+
+    from . import config as cfgmod
+    from .output import atomic_write, check_outputs, toolkit_version, write_json
 
     cfg = cfgmod.load_config(args.spec)
+    check_outputs({"--output": args.output, "--json": args.json}, _inputs(cfg))
     robot = cfgmod.build_robot(cfg)
     if not cfgmod.has_gain_spec(cfg):
-        raise InputError("impedance.bandwidth_hz", "no spec to tune: [impedance] and [torque] hold explicit gains")
-    kwargs = tuning.spec_from_config(cfg.data, robot)
+        raise sim.InputError("impedance.bandwidth_hz", "no spec to tune: [impedance] and [torque] hold explicit gains")
+    kwargs = cfgmod.gain_spec(cfg, robot)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", tuning.TuningWarning)
-        gains = tuning.tune(robot, **kwargs)
+        gains = cfgmod.build_gains(cfg, robot)
     q_nom = np.asarray(kwargs.get("nominal_q", np.zeros(robot.n)), dtype=float)
     modes = tuning.achieved_modes(robot, gains, q_nom)
     bw = kwargs.get("impedance_bandwidth_hz")
@@ -211,22 +338,11 @@ def _cmd_tune(args) -> int:
             warnings.simplefilter("ignore", tuning.TuningWarning)
             sp = tuning.sp_stability_limit(robot, make, np.atleast_1d(bw), q_nom)
     if args.output:
-        out = copy.deepcopy(cfg.data)
-        out["impedance"] = {"stiffness": gains.Kd.tolist(), "damping": gains.Dd.tolist()}
-        if gains.damping_of_q is not None:  # keep D_d(q): rebuilt from K_d and ξ at every q
-            out["impedance"].update(configuration_dependent_damping=True,
-                                    damping_ratio=np.broadcast_to(np.asarray(kwargs["impedance_damping_ratio"], float),
-                                                                  (robot.task_dim,)).tolist())
-        out["torque"] = {"Ks": gains.Ks.tolist(), "Kt": gains.Kt.tolist()}
-        out["tuned_from"] = {"impedance": cfg.data.get("impedance", {}), "torque": cfg.data.get("torque", {})}
-        if cfg.data.get("robot", {}).get("model") == "urdf" and not str(cfg.data["robot"]["urdf"]).startswith("builtin:"):
-            out["robot"]["urdf"] = str((cfg.base_dir / cfg.data["robot"]["urdf"]).resolve())
-        atomic_write(args.output, tomli_w.dumps(out))
-    data = {"format": "flexcert-tuning/1", "toolkit_version": toolkit_version(), "input_sha256": cfg.sha256,
+        atomic_write(args.output, _gains_toml(cfg, gains, robot, str(Path(args.spec).resolve()), args.command_line))
+    limit = None if sp is None or sp.limit_hz is None else (sp.limit_hz[0] if len(sp.limit_hz) == 1 else sp.limit_hz)
+    data = {"format": TUNING_FORMAT, "toolkit_version": toolkit_version(), "input_sha256": cfg.sha256,
             "Ks": gains.Ks.tolist(), "Kt": gains.Kt.tolist(), "Kd": gains.Kd.tolist(), "Dd": gains.Dd.tolist(),
-            "spec": gains.spec, "achieved": modes,
-            "sp_limit_hz": None if sp is None or sp.limit_hz is None else (sp.limit_hz[0] if len(sp.limit_hz) == 1
-                                                                          else sp.limit_hz),
+            "spec": gains.spec, "achieved": modes, "sp_limit_hz": limit,
             "sp_scan": None if sp is None else sp.to_dict(), "warnings": [str(w.message) for w in caught]}
     if args.json:
         write_json(args.json, data)
@@ -236,18 +352,38 @@ def _cmd_tune(args) -> int:
         print("achieved closed-loop modes (decoupling controller, linearized at the nominal pose):")
         for mde in modes:
             print(f"  omega = {mde['omega_hz']:10.4f} Hz   xi = {mde['damping_ratio']:.4f}")
-        if sp is not None:
-            lim = "none found in the scan" if sp.limit_hz is None else ", ".join(f"{h:.4f}" for h in sp.limit_hz) + " Hz"
-            print(f"singular-perturbation controller: stable up to an impedance bandwidth of {lim} "
-                  f"(decoupling: no limit)")
-        if args.output:
-            print(f"wrote {args.output}")
+    if sp is not None:
+        print(f"singular-perturbation controller: {_sp_limit_text(sp)} (decoupling: no limit)")
+    if args.output:
+        print(f"wrote {args.output}")
+    return 0
+
+
+def _cmd_init(args) -> int:
+    from pathlib import Path
+
+    from flexcert.sim import InputError
+
+    from .output import atomic_write, check_outputs
+    from .schema import starter_config
+
+    text = starter_config(args.model)
+    if args.output == "-":
+        sys.stdout.write(text)
+        return 0
+    if Path(args.output).exists() and not args.force:
+        raise InputError("output", f"{args.output} exists (use --force to overwrite it)")
+    check_outputs({"output": args.output}, [])
+    atomic_write(args.output, text)
+    print(f"wrote {args.output} (model {args.model}): edit it, then `flexcert certify {args.output}`")
     return 0
 
 
 def _one_line_warning(default, quiet: bool):
     """``warnings.showwarning`` that prints a tuning warning as one line (``--quiet`` drops it)."""
     def show(message, category, filename, lineno, file=None, line=None):
+        from flexcert.tuning import TuningWarning
+
         if issubclass(category, TuningWarning):
             if not quiet:
                 print(f"flexcert: warning: {message}", file=sys.stderr)
@@ -257,30 +393,46 @@ def _one_line_warning(default, quiet: bool):
 
 
 _COMMANDS = {"simulate": _cmd_simulate, "certify": _cmd_certify, "tune": _cmd_tune, "report": _cmd_report,
-             "demo": _cmd_demo}
+             "demo": _cmd_demo, "init": _cmd_init}
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``flexcert`` console script; returns the exit code."""
+    """Entry point of the ``flexcert`` console script; returns the exit code (see :data:`EXIT_CODES`)."""
+    try:
+        return _run(argv)
+    except KeyboardInterrupt:
+        print("flexcert: interrupted", file=sys.stderr)
+        return 130
+
+
+def _run(argv) -> int:
     import shlex
+    import warnings
 
     argv = list(sys.argv[1:] if argv is None else argv)
     args = _parser().parse_args(argv)
     args.command_line = "flexcert " + shlex.join(argv)
+    from flexcert.sim import FlexcertError
+
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _one_line_warning(warnings.showwarning, quiet=args.quiet)
             return _COMMANDS[args.command](args)
-    except InputError as exc:
+    except FlexcertError as exc:
         print(f"flexcert: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("flexcert: interrupted", file=sys.stderr)
+    except OSError as exc:  # an output that cannot be written, a full disk: not a bug
+        print(f"flexcert: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
         return 2
-    except Exception as exc:  # a failure, not a traceback
-        msg = str(exc).splitlines()[0] if str(exc) else ""
-        print(f"flexcert: error: {type(exc).__name__}: {msg}", file=sys.stderr)
-        return 2
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except Exception:  # a bug: show it, with the hint to report it
+        import traceback
+
+        traceback.print_exc()
+        print("flexcert: internal error (a bug, not your input): please report it with the traceback above",
+              file=sys.stderr)
+        return 70
 
 
 if __name__ == "__main__":  # pragma: no cover

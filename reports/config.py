@@ -1,14 +1,18 @@
 """Config files (TOML, SI units, radians): robot, joints, task, gains, region and scenario.
 
-The format is DESIGN §5. Every problem raises :class:`sim.InputError` naming
-the field, so the command line prints one line and exits with code 2.
+A file is first checked against the one schema (:mod:`flexcert.reports.schema`):
+unknown tables and keys, types, bounds and conflicting keys. The builders here
+then check the lengths that depend on the robot and call the public API. The
+API names its Python parameters in its errors (``stiffness``, ``q0``); the
+builders map them to the TOML field (``joints.stiffness``, ``simulation.q0``),
+so every problem is one :class:`~flexcert.sim.InputError` naming the field.
 """
 
 from __future__ import annotations
 
 import hashlib
-import math
 import tomllib
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,15 +21,15 @@ import numpy as np
 from flexcert import sim
 from flexcert.sim import InputError
 
-__all__ = ["Config", "load_config", "parse_config", "build_robot", "build_gains", "build_scenario", "build_region",
-           "certify_options"]
+from .schema import SCHEMA, impedance_mode, torque_mode, validate
 
-_MODELS = ("single-joint", "planar-2r", "planar-3r", "urdf")
+__all__ = ["Config", "load_config", "parse_config", "build_robot", "build_gains", "build_scenario", "build_region",
+           "certify_options", "simulation_controllers", "has_gain_spec", "gain_spec", "urdf_path"]
 
 
 @dataclass
 class Config:
-    """A parsed config file.
+    """A parsed and schema-checked config file.
 
     Attributes
     ----------
@@ -48,15 +52,13 @@ class Config:
         sec = self.data.get(name)
         if sec is None:
             if required:
-                raise InputError(name, f"missing section [{name}]")
+                raise InputError(name, f"missing table [{name}]")
             return {}
-        if not isinstance(sec, dict):
-            raise InputError(name, f"expected a table [{name}]")
         return sec
 
 
 def load_config(path) -> Config:
-    """Read and parse a TOML config file."""
+    """Read, parse and validate a TOML config file."""
     from .output import read_input
 
     path = Path(path)
@@ -64,47 +66,45 @@ def load_config(path) -> Config:
 
 
 def parse_config(raw: bytes | str, path: Path | None = None) -> Config:
-    """Parse TOML text into a :class:`Config`."""
+    """Parse TOML text into a :class:`Config`, checked against the schema."""
     if isinstance(raw, str):
         raw = raw.encode()
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise InputError("config", f"not valid TOML: {str(exc).splitlines()[0]}") from None
+    validate(data)
     return Config(data, path, hashlib.sha256(raw).hexdigest())
 
 
-def _number(sec: dict, key: str, field: str, default=None, positive=False, nonneg=False) -> float:
-    if key not in sec:
-        if default is None:
-            raise InputError(field, "missing (expected a number)")
-        return float(default)
-    val = sec[key]
-    if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
-        raise InputError(field, f"expected a finite number, got {val!r}")
-    if positive and not val > 0:
-        raise InputError(field, f"expected a positive number, got {val!r}")
-    if nonneg and val < 0:
-        raise InputError(field, f"expected a number >= 0, got {val!r}")
-    return float(val)
+@contextmanager
+def _fields(table: str, **mapping):
+    """Re-raise an API error about a Python parameter as an error about its TOML field.
+
+    ``mapping`` maps parameter names to TOML fields; another parameter ``p``
+    maps to ``table.p``; an error that already names a TOML field passes.
+    """
+    try:
+        yield
+    except InputError as exc:
+        if exc.field in mapping:
+            field_name = mapping[exc.field]
+        elif exc.field.split(".")[0] in SCHEMA:
+            raise
+        else:
+            field_name = f"{table}.{exc.field}"
+        raise InputError(field_name, exc.reason) from None
 
 
 def vector(sec: dict, key: str, field: str, n: int | None = None, required: bool = True):
-    """A list of finite numbers (of length n when given)."""
+    """A validated number or list of numbers as an array (of length n when given)."""
     if key not in sec:
         if required:
-            raise InputError(field, "missing" + (f" (expected a list of {n} numbers)" if n else " (expected a list of numbers)"))
+            raise InputError(field, "missing" + (f" (expected {n} numbers)" if n else ""))
         return None
-    val = sec[key]
-    if isinstance(val, (int, float)) and not isinstance(val, bool):
-        val = [val]
-    if not isinstance(val, list) or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in val):
-        raise InputError(field, "expected a list of numbers")
-    arr = np.asarray(val, dtype=float)
+    arr = np.atleast_1d(np.asarray(sec[key], dtype=float))
     if n is not None and arr.size != n:
         raise InputError(field, f"expected {n} numbers, got {arr.size}")
-    if not np.all(np.isfinite(arr)):
-        raise InputError(field, "expected finite numbers")
     return arr
 
 
@@ -116,211 +116,178 @@ def gain_matrix(sec: dict, key: str, field: str, n: int) -> np.ndarray:
     if isinstance(val, list) and val and all(isinstance(r, list) for r in val):
         if len(val) != n or any(len(r) != n for r in val):
             raise InputError(field, f"expected an {n}x{n} matrix")
-        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for r in val for x in r):
-            raise InputError(field, "expected numbers")
     else:
         val = vector(sec, key, field, n)
     return sim.as_matrix(val, n, field)
 
 
+def urdf_path(cfg: Config) -> str:
+    """The URDF of ``[robot]``: ``builtin:NAME`` as is, a file resolved against the config's folder."""
+    urdf = cfg.section("robot")["urdf"]
+    return urdf if urdf.startswith("builtin:") else str((cfg.base_dir / urdf).resolve())
+
+
+#: Python parameters of the robot models -> TOML fields
+_ROBOT_FIELDS = {"stiffness": "joints.stiffness", "motor_inertia": "joints.motor_inertia", "task": "task.space"}
+
+
 def build_robot(cfg: Config) -> sim.RobotModel:
-    """The robot model of ``[robot]``, ``[joints]`` and ``[task]``."""
-    rob = cfg.section("robot")
-    model = rob.get("model")
-    if model not in _MODELS:
-        raise InputError("robot.model", f"expected one of {', '.join(_MODELS)}, got {model!r}")
+    """The robot model of ``[robot]``, ``[joints]`` and ``[task]`` (the URDF is parsed once)."""
+    rob, joints = cfg.section("robot"), cfg.section("joints")
+    model = rob["model"]
     task = cfg.section("task", required=False).get("space", "joint")
-    if task not in ("joint", "cartesian"):
-        raise InputError("task.space", f"expected 'joint' or 'cartesian', got {task!r}")
-    joints = cfg.section("joints")
-    if model == "single-joint":
-        n = 1
-    elif model == "urdf":
-        n = None
+    urdf = None
+    if model == "urdf":
+        with _fields("robot"):
+            urdf = sim.load_urdf(urdf_path(cfg))   # parsed once, for the joint count and the model
+        n = urdf.n
     else:
-        n = 2 if model == "planar-2r" else 3
-    if n is not None:
-        K = vector(joints, "stiffness", "joints.stiffness", n)
-        B = vector(joints, "motor_inertia", "joints.motor_inertia", n)
-    if model == "single-joint":
-        return sim.SingleJoint(_number(rob, "link_inertia", "robot.link_inertia", positive=True),
-                               _number(rob, "gravity_moment", "robot.gravity_moment", nonneg=True), K, B, task)
-    if model in ("planar-2r", "planar-3r"):
-        lengths = vector(rob, "lengths", "robot.lengths", n)
-        masses = vector(rob, "masses", "robot.masses", n)
-        grav = _number(rob, "gravity", "robot.gravity", default=sim.robots.STANDARD_GRAVITY, nonneg=True)
-        return sim.PlanarChain(lengths, masses, K, B, task, grav)
-    urdf = rob.get("urdf")
-    if not isinstance(urdf, str) or not urdf:
-        raise InputError("robot.urdf", "expected the path of a URDF file (or 'builtin:ur5')")
-    if not urdf.startswith("builtin:"):
-        urdf = str((cfg.base_dir / urdf).resolve())
-    K = vector(joints, "stiffness", "joints.stiffness")
-    B = vector(joints, "motor_inertia", "joints.motor_inertia")
-    tip = rob.get("tip")
-    if tip is not None and not isinstance(tip, str):
-        raise InputError("robot.tip", "expected a frame name")
-    robot_probe = _urdf_dof(urdf)
-    for name, arr in (("joints.stiffness", K), ("joints.motor_inertia", B)):
-        if arr.size != robot_probe:
-            raise InputError(name, f"expected {robot_probe} numbers (one per URDF joint), got {arr.size}")
-    return sim.UrdfRobot(urdf, K, B, task, tip)
-
-
-def _urdf_dof(urdf: str) -> int:
-    import pinocchio as pin
-
-    path = sim.builtin_urdf(urdf.split(":", 1)[1]) if urdf.startswith("builtin:") else Path(urdf)
-    if not Path(path).is_file():
-        raise InputError("robot.urdf", f"file not found: {path}")
-    try:
-        return pin.buildModelFromUrdf(str(path)).nv
-    except Exception as exc:
-        raise InputError("robot.urdf", f"cannot parse {Path(path).name}: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
+        n = {"single-joint": 1, "planar-2r": 2, "planar-3r": 3}[model]
+    K = vector(joints, "stiffness", "joints.stiffness", n)
+    B = vector(joints, "motor_inertia", "joints.motor_inertia", n)
+    with _fields("robot", **_ROBOT_FIELDS):
+        if model == "single-joint":
+            return sim.SingleJoint(rob["link_inertia"], rob["gravity_moment"], K, B, task)
+        if model in ("planar-2r", "planar-3r"):
+            return sim.PlanarChain(vector(rob, "lengths", "robot.lengths", n), vector(rob, "masses", "robot.masses", n),
+                                   K, B, task, float(rob.get("gravity", sim.robots.STANDARD_GRAVITY)))
+        return sim.UrdfRobot(urdf, K, B, task, rob.get("tip"))
 
 
 def has_gain_spec(cfg: Config) -> bool:
-    """True if ``[impedance]`` or ``[torque]`` holds a (ω, ξ) spec instead of gains."""
-    imp = cfg.section("impedance", required=False)
-    tor = cfg.section("torque", required=False)
-    return "bandwidth_hz" in imp or "bandwidth_hz" in tor
+    """True if ``[impedance]`` or ``[torque]`` holds a (ω, ξ) spec instead of explicit gains."""
+    return (impedance_mode(cfg.section("impedance")) == "spec" or torque_mode(cfg.section("torque")) == "spec")
+
+
+def gain_spec(cfg: Config, robot: sim.RobotModel) -> dict:
+    """The spec part of ``[impedance]`` and ``[torque]`` as keyword arguments of :func:`flexcert.tuning.tune`.
+
+    Explicit gains of a loop are passed as ``impedance_gains=(K_d, D_d)`` or
+    ``torque_gains=(K_s, K_t)``, so one loop can be tuned and the other given.
+    """
+    imp, tor = cfg.section("impedance"), cfg.section("torque")
+    n, m = robot.n, robot.task_dim
+    out: dict = {}
+    if torque_mode(tor) == "spec":
+        out.update(torque_bandwidth_hz=tor["bandwidth_hz"], torque_damping_ratio=tor["damping_ratio"],
+                   rate_hz=tor.get("rate_hz"))
+    else:
+        out["torque_gains"] = (gain_matrix(tor, "Ks", "torque.Ks", n), gain_matrix(tor, "Kt", "torque.Kt", n))
+    if impedance_mode(imp) == "spec":
+        out["impedance_damping_ratio"] = imp["damping_ratio"]
+        if "bandwidth_hz" in imp:
+            out["impedance_bandwidth_hz"] = imp["bandwidth_hz"]
+        else:
+            out["impedance_stiffness"] = gain_matrix(imp, "stiffness", "impedance.stiffness", m)
+        if "nominal_q" not in imp and n > 1:
+            raise InputError("impedance.nominal_q", f"missing (expected {n} joint angles of the nominal pose)")
+        out["configuration_dependent_damping"] = bool(imp.get("configuration_dependent_damping", False))
+    else:
+        out["impedance_gains"] = (gain_matrix(imp, "stiffness", "impedance.stiffness", m),
+                                  gain_matrix(imp, "damping", "impedance.damping", m))
+    if "nominal_q" in imp:
+        out["nominal_q"] = vector(imp, "nominal_q", "impedance.nominal_q", n)
+    return out
+
+
+#: Python parameters of tune() -> TOML fields
+_TUNE_FIELDS = {"torque_bandwidth_hz": "torque.bandwidth_hz", "torque_damping_ratio": "torque.damping_ratio",
+                "rate_hz": "torque.rate_hz", "impedance_bandwidth_hz": "impedance.bandwidth_hz",
+                "impedance_damping_ratio": "impedance.damping_ratio", "impedance_stiffness": "impedance.stiffness",
+                "nominal_q": "impedance.nominal_q", "Kd": "impedance.stiffness", "Dd": "impedance.damping",
+                "Ks": "torque.Ks", "Kt": "torque.Kt"}
 
 
 def build_gains(cfg: Config, robot: sim.RobotModel) -> sim.GainSet:
-    """The explicit gains of ``[impedance]`` and ``[torque]``.
-
-    A spec (``bandwidth_hz``, ``damping_ratio``) is turned into gains by the
-    ``tuning`` package.
-    """
-    if has_gain_spec(cfg):
-        from flexcert import tuning
-
-        return tuning.gains_from_config(cfg.data, robot)
+    """The gains of ``[impedance]`` and ``[torque]``: explicit, or tuned from a spec (per loop)."""
     imp = cfg.section("impedance")
-    tor = cfg.section("torque")
-    m, n = robot.task_dim, robot.n
-    Kd = gain_matrix(imp, "stiffness", "impedance.stiffness", m)
-    damping_of_q = None
-    cdd = imp.get("configuration_dependent_damping", False)
-    if not isinstance(cdd, bool):
-        raise InputError("impedance.configuration_dependent_damping", "expected true or false")
-    if cdd:  # D_d(q) by double diagonalization with the inertia at q (as `flexcert tune` wrote it)
-        from flexcert import tuning
+    m = robot.task_dim
+    with _fields("impedance", **_TUNE_FIELDS):
+        if has_gain_spec(cfg):
+            from flexcert import tuning
 
-        xi = vector(imp, "damping_ratio", "impedance.damping_ratio", m)
-        if np.any(xi <= 0):
-            raise InputError("impedance.damping_ratio", "expected positive numbers")
+            gains = tuning.tune(robot, **gain_spec(cfg, robot))
+        else:
+            spec = gain_spec(cfg, robot)
+            Kd, Dd = spec["impedance_gains"]
+            damping_of_q = None
+            if imp.get("configuration_dependent_damping", False):  # as `flexcert tune -o` writes it
+                from flexcert import tuning
 
-        def damping_of_q(q, _K=Kd, _xi=xi):
-            return tuning.damping_for_stiffness(_K, tuning.inertia_at(robot, q), _xi)
-
-    return sim.GainSet(Kd, gain_matrix(imp, "damping", "impedance.damping", m),
-                       gain_matrix(tor, "Ks", "torque.Ks", n), gain_matrix(tor, "Kt", "torque.Kt", n),
-                       damping_of_q=damping_of_q)
+                damping_of_q = tuning.ConfigurationDependentDamping(robot, Kd, vector(
+                    imp, "damping_ratio", "impedance.damping_ratio", m))
+            gains = sim.GainSet(Kd, Dd, *spec["torque_gains"], damping_of_q=damping_of_q)
+        gains.check_dimensions(robot.n, m)
+    return gains
 
 
 def _trajectory(simsec: dict, m: int):
     traj = simsec.get("trajectory")
     if traj is None:
         return sim.ConstantTarget(vector(simsec, "target", "simulation.target", m))
-    if not isinstance(traj, dict):
-        raise InputError("simulation.trajectory", "expected a table with a 'type'")
-    kind = traj.get("type")
     f = "simulation.trajectory"
-    if kind == "rest-to-rest":
-        return sim.RestToRest(vector(traj, "start", f + ".start", m), vector(traj, "goal", f + ".goal", m),
-                              _number(traj, "duration", f + ".duration", positive=True),
-                              _number(traj, "t0", f + ".t0", default=0.0, nonneg=True))
-    if kind == "sinusoid":
+    with _fields(f):
+        if traj["type"] == "rest-to-rest":
+            return sim.RestToRest(vector(traj, "start", f + ".start", m), vector(traj, "goal", f + ".goal", m),
+                                  float(traj["duration"]), float(traj.get("t0", 0.0)))
         return sim.Sinusoid(vector(traj, "center", f + ".center", m), vector(traj, "amplitude", f + ".amplitude", m),
                             vector(traj, "frequency_hz", f + ".frequency_hz", m),
-                            vector(traj, "phase", f + ".phase", m, required=False) if "phase" in traj else 0.0)
-    raise InputError(f + ".type", f"expected 'rest-to-rest' or 'sinusoid', got {kind!r}")
+                            vector(traj, "phase", f + ".phase", m) if "phase" in traj else 0.0)
 
 
 def _force(simsec: dict, m: int):
     force = simsec.get("force")
     if force is None:
         return sim.NoForce()
-    if not isinstance(force, dict):
-        raise InputError("simulation.force", "expected a table with a 'type'")
-    kind = force.get("type")
     f = "simulation.force"
-    if kind == "constant":
-        return sim.ConstantForce(vector(force, "value", f + ".value", m))
-    if kind == "random":
-        seed = force.get("seed", 0)
-        if not isinstance(seed, int) or isinstance(seed, bool):
-            raise InputError(f + ".seed", "expected an integer")
-        return sim.SmoothRandomForce(m, _number(force, "amplitude", f + ".amplitude", positive=True),
-                                     _number(force, "max_frequency_hz", f + ".max_frequency_hz", default=2.0, positive=True),
-                                     seed)
-    if kind == "wall":
-        return sim.PassiveWall(vector(force, "normal", f + ".normal", m), _number(force, "offset", f + ".offset"),
-                               _number(force, "stiffness", f + ".stiffness", positive=True),
-                               _number(force, "damping", f + ".damping", default=0.0, nonneg=True))
-    raise InputError(f + ".type", f"expected 'constant', 'random' or 'wall', got {kind!r}")
+    with _fields(f):
+        kind = force["type"]
+        if kind == "constant":
+            return sim.ConstantForce(vector(force, "value", f + ".value", m))
+        if kind == "random":
+            return sim.SmoothRandomForce(m, float(force["amplitude"]), float(force.get("max_frequency_hz", 2.0)),
+                                         int(force.get("seed", 0)))
+        return sim.PassiveWall(vector(force, "normal", f + ".normal", m), float(force["offset"]),
+                               float(force["stiffness"]), float(force.get("damping", 0.0)))
 
 
 def build_scenario(cfg: Config, robot: sim.RobotModel) -> sim.Scenario:
     """The scenario of ``[simulation]``."""
     simsec = cfg.section("simulation")
     n, m = robot.n, robot.task_dim
-    samples = simsec.get("samples", 601)
-    if not isinstance(samples, int) or isinstance(samples, bool) or samples < 2:
-        raise InputError("simulation.samples", "expected an integer >= 2")
-    return sim.Scenario(_trajectory(simsec, m), vector(simsec, "q0", "simulation.q0", n),
-                        _number(simsec, "duration", "simulation.duration", positive=True), _force(simsec, m),
-                        vector(simsec, "v0", "simulation.v0", n, required=False), samples=samples)
+    with _fields("simulation"):
+        return sim.Scenario(_trajectory(simsec, m), vector(simsec, "q0", "simulation.q0", n),
+                            float(simsec["duration"]), _force(simsec, m),
+                            vector(simsec, "v0", "simulation.v0", n, required=False),
+                            samples=int(simsec.get("samples", 601)))
 
 
 def simulation_controllers(cfg: Config, override: str | None = None) -> list[str]:
     """Controllers to simulate: ``decoupling``, ``singular-perturbation`` or ``both``."""
     choice = override or cfg.section("simulation").get("controller", "both")
-    if choice == "both":
-        return list(sim.CONTROLLERS)
-    if choice not in sim.CONTROLLERS:
-        raise InputError("simulation.controller", f"expected decoupling, singular-perturbation or both, got {choice!r}")
-    return [choice]
+    return list(sim.CONTROLLERS) if choice == "both" else [choice]
 
 
 def build_region(cfg: Config, robot: sim.RobotModel):
-    """The joint-space box of ``[region]`` (None when the section is absent)."""
+    """The joint-space box of ``[region]`` (None when the table is absent)."""
     from flexcert import verify
 
     reg = cfg.section("region", required=False)
     if not reg:
         return None
     n = robot.n
-    samples = reg.get("samples", 2000)
-    if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
-        raise InputError("region.samples", "expected a positive integer")
-    seed = reg.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool):
-        raise InputError("region.seed", "expected an integer")
-    return verify.Region(vector(reg, "q_min", "region.q_min", n), vector(reg, "q_max", "region.q_max", n),
-                         samples=samples, seed=seed)
+    with _fields("region"):
+        return verify.Region(vector(reg, "q_min", "region.q_min", n), vector(reg, "q_max", "region.q_max", n),
+                             samples=int(reg.get("samples", 2000)), seed=int(reg.get("seed", 0)))
 
 
 def certify_options(cfg: Config) -> dict:
-    """Keyword options of ``verify.certify`` from ``[region]`` and ``[verify]``."""
+    """Keyword options of :func:`flexcert.verify.certify` from ``[region]``, ``[verify]`` (and ``torque.rate_hz``)."""
     reg = cfg.section("region", required=False)
     ver = cfg.section("verify", required=False)
-    opts = {}
-    if "max_cells" in reg:
-        if not isinstance(reg["max_cells"], int) or reg["max_cells"] < 1:
-            raise InputError("region.max_cells", "expected a positive integer")
-        opts["max_cells"] = reg["max_cells"]
-    if "require_box" in reg:
-        if not isinstance(reg["require_box"], bool):
-            raise InputError("region.require_box", "expected true or false")
-        opts["require_box"] = reg["require_box"]
-    if "sigma_floor" in reg:
-        opts["sigma_floor"] = _number(reg, "sigma_floor", "region.sigma_floor", positive=True)
-    if "rate_hz" in ver:
-        opts["rate_hz"] = _number(ver, "rate_hz", "verify.rate_hz", positive=True)
-    if "margin" in ver:
-        opts["margin"] = _number(ver, "margin", "verify.margin", positive=True)
-    if "region_backoff" in ver:
-        opts["region_backoff"] = _number(ver, "region_backoff", "verify.region_backoff", nonneg=True)
+    opts = {key: reg[key] for key in ("max_cells", "require_box", "sigma_floor") if key in reg}
+    opts.update({key: ver[key] for key in ("rate_hz", "margin", "region_backoff") if key in ver})
+    rate = cfg.section("torque").get("rate_hz")
+    if rate is not None:  # the spec's controller rate is the rate the sampled loop is checked at
+        opts["rate_hz"] = rate
     return opts

@@ -9,17 +9,66 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_write", "write_json", "plain_json", "read_input", "toolkit_version"]
+__all__ = ["atomic_write", "write_json", "plain_json", "read_input", "toolkit_version", "check_outputs"]
 
 
 def toolkit_version() -> str:
-    """Installed version of flexcert."""
-    from importlib.metadata import PackageNotFoundError, version
+    """The version of flexcert (``flexcert.__version__``)."""
+    from flexcert import __version__
 
+    return __version__
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _same_file(a: Path, b: Path) -> bool:
     try:
-        return version("flexcert")
-    except PackageNotFoundError:  # running from a source tree
-        return "0+unknown"
+        return a.exists() and b.exists() and os.path.samefile(a, b) or a.resolve() == b.resolve()
+    except OSError:
+        return a.resolve() == b.resolve()
+
+
+def check_outputs(outputs: dict, inputs: list) -> None:
+    """Refuse, before any work, outputs that cannot be written or would destroy an input.
+
+    Parameters
+    ----------
+    outputs : dict
+        Option name (``"--json"``) to path (or None when not asked for).
+    inputs : list of path
+        Files the command reads (config, certificate, URDF).
+
+    Raises
+    ------
+    InputError
+        Naming the option: its folder does not exist or is not writable, it is a
+        folder, it is the same file as an input, or two options name one file.
+    """
+    from flexcert.sim import InputError
+
+    seen: dict = {}
+    for option, raw in outputs.items():
+        if raw is None:
+            continue
+        path = Path(raw)
+        folder = path.parent if str(path.parent) else Path(".")
+        if not folder.is_dir():
+            raise InputError(option, f"folder does not exist: {folder}")
+        if path.is_dir():
+            raise InputError(option, f"is a folder, expected a file name: {path}")
+        if not os.access(folder, os.W_OK):
+            raise InputError(option, f"folder is not writable: {folder}")
+        for inp in inputs:
+            if inp is not None and _same_file(path, Path(inp)):
+                raise InputError(option, f"would overwrite the input file {inp}")
+        for other, other_path in seen.items():
+            if _same_file(path, other_path):
+                raise InputError(option, f"same file as {other}: {path}")
+        seen[option] = path
 
 
 def read_input(path, field: str) -> bytes:
@@ -37,6 +86,8 @@ def atomic_write(path, data: bytes | str, writer=None) -> Path:
     """Write ``data`` (or call ``writer(tmp_path)``) to ``path`` via a temporary file and rename.
 
     An interrupted run leaves the old file (or none), never a half-written one.
+    The file gets the mode a plain ``open`` would give it (0666 less the umask),
+    not the 0600 of the temporary file.
     """
     path = Path(path)
     directory = path.parent if str(path.parent) else Path(".")
@@ -52,6 +103,7 @@ def atomic_write(path, data: bytes | str, writer=None) -> Path:
         else:
             os.close(fd)
             writer(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         try:

@@ -57,11 +57,14 @@ def sp_scan(robot, gains, q_nom) -> dict:
     return out
 
 
-def run_simulations(robot, gains, scenario, controllers, P=None) -> list:
-    """Simulate each controller; each ``SimResult`` gets the claim checks in its ``metrics``."""
+def run_simulations(robot, gains, scenario, controllers, P=None, progress: bool | None = None) -> list:
+    """Simulate each controller; each ``SimResult`` gets the claim checks in its ``metrics``.
+
+    ``progress``: print a line per controller on stderr (None: only on a terminal).
+    """
     out = []
     for name in controllers:
-        if sys.stderr.isatty():
+        if sys.stderr.isatty() if progress is None else progress:
             print(f"simulating ({name}) ...", file=sys.stderr, flush=True)
         res = sim.simulate(robot, gains, name, scenario)
         res.metrics["cascade_residual"] = sim.cascade_residual(res, robot, gains).residual
@@ -96,12 +99,12 @@ def _downsample(arr, k):
     return arr[idx]
 
 
-def simulation_data(robot, gains, scenario, P) -> list[dict]:
+def simulation_data(robot, gains, scenario, P, progress: bool | None = None) -> list[dict]:
     """Both controllers simulated, with the claim checks and downsampled series."""
     if P is None:
         P = default_lyapunov_matrix(robot, gains, scenario.q0)
     out = []
-    for res in run_simulations(robot, gains, scenario, list(sim.CONTROLLERS), P=P):
+    for res in run_simulations(robot, gains, scenario, list(sim.CONTROLLERS), P=P, progress=progress):
         V = sim.lyapunov_function(res, P)
         series = {"t": res.t, "x": res.x, "x_d": res.x_d, "z": res.z, "V_c": V, "supplied_energy": res.supplied_energy}
         if res.x_ideal is not None:
@@ -113,6 +116,7 @@ def simulation_data(robot, gains, scenario, P) -> list[dict]:
 
 
 def report_data(cert, cfg=None, robot=None, gains=None, *, simulate: bool = True, command: str | None = None,
+                progress: bool | None = None,
                 timestamp: str | None = None) -> dict:
     """The certificate JSON with the report's extra data (SP scan, simulations, provenance)."""
     import control
@@ -133,7 +137,7 @@ def report_data(cert, cfg=None, robot=None, gains=None, *, simulate: bool = True
 
             scenario = cfgmod.build_scenario(cfg, robot)
             P = None if cert.P is None else np.asarray(cert.P)
-            d["simulation"] = simulation_data(robot, gains, scenario, P)
+            d["simulation"] = simulation_data(robot, gains, scenario, P, progress=None if progress else False)
     from .output import plain_json
 
     return plain_json(d)

@@ -1,8 +1,8 @@
 """flexcert.sim — the flexible-joint plant, the controllers of the paper and the reference simulator."""
 
-from .errors import InputError
+from .errors import FlexcertError, InputError, renamed_fields
 from .robots import (RobotModel, DynamicsTerms, SingleJoint, PlanarChain, UrdfRobot, planar_2r, planar_3r,
-                     builtin_urdf, euler_zyx_rate_matrix)
+                     builtin_urdf, load_urdf, UrdfModel, euler_zyx_rate_matrix)
 from .gains import GainSet, as_matrix
 from .scenarios import (ConstantTarget, RestToRest, Sinusoid, NoForce, ConstantForce, SmoothRandomForce,
                         PassiveWall, Scenario)
@@ -15,9 +15,9 @@ from .checks import (CascadeCheck, LyapunovCheck, PassivityCheck, ConvergenceChe
                      convergence)
 
 __all__ = [
-    "InputError",
+    "FlexcertError", "InputError", "renamed_fields",
     "RobotModel", "DynamicsTerms", "SingleJoint", "PlanarChain", "UrdfRobot", "planar_2r", "planar_3r",
-    "builtin_urdf", "euler_zyx_rate_matrix",
+    "builtin_urdf", "load_urdf", "UrdfModel", "euler_zyx_rate_matrix",
     "GainSet", "as_matrix",
     "ConstantTarget", "RestToRest", "Sinusoid", "NoForce", "ConstantForce", "SmoothRandomForce", "PassiveWall",
     "Scenario",

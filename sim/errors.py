@@ -6,16 +6,23 @@ one line (``field: what was expected``) and exit with code 2.
 
 from __future__ import annotations
 
-__all__ = ["InputError"]
+from contextlib import contextmanager
+
+__all__ = ["FlexcertError", "InputError", "renamed_fields"]
 
 
-class InputError(ValueError):
+class FlexcertError(Exception):
+    """Base class of the errors flexcert raises on purpose (a bug is any other exception)."""
+
+
+class InputError(FlexcertError, ValueError):
     """A user input is missing, malformed or out of range.
 
     Parameters
     ----------
     field : str
-        Dotted name of the offending input, e.g. ``"joints.stiffness"``.
+        The offending input: a Python parameter at the API (``"stiffness"``), a
+        TOML field in the config layer (``"joints.stiffness"``).
     message : str
         What was expected, in one line.
     """
@@ -24,3 +31,20 @@ class InputError(ValueError):
         self.field = field
         self.reason = message
         super().__init__(f"{field}: {message}")
+
+
+@contextmanager
+def renamed_fields(**mapping: str):
+    """Re-raise an :class:`InputError` about one of ``mapping``'s keys as an error about its value.
+
+    A function that passes its own parameter ``torque_bandwidth_hz`` to a
+    helper whose parameter is ``bandwidth_hz`` wraps the call in
+    ``renamed_fields(bandwidth_hz="torque_bandwidth_hz")``, so the error names
+    the parameter the caller actually gave.
+    """
+    try:
+        yield
+    except InputError as exc:
+        if exc.field not in mapping:
+            raise
+        raise InputError(mapping[exc.field], exc.reason) from None

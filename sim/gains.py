@@ -64,10 +64,10 @@ class GainSet:
     def __post_init__(self):
         m = np.asarray(self.Kd).shape[0] if np.ndim(self.Kd) else 1
         n = np.asarray(self.Ks).shape[0] if np.ndim(self.Ks) else 1
-        self.Kd = as_matrix(self.Kd, m, "impedance.stiffness")
-        self.Dd = as_matrix(self.Dd, m, "impedance.damping")
-        self.Ks = as_matrix(self.Ks, n, "torque.Ks")
-        self.Kt = as_matrix(self.Kt, n, "torque.Kt")
+        self.Kd = as_matrix(self.Kd, m, "Kd")
+        self.Dd = as_matrix(self.Dd, m, "Dd")
+        self.Ks = as_matrix(self.Ks, n, "Ks")
+        self.Kt = as_matrix(self.Kt, n, "Kt")
 
     @property
     def n(self) -> int:
@@ -87,8 +87,7 @@ class GainSet:
 
     def check_dimensions(self, n: int, m: int) -> None:
         """Raise :class:`InputError` unless the gains fit a robot with n joints and task dimension m."""
-        for name, mat, size in (("impedance.stiffness", self.Kd, m), ("impedance.damping", self.Dd, m),
-                                ("torque.Ks", self.Ks, n), ("torque.Kt", self.Kt, n)):
+        for name, mat, size in (("Kd", self.Kd, m), ("Dd", self.Dd, m), ("Ks", self.Ks, n), ("Kt", self.Kt, n)):
             if mat.shape != (size, size):
                 raise InputError(name, f"expected {size} values (one per {'task coordinate' if size == m else 'joint'}), got {mat.shape[0]}")
 

@@ -31,6 +31,8 @@ __all__ = [
     "planar_2r",
     "planar_3r",
     "builtin_urdf",
+    "load_urdf",
+    "UrdfModel",
     "euler_zyx_rate_matrix",
 ]
 
@@ -96,10 +98,10 @@ class RobotModel:
 
     def __init__(self, n: int, stiffness, motor_inertia, task: str = "joint"):
         self.n = int(n)
-        self.K = _positive_vector(stiffness, self.n, "joints.stiffness")
-        self.B = _positive_vector(motor_inertia, self.n, "joints.motor_inertia")
+        self.K = _positive_vector(stiffness, self.n, "stiffness")
+        self.B = _positive_vector(motor_inertia, self.n, "motor_inertia")
         if task not in ("joint", "cartesian"):
-            raise InputError("task.space", f"expected 'joint' or 'cartesian', got {task!r}")
+            raise InputError("task", f"expected 'joint' or 'cartesian', got {task!r}")
         self.task = task
         if task == "joint":
             self.angular = tuple(range(self.n))
@@ -221,12 +223,12 @@ class SingleJoint(RobotModel):
 
     def __init__(self, link_inertia: float, gravity_moment: float, stiffness, motor_inertia, task: str = "joint"):
         if task != "joint":
-            raise InputError("task.space", "single-joint supports only 'joint'")
+            raise InputError("task", "single-joint supports only 'joint'")
         super().__init__(1, np.atleast_1d(stiffness), np.atleast_1d(motor_inertia), task)
-        self.m = float(_positive_vector([link_inertia], 1, "robot.link_inertia")[0])
+        self.m = float(_positive_vector([link_inertia], 1, "link_inertia")[0])
         mgl = float(gravity_moment)
         if not math.isfinite(mgl) or mgl < 0:
-            raise InputError("robot.gravity_moment", "expected a finite number >= 0")
+            raise InputError("gravity_moment", "expected a finite number >= 0")
         self.mgl = mgl
         self._M = np.array([[self.m]])
 
@@ -271,12 +273,12 @@ class PlanarChain(RobotModel):
         lengths = np.asarray(lengths, dtype=float).reshape(-1)
         n = lengths.size
         if n not in (2, 3):
-            raise InputError("robot.lengths", f"expected 2 or 3 link lengths, got {n}")
+            raise InputError("lengths", f"expected 2 or 3 link lengths, got {n}")
         super().__init__(n, stiffness, motor_inertia, task)
-        self.lengths = _positive_vector(lengths, n, "robot.lengths")
-        self.masses = _positive_vector(masses, n, "robot.masses")
+        self.lengths = _positive_vector(lengths, n, "lengths")
+        self.masses = _positive_vector(masses, n, "masses")
         if not math.isfinite(gravity) or gravity < 0:
-            raise InputError("robot.gravity", "expected a finite number >= 0")
+            raise InputError("gravity", "expected a finite number >= 0")
         self.g0 = float(gravity)
         self.name = f"planar-{n}r"
         if task == "cartesian" and n == 3:
@@ -405,8 +407,43 @@ def builtin_urdf(name: str = "ur5") -> Path:
     """Path of a URDF shipped with flexcert (``"ur5"``)."""
     ref = resources.files("flexcert.sim") / "data" / f"{name}.urdf"
     if not ref.is_file():
-        raise InputError("robot.urdf", f"no built-in URDF named {name!r} (available: ur5)")
+        raise InputError("urdf", f"no built-in URDF named {name!r} (available: ur5)")
     return Path(str(ref))
+
+
+@dataclass(frozen=True)
+class UrdfModel:
+    """A parsed URDF: the Pinocchio model and its file (see :func:`load_urdf`)."""
+
+    model: object
+    path: Path
+
+    @property
+    def n(self) -> int:
+        return int(self.model.nv)
+
+
+def load_urdf(urdf) -> UrdfModel:
+    """Parse a URDF file (or ``"builtin:NAME"``) with Pinocchio, once.
+
+    Raises
+    ------
+    InputError
+        ``urdf``: the file is missing, does not parse, or is not a serial chain of 1-DoF joints.
+    """
+    import pinocchio as pin
+
+    path = builtin_urdf(str(urdf).split(":", 1)[1]) if str(urdf).startswith("builtin:") else Path(urdf)
+    if not path.is_file():
+        raise InputError("urdf", f"file not found: {path}")
+    try:
+        model = pin.buildModelFromUrdf(str(path))
+    except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError on bad XML
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError("urdf", f"cannot parse {path.name}: {first}") from None
+    if model.nq != model.nv or model.nv == 0:
+        raise InputError("urdf", "expected a serial chain of 1-DoF revolute or prismatic joints")
+    return UrdfModel(model, path)
 
 
 class UrdfRobot(RobotModel):
@@ -419,8 +456,8 @@ class UrdfRobot(RobotModel):
 
     Parameters
     ----------
-    urdf : str or Path
-        URDF file, or ``"builtin:ur5"``.
+    urdf : str, Path or UrdfModel
+        URDF file, ``"builtin:ur5"``, or a model parsed by :func:`load_urdf`.
     tip : str
         Name of the task frame (Cartesian task only).
     stiffness, motor_inertia : sequence of float
@@ -431,15 +468,8 @@ class UrdfRobot(RobotModel):
         import pinocchio as pin
 
         self._pin = pin
-        path = builtin_urdf(str(urdf).split(":", 1)[1]) if str(urdf).startswith("builtin:") else Path(urdf)
-        if not path.is_file():
-            raise InputError("robot.urdf", f"file not found: {path}")
-        try:
-            model = pin.buildModelFromUrdf(str(path))
-        except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError on bad XML
-            raise InputError("robot.urdf", f"cannot parse {path.name}: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
-        if model.nq != model.nv or model.nv == 0:
-            raise InputError("robot.urdf", "expected a serial chain of 1-DoF revolute or prismatic joints")
+        loaded = urdf if isinstance(urdf, UrdfModel) else load_urdf(urdf)
+        model, path = loaded.model, loaded.path
         self.model = model
         self.data = model.createData()
         self._lower = np.tril_indices(model.nv, -1)
@@ -450,16 +480,16 @@ class UrdfRobot(RobotModel):
         self._frame = None
         if task == "cartesian":
             if not tip:
-                raise InputError("robot.tip", "a Cartesian task needs the name of the tip frame")
+                raise InputError("tip", "a Cartesian task needs the name of the tip frame")
             if not model.existFrame(tip):
                 names = ", ".join(f.name for f in model.frames if f.name != "universe")
-                raise InputError("robot.tip", f"frame {tip!r} not in the URDF (frames: {names})")
+                raise InputError("tip", f"frame {tip!r} not in the URDF (frames: {names})")
             if self.n == 6:
                 self.angular = (3, 4, 5)
             elif self.n == 3:
                 self.angular = ()
             else:
-                raise InputError("task.space", f"a Cartesian task needs 3 or 6 joints (m = n), the URDF has {self.n}")
+                raise InputError("task", f"a Cartesian task needs 3 or 6 joints (m = n), the URDF has {self.n}")
             self._frame = model.getFrameId(tip)
 
     def mass_matrix(self, q):

@@ -57,7 +57,7 @@ class RestToRest:
         self.start = np.asarray(start, dtype=float).reshape(-1)
         self.goal = np.asarray(goal, dtype=float).reshape(-1)
         if not duration > 0:
-            raise InputError("simulation.trajectory.duration", "expected a positive duration")
+            raise InputError("duration", "expected a positive duration")
         self.T, self.t0 = float(duration), float(t0)
         self.rate = 1.0 / self.T
         # coefficients and powers of the k-th derivative of s, scaled by 1/T^k
@@ -197,9 +197,11 @@ class PassiveWall:
     def __init__(self, normal, offset: float, stiffness: float, damping: float = 0.0):
         nrm = np.asarray(normal, dtype=float).reshape(-1)
         if not np.linalg.norm(nrm) > 0:
-            raise InputError("simulation.wall.normal", "expected a non-zero vector")
-        if not stiffness > 0 or damping < 0:
-            raise InputError("simulation.wall.stiffness", "expected stiffness > 0 and damping >= 0")
+            raise InputError("normal", "expected a non-zero vector")
+        if not stiffness > 0:
+            raise InputError("stiffness", "expected a positive number")
+        if not damping >= 0:
+            raise InputError("damping", "expected a number >= 0")
         self.normal = nrm / np.linalg.norm(nrm)
         self.offset, self.k, self.lam = float(offset), float(stiffness), float(damping)
 
@@ -255,9 +257,9 @@ class Scenario:
     def __post_init__(self):
         self.q0 = np.asarray(self.q0, dtype=float).reshape(-1)
         if not np.all(np.isfinite(self.q0)):
-            raise InputError("simulation.q0", "expected finite numbers")
+            raise InputError("q0", "expected finite numbers")
         if not (isinstance(self.duration, (int, float)) and math.isfinite(self.duration) and self.duration > 0):
-            raise InputError("simulation.duration", "expected a positive number of seconds")
+            raise InputError("duration", "expected a positive number of seconds")
         if int(self.samples) < 2:
-            raise InputError("simulation.samples", "expected at least 2 output samples")
+            raise InputError("samples", "expected at least 2 output samples")
         self.samples = int(self.samples)

@@ -98,6 +98,12 @@ class SimResult:
     x_ideal: np.ndarray | None = None
     metrics: dict = field(default_factory=dict)
 
+    def __repr__(self) -> str:
+        state = "diverged" if self.diverged else ("ok" if self.success else "failed")
+        return (f"SimResult({self.controller!r}, {state}, t_end={float(self.t[-1]):.4g} s, "
+                f"final_error={self.final_error:.3g}, max_torque_error={self.max_torque_error:.3g}, "
+                f"message={self.message!r})")
+
     @property
     def final_error(self) -> float:
         return float(np.linalg.norm(self.e[-1]))
@@ -141,16 +147,16 @@ def initial_state(robot: RobotModel, scenario: Scenario) -> np.ndarray:
     """``(q, q̇, θ, θ̇)`` at t = 0: by default at rest with ``τ(0) = g(q0)``."""
     n = robot.n
     if scenario.q0.shape != (n,):
-        raise InputError("simulation.q0", f"expected {n} numbers, got {scenario.q0.size}")
+        raise InputError("scenario.q0", f"expected {n} numbers, got {scenario.q0.size}")
     v0 = np.zeros(n) if scenario.v0 is None else np.asarray(scenario.v0, dtype=float).reshape(-1)
     if v0.shape != (n,):
-        raise InputError("simulation.v0", f"expected {n} numbers, got {v0.size}")
+        raise InputError("scenario.v0", f"expected {n} numbers, got {v0.size}")
     if scenario.theta0 is None:
         theta0 = scenario.q0 + robot.gravity(scenario.q0) / robot.K
     else:
         theta0 = np.asarray(scenario.theta0, dtype=float).reshape(-1)
     theta_dot0 = v0.copy() if scenario.theta_dot0 is None else np.asarray(scenario.theta_dot0, dtype=float).reshape(-1)
-    for name, arr in (("simulation.theta0", theta0), ("simulation.theta_dot0", theta_dot0)):
+    for name, arr in (("scenario.theta0", theta0), ("scenario.theta_dot0", theta_dot0)):
         if arr.shape != (n,) or not np.all(np.isfinite(arr)):
             raise InputError(name, f"expected {n} finite numbers")
     return np.concatenate([scenario.q0, v0, theta0, theta_dot0])
@@ -158,11 +164,11 @@ def initial_state(robot: RobotModel, scenario: Scenario) -> np.ndarray:
 
 def _check_inputs(robot, gains, scenario, controller):
     if controller not in CONTROLLERS:
-        raise InputError("simulation.controller", f"expected one of {', '.join(CONTROLLERS)}, got {controller!r}")
+        raise InputError("controller", f"expected one of {', '.join(CONTROLLERS)}, got {controller!r}")
     gains.check_dimensions(robot.n, robot.task_dim)
     xd = scenario.trajectory.jet(0.0)
     if xd.shape[1] != robot.task_dim:
-        raise InputError("simulation.target", f"expected {robot.task_dim} task coordinates, got {xd.shape[1]}")
+        raise InputError("scenario.trajectory", f"expected {robot.task_dim} task coordinates, got {xd.shape[1]}")
 
 
 def _divergence_limit(robot, scenario, y0, limit):

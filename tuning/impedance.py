@@ -39,8 +39,8 @@ def damping_for_stiffness(K: np.ndarray, H: np.ndarray, damping_ratio) -> np.nda
     """``D_d = Φᵀ diag(2ξ_i √λ_i) Φ`` for the stiffness K and inertia H."""
     Phi, lam = double_diagonalization(K, H)
     if np.any(lam <= 0):
-        raise InputError("impedance.stiffness", "expected a positive definite stiffness")
-    xi = _spec(damping_ratio, K.shape[0], "impedance.damping_ratio")
+        raise InputError("K", "expected a positive definite stiffness")
+    xi = _spec(damping_ratio, K.shape[0], "damping_ratio")
     D = Phi.T @ np.diag(2 * xi * np.sqrt(lam)) @ Phi
     return 0.5 * (D + D.T)
 
@@ -51,8 +51,8 @@ def impedance_from_bandwidth(H: np.ndarray, bandwidth_hz, damping_ratio):
     For one joint this is the paper's §VI: ``k_d = mω²``, ``d_d = 2mξω``.
     """
     m = H.shape[0]
-    w = 2 * math.pi * _spec(bandwidth_hz, m, "impedance.bandwidth_hz")
-    xi = _spec(damping_ratio, m, "impedance.damping_ratio")
+    w = 2 * math.pi * _spec(bandwidth_hz, m, "bandwidth_hz")
+    xi = _spec(damping_ratio, m, "damping_ratio")
     ev, V = np.linalg.eigh(0.5 * (H + H.T))
     Phi = V @ np.diag(np.sqrt(ev)) @ V.T
     K = Phi.T @ np.diag(w ** 2) @ Phi

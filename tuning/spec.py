@@ -1,4 +1,4 @@
-"""Gain sets from a spec: the public tuning API and the config-file entry point."""
+"""Gain sets from a spec: the public tuning API (DESIGN §3)."""
 
 from __future__ import annotations
 
@@ -6,25 +6,55 @@ import math
 
 import numpy as np
 
-from flexcert.sim import GainSet, InputError, RobotModel
+from flexcert.sim import GainSet, InputError, RobotModel, as_matrix, renamed_fields
 
 from .impedance import damping_for_stiffness, impedance_from_bandwidth, inertia_at
 from .linearization import linearized_closed_loop
 from .torque import torque_loop_gains
 
-__all__ = ["tune", "achieved_modes", "gains_from_config", "spec_from_config"]
+__all__ = ["tune", "achieved_modes", "ConfigurationDependentDamping"]
 
 
-def tune(robot: RobotModel, *, torque_bandwidth_hz, torque_damping_ratio, impedance_bandwidth_hz=None,
+class ConfigurationDependentDamping:
+    """``D_d(q)`` by double diagonalization of ``(K_d, Λ(q))`` at every configuration (DESIGN §3).
+
+    A plain picklable object (no closure), so gain sets can be sent to worker processes.
+
+    Parameters
+    ----------
+    robot : RobotModel
+        The model whose inertia (M in joint space, Λ in task space) the damping follows.
+    Kd : ndarray (m, m)
+        The constant stiffness.
+    damping_ratio : float or sequence
+        ξ per mode.
+    """
+
+    def __init__(self, robot: RobotModel, Kd, damping_ratio):
+        self.robot = robot
+        self.Kd = np.asarray(Kd, dtype=float)
+        self.damping_ratio = np.atleast_1d(np.asarray(damping_ratio, dtype=float))
+
+    def __call__(self, q) -> np.ndarray:
+        return damping_for_stiffness(self.Kd, inertia_at(self.robot, q), self.damping_ratio)
+
+    def __repr__(self) -> str:
+        return f"ConfigurationDependentDamping(damping_ratio={self.damping_ratio.tolist()})"
+
+
+def tune(robot: RobotModel, *, torque_bandwidth_hz=None, torque_damping_ratio=None, impedance_bandwidth_hz=None,
          impedance_damping_ratio=None, impedance_stiffness=None, nominal_q=None, rate_hz: float | None = None,
-         configuration_dependent_damping: bool = False) -> GainSet:
+         configuration_dependent_damping: bool = False, impedance_gains=None, torque_gains=None) -> GainSet:
     """A :class:`GainSet` from bandwidth/damping specs (DESIGN §3).
+
+    Each loop is tuned from its spec, or given explicitly (``impedance_gains``,
+    ``torque_gains``) so that one loop can be tuned around the other.
 
     Parameters
     ----------
     robot : RobotModel
     torque_bandwidth_hz, torque_damping_ratio : float or sequence
-        ω_z/2π and ξ_z of (13), per joint.
+        ω_z/2π and ξ_z of (13), per joint: ``K_s = 2ξ_zω_z``, ``K_t = ω_z² − k/b``.
     impedance_bandwidth_hz : float or sequence, optional
         ω_q/2π per mode (joint or task); K_d = Φᵀdiag(ω²)Φ with H = ΦᵀΦ at ``nominal_q``.
     impedance_stiffness : array_like, optional
@@ -33,42 +63,71 @@ def tune(robot: RobotModel, *, torque_bandwidth_hz, torque_damping_ratio, impeda
         ξ per mode; D_d by double diagonalization of (K_d, H(q_nom)).
     nominal_q : array_like, optional
         Nominal pose (default zeros; required when the inertia depends on q).
+    rate_hz : float, optional
+        Controller rate: a torque spec whose sampled loop is unstable is refused.
     configuration_dependent_damping : bool
         Make D_d(q) the double-diagonalization damping at every q (K_d fixed).
-    """
-    from flexcert.sim import as_matrix
+    impedance_gains : tuple (K_d, D_d), optional
+        Explicit impedance gains instead of an impedance spec.
+    torque_gains : tuple (K_s, K_t), optional
+        Explicit torque-loop gains instead of a torque spec.
 
+    Raises
+    ------
+    InputError
+        Naming the parameter: a missing or conflicting spec, non-positive values, wrong lengths.
+    """
     n, m = robot.n, robot.task_dim
     q_nom = np.zeros(n) if nominal_q is None else np.asarray(nominal_q, dtype=float).reshape(-1)
     if q_nom.shape != (n,) or not np.all(np.isfinite(q_nom)):
-        raise InputError("impedance.nominal_q", f"expected {n} finite numbers")
-    if impedance_damping_ratio is None:
-        raise InputError("impedance.damping_ratio", "missing (expected a damping ratio per mode)")
-    H = inertia_at(robot, q_nom)
-    if impedance_stiffness is not None:
-        Kd = as_matrix(impedance_stiffness, m, "impedance.stiffness")
-        Dd = damping_for_stiffness(Kd, H, impedance_damping_ratio)
-    elif impedance_bandwidth_hz is not None:
-        Kd, Dd = impedance_from_bandwidth(H, impedance_bandwidth_hz, impedance_damping_ratio)
+        raise InputError("nominal_q", f"expected {n} finite numbers")
+    spec: dict = {"nominal_q": q_nom.tolist(), "rate_hz": rate_hz}
+    if impedance_gains is not None:
+        if impedance_bandwidth_hz is not None or impedance_stiffness is not None or impedance_damping_ratio is not None:
+            raise InputError("impedance_gains", "conflicts with an impedance spec: give one or the other")
+        Kd, Dd = (as_matrix(impedance_gains[0], m, "Kd"), as_matrix(impedance_gains[1], m, "Dd"))
     else:
-        raise InputError("impedance.bandwidth_hz", "missing (expected bandwidth_hz or stiffness with damping_ratio)")
-    Ks, Kt = torque_loop_gains(robot, torque_bandwidth_hz, torque_damping_ratio, rate_hz)
+        Kd, Dd = _impedance_from_spec(robot, q_nom, impedance_bandwidth_hz, impedance_stiffness, impedance_damping_ratio)
+        spec["impedance"] = {"bandwidth_hz": None if impedance_bandwidth_hz is None else
+                             np.atleast_1d(impedance_bandwidth_hz).tolist(),
+                             "stiffness": None if impedance_stiffness is None else np.asarray(impedance_stiffness).tolist(),
+                             "damping_ratio": np.atleast_1d(impedance_damping_ratio).tolist(),
+                             "configuration_dependent_damping": bool(configuration_dependent_damping)}
+    if torque_gains is not None:
+        if torque_bandwidth_hz is not None or torque_damping_ratio is not None:
+            raise InputError("torque_gains", "conflicts with a torque spec: give one or the other")
+        Ks, Kt = as_matrix(torque_gains[0], n, "Ks"), as_matrix(torque_gains[1], n, "Kt")
+    else:
+        for name, val in (("torque_bandwidth_hz", torque_bandwidth_hz), ("torque_damping_ratio", torque_damping_ratio)):
+            if val is None:
+                raise InputError(name, "missing (a torque spec needs the bandwidth and the damping ratio)")
+        with renamed_fields(bandwidth_hz="torque_bandwidth_hz", damping_ratio="torque_damping_ratio"):
+            Ks, Kt = torque_loop_gains(robot, torque_bandwidth_hz, torque_damping_ratio, rate_hz)
+        spec["torque"] = {"bandwidth_hz": np.atleast_1d(torque_bandwidth_hz).tolist(),
+                          "damping_ratio": np.atleast_1d(torque_damping_ratio).tolist()}
     damping_of_q = None
     if configuration_dependent_damping:
-        xi = impedance_damping_ratio
+        if impedance_damping_ratio is None:
+            raise InputError("impedance_damping_ratio", "missing (configuration-dependent damping needs the ratio)")
+        damping_of_q = ConfigurationDependentDamping(robot, Kd, impedance_damping_ratio)
+    return GainSet(Kd, Dd, Ks, Kt, damping_of_q=damping_of_q,
+                   spec=spec if ("impedance" in spec or "torque" in spec) else None)
 
-        def damping_of_q(q, _K=Kd, _xi=xi):
-            return damping_for_stiffness(_K, inertia_at(robot, q), _xi)
 
-    spec = {"torque": {"bandwidth_hz": np.atleast_1d(torque_bandwidth_hz).tolist(),
-                       "damping_ratio": np.atleast_1d(torque_damping_ratio).tolist()},
-            "impedance": {"bandwidth_hz": None if impedance_bandwidth_hz is None else np.atleast_1d(impedance_bandwidth_hz).tolist(),
-                          "stiffness": None if impedance_stiffness is None else np.asarray(impedance_stiffness).tolist(),
-                          "damping_ratio": np.atleast_1d(impedance_damping_ratio).tolist(),
-                          "nominal_q": q_nom.tolist(),
-                          "configuration_dependent_damping": bool(configuration_dependent_damping)},
-            "rate_hz": rate_hz}
-    return GainSet(Kd, Dd, Ks, Kt, damping_of_q=damping_of_q, spec=spec)
+def _impedance_from_spec(robot, q_nom, bandwidth_hz, stiffness, damping_ratio):
+    if damping_ratio is None:
+        raise InputError("impedance_damping_ratio", "missing (expected a damping ratio per mode)")
+    if bandwidth_hz is not None and stiffness is not None:
+        raise InputError("impedance_stiffness", "conflicts with impedance_bandwidth_hz: give one or the other")
+    H = inertia_at(robot, q_nom)
+    with renamed_fields(bandwidth_hz="impedance_bandwidth_hz", damping_ratio="impedance_damping_ratio",
+                        K="impedance_stiffness"):
+        if stiffness is not None:
+            Kd = as_matrix(stiffness, robot.task_dim, "impedance_stiffness")
+            return Kd, damping_for_stiffness(Kd, H, damping_ratio)
+        if bandwidth_hz is not None:
+            return impedance_from_bandwidth(H, bandwidth_hz, damping_ratio)
+    raise InputError("impedance_bandwidth_hz", "missing (expected a bandwidth, or a stiffness with a damping ratio)")
 
 
 def achieved_modes(robot: RobotModel, gains: GainSet, q_nom) -> list[dict]:
@@ -81,54 +140,3 @@ def achieved_modes(robot: RobotModel, gains: GainSet, q_nom) -> list[dict]:
         modes.append({"pole": [float(p.real), float(p.imag)], "omega_hz": float(w / (2 * math.pi)),
                       "damping_ratio": float(-p.real / w) if w > 0 else 1.0})
     return modes
-
-
-def spec_from_config(data: dict, robot: RobotModel) -> dict:
-    """Keyword arguments of :func:`tune` from a config's ``[impedance]`` and ``[torque]`` specs."""
-    imp, tor = data.get("impedance", {}) or {}, data.get("torque", {}) or {}
-    for sec, name in ((imp, "impedance"), (tor, "torque")):
-        if not isinstance(sec, dict):
-            raise InputError(name, f"expected a table [{name}]")
-    if "bandwidth_hz" not in tor:
-        raise InputError("torque.bandwidth_hz", "missing (a spec needs the torque-loop bandwidth and damping_ratio)")
-    def nums(sec, key, field, required=True):
-        if key not in sec:
-            if required:
-                raise InputError(field, "missing")
-            return None
-        val = sec[key]
-        if isinstance(val, bool) or not (isinstance(val, (int, float)) or (isinstance(val, list) and all(
-                isinstance(v, (int, float, list)) and not isinstance(v, bool) for v in val))):
-            raise InputError(field, "expected a number or a list of numbers")
-        return val
-    out = {"torque_bandwidth_hz": nums(tor, "bandwidth_hz", "torque.bandwidth_hz"),
-           "torque_damping_ratio": nums(tor, "damping_ratio", "torque.damping_ratio"),
-           "impedance_damping_ratio": nums(imp, "damping_ratio", "impedance.damping_ratio")}
-    if "bandwidth_hz" in imp:
-        out["impedance_bandwidth_hz"] = nums(imp, "bandwidth_hz", "impedance.bandwidth_hz")
-    elif "stiffness" in imp:
-        out["impedance_stiffness"] = nums(imp, "stiffness", "impedance.stiffness")
-    else:
-        raise InputError("impedance.bandwidth_hz", "missing (expected bandwidth_hz, or stiffness with damping_ratio)")
-    if "nominal_q" in imp:
-        out["nominal_q"] = nums(imp, "nominal_q", "impedance.nominal_q")
-    elif robot.n > 1:
-        raise InputError("impedance.nominal_q", f"missing (expected {robot.n} joint angles of the nominal pose)")
-    if "rate_hz" in tor:
-        out["rate_hz"] = float(nums(tor, "rate_hz", "torque.rate_hz"))
-    cdd = imp.get("configuration_dependent_damping", False)
-    if not isinstance(cdd, bool):
-        raise InputError("impedance.configuration_dependent_damping", "expected true or false")
-    out["configuration_dependent_damping"] = cdd
-    for key in ("torque_bandwidth_hz", "torque_damping_ratio", "impedance_damping_ratio", "impedance_bandwidth_hz"):
-        if key in out:
-            arr = np.atleast_1d(np.asarray(out[key], dtype=float))
-            if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-                field = key.replace("torque_", "torque.").replace("impedance_", "impedance.")
-                raise InputError(field, "expected positive finite numbers")
-    return out
-
-
-def gains_from_config(data: dict, robot: RobotModel) -> GainSet:
-    """The :class:`GainSet` of a config whose ``[impedance]``/``[torque]`` hold specs."""
-    return tune(robot, **spec_from_config(data, robot))

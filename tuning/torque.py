@@ -68,8 +68,8 @@ def torque_loop_gains(robot: RobotModel, bandwidth_hz, damping_ratio, rate_hz: f
         When ``K_t < 0`` (stability needs only ``K_t + KB⁻¹ ≻ 0``, DESIGN §1).
     """
     n = robot.n
-    w = 2 * math.pi * _spec(bandwidth_hz, n, "torque.bandwidth_hz")
-    xi = _spec(damping_ratio, n, "torque.damping_ratio")
+    w = 2 * math.pi * _spec(bandwidth_hz, n, "bandwidth_hz")
+    xi = _spec(damping_ratio, n, "damping_ratio")
     Ks = np.diag(2 * xi * w)
     Kt = np.diag(w ** 2 - robot.K / robot.B)
     if np.any(np.diag(Kt) < 0):
@@ -80,6 +80,6 @@ def torque_loop_gains(robot: RobotModel, bandwidth_hz, damping_ratio, rate_hz: f
     if rate_hz is not None:
         rho = sampled_torque_loop_radius(robot, Ks, Kt, rate_hz)
         if rho >= 1.0:
-            raise InputError("torque.bandwidth_hz", f"not realisable at the controller rate {rate_hz:g} Hz: the "
+            raise InputError("bandwidth_hz", f"not realisable at the controller rate {rate_hz:g} Hz: the "
                                                     f"sampled torque loop is unstable (spectral radius {rho:.4g})")
     return Ks, Kt

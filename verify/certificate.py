@@ -70,19 +70,21 @@ class Certificate:
     gains: dict = field(default_factory=dict)
     input_sha256: str | None = None
     elapsed: float = 0.0
+    scope: dict = field(default_factory=dict)
 
     @property
     def failed(self) -> list:
         return [c for c in self.conditions if c.in_verdict and not c.passed]
 
+    def __repr__(self) -> str:
+        gamma = "None" if self.gamma is None else f"{self.gamma:.4g}"
+        return (f"Certificate({'certified' if self.certified else 'not certified'}, coverage={self.coverage!r}, "
+                f"gamma={gamma}, failed={[c.name for c in self.failed]})")
+
     def to_dict(self) -> dict:
         """The versioned JSON certificate (DESIGN §5)."""
-        from importlib.metadata import PackageNotFoundError, version
+        from flexcert import __version__ as tv
 
-        try:
-            tv = version("flexcert")
-        except PackageNotFoundError:
-            tv = "0+unknown"
         mat = lambda M: None if M is None else np.asarray(M).tolist()  # noqa: E731
         return {"format": CERTIFICATE_FORMAT, "toolkit_version": tv, "input_sha256": self.input_sha256,
                 "certified": self.certified, "coverage": self.coverage, "gamma": self.gamma,
@@ -90,13 +92,16 @@ class Certificate:
                 "failed": [c.name for c in self.failed],
                 "matrices": {"A": mat(self.A), "P": mat(self.P), "Q": mat(self.Q)},
                 "solver": self.lmi, "region": self.region, "rechecks": self.rechecks,
-                "guarantees": self.guarantees, "robot": self.robot, "gains": self.gains, "elapsed": self.elapsed}
+                "guarantees": self.guarantees, "scope": self.scope, "robot": self.robot, "gains": self.gains,
+                "elapsed": self.elapsed}
 
 
 def _input_conditions(robot: RobotModel, gains: GainSet, samples: RegionSamples | None) -> list[Condition]:
     conds = [
-        Condition("joint_stiffness_K", bool(np.all(robot.K > 0)), float(np.min(robot.K)), 0.0, "K diagonal, every k_i > 0"),
-        Condition("motor_inertia_B", bool(np.all(robot.B > 0)), float(np.min(robot.B)), 0.0, "B diagonal, every b_i > 0"),
+        Condition("joint_stiffness_K", bool(np.all(robot.K > 0)), float(np.min(robot.K)), 0.0, "K diagonal, every k_i > 0",
+                  violation=f"smallest k_i = {float(np.min(robot.K)):.6g} ≤ 0"),
+        Condition("motor_inertia_B", bool(np.all(robot.B > 0)), float(np.min(robot.B)), 0.0, "B diagonal, every b_i > 0",
+                  violation=f"smallest b_i = {float(np.min(robot.B)):.6g} ≤ 0"),
         definiteness_condition("impedance_stiffness_Kd", gains.Kd, "K_d symmetric positive definite"),
     ]
     if gains.damping_of_q is None or samples is None:
@@ -107,25 +112,30 @@ def _input_conditions(robot: RobotModel, gains: GainSet, samples: RegionSamples 
         conds.append(worst)
     asym = float(np.max(np.abs(gains.Kt - gains.Kt.T)))
     tol = float_tolerance(gains.Kt)
-    conds.append(Condition("torque_stiffness_Kt_symmetric", asym <= tol, -asym, -tol, "K_t symmetric"))
+    conds.append(Condition("torque_stiffness_Kt_symmetric", asym <= tol, -asym, -tol, "K_t symmetric",
+                           violation=f"max |K_t − K_tᵀ| = {asym:.3g} > {tol:.2g}"))
     return conds
 
 
 def _region_conditions(robot, samples: RegionSamples, sigma_floor: float, chart_floor: float) -> list[Condition]:
     i = int(np.argmin(samples.sigma_min))
+    worst_q = np.round(samples.q[i], 6).tolist()
     conds = [Condition("jacobian_nonsingular", bool(samples.sigma_min[i] >= sigma_floor), float(samples.sigma_min[i]),
-                       sigma_floor, f"σ_min(J(q)) ≥ σ̲ floor at every sample; worst q = "
-                                    f"{np.round(samples.q[i], 6).tolist()}")]
+                       sigma_floor, f"σ_min(J(q)) ≥ σ̲ floor at every sample; worst q = {worst_q}",
+                       violation=f"σ_min(J) = {samples.sigma_min[i]:.4g} < floor {sigma_floor:.4g} at q = {worst_q}")]
     lam1, lam2 = float(np.min(samples.lam_min)), float(np.max(samples.lam_max))
     ok = bool(lam1 > 0 and math.isfinite(lam2))
     conds.append(Condition("task_inertia_bounded", ok, lam1 if ok else 0.0, 0.0,
-                           f"0 < λ₁ ≤ eig Λ(q) ≤ λ₂ < ∞ at the samples: λ₁ = {lam1:.6g}, λ₂ = {lam2:.6g}"))
+                           f"0 < λ₁ ≤ eig Λ(q) ≤ λ₂ < ∞ at the samples: λ₁ = {lam1:.6g}, λ₂ = {lam2:.6g}",
+                           violation=f"Λ(q) unbounded at a sample (J singular): λ₁ = {lam1:.6g}, λ₂ = {lam2:.6g}"))
     if robot.task == "cartesian" and len(getattr(robot, "angular", ())) == 3:
         j = int(np.argmin(samples.chart_margin))
+        qj = np.round(samples.q[j], 6).tolist()
         conds.append(Condition("euler_chart_nonsingular", bool(samples.chart_margin[j] >= chart_floor),
                                float(samples.chart_margin[j]), chart_floor,
-                               f"|cos β| of the ZYX Euler angles away from 0 (Euler singularity); worst q = "
-                               f"{np.round(samples.q[j], 6).tolist()}"))
+                               f"|cos β| of the ZYX Euler angles away from 0 (Euler singularity); worst q = {qj}",
+                               violation=f"|cos β| = {samples.chart_margin[j]:.4g} < {chart_floor:.4g} at q = {qj} "
+                                         f"(near the Euler singularity)"))
     return conds
 
 
@@ -159,6 +169,28 @@ def _exact_recheck(A, P, Q, samples: RegionSamples, indices) -> dict:
             "blocks": blocks, "all_passed": bool(p_ok and q_ok and all(b["positive_definite"] for b in blocks)),
             "method": "P rounded to its exact binary rational value; Q = −(AᵀP + PA) and the LMI blocks "
                       "[[2JᵀD_dJ, E₁ᵀ], [E₁, Q]] in exact rationals (python-flint), LDLᵀ pivots"}
+
+
+def _exact_violation(exact: dict) -> str:
+    bad = [name for name in ("P", "Q") if not exact[f"{name}_positive_definite"]]
+    bad += [f"the LMI block at q = {np.round(b['q'], 6).tolist()}" for b in exact["blocks"] if not b["positive_definite"]]
+    return "exact LDLᵀ found a pivot ≤ 0 in " + ", ".join(bad) if bad else ""
+
+
+def _scope(coverage: str, rate_hz, samples: int, n: int) -> dict:
+    """What the verdict is about: controller, time model, plant model and configurations."""
+    configurations = {
+        "global": "every configuration (joint-space task: J ≡ I, constant D_d)",
+        "box": f"every configuration of the joint-space box q_min ≤ q ≤ q_max ({n} joints)",
+        "samples": f"the {samples} sampled configurations of the box only: evidence, not a proof between samples",
+    }[coverage]
+    time_model = "continuous time"
+    if rate_hz is not None:
+        time_model += f"; the torque loop alone is also checked as sampled data at {rate_hz:g} Hz (zero-order hold)"
+    return {"controller": "decoupling torque controller (11) with the impedance law (21) after the compensation (6)",
+            "time": time_model,
+            "model": "perfect model: the plant is the model the controller uses (no model error, no delay)",
+            "configurations": configurations}
 
 
 def _guarantees(gamma, lam1, lam2, coverage, joint_space) -> list[str]:
@@ -221,7 +253,7 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
     global_case = joint_space and gains.damping_of_q is None
     if region is None:
         if not global_case:
-            raise InputError("region", "a Cartesian task (or configuration-dependent D_d) needs a [region] box")
+            raise InputError("region", "a Cartesian task (or configuration-dependent D_d) needs a region box")
         region = Region(np.zeros(robot.n), np.zeros(robot.n), samples=1)
     samples = evaluate_samples(robot, gains, region, progress=progress)
     if global_case:  # J ≡ I and constant D_d: one block for every configuration
@@ -236,7 +268,9 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
     conds += _region_conditions(robot, samples, sigma_floor, chart_floor)
     prerequisites_ok = all(c.passed for c in conds if c.in_verdict)
 
-    lmi = LMIResult("not_run", None, None, None, message="not run: an earlier condition failed")
+    failed_before = [c.name for c in conds if c.in_verdict and not c.passed]
+    lmi = LMIResult("not_run", None, None, None, message="not run: the LMI needs " + ", ".join(failed_before) +
+                    " to hold first")
     backoff = 0.0 if global_case else float(region_backoff)
     gamma_inf = None
     show = sys.stderr.isatty() if progress is None else bool(progress)
@@ -256,7 +290,9 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
                                   initial=lmi.critical).gamma
     conds.append(Condition("lmi_solver_status", lmi.status == "optimal", 1.0 if lmi.status == "optimal" else 0.0, 0.5,
                            f"SDP solved by constraint generation: {lmi.message} after {lmi.iterations} round(s), "
-                           f"{len(lmi.critical)} critical sample(s)"))
+                           f"{len(lmi.critical)} critical sample(s)",
+                           violation=lmi.message if lmi.status == "not_run" else
+                           f"the SDP was not solved to optimality: {lmi.message} after {lmi.iterations} round(s)"))
     P, Q = lmi.P, lmi.Q
     rechecks: dict = {"float": None, "exact": None}
     margins = None
@@ -270,7 +306,9 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
         n_eigs = [_N_min_eig(robot, gains, samples.q[i], Q) for i in worst]
         conds.append(Condition("N_positive_on_samples", bool(margins.min() > tol), float(margins.min()), tol,
                                f"N(q) ≻ 0 at all {samples.count} samples: min λ_min(2JᵀD_dJ − (Q⁻¹)_zz) (Schur "
-                               f"complement of the LMI block); smallest eig N at the worst samples = {min(n_eigs):.6g}"))
+                               f"complement of the LMI block); smallest eig N at the worst samples = {min(n_eigs):.6g}",
+                               violation=f"N(q) not positive definite: λ_min(2JᵀD_dJ − (Q⁻¹)_zz) = {margins.min():.4g} "
+                                         f"≤ {tol:.2g} at q = {np.round(samples.q[worst[0]], 6).tolist()}"))
         rechecks["float"] = {"P_min_eig": float(np.linalg.eigvalsh(P).min()), "Q_min_eig": float(np.linalg.eigvalsh(Q).min()),
                              "N_min_eig_worst_samples": min(n_eigs), "lmi_margin_min": float(margins.min()),
                              "samples_checked": int(samples.count), "tolerance": tol}
@@ -284,12 +322,15 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
                 v = coverage_result.violation
                 conds.append(Condition("region_between_samples", False,
                                        float(v["sigma_min"] if v["what"].startswith("σ") else v["margin"]),
-                                       float(sigma_floor if v["what"].startswith("σ") else 0.0), coverage_result.reason))
+                                       float(sigma_floor if v["what"].startswith("σ") else 0.0),
+                                       "every configuration between the samples passes (bisection of the box)",
+                                       violation=coverage_result.reason))
             elif coverage_result.coverage != "box":
                 rigorous = coverage_result.open_cells > 0
                 conds.append(Condition("region_coverage", False, float(coverage_result.covered_cells),
                                        float(coverage_result.covered_cells + coverage_result.open_cells),
-                                       coverage_result.reason, in_verdict=bool(require_box and rigorous)))
+                                       "every point of the box covered by the Lipschitz bounds",
+                                       in_verdict=bool(require_box and rigorous), violation=coverage_result.reason))
             else:
                 conds.append(Condition("region_coverage", True, float(coverage_result.margin_lower), 0.0,
                                        coverage_result.reason))
@@ -298,9 +339,11 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
             rechecks["exact"] = _exact_recheck(A, P, Q, samples, idx)
             conds.append(Condition("exact_recheck", rechecks["exact"]["all_passed"],
                                    1.0 if rechecks["exact"]["all_passed"] else 0.0, 0.5,
-                                   f"exact rational LDLᵀ of P, Q and the LMI blocks at {len(idx)} critical/worst samples"))
+                                   f"exact rational LDLᵀ of P, Q and the LMI blocks at {len(idx)} critical/worst samples",
+                                   violation=_exact_violation(rechecks["exact"])))
         elif not exact:
-            conds.append(Condition("exact_recheck", False, 0.0, 0.5, "exact re-check not run (exact=False)"))
+            conds.append(Condition("exact_recheck", False, 0.0, 0.5, "exact rational re-check of P, Q and the LMI blocks",
+                                   violation="exact re-check not run (exact=False)"))
     certified = all(c.passed for c in conds if c.in_verdict) and lmi.status == "optimal" and rechecks["exact"] is not None
     coverage = coverage_result.coverage
     lam1, lam2 = float(np.min(samples.lam_min)), float(np.max(samples.lam_max))
@@ -314,7 +357,8 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
     solver["gamma_samples_infimum"] = gamma_inf if backoff > 0 else lmi.gamma
     return Certificate(certified, coverage, conds, lmi.gamma, A, P, Q, region_summary, solver, rechecks,
                        _guarantees(lmi.gamma, lam1, lam2, coverage, joint_space) if certified else [],
-                       robot.describe(), gains.to_dict(), input_sha256, time.perf_counter() - start)
+                       robot.describe(), gains.to_dict(), input_sha256, time.perf_counter() - start,
+                       _scope(coverage, rate_hz, int(samples.count), robot.n))
 
 
 #: configurations kept in the JSON for the region figures

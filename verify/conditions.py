@@ -22,10 +22,12 @@ class Condition:
     threshold : float
         ``passed`` means ``value > threshold`` (or ``<`` for upper bounds, see ``detail``).
     detail : str
-        What was checked, in words.
+        What was checked (the requirement), in words.
     in_verdict : bool
         False for conditions that are reported but do not decide the verdict
         (the paper's stricter ``K_t ≻ 0``).
+    violation : str, optional
+        For a failed condition: what was found, e.g. ``spectral radius 1.00489 ≥ 1``.
     """
 
     name: str
@@ -34,6 +36,14 @@ class Condition:
     threshold: float
     detail: str
     in_verdict: bool = True
+    violation: str | None = None
+
+    @property
+    def finding(self) -> str:
+        """The requirement when it holds; the violation (what was found) when it fails."""
+        if self.passed:
+            return self.detail
+        return self.violation or f"value {self.value:.6g} does not meet the threshold {self.threshold:.6g}"
 
     @property
     def margin(self) -> float:
@@ -42,6 +52,7 @@ class Condition:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["margin"] = self.margin
+        d["finding"] = self.finding
         return d
 
 
@@ -55,10 +66,12 @@ def definiteness_condition(name: str, M: np.ndarray, what: str, symmetric_requir
     """``M`` symmetric positive definite: smallest eigenvalue above the round-off tolerance."""
     M = np.asarray(M, dtype=float)
     if not np.all(np.isfinite(M)):
-        return Condition(name, False, float("nan"), 0.0, f"{what}: not finite")
+        return Condition(name, False, float("nan"), 0.0, f"{what}: not finite", violation="not finite")
     asym = float(np.max(np.abs(M - M.T))) if M.size else 0.0
     tol = float_tolerance(M)
     if symmetric_required and asym > tol:
-        return Condition(name, False, -asym, 0.0, f"{what}: not symmetric (max |M - Mᵀ| = {asym:.3g})")
+        return Condition(name, False, -asym, 0.0, f"{what}: not symmetric (max |M - Mᵀ| = {asym:.3g})",
+                         violation=f"not symmetric: max |M − Mᵀ| = {asym:.3g}")
     lam = float(np.linalg.eigvalsh(0.5 * (M + M.T)).min())
-    return Condition(name, lam > tol, lam, tol, f"{what}: smallest eigenvalue > {tol:.2g} (round-off tolerance)")
+    return Condition(name, lam > tol, lam, tol, f"{what}: smallest eigenvalue > {tol:.2g} (round-off tolerance)",
+                     violation=f"smallest eigenvalue {lam:.6g} ≤ {tol:.2g}")

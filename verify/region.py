@@ -37,13 +37,13 @@ class Region:
         self.q_min = np.asarray(self.q_min, dtype=float).reshape(-1)
         self.q_max = np.asarray(self.q_max, dtype=float).reshape(-1)
         if self.q_min.shape != self.q_max.shape:
-            raise InputError("region.q_max", f"expected {self.q_min.size} numbers like q_min, got {self.q_max.size}")
+            raise InputError("q_max", f"expected {self.q_min.size} numbers like q_min, got {self.q_max.size}")
         if not (np.all(np.isfinite(self.q_min)) and np.all(np.isfinite(self.q_max))):
-            raise InputError("region.q_min", "expected finite numbers")
+            raise InputError("q_min", "expected finite numbers")
         if np.any(self.q_max < self.q_min):
-            raise InputError("region.q_max", "expected q_max >= q_min in every joint")
+            raise InputError("q_max", "expected q_max >= q_min in every joint")
         if not isinstance(self.samples, (int, np.integer)) or self.samples < 1:
-            raise InputError("region.samples", "expected a positive integer")
+            raise InputError("samples", "expected a positive integer")
         self.samples = int(self.samples)
 
     @property
@@ -122,7 +122,7 @@ def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: i
                      progress: bool | None = None) -> RegionSamples:
     """J, σ_min(J), Λ bounds and ``S = 2JᵀD_dJ`` at every sample of the region, in chunks."""
     if region.n != robot.n:
-        raise InputError("region.q_min", f"expected {robot.n} numbers (one per joint), got {region.n}")
+        raise InputError("region", f"expected a box of {robot.n} joints (one per joint), got {region.n}")
     show = sys.stderr.isatty() if progress is None else progress
     n = robot.n
     total = len(_fixed_points(region)) + region.samples

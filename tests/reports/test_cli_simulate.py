@@ -82,7 +82,8 @@ BAD = [
     (_with(SINGLE, 'model = "single-joint"\nlink_inertia = 2.5\ngravity_moment = 49.05',
            'model = "urdf"\nurdf = "builtin:ur5"\ntip = "no_such_frame"').replace("[12000.0]", "[1e4,1e4,1e4,1e4,1e4,1e4]")
      .replace("[0.5]", "[0.5,0.5,0.5,0.5,0.5,0.5]").replace('space = "joint"', 'space = "cartesian"'), "robot.tip"),
-    (_with(SINGLE, 'model = "single-joint"', 'model = "urdf"\nurdf = "missing.urdf"'), "robot.urdf"),
+    (_with(SINGLE, 'model = "single-joint"\nlink_inertia = 2.5\ngravity_moment = 49.05',
+           'model = "urdf"\nurdf = "missing.urdf"'), "robot.urdf"),
 ]
 
 

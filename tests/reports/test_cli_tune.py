@@ -18,7 +18,7 @@ def test_tune_then_simulate_then_certify(tmp_path, capsys):
     assert d["Kd"] == [[pytest.approx(1209.0265, rel=1e-6)]] and 3.5 < d["sp_limit_hz"] < 6.0
     assert {round(m["omega_hz"], 6) for m in d["achieved"]} == {3.5, 18.0}
     cfg = tomllib.loads(gains.read_text())
-    assert "bandwidth_hz" not in cfg["impedance"] and cfg["torque"]["Kt"][0][0] < 0
+    assert "bandwidth_hz" not in cfg["impedance"] and cfg["torque"]["Kt"][0] < 0  # a diagonal is written as a list
     assert main(["simulate", str(gains), "--json", str(tmp_path / "sim.json"), "--quiet"]) == 0
     assert main(["certify", str(gains), "--quiet"]) == 0
 

@@ -111,12 +111,12 @@ def test_builtin_urdf_carries_the_published_ur5_masses():
 
 
 @pytest.mark.parametrize("kwargs, field", [
-    (dict(stiffness=[1e4] * 5, motor_inertia=[0.5] * 6), "joints.stiffness"),
-    (dict(stiffness=[1e4] * 6, motor_inertia=[0.5] * 5 + [0.0]), "joints.motor_inertia"),
-    (dict(stiffness=[1e4] * 5 + [float("nan")], motor_inertia=[0.5] * 6), "joints.stiffness"),
-    (dict(stiffness=[1e4] * 6, motor_inertia=[0.5] * 6, task="cartesian", tip="no_such_frame"), "robot.tip"),
-    (dict(stiffness=[1e4] * 6, motor_inertia=[0.5] * 6, task="cartesian"), "robot.tip"),
-    (dict(stiffness=[1e4] * 6, motor_inertia=[0.5] * 6, task="operational"), "task.space"),
+    (dict(stiffness=[1e4] * 5, motor_inertia=[0.5] * 6), "stiffness"),
+    (dict(stiffness=[1e4] * 6, motor_inertia=[0.5] * 5 + [0.0]), "motor_inertia"),
+    (dict(stiffness=[1e4] * 5 + [float("nan")], motor_inertia=[0.5] * 6), "stiffness"),
+    (dict(stiffness=[1e4] * 6, motor_inertia=[0.5] * 6, task="cartesian", tip="no_such_frame"), "tip"),
+    (dict(stiffness=[1e4] * 6, motor_inertia=[0.5] * 6, task="cartesian"), "tip"),
+    (dict(stiffness=[1e4] * 6, motor_inertia=[0.5] * 6, task="operational"), "task"),
 ])
 def test_urdf_robot_rejects_bad_input(kwargs, field):
     with pytest.raises(sim.InputError, match=f"^{field}: "):
@@ -124,10 +124,10 @@ def test_urdf_robot_rejects_bad_input(kwargs, field):
 
 
 @pytest.mark.parametrize("args, field", [
-    ((0.0, 49.05, 12000.0, 0.5), "robot.link_inertia"),
-    ((2.5, -1.0, 12000.0, 0.5), "robot.gravity_moment"),
-    ((2.5, 49.05, -12000.0, 0.5), "joints.stiffness"),
-    ((2.5, 49.05, 12000.0, float("inf")), "joints.motor_inertia"),
+    ((0.0, 49.05, 12000.0, 0.5), "link_inertia"),
+    ((2.5, -1.0, 12000.0, 0.5), "gravity_moment"),
+    ((2.5, 49.05, -12000.0, 0.5), "stiffness"),
+    ((2.5, 49.05, 12000.0, float("inf")), "motor_inertia"),
 ])
 def test_single_joint_rejects_bad_input(args, field):
     with pytest.raises(sim.InputError, match=f"^{field}: "):
@@ -135,7 +135,7 @@ def test_single_joint_rejects_bad_input(args, field):
 
 
 def test_planar_chain_rejects_wrong_lengths():
-    with pytest.raises(sim.InputError, match="^robot.masses: expected a list of 2 numbers"):
+    with pytest.raises(sim.InputError, match="^masses: expected a list of 2 numbers"):
         sim.PlanarChain([0.5, 0.4], [1.0, 2.0, 3.0], [1e4, 1e4], [0.5, 0.5])
 
 

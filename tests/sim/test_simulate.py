@@ -166,10 +166,10 @@ def test_result_is_plain_json(single_joint):
 
 
 @pytest.mark.parametrize("kwargs, field", [
-    (dict(controller="pid"), "simulation.controller"),
-    (dict(scenario=sim.Scenario(STEP, [0.1, 0.2], 0.1)), "simulation.q0"),
-    (dict(scenario=sim.Scenario(sim.ConstantTarget([0.1, 0.2]), [0.1], 0.1)), "simulation.target"),
-    (dict(gains=sim.GainSet([1.0, 1.0], [1.0, 1.0], [1.0], [1.0])), "impedance.stiffness"),
+    (dict(controller="pid"), "controller"),
+    (dict(scenario=sim.Scenario(STEP, [0.1, 0.2], 0.1)), "scenario.q0"),
+    (dict(scenario=sim.Scenario(sim.ConstantTarget([0.1, 0.2]), [0.1], 0.1)), "scenario.trajectory"),
+    (dict(gains=sim.GainSet([1.0, 1.0], [1.0, 1.0], [1.0], [1.0])), "Kd"),
 ])
 def test_simulate_rejects_bad_input(single_joint, kwargs, field):
     args = dict(robot=single_joint, gains=table1_gains(), controller="decoupling",
@@ -180,9 +180,9 @@ def test_simulate_rejects_bad_input(single_joint, kwargs, field):
 
 
 @pytest.mark.parametrize("kwargs, field", [
-    (dict(duration=-1.0), "simulation.duration"),
-    (dict(q0=[float("nan")]), "simulation.q0"),
-    (dict(samples=1), "simulation.samples"),
+    (dict(duration=-1.0), "duration"),
+    (dict(q0=[float("nan")]), "q0"),
+    (dict(samples=1), "samples"),
 ])
 def test_scenario_rejects_bad_input(kwargs, field):
     args = dict(trajectory=STEP, q0=[0.1], duration=1.0)

@@ -134,16 +134,16 @@ def test_rate_limit_refuses_an_unrealisable_torque_bandwidth(single_joint):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", tuning.TuningWarning)
         tuning.torque_loop_gains(single_joint, 18.0, 0.2, rate_hz=3000.0)
-        with pytest.raises(sim.InputError, match="^torque.bandwidth_hz: not realisable at the controller rate 60 Hz"):
+        with pytest.raises(sim.InputError, match="^bandwidth_hz: not realisable at the controller rate 60 Hz"):
             tuning.torque_loop_gains(single_joint, 18.0, 0.2, rate_hz=60.0)
 
 
 @pytest.mark.parametrize("kwargs, field", [
-    (dict(torque_bandwidth_hz=-1.0), "torque.bandwidth_hz"),
-    (dict(torque_damping_ratio=0.0), "torque.damping_ratio"),
-    (dict(impedance_bandwidth_hz=[3.5, 2.0]), "impedance.bandwidth_hz"),
-    (dict(impedance_damping_ratio=-0.7), "impedance.damping_ratio"),
-    (dict(nominal_q=[0.1, 0.2]), "impedance.nominal_q"),
+    (dict(torque_bandwidth_hz=-1.0), "torque_bandwidth_hz"),
+    (dict(torque_damping_ratio=0.0), "torque_damping_ratio"),
+    (dict(impedance_bandwidth_hz=[3.5, 2.0]), "impedance_bandwidth_hz"),
+    (dict(impedance_damping_ratio=-0.7), "impedance_damping_ratio"),
+    (dict(nominal_q=[0.1, 0.2]), "nominal_q"),
 ])
 def test_bad_specs_name_the_field(single_joint, kwargs, field):
     with pytest.raises(sim.InputError, match=f"^{field}: "):

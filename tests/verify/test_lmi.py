@@ -179,10 +179,10 @@ def test_cartesian_task_needs_a_region():
 
 
 @pytest.mark.parametrize("kwargs, field", [
-    (dict(q_min=[0.0, 0.0], q_max=[1.0]), "region.q_max"),
-    (dict(q_min=[0.0, 1.0], q_max=[1.0, 0.5]), "region.q_max"),
-    (dict(q_min=[0.0, float("inf")], q_max=[1.0, 1.0]), "region.q_min"),
-    (dict(q_min=[0.0, 0.0], q_max=[1.0, 1.0], samples=0), "region.samples"),
+    (dict(q_min=[0.0, 0.0], q_max=[1.0]), "q_max"),
+    (dict(q_min=[0.0, 1.0], q_max=[1.0, 0.5]), "q_max"),
+    (dict(q_min=[0.0, float("inf")], q_max=[1.0, 1.0]), "q_min"),
+    (dict(q_min=[0.0, 0.0], q_max=[1.0, 1.0], samples=0), "samples"),
 ])
 def test_region_rejects_bad_input(kwargs, field):
     with pytest.raises(sim.InputError, match=f"^{field}: "):

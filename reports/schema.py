@@ -1,0 +1,573 @@
+"""The config file's one schema: every table and key with its type, shape, unit, default and doc.
+
+The loader (:func:`validate`) checks a parsed TOML document against it before
+anything is built, so a typo can never skip a check: an unknown table or key
+is an :class:`~flexcert.sim.InputError` with a did-you-mean, and so are keys
+that conflict (explicit gains and a spec for the same loop, a target and a
+trajectory, two controller rates). Shapes that depend on the robot (``n``
+joints, ``m`` task coordinates) are checked when the robot is built.
+
+The same declarations generate the reference page ``docs/configuration.md``
+(:func:`reference_markdown`; ``python -m flexcert.reports.schema`` prints it)
+and the commented starter configs of ``flexcert init`` (:func:`starter_config`).
+Later tables (``[controller]``, ``[plant]``, ``[campaign]``) are added here.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass, field
+
+from flexcert.sim.errors import InputError
+
+__all__ = ["Key", "Table", "SCHEMA", "MODELS", "validate", "reference_markdown", "starter_config",
+           "impedance_mode", "torque_mode", "toml_value", "toml_dumps"]
+
+MODELS = ("single-joint", "planar-2r", "planar-3r", "urdf")
+CONTROLLERS = ("decoupling", "singular-perturbation", "both")
+
+
+@dataclass(frozen=True)
+class Key:
+    """One config key.
+
+    Parameters
+    ----------
+    kind : {"string", "number", "integer", "bool", "numbers", "gain"}
+        ``numbers`` is a number or a list of numbers; ``gain`` a list (a
+        diagonal) or a list of lists (a matrix).
+    doc : str
+        One line for the reference page and the starter configs.
+    unit : str
+    shape : str
+        Length or shape in terms of ``n`` (joints) and ``m`` (task coordinates).
+    default : object
+        Value used when the key is absent (None: no default).
+    required : bool
+    choices : tuple of str
+    minimum : float, optional
+        Lower bound (inclusive unless ``exclusive``).
+    models : tuple of str
+        For ``[robot]`` keys: the models that use the key (empty: every model).
+    """
+
+    kind: str
+    doc: str
+    unit: str = ""
+    shape: str = ""
+    default: object = None
+    required: bool = False
+    choices: tuple = ()
+    minimum: float | None = None
+    exclusive: bool = False
+    models: tuple = ()
+
+
+@dataclass(frozen=True)
+class Table:
+    """One config table; ``variants`` are extra keys selected by the value of its ``type`` key."""
+
+    name: str
+    doc: str
+    keys: dict
+    required: bool = False
+    variants: dict = field(default_factory=dict)
+    rules: tuple = ()
+
+
+_POS = dict(minimum=0.0, exclusive=True)
+_NONNEG = dict(minimum=0.0)
+
+_TRAJECTORY = Table(
+    "simulation.trajectory", "A desired task trajectory x_d(t) (C⁴, as the decoupling controller needs).",
+    {"type": Key("string", "kind of trajectory", choices=("rest-to-rest", "sinusoid"), required=True)},
+    variants={
+        "rest-to-rest": {
+            "start": Key("numbers", "start pose x_d(t0)", "m or rad", "m", required=True),
+            "goal": Key("numbers", "goal pose", "m or rad", "m", required=True),
+            "duration": Key("number", "duration of the motion (degree-9 polynomial, C⁴ at both ends)", "s",
+                            required=True, **_POS),
+            "t0": Key("number", "start time of the motion", "s", default=0.0, **_NONNEG),
+        },
+        "sinusoid": {
+            "center": Key("numbers", "centre of the oscillation", "m or rad", "m", required=True),
+            "amplitude": Key("numbers", "amplitude per coordinate", "m or rad", "m", required=True),
+            "frequency_hz": Key("numbers", "frequency per coordinate", "Hz", "m", required=True, **_NONNEG),
+            "phase": Key("numbers", "phase per coordinate", "rad", "m", default=0.0),
+        },
+    })
+
+_FORCE = Table(
+    "simulation.force", "An external task-space force F_ext on the robot.",
+    {"type": Key("string", "kind of force", choices=("constant", "random", "wall"), required=True)},
+    variants={
+        "constant": {"value": Key("numbers", "the constant force", "N or N m", "m", required=True)},
+        "random": {
+            "amplitude": Key("number", "scale of each component (a smooth sum of sinusoids)", "N or N m",
+                             required=True, **_POS),
+            "max_frequency_hz": Key("number", "highest frequency of the sinusoids", "Hz", default=2.0, **_POS),
+            "seed": Key("integer", "random seed", default=0),
+        },
+        "wall": {
+            "normal": Key("numbers", "wall normal, pointing out of the wall", "", "m", required=True),
+            "offset": Key("number", "wall position along the normal (n·x = offset)", "m", required=True),
+            "stiffness": Key("number", "contact stiffness k (Hunt–Crossley)", "N/m", required=True, **_POS),
+            "damping": Key("number", "Hunt–Crossley damping λ per unit penetration", "N s/m²", default=0.0,
+                           **_NONNEG),
+        },
+    })
+
+
+def impedance_mode(sec: dict) -> str:
+    """``explicit`` (stiffness and damping) or ``spec`` (damping_ratio with bandwidth_hz or stiffness)."""
+    return "explicit" if "damping" in sec else "spec"
+
+
+def torque_mode(sec: dict) -> str:
+    """``explicit`` (Ks, Kt) or ``spec`` (bandwidth_hz, damping_ratio)."""
+    return "spec" if ("bandwidth_hz" in sec or "damping_ratio" in sec) else "explicit"
+
+
+def _conflict(table: str, a: str, b: str, why: str):
+    raise InputError(f"{table}.{b}", f"conflicts with {table}.{a}: {why}")
+
+
+def _impedance_rules(sec: dict) -> None:
+    t = "impedance"
+    cdd = sec.get("configuration_dependent_damping", False)
+    if "bandwidth_hz" in sec and "stiffness" in sec:
+        _conflict(t, "bandwidth_hz", "stiffness", "give the stiffness as a bandwidth or in physical units, not both")
+    if impedance_mode(sec) == "explicit":
+        if "bandwidth_hz" in sec:
+            _conflict(t, "damping", "bandwidth_hz", "explicit gains and a spec for the same loop")
+        if "damping_ratio" in sec and not cdd:
+            _conflict(t, "damping", "damping_ratio", "both set the damping (damping_ratio with explicit gains is "
+                                                     "only for configuration_dependent_damping = true)")
+        if "stiffness" not in sec:
+            raise InputError("impedance.stiffness", "missing (explicit gains need stiffness and damping)")
+    else:
+        if "bandwidth_hz" not in sec and "stiffness" not in sec:
+            raise InputError("impedance.stiffness", "missing (expected stiffness and damping, or a spec: "
+                                                    "bandwidth_hz or stiffness with damping_ratio)")
+        if "damping_ratio" not in sec:
+            raise InputError("impedance.damping", "missing (expected damping, or damping_ratio for a spec)")
+    if cdd and "damping_ratio" not in sec:
+        raise InputError("impedance.damping_ratio", "missing (configuration_dependent_damping needs the ratio)")
+
+
+def _torque_rules(sec: dict) -> None:
+    t = "torque"
+    explicit = [k for k in ("Ks", "Kt") if k in sec]
+    spec = [k for k in ("bandwidth_hz", "damping_ratio") if k in sec]
+    if explicit and spec:
+        _conflict(t, explicit[0], spec[0], "explicit gains and a spec for the same loop")
+    if spec:
+        for k in ("bandwidth_hz", "damping_ratio"):
+            if k not in sec:
+                raise InputError(f"torque.{k}", "missing (a spec needs bandwidth_hz and damping_ratio)")
+    else:
+        if "rate_hz" in sec:
+            raise InputError("torque.rate_hz", "applies to a spec (bandwidth_hz, damping_ratio); with explicit "
+                                               "Ks, Kt give the controller rate as verify.rate_hz")
+        for k in ("Ks", "Kt"):
+            if k not in sec:
+                raise InputError(f"torque.{k}", "missing (expected Ks and Kt, or a spec: bandwidth_hz and "
+                                                "damping_ratio)")
+
+
+def _simulation_rules(sec: dict) -> None:
+    if "target" in sec and "trajectory" in sec:
+        _conflict("simulation", "trajectory", "target", "a constant target and a trajectory both set x_d")
+    if "target" not in sec and "trajectory" not in sec:
+        raise InputError("simulation.target", "missing (expected a constant target or a [simulation.trajectory])")
+
+
+SCHEMA: dict = {t.name: t for t in [
+    Table("robot", "The rigid-body model of (1) and the task map.", {
+        "model": Key("string", "robot model", choices=MODELS, required=True),
+        "link_inertia": Key("number", "link-side inertia m", "kg m²", required=True, models=("single-joint",),
+                            **_POS),
+        "gravity_moment": Key("number", "m g l; g(q) = mgl sin q (q = 0 hangs down)", "N m", required=True,
+                              models=("single-joint",), **_NONNEG),
+        "lengths": Key("numbers", "link lengths", "m", "n", required=True, models=("planar-2r", "planar-3r"), **_POS),
+        "masses": Key("numbers", "point masses at the link ends", "kg", "n", required=True,
+                      models=("planar-2r", "planar-3r"), **_POS),
+        "gravity": Key("number", "gravitational acceleration (along −y)", "m/s²", default=9.81,
+                       models=("planar-2r", "planar-3r"), **_NONNEG),
+        "urdf": Key("string", "URDF file (relative to the config file) or builtin:ur5", required=True,
+                    models=("urdf",)),
+        "tip": Key("string", "task frame of a Cartesian task", models=("urdf",)),
+    }, required=True),
+    Table("joints", "Joint elasticity (2)-(3): τ = K(θ − q), B θ̈ + τ = τ_m.", {
+        "stiffness": Key("numbers", "joint stiffness K (diagonal)", "N m/rad", "n", required=True, **_POS),
+        "motor_inertia": Key("numbers", "reflected motor inertia B (diagonal)", "kg m²", "n", required=True, **_POS),
+    }, required=True),
+    Table("task", "Task coordinates of the impedance law (21).", {
+        "space": Key("string", "joint: x = q; cartesian: x = f(q) (position, + ZYX Euler angles for 6 joints)",
+                     default="joint", choices=("joint", "cartesian")),
+    }),
+    Table("impedance", "Impedance gains K_d, D_d of (21): explicit, or a spec tuned by double diagonalization.", {
+        "stiffness": Key("gain", "K_d: explicit, or a spec's stiffness in physical units", "N/m, N m/rad",
+                         "m or m×m"),
+        "damping": Key("gain", "D_d (explicit gains)", "N s/m, N m s/rad", "m or m×m"),
+        "bandwidth_hz": Key("numbers", "spec: impedance bandwidth ω_q/2π per mode", "Hz", "1 or m", **_POS),
+        "damping_ratio": Key("numbers", "spec: damping ratio ξ per mode", "", "1 or m", **_POS),
+        "nominal_q": Key("numbers", "pose of the tuning and of the linearizations (required for n > 1 with a spec)",
+                         "rad", "n"),
+        "configuration_dependent_damping": Key("bool", "D_d(q) by double diagonalization with Λ(q) at every q",
+                                               default=False),
+    }, required=True, rules=(_impedance_rules,)),
+    Table("torque", "Torque-loop gains of (10)/(11): explicit, or a spec (K_s = 2ξω, K_t = ω² − k/b).", {
+        "Ks": Key("gain", "K_s (explicit gains)", "1/s", "n or n×n"),
+        "Kt": Key("gain", "K_t (explicit gains; may be negative)", "1/s²", "n or n×n"),
+        "bandwidth_hz": Key("numbers", "spec: torque-loop bandwidth ω_z/2π per joint", "Hz", "1 or n", **_POS),
+        "damping_ratio": Key("numbers", "spec: torque-loop damping ratio ξ_z per joint", "", "1 or n", **_POS),
+        "rate_hz": Key("number", "spec: controller rate; the spec is refused if the sampled loop is unstable, and "
+                                 "certify checks the sampled loop at this rate", "Hz", **_POS),
+    }, required=True, rules=(_torque_rules,)),
+    Table("region", "The joint-space box R of the certificate.", {
+        "q_min": Key("numbers", "lower corner", "rad", "n", required=True),
+        "q_max": Key("numbers", "upper corner (≥ q_min)", "rad", "n", required=True),
+        "samples": Key("integer", "scrambled Sobol samples (plus the centre and the 2ⁿ corners)", default=2000,
+                       minimum=1),
+        "seed": Key("integer", "seed of the Sobol sequence", default=0),
+        "max_cells": Key("integer", "cell budget of the continuous-box check", default=50000, minimum=1),
+        "require_box": Key("bool", "refuse the verdict when a rigorous bound exists but the box is not covered",
+                           default=True),
+        "sigma_floor": Key("number", "floor σ̲ of σ_min(J) (default 1e-3 × the median ‖J‖)", **_POS),
+    }),
+    Table("verify", "Options of the certificate.", {
+        "rate_hz": Key("number", "controller rate: adds the Schur stability of the sampled torque loop", "Hz", **_POS),
+        "margin": Key("number", "relative margin of the strict LMIs", default=1e-6, **_POS),
+        "region_backoff": Key("number", "κ: 2JᵀD_dJ ⪰ (1 + κ)(Q⁻¹)_zz at the samples, carried to the box",
+                              default=0.2, **_NONNEG),
+    }),
+    Table("simulation", "The scenario of flexcert simulate (and of the report's simulations).", {
+        "controller": Key("string", "torque controller(s) to simulate", default="both", choices=CONTROLLERS),
+        "duration": Key("number", "simulated time", "s", required=True, **_POS),
+        "q0": Key("numbers", "initial link position (at rest, torque at equilibrium)", "rad", "n", required=True),
+        "v0": Key("numbers", "initial link velocity", "rad/s", "n"),
+        "target": Key("numbers", "constant x_d: a step", "m or rad", "m"),
+        "samples": Key("integer", "output samples (uniform in time)", default=601, minimum=2),
+    }, rules=(_simulation_rules,)),
+    _TRAJECTORY,
+    _FORCE,
+]}
+
+#: sub-tables, by parent table and key
+_SUBTABLES = {("simulation", "trajectory"): _TRAJECTORY, ("simulation", "force"): _FORCE}
+_TOP = [name for name in SCHEMA if "." not in name]
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _describe(val) -> str:
+    text = repr(val)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _check_bound(field_name: str, key: Key, values) -> None:
+    if key.minimum is None:
+        return
+    bad = [v for v in values if (v <= key.minimum if key.exclusive else v < key.minimum)]
+    if bad:
+        what = f"> {key.minimum:g}" if key.exclusive else f">= {key.minimum:g}"
+        raise InputError(field_name, f"expected {'numbers' if len(values) > 1 else 'a number'} {what}, "
+                                     f"got {_describe(bad[0])}")
+
+
+def _check_value(field_name: str, key: Key, val) -> None:
+    """Type, finiteness, choices and bounds of one value."""
+    kind = key.kind
+    if kind == "string":
+        if not isinstance(val, str):
+            raise InputError(field_name, f"expected a string, got {_describe(val)}")
+        if key.choices and val not in key.choices:
+            raise InputError(field_name, f"expected one of {', '.join(key.choices)}, got {val!r}")
+    elif kind == "bool":
+        if not isinstance(val, bool):
+            raise InputError(field_name, f"expected true or false, got {_describe(val)}")
+    elif kind == "integer":
+        if not isinstance(val, int) or isinstance(val, bool):
+            raise InputError(field_name, f"expected an integer, got {_describe(val)}")
+        _check_bound(field_name, key, [val])
+    elif kind == "number":
+        if not _is_number(val) or not math.isfinite(val):
+            raise InputError(field_name, f"expected a finite number, got {_describe(val)}")
+        _check_bound(field_name, key, [val])
+    elif kind == "numbers":
+        vals = [val] if _is_number(val) else val
+        if not isinstance(vals, list) or not vals or not all(_is_number(x) for x in vals):
+            raise InputError(field_name, f"expected a number or a list of numbers, got {_describe(val)}")
+        if not all(math.isfinite(x) for x in vals):
+            raise InputError(field_name, "expected finite numbers")
+        _check_bound(field_name, key, vals)
+    elif kind == "gain":
+        rows = val if isinstance(val, list) and val and all(isinstance(r, list) for r in val) else None
+        flat = [x for r in rows for x in r] if rows is not None else ([val] if _is_number(val) else val)
+        if not isinstance(flat, list) or not flat or not all(_is_number(x) for x in flat):
+            raise InputError(field_name, f"expected a list of numbers (a diagonal) or a list of lists (a matrix), "
+                                         f"got {_describe(val)}")
+        if not all(math.isfinite(x) for x in flat):
+            raise InputError(field_name, "expected finite numbers")
+    else:  # pragma: no cover - a schema error, not an input error
+        raise AssertionError(f"unknown kind {kind!r}")
+
+
+def _suggestion(name: str, options, elsewhere: str | None = None) -> str:
+    options = list(options)
+    lower = {o.lower(): o for o in options}
+    match = lower.get(name.lower())
+    if match is None:
+        close = difflib.get_close_matches(name, options, n=1, cutoff=0.6)
+        match = close[0] if close else None
+    if match is not None:
+        return f" (did you mean {match}?)"
+    if elsewhere is not None:
+        return f" (did you mean {elsewhere}?)"
+    return f" (expected one of {', '.join(options)})" if options else ""
+
+
+def _home_of(key: str, exclude: str) -> str | None:
+    """The table that has ``key``, for a key put in the wrong table."""
+    for tname, table in SCHEMA.items():
+        if tname != exclude and (key in table.keys or any(key in v for v in table.variants.values())):
+            return f"{tname}.{key}"
+    return None
+
+
+def _validate_table(table: Table, sec, context: dict) -> None:
+    name = table.name
+    if not isinstance(sec, dict):
+        raise InputError(name, f"expected a table [{name}], got {_describe(sec)}")
+    keys = dict(table.keys)
+    if table.variants:
+        kind = sec.get("type")
+        if kind is None:
+            raise InputError(f"{name}.type", f"missing (expected one of {', '.join(table.variants)})")
+        _check_value(f"{name}.type", table.keys["type"], kind)
+        keys.update(table.variants[kind])
+    subtables = {k: t for (parent, k), t in _SUBTABLES.items() if parent == name}
+    model = context.get("model")
+    for key, val in sec.items():
+        fname = f"{name}.{key}"
+        if key in subtables:
+            _validate_table(subtables[key], val, context)
+            continue
+        if key not in keys:
+            if table.variants:
+                other = [t for t, v in table.variants.items() if key in v]
+                if other:
+                    raise InputError(fname, f"not a key of type {sec['type']!r} (it belongs to type {other[0]!r})")
+            raise InputError(fname, "unknown key" + _suggestion(key, list(keys) + list(subtables),
+                                                                _home_of(key, name)))
+        spec = keys[key]
+        if spec.models and model is not None and model not in spec.models:
+            own = [k for k, s in keys.items() if k != "model" and (not s.models or model in s.models)]
+            raise InputError(fname, f"not used by model {model!r} (its keys: {', '.join(own)})")
+        _check_value(fname, spec, val)
+    for key, spec in keys.items():
+        if spec.required and key not in sec and not (spec.models and model not in spec.models):
+            raise InputError(f"{name}.{key}", "missing" + (f" ({spec.doc})" if spec.doc else ""))
+    for rule in table.rules:
+        rule(sec)
+
+
+def validate(data: dict) -> None:
+    """Check a parsed config against :data:`SCHEMA`; raise :class:`InputError` on the first problem.
+
+    Checked: unknown tables and keys (with a did-you-mean), types, finiteness,
+    choices and bounds, required keys, keys of another robot model or
+    trajectory/force type, and conflicting keys. Lengths that depend on the
+    robot are checked when it is built.
+    """
+    for name, sec in data.items():
+        if name not in _TOP:
+            kind = "table" if isinstance(sec, dict) else "key"
+            raise InputError(name, f"unknown {kind}" + _suggestion(name, _TOP, _home_of(name, "")))
+    for name in _TOP:
+        if SCHEMA[name].required and name not in data:
+            raise InputError(name, f"missing table [{name}]")
+    robot = data.get("robot")
+    model = robot.get("model") if isinstance(robot, dict) else None
+    context = {"model": model if model in MODELS else None}
+    for name in _TOP:
+        if name in data:
+            _validate_table(SCHEMA[name], data[name], context)
+    tor, ver = data.get("torque", {}), data.get("verify", {})
+    if "rate_hz" in tor and "rate_hz" in ver and tor["rate_hz"] != ver["rate_hz"]:
+        raise InputError("verify.rate_hz", f"conflicts with torque.rate_hz: two controller rates "
+                                           f"({ver['rate_hz']:g} and {tor['rate_hz']:g} Hz)")
+
+
+# -- the reference page ---------------------------------------------------------------------------------------
+
+def _default_text(key: Key) -> str:
+    if key.required:
+        return "required"
+    if key.default is None:
+        return "—"
+    if isinstance(key.default, bool):
+        return "true" if key.default else "false"
+    return f"`{key.default!r}`" if not isinstance(key.default, str) else f'`"{key.default}"`'
+
+
+def _type_text(key: Key) -> str:
+    base = {"string": "string", "number": "number", "integer": "integer", "bool": "bool",
+            "numbers": "number or list", "gain": "list or matrix"}[key.kind]
+    if key.choices:
+        base += ": " + " \\| ".join(f"`{c}`" for c in key.choices)
+    if key.minimum is not None:
+        base += f", {'>' if key.exclusive else '≥'} {key.minimum:g}"
+    return base
+
+
+def _key_rows(keys: dict) -> list[str]:
+    rows = ["| key | type | shape | unit | default | description |", "|---|---|---|---|---|---|"]
+    for name, key in keys.items():
+        doc = key.doc + (f" (models: {', '.join(key.models)})" if key.models else "")
+        rows.append(f"| `{name}` | {_type_text(key)} | {key.shape or '—'} | {key.unit or '—'} | "
+                    f"{_default_text(key)} | {doc} |")
+    return rows
+
+
+_RULES_TEXT = {
+    "impedance": "Explicit gains are `stiffness` and `damping`; a spec is `damping_ratio` with `bandwidth_hz` or with "
+                 "`stiffness`. `bandwidth_hz` with `stiffness`, `bandwidth_hz` with `damping`, and `damping_ratio` with "
+                 "`damping` (unless `configuration_dependent_damping = true`) are conflicts.",
+    "torque": "Explicit gains are `Ks` and `Kt`; a spec is `bandwidth_hz` and `damping_ratio` (optionally `rate_hz`). "
+              "Mixing them is a conflict; `rate_hz` with explicit gains is refused (use `verify.rate_hz`). "
+              "`torque.rate_hz` and `verify.rate_hz` with different values are a conflict.",
+    "simulation": "Exactly one of `target` and `[simulation.trajectory]`.",
+}
+
+
+def reference_markdown() -> str:
+    """The reference page of every table and key (``docs/configuration.md``), generated from :data:`SCHEMA`."""
+    out = ["# Configuration reference", "",
+           "Generated from `reports/schema.py` (`python -m flexcert.reports.schema > docs/configuration.md`); a test "
+           "checks that this page matches the schema.", "",
+           "A config file is TOML in SI units and radians. Every table and key is listed here; an unknown table or "
+           "key, a key of another robot model, or two keys that conflict is an input error (exit code 2) naming the "
+           "field, so a typo can never skip a check. `n` is the number of joints, `m` the number of task "
+           "coordinates; a gain given as a list is a diagonal, a list of lists is a matrix. "
+           "`flexcert init --model MODEL` writes a commented starter config.", ""]
+    for name, table in SCHEMA.items():
+        out += [f"## `[{name}]`" + (" (required)" if table.required else ""), "", table.doc, ""]
+        out += _key_rows(table.keys)
+        for variant, keys in table.variants.items():
+            out += ["", f"With `type = \"{variant}\"`:", ""] + _key_rows(keys)
+        if name in _RULES_TEXT:
+            out += ["", _RULES_TEXT[name]]
+        out.append("")
+    return "\n".join(out)
+
+
+# -- starter configs ------------------------------------------------------------------------------------------
+
+#: (table, [(key, value)], [(key, value) shown commented out as an alternative])
+_STARTERS = {
+    "single-joint": [
+        ("robot", [("model", "single-joint"), ("link_inertia", 2.5), ("gravity_moment", 49.05)], []),
+        ("joints", [("stiffness", [12000.0]), ("motor_inertia", [0.5])], []),
+        ("task", [("space", "joint")], []),
+        ("impedance", [("bandwidth_hz", [3.5]), ("damping_ratio", [0.7]), ("nominal_q", [0.1745])],
+         [("stiffness", [1209.0]), ("damping", [76.97])]),
+        ("torque", [("bandwidth_hz", [18.0]), ("damping_ratio", [0.2])], [("Ks", [45.24]), ("Kt", [-11209.0])]),
+        ("region", [("q_min", [-3.1416]), ("q_max", [3.1416]), ("samples", 1000)], []),
+        ("simulation", [("controller", "both"), ("duration", 0.6), ("q0", [0.15708]), ("target", [0.17453])], []),
+    ],
+    "planar-2r": [
+        ("robot", [("model", "planar-2r"), ("lengths", [0.5, 0.4]), ("masses", [3.0, 2.0])], [("gravity", 9.81)]),
+        ("joints", [("stiffness", [8000.0, 5000.0]), ("motor_inertia", [0.4, 0.3])], []),
+        ("task", [("space", "cartesian")], []),
+        ("impedance", [("bandwidth_hz", [3.0, 3.0]), ("damping_ratio", [0.7, 0.7]), ("nominal_q", [0.2, 1.4])],
+         [("stiffness", [900.0, 900.0]), ("damping", [60.0, 60.0])]),
+        ("torque", [("bandwidth_hz", [18.0, 18.0]), ("damping_ratio", [0.2, 0.2])], []),
+        ("region", [("q_min", [-0.6, 0.6]), ("q_max", [0.9, 2.2]), ("samples", 2000)], []),
+        ("simulation", [("controller", "both"), ("duration", 1.0), ("q0", [0.2, 1.4]), ("target", [0.5, 0.45])], []),
+    ],
+    "urdf": [
+        ("robot", [("model", "urdf"), ("urdf", "builtin:ur5"), ("tip", "tool0")], []),
+        ("joints", [("stiffness", [15000.0, 15000.0, 10000.0, 4000.0, 4000.0, 4000.0]),
+                    ("motor_inertia", [0.6, 0.6, 0.4, 0.12, 0.12, 0.12])], []),
+        ("task", [("space", "cartesian")], []),
+        ("impedance", [("stiffness", [1500.0, 1500.0, 1500.0, 60.0, 60.0, 60.0]),
+                       ("damping", [90.0, 90.0, 90.0, 3.0, 3.0, 3.0])], []),
+        ("torque", [("bandwidth_hz", [20.0] * 6), ("damping_ratio", [0.3] * 6)], []),
+        ("region", [("q_min", [-0.3, -1.5, 1.1, -1.9, 1.2, -1.87]), ("q_max", [0.3, -0.9, 1.7, -1.3, 1.8, -1.27]),
+                    ("samples", 5000)], []),
+        ("simulation", [("controller", "decoupling"), ("duration", 0.5), ("q0", [0.0, -1.2, 1.4, -1.6, 1.5, -1.57]),
+                        ("target", [0.655659, 0.114972, 0.472160, 0.000806, 0.170853, -0.070659])], []),
+    ],
+}
+STARTER_MODELS = tuple(_STARTERS)
+
+
+def toml_value(val) -> str:
+    """One TOML value on one line: numbers, strings, booleans and (nested) lists."""
+    import json
+
+    if isinstance(val, bool):
+        return "true" if val else "false"
+    if isinstance(val, (int, float)):
+        return repr(val)
+    if isinstance(val, str):
+        return json.dumps(val, ensure_ascii=False)
+    if isinstance(val, (list, tuple)):
+        return "[" + ", ".join(toml_value(v) for v in val) + "]"
+    raise TypeError(f"not a TOML value: {type(val).__name__}")
+
+
+def toml_dumps(data: dict, _prefix: str = "") -> str:
+    """A config as compact TOML: one line per key, arrays inline, tables in order (sub-tables after their keys)."""
+    lines, subs = [], []
+    for key, val in data.items():
+        if isinstance(val, dict):
+            subs.append((key, val))
+        else:
+            lines.append(f"{key} = {toml_value(val)}")
+    out = ("\n".join(lines) + "\n") if lines else ""
+    for key, val in subs:
+        name = f"{_prefix}{key}"
+        body = toml_dumps(val, name + ".")
+        out += f"\n[{name}]\n" + body if not body.startswith("\n[") else body
+    return out
+
+
+def _comment(key: Key) -> str:
+    unit = f" [{key.unit}]" if key.unit else ""
+    return f"# {key.doc}{unit}"
+
+
+def starter_config(model: str = "single-joint") -> str:
+    """A commented starter config for ``model`` (the comments come from :data:`SCHEMA`)."""
+    if model not in _STARTERS:
+        raise InputError("model", f"expected one of {', '.join(_STARTERS)}, got {model!r}")
+    from flexcert import __version__
+
+    lines = [f"# flexcert starter config ({model}), written by `flexcert init --model {model}` (flexcert {__version__}).",
+             "# Every key is described in docs/configuration.md; an unknown or misspelt key is an error.",
+             "#   flexcert certify THIS.toml --html report.html    # the certificate",
+             "#   flexcert tune THIS.toml -o gains.toml             # the tuned gains, explicit",
+             "#   flexcert simulate THIS.toml --plot sim.png        # both torque controllers"]
+    for tname, items, alternatives in _STARTERS[model]:
+        table = SCHEMA[tname]
+        lines += ["", f"[{tname}]  # {table.doc}"]
+        width = max(len(f"{k} = {toml_value(v)}") for k, v in items + alternatives)
+        for key, val in items:
+            text = f"{key} = {toml_value(val)}"
+            lines.append(f"{text:<{width}}  {_comment(table.keys[key])}")
+        if alternatives:
+            lines.append("# or, instead of the spec above:")
+            for key, val in alternatives:
+                text = f"{key} = {toml_value(val)}"
+                lines.append(f"# {text:<{width - 2}}  {_comment(table.keys[key])}")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":  # pragma: no cover
+    print(reference_markdown(), end="")
