@@ -1,7 +1,5 @@
 """``python -m flexcert``: the ``flexcert`` command line."""
 
-import sys
+from flexcert.reports.cli import console_main
 
-from flexcert.reports.cli import main
-
-sys.exit(main())
+console_main()

@@ -4,17 +4,18 @@ Exit codes: 0 certified / ok, 1 not certified (or a simulation diverged),
 2 bad input (one line on stderr naming the field, no traceback, nothing
 written), 70 internal error (a bug: the traceback is shown), 130 interrupted.
 
-Only ``argparse`` is imported at start-up; numpy, cvxpy and Pinocchio load
-when a command needs them, so ``flexcert --help`` is fast.
+Nothing but ``os`` and ``sys`` is imported with this module, and everything runs
+inside :func:`main`'s handler, so an interrupt at any moment after start-up ends
+with exit code 130 and one line. numpy, cvxpy and Pinocchio load when a command
+needs them, so ``flexcert --help`` is fast.
 """
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 
-__all__ = ["main", "EXIT_CODES"]
+__all__ = ["main", "console_main", "EXIT_CODES"]
 
 EXIT_CODES = {0: "certified / every simulation bounded / done",
               1: "not certified (the failed conditions on stderr), or a simulation diverged",
@@ -26,16 +27,13 @@ SIMULATION_FORMAT = "flexcert-simulation/1"
 TUNING_FORMAT = "flexcert-tuning/1"
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit 2
-        self.exit(2, f"flexcert: error: {message}\n")
-
-
 _EPILOG = "exit codes:\n" + "\n".join(f"  {code:<4} {text}" for code, text in EXIT_CODES.items()) + \
     "\n\nThe config keys are documented in docs/configuration.md; `flexcert init` writes a starter config."
 
 
 def _sub(sub, name, help_text, description):
+    import argparse
+
     return sub.add_parser(name, help=help_text, description=description, epilog=_EPILOG,
                           formatter_class=argparse.RawDescriptionHelpFormatter)
 
@@ -45,8 +43,15 @@ def _quiet(p):
                    help="print only the one-line verdict (no tables, progress or warnings)")
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser():
+    """The argument parser (``argparse`` is imported here, inside :func:`main`'s interrupt handler)."""
+    import argparse
+
     from flexcert import __version__
+
+    class _Parser(argparse.ArgumentParser):
+        def error(self, message):  # one line, exit 2
+            self.exit(2, f"flexcert: error: {message}\n")
 
     p = _Parser(prog="flexcert", description="Stability certificates, tuning and simulation for decoupling-based "
                                              "impedance control of flexible-joint robots.",
@@ -94,6 +99,7 @@ def _parser() -> argparse.ArgumentParser:
     i.add_argument("--model", default="single-joint", choices=["single-joint", "planar-2r", "urdf"],
                    help="robot model of the starter (default: single-joint)")
     i.add_argument("--force", action="store_true", help="overwrite an existing file")
+    _quiet(i)
     return p
 
 
@@ -104,11 +110,13 @@ def _colour(text: str, code: str) -> str:
     return f"\033[{code}m{text}\033[0m"
 
 
-def _load(path):
-    """Config, robot and gains of a config file."""
+def _load(path, outputs: dict):
+    """Config, robot and gains of a config file; the outputs are checked first, before any work."""
     from . import config as cfgmod
+    from .output import check_outputs
 
     cfg = cfgmod.load_config(path)
+    check_outputs(outputs, _inputs(cfg))
     robot = cfgmod.build_robot(cfg)
     return cfg, robot, cfgmod.build_gains(cfg, robot)
 
@@ -125,11 +133,10 @@ def _inputs(cfg) -> list:
 
 def _cmd_simulate(args) -> int:
     from . import config as cfgmod
-    from .output import atomic_write, check_outputs, toolkit_version, write_json
+    from .output import atomic_write, toolkit_version, write_json
     from .report_data import run_simulations
 
-    cfg, robot, gains = _load(args.config)
-    check_outputs({"--json": args.json, "--plot": args.plot}, _inputs(cfg))
+    cfg, robot, gains = _load(args.config, {"--json": args.json, "--plot": args.plot})
     scenario = cfgmod.build_scenario(cfg, robot)
     results = run_simulations(robot, gains, scenario, cfgmod.simulation_controllers(cfg, args.controller),
                               progress=not args.quiet)
@@ -140,7 +147,7 @@ def _cmd_simulate(args) -> int:
     if args.plot:
         from .plots import simulation_figure
 
-        fig = simulation_figure(results)
+        fig = simulation_figure(results, angular=robot.angular)
         fmt = args.plot.rsplit(".", 1)[-1].lower() if "." in args.plot else "png"
         atomic_write(args.plot, b"", writer=lambda tmp: fig.savefig(tmp, format=fmt, dpi=120))
     for r in results:
@@ -165,11 +172,10 @@ def _cmd_certify(args) -> int:
     from flexcert import verify
 
     from . import config as cfgmod
-    from .output import check_outputs, write_json
+    from .output import write_json
     from .report_data import report_data
 
-    cfg, robot, gains = _load(args.config)
-    check_outputs({"--json": args.json, "--html": args.html, "--pdf": args.pdf}, _inputs(cfg))
+    cfg, robot, gains = _load(args.config, {"--json": args.json, "--html": args.html, "--pdf": args.pdf})
     region = cfgmod.build_region(cfg, robot)
     cert = verify.certify(robot, gains, region, input_sha256=cfg.sha256, progress=False if args.quiet else None,
                           **cfgmod.certify_options(cfg))
@@ -403,6 +409,22 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("flexcert: interrupted", file=sys.stderr)
         return 130
+
+
+def console_main() -> None:
+    """The console script and ``python -m flexcert``: :func:`main`, then exit with its code.
+
+    After an interrupt the process ends with ``os._exit(130)``: CPython re-raises
+    SIGINT at shutdown (exit status −2, not 130) when a KeyboardInterrupt ever
+    escaped code that an extension module ran while being imported, even though
+    :func:`main` caught it.
+    """
+    code = main()
+    if code == 130:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
+    sys.exit(code)
 
 
 def _run(argv) -> int:

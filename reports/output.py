@@ -7,8 +7,6 @@ import os
 import tempfile
 from pathlib import Path
 
-import numpy as np
-
 __all__ = ["atomic_write", "write_json", "plain_json", "read_input", "toolkit_version", "check_outputs"]
 
 
@@ -114,28 +112,11 @@ def atomic_write(path, data: bytes | str, writer=None) -> Path:
     return path
 
 
-def _default(obj):
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, (np.floating, np.integer, np.bool_)):
-        return obj.item()
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
-
-
-def _finite(obj):
-    """Replace NaN/inf by None so the JSON is standard."""
-    if isinstance(obj, float):
-        return obj if np.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    return obj
-
-
 def plain_json(obj):
     """``obj`` as plain JSON data: numpy values converted, NaN and inf replaced by None."""
-    return _finite(json.loads(json.dumps(obj, default=_default)))
+    from flexcert.sim import plain_data
+
+    return plain_data(obj)
 
 
 def write_json(path, obj) -> Path:

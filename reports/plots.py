@@ -15,43 +15,59 @@ def _series(res, name):
     return np.asarray(res[name] if isinstance(res, dict) else getattr(res, name), dtype=float)
 
 
-def simulation_figure(results, labels=None):
+def simulation_figure(results, labels=None, angular=None, diverged=None):
     """x against x_ideal and the torque error z for each controller.
+
+    Positions (m) and angles (rad) go on separate axes; a divergence is marked
+    where the simulation stopped.
 
     Parameters
     ----------
     results : list of SimResult, or of series dicts (``t``, ``x``, ``z``, optional ``x_ideal``)
     labels : list of str, optional
         Controller names (taken from the results by default).
+    angular : sequence of int, optional
+        Task coordinates that are angles (default: none for a Cartesian result, all otherwise unknown: none).
+    diverged : list of bool, optional
+        Whether each run diverged (taken from the results by default).
 
     Returns
     -------
     matplotlib.figure.Figure
     """
+    angular = set(angular or [])
     rows = len(results)
-    fig, axes = plt.subplots(rows, 2, figsize=(10, 3.2 * rows), squeeze=False, constrained_layout=True)
+    m = _series(results[0], "x").shape[1]
+    groups = [(idx, unit) for idx, unit in (([j for j in range(m) if j not in angular], "m"),
+                                            ([j for j in range(m) if j in angular], "rad")) if idx]
+    cols = len(groups) + 1
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.0 * rows), squeeze=False, constrained_layout=True)
     for i, res in enumerate(results):
         label = labels[i] if labels else getattr(res, "controller", f"run {i}")
+        gone = diverged[i] if diverged is not None else bool(getattr(res, "diverged", False))
         t = _series(res, "t")
         x = _series(res, "x")
         xi = res.get("x_ideal") if isinstance(res, dict) else res.x_ideal
-        ax = axes[i, 0]
-        for j in range(x.shape[1]):
-            ax.plot(t, x[:, j], lw=1.4, label=f"x{j + 1}" if x.shape[1] > 1 else "x (measured)")
-            if xi is not None:
-                xi = np.asarray(xi, dtype=float)
-                ax.plot(t[: len(xi)], xi[: len(t), j], "k--", lw=1.0, label="ideal (20)" if j == 0 else None)
-        ax.set_title(f"{label}: task coordinates vs ideal impedance")
-        ax.set_xlabel("t [s]")
-        ax.legend(fontsize=7, loc="best")
-        ax.grid(alpha=0.3)
+        xi = None if xi is None else np.asarray(xi, dtype=float)
+        for col, (idx, unit) in enumerate(groups):
+            ax = axes[i, col]
+            for j in idx:
+                ax.plot(t, x[:, j], lw=1.4, label=f"$x_{j + 1}$")
+                if xi is not None:
+                    ax.plot(t[: len(xi)], xi[: len(t), j], "k--", lw=1.0, label="ideal (20)" if j == idx[0] else None)
+            kind = "position" if unit == "m" else ("angle" if angular != set(range(m)) else "joint angle")
+            ax.set_title(f"{label}: {kind} vs ideal impedance", fontsize=9)
+            ax.set_ylabel(f"x [{unit}]")
         z = _series(res, "z")
-        ax = axes[i, 1]
+        ax = axes[i, cols - 1]
         for j in range(z.shape[1]):
-            ax.plot(t, z[:, j], lw=1.2, label=f"z{j + 1}")
-        ax.set_title(f"{label}: torque error z = τ − τ_d")
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("N m")
-        ax.legend(fontsize=7, loc="best")
-        ax.grid(alpha=0.3)
+            ax.plot(t, z[:, j], lw=1.2, label=f"$z_{j + 1}$")
+        ax.set_title(f"{label}: torque error z = τ − τ_d", fontsize=9)
+        ax.set_ylabel("z [N m]")
+        for ax in axes[i]:
+            ax.set_xlabel("t [s]")
+            if gone:
+                ax.axvline(t[-1], color="#b3261e", lw=1.2, ls="-.", label=f"diverged at t = {t[-1]:.3f} s")
+            ax.legend(fontsize=7, loc="best")
+            ax.grid(alpha=0.3)
     return fig

@@ -51,17 +51,25 @@ def load_certificate(path) -> dict:
     return d
 
 
-def _fmt(x):
-    return "—" if x is None else f"{x:.6g}"
+def _num(x, fmt: str = "%.6g"):
+    """A number as text; None (NaN or inf in the JSON) as a dash."""
+    return "—" if x is None else fmt % x
 
 
-def _vec(v):
-    return "[" + ", ".join(_fmt(x) for x in np.asarray(v, dtype=float).reshape(-1)) + "]"
+def _vec(v, fmt: str = "%.6g"):
+    return "[" + ", ".join(_num(x, fmt) for x in np.asarray(v, dtype=float).reshape(-1)) + "]"
 
 
-def _mat(M):
+def _rows(M, fmt: str = "%.4g"):
+    """A matrix as rows of formatted entries (for the HTML and Typst matrix layouts)."""
     M = np.atleast_2d(np.asarray(M, dtype=float))
-    return "\n".join("  ".join(f"{x:>12.6g}" for x in row) for row in M)
+    return [[_num(x, fmt) for x in row] for row in M]
+
+
+def _typ_matrix(M) -> str:
+    """A Typst math matrix of text entries (``mat(delim: "[", "1.2e+03", ...; ...)``)."""
+    rows = "; ".join(", ".join(f'"{x}"' for x in row) for row in _rows(M))
+    return f'$display(mat(delim: "[", {rows}))$'
 
 
 _TYP_SPECIAL = re.compile(r"([\\#$*_`<>@\[\]~=/+-])")
@@ -74,21 +82,20 @@ def _typ(text) -> str:
 
 
 def _environment() -> jinja2.Environment:
-    env = jinja2.Environment(loader=jinja2.PackageLoader("flexcert.reports", "templates"), autoescape=jinja2.select_autoescape(["html.j2"]),
-                             undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True)
-    env.filters.update(vec=_vec, mat=_mat, typ=_typ)
+    env = jinja2.Environment(loader=jinja2.PackageLoader("flexcert.reports", "templates"),
+                             autoescape=jinja2.select_autoescape(["html.j2"]), undefined=jinja2.StrictUndefined,
+                             trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True)
+    env.filters.update(num=_num, vec=_vec, rows=_rows, typ=_typ, typmat=_typ_matrix)
     return env
 
 
 class _Obj(dict):
-    """A dict whose keys read as attributes in templates (``d.region.samples``)."""
+    """A dict whose keys read as attributes in templates (``d.region.samples``); a missing key reads as None."""
 
     def __getattr__(self, name):
-        try:
-            val = self[name]
-        except KeyError:
-            raise AttributeError(name) from None
-        return _wrap(val)
+        if name.startswith("__"):
+            raise AttributeError(name)
+        return _wrap(self.get(name))
 
 
 def _wrap(val):
@@ -99,14 +106,74 @@ def _wrap(val):
     return val
 
 
+def _units(robot: dict) -> dict:
+    """Units of the gains for the robot's task coordinates."""
+    if robot.get("task") != "cartesian":
+        kd, dd = "N m/rad", "N m s/rad"
+    elif robot.get("model") == "planar-3r":
+        kd, dd = "N/m (x, y), N m/rad (φ)", "N s/m (x, y), N m s/rad (φ)"
+    elif robot.get("n") == 6:
+        kd, dd = "N/m (position), N m/rad (orientation)", "N s/m (position), N m s/rad (orientation)"
+    else:
+        kd, dd = "N/m", "N s/m"
+    return {"Kd": kd, "Dd": dd, "Ks": "1/s", "Kt": "1/s²", "K": "N m/rad", "B": "kg m²"}
+
+
+#: typeset form of each printed guarantee, by its first word (Typst math)
+_GUARANTEE_MATH = {
+    "UGAS": "$dot(V)_c = -xi^T N(q) xi < 0 quad (xi != 0)$",
+    "Passivity": '$V_c (t) - V_c (0) <= integral_0^t dot(e)_x^T F_"ext" dif s$',
+    "Error bound": "$norm(e_x (t)) <= sqrt(2 V_c (0) \\/ lambda_min (K_d))$",
+    "Torque-error gain": "$norm(e_x (t)) <= gamma norm(z_0), quad gamma = sqrt(lambda_max (P_(z z)) \\/ lambda_min (K_d))$",
+    "Task inertia": "$lambda_1 I prec.eq Lambda(q) prec.eq lambda_2 I$",
+}
+
+
+def _guarantees(d: dict) -> list[dict]:
+    out = []
+    for g in d.get("guarantees") or []:
+        head, _, rest = g.partition(":")
+        out.append({"head": head, "text": rest.strip(), "math": _GUARANTEE_MATH.get(head)})
+    return out
+
+
+def _lmi_sentence(solver: dict) -> str:
+    status = solver.get("status")
+    if status == "not_run":
+        return "The LMI was not solved: " + (solver.get("message") or "an earlier condition failed").removeprefix(
+            "not run: ") + "."
+    return (f"Solver {solver.get('solver', '')} {solver.get('solver_version', '')}: status {status}, "
+            f"{solver.get('iterations')} constraint-generation round(s), {len(solver.get('critical') or [])} critical "
+            f"sample(s).")
+
+
 def _context(d: dict, figures) -> dict:
-    conds = sorted(d["conditions"], key=lambda c: c["passed"] or not c["in_verdict"])  # failed first, stable
+    conds = sorted(d["conditions"], key=lambda c: c["passed"] or not c.get("in_verdict", True))  # failed first
     P, Q = d["matrices"].get("P"), d["matrices"].get("Q")
     return {"d": _wrap(d), "verdict": "CERTIFIED" if d["certified"] else "NOT CERTIFIED",
-            "conditions": _wrap(conds), "figures": figures, "assumptions": ASSUMPTIONS,
+            "conditions": _wrap(conds), "figures": figures, "assumptions": ASSUMPTIONS, "units": _units(d["robot"]),
+            "guarantees": _wrap(_guarantees(d)), "lmi_sentence": _lmi_sentence(d.get("solver") or {}),
             "eig_P": np.linalg.eigvalsh(np.asarray(P)).tolist() if P else [],
             "eig_Q": np.linalg.eigvalsh(np.asarray(Q)).tolist() if Q else [],
-            "show_matrices": bool(P) and len(P) <= 6}
+            "show_matrices": bool(P) and len(P) <= 8,
+            "spec_rows": _spec_rows(d["gains"].get("spec")),
+            "versions_text": ", ".join(f"{k} {v}" for k, v in (d.get("versions") or {}).items())}
+
+
+def _spec_rows(spec) -> list[dict]:
+    """The tuning spec as table rows (loop, quantity, value)."""
+    if not spec:
+        return []
+    rows = []
+    for loop in ("impedance", "torque"):
+        for key, val in (spec.get(loop) or {}).items():
+            if val is not None and val is not False:
+                rows.append({"loop": loop, "key": key, "value": _vec(val) if isinstance(val, list) else str(val)})
+    for key in ("nominal_q", "rate_hz"):
+        if spec.get(key) is not None:
+            rows.append({"loop": "—", "key": key, "value": _vec(spec[key]) if isinstance(spec[key], list) else
+                         _num(spec[key])})
+    return rows
 
 
 def render_html(d: dict) -> str:

@@ -45,8 +45,11 @@ def sp_scan(robot, gains, q_nom) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         lim = tuning.sp_stability_limit(robot, make, [f0], q_nom)
+        if lim.limit_scale == 0.0:  # unstable at the bottom of the default scan: look further down
+            lim = tuning.sp_stability_limit(robot, make, [f0], q_nom, scales=np.geomspace(1e-3, 20.0, 161))
     out = lim.to_dict()
     out["nominal_bandwidth_hz"] = f0
+    out["summary"] = _sp_summary(lim, f0)
     out["nominal_q"] = np.asarray(q_nom).tolist()
     A = tuning.linearized_closed_loop(robot, gains, "decoupling", q_nom)
     B = tuning.linearized_closed_loop(robot, gains, "singular-perturbation", q_nom)
@@ -55,6 +58,18 @@ def sp_scan(robot, gains, q_nom) -> dict:
                              "torque_loop": [[float(p.real), float(p.imag)] for p in
                                              np.linalg.eigvals(sim.torque_loop_matrix(robot, gains))]}
     return out
+
+
+def _sp_summary(lim, f0: float) -> str:
+    """One sentence on the SP limit, in the numbers the text and the figure legend both use."""
+    these = f"these gains: {f0:.4g} Hz, the fastest impedance mode"
+    if lim.limit_hz is None:
+        return (f"Singular-perturbation controller: stable over the whole scan, up to "
+                f"{lim.bandwidths_hz[-1][0]:.4g} Hz ({these}).")
+    if lim.limit_scale == 0.0:
+        return (f"Singular-perturbation controller: unstable at every impedance bandwidth of the scan, down to "
+                f"{lim.bandwidths_hz[0][0]:.4g} Hz ({these}).")
+    return f"Singular-perturbation controller: stable up to an impedance bandwidth of {lim.limit_hz[0]:.4g} Hz ({these})."
 
 
 def run_simulations(robot, gains, scenario, controllers, P=None, progress: bool | None = None) -> list:
@@ -79,7 +94,7 @@ def run_simulations(robot, gains, scenario, controllers, P=None, progress: bool 
 def default_lyapunov_matrix(robot, gains, q0=None):
     """P of (28) for the simulation checks: the Lyapunov solution for ``Q = q I``.
 
-    With ``Q = qI``, N ≻ 0 at a pose iff ``2 JᵀD_dJ ≻ q⁻¹ I`` (DESIGN §1); ``q`` is
+    With ``Q = qI``, N ≻ 0 at a pose iff ``2 JᵀD_dJ ≻ q⁻¹ I`` (docs/theory.md §2-4); ``q`` is
     twice the smallest value that makes N positive definite at ``q0`` (the
     start pose). The certificate (``verify``) gives the optimised P instead.
     """

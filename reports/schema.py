@@ -136,7 +136,7 @@ def _conflict(table: str, a: str, b: str, why: str):
 def _impedance_rules(sec: dict) -> None:
     t = "impedance"
     cdd = sec.get("configuration_dependent_damping", False)
-    if "bandwidth_hz" in sec and "stiffness" in sec:
+    if impedance_mode(sec) == "spec" and "bandwidth_hz" in sec and "stiffness" in sec:
         _conflict(t, "bandwidth_hz", "stiffness", "give the stiffness as a bandwidth or in physical units, not both")
     if impedance_mode(sec) == "explicit":
         if "bandwidth_hz" in sec:
@@ -324,6 +324,10 @@ def _suggestion(name: str, options, elsewhere: str | None = None) -> str:
     if match is None:
         close = difflib.get_close_matches(name, options, n=1, cutoff=0.6)
         match = close[0] if close else None
+    if match is None:  # a known key with something appended or cut off (Ks_typo, damp)
+        stems = [o for o in options if len(o) >= 2 and (name.lower().startswith(o.lower())
+                                                         or o.lower().startswith(name.lower()))]
+        match = max(stems, key=len) if stems else None
     if match is not None:
         return f" (did you mean {match}?)"
     if elsewhere is not None:
@@ -332,11 +336,10 @@ def _suggestion(name: str, options, elsewhere: str | None = None) -> str:
 
 
 def _home_of(key: str, exclude: str) -> str | None:
-    """The table that has ``key``, for a key put in the wrong table."""
-    for tname, table in SCHEMA.items():
-        if tname != exclude and (key in table.keys or any(key in v for v in table.variants.values())):
-            return f"{tname}.{key}"
-    return None
+    """The tables that have ``key``, for a key put in the wrong table."""
+    homes = [f"{tname}.{key}" for tname, table in SCHEMA.items()
+             if tname != exclude and (key in table.keys or any(key in v for v in table.variants.values()))]
+    return " or ".join(homes) if homes else None
 
 
 def _validate_table(table: Table, sec, context: dict) -> None:

@@ -10,6 +10,7 @@ from .control import (desired_torque, desired_torque_batch, external_torque, com
                       decoupling_torque_control, torque_loop_matrix, TorqueJet, desired_torque_jet,
                       desired_torque_jet_error)
 from .simulate import CONTROLLERS, SimResult, simulate, simulate_ideal, initial_state
+from .serialization import plain_data
 from .checks import (CascadeCheck, LyapunovCheck, PassivityCheck, ConvergenceCheck, predicted_torque_error,
                      cascade_residual, lyapunov_matrix, lyapunov_function, lyapunov_decrease, passivity_balance,
                      convergence)
@@ -26,5 +27,5 @@ __all__ = [
     "CONTROLLERS", "SimResult", "simulate", "simulate_ideal", "initial_state",
     "CascadeCheck", "LyapunovCheck", "PassivityCheck", "ConvergenceCheck", "predicted_torque_error",
     "cascade_residual", "lyapunov_matrix", "lyapunov_function", "lyapunov_decrease", "passivity_balance",
-    "convergence",
+    "convergence", "plain_data",
 ]

@@ -1,6 +1,6 @@
 """The controller of the paper: impedance law (21) and the torque controllers (10), (11).
 
-Equations (paper numbering; DESIGN §1 gives the corrected forms):
+Equations (paper numbering; docs/theory.md gives the corrected forms):
 
 - compensation (6): ``τ_m = u + B M⁻¹(τ + τ_ext − C q̇ − g)``, which turns the
   torque dynamics (5) into ``B K⁻¹ τ̈ + τ = u`` (8, corrected: second derivative);
@@ -126,7 +126,7 @@ def decoupling_torque_control(robot: RobotModel, gains: GainSet, tau_d, tau_d_dd
 def torque_loop_matrix(robot: RobotModel, gains: GainSet) -> np.ndarray:
     """System matrix A of the torque-error dynamics (13) in ``w = (z, ż)``.
 
-    ``A = [[0, I], [−(K_t + K B⁻¹), −K_s]]`` (DESIGN §1; the paper's §V-A prints
+    ``A = [[0, I], [−(K_t + K B⁻¹), −K_s]]`` (docs/theory.md §2-4; the paper's §V-A prints
     the two lower blocks swapped).
     """
     n = robot.n

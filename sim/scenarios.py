@@ -1,7 +1,7 @@
 """Desired trajectories, external forces and simulation scenarios.
 
 The decoupling controller (11) needs ``τ̈_d``, and ``τ_d`` (21) contains
-``ẍ_d``, so a desired trajectory must be C⁴ (DESIGN §1 errata); every
+``ẍ_d``, so a desired trajectory must be C⁴ (docs/theory.md, errata); every
 trajectory here gives ``x_d`` and its first four derivatives.
 """
 

@@ -124,7 +124,7 @@ class SimResult:
         return float(np.max(np.linalg.norm(self.x[:n] - self.x_ideal[:n], axis=1)))
 
     def summary(self) -> dict:
-        """The summary fields of DESIGN §5 (plus any metrics added by checks)."""
+        """The summary fields of README (plus any metrics added by checks)."""
         out = {"controller": self.controller, "success": self.success, "status": self.status,
                "message": self.message, "diverged": self.diverged, "final_error": self.final_error,
                "max_error": self.max_error, "max_torque_error": self.max_torque_error,

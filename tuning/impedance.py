@@ -1,4 +1,4 @@
-"""Impedance gains K_d, D_d from bandwidth and damping, mass-aware (DESIGN §3).
+"""Impedance gains K_d, D_d from bandwidth and damping, mass-aware (docs/theory.md §5).
 
 Double diagonalization: with the inertia H (M in joint space, Λ = J⁻ᵀMJ⁻¹ in
 task space) at a nominal pose and a stiffness K_d, the generalized eigenproblem

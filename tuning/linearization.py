@@ -1,4 +1,4 @@
-r"""Linearized closed loop at an equilibrium, and the singular-perturbation stability limit (DESIGN §3).
+r"""Linearized closed loop at an equilibrium, and the singular-perturbation stability limit (docs/theory.md §5).
 
 At a rest pose ``q*`` on the target (``e = 0``, ``q̇ = 0``, ``τ = g(q*)``), in the
 deviations ``(δq, δq̇, δτ, δτ̇)`` and with ``G = ∂g/∂q``, ``H_q = G − JᵀK_dJ``,

@@ -1,4 +1,4 @@
-"""Gain sets from a spec: the public tuning API (DESIGN §3)."""
+"""Gain sets from a spec: the public tuning API (docs/theory.md §5)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ __all__ = ["tune", "achieved_modes", "ConfigurationDependentDamping"]
 
 
 class ConfigurationDependentDamping:
-    """``D_d(q)`` by double diagonalization of ``(K_d, Λ(q))`` at every configuration (DESIGN §3).
+    """``D_d(q)`` by double diagonalization of ``(K_d, Λ(q))`` at every configuration (docs/theory.md §5).
 
     A plain picklable object (no closure), so gain sets can be sent to worker processes.
 
@@ -45,7 +45,7 @@ class ConfigurationDependentDamping:
 def tune(robot: RobotModel, *, torque_bandwidth_hz=None, torque_damping_ratio=None, impedance_bandwidth_hz=None,
          impedance_damping_ratio=None, impedance_stiffness=None, nominal_q=None, rate_hz: float | None = None,
          configuration_dependent_damping: bool = False, impedance_gains=None, torque_gains=None) -> GainSet:
-    """A :class:`GainSet` from bandwidth/damping specs (DESIGN §3).
+    """A :class:`GainSet` from bandwidth/damping specs (docs/theory.md §5).
 
     Each loop is tuned from its spec, or given explicitly (``impedance_gains``,
     ``torque_gains``) so that one loop can be tuned around the other.

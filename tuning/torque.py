@@ -65,7 +65,7 @@ def torque_loop_gains(robot: RobotModel, bandwidth_hz, damping_ratio, rate_hz: f
     Warns
     -----
     TuningWarning
-        When ``K_t < 0`` (stability needs only ``K_t + KB⁻¹ ≻ 0``, DESIGN §1).
+        When ``K_t < 0`` (stability needs only ``K_t + KB⁻¹ ≻ 0``, docs/theory.md §2-4).
     """
     n = robot.n
     w = 2 * math.pi * _spec(bandwidth_hz, n, "bandwidth_hz")

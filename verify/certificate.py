@@ -1,4 +1,4 @@
-"""The stability certificate: every condition of DESIGN §2 with its number and margin.
+"""The stability certificate: every condition of docs/theory.md §4 with its number and margin.
 
 ``certified`` is True only if every condition that is part of the verdict
 holds; a solver status alone never certifies: the solver's P is re-checked in
@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flexcert.sim import GainSet, InputError, RobotModel, torque_loop_matrix
+from flexcert.sim import GainSet, InputError, RobotModel, plain_data, torque_loop_matrix
 
 from . import exact as ex
 from .conditions import Condition, definiteness_condition, float_tolerance
@@ -82,18 +82,18 @@ class Certificate:
                 f"gamma={gamma}, failed={[c.name for c in self.failed]})")
 
     def to_dict(self) -> dict:
-        """The versioned JSON certificate (DESIGN §5)."""
+        """The versioned JSON certificate (README)."""
         from flexcert import __version__ as tv
 
         mat = lambda M: None if M is None else np.asarray(M).tolist()  # noqa: E731
-        return {"format": CERTIFICATE_FORMAT, "toolkit_version": tv, "input_sha256": self.input_sha256,
+        return plain_data({"format": CERTIFICATE_FORMAT, "toolkit_version": tv, "input_sha256": self.input_sha256,
                 "certified": self.certified, "coverage": self.coverage, "gamma": self.gamma,
                 "conditions": [c.to_dict() for c in self.conditions],
                 "failed": [c.name for c in self.failed],
                 "matrices": {"A": mat(self.A), "P": mat(self.P), "Q": mat(self.Q)},
                 "solver": self.lmi, "region": self.region, "rechecks": self.rechecks,
                 "guarantees": self.guarantees, "scope": self.scope, "robot": self.robot, "gains": self.gains,
-                "elapsed": self.elapsed}
+                "elapsed": self.elapsed})
 
 
 def _input_conditions(robot: RobotModel, gains: GainSet, samples: RegionSamples | None) -> list[Condition]:
@@ -214,7 +214,7 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
             sigma_floor: float | None = None, chart_floor: float = 0.05, margin: float = MARGIN,
             max_cells: int = 50000, exact: bool = True, max_iters: int | None = None, progress: bool | None = None,
             region_backoff: float = 0.2, require_box: bool = True, input_sha256: str | None = None) -> Certificate:
-    """Certify a gain set (DESIGN §2).
+    """Certify a gain set (docs/theory.md §4).
 
     Parameters
     ----------
@@ -292,11 +292,12 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
                            f"SDP solved by constraint generation: {lmi.message} after {lmi.iterations} round(s), "
                            f"{len(lmi.critical)} critical sample(s)",
                            violation=lmi.message if lmi.status == "not_run" else
-                           f"the SDP was not solved to optimality: {lmi.message} after {lmi.iterations} round(s)"))
+                           f"the SDP was not solved to optimality: {lmi.message} after {lmi.iterations} round(s)",
+                           sense="bool"))
     P, Q = lmi.P, lmi.Q
     rechecks: dict = {"float": None, "exact": None}
     margins = None
-    coverage_result = CoverageResult("samples", reason="not run")
+    coverage_result = CoverageResult("samples", reason="not checked: the LMI was not solved")
     if P is not None and lmi.status == "optimal":
         conds.append(definiteness_condition("lyapunov_P_positive", P, "P ≻ 0 (float64 re-check)"))
         conds.append(definiteness_condition("lyapunov_Q_positive", Q, "Q = −(AᵀP + PA) ≻ 0 (float64 re-check)"))
@@ -340,10 +341,10 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
             conds.append(Condition("exact_recheck", rechecks["exact"]["all_passed"],
                                    1.0 if rechecks["exact"]["all_passed"] else 0.0, 0.5,
                                    f"exact rational LDLᵀ of P, Q and the LMI blocks at {len(idx)} critical/worst samples",
-                                   violation=_exact_violation(rechecks["exact"])))
+                                   violation=_exact_violation(rechecks["exact"]), sense="bool"))
         elif not exact:
             conds.append(Condition("exact_recheck", False, 0.0, 0.5, "exact rational re-check of P, Q and the LMI blocks",
-                                   violation="exact re-check not run (exact=False)"))
+                                   violation="exact re-check not run (exact=False)", sense="bool"))
     certified = all(c.passed for c in conds if c.in_verdict) and lmi.status == "optimal" and rechecks["exact"] is not None
     coverage = coverage_result.coverage
     lam1, lam2 = float(np.min(samples.lam_min)), float(np.max(samples.lam_max))

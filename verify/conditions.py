@@ -1,4 +1,4 @@
-"""Conditions of the certificate: each with its number, threshold and margin (DESIGN §2)."""
+"""Conditions of the certificate: each with its number, threshold and margin (docs/theory.md §4)."""
 
 from __future__ import annotations
 
@@ -28,6 +28,9 @@ class Condition:
         (the paper's stricter ``K_t ≻ 0``).
     violation : str, optional
         For a failed condition: what was found, e.g. ``spectral radius 1.00489 ≥ 1``.
+    sense : {">", "bool"}
+        ``>``: ``value`` is a number compared with ``threshold``; ``bool``: a
+        yes/no check (``value`` 1 or 0), shown as pass/fail without numbers.
     """
 
     name: str
@@ -37,6 +40,7 @@ class Condition:
     detail: str
     in_verdict: bool = True
     violation: str | None = None
+    sense: str = ">"
 
     @property
     def finding(self) -> str:

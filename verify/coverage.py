@@ -1,4 +1,4 @@
-r"""From samples to the whole box: Lipschitz bounds on J and adaptive subdivision (DESIGN §2 item 7).
+r"""From samples to the whole box: Lipschitz bounds on J and adaptive subdivision (docs/theory.md §4).
 
 For a cell with centre c and half-widths h, if ``‖J(q) − J(c)‖₂ ≤ ℓ`` for every q in the
 cell, then for every q in the cell

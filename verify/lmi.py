@@ -1,8 +1,8 @@
-"""The Lyapunov/LMI part of the certificate (DESIGN §2 item 5).
+"""The Lyapunov/LMI part of the certificate (docs/theory.md §4).
 
 Find P ≻ 0 with ``Q = −(AᵀP + PA) ≻ 0`` and, at every sample ``q_i``,
 
-    [[2 J_iᵀ D_d J_i, E₁ᵀ], [E₁, Q]] ≻ 0     (⇔ N(q_i) ≻ 0, DESIGN §1),
+    [[2 J_iᵀ D_d J_i, E₁ᵀ], [E₁, Q]] ≻ 0     (⇔ N(q_i) ≻ 0, docs/theory.md §2-4),
 
 minimising ``λ_max(P_zz)``, i.e. the torque-error gain
 ``γ = sqrt(λ_max(P_zz) / λ_min(K_d))``. Solved with cvxpy + Clarabel by
@@ -73,7 +73,7 @@ class LMIResult:
 
 
 def N_matrix(Dd: np.ndarray, J: np.ndarray, Q: np.ndarray) -> np.ndarray:
-    """``N(J) = [[D_d, −½J⁻ᵀE₁ᵀ], [−½E₁J⁻¹, ½Q]]`` (DESIGN §1; the paper's §V-A prints it wrong).
+    """``N(J) = [[D_d, −½J⁻ᵀE₁ᵀ], [−½E₁J⁻¹, ½Q]]`` (docs/theory.md §2-4; the paper's §V-A prints it wrong).
 
     ``V̇_c = −ξᵀNξ`` with ``ξ = (ė_x, z, ż)``.
     """
@@ -127,7 +127,7 @@ def joint_space_lyapunov_bound(A: np.ndarray, S: np.ndarray) -> np.ndarray:
 
     For a fixed Q the Lyapunov equation has one P; P grows with Q in the
     Loewner order, and the LMI needs ``Q ⪰ E₁S⁻¹E₁ᵀ``, so P* is the infimum of
-    the feasible P (DESIGN §2, "Lemma 2 path").
+    the feasible P (docs/theory.md §4, "Lemma 2 path").
     """
     import control
 

@@ -1,4 +1,4 @@
-"""Sampling a joint-space box: Jacobian, inertia and the per-sample LMI data (DESIGN §2 items 3-4)."""
+"""Sampling a joint-space box: Jacobian, inertia and the per-sample LMI data (docs/theory.md §4 items 3-4)."""
 
 from __future__ import annotations
 

@@ -18,11 +18,11 @@ def discrete_torque_loop_radius(robot: RobotModel, gains: GainSet, rate_hz: floa
 
 
 def torque_loop_conditions(robot: RobotModel, gains: GainSet, rate_hz: float | None = None) -> list[Condition]:
-    """Conditions of DESIGN §2 item 2.
+    """Conditions of docs/theory.md §4.
 
     Sufficient for the torque loop: ``K_s ≻ 0`` and ``K_t + KB⁻¹ ≻ 0`` (then A
     is Hurwitz, which is what Lemma 2 needs). The paper's ``K_t ≻ 0`` is
-    reported but not part of the verdict (DESIGN §1 errata). With ``rate_hz``
+    reported but not part of the verdict (docs/theory.md, errata). With ``rate_hz``
     the zero-order-hold sampled loop must be Schur stable.
     """
     A = torque_loop_matrix(robot, gains)

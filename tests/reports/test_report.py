@@ -109,8 +109,8 @@ def test_not_certified_banner_and_failed_condition_first(refused_report):
     html = refused_report.read_text()
     assert re.search(r'class="banner fail".*?NOT CERTIFIED', html, re.S)
     table = html[html.index('id="conditions"'):]
-    rows = re.findall(r"<tr( class=\"[^\"]*\")?><td>([^<]+)</td>", table)
-    assert rows[0] == (' class="failed"', "jacobian_nonsingular")
+    rows = re.findall(r"<tr class=\"([^\"]*)\"><td class=\"name\">([^<]+)</td>", table)
+    assert rows[0] == ("failed", "jacobian_nonsingular")
 
 
 @pytest.mark.parametrize("content, message", [
@@ -136,3 +136,109 @@ def test_demo_writes_everything(tmp_path, capsys):
     d = json.loads((tmp_path / "demo" / "certificate.json").read_text())
     assert d["certified"] and 3.5 < d["sp_scan"]["limit_hz"][0] < 6.0
     assert {s["controller"] for s in d["simulation"]} == {"decoupling", "singular-perturbation"}
+
+
+# -- the defects of a review of the demo, UR5 and refused reports ------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def ur5_report(tmp_path_factory):
+    """The UR5 certificate (no simulation) rendered to HTML and PDF from its JSON."""
+    out = tmp_path_factory.mktemp("ur5")
+    cert = out / "cert.json"
+    assert main(["certify", str(EXAMPLES / "ur5_cartesian.toml"), "--json", str(cert), "--quiet"]) in (0, 1)
+    paths = {"json": cert, "html": out / "ur5.html", "pdf": out / "ur5.pdf"}
+    assert main(["report", str(cert), "--html", str(paths["html"]), "--pdf", str(paths["pdf"]), "--quiet"]) in (0, 1)
+    return paths
+
+
+OVERFLOW_PROBE = """<script>
+addEventListener("load", () => {
+  const bad = [...document.querySelectorAll("table.matrix, table.data")].filter(
+      t => t.scrollWidth > t.clientWidth + 1 || t.getBoundingClientRect().right > document.documentElement.clientWidth + 1);
+  const out = document.createElement("pre");
+  out.id = "probe";
+  out.textContent = "matrices=" + document.querySelectorAll("table.matrix").length + " overflow=" + bad.length +
+      " page=" + (document.documentElement.scrollWidth <= document.documentElement.clientWidth);
+  document.body.appendChild(out);
+});
+</script>"""
+
+
+@pytest.mark.parametrize("width", [1000, 800])
+def test_ur5_matrices_fit_the_page_in_chromium(ur5_report, tmp_path, width):
+    need("chromium")
+    probe = tmp_path / "probe.html"    # a copy with a measuring script; the report itself has none
+    probe.write_text(ur5_report["html"].read_text().replace("</body>", OVERFLOW_PROBE + "</body>"))
+    dom = chromium(f"--window-size={width},1200", "--virtual-time-budget=5000", "--dump-dom", probe.as_uri()).stdout
+    found = re.search(r"matrices=(\d+) overflow=(\d+) page=(\w+)", dom)
+    assert found, dom[-500:]
+    assert int(found.group(1)) >= 4 and found.group(2) == "0" and found.group(3) == "true"
+
+
+def test_ur5_pdf_matrices_stay_inside_the_page(ur5_report, tmp_path):
+    need("pdftotext")
+    box = tmp_path / "bbox.html"
+    subprocess.run(["pdftotext", "-bbox", str(ur5_report["pdf"]), str(box)], check=True)
+    text = box.read_text()
+    width = float(re.search(r'<page width="([\d.]+)"', text).group(1))
+    right = max(float(x) for x in re.findall(r'xMax="([\d.]+)"', text))
+    assert right <= width - 0.5 * 51.0        # inside the right margin (1.8 cm = 51 pt), with slack
+    words = re.findall(r">([^<]+)</word>", text)
+    assert "-1.754e+04" in words                # K_t entries typeset one by one, as a matrix
+
+
+def test_banner_says_what_the_verdict_covers(ur5_report, certified_report):
+    for html in (ur5_report["html"].read_text(), certified_report["html"].read_text()):
+        scope = html[html.index('id="scope"'):html.index("</dl>")]
+        for word in ("controller", "decoupling torque controller (11)", "time", "continuous time", "model",
+                     "perfect model", "configurations"):
+            assert word in scope
+    assert "sampled configurations of the box only: evidence, not a proof" in ur5_report["html"].read_text()
+
+
+def test_gains_have_units_and_conditions_say_pass_or_fail(ur5_report):
+    html = ur5_report["html"].read_text()
+    for label in ("K<sub>d</sub> [N/m (position), N m/rad (orientation)]", "D<sub>d</sub> [N s/m (position), "
+                  "N m s/rad (orientation)]", "K<sub>s</sub> [1/s]", "K<sub>t</sub> [1/s²]", "K [N m/rad]", "B [kg m²]"):
+        assert label in html
+    table = html[html.index('id="conditions"'):html.index("</table>", html.index('id="conditions"'))]
+    solver = re.search(r'<td class="name">lmi_solver_status</td><td class="pass">pass</td>(.*?)</tr>', table)
+    assert solver and solver.group(1).startswith("<td>—</td><td>—</td><td>—</td>")   # no "1 | 0.5"
+
+
+def test_no_raw_json_in_the_reports(ur5_report, certified_report):
+    for html in (ur5_report["html"].read_text(), certified_report["html"].read_text()):
+        body = re.sub(r"<svg.*?</svg>", "", html, flags=re.S)
+        assert not re.search(r"\{&#34;|\{\"|&#34;:", body)
+
+
+def test_a_failure_prints_the_violation(tmp_path, capsys):
+    cfg = tmp_path / "rate.toml"
+    cfg.write_text((EXAMPLES / "single_joint.toml").read_text() + "\n[verify]\nrate_hz = 60.0\n")
+    html = tmp_path / "r.html"
+    assert main(["certify", str(cfg), "--html", str(html), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    found = re.search(r"spectral radius (\d\.\d+) ≥ 1", err)
+    assert found and float(found.group(1)) > 1.0
+    assert f"<b>violated:</b> zero-order hold at 60 Hz: spectral radius {found.group(1)} ≥ 1" in html.read_text()
+
+
+def test_refused_report_says_why_the_solver_did_not_run(refused_report):
+    html = refused_report.read_text()
+    assert "The LMI was not solved: the LMI needs jacobian_nonsingular to hold first." in html
+    assert "not_run" not in html and "status not run" not in html
+    assert "no N margin: the LMI was not solved" in html and "and the N margin over" not in html
+
+
+def test_report_renders_from_the_bare_certificate_dict(tmp_path):
+    from flexcert import sim, verify
+    from flexcert.reports.render import render_html, render_pdf
+
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], [45.24] * 2, [-7209.0, -3876.0])
+    d = verify.certify(robot, gains, verify.Region([-0.6, 0.6], [0.9, 2.2], samples=200)).to_dict()
+    html = render_html(json.loads(json.dumps(d)))
+    assert "carries no linearized analysis" in html and "No simulation is embedded" in html
+    assert "— (not recorded)" in html
+    assert render_pdf(json.loads(json.dumps(d)))[:5] == b"%PDF-"

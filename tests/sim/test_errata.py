@@ -1,4 +1,4 @@
-"""Each erratum of DESIGN §1 pinned: the corrected form holds, the paper's printed form fails."""
+"""Each erratum of docs/theory.md §2-4 pinned: the corrected form holds, the paper's printed form fails."""
 
 import numpy as np
 import scipy.linalg

@@ -72,7 +72,7 @@ def test_ur5_cartesian_tracking_is_an_exact_cascade(ur5_cartesian, exhaustive):
 
 
 def joint_space_P(robot, gains):
-    """Q = E₁(2D_d)⁻¹E₁ᵀ + I makes N ≻ 0 everywhere for J = I (DESIGN §2)."""
+    """Q = E₁(2D_d)⁻¹E₁ᵀ + I makes N ≻ 0 everywhere for J = I (docs/theory.md §4)."""
     n = robot.n
     Q = np.eye(2 * n)
     Q[:n, :n] += np.linalg.inv(2 * gains.Dd)
@@ -206,3 +206,10 @@ def test_rest_to_rest_is_c4():
             np.testing.assert_allclose(after[0], [value], atol=1e-9)
             # |x⁽ᵏ⁾(t_end ± ε)| = O(ε^(5−k)) on the moving side, 0 on the resting side
             assert np.abs(np.concatenate([before[1:, 0], after[1:, 0]])).max() < 5e4 * eps
+
+
+def test_simresult_repr_is_a_short_summary(single_joint):
+    res = sim.simulate(single_joint, table1_gains(), "decoupling", sim.Scenario(STEP, [0.15708], 0.05, samples=11))
+    text = repr(res)
+    assert text.startswith("SimResult('decoupling', ok, t_end=0.05 s, final_error=") and len(text) < 200
+    assert "message='reached the end of the simulation'" in text

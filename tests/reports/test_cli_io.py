@@ -1,0 +1,169 @@
+"""The command line as a user meets it: interrupts, file modes, protected inputs, --quiet, NO_COLOR, help."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from flexcert.reports import cli
+from flexcert.reports.cli import main
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLES = ROOT / "examples"
+SINGLE = EXAMPLES / "single_joint.toml"
+
+
+@pytest.mark.parametrize("delay", [0.3, 1.0, 2.5])
+def test_sigint_at_any_moment_exits_130_with_one_line_and_no_file(tmp_path, delay):
+    out = tmp_path / "out"
+    out.mkdir()
+    proc = subprocess.Popen([sys.executable, "-m", "flexcert", "certify", str(EXAMPLES / "ur5_cartesian.toml"),
+                             "--json", str(out / "c.json"), "--html", str(out / "r.html")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)   # 0.3 s: importing numpy/cvxpy/Pinocchio; later: sampling the region, the SDP
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    if proc.returncode == 0:   # finished before the signal: nothing to check on this machine
+        pytest.skip("certify finished before the interrupt")
+    assert proc.returncode == 130, stderr
+    assert stderr == "flexcert: interrupted\n"
+    assert list(out.iterdir()) == []   # no partial file, no temporary file
+
+
+def outputs(tmp_path):
+    return {"json": tmp_path / "c.json", "html": tmp_path / "r.html", "pdf": tmp_path / "r.pdf",
+            "toml": tmp_path / "g.toml", "png": tmp_path / "s.png", "sim": tmp_path / "s.json"}
+
+
+@pytest.mark.parametrize("umask, mode", [(0o022, 0o644), (0o027, 0o640)])
+def test_outputs_follow_the_umask(tmp_path, umask, mode):
+    old = os.umask(umask)
+    try:
+        o = outputs(tmp_path)
+        assert main(["certify", str(SINGLE), "--json", str(o["json"]), "--html", str(o["html"]), "--pdf",
+                     str(o["pdf"]), "-q"]) == 0
+        assert main(["tune", str(EXAMPLES / "single_joint_spec.toml"), "-o", str(o["toml"]), "-q"]) == 0
+        assert main(["simulate", str(SINGLE), "--plot", str(o["png"]), "--json", str(o["sim"]), "-q"]) == 0
+    finally:
+        os.umask(old)
+    for path in o.values():
+        assert path.stat().st_mode & 0o777 == mode, path.name
+
+
+@pytest.mark.parametrize("args, message", [
+    (["certify", "{cfg}", "--json", "{cfg}"], "--json: would overwrite the input file"),
+    (["certify", "{cfg}", "--json", "{dir}/x.json", "--html", "{dir}/x.json"], "--html: same file as --json"),
+    (["certify", "{cfg}", "--pdf", "{dir}/no/such/folder/r.pdf"], "--pdf: folder does not exist"),
+    (["certify", "{cfg}", "--json", "{dir}"], "--json: is a folder"),
+    (["tune", "{cfg}", "-o", "{cfg}"], "--output: would overwrite the input file"),
+    (["simulate", "{cfg}", "--plot", "{dir}/./c.toml"], "--plot: would overwrite the input file"),
+    (["report", "{dir}/c.json", "--html", "{dir}/c.json"], "--html: would overwrite the input file"),
+])
+def test_bad_outputs_are_refused_before_any_work(tmp_path, capsys, monkeypatch, args, message):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text((EXAMPLES / "single_joint_spec.toml").read_text())
+    (tmp_path / "c.json").write_text("{}")
+    before = cfg.read_bytes()
+    from flexcert import sim, verify
+
+    def no_work(*a, **k):
+        raise AssertionError("the computation ran before the outputs were checked")
+    monkeypatch.setattr(verify, "certify", no_work)
+    monkeypatch.setattr(sim, "simulate", no_work)
+    argv = [a.format(cfg=cfg, dir=tmp_path) for a in args]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("flexcert: error: ") and message in err and err.count("\n") == 1
+    assert cfg.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["c.json", "c.toml"]
+
+
+def test_quiet_keeps_the_verdict_line(capsys):
+    assert main(["certify", str(SINGLE), "--quiet"]) == 0
+    out = capsys.readouterr()
+    assert out.out.startswith("CERTIFIED (coverage: global, γ = ") and out.out.count("\n") == 1 and out.err == ""
+    assert main(["simulate", str(SINGLE), "-q"]) == 0
+    assert capsys.readouterr().out == "decoupling: ok\nsingular-perturbation: ok\n"
+
+
+def test_no_color_is_honoured(tmp_path):
+    env = {**os.environ, "NO_COLOR": "1"}
+    script = ("import pty, os, sys\n"
+              "pid, fd = pty.fork()\n"
+              "if pid == 0:\n"
+              f"    os.execvp(sys.executable, [sys.executable, '-m', 'flexcert', 'certify', {str(SINGLE)!r}, '-q'])\n"
+              "out = b''\n"
+              "while True:\n"
+              "    try:\n"
+              "        chunk = os.read(fd, 4096)\n"
+              "    except OSError:\n"
+              "        break\n"
+              "    if not chunk:\n"
+              "        break\n"
+              "    out += chunk\n"
+              "os.waitpid(pid, 0)\n"
+              "sys.stdout.write(repr(out))\n")
+    coloured = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120,
+                              env={k: v for k, v in env.items() if k != "NO_COLOR"}).stdout
+    plain = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, env=env).stdout
+    assert "\\x1b[32mCERTIFIED" in coloured          # a terminal gets colour ...
+    assert "CERTIFIED" in plain and "\\x1b[" not in plain   # ... unless NO_COLOR is set
+
+
+def test_every_argument_has_help_and_help_lists_the_exit_codes(capsys):
+    parser = cli._parser()
+    subparsers = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    for name, sub in subparsers.choices.items():
+        for action in sub._actions:
+            assert action.help, f"flexcert {name} {action.dest} has no help text"
+        text = sub.format_help()
+        for code in cli.EXIT_CODES:
+            assert f"\n  {code:<4} " in text, (name, code)
+    with pytest.raises(SystemExit) as info:
+        main(["--help"])
+    assert info.value.code == 0 and "exit codes:" in capsys.readouterr().out
+
+
+def test_tune_output_is_compact_and_names_its_source(tmp_path):
+    spec = EXAMPLES / "single_joint_spec.toml"
+    out = tmp_path / "g.toml"
+    assert main(["tune", str(spec), "-o", str(out), "-q"]) == 0
+    text = out.read_text()
+    lines = text.splitlines()
+    assert lines[0].startswith(f"# Explicit gains written by `flexcert tune {spec} -o {out} -q`")
+    assert str(spec.resolve()) in lines[1]
+    assert "#   [impedance] bandwidth_hz = [3.5], damping_ratio = [0.7], nominal_q = [0.1745]" in lines
+    assert "[\n" not in text and len(lines) < 45
+    import tomllib
+
+    data = tomllib.loads(text)
+    assert data["torque"]["Ks"] == [pytest.approx(2 * 0.2 * 2 * 3.141592653589793 * 18.0, rel=1e-12)]
+
+
+def test_a_bug_shows_its_traceback_with_exit_70(monkeypatch, capsys):
+    from flexcert import verify
+
+    def broken(*a, **k):
+        raise ZeroDivisionError("a bug")
+    monkeypatch.setattr(verify, "certify", broken)
+    assert main(["certify", str(SINGLE)]) == 70
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "ZeroDivisionError: a bug" in err and "please report it" in err
+
+
+def test_report_without_output_is_bad_input(capsys):
+    assert main(["report", "whatever.json"]) == 2
+    assert capsys.readouterr().err == "flexcert: error: report: nothing to write: give --html F and/or --pdf F\n"
+
+
+def test_certify_json_without_simulate_renders_a_report(tmp_path, capsys):
+    cert = tmp_path / "c.json"
+    assert main(["certify", str(SINGLE), "--json", str(cert), "-q"]) == 0
+    assert "simulation" not in json.loads(cert.read_text())
+    html = tmp_path / "r.html"
+    assert main(["report", str(cert), "--html", str(html)]) == 0
+    assert "No simulation is embedded in this certificate" in html.read_text()

@@ -1,0 +1,78 @@
+"""Report figures: units on every axis, metres and radians apart, divergence marked, readable scales."""
+
+import numpy as np
+import pytest
+
+from flexcert.reports import figures
+from flexcert.reports.plots import simulation_figure
+
+
+def series(m=6, n=6, N=50, t_end=1.0):
+    t = np.linspace(0.0, t_end, N)
+    return {"t": t.tolist(), "x": np.outer(np.sin(t), np.arange(1, m + 1)).tolist(),
+            "x_ideal": np.outer(np.sin(t), np.arange(1, m + 1)).tolist(), "z": np.zeros((N, n)).tolist()}
+
+
+def ylabels(fig):
+    return [ax.get_ylabel() for ax in fig.axes]
+
+
+def test_positions_and_angles_are_on_separate_axes_with_units():
+    fig = simulation_figure([series(), series()], labels=["decoupling", "singular-perturbation"],
+                            angular=[3, 4, 5], diverged=[False, True])
+    assert ylabels(fig) == ["x [m]", "x [rad]", "z [N m]"] * 2
+    pos, ang = fig.axes[0], fig.axes[1]
+    assert len([ln for ln in pos.get_lines() if ln.get_label().startswith("$x_")]) == 3
+    assert [ln.get_label() for ln in ang.get_lines() if ln.get_label().startswith("$x_")] == ["$x_4$", "$x_5$", "$x_6$"]
+    assert all(ax.get_xlabel() == "t [s]" for ax in fig.axes)
+
+
+def test_a_divergence_is_marked_where_the_run_stopped():
+    fig = simulation_figure([series(t_end=1.0), series(t_end=0.42)], labels=["a", "b"], angular=[],
+                            diverged=[False, True])
+    marks = [ln for ax in fig.axes for ln in ax.get_lines() if ln.get_label().startswith("diverged at")]
+    assert len(marks) == 2 and all(ln.get_label() == "diverged at t = 0.420 s" for ln in marks)
+    assert all(ln.get_xdata()[0] == pytest.approx(0.42) for ln in marks)
+
+
+def scan(limit_scale, limit_hz):
+    bw = np.geomspace(1e-2, 1e2, 9)
+    return {"bandwidths_hz": [[b] for b in bw], "sp_max_real": np.linspace(-1, 3, 9).tolist(),
+            "decoupling_max_real": (-bw).tolist(), "limit_hz": limit_hz, "limit_scale": limit_scale,
+            "nominal_bandwidth_hz": 3.0, "poles_at_gains": {"decoupling": [[-1e4, 0.0], [-2.0, 3.0], [-2.0, -3.0]],
+                                                             "singular-perturbation": [[0.5, 1.0], [0.5, -1.0]]}}
+
+
+def test_sp_chart_stays_on_the_scan_when_unstable_everywhere():
+    d = {"sp_scan": scan(0.0, [0.0])}
+    ax = figures._sp_limit(d).axes[0]
+    assert ax.get_xlim() == pytest.approx((1e-2, 1e2))       # not stretched down to a line at 0 Hz
+    assert not [ln for ln in ax.get_lines() if ln.get_label().startswith("SP limit")]
+    assert any("unstable over the whole scan" in t.get_text() for t in ax.texts)
+
+
+def test_sp_chart_legend_rounds_like_the_text():
+    ax = figures._sp_limit({"sp_scan": scan(0.55, [4.75531])}).axes[0]
+    labels = [ln.get_label() for ln in ax.get_lines()]
+    assert "SP limit 4.755 Hz" in labels and "these gains (3 Hz)" in labels
+    assert ax.get_ylabel() == "max Re(pole) [1/s]"
+
+
+def test_pole_map_uses_symmetric_log_axes():
+    d = {"sp_scan": scan(0.5, [1.0]), "matrices": {"A": [[0.0, 1.0], [-1e6, -300.0]]}}
+    ax = figures._poles(d).axes[0]
+    assert ax.get_xscale() == "symlog" and ax.get_yscale() == "symlog"
+    assert "[1/s]" in ax.get_xlabel() and "[rad/s]" in ax.get_ylabel()
+
+
+def test_region_caption_names_only_the_panels_drawn():
+    q = np.random.default_rng(0).uniform(size=(20, 2))
+    base = {"coverage": "samples", "region": {"samples_data": {"q": q.tolist(), "sigma_min": q[:, 0].tolist(),
+                                                                "lmi_margin": None}}}
+    out = figures.report_figures({**base, "matrices": {"A": [[0.0, 1.0], [-1.0, -1.0]]}})
+    region = next(f for f in out if f["key"] == "region")
+    assert region["panels"] == 1 and "no N margin" in region["caption"]
+    base["region"]["samples_data"]["lmi_margin"] = q[:, 1].tolist()
+    region = next(f for f in figures.report_figures({**base, "matrices": {"A": [[0.0, 1.0], [-1.0, -1.0]]}})
+                  if f["key"] == "region")
+    assert region["panels"] == 2 and region["caption"].endswith("and the N margin over the sampled configurations")

@@ -1,0 +1,184 @@
+"""The config schema: unknown and conflicting keys are input errors, the reference page and the starters follow it."""
+
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from flexcert.reports import config as cfgmod
+from flexcert.reports import schema
+from flexcert.reports.cli import main
+from flexcert.sim import InputError
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLES = ROOT / "examples"
+SINGLE = (EXAMPLES / "single_joint.toml").read_text()
+
+
+def _with(text, old, new):
+    assert old in text, old
+    return text.replace(old, new, 1)
+
+
+def refused(text: str, match: str):
+    with pytest.raises(InputError, match=match):
+        cfgmod.parse_config(text)
+
+
+# the 60 Hz sampled-data check that a typo used to skip (a CERTIFIED exit 0 instead of exit 1)
+RATE_60 = SINGLE + "\n[verify]\nrate_hz = 60.0\n"
+
+
+def test_the_sampled_data_check_refuses_60_hz(tmp_path, capsys):
+    cfg = tmp_path / "rate.toml"
+    cfg.write_text(RATE_60)
+    assert main(["certify", str(cfg), "--quiet"]) == 1
+    assert "sampled_torque_loop_schur (zero-order hold at 60 Hz: spectral radius" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ("[verify]\nrate_hz", "[verfy]\nrate_hz", r"^verfy: unknown table \(did you mean verify\?\)$"),
+    ("rate_hz = 60.0", "rate_Hz = 60.0", r"^verify.rate_Hz: unknown key \(did you mean rate_hz\?\)$"),
+    ("rate_hz = 60.0", "rate = 60.0", r"^verify.rate: unknown key \(did you mean rate_hz\?\)$"),
+])
+def test_a_typo_in_the_rate_is_an_error_not_a_skipped_check(tmp_path, capsys, old, new, message):
+    text = _with(RATE_60, old, new)
+    refused(text, message)
+    cfg = tmp_path / "typo.toml"
+    cfg.write_text(text)
+    assert main(["certify", str(cfg), "--json", str(tmp_path / "c.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("flexcert: error: ") and "Traceback" not in err
+    assert not (tmp_path / "c.json").exists()
+
+
+UNKNOWN = [
+    (_with(SINGLE, "samples = 10000", "sampels = 10000"), r"^region.sampels: unknown key \(did you mean samples\?\)"),
+    (_with(SINGLE, "[region]\nq_min", "[region]\nrate_hz = 1000.0\nq_min"),
+     r"^region.rate_hz: unknown key \(did you mean torque.rate_hz or verify.rate_hz\?\)"),
+    ("extra = 1\n" + SINGLE, r"^extra: unknown key"),
+    (SINGLE + "\nextra = 1\n", r"^simulation.extra: unknown key \(expected one of controller, duration"),
+    (SINGLE + "\n[plotting]\ndpi = 1\n", r"^plotting: unknown table"),
+    (_with(SINGLE, "link_inertia = 2.5", "link_inertia = 2.5\nlengths = [1.0]"),
+     r"^robot.lengths: not used by model 'single-joint' \(its keys: link_inertia, gravity_moment\)"),
+    (_with(SINGLE, "[torque]", "[torque]\nKs_typo = 1.0"), r"^torque.Ks_typo: unknown key \(did you mean Ks\?\)"),
+    (SINGLE.replace('target = [0.17453]', '') + '[simulation.trajectory]\ntype = "sinusoid"\ncenter = [0.1]\n'
+     'amplitude = [0.1]\nfrequency_hz = [1.0]\ngoal = [0.2]\n',
+     r"^simulation.trajectory.goal: not a key of type 'sinusoid' \(it belongs to type 'rest-to-rest'\)"),
+    (SINGLE + '[simulation.force]\ntype = "wall"\nnormal = [1.0]\noffset = 0.2\nstifness = 1e4\n',
+     r"^simulation.force.stifness: unknown key \(did you mean stiffness\?\)"),
+    (SINGLE + '[simulation.force]\ntype = "spring"\n', r"^simulation.force.type: expected one of constant, random, wall"),
+]
+
+
+@pytest.mark.parametrize("text, message", UNKNOWN, ids=[m.split(":")[0].strip("^") for _, m in UNKNOWN])
+def test_unknown_tables_and_keys_are_refused(text, message):
+    refused(text, message)
+
+
+CONFLICTS = [
+    (_with(SINGLE, "damping = [76.97]", "damping = [76.97]\nbandwidth_hz = [3.5]"),
+     r"^impedance.bandwidth_hz: conflicts with impedance.damping: explicit gains and a spec for the same loop"),
+    (_with(SINGLE, "damping = [76.97]", "damping = [76.97]\ndamping_ratio = [0.7]"),
+     r"^impedance.damping_ratio: conflicts with impedance.damping"),
+    (_with(SINGLE, "stiffness = [1209.0]\ndamping = [76.97]", "stiffness = [1209.0]\nbandwidth_hz = [3.5]\n"
+                                                               "damping_ratio = [0.7]"),
+     r"^impedance.stiffness: conflicts with impedance.bandwidth_hz"),
+    (_with(SINGLE, "Kt = [-11209.0]", "Kt = [-11209.0]\nbandwidth_hz = [18.0]"),
+     r"^torque.bandwidth_hz: conflicts with torque.Ks: explicit gains and a spec for the same loop"),
+    (_with(SINGLE, "Kt = [-11209.0]", "Kt = [-11209.0]\nrate_hz = 1000.0"),
+     r"^torque.rate_hz: applies to a spec .* verify.rate_hz"),
+    (_with(SINGLE, "target = [0.17453]", "target = [0.17453]\n[simulation.trajectory]\ntype = \"rest-to-rest\"\n"
+                                         "start = [0.1]\ngoal = [0.2]\nduration = 0.5"),
+     r"^simulation.target: conflicts with simulation.trajectory"),
+    (_with((EXAMPLES / "single_joint_spec.toml").read_text(), "damping_ratio = [0.2]",
+           "damping_ratio = [0.2]\nrate_hz = 1000.0") + "\n[verify]\nrate_hz = 2000.0\n",
+     r"^verify.rate_hz: conflicts with torque.rate_hz: two controller rates \(2000 and 1000 Hz\)"),
+]
+
+
+@pytest.mark.parametrize("text, message", CONFLICTS, ids=[m.split(":")[0].strip("^") for _, m in CONFLICTS])
+def test_conflicting_keys_are_refused(text, message):
+    refused(text, message)
+
+
+MISSING_OR_WRONG = [
+    (_with(SINGLE, "Kt = [-11209.0]", ""), r"^torque.Kt: missing"),
+    (_with(SINGLE, "damping = [76.97]", ""), r"^impedance.damping: missing \(expected damping, or damping_ratio"),
+    (_with(SINGLE, "gravity_moment = 49.05", ""), r"^robot.gravity_moment: missing"),
+    (SINGLE.replace("[joints]\nstiffness = [12000.0]\nmotor_inertia = [0.5]", ""), r"^joints: missing table"),
+    (_with(SINGLE, "samples = 10000", "samples = 10.5"), r"^region.samples: expected an integer, got 10.5"),
+    (_with(SINGLE, "samples = 10000", "samples = 0"), r"^region.samples: expected a number >= 1, got 0"),
+    (_with(SINGLE, 'controller = "both"', 'controller = "pid"'), r"^simulation.controller: expected one of"),
+    (_with(SINGLE, "link_inertia = 2.5", "link_inertia = true"), r"^robot.link_inertia: expected a finite number"),
+    (_with(SINGLE, "link_inertia = 2.5", "link_inertia = nan"), r"^robot.link_inertia: expected a finite number"),
+    (_with(SINGLE, "stiffness = [1209.0]", 'stiffness = ["a"]'), r"^impedance.stiffness: expected a list of numbers"),
+    ("task = 1\n" + _with(SINGLE, '[task]\nspace = "joint"', ""), r"^task: expected a table \[task\], got 1"),
+    (_with(SINGLE, "[task]", "[tusk]"), r"^tusk: unknown table \(did you mean task\?\)"),
+]
+
+
+@pytest.mark.parametrize("text, message", MISSING_OR_WRONG, ids=[m.split(":")[0].strip("^") for _, m in MISSING_OR_WRONG])
+def test_missing_and_mistyped_values_are_refused(text, message):
+    refused(text, message)
+
+
+@pytest.mark.filterwarnings("ignore::flexcert.tuning.TuningWarning")
+def test_every_example_and_starter_is_valid():
+    for path in sorted(EXAMPLES.glob("*.toml")):
+        cfgmod.load_config(path)
+    for model in schema.STARTER_MODELS:
+        cfg = cfgmod.parse_config(schema.starter_config(model))
+        robot = cfgmod.build_robot(cfg)
+        cfgmod.build_gains(cfg, robot)
+        cfgmod.build_scenario(cfg, robot)
+        cfgmod.build_region(cfg, robot)
+
+
+def test_the_reference_page_is_generated_from_the_schema():
+    page = (ROOT / "docs" / "configuration.md").read_text()
+    assert page == schema.reference_markdown(), "regenerate: python -m flexcert.reports.schema > docs/configuration.md"
+    for name, table in schema.SCHEMA.items():
+        assert f"## `[{name}]`" in page
+        for key in list(table.keys) + [k for v in table.variants.values() for k in v]:
+            assert f"| `{key}` |" in page
+
+
+def test_every_key_has_a_doc_and_a_known_kind():
+    for table in schema.SCHEMA.values():
+        assert table.doc
+        for keys in [table.keys, *table.variants.values()]:
+            for name, key in keys.items():
+                assert key.doc and key.kind in ("string", "number", "integer", "bool", "numbers", "gain"), name
+                if key.default is not None:
+                    schema._check_value(name, key, key.default)   # a default passes its own check
+
+
+@pytest.mark.parametrize("model", ["single-joint", "planar-2r", "urdf"])
+def test_init_writes_a_commented_starter_that_flexcert_accepts(tmp_path, capsys, model):
+    out = tmp_path / "robot.toml"
+    assert main(["init", "--model", model, str(out)]) == 0
+    text = out.read_text()
+    assert text.startswith(f"# flexcert starter config ({model})")
+    data = tomllib.loads(text)
+    assert data["robot"]["model"] == ("urdf" if model == "urdf" else model)
+    doc = schema.SCHEMA["joints"].keys["stiffness"].doc
+    assert f"# {doc} [N m/rad]" in text                         # the comments are the schema's docs
+    assert main(["init", "--model", model, str(out)]) == 2      # no silent overwrite
+    assert "exists (use --force" in capsys.readouterr().err
+    assert main(["init", "--model", model, "--force", "-q", str(out)]) == 0
+    if model != "urdf":
+        assert main(["simulate", str(out), "--quiet"]) == 0
+
+
+def test_init_to_stdout(capsys):
+    assert main(["init", "-"]) == 0
+    assert capsys.readouterr().out == schema.starter_config("single-joint")
+
+
+def test_compact_toml_round_trips():
+    data = {"a": {"x": [1.0, -2.5e-07, 3], "s": 'say "hi"', "b": True, "m": [[1.0, 2.0], [3.0, 4.0]],
+                  "sub": {"t": "rest-to-rest", "v": [0.1]}}, "c": {"only": {"k": 1}}}
+    text = schema.toml_dumps(data)
+    assert tomllib.loads(text) == data
+    assert "[\n" not in text and "[a.sub]" in text and "[c.only]" in text

@@ -1,0 +1,75 @@
+"""The one ``flexcert`` namespace: imports beside a user's own modules, ``python -m flexcert``, lazy re-exports."""
+
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+import flexcert
+
+
+def run_python(code: str, cwd, *args):
+    return subprocess.run([sys.executable, *args, "-c", textwrap.dedent(code)] if not args else
+                          [sys.executable, *args], cwd=cwd, capture_output=True, text=True, timeout=300)
+
+
+def test_namespace_imports_beside_modules_that_shadow_the_old_names(tmp_path):
+    for name in ("sim", "verify", "tuning", "reports"):
+        (tmp_path / f"{name}.py").write_text("raise ImportError('this is the user\\'s own module')\n")
+    proc = run_python("""
+        import flexcert
+        from flexcert import sim, tuning, verify, reports
+        from flexcert.reports import cli
+        robot = flexcert.SingleJoint(2.5, 49.05, 12000.0, 0.5)
+        gains = flexcert.GainSet([1209.0], [76.97], [45.24], [-11209.0])
+        cert = flexcert.certify(robot, gains)
+        print(cert.certified, sim.__name__, verify.__name__, flexcert.__version__)
+    """, tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["True", "flexcert.sim", "flexcert.verify", flexcert.__version__]
+
+
+def test_python_dash_m_flexcert_and_version(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "flexcert", "--version"], cwd=tmp_path, capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stdout.strip() == f"flexcert {flexcert.__version__}"
+    cli = subprocess.run(["flexcert", "--version"], cwd=tmp_path, capture_output=True, text=True)
+    assert cli.stdout == proc.stdout
+
+
+def test_import_flexcert_loads_no_heavy_library(tmp_path):
+    proc = run_python("""
+        import sys, flexcert
+        heavy = [m for m in ("numpy", "scipy", "cvxpy", "pinocchio", "control", "matplotlib") if m in sys.modules]
+        print(heavy)
+        flexcert.certify
+        print("cvxpy" in sys.modules, "numpy" in sys.modules)
+    """, tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines() == ["[]", "True True"]
+
+
+def test_public_names_resolve_and_unknown_names_raise():
+    for name in flexcert.__all__:
+        assert getattr(flexcert, name) is not None
+    assert flexcert.simulate is flexcert.sim.simulate and flexcert.tune is flexcert.tuning.tune
+    with pytest.raises(AttributeError, match="no attribute 'frobnicate'"):
+        flexcert.frobnicate  # noqa: B018
+    assert {"certify", "tune", "simulate", "Certificate", "SimResult"} <= set(dir(flexcert))
+
+
+@pytest.mark.parametrize("package", ["sim", "tuning", "verify"])
+def test_every_package_exports_what_it_lists(package):
+    import importlib
+
+    mod = importlib.import_module(f"flexcert.{package}")
+    missing = [name for name in mod.__all__ if not hasattr(mod, name)]
+    assert missing == []
+
+
+def test_errors_form_one_tree():
+    from flexcert.sim import FlexcertError, InputError
+
+    assert issubclass(InputError, FlexcertError) and issubclass(InputError, ValueError)
+    err = InputError("stiffness", "expected positive numbers")
+    assert str(err) == "stiffness: expected positive numbers" and err.field == "stiffness"
