@@ -19,6 +19,8 @@ __all__ = ["main", "console_main", "EXIT_CODES"]
 
 EXIT_CODES = {0: "certified / every simulation bounded / done",
               1: "not certified (the failed conditions on stderr), or a simulation diverged",
+              3: "samples-only: every condition passed at the samples, but that is evidence, not a proof "
+                 "([verify] accept_samples = true)",
               2: "bad input: one line on stderr naming the field; nothing is written",
               70: "internal error: a bug in flexcert (the traceback is printed; please report it)",
               130: "interrupted (Ctrl-C): no partial file is left"}
@@ -162,10 +164,17 @@ def _cmd_simulate(args) -> int:
     return 1 if any(r.diverged for r in results) else 0
 
 
-def _verdict_line(cert) -> str:
-    verdict = _colour("CERTIFIED", "32") if cert.certified else _colour("NOT CERTIFIED", "31")
-    gamma = f", γ = {cert.gamma:.4g}" if cert.gamma is not None else ""
-    return f"{verdict} (coverage: {cert.coverage}{gamma})"
+_VERDICT_EXIT = {"certified": 0, "not-certified": 1, "samples-only": 3}
+_VERDICT_COLOUR = {"certified": "32", "not-certified": "31", "samples-only": "33"}
+
+
+def _verdict_line(d: dict) -> str:
+    """The one-line verdict of a certificate dict (``Certificate.to_dict()`` or a loaded JSON)."""
+    from .render import verdict_text
+
+    text = _colour(verdict_text(d), _VERDICT_COLOUR[d["verdict"]])
+    gamma = f", γ = {d['gamma']:.4g}" if d["verdict"] == "certified" and d.get("gamma") is not None else ""
+    return f"{text} (coverage: {d['coverage']}{gamma})"
 
 
 def _cmd_certify(args) -> int:
@@ -185,17 +194,16 @@ def _cmd_certify(args) -> int:
     if args.json:
         write_json(args.json, data)
     _write_reports(data, args.html, args.pdf)
-    print(_verdict_line(cert))
+    print(_verdict_line(data))
     if not args.quiet:
         for cond in cert.conditions:
             mark = "ok  " if cond.passed else ("FAIL" if cond.in_verdict else "note")
             print(f"  {mark} {cond.name:34} value {cond.value:< 12.5g} threshold {cond.threshold:< 10.3g} "
                   f"{cond.detail if cond.passed else cond.finding}")
-    if not cert.certified:
+    if cert.verdict == "not-certified":
         names = ", ".join(f"{c.name} ({c.finding})" for c in cert.failed) or "see the conditions"
         print(f"flexcert: not certified: {names}", file=sys.stderr)
-        return 1
-    return 0
+    return _VERDICT_EXIT[cert.verdict]
 
 
 def _write_reports(data: dict, html: str | None, pdf: str | None, figure_dir=None) -> None:
@@ -222,9 +230,8 @@ def _cmd_report(args) -> int:
     check_outputs({"--html": args.html, "--pdf": args.pdf}, [args.certificate])
     data = load_certificate(args.certificate)
     _write_reports(data, args.html, args.pdf)
-    print(f"{'CERTIFIED' if data['certified'] else 'NOT CERTIFIED'} (coverage: {data['coverage']}): "
-          f"wrote {', '.join(p for p in (args.html, args.pdf) if p)}")
-    return 0 if data["certified"] else 1
+    print(f"{_verdict_line(data)}: wrote {', '.join(p for p in (args.html, args.pdf) if p)}")
+    return _VERDICT_EXIT[data["verdict"]]
 
 
 def _cmd_demo(args) -> int:
@@ -257,12 +264,12 @@ def _cmd_demo(args) -> int:
     _write_reports(data, str(paths["html"]), str(paths["pdf"]), figure_dir=out)
     sims = {s["controller"]: s for s in data.get("simulation", [])}
     limit = data["sp_scan"]["limit_hz"]
-    print(f"{_verdict_line(cert)}: SP limit {limit[0]:.4g} Hz; decoupling cascade residual "
+    print(f"{_verdict_line(data)}: SP limit {limit[0]:.4g} Hz; decoupling cascade residual "
           f"{sims['decoupling']['cascade_residual']:.1e}")
     if not args.quiet:
         for p in list(paths.values()) + sorted(out.glob("fig_*.svg")):
             print(p)
-    return 0 if cert.certified else 1
+    return _VERDICT_EXIT[cert.verdict]
 
 
 def _gains_toml(cfg, gains, robot, source: str, command: str) -> str:

@@ -285,8 +285,8 @@ def certify_options(cfg: Config) -> dict:
     """Keyword options of :func:`flexcert.verify.certify` from ``[region]``, ``[verify]`` (and ``torque.rate_hz``)."""
     reg = cfg.section("region", required=False)
     ver = cfg.section("verify", required=False)
-    opts = {key: reg[key] for key in ("max_cells", "require_box", "sigma_floor") if key in reg}
-    opts.update({key: ver[key] for key in ("rate_hz", "margin", "region_backoff") if key in ver})
+    opts = {key: reg[key] for key in ("max_cells", "sigma_floor") if key in reg}
+    opts.update({key: ver[key] for key in ("rate_hz", "margin", "region_backoff", "accept_samples") if key in ver})
     rate = cfg.section("torque").get("rate_hz")
     if rate is not None:  # the spec's controller rate is the rate the sampled loop is checked at
         opts["rate_hz"] = rate

@@ -14,9 +14,9 @@ from flexcert.sim import InputError
 
 from .figures import report_figures
 
-__all__ = ["REPORT_FORMATS", "load_certificate", "render_html", "render_pdf", "ASSUMPTIONS"]
+__all__ = ["REPORT_FORMATS", "load_certificate", "render_html", "render_pdf", "verdict_text", "ASSUMPTIONS"]
 
-REPORT_FORMATS = ("flexcert-certificate/1",)
+REPORT_FORMATS = ("flexcert-certificate/1", "flexcert-certificate/2")
 
 ASSUMPTIONS = [
     "Model (1)-(3): rigid links, joint elasticity K(θ − q) with K, B diagonal and positive; τ, τ̇ and τ_ext measured.",
@@ -48,6 +48,7 @@ def load_certificate(path) -> dict:
     for key in ("certified", "coverage", "conditions", "matrices", "region", "solver", "robot", "gains"):
         if key not in d:
             raise InputError(f"certificate.{key}", "missing")
+    d.setdefault("verdict", "certified" if d["certified"] else "not-certified")   # format 1 had no verdict
     return d
 
 
@@ -147,10 +148,25 @@ def _lmi_sentence(solver: dict) -> str:
             f"sample(s).")
 
 
+_TONE = {"certified": "ok", "samples-only": "amber", "not-certified": "fail"}
+
+
+def _verdict(d: dict) -> str:
+    return d.get("verdict") or ("certified" if d["certified"] else "not-certified")
+
+
+def verdict_text(d: dict) -> str:
+    """The banner's words: CERTIFIED, NOT CERTIFIED, or that the conditions passed at samples only."""
+    verdict = _verdict(d)
+    if verdict == "samples-only":
+        return f"PASSED AT {d['region'].get('samples', '?')} SAMPLES — NOT A PROOF"
+    return "CERTIFIED" if verdict == "certified" else "NOT CERTIFIED"
+
+
 def _context(d: dict, figures) -> dict:
     conds = sorted(d["conditions"], key=lambda c: c["passed"] or not c.get("in_verdict", True))  # failed first
     P, Q = d["matrices"].get("P"), d["matrices"].get("Q")
-    return {"d": _wrap(d), "verdict": "CERTIFIED" if d["certified"] else "NOT CERTIFIED",
+    return {"d": _wrap(d), "verdict": verdict_text(d), "tone": _TONE[_verdict(d)],
             "conditions": _wrap(conds), "figures": figures, "assumptions": ASSUMPTIONS, "units": _units(d["robot"]),
             "guarantees": _wrap(_guarantees(d)), "lmi_sentence": _lmi_sentence(d.get("solver") or {}),
             "eig_P": np.linalg.eigvalsh(np.asarray(P)).tolist() if P else [],

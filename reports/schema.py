@@ -233,8 +233,6 @@ SCHEMA: dict = {t.name: t for t in [
                        minimum=1),
         "seed": Key("integer", "seed of the Sobol sequence", default=0),
         "max_cells": Key("integer", "cell budget of the continuous-box check", default=50000, minimum=1),
-        "require_box": Key("bool", "refuse the verdict when a rigorous bound exists but the box is not covered",
-                           default=True),
         "sigma_floor": Key("number", "floor σ̲ of σ_min(J) (default 1e-3 × the median ‖J‖)", **_POS),
     }),
     Table("verify", "Options of the certificate.", {
@@ -242,6 +240,9 @@ SCHEMA: dict = {t.name: t for t in [
         "margin": Key("number", "relative margin of the strict LMIs", default=1e-6, **_POS),
         "region_backoff": Key("number", "κ: 2JᵀD_dJ ⪰ (1 + κ)(Q⁻¹)_zz at the samples, carried to the box",
                               default=0.2, **_NONNEG),
+        "accept_samples": Key("bool", "when the region is covered at the samples only, report the verdict "
+                                      "samples-only (exit 3: evidence, not a proof) instead of not certified",
+                              default=False),
     }),
     Table("simulation", "The scenario of flexcert simulate (and of the report's simulations).", {
         "controller": Key("string", "torque controller(s) to simulate", default="both", choices=CONTROLLERS),

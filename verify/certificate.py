@@ -26,7 +26,8 @@ from .torque_loop import torque_loop_conditions
 
 __all__ = ["CERTIFICATE_FORMAT", "Certificate", "certify"]
 
-CERTIFICATE_FORMAT = "flexcert-certificate/1"
+#: version 2 added ``verdict`` (certified | samples-only | not-certified) and ``scope``
+CERTIFICATE_FORMAT = "flexcert-certificate/2"
 
 #: number of worst-margin samples re-checked exactly in addition to the critical ones
 EXACT_WORST = 8
@@ -71,6 +72,7 @@ class Certificate:
     input_sha256: str | None = None
     elapsed: float = 0.0
     scope: dict = field(default_factory=dict)
+    verdict: str = "not-certified"
 
     @property
     def failed(self) -> list:
@@ -78,7 +80,7 @@ class Certificate:
 
     def __repr__(self) -> str:
         gamma = "None" if self.gamma is None else f"{self.gamma:.4g}"
-        return (f"Certificate({'certified' if self.certified else 'not certified'}, coverage={self.coverage!r}, "
+        return (f"Certificate({self.verdict}, coverage={self.coverage!r}, "
                 f"gamma={gamma}, failed={[c.name for c in self.failed]})")
 
     def to_dict(self) -> dict:
@@ -87,7 +89,7 @@ class Certificate:
 
         mat = lambda M: None if M is None else np.asarray(M).tolist()  # noqa: E731
         return plain_data({"format": CERTIFICATE_FORMAT, "toolkit_version": tv, "input_sha256": self.input_sha256,
-                "certified": self.certified, "coverage": self.coverage, "gamma": self.gamma,
+                "verdict": self.verdict, "certified": self.certified, "coverage": self.coverage, "gamma": self.gamma,
                 "conditions": [c.to_dict() for c in self.conditions],
                 "failed": [c.name for c in self.failed],
                 "matrices": {"A": mat(self.A), "P": mat(self.P), "Q": mat(self.Q)},
@@ -213,7 +215,7 @@ def _guarantees(gamma, lam1, lam2, coverage, joint_space) -> list[str]:
 def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, rate_hz: float | None = None,
             sigma_floor: float | None = None, chart_floor: float = 0.05, margin: float = MARGIN,
             max_cells: int = 50000, exact: bool = True, max_iters: int | None = None, progress: bool | None = None,
-            region_backoff: float = 0.2, require_box: bool = True, input_sha256: str | None = None) -> Certificate:
+            region_backoff: float = 0.2, accept_samples: bool = False, input_sha256: str | None = None) -> Certificate:
     """Certify a gain set (docs/theory.md §4).
 
     Parameters
@@ -242,10 +244,17 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
         ``2JᵀD_dJ ⪰ (1 + κ)(Q⁻¹)_zz`` at the samples, a margin that the
         continuous-region check carries to the whole box (γ grows a little;
         ``gamma_samples_infimum`` in the JSON is the value without it).
-    require_box : bool
-        When a rigorous Lipschitz bound exists but the box cannot be covered
-        within ``max_cells``, the verdict is "not certified" (condition
-        ``region_coverage``). With False it is certified on the samples.
+    accept_samples : bool
+        "certified" needs every point of the claimed set proven (coverage
+        ``global`` or ``box``). When the conditions pass at the samples only,
+        the verdict is "not-certified" (condition ``region_coverage``); with
+        True it is "samples-only": evidence, not a proof, with no guarantee.
+
+    Returns
+    -------
+    Certificate
+        ``verdict`` is ``certified``, ``samples-only`` or ``not-certified``;
+        ``certified`` is True only for the first.
     """
     start = time.perf_counter()
     gains.check_dimensions(robot.n, robot.task_dim)
@@ -327,11 +336,10 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
                                        "every configuration between the samples passes (bisection of the box)",
                                        violation=coverage_result.reason))
             elif coverage_result.coverage != "box":
-                rigorous = coverage_result.open_cells > 0
                 conds.append(Condition("region_coverage", False, float(coverage_result.covered_cells),
                                        float(coverage_result.covered_cells + coverage_result.open_cells),
                                        "every point of the box covered by the Lipschitz bounds",
-                                       in_verdict=bool(require_box and rigorous), violation=coverage_result.reason))
+                                       in_verdict=not accept_samples, violation=coverage_result.reason))
             else:
                 conds.append(Condition("region_coverage", True, float(coverage_result.margin_lower), 0.0,
                                        coverage_result.reason))
@@ -345,8 +353,10 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
         elif not exact:
             conds.append(Condition("exact_recheck", False, 0.0, 0.5, "exact rational re-check of P, Q and the LMI blocks",
                                    violation="exact re-check not run (exact=False)", sense="bool"))
-    certified = all(c.passed for c in conds if c.in_verdict) and lmi.status == "optimal" and rechecks["exact"] is not None
+    passed = all(c.passed for c in conds if c.in_verdict) and lmi.status == "optimal" and rechecks["exact"] is not None
     coverage = coverage_result.coverage
+    verdict = ("certified" if coverage in ("global", "box") else "samples-only") if passed else "not-certified"
+    certified = verdict == "certified"
     lam1, lam2 = float(np.min(samples.lam_min)), float(np.max(samples.lam_max))
     region_summary = {"box": region.to_dict(), "samples": int(samples.count), "sigma_floor": sigma_floor,
                       "samples_data": _figure_samples(robot, gains, samples, Q if lmi.status == "optimal" else None),
@@ -356,10 +366,13 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
     solver.pop("P"), solver.pop("Q")
     solver["region_backoff"] = backoff
     solver["gamma_samples_infimum"] = gamma_inf if backoff > 0 else lmi.gamma
-    return Certificate(certified, coverage, conds, lmi.gamma, A, P, Q, region_summary, solver, rechecks,
-                       _guarantees(lmi.gamma, lam1, lam2, coverage, joint_space) if certified else [],
+    guarantees = (_guarantees(lmi.gamma, lam1, lam2, coverage, joint_space) if certified else
+                  [f"Evidence only: every condition passed at the {samples.count} sampled configurations; this is not a "
+                   f"proof for the configurations between them, and no stability guarantee is given."]
+                  if verdict == "samples-only" else [])
+    return Certificate(certified, coverage, conds, lmi.gamma, A, P, Q, region_summary, solver, rechecks, guarantees,
                        robot.describe(), gains.to_dict(), input_sha256, time.perf_counter() - start,
-                       _scope(coverage, rate_hz, int(samples.count), robot.n))
+                       _scope(coverage, rate_hz, int(samples.count), robot.n), verdict)
 
 
 #: configurations kept in the JSON for the region figures

@@ -92,7 +92,7 @@ def cover_box(robot: RobotModel, Dd: np.ndarray, Q: np.ndarray, q_min, q_max, si
     L = jacobian_lipschitz_matrix(robot)
     if L is None:
         return CoverageResult("samples", reason=f"no rigorous Lipschitz bound on J is implemented for {robot.name} "
-                                                f"({robot.task} task): the certificate covers the samples only")
+                                                f"({robot.task} task): only the samples are checked")
     n = robot.n
     R = np.linalg.inv(Q)[:n, :n]
     w, V = np.linalg.eigh(0.5 * (R + R.T))

@@ -59,8 +59,11 @@ def test_configuration_dependent_damping_survives_tune_output(tmp_path):
     expected = tuning.damping_for_stiffness(gains.Kd, robot.task_inertia(q), [0.7, 0.7])
     np.testing.assert_allclose(gains.damping(q), expected, rtol=1e-12)
     assert not np.allclose(gains.damping(q), gains.Dd)
-    # the certificate then works on samples (no Lipschitz bound on D_d(q)) and the simulator uses D_d(q)
-    assert main(["certify", str(gains_file), "--quiet"]) == 0
+    # no Lipschitz bound on D_d(q): passing at the samples is evidence, not a certificate
+    assert main(["certify", str(gains_file), "--quiet"]) == 1
+    accept = tmp_path / "accept.toml"
+    accept.write_text(gains_file.read_text() + "\n[verify]\naccept_samples = true\n")
+    assert main(["certify", str(accept), "--quiet"]) == 3
 
 
 def test_spec_config_warning_is_one_line_and_quiet_drops_it(capsys):

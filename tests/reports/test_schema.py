@@ -71,11 +71,6 @@ UNKNOWN = [
 ]
 
 
-@pytest.mark.parametrize("text, message", UNKNOWN, ids=[m.split(":")[0].strip("^") for _, m in UNKNOWN])
-def test_unknown_tables_and_keys_are_refused(text, message):
-    refused(text, message)
-
-
 CONFLICTS = [
     (_with(SINGLE, "damping = [76.97]", "damping = [76.97]\nbandwidth_hz = [3.5]"),
      r"^impedance.bandwidth_hz: conflicts with impedance.damping: explicit gains and a spec for the same loop"),
@@ -97,11 +92,6 @@ CONFLICTS = [
 ]
 
 
-@pytest.mark.parametrize("text, message", CONFLICTS, ids=[m.split(":")[0].strip("^") for _, m in CONFLICTS])
-def test_conflicting_keys_are_refused(text, message):
-    refused(text, message)
-
-
 MISSING_OR_WRONG = [
     (_with(SINGLE, "Kt = [-11209.0]", ""), r"^torque.Kt: missing"),
     (_with(SINGLE, "damping = [76.97]", ""), r"^impedance.damping: missing \(expected damping, or damping_ratio"),
@@ -118,8 +108,12 @@ MISSING_OR_WRONG = [
 ]
 
 
-@pytest.mark.parametrize("text, message", MISSING_OR_WRONG, ids=[m.split(":")[0].strip("^") for _, m in MISSING_OR_WRONG])
-def test_missing_and_mistyped_values_are_refused(text, message):
+CASES = [("unknown", *c) for c in UNKNOWN] + [("conflict", *c) for c in CONFLICTS] + \
+    [("missing-or-wrong", *c) for c in MISSING_OR_WRONG]
+
+
+@pytest.mark.parametrize("kind, text, message", CASES, ids=[f"{k}-{m.split(':')[0].strip('^')}" for k, _, m in CASES])
+def test_unknown_conflicting_missing_and_mistyped_keys_are_refused(kind, text, message):
     refused(text, message)
 
 

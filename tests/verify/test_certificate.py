@@ -13,7 +13,7 @@ def test_repr_is_a_short_summary(single_joint):
     text = repr(cert)
     assert text == f"Certificate(certified, coverage='global', gamma={cert.gamma:.4g}, failed=[])"
     refused = verify.certify(single_joint, table1_gains(), rate_hz=60.0)
-    assert repr(refused).startswith("Certificate(not certified, coverage=")
+    assert repr(refused).startswith("Certificate(not-certified, coverage=")
     assert "failed=['sampled_torque_loop_schur', 'lmi_solver_status']" in repr(refused) and len(repr(refused)) < 200
 
 
@@ -34,3 +34,49 @@ def test_scope_of_a_sampled_box_says_samples_are_not_a_proof():
     assert cert.coverage == "samples"
     assert cert.scope["configurations"] == f"the {cert.region['samples']} sampled configurations of the box only: " \
                                            "evidence, not a proof between samples"
+
+
+def planar_2r_varying_damping():
+    robot = sim.planar_2r(task="cartesian")
+    Kd = np.diag([900.0, 900.0])
+    from flexcert import tuning
+
+    gains = sim.GainSet(Kd, [60.0, 60.0], [45.24] * 2, [-7209.0, -3876.0],
+                        damping_of_q=tuning.ConfigurationDependentDamping(robot, Kd, [0.7, 0.7]))
+    return robot, gains
+
+
+def test_passing_at_samples_is_not_a_certificate():
+    """The red team's false certificate: J is singular at q2 = 0 between the samples of this box."""
+    robot, gains = planar_2r_varying_damping()
+    region = verify.Region([-1.0, -0.4], [1.0, 0.6], samples=1)
+    assert abs(robot.task_jacobian(np.array([0.3, 0.0]))).max() > 0        # a real robot ...
+    assert np.linalg.svd(robot.task_jacobian(np.array([0.3, 0.0])), compute_uv=False)[-1] < 1e-12  # ... singular
+    cert = verify.certify(robot, gains, region)
+    assert cert.verdict == "not-certified" and not cert.certified and cert.guarantees == []
+    assert [c.name for c in cert.failed] == ["region_coverage"]
+    evidence = verify.certify(robot, gains, region, accept_samples=True)
+    assert evidence.verdict == "samples-only" and not evidence.certified
+    assert len(evidence.guarantees) == 1 and evidence.guarantees[0].startswith("Evidence only")
+    assert not any("UGAS" in g for g in evidence.guarantees)
+
+
+def test_samples_only_verdict_exits_3_with_an_amber_banner(tmp_path, capsys):
+    from pathlib import Path
+
+    from flexcert.reports.cli import main
+
+    examples = Path(__file__).resolve().parents[2] / "examples"
+    cfg = tmp_path / "ur5.toml"
+    cfg.write_text((examples / "ur5_cartesian.toml").read_text().replace("samples = 20000", "samples = 500"))
+    assert main(["certify", str(cfg), "--quiet"]) == 1
+    assert "region_coverage" in capsys.readouterr().err
+    cfg.write_text(cfg.read_text() + "\n[verify]\naccept_samples = true\n")
+    html, js = tmp_path / "r.html", tmp_path / "c.json"
+    assert main(["certify", str(cfg), "--quiet", "--json", str(js)]) == 3
+    assert capsys.readouterr().out.startswith("PASSED AT ")
+    d = json.loads(js.read_text())
+    assert d["verdict"] == "samples-only" and d["certified"] is False
+    assert main(["report", str(js), "--html", str(html), "--quiet"]) == 3
+    text = html.read_text()
+    assert 'class="banner amber"' in text and "SAMPLES — NOT A PROOF" in text and "UGAS" not in text
