@@ -112,6 +112,32 @@ def _colour(text: str, code: str) -> str:
     return f"\033[{code}m{text}\033[0m"
 
 
+class _Progress:
+    """Progress of the long stages on a terminal (the library reports through this callback, never prints)."""
+
+    def __init__(self, quiet: bool):
+        self.active = not quiet and sys.stderr.isatty()
+        self.open_line = False
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        if not self.active:
+            return
+        if stage == "region":
+            bar = "#" * int(30 * min(1.0, done / max(total, 1)))
+            text = f"sampling region: {done}/{total} [{bar:30}]"
+        elif stage == "lmi":
+            text = f"LMI: constraint-generation round {done}, {total} block(s)"
+        else:
+            text = f"{stage}: {done + 1} of {total}"
+        print(f"\r{text:<60}", end="", file=sys.stderr, flush=True)
+        self.open_line = True
+
+    def finish(self) -> None:
+        if self.open_line:
+            print(file=sys.stderr)
+            self.open_line = False
+
+
 def _load(path, outputs: dict):
     """Config, robot and gains of a config file; the outputs are checked first, before any work."""
     from . import config as cfgmod
@@ -140,8 +166,10 @@ def _cmd_simulate(args) -> int:
 
     cfg, robot, gains = _load(args.config, {"--json": args.json, "--plot": args.plot})
     scenario = cfgmod.build_scenario(cfg, robot)
+    progress = _Progress(args.quiet)
     results = run_simulations(robot, gains, scenario, cfgmod.simulation_controllers(cfg, args.controller),
-                              progress=not args.quiet)
+                              progress=progress)
+    progress.finish()
     if args.json:
         write_json(args.json, {"format": SIMULATION_FORMAT, "toolkit_version": toolkit_version(),
                                "input_sha256": cfg.sha256, "robot": robot.describe(), "gains": gains.to_dict(),
@@ -186,11 +214,12 @@ def _cmd_certify(args) -> int:
 
     cfg, robot, gains = _load(args.config, {"--json": args.json, "--html": args.html, "--pdf": args.pdf})
     region = cfgmod.build_region(cfg, robot)
-    cert = verify.certify(robot, gains, region, input_sha256=cfg.sha256, progress=False if args.quiet else None,
+    progress = _Progress(args.quiet)
+    cert = verify.certify(robot, gains, region, input_sha256=cfg.sha256, progress=progress,
                           **cfgmod.certify_options(cfg))
     simulate = bool(args.simulate or args.html or args.pdf)
-    data = report_data(cert, cfg, robot, gains, simulate=simulate, command=args.command_line,
-                       progress=not args.quiet)
+    data = report_data(cert, cfg, robot, gains, simulate=simulate, command=args.command_line, progress=progress)
+    progress.finish()
     if args.json:
         write_json(args.json, data)
     _write_reports(data, args.html, args.pdf)
@@ -256,9 +285,10 @@ def _cmd_demo(args) -> int:
     cfg = cfgmod.parse_config(spec_text, out / "spec.toml")
     robot = cfgmod.build_robot(cfg)
     gains = cfgmod.build_gains(cfg, robot)
-    cert = verify.certify(robot, gains, cfgmod.build_region(cfg, robot), input_sha256=cfg.sha256,
-                          progress=False if args.quiet else None)
-    data = report_data(cert, cfg, robot, gains, simulate=True, command=args.command_line, progress=not args.quiet)
+    progress = _Progress(args.quiet)
+    cert = verify.certify(robot, gains, cfgmod.build_region(cfg, robot), input_sha256=cfg.sha256, progress=progress)
+    data = report_data(cert, cfg, robot, gains, simulate=True, command=args.command_line, progress=progress)
+    progress.finish()
     atomic_write(paths["spec"], spec_text)
     write_json(paths["certificate"], data)
     _write_reports(data, str(paths["html"]), str(paths["pdf"]), figure_dir=out)

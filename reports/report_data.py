@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import sys
 import warnings
 from datetime import datetime, timezone
 
@@ -72,15 +71,15 @@ def _sp_summary(lim, f0: float) -> str:
     return f"Singular-perturbation controller: stable up to an impedance bandwidth of {lim.limit_hz[0]:.4g} Hz ({these})."
 
 
-def run_simulations(robot, gains, scenario, controllers, P=None, progress: bool | None = None) -> list:
+def run_simulations(robot, gains, scenario, controllers, P=None, progress=None) -> list:
     """Simulate each controller; each ``SimResult`` gets the claim checks in its ``metrics``.
 
-    ``progress``: print a line per controller on stderr (None: only on a terminal).
+    ``progress(stage, done, total)`` is called before each run (stage ``"simulate"``).
     """
     out = []
-    for name in controllers:
-        if sys.stderr.isatty() if progress is None else progress:
-            print(f"simulating ({name}) ...", file=sys.stderr, flush=True)
+    for k, name in enumerate(controllers):
+        if progress:
+            progress("simulate", k, len(controllers))
         res = sim.simulate(robot, gains, name, scenario)
         res.metrics["cascade_residual"] = sim.cascade_residual(res, robot, gains).residual
         if P is None:
@@ -114,7 +113,7 @@ def _downsample(arr, k):
     return arr[idx]
 
 
-def simulation_data(robot, gains, scenario, P, progress: bool | None = None) -> list[dict]:
+def simulation_data(robot, gains, scenario, P, progress=None) -> list[dict]:
     """Both controllers simulated, with the claim checks and downsampled series."""
     if P is None:
         P = default_lyapunov_matrix(robot, gains, scenario.q0)
@@ -131,7 +130,7 @@ def simulation_data(robot, gains, scenario, P, progress: bool | None = None) -> 
 
 
 def report_data(cert, cfg=None, robot=None, gains=None, *, simulate: bool = True, command: str | None = None,
-                progress: bool | None = None,
+                progress=None,
                 timestamp: str | None = None) -> dict:
     """The certificate JSON with the report's extra data (SP scan, simulations, provenance)."""
     import control
@@ -152,7 +151,7 @@ def report_data(cert, cfg=None, robot=None, gains=None, *, simulate: bool = True
 
             scenario = cfgmod.build_scenario(cfg, robot)
             P = None if cert.P is None else np.asarray(cert.P)
-            d["simulation"] = simulation_data(robot, gains, scenario, P, progress=None if progress else False)
+            d["simulation"] = simulation_data(robot, gains, scenario, P, progress=progress)
     from .output import plain_json
 
     return plain_json(d)

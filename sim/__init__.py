@@ -1,6 +1,6 @@
 """flexcert.sim — the flexible-joint plant, the controllers of the paper and the reference simulator."""
 
-from .errors import FlexcertError, InputError, renamed_fields
+from .errors import FlexcertError, InputError, SolverError, renamed_fields
 from .robots import (RobotModel, DynamicsTerms, SingleJoint, PlanarChain, UrdfRobot, planar_2r, planar_3r,
                      builtin_urdf, load_urdf, UrdfModel, euler_zyx_rate_matrix)
 from .gains import GainSet, as_matrix
@@ -16,7 +16,7 @@ from .checks import (CascadeCheck, LyapunovCheck, PassivityCheck, ConvergenceChe
                      convergence)
 
 __all__ = [
-    "FlexcertError", "InputError", "renamed_fields",
+    "FlexcertError", "InputError", "SolverError", "renamed_fields",
     "RobotModel", "DynamicsTerms", "SingleJoint", "PlanarChain", "UrdfRobot", "planar_2r", "planar_3r",
     "builtin_urdf", "load_urdf", "UrdfModel", "euler_zyx_rate_matrix",
     "GainSet", "as_matrix",

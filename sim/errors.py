@@ -8,11 +8,15 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 
-__all__ = ["FlexcertError", "InputError", "renamed_fields"]
+__all__ = ["FlexcertError", "InputError", "SolverError", "renamed_fields"]
 
 
 class FlexcertError(Exception):
     """Base class of the errors flexcert raises on purpose (a bug is any other exception)."""
+
+
+class SolverError(FlexcertError, RuntimeError):
+    """A numerical solver crashed (not a result such as "infeasible", which is reported, not raised)."""
 
 
 class InputError(FlexcertError, ValueError):

@@ -9,22 +9,22 @@ rational arithmetic.
 from __future__ import annotations
 
 import math
-import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from flexcert.sim import GainSet, InputError, RobotModel, plain_data, torque_loop_matrix
 
 from . import exact as ex
-from .conditions import Condition, definiteness_condition, float_tolerance
+from .conditions import Condition, check, definiteness_condition, float_tolerance
 from .coverage import CoverageResult, cover_box
-from .lmi import MARGIN, LMIResult, N_matrix, sample_margins, solve_lmi
+from .lmi import MARGIN, LMIResult, N_matrix, SolverStatus, sample_margins, solve_lmi
 from .region import Region, RegionSamples, evaluate_samples
 from .torque_loop import torque_loop_conditions
 
-__all__ = ["CERTIFICATE_FORMAT", "Certificate", "certify"]
+__all__ = ["CERTIFICATE_FORMAT", "Certificate", "CertifyOptions", "FloatRecheck", "certify", "claimed_set",
+           "region_stage", "lmi_stage", "float_recheck_stage", "coverage_stage", "exact_stage"]
 
 #: version 2 added ``verdict`` (certified | samples-only | not-certified) and ``scope``
 CERTIFICATE_FORMAT = "flexcert-certificate/2"
@@ -33,7 +33,7 @@ CERTIFICATE_FORMAT = "flexcert-certificate/2"
 EXACT_WORST = 8
 
 
-@dataclass
+@dataclass(frozen=True)
 class Certificate:
     """Result of :func:`certify`.
 
@@ -100,9 +100,9 @@ class Certificate:
 
 def _input_conditions(robot: RobotModel, gains: GainSet, samples: RegionSamples | None) -> list[Condition]:
     conds = [
-        Condition("joint_stiffness_K", bool(np.all(robot.K > 0)), float(np.min(robot.K)), 0.0, "K diagonal, every k_i > 0",
+        Condition("joint_stiffness_K", float(np.min(robot.K)), 0.0, "K diagonal, every k_i > 0",
                   violation=f"smallest k_i = {float(np.min(robot.K)):.6g} ≤ 0"),
-        Condition("motor_inertia_B", bool(np.all(robot.B > 0)), float(np.min(robot.B)), 0.0, "B diagonal, every b_i > 0",
+        Condition("motor_inertia_B", float(np.min(robot.B)), 0.0, "B diagonal, every b_i > 0",
                   violation=f"smallest b_i = {float(np.min(robot.B)):.6g} ≤ 0"),
         definiteness_condition("impedance_stiffness_Kd", gains.Kd, "K_d symmetric positive definite"),
     ]
@@ -114,7 +114,7 @@ def _input_conditions(robot: RobotModel, gains: GainSet, samples: RegionSamples 
         conds.append(worst)
     asym = float(np.max(np.abs(gains.Kt - gains.Kt.T)))
     tol = float_tolerance(gains.Kt)
-    conds.append(Condition("torque_stiffness_Kt_symmetric", asym <= tol, -asym, -tol, "K_t symmetric",
+    conds.append(Condition("torque_stiffness_Kt_symmetric", -asym, -tol, "K_t symmetric", ">=",
                            violation=f"max |K_t − K_tᵀ| = {asym:.3g} > {tol:.2g}"))
     return conds
 
@@ -122,20 +122,19 @@ def _input_conditions(robot: RobotModel, gains: GainSet, samples: RegionSamples 
 def _region_conditions(robot, samples: RegionSamples, sigma_floor: float, chart_floor: float) -> list[Condition]:
     i = int(np.argmin(samples.sigma_min))
     worst_q = np.round(samples.q[i], 6).tolist()
-    conds = [Condition("jacobian_nonsingular", bool(samples.sigma_min[i] >= sigma_floor), float(samples.sigma_min[i]),
-                       sigma_floor, f"σ_min(J(q)) ≥ σ̲ floor at every sample; worst q = {worst_q}",
+    conds = [Condition("jacobian_nonsingular", float(samples.sigma_min[i]), sigma_floor,
+                       f"σ_min(J(q)) ≥ σ̲ floor at every sample; worst q = {worst_q}", ">=",
                        violation=f"σ_min(J) = {samples.sigma_min[i]:.4g} < floor {sigma_floor:.4g} at q = {worst_q}")]
     lam1, lam2 = float(np.min(samples.lam_min)), float(np.max(samples.lam_max))
     ok = bool(lam1 > 0 and math.isfinite(lam2))
-    conds.append(Condition("task_inertia_bounded", ok, lam1 if ok else 0.0, 0.0,
+    conds.append(Condition("task_inertia_bounded", lam1 if ok else 0.0, 0.0,
                            f"0 < λ₁ ≤ eig Λ(q) ≤ λ₂ < ∞ at the samples: λ₁ = {lam1:.6g}, λ₂ = {lam2:.6g}",
                            violation=f"Λ(q) unbounded at a sample (J singular): λ₁ = {lam1:.6g}, λ₂ = {lam2:.6g}"))
     if robot.task == "cartesian" and len(getattr(robot, "angular", ())) == 3:
         j = int(np.argmin(samples.chart_margin))
         qj = np.round(samples.q[j], 6).tolist()
-        conds.append(Condition("euler_chart_nonsingular", bool(samples.chart_margin[j] >= chart_floor),
-                               float(samples.chart_margin[j]), chart_floor,
-                               f"|cos β| of the ZYX Euler angles away from 0 (Euler singularity); worst q = {qj}",
+        conds.append(Condition("euler_chart_nonsingular", float(samples.chart_margin[j]), chart_floor,
+                               f"|cos β| of the ZYX Euler angles away from 0 (Euler singularity); worst q = {qj}", ">=",
                                violation=f"|cos β| = {samples.chart_margin[j]:.4g} < {chart_floor:.4g} at q = {qj} "
                                          f"(near the Euler singularity)"))
     return conds
@@ -212,19 +211,12 @@ def _guarantees(gamma, lam1, lam2, coverage, joint_space) -> list[str]:
     ]
 
 
-def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, rate_hz: float | None = None,
-            sigma_floor: float | None = None, chart_floor: float = 0.05, margin: float = MARGIN,
-            max_cells: int = 50000, exact: bool = True, max_iters: int | None = None, progress: bool | None = None,
-            region_backoff: float = 0.2, accept_samples: bool = False, input_sha256: str | None = None) -> Certificate:
-    """Certify a gain set (docs/theory.md §4).
+@dataclass(frozen=True)
+class CertifyOptions:
+    """Options of :func:`certify`, validated once.
 
     Parameters
     ----------
-    robot : RobotModel
-    gains : GainSet
-    region : Region, optional
-        Joint-space box. Required for a Cartesian task; for a joint-space task
-        with constant D_d the certificate is global and the region is optional.
     rate_hz : float, optional
         Controller rate: adds the Schur-stability condition of the sampled torque loop.
     sigma_floor : float, optional
@@ -240,139 +232,222 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
     max_iters : int, optional
         Clarabel iteration limit (for tests of the inaccurate path).
     region_backoff : float
-        κ: outside the global case the certified P satisfies
-        ``2JᵀD_dJ ⪰ (1 + κ)(Q⁻¹)_zz`` at the samples, a margin that the
-        continuous-region check carries to the whole box (γ grows a little;
-        ``gamma_samples_infimum`` in the JSON is the value without it).
+        κ: outside the global case the certified P satisfies ``2JᵀD_dJ ⪰ (1 + κ)(Q⁻¹)_zz``
+        at the samples, a margin the continuous-region check carries to the whole box
+        (``gamma_samples_infimum`` in the JSON is γ without it).
     accept_samples : bool
-        "certified" needs every point of the claimed set proven (coverage
-        ``global`` or ``box``). When the conditions pass at the samples only,
-        the verdict is "not-certified" (condition ``region_coverage``); with
-        True it is "samples-only": evidence, not a proof, with no guarantee.
+        "certified" needs every point of the claimed set proven (coverage ``global`` or
+        ``box``). Passing at the samples only is "not-certified" (condition
+        ``region_coverage``); with True it is "samples-only": evidence, no guarantee.
 
-    Returns
-    -------
-    Certificate
-        ``verdict`` is ``certified``, ``samples-only`` or ``not-certified``;
-        ``certified`` is True only for the first.
+    Raises
+    ------
+    InputError
+        Naming the parameter: a rate ≤ 0, a NaN or infinite option, a cell budget < 1.
+    """
+
+    rate_hz: float | None = None
+    sigma_floor: float | None = None
+    chart_floor: float = 0.05
+    margin: float = MARGIN
+    max_cells: int = 50000
+    exact: bool = True
+    max_iters: int | None = None
+    region_backoff: float = 0.2
+    accept_samples: bool = False
+
+    def __post_init__(self):
+        for name, low, strict in (("rate_hz", 0.0, True), ("sigma_floor", 0.0, True), ("chart_floor", 0.0, False),
+                                  ("margin", 0.0, True), ("max_cells", 1, False), ("max_iters", 1, False),
+                                  ("region_backoff", 0.0, False)):
+            val = getattr(self, name)
+            if val is None and name in ("rate_hz", "sigma_floor", "max_iters"):
+                continue
+            if isinstance(val, bool) or not isinstance(val, (int, float, np.integer, np.floating)) or \
+                    not math.isfinite(val) or (val <= low if strict else val < low):
+                raise InputError(name, f"expected a finite number {'>' if strict else '>='} {low:g}, got {val!r}")
+
+
+def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, progress=None,
+            input_sha256: str | None = None, **options) -> Certificate:
+    """Certify a gain set (docs/theory.md §4): the stages inputs → torque loop → region → LMI →
+    float re-checks → coverage → exact, each returning its conditions and data.
+
+    ``region`` is the joint-space box (optional for a joint-space task with constant
+    D_d, whose certificate is global); ``options`` are those of :class:`CertifyOptions`;
+    ``progress(stage, done, total)`` is called as the stages advance (the library
+    never prints). Returns a :class:`Certificate` whose ``verdict`` is ``certified``,
+    ``samples-only`` or ``not-certified`` (``certified`` is True only for the first).
     """
     start = time.perf_counter()
+    opts = CertifyOptions(**options)
+    region, global_case = claimed_set(robot, gains, region)
+    samples, sigma_floor = region_stage(robot, gains, region, global_case, opts, progress)
+    A = torque_loop_matrix(robot, gains)
+    conds = (_input_conditions(robot, gains, samples) + torque_loop_conditions(robot, gains, opts.rate_hz)
+             + _region_conditions(robot, samples, sigma_floor, opts.chart_floor))
+    lmi, gamma_inf = lmi_stage(A, samples, gains, conds, global_case, opts, progress)
+    conds.append(_solver_condition(lmi))
+    floats = float_recheck_stage(robot, gains, samples, lmi)
+    conds += floats.conditions
+    coverage = coverage_stage(robot, gains, region, lmi, sigma_floor, global_case, opts) if floats.ran else \
+        CoverageResult("samples", reason="not checked: the LMI was not solved")
+    conds += _coverage_conditions(coverage, sigma_floor, global_case, opts)
+    exact, exact_condition = exact_stage(A, lmi, samples, floats.worst, opts) if floats.ran and _holds(conds) \
+        else (None, None)
+    conds += [exact_condition] if exact_condition else []
+    return _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, conds, floats, coverage,
+                     exact, opts, input_sha256, time.perf_counter() - start)
+
+
+def _holds(conds) -> bool:
+    return all(c.passed for c in conds if c.in_verdict)
+
+
+def claimed_set(robot: RobotModel, gains: GainSet, region: Region | None) -> tuple[Region, bool]:
+    """The set the verdict claims: the box, or every configuration (joint space, constant D_d)."""
     gains.check_dimensions(robot.n, robot.task_dim)
-    joint_space = robot.task == "joint"
-    global_case = joint_space and gains.damping_of_q is None
+    global_case = robot.task == "joint" and gains.damping_of_q is None
     if region is None:
         if not global_case:
             raise InputError("region", "a Cartesian task (or configuration-dependent D_d) needs a region box")
         region = Region(np.zeros(robot.n), np.zeros(robot.n), samples=1)
+    return region, global_case
+
+
+def region_stage(robot, gains, region: Region, global_case: bool, opts: CertifyOptions, progress=None):
+    """Samples of the region (one block when J ≡ I and D_d is constant) and the σ̲ floor."""
     samples = evaluate_samples(robot, gains, region, progress=progress)
     if global_case:  # J ≡ I and constant D_d: one block for every configuration
-        keep = [0]
-        samples = RegionSamples(samples.q[keep], samples.S[keep], samples.sigma_min[keep], samples.J_norm[keep],
-                                samples.lam_min, samples.lam_max, samples.chart_margin[keep], samples.evaluations)
-    if sigma_floor is None:
-        sigma_floor = 1e-3 * float(np.median(samples.J_norm))
-    A = torque_loop_matrix(robot, gains)
-    conds = _input_conditions(robot, gains, samples)
-    conds += torque_loop_conditions(robot, gains, rate_hz)
-    conds += _region_conditions(robot, samples, sigma_floor, chart_floor)
-    prerequisites_ok = all(c.passed for c in conds if c.in_verdict)
+        samples = samples.subset([0])
+    floor = 1e-3 * float(np.median(samples.J_norm)) if opts.sigma_floor is None else float(opts.sigma_floor)
+    return samples, floor
 
-    failed_before = [c.name for c in conds if c.in_verdict and not c.passed]
-    lmi = LMIResult("not_run", None, None, None, message="not run: the LMI needs " + ", ".join(failed_before) +
-                    " to hold first")
-    backoff = 0.0 if global_case else float(region_backoff)
-    gamma_inf = None
-    show = sys.stderr.isatty() if progress is None else bool(progress)
+
+def lmi_stage(A, samples: RegionSamples, gains: GainSet, conds, global_case: bool, opts: CertifyOptions,
+              progress=None) -> tuple[LMIResult, float | None]:
+    """The SDP by constraint generation, once the earlier conditions hold; and γ without the back-off."""
+    failed = [c.name for c in conds if c.in_verdict and not c.passed]
+    if failed:
+        return LMIResult(SolverStatus.NOT_RUN, None, None, None,
+                         message="not run: the LMI needs " + ", ".join(failed) + " to hold first"), None
+    backoff = 0.0 if global_case else float(opts.region_backoff)
 
     def report_round(rounds, blocks, status):
-        if show:
-            print(f"\rLMI: constraint-generation round {rounds}, {blocks} block(s), {status}   ", end="",
-                  file=sys.stderr, flush=True)
+        if progress:
+            progress("lmi", rounds, blocks)
 
-    if prerequisites_ok:
-        lmi = solve_lmi(A, samples.S, gains.Kd, margin=margin, max_iters=max_iters, backoff=backoff,
-                        progress=report_round)
-        if show:
-            print(file=sys.stderr)
-        if backoff > 0 and lmi.status == "optimal":
-            gamma_inf = solve_lmi(A, samples.S, gains.Kd, margin=margin, max_iters=max_iters,
-                                  initial=lmi.critical).gamma
-    conds.append(Condition("lmi_solver_status", lmi.status == "optimal", 1.0 if lmi.status == "optimal" else 0.0, 0.5,
-                           f"SDP solved by constraint generation: {lmi.message} after {lmi.iterations} round(s), "
-                           f"{len(lmi.critical)} critical sample(s)",
-                           violation=lmi.message if lmi.status == "not_run" else
-                           f"the SDP was not solved to optimality: {lmi.message} after {lmi.iterations} round(s)",
-                           sense="bool"))
+    lmi = solve_lmi(A, samples.S, gains.Kd, margin=opts.margin, max_iters=opts.max_iters, backoff=backoff,
+                    progress=report_round)
+    lmi = replace(lmi, backoff=backoff)
+    if backoff > 0 and lmi.status == SolverStatus.OPTIMAL:
+        return lmi, solve_lmi(A, samples.S, gains.Kd, margin=opts.margin, max_iters=opts.max_iters,
+                              initial=lmi.critical).gamma
+    return lmi, lmi.gamma
+
+
+def _solver_condition(lmi: LMIResult) -> Condition:
+    return check("lmi_solver_status", lmi.status == SolverStatus.OPTIMAL,
+                 f"SDP solved by constraint generation: {lmi.message} after {lmi.iterations} round(s), "
+                 f"{len(lmi.critical)} critical sample(s)",
+                 violation=lmi.message if lmi.status == SolverStatus.NOT_RUN else
+                 f"the SDP was not solved to optimality: {lmi.message} after {lmi.iterations} round(s)")
+
+
+@dataclass(frozen=True)
+class FloatRecheck:
+    """The float64 re-check of the solver's P, Q and of N at every sample."""
+
+    ran: bool
+    conditions: list
+    data: dict | None = None
+    margins: np.ndarray | None = None
+    worst: np.ndarray | None = None
+
+
+def float_recheck_stage(robot, gains, samples: RegionSamples, lmi: LMIResult) -> FloatRecheck:
+    """P ≻ 0, Q ≻ 0 and N(q) ≻ 0 at every sample, in float64 with tolerances scaled to the norms."""
     P, Q = lmi.P, lmi.Q
-    rechecks: dict = {"float": None, "exact": None}
-    margins = None
-    coverage_result = CoverageResult("samples", reason="not checked: the LMI was not solved")
-    if P is not None and lmi.status == "optimal":
-        conds.append(definiteness_condition("lyapunov_P_positive", P, "P ≻ 0 (float64 re-check)"))
-        conds.append(definiteness_condition("lyapunov_Q_positive", Q, "Q = −(AᵀP + PA) ≻ 0 (float64 re-check)"))
-        margins = sample_margins(samples.S, Q)
-        worst = np.argsort(margins)[:EXACT_WORST]
-        tol = max(float_tolerance(S) for S in samples.S[worst])
-        n_eigs = [_N_min_eig(robot, gains, samples.q[i], Q) for i in worst]
-        conds.append(Condition("N_positive_on_samples", bool(margins.min() > tol), float(margins.min()), tol,
-                               f"N(q) ≻ 0 at all {samples.count} samples: min λ_min(2JᵀD_dJ − (Q⁻¹)_zz) (Schur "
-                               f"complement of the LMI block); smallest eig N at the worst samples = {min(n_eigs):.6g}",
-                               violation=f"N(q) not positive definite: λ_min(2JᵀD_dJ − (Q⁻¹)_zz) = {margins.min():.4g} "
-                                         f"≤ {tol:.2g} at q = {np.round(samples.q[worst[0]], 6).tolist()}"))
-        rechecks["float"] = {"P_min_eig": float(np.linalg.eigvalsh(P).min()), "Q_min_eig": float(np.linalg.eigvalsh(Q).min()),
-                             "N_min_eig_worst_samples": min(n_eigs), "lmi_margin_min": float(margins.min()),
-                             "samples_checked": int(samples.count), "tolerance": tol}
-        if global_case:
-            coverage_result = CoverageResult("global", reason="joint-space task with constant D_d: J ≡ I everywhere")
-        else:
-            coverage_result = cover_box(robot, gains.Dd, Q, region.q_min, region.q_max, sigma_floor, max_cells) \
-                if gains.damping_of_q is None else CoverageResult(
-                    "samples", reason="configuration-dependent D_d: no Lipschitz bound on D_d(q), samples only")
-            if coverage_result.violation is not None:
-                v = coverage_result.violation
-                conds.append(Condition("region_between_samples", False,
-                                       float(v["sigma_min"] if v["what"].startswith("σ") else v["margin"]),
-                                       float(sigma_floor if v["what"].startswith("σ") else 0.0),
-                                       "every configuration between the samples passes (bisection of the box)",
-                                       violation=coverage_result.reason))
-            elif coverage_result.coverage != "box":
-                conds.append(Condition("region_coverage", False, float(coverage_result.covered_cells),
-                                       float(coverage_result.covered_cells + coverage_result.open_cells),
-                                       "every point of the box covered by the Lipschitz bounds",
-                                       in_verdict=not accept_samples, violation=coverage_result.reason))
-            else:
-                conds.append(Condition("region_coverage", True, float(coverage_result.margin_lower), 0.0,
-                                       coverage_result.reason))
-        if exact and all(c.passed for c in conds if c.in_verdict):
-            idx = sorted(set(lmi.critical) | set(int(i) for i in worst))
-            rechecks["exact"] = _exact_recheck(A, P, Q, samples, idx)
-            conds.append(Condition("exact_recheck", rechecks["exact"]["all_passed"],
-                                   1.0 if rechecks["exact"]["all_passed"] else 0.0, 0.5,
-                                   f"exact rational LDLᵀ of P, Q and the LMI blocks at {len(idx)} critical/worst samples",
-                                   violation=_exact_violation(rechecks["exact"]), sense="bool"))
-        elif not exact:
-            conds.append(Condition("exact_recheck", False, 0.0, 0.5, "exact rational re-check of P, Q and the LMI blocks",
-                                   violation="exact re-check not run (exact=False)", sense="bool"))
-    passed = all(c.passed for c in conds if c.in_verdict) and lmi.status == "optimal" and rechecks["exact"] is not None
-    coverage = coverage_result.coverage
-    verdict = ("certified" if coverage in ("global", "box") else "samples-only") if passed else "not-certified"
-    certified = verdict == "certified"
+    if P is None or lmi.status != SolverStatus.OPTIMAL:
+        return FloatRecheck(False, [])
+    margins = sample_margins(samples.S, Q)
+    worst = np.argsort(margins)[:EXACT_WORST]
+    tol = max(float_tolerance(S) for S in samples.S[worst])
+    n_eigs = [_N_min_eig(robot, gains, samples.q[i], Q) for i in worst]
+    conds = [definiteness_condition("lyapunov_P_positive", P, "P ≻ 0 (float64 re-check)"),
+             definiteness_condition("lyapunov_Q_positive", Q, "Q = −(AᵀP + PA) ≻ 0 (float64 re-check)"),
+             Condition("N_positive_on_samples", float(margins.min()), tol,
+                       f"N(q) ≻ 0 at all {samples.count} samples: min λ_min(2JᵀD_dJ − (Q⁻¹)_zz) (Schur "
+                       f"complement of the LMI block); smallest eig N at the worst samples = {min(n_eigs):.6g}",
+                       violation=f"N(q) not positive definite: λ_min(2JᵀD_dJ − (Q⁻¹)_zz) = {margins.min():.4g} "
+                                 f"≤ {tol:.2g} at q = {np.round(samples.q[worst[0]], 6).tolist()}")]
+    data = {"P_min_eig": float(np.linalg.eigvalsh(P).min()), "Q_min_eig": float(np.linalg.eigvalsh(Q).min()),
+            "N_min_eig_worst_samples": min(n_eigs), "lmi_margin_min": float(margins.min()),
+            "samples_checked": int(samples.count), "tolerance": tol}
+    return FloatRecheck(True, conds, data, margins, worst)
+
+
+def coverage_stage(robot, gains, region: Region, lmi: LMIResult, sigma_floor: float, global_case: bool,
+                   opts: CertifyOptions) -> CoverageResult:
+    """From samples to the claimed set: global, the whole box by bisection, or the samples only."""
+    if global_case:
+        return CoverageResult("global", reason="joint-space task with constant D_d: J ≡ I everywhere")
+    if gains.damping_of_q is not None:
+        return CoverageResult("samples", reason="configuration-dependent D_d: no Lipschitz bound on D_d(q), samples only")
+    return cover_box(robot, gains.Dd, lmi.Q, region.q_min, region.q_max, sigma_floor, opts.max_cells)
+
+
+def _coverage_conditions(coverage: CoverageResult, sigma_floor: float, global_case: bool,
+                         opts: CertifyOptions) -> list[Condition]:
+    if global_case or coverage.reason.startswith("not checked"):
+        return []
+    if coverage.violation is not None:
+        v = coverage.violation
+        sigma = v["what"].startswith("σ")
+        return [Condition("region_between_samples", float(v["sigma_min"] if sigma else v["margin"]),
+                          float(sigma_floor if sigma else 0.0),
+                          "every configuration between the samples passes (bisection of the box)",
+                          ">=" if sigma else ">", violation=coverage.reason)]
+    if coverage.coverage != "box":
+        return [check("region_coverage", False, "every point of the box covered by the Lipschitz bounds",
+                      violation=coverage.reason, in_verdict=not opts.accept_samples)]
+    return [check("region_coverage", True, coverage.reason)]
+
+
+def exact_stage(A, lmi: LMIResult, samples: RegionSamples, worst, opts: CertifyOptions):
+    """Exact rational re-check at the critical and worst samples: (data, condition); data None when not run."""
+    if not opts.exact:
+        return None, check("exact_recheck", False, "exact rational re-check of P, Q and the LMI blocks",
+                           violation="exact re-check not run (exact=False)")
+    idx = sorted(set(lmi.critical) | set(int(i) for i in worst))
+    data = _exact_recheck(A, lmi.P, lmi.Q, samples, idx)
+    return data, check("exact_recheck", data["all_passed"],
+                       f"exact rational LDLᵀ of P, Q and the LMI blocks at {len(idx)} critical/worst samples",
+                       violation=_exact_violation(data))
+
+
+def _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, conds, floats, coverage, exact, opts,
+              input_sha256, elapsed) -> Certificate:
+    """The verdict from the conditions and the coverage, and the certificate built once."""
+    passed = _holds(conds) and lmi.status == SolverStatus.OPTIMAL and exact is not None
+    verdict = ("certified" if coverage.coverage in ("global", "box") else "samples-only") if passed else "not-certified"
     lam1, lam2 = float(np.min(samples.lam_min)), float(np.max(samples.lam_max))
     region_summary = {"box": region.to_dict(), "samples": int(samples.count), "sigma_floor": sigma_floor,
-                      "samples_data": _figure_samples(robot, gains, samples, Q if lmi.status == "optimal" else None),
+                      "samples_data": _figure_samples(robot, gains, samples, lmi.Q if floats.ran else None),
                       "sigma_lower": float(np.min(samples.sigma_min)), "lambda_1": lam1, "lambda_2": lam2,
-                      "worst": _worst_configurations(samples, margins), "coverage": coverage_result.to_dict()}
+                      "worst": _worst_configurations(samples, floats.margins), "coverage": coverage.to_dict()}
     solver = lmi.to_dict()
     solver.pop("P"), solver.pop("Q")
-    solver["region_backoff"] = backoff
-    solver["gamma_samples_infimum"] = gamma_inf if backoff > 0 else lmi.gamma
-    guarantees = (_guarantees(lmi.gamma, lam1, lam2, coverage, joint_space) if certified else
+    solver["gamma_samples_infimum"] = gamma_inf
+    guarantees = (_guarantees(lmi.gamma, lam1, lam2, coverage.coverage, robot.task == "joint")
+                  if verdict == "certified" else
                   [f"Evidence only: every condition passed at the {samples.count} sampled configurations; this is not a "
                    f"proof for the configurations between them, and no stability guarantee is given."]
                   if verdict == "samples-only" else [])
-    return Certificate(certified, coverage, conds, lmi.gamma, A, P, Q, region_summary, solver, rechecks, guarantees,
-                       robot.describe(), gains.to_dict(), input_sha256, time.perf_counter() - start,
-                       _scope(coverage, rate_hz, int(samples.count), robot.n), verdict)
+    return Certificate(verdict == "certified", coverage.coverage, conds, lmi.gamma, A, lmi.P, lmi.Q, region_summary,
+                       solver, {"float": floats.data, "exact": exact}, guarantees, robot.describe(), gains.to_dict(),
+                       input_sha256, elapsed, _scope(coverage.coverage, opts.rate_hz, int(samples.count), robot.n),
+                       verdict)
 
 
 #: configurations kept in the JSON for the region figures

@@ -6,41 +6,53 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-__all__ = ["Condition", "float_tolerance", "definiteness_condition"]
+__all__ = ["Condition", "SENSES", "check", "float_tolerance", "definiteness_condition"]
 
 
-@dataclass
+@dataclass(frozen=True)
 class Condition:
-    """One checked condition.
+    """One checked condition; whether it holds is computed from its numbers.
 
     Attributes
     ----------
     name : str
-    passed : bool
     value : float
-        The measured number (e.g. a smallest eigenvalue).
+        The measured number (e.g. a smallest eigenvalue); 1 or 0 for a yes/no check.
     threshold : float
-        ``passed`` means ``value > threshold`` (or ``<`` for upper bounds, see ``detail``).
     detail : str
         What was checked (the requirement), in words.
+    sense : {">", ">=", "bool"}
+        ``passed`` is ``value > threshold`` (``>`` and ``bool``) or ``value >= threshold``
+        (``>=``). ``bool`` marks a yes/no check (value 1 or 0, threshold 0.5), shown as
+        pass/fail without numbers. A NaN value never passes.
     in_verdict : bool
         False for conditions that are reported but do not decide the verdict
         (the paper's stricter ``K_t ≻ 0``).
     violation : str, optional
         For a failed condition: what was found, e.g. ``spectral radius 1.00489 ≥ 1``.
-    sense : {">", "bool"}
-        ``>``: ``value`` is a number compared with ``threshold``; ``bool``: a
-        yes/no check (``value`` 1 or 0), shown as pass/fail without numbers.
     """
 
     name: str
-    passed: bool
     value: float
     threshold: float
     detail: str
+    sense: str = ">"
     in_verdict: bool = True
     violation: str | None = None
-    sense: str = ">"
+
+    def __post_init__(self):
+        if self.sense not in SENSES:
+            raise ValueError(f"sense: expected one of {', '.join(SENSES)}, got {self.sense!r}")
+
+    @property
+    def passed(self) -> bool:
+        if self.sense == ">=":
+            return bool(self.value >= self.threshold)
+        return bool(self.value > self.threshold)
+
+    @property
+    def margin(self) -> float:
+        return float(self.value - self.threshold)
 
     @property
     def finding(self) -> str:
@@ -49,15 +61,18 @@ class Condition:
             return self.detail
         return self.violation or f"value {self.value:.6g} does not meet the threshold {self.threshold:.6g}"
 
-    @property
-    def margin(self) -> float:
-        return float(self.value - self.threshold)
-
     def to_dict(self) -> dict:
         d = asdict(self)
-        d["margin"] = self.margin
-        d["finding"] = self.finding
+        d.update(passed=self.passed, margin=self.margin, finding=self.finding)
         return d
+
+
+SENSES = (">", ">=", "bool")
+
+
+def check(name: str, ok: bool, detail: str, violation: str | None = None, in_verdict: bool = True) -> Condition:
+    """A yes/no condition (sense ``bool``): value 1 when ``ok``, else 0."""
+    return Condition(name, 1.0 if ok else 0.0, 0.5, detail, "bool", in_verdict, violation)
 
 
 def float_tolerance(M: np.ndarray) -> float:
@@ -70,12 +85,12 @@ def definiteness_condition(name: str, M: np.ndarray, what: str, symmetric_requir
     """``M`` symmetric positive definite: smallest eigenvalue above the round-off tolerance."""
     M = np.asarray(M, dtype=float)
     if not np.all(np.isfinite(M)):
-        return Condition(name, False, float("nan"), 0.0, f"{what}: not finite", violation="not finite")
+        return Condition(name, float("nan"), 0.0, f"{what}: not finite", violation="not finite")
     asym = float(np.max(np.abs(M - M.T))) if M.size else 0.0
     tol = float_tolerance(M)
     if symmetric_required and asym > tol:
-        return Condition(name, False, -asym, 0.0, f"{what}: not symmetric (max |M - Mᵀ| = {asym:.3g})",
+        return Condition(name, -asym, 0.0, f"{what}: not symmetric (max |M - Mᵀ| = {asym:.3g})",
                          violation=f"not symmetric: max |M − Mᵀ| = {asym:.3g}")
     lam = float(np.linalg.eigvalsh(0.5 * (M + M.T)).min())
-    return Condition(name, lam > tol, lam, tol, f"{what}: smallest eigenvalue > {tol:.2g} (round-off tolerance)",
+    return Condition(name, lam, tol, f"{what}: smallest eigenvalue > {tol:.2g} (round-off tolerance)",
                      violation=f"smallest eigenvalue {lam:.6g} ≤ {tol:.2g}")

@@ -20,12 +20,28 @@ from dataclasses import dataclass, field
 import cvxpy as cp
 import numpy as np
 
-__all__ = ["LMIResult", "N_matrix", "sample_margins", "sample_pivots", "solve_lmi", "joint_space_lyapunov_bound", "scaling_matrix"]
+from flexcert.sim import SolverError
 
-#: canonical statuses, as in cvxpy: optimal is checked, inaccurate is a warning, infeasible a result
-_STATUS = {cp.OPTIMAL: "optimal", cp.OPTIMAL_INACCURATE: "optimal_inaccurate", cp.INFEASIBLE: "infeasible",
-           cp.INFEASIBLE_INACCURATE: "infeasible_inaccurate", cp.UNBOUNDED: "unbounded",
-           cp.UNBOUNDED_INACCURATE: "unbounded_inaccurate", cp.USER_LIMIT: "user_limit"}
+__all__ = ["SolverStatus", "LMIResult", "N_matrix", "sample_margins", "sample_pivots", "solve_lmi", "joint_space_lyapunov_bound", "scaling_matrix"]
+
+class SolverStatus:
+    """Canonical solver statuses, as in cvxpy: only ``OPTIMAL`` can certify (and is re-checked);
+    ``*_INACCURATE`` and ``USER_LIMIT`` are results that refuse; a solver crash raises :class:`SolverError`."""
+
+    OPTIMAL = "optimal"
+    OPTIMAL_INACCURATE = "optimal_inaccurate"
+    INFEASIBLE = "infeasible"
+    INFEASIBLE_INACCURATE = "infeasible_inaccurate"
+    UNBOUNDED = "unbounded"
+    UNBOUNDED_INACCURATE = "unbounded_inaccurate"
+    USER_LIMIT = "user_limit"
+    NOT_RUN = "not_run"
+
+
+_STATUS = {cp.OPTIMAL: SolverStatus.OPTIMAL, cp.OPTIMAL_INACCURATE: SolverStatus.OPTIMAL_INACCURATE,
+           cp.INFEASIBLE: SolverStatus.INFEASIBLE, cp.INFEASIBLE_INACCURATE: SolverStatus.INFEASIBLE_INACCURATE,
+           cp.UNBOUNDED: SolverStatus.UNBOUNDED, cp.UNBOUNDED_INACCURATE: SolverStatus.UNBOUNDED_INACCURATE,
+           cp.USER_LIMIT: SolverStatus.USER_LIMIT}
 
 #: relative margin added to the strict inequalities
 MARGIN = 1e-6
@@ -63,13 +79,14 @@ class LMIResult:
     message: str = ""
     solver: str = "CLARABEL"
     solver_version: str = ""
+    backoff: float = 0.0
 
     def to_dict(self) -> dict:
         return {"status": self.status, "P": None if self.P is None else self.P.tolist(),
                 "Q": None if self.Q is None else self.Q.tolist(), "gamma": self.gamma, "critical": list(self.critical),
                 "iterations": self.iterations, "solver_iterations": self.solver_iterations,
                 "solve_time": self.solve_time, "message": self.message, "solver": self.solver,
-                "solver_version": self.solver_version}
+                "solver_version": self.solver_version, "region_backoff": self.backoff}
 
 
 def N_matrix(Dd: np.ndarray, J: np.ndarray, Q: np.ndarray) -> np.ndarray:
@@ -162,8 +179,8 @@ def _solve_sdp(A_s, S_list, margin, max_iters, verbose=False):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             prob.solve(solver=cp.CLARABEL, verbose=verbose, **opts)
-    except cp.error.SolverError as exc:
-        return "solver_error", None, None, 0, f"solver error: {str(exc).splitlines()[0] if str(exc) else 'no message'}"
+    except cp.error.SolverError as exc:  # a crash is an exception, not a status
+        raise SolverError(f"Clarabel failed: {str(exc).splitlines()[0] if str(exc) else 'no message'}") from None
     status = _STATUS.get(prob.status, str(prob.status))
     iters = int(getattr(prob.solver_stats, "num_iters", 0) or 0)
     if Ph.value is None:
@@ -224,7 +241,7 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
         total_iters += iters
         if progress:
             progress(rounds, len(active), status)
-        if status != "optimal" or Ps is None:
+        if status != SolverStatus.OPTIMAL or Ps is None:
             # not certifiable; P and γ are still returned (informational) when the solver gave them
             P = None if Ps is None else T.T @ (0.5 * (Ps + Ps.T)) @ T
             Q = None if P is None else -(A.T @ P + P @ A)
@@ -241,9 +258,9 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
         if not violated:
             break
         if rounds >= max_rounds:
-            return LMIResult("user_limit", P, Q, None, active, rounds, total_iters, time.perf_counter() - start,
+            return LMIResult(SolverStatus.USER_LIMIT, P, Q, None, active, rounds, total_iters, time.perf_counter() - start,
                              f"constraint generation did not converge in {max_rounds} rounds "
                              f"({len(violated)} samples still violated)", solver_version=version)
         active += violated[:add_per_round]
-    return LMIResult("optimal", P, Q, _gamma(P, kd_min), active, rounds, total_iters, time.perf_counter() - start,
+    return LMIResult(SolverStatus.OPTIMAL, P, Q, _gamma(P, kd_min), active, rounds, total_iters, time.perf_counter() - start,
                      "solver status optimal", solver_version=version)

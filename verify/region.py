@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import itertools
-import sys
 import warnings
 from dataclasses import dataclass, field
 
@@ -111,6 +110,11 @@ class RegionSamples:
     def count(self) -> int:
         return self.q.shape[0]
 
+    def subset(self, keep) -> "RegionSamples":
+        """The samples ``keep`` (the LMI data); the inertia bounds stay those of all samples."""
+        return RegionSamples(self.q[keep], self.S[keep], self.sigma_min[keep], self.J_norm[keep], self.lam_min,
+                             self.lam_max, self.chart_margin[keep], self.evaluations, dict(self.extra))
+
 
 def _chart_margin(robot, x):
     if robot.task == "cartesian" and len(getattr(robot, "angular", ())) == 3:
@@ -119,11 +123,13 @@ def _chart_margin(robot, x):
 
 
 def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: int = 4096,
-                     progress: bool | None = None) -> RegionSamples:
-    """J, σ_min(J), Λ bounds and ``S = 2JᵀD_dJ`` at every sample of the region, in chunks."""
+                     progress=None) -> RegionSamples:
+    """J, σ_min(J), Λ bounds and ``S = 2JᵀD_dJ`` at every sample of the region, in chunks.
+
+    ``progress(stage, done, total)`` is called after each chunk (stage ``"region"``).
+    """
     if region.n != robot.n:
         raise InputError("region", f"expected a box of {robot.n} joints (one per joint), got {region.n}")
-    show = sys.stderr.isatty() if progress is None else progress
     n = robot.n
     total = len(_fixed_points(region)) + region.samples
     # preallocated, so the peak memory is the arrays themselves plus one chunk
@@ -154,11 +160,8 @@ def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: i
             out["lam_max"][sl] = np.where(ev[:, 0] > 0, 1.0 / ev[:, 0], np.inf)
         out["chart"][sl] = _chart_margin(robot, xs)
         done += N
-        if show:
-            frac = min(1.0, done / max(total, 1))
-            print(f"\rsampling region: {done}/{total} [{'#' * int(30 * frac):30}]", end="", file=sys.stderr, flush=True)
-    if show:
-        print(file=sys.stderr)
+        if progress:
+            progress("region", done, total)
     cat = out
     return RegionSamples(cat["q"][:done], cat["S"][:done], cat["sigma_min"][:done], cat["J_norm"][:done],
                          cat["lam_min"][:done], cat["lam_max"][:done], cat["chart"][:done], evaluations=done)

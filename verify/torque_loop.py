@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from flexcert.sim import GainSet, RobotModel, torque_loop_matrix
@@ -32,15 +34,14 @@ def torque_loop_conditions(robot: RobotModel, gains: GainSet, rate_hz: float | N
                                "K_t + K B⁻¹ symmetric positive definite"),
     ]
     alpha = float(np.max(np.linalg.eigvals(A).real))
-    conds.append(Condition("torque_loop_hurwitz", alpha < 0, -alpha, 0.0,
+    conds.append(Condition("torque_loop_hurwitz", -alpha, 0.0,
                            f"A Hurwitz: max real part of eig(A) = {alpha:.6g} < 0 (value is −max Re)",
                            violation=f"max real part of eig(A) {alpha:.6g} ≥ 0"))
     paper = definiteness_condition("paper_Kt_positive", gains.Kt, "the paper's stricter K_t ≻ 0 (not required)")
-    paper.in_verdict = False
-    conds.append(paper)
+    conds.append(replace(paper, in_verdict=False))
     if rate_hz is not None:
         rho = discrete_torque_loop_radius(robot, gains, rate_hz)
-        conds.append(Condition("sampled_torque_loop_schur", rho < 1.0, 1.0 - rho, 0.0,
+        conds.append(Condition("sampled_torque_loop_schur", 1.0 - rho, 0.0,
                                f"zero-order hold at {rate_hz:g} Hz: spectral radius {rho:.6g} < 1 (value is 1 − radius)",
                                violation=f"zero-order hold at {rate_hz:g} Hz: spectral radius {rho:.6g} ≥ 1"))
     return conds
