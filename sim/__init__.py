@@ -1,7 +1,9 @@
 """flexcert.sim — the flexible-joint plant, the controllers of the paper and the reference simulator."""
 
 from .errors import FlexcertError, InputError, SolverError, renamed_fields
-from .robots import (RobotModel, DynamicsTerms, SingleJoint, PlanarChain, UrdfRobot, planar_2r, planar_3r,
+from .dynamics import Dynamics, FrameKinematics, SingleJointDynamics, PlanarChainDynamics, PinocchioDynamics
+from .task import Task, JointTask, PositionTask, PlanarPoseTask, ZyxPoseTask, solve_jacobian
+from .robots import (FlexiblePlant, RobotModel, DynamicsTerms, SingleJoint, PlanarChain, UrdfRobot, planar_2r, planar_3r,
                      builtin_urdf, load_urdf, UrdfModel, euler_zyx_rate_matrix)
 from .gains import GainSet, as_matrix
 from .scenarios import (ConstantTarget, RestToRest, Sinusoid, NoForce, ConstantForce, SmoothRandomForce,
@@ -17,7 +19,9 @@ from .checks import (CascadeCheck, LyapunovCheck, PassivityCheck, ConvergenceChe
 
 __all__ = [
     "FlexcertError", "InputError", "SolverError", "renamed_fields",
-    "RobotModel", "DynamicsTerms", "SingleJoint", "PlanarChain", "UrdfRobot", "planar_2r", "planar_3r",
+    "Dynamics", "FrameKinematics", "SingleJointDynamics", "PlanarChainDynamics", "PinocchioDynamics",
+    "Task", "JointTask", "PositionTask", "PlanarPoseTask", "ZyxPoseTask", "solve_jacobian",
+    "FlexiblePlant", "RobotModel", "DynamicsTerms", "SingleJoint", "PlanarChain", "UrdfRobot", "planar_2r", "planar_3r",
     "builtin_urdf", "load_urdf", "UrdfModel", "euler_zyx_rate_matrix",
     "GainSet", "as_matrix",
     "ConstantTarget", "RestToRest", "Sinusoid", "NoForce", "ConstantForce", "SmoothRandomForce", "PassiveWall",

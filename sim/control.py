@@ -27,6 +27,7 @@ import numpy as np
 
 from .gains import GainSet
 from .robots import RobotModel
+from .task import solve_jacobian
 
 __all__ = [
     "desired_torque",
@@ -81,9 +82,8 @@ def desired_torque_batch(robot: RobotModel, gains: GainSet, qs: np.ndarray, vs: 
     wrench = (edot @ D.T if D.ndim == 2 else np.einsum("pij,pj->pi", D, edot)) + e @ gains.Kd.T
     tau_d = terms.g - np.einsum("pji,pj->pi", J, wrench)
     if tracking:
-        Jinv = np.linalg.inv(J)
-        qr_dot = np.einsum("pij,pj->pi", Jinv, xd_jets[:, 1])
-        qr_ddot = np.einsum("pij,pj->pi", Jinv, xd_jets[:, 2] - np.einsum("pij,pj->pi", terms.Jdot, qr_dot))
+        qr_dot = solve_jacobian(J, xd_jets[:, 1][..., None])[..., 0]
+        qr_ddot = solve_jacobian(J, (xd_jets[:, 2] - np.einsum("pij,pj->pi", terms.Jdot, qr_dot))[..., None])[..., 0]
         tau_d = tau_d + np.einsum("pij,pj->pi", terms.M, qr_ddot) + np.einsum("pij,pj->pi", terms.C, qr_dot)
     return tau_d
 

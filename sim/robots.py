@@ -20,9 +20,12 @@ from typing import Sequence
 
 import numpy as np
 
+from .dynamics import PinocchioDynamics, PlanarChainDynamics, SingleJointDynamics
 from .errors import InputError
+from .task import JointTask, PlanarPoseTask, PositionTask, ZyxPoseTask, euler_zyx_rate_matrix, solve_jacobian
 
 __all__ = [
+    "FlexiblePlant",
     "RobotModel",
     "DynamicsTerms",
     "SingleJoint",
@@ -41,7 +44,7 @@ STANDARD_GRAVITY = 9.81
 
 @dataclass
 class DynamicsTerms:
-    """Everything the impedance law (21) needs at one state.
+    """Everything the impedance law (21) needs at one state (or a batch along a leading axis).
 
     Attributes
     ----------
@@ -74,81 +77,113 @@ def _positive_vector(value, n: int, field: str) -> np.ndarray:
     return arr
 
 
-class RobotModel:
-    """Base class of the flexible-joint robot models.
+class FlexiblePlant:
+    """The flexible-joint robot (1)-(3): a rigid-body :class:`~flexcert.sim.dynamics.Dynamics`
+    backend, a :class:`~flexcert.sim.task.Task`, and the joint data ``K`` and ``B``.
 
-    Subclasses implement the rigid-body terms and, for a Cartesian task,
-    the task kinematics; the joint-space task (``x = q``) is handled here.
+    Immutable once built. The built-in models (:class:`SingleJoint`,
+    :class:`PlanarChain`, :class:`UrdfRobot`) are plants with their backend and
+    task chosen; any other backend or task is plugged in here.
 
     Parameters
     ----------
-    n : int
-        Number of joints.
+    dynamics : Dynamics
+    task : Task
     stiffness : sequence of float
         Joint stiffnesses, the diagonal of K in (3), N m/rad.
     motor_inertia : sequence of float
         Motor inertias, the diagonal of B in (2), kg m².
-    task : {"joint", "cartesian"}
-        Task coordinates of the impedance law.
     """
 
     name = "robot"
-    #: indices of task coordinates that are angles (wrapped in the task error)
-    angular: tuple[int, ...] = ()
 
-    def __init__(self, n: int, stiffness, motor_inertia, task: str = "joint"):
-        self.n = int(n)
+    def __init__(self, dynamics, task, stiffness, motor_inertia, *, name: str | None = None, _freeze: bool = True):
+        self.dynamics = dynamics
+        self.task_map = task
+        self.n = int(dynamics.n)
         self.K = _positive_vector(stiffness, self.n, "stiffness")
         self.B = _positive_vector(motor_inertia, self.n, "motor_inertia")
-        if task not in ("joint", "cartesian"):
-            raise InputError("task", f"expected 'joint' or 'cartesian', got {task!r}")
-        self.task = task
-        if task == "joint":
-            self.angular = tuple(range(self.n))
+        if name is not None:
+            self.name = name
+        elif getattr(dynamics, "name", None):
+            self.name = dynamics.name
+        if _freeze:
+            self._frozen = True
 
-    # -- rigid-body terms of (1) -------------------------------------------------
+    def __setattr__(self, key, value):
+        if self.__dict__.get("_frozen"):
+            raise AttributeError(f"{type(self).__name__} is immutable: build a new plant instead of setting {key!r}")
+        object.__setattr__(self, key, value)
+
+    # -- what the task says ---------------------------------------------------------------------------------
+    @property
+    def task(self) -> str:
+        """``joint`` or ``cartesian``."""
+        return self.task_map.space
+
+    @property
+    def angular(self) -> tuple:
+        """Indices of task coordinates that are angles."""
+        return tuple(self.task_map.angular)
+
+    @property
+    def task_dim(self) -> int:
+        return int(self.task_map.m)
+
+    # -- rigid-body terms of (1) ------------------------------------------------------------------------------
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        return self.dynamics.mass_matrix(np.asarray(q, dtype=float))
 
     def coriolis_matrix(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        return self.dynamics.coriolis_matrix(np.asarray(q, dtype=float), np.asarray(v, dtype=float))
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        return self.dynamics.gravity(np.asarray(q, dtype=float))
 
     def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Link acceleration ``q̈ = M⁻¹(τ − C q̇ − g)`` from (1); ``tau`` includes τ_ext."""
-        rhs = tau - self.coriolis_matrix(q, v) @ v - self.gravity(q)
-        return np.linalg.solve(self.mass_matrix(q), rhs)
+        return self.dynamics.aba(q, v, tau)
 
-    # -- task kinematics (14)-(15) ---------------------------------------------
-    def _cartesian_kinematics(self, q, v, need_dot):  # pragma: no cover - abstract
-        raise NotImplementedError
+    def forward_dynamics_rate(self, q, v, tau, qddot, tau_rate):
+        """Exact ``q⃛ = d/dt q̈`` given ``τ̇`` (including τ̇_ext), or None when the backend has no exact form."""
+        return self.dynamics.aba_rate(q, v, tau, qddot, tau_rate)
+
+    # -- task kinematics (14)-(15) -----------------------------------------------------------------------------
+    def _map(self, qs, vs, need_dot):
+        frame = None
+        if self.task_map.space != "joint":
+            frame = self.dynamics.terms(qs, vs, frozenset(("frame_dot",) if need_dot else ("frame",)))[3]
+        return self.task_map.map(qs, vs, frame, need_dot)
 
     def kinematics(self, q: np.ndarray, v: np.ndarray | None = None, need_dot: bool = False):
         """Return ``(x, J, J̇)`` at ``q`` (``J̇`` only when ``need_dot``)."""
-        if self.task == "joint":
-            return np.array(q, dtype=float), np.eye(self.n), (np.zeros((self.n, self.n)) if need_dot else None)
-        return self._cartesian_kinematics(q, v, need_dot)
-
-    def dynamics_terms_batch(self, qs: np.ndarray, vs: np.ndarray, full: bool = True) -> DynamicsTerms:
-        """:meth:`dynamics_terms` at many states, stacked along a leading axis."""
-        terms = [self.dynamics_terms(q, v, full) for q, v in zip(qs, vs)]
-        stack = lambda name: None if getattr(terms[0], name) is None else np.array([getattr(t, name) for t in terms])  # noqa: E731
-        return DynamicsTerms(stack("M"), stack("C"), stack("g"), stack("x"), stack("J"), stack("Jdot"))
-
-    def forward_dynamics_rate(self, q, v, tau, qddot, tau_rate):
-        """Exact ``q⃛ = d/dt q̈`` given ``τ̇`` (including τ̇_ext), or None when the model has no analytic form."""
-        return None
+        q = np.asarray(q, dtype=float)
+        x, J, Jdot = self._map(q[None], None if v is None else np.asarray(v, dtype=float)[None], need_dot)
+        return x[0], J[0], (None if Jdot is None else Jdot[0])
 
     def kinematics_batch(self, qs: np.ndarray):
         """``(x, J)`` for many configurations at once: arrays (N, m) and (N, m, n)."""
-        kin = [self.kinematics(q) for q in qs]
-        return np.array([k[0] for k in kin]), np.array([k[1] for k in kin])
+        x, J, _ = self._map(np.asarray(qs, dtype=float), None, False)
+        return x, J
 
     def mass_matrix_batch(self, qs: np.ndarray) -> np.ndarray:
         """``M(q)`` for many configurations: array (N, n, n)."""
-        return np.array([self.mass_matrix(q) for q in qs])
+        return np.asarray(self.dynamics.terms(np.asarray(qs, dtype=float), None, frozenset("M"))[0])
+
+    def dynamics_terms_batch(self, qs: np.ndarray, vs: np.ndarray, full: bool = True) -> DynamicsTerms:
+        """All terms of the impedance law at many states (one backend pass); ``full=False``: only g, x, J."""
+        qs, vs = np.asarray(qs, dtype=float), np.asarray(vs, dtype=float)
+        joint = self.task_map.space == "joint"
+        need = {"g"} | ({"M", "C"} if full else set()) | (set() if joint else {"frame_dot" if full else "frame"})
+        M, C, g, frame = self.dynamics.terms(qs, vs, frozenset(need))
+        x, J, Jdot = self.task_map.map(qs, vs, frame, full)
+        return DynamicsTerms(M, C, g, x, J, Jdot)
+
+    def dynamics_terms(self, q: np.ndarray, v: np.ndarray, full: bool = True) -> DynamicsTerms:
+        """All terms of the impedance law at one state (``full=False``: only ``g``, ``x`` and ``J``)."""
+        t = self.dynamics_terms_batch(np.asarray(q, dtype=float)[None], np.asarray(v, dtype=float)[None], full)
+        first = lambda a: None if a is None else a[0]  # noqa: E731
+        return DynamicsTerms(first(t.M), first(t.C), t.g[0], t.x[0], t.J[0], first(t.Jdot))
 
     def task_position(self, q: np.ndarray) -> np.ndarray:
         """Task coordinates ``x = f(q)``."""
@@ -162,49 +197,47 @@ class RobotModel:
         """``J̇(q, q̇)`` of (15)."""
         return self.kinematics(q, v, need_dot=True)[2]
 
-    @property
-    def task_dim(self) -> int:
-        return self.n
-
     def task_error(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
-        """``e_x = x − x_d`` (20), with angular coordinates wrapped to (−π, π]."""
-        e = np.asarray(x, dtype=float) - np.asarray(xd, dtype=float)
-        if self.angular and self.task == "cartesian":
-            idx = list(self.angular)
-            e[..., idx] = np.remainder(e[..., idx] + math.pi, 2 * math.pi) - math.pi
-        return e
-
-    def dynamics_terms(self, q: np.ndarray, v: np.ndarray, full: bool = True) -> DynamicsTerms:
-        """All terms of the impedance law at one state.
-
-        With ``full=False`` only ``g``, ``x`` and ``J`` are computed (enough for
-        a constant target).
-        """
-        x, J, Jdot = self.kinematics(q, v, need_dot=full)
-        if not full:
-            return DynamicsTerms(None, None, self.gravity(q), x, J, None)
-        return DynamicsTerms(self.mass_matrix(q), self.coriolis_matrix(q, v), self.gravity(q), x, J, Jdot)
+        """``e_x = x − x_d`` (20), with angular task coordinates wrapped to (−π, π]."""
+        return self.task_map.task_error(x, xd)
 
     def task_inertia(self, q: np.ndarray) -> np.ndarray:
-        """``Λ = J⁻ᵀ M J⁻¹`` of (18)."""
+        """``Λ = J⁻ᵀ M J⁻¹`` of (18), by solves."""
         J = self.task_jacobian(q)
-        Jinv = np.linalg.inv(J)
-        return Jinv.T @ self.mass_matrix(q) @ Jinv
+        A = solve_jacobian(J, self.mass_matrix(q), transpose=True)          # J⁻ᵀ M
+        return solve_jacobian(J, A.T, transpose=True).T                     # (J⁻ᵀ (J⁻ᵀ M)ᵀ)ᵀ = J⁻ᵀ M J⁻¹
 
     def task_coriolis(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """``μ = J⁻ᵀ (C − M J⁻¹ J̇) J⁻¹`` of (18)."""
+        """``μ = J⁻ᵀ (C − M J⁻¹ J̇) J⁻¹`` of (18), by solves."""
         _, J, Jdot = self.kinematics(q, v, need_dot=True)
-        Jinv = np.linalg.inv(J)
         M = self.mass_matrix(q)
-        return Jinv.T @ (self.coriolis_matrix(q, v) - M @ Jinv @ Jdot) @ Jinv
+        inner = self.coriolis_matrix(q, v) - M @ solve_jacobian(J, Jdot)
+        A = solve_jacobian(J, inner, transpose=True)                         # J⁻ᵀ (C − M J⁻¹ J̇)
+        return solve_jacobian(J, A.T, transpose=True).T
+
+    def jacobian_lipschitz(self) -> np.ndarray | None:
+        """L with ``‖ΔJ_{:,k}‖₂ ≤ Σ_r L_kr |Δq_r|`` over every configuration, or None (no rigorous bound)."""
+        return self.task_map.jacobian_lipschitz(self.dynamics)
 
     def describe(self) -> dict:
         """Plain description for reports and certificates."""
-        return {"model": self.name, "n": self.n, "task": self.task,
-                "stiffness": self.K.tolist(), "motor_inertia": self.B.tolist()}
+        d = {"model": self.name, "n": self.n, "task": self.task, "stiffness": self.K.tolist(),
+             "motor_inertia": self.B.tolist()}
+        d.update(self.dynamics.describe())
+        return d
 
 
-class SingleJoint(RobotModel):
+#: the name the rest of flexcert (and its users) know the plant by
+RobotModel = FlexiblePlant
+
+
+def _task_for(space: str, n: int, cartesian):
+    if space not in ("joint", "cartesian"):
+        raise InputError("task", f"expected 'joint' or 'cartesian', got {space!r}")
+    return JointTask(n) if space == "joint" else cartesian()
+
+
+class SingleJoint(FlexiblePlant):
     """The paper's single flexible joint with a pendulum load (§VI).
 
     ``M = m``, ``C = 0``, ``g(q) = mgl sin q`` (q = 0 hangs down).
@@ -219,38 +252,20 @@ class SingleJoint(RobotModel):
         k and b of the joint.
     """
 
-    name = "single-joint"
-
     def __init__(self, link_inertia: float, gravity_moment: float, stiffness, motor_inertia, task: str = "joint"):
         if task != "joint":
             raise InputError("task", "single-joint supports only 'joint'")
-        super().__init__(1, np.atleast_1d(stiffness), np.atleast_1d(motor_inertia), task)
-        self.m = float(_positive_vector([link_inertia], 1, "link_inertia")[0])
+        m = float(_positive_vector([link_inertia], 1, "link_inertia")[0])
         mgl = float(gravity_moment)
         if not math.isfinite(mgl) or mgl < 0:
             raise InputError("gravity_moment", "expected a finite number >= 0")
-        self.mgl = mgl
-        self._M = np.array([[self.m]])
-
-    def mass_matrix(self, q):
-        return self._M
-
-    def coriolis_matrix(self, q, v):
-        return np.zeros((1, 1))
-
-    def gravity(self, q):
-        return np.array([self.mgl * math.sin(q[0])])
-
-    def forward_dynamics(self, q, v, tau):
-        return np.array([(tau[0] - self.mgl * math.sin(q[0])) / self.m])
-
-    def describe(self):
-        d = super().describe()
-        d.update(link_inertia=self.m, gravity_moment=self.mgl)
-        return d
+        super().__init__(SingleJointDynamics(m, mgl), JointTask(1), np.atleast_1d(stiffness),
+                         np.atleast_1d(motor_inertia), _freeze=False)
+        self.m, self.mgl = m, mgl
+        self._frozen = True
 
 
-class PlanarChain(RobotModel):
+class PlanarChain(FlexiblePlant):
     """Planar serial chain of revolute joints with point masses at the link ends.
 
     Moves in the vertical (x, y) plane with gravity along −y. The Cartesian
@@ -274,83 +289,15 @@ class PlanarChain(RobotModel):
         n = lengths.size
         if n not in (2, 3):
             raise InputError("lengths", f"expected 2 or 3 link lengths, got {n}")
-        super().__init__(n, stiffness, motor_inertia, task)
-        self.lengths = _positive_vector(lengths, n, "lengths")
-        self.masses = _positive_vector(masses, n, "masses")
+        lengths = _positive_vector(lengths, n, "lengths")
+        masses = _positive_vector(masses, n, "masses")
         if not math.isfinite(gravity) or gravity < 0:
             raise InputError("gravity", "expected a finite number >= 0")
-        self.g0 = float(gravity)
-        self.name = f"planar-{n}r"
-        if task == "cartesian" and n == 3:
-            self.angular = (2,)
-        elif task == "cartesian":
-            self.angular = ()
-        idx = np.arange(n)
-        # mask[i, k, j] = 1 if k <= j <= i : link j contributes to column k of mass i's Jacobian
-        self._mask = ((idx[None, :, None] <= idx[None, None, :]) & (idx[None, None, :] <= idx[:, None, None])).astype(float)
-        # after[r, j] = 1 if r <= j : angle phi_j depends on q_r
-        self._after = (idx[:, None] <= idx[None, :]).astype(float)
-
-    def _point_jacobians(self, q):
-        phi = np.cumsum(q)
-        c, s = np.cos(phi), np.sin(phi)
-        U = self.lengths[:, None] * np.stack([-s, c], axis=1)          # (n, 2) d p / d phi_j
-        W = self.lengths[:, None] * np.stack([-c, -s], axis=1)         # (n, 2) d U / d phi_j
-        Jp = np.einsum("ikj,jd->idk", self._mask, U)                   # (n, 2, n)
-        return phi, c, s, Jp, W
-
-    def _point_jacobian_derivatives(self, W):
-        # dJp[i, d, k, r] = d Jp[i, d, k] / d q_r = sum_j mask[i,k,j] after[r,j] W[j,d]
-        return np.einsum("ikj,rj,jd->idkr", self._mask, self._after, W)
-
-    def mass_matrix(self, q):
-        _, _, _, Jp, _ = self._point_jacobians(np.asarray(q, dtype=float))
-        return np.einsum("i,idk,idl->kl", self.masses, Jp, Jp)
-
-    def coriolis_matrix(self, q, v):
-        _, _, _, Jp, W = self._point_jacobians(np.asarray(q, dtype=float))
-        dJp = self._point_jacobian_derivatives(W)
-        dM = np.einsum("i,idkr,idl->klr", self.masses, dJp, Jp)
-        dM = dM + dM.transpose(1, 0, 2)                                  # dM[k, l, r] = d M_kl / d q_r
-        # Christoffel symbols of the first kind: C_kl = sum_r 1/2 (dM_kl/dq_r + dM_kr/dq_l - dM_lr/dq_k) v_r
-        gam = 0.5 * (dM + dM.transpose(0, 2, 1) - dM.transpose(2, 0, 1))       # [k,l,r]: dM[k,l,r] + dM[k,r,l] - dM[l,r,k]
-        return np.einsum("klr,r->kl", gam, v)
-
-    def gravity(self, q):
-        _, _, _, Jp, _ = self._point_jacobians(np.asarray(q, dtype=float))
-        return self.g0 * np.einsum("i,ik->k", self.masses, Jp[:, 1, :])
-
-    def _cartesian_kinematics(self, q, v, need_dot):
-        q = np.asarray(q, dtype=float)
-        phi, c, s, Jp, W = self._point_jacobians(q)
-        p = np.array([np.sum(self.lengths * c), np.sum(self.lengths * s)])
-        J = Jp[-1]
-        Jdot = None
-        if need_dot:
-            dJp = self._point_jacobian_derivatives(W)[-1]              # (2, n, n)
-            Jdot = dJp @ v
-        if self.n == 3:
-            x = np.array([p[0], p[1], phi[-1]])
-            J = np.vstack([J, np.ones(3)])
-            if need_dot:
-                Jdot = np.vstack([Jdot, np.zeros(3)])
-            return x, J, Jdot
-        return p, J, Jdot
-
-    def dynamics_terms(self, q, v, full=True):
-        q = np.asarray(q, dtype=float)
-        phi, c, s, Jp, W = self._point_jacobians(q)
-        g = self.g0 * np.einsum("i,ik->k", self.masses, Jp[:, 1, :])
-        x, J, Jdot = self.kinematics(q, v, need_dot=full)
-        if not full:
-            return DynamicsTerms(None, None, g, x, J, None)
-        M = np.einsum("i,idk,idl->kl", self.masses, Jp, Jp)
-        return DynamicsTerms(M, self.coriolis_matrix(q, v), g, x, J, Jdot)
-
-    def describe(self):
-        d = super().describe()
-        d.update(lengths=self.lengths.tolist(), masses=self.masses.tolist(), gravity=self.g0)
-        return d
+        cartesian = (lambda: PositionTask(2)) if n == 2 else PlanarPoseTask
+        super().__init__(PlanarChainDynamics(lengths, masses, gravity), _task_for(task, n, cartesian), stiffness,
+                         motor_inertia, _freeze=False)
+        self.lengths, self.masses, self.g0 = lengths, masses, float(gravity)
+        self._frozen = True
 
 
 def planar_2r(lengths=(0.5, 0.4), masses=(3.0, 2.0), stiffness=(8000.0, 5000.0),
@@ -363,44 +310,6 @@ def planar_3r(lengths=(0.5, 0.4, 0.15), masses=(3.0, 2.0, 1.0), stiffness=(8000.
               motor_inertia=(0.4, 0.3, 0.2), task="joint", gravity=STANDARD_GRAVITY) -> PlanarChain:
     """A planar three-link arm (task: position and orientation of the last link)."""
     return PlanarChain(lengths, masses, stiffness, motor_inertia, task, gravity)
-
-
-def euler_zyx_rate_matrix(angles: np.ndarray) -> np.ndarray:
-    """``T(α, β)`` with ``ω = T [α̇, β̇, γ̇]`` for ``R = Rz(α) Ry(β) Rx(γ)``.
-
-    Singular where ``cos β = 0`` (the Euler-angle singularity).
-    """
-    a, b = angles[0], angles[1]
-    ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
-    return np.array([[0.0, -sa, ca * cb], [0.0, ca, sa * cb], [1.0, 0.0, -sb]])
-
-
-def _euler_zyx_rate_matrix_inverse(angles):
-    """Closed-form ``T⁻¹`` (valid for ``cos β ≠ 0``)."""
-    a, b = angles[0], angles[1]
-    ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
-    return np.array([[ca * sb / cb, sa * sb / cb, 1.0], [-sa, ca, 0.0], [ca / cb, sa / cb, 0.0]])
-
-
-def _euler_zyx_rate_matrix_dot(angles, rates):
-    a, b = angles[0], angles[1]
-    ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
-    dTa = np.array([[0.0, -ca, -sa * cb], [0.0, -sa, ca * cb], [0.0, 0.0, 0.0]])
-    dTb = np.array([[0.0, 0.0, -ca * sb], [0.0, 0.0, -sa * sb], [0.0, 0.0, -cb]])
-    return dTa * rates[0] + dTb * rates[1]
-
-
-def _euler_zyx_batch(Rs: np.ndarray):
-    """ZYX angles (α, β, γ) of rotation matrices (N, 3, 3), ``R = Rz(α)Ry(β)Rx(γ)``, and ``T⁻¹`` at each."""
-    beta = -np.arcsin(np.clip(Rs[:, 2, 0], -1.0, 1.0))
-    alpha = np.arctan2(Rs[:, 1, 0], Rs[:, 0, 0])
-    gamma = np.arctan2(Rs[:, 2, 1], Rs[:, 2, 2])
-    ca, sa, cb, sb = np.cos(alpha), np.sin(alpha), np.cos(beta), np.sin(beta)
-    Tinv = np.zeros((Rs.shape[0], 3, 3))
-    Tinv[:, 0, 0], Tinv[:, 0, 1], Tinv[:, 0, 2] = ca * sb / cb, sa * sb / cb, 1.0
-    Tinv[:, 1, 0], Tinv[:, 1, 1] = -sa, ca
-    Tinv[:, 2, 0], Tinv[:, 2, 1] = ca / cb, sa / cb
-    return np.stack([alpha, beta, gamma], axis=1), Tinv
 
 
 def builtin_urdf(name: str = "ur5") -> Path:
@@ -446,7 +355,7 @@ def load_urdf(urdf) -> UrdfModel:
     return UrdfModel(model, path)
 
 
-class UrdfRobot(RobotModel):
+class UrdfRobot(FlexiblePlant):
     """A serial URDF robot through Pinocchio.
 
     The Cartesian task at frame ``tip`` is position plus ZYX Euler angles
@@ -465,168 +374,23 @@ class UrdfRobot(RobotModel):
     """
 
     def __init__(self, urdf, stiffness, motor_inertia, task: str = "joint", tip: str | None = None):
-        import pinocchio as pin
-
-        self._pin = pin
         loaded = urdf if isinstance(urdf, UrdfModel) else load_urdf(urdf)
         model, path = loaded.model, loaded.path
-        self.model = model
-        self.data = model.createData()
-        self._lower = np.tril_indices(model.nv, -1)
-        self.urdf_path = path
-        super().__init__(model.nv, stiffness, motor_inertia, task)
-        self.name = f"urdf:{path.name}"
-        self.tip = tip
-        self._frame = None
+        frame = None
         if task == "cartesian":
             if not tip:
                 raise InputError("tip", "a Cartesian task needs the name of the tip frame")
             if not model.existFrame(tip):
                 names = ", ".join(f.name for f in model.frames if f.name != "universe")
                 raise InputError("tip", f"frame {tip!r} not in the URDF (frames: {names})")
-            if self.n == 6:
-                self.angular = (3, 4, 5)
-            elif self.n == 3:
-                self.angular = ()
-            else:
-                raise InputError("task", f"a Cartesian task needs 3 or 6 joints (m = n), the URDF has {self.n}")
-            self._frame = model.getFrameId(tip)
-
-    def mass_matrix(self, q):
-        M = self._pin.crba(self.model, self.data, np.asarray(q, dtype=float)).copy()
-        M[self._lower] = M.T[self._lower]  # crba fills the upper triangle
-        return M
-
-    def coriolis_matrix(self, q, v):
-        return self._pin.computeCoriolisMatrix(self.model, self.data, np.asarray(q, dtype=float), np.asarray(v, dtype=float)).copy()
-
-    def gravity(self, q):
-        return self._pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, dtype=float)).copy()
-
-    def forward_dynamics(self, q, v, tau):
-        return self._pin.aba(self.model, self.data, np.asarray(q, dtype=float), np.asarray(v, dtype=float),
-                             np.asarray(tau, dtype=float)).copy()
-
-    def _cartesian_kinematics(self, q, v, need_dot):
-        pin = self._pin
-        q = np.asarray(q, dtype=float)
-        if need_dot:  # also computes the joint Jacobians and the forward kinematics
-            pin.computeJointJacobiansTimeVariation(self.model, self.data, q, np.asarray(v, dtype=float))
-        else:
-            pin.computeJointJacobians(self.model, self.data, q)
-        pin.updateFramePlacement(self.model, self.data, self._frame)
-        frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        Jw = pin.getFrameJacobian(self.model, self.data, self._frame, frame)
-        oMf = self.data.oMf[self._frame]
-        p = oMf.translation.copy()
-        Jwdot = pin.getFrameJacobianTimeVariation(self.model, self.data, self._frame, frame) if need_dot else None
-        if self.n == 3:
-            return p, Jw[:3].copy(), (Jwdot[:3].copy() if need_dot else None)
-        angles = pin.rpy.matrixToRpy(oMf.rotation)[::-1].copy()        # (α, β, γ) for Rz Ry Rx
-        Tinv = _euler_zyx_rate_matrix_inverse(angles)
-        J = Jw.copy()
-        J[3:] = Tinv @ Jw[3:]
-        Jdot = None
-        if need_dot:
-            rates = J[3:] @ v
-            Tdot = _euler_zyx_rate_matrix_dot(angles, rates)
-            Jdot = Jwdot.copy()
-            Jdot[3:] = Tinv @ (Jwdot[3:] - Tdot @ J[3:])
-        return np.concatenate([p, angles]), J, Jdot
-
-    def kinematics_batch(self, qs):
-        """Vectorised over configurations: the Pinocchio calls in a loop, the Euler conversion in numpy."""
-        if self.task == "joint":
-            return super().kinematics_batch(qs)
-        pin, model, data, fid = self._pin, self.model, self.data, self._frame
-        N = qs.shape[0]
-        Jw = np.empty((N, 6, self.n))
-        Rs = np.empty((N, 3, 3))
-        p = np.empty((N, 3))
-        frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        for i, q in enumerate(qs):
-            pin.computeJointJacobians(model, data, q)
-            pin.updateFramePlacement(model, data, fid)
-            Jw[i] = pin.getFrameJacobian(model, data, fid, frame)
-            oMf = data.oMf[fid]
-            Rs[i] = oMf.rotation
-            p[i] = oMf.translation
-        if self.n == 3:
-            return p, Jw[:, :3].copy()
-        angles, Tinv = _euler_zyx_batch(Rs)
-        J = Jw.copy()
-        J[:, 3:] = Tinv @ Jw[:, 3:]
-        return np.concatenate([p, angles], axis=1), J
-
-    def forward_dynamics_rate(self, q, v, tau, qddot, tau_rate):
-        """``q⃛ = ∂q̈/∂q q̇ + ∂q̈/∂q̇ q̈ + M⁻¹ τ̇`` from Pinocchio's analytic ABA derivatives."""
-        pin = self._pin
-        pin.computeABADerivatives(self.model, self.data, np.asarray(q, float), np.asarray(v, float), np.asarray(tau, float))
-        return self.data.ddq_dq @ v + self.data.ddq_dv @ qddot + self.data.Minv @ tau_rate
-
-    def dynamics_terms_batch(self, qs, vs, full=True):
-        """Pinocchio at each state into preallocated arrays, then the Euler conversion vectorised."""
-        if self.task == "joint":
-            return super().dynamics_terms_batch(qs, vs, full)
-        pin, model, data, fid = self._pin, self.model, self.data, self._frame
-        P, n = qs.shape[0], self.n
-        frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        Jw, Rs, p, g = np.empty((P, 6, n)), np.empty((P, 3, 3)), np.empty((P, 3)), np.empty((P, n))
-        M = C = Jwd = None
-        if full:
-            M, C, Jwd = np.empty((P, n, n)), np.empty((P, n, n)), np.empty((P, 6, n))
-        for i in range(P):
-            q = qs[i]
-            if full:
-                pin.computeJointJacobiansTimeVariation(model, data, q, vs[i])
-            else:
-                pin.computeJointJacobians(model, data, q)
-            pin.updateFramePlacement(model, data, fid)
-            Jw[i] = pin.getFrameJacobian(model, data, fid, frame)
-            oMf = data.oMf[fid]
-            Rs[i], p[i] = oMf.rotation, oMf.translation
-            g[i] = pin.computeGeneralizedGravity(model, data, q)
-            if full:
-                Jwd[i] = pin.getFrameJacobianTimeVariation(model, data, fid, frame)
-                M[i] = pin.crba(model, data, q)
-                C[i] = pin.computeCoriolisMatrix(model, data, q, vs[i])
-        if full:
-            iu = np.triu_indices(n, 1)
-            M[:, iu[1], iu[0]] = M[:, iu[0], iu[1]]
-        if n == 3:
-            return DynamicsTerms(M, C, g, p, Jw[:, :3].copy(), None if Jwd is None else Jwd[:, :3].copy())
-        angles, Tinv = _euler_zyx_batch(Rs)
-        ca, sa, cb, sb = np.cos(angles[:, 0]), np.sin(angles[:, 0]), np.cos(angles[:, 1]), np.sin(angles[:, 1])
-        J = Jw.copy()
-        J[:, 3:] = Tinv @ Jw[:, 3:]
-        Jdot = None
-        if full:
-            rates = np.einsum("pij,pj->pi", J[:, 3:], vs)
-            ra, rb = rates[:, 0], rates[:, 1]
-            Tdot = np.zeros((P, 3, 3))   # ∂T/∂α α̇ + ∂T/∂β β̇, see _euler_zyx_rate_matrix_dot
-            Tdot[:, 0, 1] = -ca * ra
-            Tdot[:, 0, 2] = -sa * cb * ra - ca * sb * rb
-            Tdot[:, 1, 1] = -sa * ra
-            Tdot[:, 1, 2] = ca * cb * ra - sa * sb * rb
-            Tdot[:, 2, 2] = -cb * rb
-            Jdot = Jwd.copy()
-            Jdot[:, 3:] = Tinv @ (Jwd[:, 3:] - Tdot @ J[:, 3:])
-        return DynamicsTerms(M, C, g, np.concatenate([p, angles], axis=1), J, Jdot)
-
-    def mass_matrix_batch(self, qs):
-        M = np.empty((qs.shape[0], self.n, self.n))
-        for i, q in enumerate(qs):
-            M[i] = self._pin.crba(self.model, self.data, q)
-        iu = np.triu_indices(self.n, 1)
-        M[:, iu[1], iu[0]] = M[:, iu[0], iu[1]]
-        return M
-
-    def dynamics_terms(self, q, v, full=True):
-        x, J, Jdot = self.kinematics(q, v, need_dot=full)
-        g = self.gravity(q)
-        if not full:
-            return DynamicsTerms(None, None, g, x, J, None)
-        return DynamicsTerms(self.mass_matrix(q), self.coriolis_matrix(q, v), g, x, J, Jdot)
+            if model.nv not in (3, 6):
+                raise InputError("task", f"a Cartesian task needs 3 or 6 joints (m = n), the URDF has {model.nv}")
+            frame = model.getFrameId(tip)
+        cartesian = ZyxPoseTask if model.nv == 6 else (lambda: PositionTask(3))
+        dynamics = PinocchioDynamics(model, frame, name=f"urdf:{path.name}")
+        super().__init__(dynamics, _task_for(task, model.nv, cartesian), stiffness, motor_inertia, _freeze=False)
+        self.model, self.data, self.urdf_path, self.tip = model, dynamics.data, path, tip
+        self._frozen = True
 
     def describe(self):
         d = super().describe()

@@ -25,6 +25,7 @@ from .control import (
 from .errors import InputError
 from .gains import GainSet
 from .robots import RobotModel
+from .task import solve_jacobian
 from .scenarios import Scenario
 
 __all__ = ["CONTROLLERS", "SimResult", "simulate", "simulate_ideal", "initial_state"]
@@ -337,11 +338,10 @@ def _post_process(robot, gains, scenario, controller, times, Y) -> SimResult:
             e = robot.task_error(x, xd[0])
             edot = J @ v[k] - xd[1]
             tau_ext, F = external_torque(robot, force, t, q[k], v[k])
-            Jinv = np.linalg.inv(J)
-            Lam = Jinv.T @ robot.mass_matrix(q[k]) @ Jinv
+            joint_rate = solve_jacobian(J, edot)          # ½ ėᵀΛė = ½ (J⁻¹ė)ᵀ M (J⁻¹ė)
             arrays["x"][k], arrays["x_d"][k], arrays["e"][k], arrays["e_dot"][k] = x, xd[0], e, edot
             arrays["tau_ext"][k], arrays["F_ext"][k] = tau_ext, F
-            kin[k] = 0.5 * edot @ Lam @ edot
+            kin[k] = 0.5 * joint_rate @ robot.mass_matrix(q[k]) @ joint_rate
             pot[k] = 0.5 * e @ gains.Kd @ e
             env[k] = force.energy(x) if hasattr(force, "energy") else 0.0
             power[k] = edot @ F

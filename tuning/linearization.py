@@ -18,7 +18,6 @@ impedance is too fast for the torque loop.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,16 +28,8 @@ __all__ = ["gravity_jacobian", "linearized_closed_loop", "SPLimit", "sp_stabilit
 
 
 def gravity_jacobian(robot: RobotModel, q: np.ndarray) -> np.ndarray:
-    """``G = ∂g/∂q``: analytic for the single joint, Pinocchio's derivatives for URDF, else central differences."""
-    q = np.asarray(q, dtype=float)
-    if hasattr(robot, "mgl"):
-        return np.array([[robot.mgl * math.cos(q[0])]])
-    if hasattr(robot, "model"):
-        import pinocchio as pin
-
-        return np.array(pin.computeGeneralizedGravityDerivatives(robot.model, robot.data, q))
-    h = 1e-6
-    return np.column_stack([(robot.gravity(q + h * e) - robot.gravity(q - h * e)) / (2 * h) for e in np.eye(robot.n)])
+    """``G = ∂g/∂q`` from the robot's dynamics backend (analytic, Pinocchio's derivatives, or differences)."""
+    return np.asarray(robot.dynamics.gravity_jacobian(np.asarray(q, dtype=float)), dtype=float)
 
 
 def linearized_closed_loop(robot: RobotModel, gains: GainSet, controller: str, q_eq) -> np.ndarray:

@@ -130,7 +130,7 @@ def _region_conditions(robot, samples: RegionSamples, sigma_floor: float, chart_
     conds.append(Condition("task_inertia_bounded", lam1 if ok else 0.0, 0.0,
                            f"0 < λ₁ ≤ eig Λ(q) ≤ λ₂ < ∞ at the samples: λ₁ = {lam1:.6g}, λ₂ = {lam2:.6g}",
                            violation=f"Λ(q) unbounded at a sample (J singular): λ₁ = {lam1:.6g}, λ₂ = {lam2:.6g}"))
-    if robot.task == "cartesian" and len(getattr(robot, "angular", ())) == 3:
+    if robot.task_map.chart is not None:      # a task chart with its own singularity (ZYX Euler angles)
         j = int(np.argmin(samples.chart_margin))
         qj = np.round(samples.q[j], 6).tolist()
         conds.append(Condition("euler_chart_nonsingular", float(samples.chart_margin[j]), chart_floor,

@@ -29,23 +29,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flexcert.sim import PlanarChain, RobotModel
+from flexcert.sim import RobotModel
 
 __all__ = ["CoverageResult", "jacobian_lipschitz_matrix", "cover_box"]
 
 
 def jacobian_lipschitz_matrix(robot: RobotModel) -> np.ndarray | None:
-    """Matrix L (n, n) with ``‖ΔJ_{:,k}‖₂ ≤ Σ_r L_kr |Δq_r|``, or None when no rigorous bound is known."""
-    if robot.task == "joint":
-        return np.zeros((robot.n, robot.n))
-    if isinstance(robot, PlanarChain):
-        n, lengths = robot.n, robot.lengths
-        L = np.zeros((n, n))
-        for k in range(n):
-            for r in range(n):
-                L[k, r] = float(np.sum(lengths[max(k, r):]))
-        return L
-    return None
+    """Matrix L (n, n) with ``‖ΔJ_{:,k}‖₂ ≤ Σ_r L_kr |Δq_r|``, or None when no rigorous bound is known.
+
+    The task and the dynamics backend say it (:meth:`Task.jacobian_lipschitz`): zero for a
+    joint-space task, the chain geometry for a planar chain, None where no bound is implemented.
+    """
+    return robot.jacobian_lipschitz()
 
 
 @dataclass

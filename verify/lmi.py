@@ -96,8 +96,8 @@ def N_matrix(Dd: np.ndarray, J: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """
     n = Dd.shape[0]
     E1 = np.vstack([np.eye(n), np.zeros((n, n))])
-    Jinv = np.linalg.inv(J)
-    return np.block([[Dd, -0.5 * Jinv.T @ E1.T], [-0.5 * E1 @ Jinv, 0.5 * Q]])
+    upper = -0.5 * np.linalg.solve(J.T, E1.T)          # −½ J⁻ᵀ E₁ᵀ, by a solve
+    return np.block([[Dd, upper], [upper.T, 0.5 * Q]])
 
 
 def sample_margins(S: np.ndarray, Q: np.ndarray) -> np.ndarray:

@@ -116,12 +116,6 @@ class RegionSamples:
                              self.lam_max, self.chart_margin[keep], self.evaluations, dict(self.extra))
 
 
-def _chart_margin(robot, x):
-    if robot.task == "cartesian" and len(getattr(robot, "angular", ())) == 3:
-        return np.abs(np.cos(x[..., 4]))
-    return np.ones(x.shape[:-1])
-
-
 def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: int = 4096,
                      progress=None) -> RegionSamples:
     """J, σ_min(J), Λ bounds and ``S = 2JᵀD_dJ`` at every sample of the region, in chunks.
@@ -158,7 +152,7 @@ def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: i
             ev = np.linalg.eigvalsh(0.5 * (G + np.swapaxes(G, 1, 2)))
             out["lam_min"][sl] = np.where(ev[:, -1] > 0, 1.0 / ev[:, -1], np.inf)
             out["lam_max"][sl] = np.where(ev[:, 0] > 0, 1.0 / ev[:, 0], np.inf)
-        out["chart"][sl] = _chart_margin(robot, xs)
+        out["chart"][sl] = robot.task_map.chart_margin(xs)
         done += N
         if progress:
             progress("region", done, total)

@@ -1,0 +1,182 @@
+"""Task coordinates of the impedance law (21): the :class:`Task` protocol.
+
+A task turns the dynamics backend's frame kinematics into ``x = f(q)``, the
+task Jacobian ``J`` of (14) and ``J̇`` of (15), batched over configurations; it
+wraps angle errors and says how far a configuration is from the singularity of
+its chart. Every use of ``J⁻¹`` goes through :func:`solve_jacobian` (a solve,
+never an inverse).
+
+Implementations: :class:`JointTask` (``x = q``), :class:`PositionTask` (the
+frame's position), :class:`PlanarPoseTask` (planar position and angle) and
+:class:`ZyxPoseTask` (position and ZYX Euler angles, analytic Jacobian).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = ["Task", "JointTask", "PositionTask", "PlanarPoseTask", "ZyxPoseTask", "solve_jacobian",
+           "euler_zyx_rate_matrix", "euler_zyx_from_rotation"]
+
+
+@runtime_checkable
+class Task(Protocol):
+    """Task coordinates: ``space`` is ``joint`` or ``cartesian``; ``m`` coordinates, ``angular`` of them angles."""
+
+    space: str
+    m: int
+    angular: tuple
+    chart: str | None
+
+    def map(self, qs: np.ndarray, vs: np.ndarray | None, frame, need_dot: bool = False):
+        """``(x, J, J̇)`` batched: (N, m), (N, m, n), (N, m, n) or None (J̇ along ``vs``)."""
+
+    def task_error(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+        """``e_x = x − x_d`` (20), angles wrapped to (−π, π]."""
+
+    def chart_margin(self, x: np.ndarray) -> np.ndarray:
+        """Distance to the chart's singularity (1 when it has none), (N,)."""
+
+    def jacobian_lipschitz(self, dynamics) -> np.ndarray | None:
+        """L (n, n) with ``‖ΔJ_{:,k}‖₂ ≤ Σ_r L_kr |Δq_r|``, or None when no rigorous bound is known."""
+
+
+def solve_jacobian(J: np.ndarray, b: np.ndarray, transpose: bool = False) -> np.ndarray:
+    """``J⁻¹ b`` (or ``J⁻ᵀ b``), batched over a leading axis: a linear solve, never an inverse."""
+    A = np.swapaxes(J, -1, -2) if transpose else J
+    return np.linalg.solve(A, b)
+
+
+def _wrap(e: np.ndarray, idx) -> np.ndarray:
+    e = np.array(e, dtype=float)
+    if idx:
+        cols = list(idx)
+        e[..., cols] = np.remainder(e[..., cols] + math.pi, 2 * math.pi) - math.pi
+    return e
+
+
+class _TaskBase:
+    chart = None
+    angular: tuple = ()
+
+    def task_error(self, x, xd):
+        return _wrap(np.asarray(x, dtype=float) - np.asarray(xd, dtype=float), self.angular if self.wraps else ())
+
+    wraps = True
+
+    def chart_margin(self, x):
+        return np.ones(np.shape(x)[:-1])
+
+
+class JointTask(_TaskBase):
+    """``x = q``, ``J = I``: the joint-space impedance (its certificate can be global). Angle errors are not wrapped."""
+
+    space = "joint"
+    wraps = False
+
+    def __init__(self, n: int):
+        self.n = self.m = int(n)
+        self.angular = tuple(range(self.n))
+
+    def map(self, qs, vs, frame, need_dot=False):
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        N = qs.shape[0]
+        J = np.broadcast_to(np.eye(self.n), (N, self.n, self.n)).copy()
+        return qs.copy(), J, (np.zeros((N, self.n, self.n)) if need_dot else None)
+
+    def jacobian_lipschitz(self, dynamics):
+        return np.zeros((self.n, self.n))
+
+
+class PositionTask(_TaskBase):
+    """The task frame's position (2 joints in the plane, 3 in space): ``x = p``, ``J = J_p``."""
+
+    space = "cartesian"
+
+    def __init__(self, dim: int):
+        self.m = int(dim)
+
+    def map(self, qs, vs, frame, need_dot=False):
+        d = self.m
+        return (frame.position[:, :d].copy(), frame.jacobian[:, :d].copy(),
+                None if not need_dot else frame.jacobian_dot[:, :d].copy())
+
+    def jacobian_lipschitz(self, dynamics):
+        return dynamics.position_jacobian_lipschitz()
+
+
+class PlanarPoseTask(_TaskBase):
+    """Planar position and the frame angle ``φ = Σq``: ``x = (p_x, p_y, φ)``; the angle row of J is constant."""
+
+    space = "cartesian"
+    m = 3
+    angular = (2,)
+
+    def map(self, qs, vs, frame, need_dot=False):
+        x = np.concatenate([frame.position, frame.angle[:, None]], axis=1)
+        return x, frame.jacobian.copy(), (None if not need_dot else frame.jacobian_dot.copy())
+
+    def jacobian_lipschitz(self, dynamics):
+        return dynamics.position_jacobian_lipschitz()    # the angle row (all ones) does not change
+
+
+def euler_zyx_rate_matrix(angles: np.ndarray) -> np.ndarray:
+    """``T(α, β)`` with ``ω = T [α̇, β̇, γ̇]`` for ``R = Rz(α) Ry(β) Rx(γ)``; singular where ``cos β = 0``."""
+    a, b = angles[0], angles[1]
+    ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
+    return np.array([[0.0, -sa, ca * cb], [0.0, ca, sa * cb], [1.0, 0.0, -sb]])
+
+
+def euler_zyx_from_rotation(Rs: np.ndarray):
+    """ZYX angles (α, β, γ) of rotation matrices (N, 3, 3), ``R = Rz(α)Ry(β)Rx(γ)``, and ``T⁻¹`` at each."""
+    beta = -np.arcsin(np.clip(Rs[:, 2, 0], -1.0, 1.0))
+    alpha = np.arctan2(Rs[:, 1, 0], Rs[:, 0, 0])
+    gamma = np.arctan2(Rs[:, 2, 1], Rs[:, 2, 2])
+    ca, sa, cb, sb = np.cos(alpha), np.sin(alpha), np.cos(beta), np.sin(beta)
+    Tinv = np.zeros((Rs.shape[0], 3, 3))
+    Tinv[:, 0, 0], Tinv[:, 0, 1], Tinv[:, 0, 2] = ca * sb / cb, sa * sb / cb, 1.0
+    Tinv[:, 1, 0], Tinv[:, 1, 1] = -sa, ca
+    Tinv[:, 2, 0], Tinv[:, 2, 1] = ca / cb, sa / cb
+    return np.stack([alpha, beta, gamma], axis=1), Tinv
+
+
+class ZyxPoseTask(_TaskBase):
+    """Position and ZYX Euler angles: ``x = (p, α, β, γ)``, analytic Jacobian ``J_a = diag(I, T⁻¹) J``.
+
+    ``J`` is the world-aligned frame Jacobian; the chart is singular where ``cos β = 0``.
+    """
+
+    space = "cartesian"
+    m = 6
+    angular = (3, 4, 5)
+    chart = "ZYX Euler angles"
+
+    def map(self, qs, vs, frame, need_dot=False):
+        angles, Tinv = euler_zyx_from_rotation(frame.rotation)
+        Jw = frame.jacobian
+        J = Jw.copy()
+        J[:, 3:] = Tinv @ Jw[:, 3:]
+        Jdot = None
+        if need_dot:
+            ca, sa = np.cos(angles[:, 0]), np.sin(angles[:, 0])
+            cb, sb = np.cos(angles[:, 1]), np.sin(angles[:, 1])
+            rates = np.einsum("pij,pj->pi", J[:, 3:], np.atleast_2d(vs))      # (α̇, β̇, γ̇)
+            ra, rb = rates[:, 0], rates[:, 1]
+            Tdot = np.zeros((J.shape[0], 3, 3))     # ∂T/∂α α̇ + ∂T/∂β β̇
+            Tdot[:, 0, 1] = -ca * ra
+            Tdot[:, 0, 2] = -sa * cb * ra - ca * sb * rb
+            Tdot[:, 1, 1] = -sa * ra
+            Tdot[:, 1, 2] = ca * cb * ra - sa * sb * rb
+            Tdot[:, 2, 2] = -cb * rb
+            Jdot = frame.jacobian_dot.copy()
+            Jdot[:, 3:] = Tinv @ (frame.jacobian_dot[:, 3:] - Tdot @ J[:, 3:])
+        return np.concatenate([frame.position, angles], axis=1), J, Jdot
+
+    def chart_margin(self, x):
+        return np.abs(np.cos(np.asarray(x)[..., 4]))
+
+    def jacobian_lipschitz(self, dynamics):
+        return None
