@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from datetime import datetime, timezone
@@ -81,12 +82,12 @@ def run_simulations(robot, gains, scenario, controllers, P=None, progress=None) 
         if progress:
             progress("simulate", k, len(controllers))
         res = sim.simulate(robot, gains, name, scenario)
-        res.metrics["cascade_residual"] = sim.cascade_residual(res, robot, gains).residual
         if P is None:
             P = default_lyapunov_matrix(robot, gains, scenario.q0)
-        res.metrics["lyapunov_max_increase"] = sim.lyapunov_decrease(res, P).max_increase
-        res.metrics["passivity_max_violation"] = sim.passivity_balance(res, P).max_violation
-        out.append(res)
+        out.append(dataclasses.replace(res, metrics={
+            "cascade_residual": sim.cascade_residual(res, robot, gains).residual,
+            "lyapunov_max_increase": sim.lyapunov_decrease(res, P).max_increase,
+            "passivity_max_violation": sim.passivity_balance(res, P).max_violation}))
     return out
 
 

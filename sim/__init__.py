@@ -11,7 +11,10 @@ from .scenarios import (ConstantTarget, RestToRest, Sinusoid, NoForce, ConstantF
 from .control import (desired_torque, desired_torque_batch, external_torque, compensation, singular_perturbation_torque_control,
                       decoupling_torque_control, torque_loop_matrix, TorqueJet, desired_torque_jet,
                       desired_torque_jet_error)
-from .simulate import CONTROLLERS, SimResult, simulate, simulate_ideal, initial_state
+from .timing import Timing, zero_order_hold
+from .controllers import (Measurement, ControlOutput, Controller, Decoupling, SingularPerturbation, CONTROLLERS,
+                          make_controller)
+from .simulate import SimResult, simulate, simulate_ideal, initial_state, plant_rhs
 from .serialization import plain_data
 from .checks import (CascadeCheck, LyapunovCheck, PassivityCheck, ConvergenceCheck, predicted_torque_error,
                      cascade_residual, lyapunov_matrix, lyapunov_function, lyapunov_decrease, passivity_balance,
@@ -28,7 +31,9 @@ __all__ = [
     "Scenario",
     "desired_torque", "desired_torque_batch", "external_torque", "compensation", "singular_perturbation_torque_control",
     "decoupling_torque_control", "torque_loop_matrix", "TorqueJet", "desired_torque_jet", "desired_torque_jet_error",
-    "CONTROLLERS", "SimResult", "simulate", "simulate_ideal", "initial_state",
+    "Timing", "zero_order_hold",
+    "Measurement", "ControlOutput", "Controller", "Decoupling", "SingularPerturbation", "CONTROLLERS", "make_controller",
+    "SimResult", "simulate", "simulate_ideal", "initial_state", "plant_rhs",
     "CascadeCheck", "LyapunovCheck", "PassivityCheck", "ConvergenceCheck", "predicted_torque_error",
     "cascade_residual", "lyapunov_matrix", "lyapunov_function", "lyapunov_decrease", "passivity_balance",
     "convergence", "plain_data",

@@ -14,30 +14,22 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .control import (
-    compensation,
-    decoupling_torque_control,
-    desired_torque,
-    desired_torque_jet,
-    external_torque,
-    singular_perturbation_torque_control,
-)
+from .control import desired_torque, desired_torque_jet, external_torque
+from .controllers import Measurement, make_controller
 from .errors import InputError
 from .gains import GainSet
 from .robots import RobotModel
 from .task import solve_jacobian
 from .scenarios import Scenario
 
-__all__ = ["CONTROLLERS", "SimResult", "simulate", "simulate_ideal", "initial_state"]
-
-CONTROLLERS = ("decoupling", "singular-perturbation")
+__all__ = ["CONTROLLERS", "SimResult", "simulate", "simulate_ideal", "initial_state", "plant_rhs"]
 
 _SERIES = ("t", "q", "q_dot", "theta", "theta_dot", "tau", "tau_d", "tau_d_dot", "z", "z_dot", "x", "x_d",
            "e", "e_dot", "tau_ext", "F_ext", "power", "supplied_energy", "kinetic_energy", "potential_energy",
            "environment_energy")
 
 
-@dataclass
+@dataclass(frozen=True)
 class SimResult:
     """Result of :func:`simulate`, in the manner of ``scipy.integrate.solve_ivp``.
 
@@ -163,10 +155,13 @@ def initial_state(robot: RobotModel, scenario: Scenario) -> np.ndarray:
     return np.concatenate([scenario.q0, v0, theta0, theta_dot0])
 
 
-def _check_inputs(robot, gains, scenario, controller):
-    if controller not in CONTROLLERS:
-        raise InputError("controller", f"expected one of {', '.join(CONTROLLERS)}, got {controller!r}")
-    gains.check_dimensions(robot.n, robot.task_dim)
+def _check_inputs(robot, controller, scenario):
+    if controller.model.n != robot.n or controller.model.task_dim != robot.task_dim:
+        raise InputError("controller", f"its model has {controller.model.n} joints and {controller.model.task_dim} task "
+                                       f"coordinates, the plant {robot.n} and {robot.task_dim}")
+    if not controller.timing.continuous:
+        raise InputError("controller.timing", "sampled-data simulation is not implemented yet: simulate in continuous "
+                                              "time (the sampled torque loop is checked by certify)")
     xd = scenario.trajectory.jet(0.0)
     if xd.shape[1] != robot.task_dim:
         raise InputError("scenario.trajectory", f"expected {robot.task_dim} task coordinates, got {xd.shape[1]}")
@@ -182,17 +177,37 @@ def _divergence_limit(robot, scenario, y0, limit):
     return 100.0 * max(e0, span, 1e-2)
 
 
-def simulate(robot: RobotModel, gains: GainSet, controller: str, scenario: Scenario, *, method: str = "LSODA",
-             rtol: float = 1e-10, atol: float = 1e-12, max_step: float = np.inf, divergence_limit: float | None = None,
+def plant_rhs(plant: RobotModel, y: np.ndarray, tau_m: np.ndarray, tau_ext: np.ndarray,
+              qddot: np.ndarray | None = None) -> np.ndarray:
+    """``d/dt (q, q̇, θ, θ̇)`` of the flexible-joint plant (1)-(3) under the motor torque ``τ_m``.
+
+    ``qddot`` may pass the plant's own ``q̈`` when it is already known (the controller's model is the plant).
+    """
+    n = plant.n
+    q, v, th, thd = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n]
+    tau = plant.K * (th - q)
+    qdd = plant.forward_dynamics(q, v, tau + tau_ext) if qddot is None else qddot
+    return np.concatenate([v, qdd, thd, (tau_m - tau) / plant.B])
+
+
+def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenario | None = None, *legacy,
+             robot: RobotModel | None = None, gains: GainSet | None = None, method: str = "LSODA", rtol: float = 1e-10,
+             atol: float = 1e-12, max_step: float = np.inf, divergence_limit: float | None = None,
              torque_error_limit: float | None = None, speed_limit: float = 100.0, ideal: bool = True) -> SimResult:
-    """Simulate the flexible-joint robot under the impedance law (21) and a torque controller.
+    """Simulate the flexible-joint plant under a torque controller (its impedance law (21) and (10) or (11)).
+
+    ``simulate(plant, controller, scenario)`` takes a :class:`~flexcert.sim.controllers.Controller`,
+    which holds its own model, gains and timing; the plant follows its own dynamics.
+    The paper's setting, where the controller's model is the plant, is also
+    ``simulate(robot, gains, "decoupling", scenario)`` (any name of
+    :data:`~flexcert.sim.controllers.CONTROLLERS`, positional or as the keywords
+    ``robot``, ``gains``, ``controller``, ``scenario``).
 
     Parameters
     ----------
-    robot : RobotModel
-    gains : GainSet
-    controller : {"decoupling", "singular-perturbation"}
-        Torque controller (11) or (10), both after the compensation (6).
+    plant : RobotModel
+        The true robot.
+    controller : Controller (or GainSet, followed by a controller name)
     scenario : Scenario
     method : str
         ``solve_ivp`` method; the default LSODA switches to BDF when the
@@ -218,41 +233,37 @@ def simulate(robot: RobotModel, gains: GainSet, controller: str, scenario: Scena
     -------
     SimResult
     """
-    _check_inputs(robot, gains, scenario, controller)
-    n = robot.n
-    y0 = np.concatenate([initial_state(robot, scenario), [0.0]])
+    if gains is None and isinstance(controller, GainSet):    # simulate(robot, gains, name, scenario)
+        gains, controller, scenario = controller, scenario, (legacy[0] if legacy else None)
+    if gains is not None:                                   # the controller's model is the plant
+        plant = robot if robot is not None else plant
+        controller = make_controller(controller, plant, gains)
+    _check_inputs(plant, controller, scenario)
+    robot, gains, n = controller.model, controller.gains, plant.n
+    y0 = np.concatenate([initial_state(plant, scenario), [0.0]])
     traj, force = scenario.trajectory, scenario.force
     constant = bool(getattr(traj, "constant", False))
-    K, B = robot.K, robot.B
-    limit = _divergence_limit(robot, scenario, y0, divergence_limit)
+    K = plant.K
+    limit = _divergence_limit(plant, scenario, y0, divergence_limit)
     tau0 = K * (y0[2 * n:3 * n] - y0[:n])
     tau_d0 = desired_torque(robot, gains, y0[:n], y0[n:2 * n], traj.jet(0.0), constant)
     z_limit = (100.0 * max(float(np.linalg.norm(tau0 - tau_d0)), float(np.linalg.norm(tau_d0)), 1.0)
                if torque_error_limit is None else float(torque_error_limit))
+    same_model = controller.model is plant
 
     def rhs(t, y):
         q, v, th, thd = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n]
-        tau, tau_dot = K * (th - q), K * (thd - v)
-        if controller == "decoupling":
-            jet = desired_torque_jet(robot, gains, traj, force, t, q, v, tau, tau_dot)
-            tau_ext, F, qdd = jet.tau_ext, jet.F_ext, jet.qddot
-            z, z_dot = tau - jet.tau_d, tau_dot - jet.tau_d_dot
-            u = decoupling_torque_control(robot, gains, jet.tau_d, jet.tau_d_ddot, z, z_dot)
-        else:
-            tau_ext, F = external_torque(robot, force, t, q, v)
-            qdd = robot.forward_dynamics(q, v, tau + tau_ext)
-            tau_d = desired_torque(robot, gains, q, v, traj.jet(t), constant)
-            u = singular_perturbation_torque_control(robot, gains, tau_d, tau_dot, tau - tau_d)
-        tau_m = u + compensation(robot, q, v, tau, tau_ext, qddot=qdd)
-        power = float(v @ tau_ext - traj.jet(t)[1] @ F) if getattr(force, "present", False) else 0.0
-        return np.concatenate([v, qdd, thd, (tau_m - tau) / B, [power]])
+        out = controller.output(t, Measurement(q, v, K * (th - q), K * (thd - v)), scenario)
+        tau_ext = out.tau_ext if same_model else external_torque(plant, force, t, q, v)[0]
+        power = float(v @ tau_ext - traj.jet(t)[1] @ out.F_ext) if getattr(force, "present", False) else 0.0
+        return np.concatenate([plant_rhs(plant, y, out.tau_m, tau_ext, out.qddot if same_model else None), [power]])
 
     def diverging(t, y):
         """Positive while the state is within all bounds (a margin in units of each bound)."""
         q, v = y[:n], y[n:2 * n]
         if not np.all(np.isfinite(y)):
             return -1.0
-        e = float(np.linalg.norm(robot.task_error(robot.task_position(q), traj.jet(t)[0])))
+        e = float(np.linalg.norm(plant.task_error(plant.task_position(q), traj.jet(t)[0])))
         tau = K * (y[2 * n:3 * n] - q)
         z = float(np.linalg.norm(tau - desired_torque(robot, gains, q, v, traj.jet(t), constant)))
         return min(1.0 - e / limit, 1.0 - z / z_limit, 1.0 - float(np.max(np.abs(v))) / speed_limit)
@@ -270,32 +281,22 @@ def simulate(robot: RobotModel, gains: GainSet, controller: str, scenario: Scena
             failure = f"integration failed: {exc}"
     wall = time.perf_counter() - start
     if sol is None or sol.t.size == 0:
-        return _failed_result(robot, controller, y0, failure if sol is None else sol.message, wall)
+        return _failed_result(plant, controller.name, y0, failure if sol is None else sol.message, wall)
     hit = sol.status == 1 and len(sol.t_events[0]) > 0
     diverged = bool(hit or sol.status == -1 or not np.all(np.isfinite(sol.y)))
     if hit:
         message = (f"diverged: the state left the bounds (|e| < {limit:.3g}, |z| < {z_limit:.3g} N m, "
-                   f"|q_dot| < {speed_limit:.3g} rad/s) at t = {sol.t_events[0][0]:.3f} s ({controller} controller)")
+                   f"|q_dot| < {speed_limit:.3g} rad/s) at t = {sol.t_events[0][0]:.3f} s ({controller.name} controller)")
     elif sol.status == -1:
         message = f"diverged: the integrator failed at t = {sol.t[-1]:.3f} s ({sol.message})"
     else:
         message = "reached the end of the simulation"
-    Y = sol.y.T
-    if hit:  # add the state at the bound
-        Y = np.vstack([Y, sol.y_events[0][0]])
-        times = np.append(sol.t, sol.t_events[0][0])
-    else:
-        times = sol.t
-    result = _post_process(robot, gains, scenario, controller, times, Y)
-    result.success = not diverged
-    result.status = 1 if hit else (-1 if sol.status == -1 else 0)
-    result.message = message
-    result.diverged = diverged
-    result.nfev = int(sol.nfev)
-    result.wall_time = wall
-    if ideal:
-        result.x_ideal = simulate_ideal(robot, gains, scenario, times, rtol=rtol, atol=atol)
-    return result
+    Y, times = (np.vstack([sol.y.T, sol.y_events[0][0]]), np.append(sol.t, sol.t_events[0][0])) if hit else \
+        (sol.y.T, sol.t)
+    signals = _post_process(plant, controller, scenario, times, Y)
+    x_ideal = simulate_ideal(robot, gains, scenario, times, rtol=rtol, atol=atol) if ideal else None
+    return SimResult(controller.name, not diverged, 1 if hit else (-1 if sol.status == -1 else 0), message, diverged,
+                     int(sol.nfev), wall, x_ideal=x_ideal, **signals)
 
 
 def _failed_result(robot, controller, y0, message, wall):
@@ -307,16 +308,16 @@ def _failed_result(robot, controller, y0, message, wall):
                      np.zeros(1))
 
 
-def _post_process(robot, gains, scenario, controller, times, Y) -> SimResult:
-    """Evaluate the controller's signals at the output samples from the states alone."""
-    n = robot.n
+def _post_process(plant, controller, scenario, times, Y) -> dict:
+    """The controller's signals at the output samples, evaluated from the states alone (its model's τ_d)."""
+    robot, gains, n = controller.model, controller.gains, plant.n
     traj, force = scenario.trajectory, scenario.force
     constant = bool(getattr(traj, "constant", False))
-    K = robot.K
+    K = plant.K
     q, v, th, thd = Y[:, :n], Y[:, n:2 * n], Y[:, 2 * n:3 * n], Y[:, 3 * n:4 * n]
     tau, tau_dot = K * (th - q), K * (thd - v)
     N = len(times)
-    m = robot.task_dim
+    m = plant.task_dim
     arrays = {name: np.zeros((N, n)) for name in ("tau_d", "tau_d_dot", "tau_ext")}
     arrays.update({name: np.zeros((N, m)) for name in ("x", "x_d", "e", "e_dot", "F_ext")})
     kin, pot, env, power = np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N)
@@ -334,22 +335,22 @@ def _post_process(robot, gains, scenario, controller, times, Y) -> SimResult:
                 arrays["tau_d_dot"][k] = jet.tau_d_dot
             except np.linalg.LinAlgError:
                 arrays["tau_d_dot"][k] = np.nan
-            x, J, _ = robot.kinematics(q[k])
-            e = robot.task_error(x, xd[0])
+            x, J, _ = plant.kinematics(q[k])
+            e = plant.task_error(x, xd[0])
             edot = J @ v[k] - xd[1]
-            tau_ext, F = external_torque(robot, force, t, q[k], v[k])
+            tau_ext, F = external_torque(plant, force, t, q[k], v[k])
             joint_rate = solve_jacobian(J, edot)          # ½ ėᵀΛė = ½ (J⁻¹ė)ᵀ M (J⁻¹ė)
             arrays["x"][k], arrays["x_d"][k], arrays["e"][k], arrays["e_dot"][k] = x, xd[0], e, edot
             arrays["tau_ext"][k], arrays["F_ext"][k] = tau_ext, F
-            kin[k] = 0.5 * joint_rate @ robot.mass_matrix(q[k]) @ joint_rate
+            kin[k] = 0.5 * joint_rate @ plant.mass_matrix(q[k]) @ joint_rate
             pot[k] = 0.5 * e @ gains.Kd @ e
-            env[k] = force.energy(x) if hasattr(force, "energy") else 0.0
+            env[k] = force.energy(x)
             power[k] = edot @ F
-    z = tau - arrays["tau_d"]
-    z_dot = tau_dot - arrays["tau_d_dot"]
-    return SimResult(controller, True, 0, "", False, 0, 0.0, np.asarray(times), q, v, th, thd, tau,
-                     arrays["tau_d"], arrays["tau_d_dot"], z, z_dot, arrays["x"], arrays["x_d"], arrays["e"],
-                     arrays["e_dot"], arrays["tau_ext"], arrays["F_ext"], power, Y[:, 4 * n], kin, pot, env)
+    return dict(t=np.asarray(times), q=q, q_dot=v, theta=th, theta_dot=thd, tau=tau, tau_d=arrays["tau_d"],
+                tau_d_dot=arrays["tau_d_dot"], z=tau - arrays["tau_d"], z_dot=tau_dot - arrays["tau_d_dot"],
+                x=arrays["x"], x_d=arrays["x_d"], e=arrays["e"], e_dot=arrays["e_dot"], tau_ext=arrays["tau_ext"],
+                F_ext=arrays["F_ext"], power=power, supplied_energy=Y[:, 4 * n], kinetic_energy=kin,
+                potential_energy=pot, environment_energy=env)
 
 
 def simulate_ideal(robot: RobotModel, gains: GainSet, scenario: Scenario, times: np.ndarray, *,

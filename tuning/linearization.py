@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flexcert.sim import GainSet, RobotModel
+from flexcert.sim import GainSet, RobotModel, make_controller
 
 __all__ = ["gravity_jacobian", "linearized_closed_loop", "SPLimit", "sp_stability_limit", "max_real_part"]
 
@@ -33,30 +33,11 @@ def gravity_jacobian(robot: RobotModel, q: np.ndarray) -> np.ndarray:
 
 
 def linearized_closed_loop(robot: RobotModel, gains: GainSet, controller: str, q_eq) -> np.ndarray:
-    """System matrix (4n × 4n) of the loop linearized in ``(δq, δq̇, δτ, δτ̇)`` at the rest pose ``q_eq``."""
-    n = robot.n
-    q = np.asarray(q_eq, dtype=float)
-    M = robot.mass_matrix(q)
-    Minv = np.linalg.inv(M)
-    G = gravity_jacobian(robot, q)
-    J = robot.task_jacobian(q)
-    Hq = G - J.T @ gains.Kd @ J
-    Hv = -J.T @ gains.damping(q) @ J
-    I, Z = np.eye(n), np.zeros((n, n))
-    W2 = gains.Kt + np.diag(robot.K / robot.B)
-    # rows as linear maps of x = (δq, δq̇, δτ, δτ̇)
-    qdd = np.hstack([-Minv @ G, Z, Minv, Z])
-    tau_d = np.hstack([Hq, Hv, Z, Z])
-    tau_d_dot = np.hstack([Z, Hq, Z, Z]) + Hv @ qdd
-    tau_d_ddot = Hq @ qdd + Hv @ np.hstack([Z, -Minv @ G, Z, Minv])
-    tau, tau_dot = np.hstack([Z, Z, I, Z]), np.hstack([Z, Z, Z, I])
-    if controller == "singular-perturbation":
-        tau_ddot = -W2 @ (tau - tau_d) - gains.Ks @ tau_dot
-    elif controller == "decoupling":
-        tau_ddot = tau_d_ddot - gains.Ks @ (tau_dot - tau_d_dot) - W2 @ (tau - tau_d)
-    else:
-        raise ValueError(f"unknown controller {controller!r}")
-    return np.vstack([np.hstack([Z, I, Z, Z]), qdd, tau_dot, tau_ddot])
+    """System matrix (4n × 4n) of the loop linearized in ``(δq, δq̇, δτ, δτ̇)`` at the rest pose ``q_eq``.
+
+    The registered controller ``controller`` (:data:`flexcert.sim.CONTROLLERS`) linearizes itself.
+    """
+    return make_controller(controller, robot, gains).linearize(q_eq)
 
 
 def max_real_part(A: np.ndarray) -> float:

@@ -5,10 +5,9 @@ from __future__ import annotations
 import math
 import warnings
 
-import control
 import numpy as np
 
-from flexcert.sim import InputError, RobotModel
+from flexcert.sim import InputError, RobotModel, Timing, zero_order_hold
 
 __all__ = ["TuningWarning", "torque_loop_gains", "sampled_torque_loop_radius"]
 
@@ -35,15 +34,15 @@ def sampled_torque_loop_radius(robot: RobotModel, Ks: np.ndarray, Kt: np.ndarray
     decoupling law (11) evaluated at the sampling instants and held (zero-order
     hold), with exact feed-forward, leaves ``z̈ = −KB⁻¹ z + v`` with
     ``v = −K_t z_k − K_s ż_k``. Discretizing the plant ``(A_p, B_p)`` with
-    ``control.c2d`` gives ``(Φ, Γ)`` and the loop ``w_{k+1} = (Φ − Γ[K_t, K_s]) w_k``,
+    :func:`~flexcert.sim.zero_order_hold` gives ``(Φ, Γ)`` and the loop ``w_{k+1} = (Φ − Γ[K_t, K_s]) w_k``,
     Schur stable iff the radius is < 1. (Discretizing the closed loop ``ẇ = Aw``
     instead would always look stable.)
     """
     n = robot.n
     Ap = np.block([[np.zeros((n, n)), np.eye(n)], [-np.diag(robot.K / robot.B), np.zeros((n, n))]])
     Bp = np.vstack([np.zeros((n, n)), np.eye(n)])
-    sysd = control.c2d(control.ss(Ap, Bp, np.eye(2 * n), np.zeros((2 * n, n))), 1.0 / rate_hz, method="zoh")
-    closed = np.asarray(sysd.A) - np.asarray(sysd.B) @ np.hstack([np.atleast_2d(Kt), np.atleast_2d(Ks)])
+    Phi, Gamma = zero_order_hold(Ap, Bp, Timing(rate_hz).period)
+    closed = Phi - Gamma @ np.hstack([np.atleast_2d(Kt), np.atleast_2d(Ks)])
     return float(np.max(np.abs(np.linalg.eigvals(closed))))
 
 

@@ -1,0 +1,159 @@
+"""The torque controllers as objects: the :class:`Controller` protocol and the ``CONTROLLERS`` registry.
+
+A controller holds its own *model* of the robot (a :class:`~flexcert.sim.robots.FlexiblePlant`),
+its gains and its timing. It reads a :class:`Measurement` of the true plant and
+returns the motor torque ``τ_m`` of (6) with (10) or (11); everything it
+computes (``τ_d``, its derivatives, ``q̈``) comes from its model, so a plant
+that differs from the model is simulated as it is. ``linearize(q_eq)`` gives
+the loop linearized at a rest pose (docs/theory.md §5).
+
+A new torque law is a class with a ``name`` registered in :data:`CONTROLLERS`;
+:func:`make_controller` builds one by name.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from .control import (compensation, decoupling_torque_control, desired_torque, desired_torque_jet, external_torque,
+                      singular_perturbation_torque_control)
+from .errors import InputError
+from .gains import GainSet
+from .timing import Timing
+
+__all__ = ["Measurement", "ControlOutput", "Controller", "Decoupling", "SingularPerturbation", "CONTROLLERS",
+           "make_controller"]
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What the controller reads at time t: link position and velocity, joint torque and its rate."""
+
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    tau_dot: np.ndarray
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """The command and what the controller's model said on the way.
+
+    Attributes
+    ----------
+    tau_m : ndarray (n,)
+        Motor torque (6).
+    tau_ext, F_ext : ndarray
+        External torque and task force as the controller measured them.
+    qddot : ndarray (n,)
+        The model's link acceleration (used by the compensation).
+    """
+
+    tau_m: np.ndarray
+    tau_ext: np.ndarray
+    F_ext: np.ndarray
+    qddot: np.ndarray
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """A torque controller after the compensation (6): ``model``, ``gains``, ``timing``, ``output``, ``linearize``."""
+
+    name: str
+    model: object
+    gains: GainSet
+    timing: Timing
+
+    def output(self, t: float, measurement: Measurement, scenario) -> ControlOutput: ...
+
+    def linearize(self, q_eq) -> np.ndarray: ...
+
+
+class _TorqueController:
+    """Shared part of (10) and (11): the model, the gains, the timing and the linearized link side."""
+
+    name = "controller"
+
+    def __init__(self, model, gains: GainSet, timing: Timing | None = None):
+        gains.check_dimensions(model.n, model.task_dim)
+        self.model, self.gains, self.timing = model, gains, timing or Timing()
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(model={self.model.name!r}, timing={self.timing})"
+
+    def linearize(self, q_eq) -> np.ndarray:
+        r"""System matrix (4n × 4n) of the loop linearized in ``(δq, δq̇, δτ, δτ̇)`` at the rest pose ``q_eq``.
+
+        With ``G = ∂g/∂q``, ``H_q = G − JᵀK_dJ``, ``H_v = −JᵀD_dJ``: ``δq̈ = M⁻¹(δτ − Gδq)``,
+        ``δτ_d = H_q δq + H_v δq̇``, ``δτ̇_d = H_q δq̇ + H_v δq̈``, ``δτ̈_d = H_q δq̈ + H_v M⁻¹(δτ̇ − Gδq̇)``;
+        the torque row ``δτ̈`` is the controller's own (:meth:`_torque_row`).
+        """
+        model, gains = self.model, self.gains
+        n = model.n
+        q = np.asarray(q_eq, dtype=float)
+        Minv = np.linalg.inv(model.mass_matrix(q))
+        G = np.asarray(model.dynamics.gravity_jacobian(q), dtype=float)
+        J = model.task_jacobian(q)
+        Hq = G - J.T @ gains.Kd @ J
+        Hv = -J.T @ gains.damping(q) @ J
+        I, Z = np.eye(n), np.zeros((n, n))
+        rows = {"qdd": np.hstack([-Minv @ G, Z, Minv, Z]), "tau_d": np.hstack([Hq, Hv, Z, Z]),
+                "tau": np.hstack([Z, Z, I, Z]), "tau_dot": np.hstack([Z, Z, Z, I])}
+        rows["tau_d_dot"] = np.hstack([Z, Hq, Z, Z]) + Hv @ rows["qdd"]
+        rows["tau_d_ddot"] = Hq @ rows["qdd"] + Hv @ np.hstack([Z, -Minv @ G, Z, Minv])
+        W2 = gains.Kt + np.diag(model.K / model.B)
+        return np.vstack([np.hstack([Z, I, Z, Z]), rows["qdd"], rows["tau_dot"], self._torque_row(rows, W2)])
+
+    def _torque_row(self, rows: dict, W2: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+class Decoupling(_TorqueController):
+    """The decoupling torque controller (11): ``u = τ_d + BK⁻¹(τ̈_d − K_s ż − K_t z)``, which gives (13) exactly."""
+
+    name = "decoupling"
+
+    def output(self, t, measurement: Measurement, scenario) -> ControlOutput:
+        m, model, gains = measurement, self.model, self.gains
+        jet = desired_torque_jet(model, gains, scenario.trajectory, scenario.force, t, m.q, m.v, m.tau, m.tau_dot)
+        z, z_dot = m.tau - jet.tau_d, m.tau_dot - jet.tau_d_dot
+        u = decoupling_torque_control(model, gains, jet.tau_d, jet.tau_d_ddot, z, z_dot)
+        tau_m = u + compensation(model, m.q, m.v, m.tau, jet.tau_ext, qddot=jet.qddot)
+        return ControlOutput(tau_m, jet.tau_ext, jet.F_ext, jet.qddot)
+
+    def _torque_row(self, rows, W2):
+        return rows["tau_d_ddot"] - self.gains.Ks @ (rows["tau_dot"] - rows["tau_d_dot"]) - W2 @ (rows["tau"] -
+                                                                                                rows["tau_d"])
+
+
+class SingularPerturbation(_TorqueController):
+    """The singular-perturbation torque controller (10): ``u = τ_d + BK⁻¹(−K_s τ̇ − K_t z)`` (coupled to the links)."""
+
+    name = "singular-perturbation"
+
+    def output(self, t, measurement: Measurement, scenario) -> ControlOutput:
+        m, model, gains = measurement, self.model, self.gains
+        traj = scenario.trajectory
+        tau_ext, F = external_torque(model, scenario.force, t, m.q, m.v)
+        qdd = model.forward_dynamics(m.q, m.v, m.tau + tau_ext)
+        tau_d = desired_torque(model, gains, m.q, m.v, traj.jet(t), bool(getattr(traj, "constant", False)))
+        u = singular_perturbation_torque_control(model, gains, tau_d, m.tau_dot, m.tau - tau_d)
+        return ControlOutput(u + compensation(model, m.q, m.v, m.tau, tau_ext, qddot=qdd), tau_ext, F, qdd)
+
+    def _torque_row(self, rows, W2):
+        return -W2 @ (rows["tau"] - rows["tau_d"]) - self.gains.Ks @ rows["tau_dot"]
+
+
+#: torque laws by name; register a new one by adding its class
+CONTROLLERS: dict = {cls.name: cls for cls in (Decoupling, SingularPerturbation)}
+
+
+def make_controller(name: str, model, gains: GainSet, timing: Timing | None = None):
+    """The registered controller ``name`` for ``model`` with ``gains`` (and ``timing``)."""
+    cls = CONTROLLERS.get(name)
+    if cls is None:
+        raise InputError("controller", f"expected one of {', '.join(CONTROLLERS)}, got {name!r}")
+    return cls(model, gains, timing)
