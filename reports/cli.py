@@ -370,16 +370,8 @@ def _cmd_tune(args) -> int:
     q_nom = np.asarray(kwargs.get("nominal_q", np.zeros(robot.n)), dtype=float)
     modes = tuning.achieved_modes(robot, gains, q_nom)
     bw = kwargs.get("impedance_bandwidth_hz")
-    sp = None
-    if bw is not None:
-        rest = {k: v for k, v in kwargs.items()
-                if k not in ("impedance_bandwidth_hz", "impedance_stiffness", "configuration_dependent_damping")}
-
-        def make(b):
-            return tuning.tune(robot, impedance_bandwidth_hz=b, **rest)
-        with warnings.catch_warnings():  # the scan re-tunes many times; the spec's own warnings were caught above
-            warnings.simplefilter("ignore", tuning.TuningWarning)
-            sp = tuning.sp_stability_limit(robot, make, np.atleast_1d(bw), q_nom)
+    sp = None if bw is None else tuning.sp_scan(robot, gains, q_nom, bandwidth_hz=np.broadcast_to(
+        np.asarray(bw, dtype=float), (robot.task_dim,)))
     if args.output:
         atomic_write(args.output, _gains_toml(cfg, gains, robot, str(Path(args.spec).resolve()), args.command_line))
     limit = None if sp is None or sp.limit_hz is None else (sp.limit_hz[0] if len(sp.limit_hz) == 1 else sp.limit_hz)

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
-import warnings
 from datetime import datetime, timezone
 
 import numpy as np
@@ -34,19 +32,8 @@ def sp_scan(robot, gains, q_nom) -> dict:
     """The SP stability limit, scanning the impedance bandwidth with ξ kept (K_d·s², D_d·s)."""
     from flexcert import tuning
 
-    H = tuning.inertia_at(robot, q_nom)
-    lam = np.linalg.eigvals(np.linalg.solve(H, gains.Kd)).real
-    f0 = float(np.sqrt(max(lam.max(), 1e-12)) / (2 * math.pi))
-
-    def make(bw):
-        s = float(np.atleast_1d(bw)[0]) / f0
-        return sim.GainSet(gains.Kd * s * s, gains.Dd * s, gains.Ks, gains.Kt)
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        lim = tuning.sp_stability_limit(robot, make, [f0], q_nom)
-        if lim.limit_scale == 0.0:  # unstable at the bottom of the default scan: look further down
-            lim = tuning.sp_stability_limit(robot, make, [f0], q_nom, scales=np.geomspace(1e-3, 20.0, 161))
+    lim = tuning.sp_scan(robot, gains, q_nom)
+    f0 = lim.bandwidths_hz[0][0] / lim.scales[0]     # the fastest mode of these gains
     out = lim.to_dict()
     out["nominal_bandwidth_hz"] = f0
     out["summary"] = _sp_summary(lim, f0)

@@ -395,8 +395,8 @@ def validate(data: dict) -> None:
     for name in _TOP:
         if SCHEMA[name].required and name not in data:
             raise InputError(name, f"missing table [{name}]")
-    robot = data.get("robot")
-    model = robot.get("model") if isinstance(robot, dict) else None
+    robot_table = data.get("robot")
+    model = robot_table.get("model") if isinstance(robot_table, dict) else None
     context = {"model": model if model in MODELS else None}
     for name in _TOP:
         if name in data:

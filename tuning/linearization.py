@@ -24,7 +24,7 @@ import numpy as np
 
 from flexcert.sim import GainSet, RobotModel, make_controller
 
-__all__ = ["gravity_jacobian", "linearized_closed_loop", "SPLimit", "sp_stability_limit", "max_real_part"]
+__all__ = ["gravity_jacobian", "linearized_closed_loop", "SPLimit", "sp_stability_limit", "sp_scan", "max_real_part"]
 
 
 def gravity_jacobian(robot: RobotModel, q: np.ndarray) -> np.ndarray:
@@ -125,3 +125,35 @@ def sp_stability_limit(robot: RobotModel, make_gains, bandwidth_hz, q_eq, scales
     out.limit_scale = lo
     out.limit_hz = (lo * bw).tolist()
     return out
+
+
+def sp_scan(robot: RobotModel, gains: GainSet, q_eq, bandwidth_hz=None, scales=None) -> SPLimit:
+    """The SP limit of a gain set: the impedance scaled with its damping ratios kept (``K_d s²``, ``D_d s``).
+
+    Scaling ``K_d = Φᵀdiag(ω²)Φ`` by s² and ``D_d = Φᵀdiag(2ξω)Φ`` by s moves every mode to
+    ``s ω`` with the same ξ, which is re-tuning the spec at ``s ω``.
+
+    Parameters
+    ----------
+    bandwidth_hz : sequence of float, optional
+        The bandwidths the scale multiplies (default: the fastest mode of ``(K_d, H(q_eq))``).
+    scales : sequence of float, optional
+        Scan of factors; by default 0.05 to 20, extended down to 0.001 when the SP loop is
+        unstable already at the bottom.
+    """
+    from .impedance import inertia_at
+
+    q_eq = np.asarray(q_eq, dtype=float)
+    if bandwidth_hz is None:
+        lam = np.linalg.eigvals(np.linalg.solve(inertia_at(robot, q_eq), gains.Kd)).real
+        bandwidth_hz = [float(np.sqrt(max(lam.max(), 1e-12)) / (2 * np.pi))]
+    bw = np.atleast_1d(np.asarray(bandwidth_hz, dtype=float))
+
+    def make(b):
+        s = float(np.atleast_1d(b)[0]) / bw[0]
+        return GainSet(gains.Kd * s * s, gains.Dd * s, gains.Ks, gains.Kt)
+
+    limit = sp_stability_limit(robot, make, bw, q_eq, scales)
+    if scales is None and limit.limit_scale == 0.0:   # unstable at the bottom of the default scan: look further down
+        limit = sp_stability_limit(robot, make, bw, q_eq, np.geomspace(1e-3, 20.0, 161))
+    return limit

@@ -1,0 +1,180 @@
+"""The architecture's seams: a toy Dynamics and Task through simulate and certify, the controller registry,
+a plant that differs from the controller's model, Timing and the one zero-order hold."""
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from flexcert import sim, tuning, verify
+from helpers import table1_gains
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+class ToyDynamics:
+    """Two decoupled masses on a horizontal rail with springs to ground: M = diag(m), C = 0, g(q) = G q."""
+
+    name = "toy-rail"
+    n = 2
+
+    def __init__(self, masses=(2.0, 1.0), springs=(30.0, 10.0)):
+        self.M, self.G = np.diag(masses), np.diag(springs)
+
+    def mass_matrix(self, q):
+        return self.M
+
+    def coriolis_matrix(self, q, v):
+        return np.zeros((2, 2))
+
+    def gravity(self, q):
+        return self.G @ q
+
+    def terms(self, qs, vs, need):
+        qs = np.atleast_2d(qs)
+        N = qs.shape[0]
+        return (np.broadcast_to(self.M, (N, 2, 2)) if "M" in need else None,
+                np.zeros((N, 2, 2)) if "C" in need else None, qs @ self.G.T, None)
+
+    def aba(self, q, v, tau):
+        return np.linalg.solve(self.M, tau - self.G @ q)
+
+    def aba_rate(self, q, v, tau, qddot, tau_rate):
+        return np.linalg.solve(self.M, tau_rate - self.G @ v)
+
+    def gravity_jacobian(self, q):
+        return self.G
+
+    def position_jacobian_lipschitz(self):
+        return None
+
+    def describe(self):
+        return {"toy": True}
+
+
+class ToyTask:
+    """A skewed linear task x = A q: constant J = A, so its Lipschitz bound is zero."""
+
+    space = "cartesian"
+    m = 2
+    angular = ()
+    chart = None
+    A = np.array([[1.0, 0.5], [-0.3, 2.0]])
+
+    def map(self, qs, vs, frame, need_dot=False):
+        qs = np.atleast_2d(qs)
+        N = qs.shape[0]
+        return qs @ self.A.T, np.broadcast_to(self.A, (N, 2, 2)).copy(), (np.zeros((N, 2, 2)) if need_dot else None)
+
+    def task_error(self, x, xd):
+        return np.asarray(x, float) - np.asarray(xd, float)
+
+    def chart_margin(self, x):
+        return np.ones(np.shape(x)[:-1])
+
+    def jacobian_lipschitz(self, dynamics):
+        return np.zeros((2, 2))
+
+
+@pytest.fixture
+def toy():
+    plant = sim.FlexiblePlant(ToyDynamics(), ToyTask(), [4000.0, 3000.0], [0.2, 0.1])
+    gains = sim.GainSet(np.diag([400.0, 300.0]), np.diag([40.0, 30.0]), [60.0, 60.0], [-18000.0, -28000.0])
+    return plant, gains
+
+
+def test_toy_backends_satisfy_the_protocols(toy):
+    plant, _ = toy
+    assert isinstance(plant.dynamics, sim.Dynamics) and isinstance(plant.task_map, sim.Task)
+    np.testing.assert_array_equal(plant.task_jacobian(np.array([0.3, -0.2])), ToyTask.A)
+    lam = plant.task_inertia(np.zeros(2))
+    np.testing.assert_allclose(lam, np.linalg.inv(ToyTask.A).T @ np.diag([2.0, 1.0]) @ np.linalg.inv(ToyTask.A),
+                               rtol=1e-12)
+
+
+def test_a_toy_plant_simulates_with_the_exact_cascade(toy):
+    plant, gains = toy
+    scenario = sim.Scenario(sim.ConstantTarget([0.05, 0.02]), [0.0, 0.0], 1.5, samples=151,
+                            theta0=[0.01, -0.01])             # an initial torque error
+    res = sim.simulate(plant, gains, "decoupling", scenario)
+    assert res.success and np.max(np.linalg.norm(res.z, axis=1)) > 10.0
+    assert sim.cascade_residual(res, plant, gains).residual < 1e-6
+    assert np.linalg.norm(res.e[-1]) < 1e-2 * np.linalg.norm(res.e[0])
+
+
+def test_a_toy_plant_certifies_on_a_box_and_matches_the_one_block_sdp(toy):
+    plant, gains = toy
+    cert = verify.certify(plant, gains, verify.Region([-1.0, -1.0], [1.0, 1.0], samples=50))
+    assert cert.verdict == "certified" and cert.coverage == "box"
+    S = 2 * ToyTask.A.T @ gains.Dd @ ToyTask.A          # J ≡ A everywhere: one LMI block
+    ref = verify.solve_lmi(sim.torque_loop_matrix(plant, gains), S[None], gains.Kd)
+    assert cert.lmi["gamma_samples_infimum"] == pytest.approx(ref.gamma, rel=1e-4)
+
+
+def test_a_controller_registered_by_a_user_is_usable_by_name(single_joint, monkeypatch):
+    class QuietDecoupling(sim.Decoupling):
+        name = "quiet-decoupling"
+
+    monkeypatch.setitem(sim.CONTROLLERS, QuietDecoupling.name, QuietDecoupling)
+    gains = table1_gains()
+    scenario = sim.Scenario(sim.ConstantTarget([0.17453]), [0.15708], 0.1, samples=21)
+    mine = sim.simulate(single_joint, gains, "quiet-decoupling", scenario)
+    ref = sim.simulate(single_joint, gains, "decoupling", scenario)
+    assert mine.controller == "quiet-decoupling"
+    np.testing.assert_array_equal(mine.q, ref.q)
+    np.testing.assert_array_equal(tuning.linearized_closed_loop(single_joint, gains, "quiet-decoupling", [0.1]),
+                                  tuning.linearized_closed_loop(single_joint, gains, "decoupling", [0.1]))
+    with pytest.raises(sim.InputError, match="^controller: expected one of decoupling, singular-perturbation, "
+                                             "quiet-decoupling, got 'pid'"):
+        sim.make_controller("pid", single_joint, gains)
+
+
+def test_the_plant_follows_its_own_dynamics_when_it_differs_from_the_model(single_joint):
+    gains = table1_gains()
+    scenario = sim.Scenario(sim.ConstantTarget([0.17453]), [0.15708], 0.3, samples=61)
+    controller = sim.Decoupling(single_joint, gains)
+    same = sim.simulate(single_joint, controller, scenario)
+    legacy = sim.simulate(single_joint, gains, "decoupling", scenario)
+    np.testing.assert_array_equal(same.q, legacy.q)                        # the paper's case, two spellings
+    stiffer = sim.SingleJoint(2.5, 49.05, 12000.0 * 1.2, 0.5)               # the true joint is 20 % stiffer
+    other = sim.simulate(stiffer, controller, scenario)
+    assert other.success
+    assert sim.cascade_residual(same, single_joint, gains).residual < 1e-6
+    assert sim.cascade_residual(other, single_joint, gains).residual > 1e-3   # (13) holds only for the model
+
+
+def test_timing_is_validated_and_a_sampled_simulation_is_refused(single_joint):
+    assert sim.Timing().continuous and sim.Timing(1000.0).period == pytest.approx(1e-3)
+    for kwargs, field in ((dict(rate_hz=0.0), "rate_hz"), (dict(rate_hz=float("nan")), "rate_hz"),
+                          (dict(rate_hz=1e3, delay_samples=2), "delay_samples"), (dict(delay_samples=1), "delay_samples")):
+        with pytest.raises(sim.InputError, match=f"^{field}: "):
+            sim.Timing(**kwargs)
+    controller = sim.Decoupling(single_joint, table1_gains(), sim.Timing(1000.0, 1))
+    with pytest.raises(sim.InputError, match="^controller.timing: sampled-data simulation is not implemented"):
+        sim.simulate(single_joint, controller, sim.Scenario(sim.ConstantTarget([0.1]), [0.1], 0.01))
+
+
+def test_zero_order_hold_matches_the_augmented_exponential():
+    rng = np.random.default_rng(3)
+    A, B, T = rng.normal(size=(4, 4)), rng.normal(size=(4, 2)), 0.013
+    Phi, Gamma = sim.zero_order_hold(A, B, T)
+    aug = scipy.linalg.expm(np.block([[A, B], [np.zeros((2, 6))]]) * T)
+    np.testing.assert_allclose(Phi, aug[:4, :4], rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(Gamma, aug[:4, 4:], rtol=1e-10, atol=1e-12)
+
+
+def test_plants_are_immutable(single_joint):
+    with pytest.raises(AttributeError, match="immutable"):
+        single_joint.K = np.array([1.0])
+
+
+def test_the_library_asks_capabilities_and_never_inverts_a_jacobian():
+    offenders = []
+    for folder in ("sim", "tuning", "verify", "reports"):
+        for path in (ROOT / folder).glob("*.py"):
+            for k, line in enumerate(path.read_text().splitlines(), 1):
+                if re.search(r"hasattr\(robot\b|isinstance\(robot\b|np\.linalg\.inv\(J\b", line):
+                    offenders.append(f"{path.name}:{k}: {line.strip()}")
+    assert offenders == []
