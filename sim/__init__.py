@@ -3,7 +3,8 @@
 from .errors import FlexcertError, InputError, SolverError, renamed_fields
 from .dynamics import Dynamics, FrameKinematics, SingleJointDynamics, PlanarChainDynamics, PinocchioDynamics
 from .task import Task, JointTask, PositionTask, PlanarPoseTask, ZyxPoseTask, solve_jacobian
-from .robots import (FlexiblePlant, RobotModel, DynamicsTerms, SingleJoint, PlanarChain, UrdfRobot, planar_2r, planar_3r,
+from .plant import FlexiblePlant, RobotModel, DynamicsTerms
+from .robots import (SingleJoint, PlanarChain, UrdfRobot, planar_2r, planar_3r,
                      builtin_urdf, load_urdf, UrdfModel, euler_zyx_rate_matrix)
 from .gains import GainSet, as_matrix
 from .scenarios import (ConstantTarget, RestToRest, Sinusoid, NoForce, ConstantForce, SmoothRandomForce,
@@ -14,7 +15,7 @@ from .control import (desired_torque, desired_torque_batch, external_torque, com
 from .timing import Timing, zero_order_hold
 from .controllers import (Measurement, ControlOutput, Controller, Decoupling, SingularPerturbation, CONTROLLERS,
                           make_controller)
-from .simulate import SimResult, simulate, simulate_ideal, initial_state, plant_rhs
+from .simulate import SimResult, SIGNAL_UNITS, simulate, simulate_ideal, initial_state
 from .serialization import plain_data
 from .checks import (CascadeCheck, LyapunovCheck, PassivityCheck, ConvergenceCheck, predicted_torque_error,
                      cascade_residual, lyapunov_matrix, lyapunov_function, lyapunov_decrease, passivity_balance,
@@ -33,7 +34,7 @@ __all__ = [
     "decoupling_torque_control", "torque_loop_matrix", "TorqueJet", "desired_torque_jet", "desired_torque_jet_error",
     "Timing", "zero_order_hold",
     "Measurement", "ControlOutput", "Controller", "Decoupling", "SingularPerturbation", "CONTROLLERS", "make_controller",
-    "SimResult", "simulate", "simulate_ideal", "initial_state", "plant_rhs",
+    "SimResult", "SIGNAL_UNITS", "simulate", "simulate_ideal", "initial_state",
     "CascadeCheck", "LyapunovCheck", "PassivityCheck", "ConvergenceCheck", "predicted_torque_error",
     "cascade_residual", "lyapunov_matrix", "lyapunov_function", "lyapunov_decrease", "passivity_balance",
     "convergence", "plain_data",

@@ -22,11 +22,15 @@ from .robots import RobotModel
 from .task import solve_jacobian
 from .scenarios import Scenario
 
-__all__ = ["CONTROLLERS", "SimResult", "simulate", "simulate_ideal", "initial_state", "plant_rhs"]
+__all__ = ["SimResult", "SIGNAL_UNITS", "simulate", "simulate_ideal", "initial_state"]
 
-_SERIES = ("t", "q", "q_dot", "theta", "theta_dot", "tau", "tau_d", "tau_d_dot", "z", "z_dot", "x", "x_d",
-           "e", "e_dot", "tau_ext", "F_ext", "power", "supplied_energy", "kinetic_energy", "potential_energy",
-           "environment_energy")
+#: the time series of a SimResult and their units ("task" is m or rad per task coordinate)
+SIGNAL_UNITS = {"t": "s", "q": "rad", "q_dot": "rad/s", "theta": "rad", "theta_dot": "rad/s", "tau": "N m",
+                "tau_d": "N m", "tau_d_dot": "N m/s", "z": "N m", "z_dot": "N m/s", "x": "task", "x_d": "task",
+                "e": "task", "e_dot": "task/s", "tau_ext": "N m", "F_ext": "N or N m", "power": "W",
+                "supplied_energy": "J", "kinetic_energy": "J", "potential_energy": "J", "environment_energy": "J",
+                "x_ideal": "task"}
+_SERIES = tuple(k for k in SIGNAL_UNITS if k != "x_ideal")
 
 
 @dataclass(frozen=True)
@@ -131,6 +135,7 @@ class SimResult:
         out = self.summary()
         if series:
             out["series"] = {name: np.asarray(getattr(self, name)).tolist() for name in _SERIES}
+            out["units"] = dict(SIGNAL_UNITS)
             if self.x_ideal is not None:
                 out["series"]["x_ideal"] = self.x_ideal.tolist()
         return out
@@ -175,19 +180,6 @@ def _divergence_limit(robot, scenario, y0, limit):
     e0 = np.linalg.norm(robot.task_error(robot.task_position(y0[:n]), xd0))
     span = max(np.linalg.norm(scenario.trajectory.jet(t)[0] - xd0) for t in np.linspace(0, scenario.duration, 21))
     return 100.0 * max(e0, span, 1e-2)
-
-
-def plant_rhs(plant: RobotModel, y: np.ndarray, tau_m: np.ndarray, tau_ext: np.ndarray,
-              qddot: np.ndarray | None = None) -> np.ndarray:
-    """``d/dt (q, q̇, θ, θ̇)`` of the flexible-joint plant (1)-(3) under the motor torque ``τ_m``.
-
-    ``qddot`` may pass the plant's own ``q̈`` when it is already known (the controller's model is the plant).
-    """
-    n = plant.n
-    q, v, th, thd = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n]
-    tau = plant.K * (th - q)
-    qdd = plant.forward_dynamics(q, v, tau + tau_ext) if qddot is None else qddot
-    return np.concatenate([v, qdd, thd, (tau_m - tau) / plant.B])
 
 
 def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenario | None = None, *legacy,
@@ -256,7 +248,7 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
         out = controller.output(t, Measurement(q, v, K * (th - q), K * (thd - v)), scenario)
         tau_ext = out.tau_ext if same_model else external_torque(plant, force, t, q, v)[0]
         power = float(v @ tau_ext - traj.jet(t)[1] @ out.F_ext) if getattr(force, "present", False) else 0.0
-        return np.concatenate([plant_rhs(plant, y, out.tau_m, tau_ext, out.qddot if same_model else None), [power]])
+        return np.concatenate([plant.rhs(t, y, out.tau_m, tau_ext, out.qddot if same_model else None), [power]])
 
     def diverging(t, y):
         """Positive while the state is within all bounds (a margin in units of each bound)."""

@@ -2,7 +2,7 @@
 
 from .conditions import Condition, SENSES, check, definiteness_condition, float_tolerance
 from .torque_loop import torque_loop_conditions, discrete_torque_loop_radius
-from .region import Region, RegionSamples, sample_region, evaluate_samples
+from .region import Region, RegionSamples, sample_region, evaluate_chunk, evaluate_samples, CHUNK_FIELDS
 from .lmi import SolverStatus, LMIResult, N_matrix, sample_margins, sample_pivots, solve_lmi, joint_space_lyapunov_bound
 from .coverage import CoverageResult, jacobian_lipschitz_matrix, cover_box
 from .exact import to_rational, exact_positive_definite, exact_ldl_pivots
@@ -11,7 +11,7 @@ from .certificate import CERTIFICATE_FORMAT, Certificate, certify
 __all__ = [
     "Condition", "SENSES", "check", "definiteness_condition", "float_tolerance",
     "torque_loop_conditions", "discrete_torque_loop_radius",
-    "Region", "RegionSamples", "sample_region", "evaluate_samples",
+    "Region", "RegionSamples", "sample_region", "evaluate_chunk", "evaluate_samples", "CHUNK_FIELDS",
     "SolverStatus", "LMIResult", "N_matrix", "sample_margins", "sample_pivots", "solve_lmi", "joint_space_lyapunov_bound",
     "CoverageResult", "jacobian_lipschitz_matrix", "cover_box",
     "to_rational", "exact_positive_definite", "exact_ldl_pivots",

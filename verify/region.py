@@ -11,7 +11,7 @@ from scipy.stats import qmc
 
 from flexcert.sim import GainSet, InputError, RobotModel
 
-__all__ = ["Region", "RegionSamples", "sample_region", "evaluate_samples"]
+__all__ = ["Region", "RegionSamples", "sample_region", "evaluate_chunk", "evaluate_samples", "CHUNK_FIELDS"]
 
 
 @dataclass
@@ -116,46 +116,55 @@ class RegionSamples:
                              self.lam_max, self.chart_margin[keep], self.evaluations, dict(self.extra))
 
 
+#: per-sample fields of one evaluated chunk
+CHUNK_FIELDS = ("q", "S", "sigma_min", "J_norm", "lam_min", "lam_max", "chart")
+
+
+def evaluate_chunk(robot: RobotModel, gains: GainSet, qs: np.ndarray) -> dict:
+    """The per-sample data at the configurations ``qs`` (N, n): one independent, picklable unit of work.
+
+    Returns a dict of arrays with the keys :data:`CHUNK_FIELDS`: ``S = 2JᵀD_dJ``,
+    σ_min(J), ‖J‖₂, the eigenvalue bounds of Λ = J⁻ᵀMJ⁻¹ (inf where J is singular)
+    and the distance to the task chart's singularity.
+    """
+    qs = np.asarray(qs, dtype=float)
+    N, n = qs.shape
+    xs, Js = robot.kinematics_batch(qs)
+    Ms = robot.mass_matrix_batch(qs)
+    Ds = np.broadcast_to(gains.Dd, (N,) + gains.Dd.shape) if gains.damping_of_q is None else \
+        np.array([gains.damping(q) for q in qs])
+    sv = np.linalg.svd(Js, compute_uv=False)
+    with np.errstate(divide="ignore", invalid="ignore"):   # eig(Λ) = 1 / eig(J M⁻¹ Jᵀ)
+        G = Js @ np.linalg.solve(Ms, np.swapaxes(Js, 1, 2))
+        ev = np.linalg.eigvalsh(0.5 * (G + np.swapaxes(G, 1, 2)))
+        lam_min = np.where(ev[:, -1] > 0, 1.0 / ev[:, -1], np.inf)
+        lam_max = np.where(ev[:, 0] > 0, 1.0 / ev[:, 0], np.inf)
+    return {"q": qs, "S": 2.0 * np.einsum("nki,nkl,nlj->nij", Js, Ds, Js, optimize=True), "sigma_min": sv[:, -1],
+            "J_norm": sv[:, 0], "lam_min": lam_min, "lam_max": lam_max, "chart": robot.task_map.chart_margin(xs)}
+
+
 def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: int = 4096,
                      progress=None) -> RegionSamples:
-    """J, σ_min(J), Λ bounds and ``S = 2JᵀD_dJ`` at every sample of the region, in chunks.
+    """J, σ_min(J), Λ bounds and ``S = 2JᵀD_dJ`` at every sample of the region, chunk by chunk.
 
-    ``progress(stage, done, total)`` is called after each chunk (stage ``"region"``).
+    Each chunk of :func:`sample_region` is an independent :func:`evaluate_chunk` (so a
+    campaign can map them on workers); ``progress(stage, done, total)`` is called after
+    each chunk (stage ``"region"``).
     """
     if region.n != robot.n:
         raise InputError("region", f"expected a box of {robot.n} joints (one per joint), got {region.n}")
     n = robot.n
     total = len(_fixed_points(region)) + region.samples
     # preallocated, so the peak memory is the arrays themselves plus one chunk
-    out = {"q": np.empty((total, n)), "S": np.empty((total, n, n)), "sigma_min": np.empty(total),
-           "J_norm": np.empty(total), "lam_min": np.empty(total), "lam_max": np.empty(total), "chart": np.empty(total)}
+    shapes = {"q": (n,), "S": (n, n)}
+    out = {key: np.empty((total,) + shapes.get(key, ())) for key in CHUNK_FIELDS}
     done = 0
-    joint_space = robot.task == "joint"
-    const_D = gains.damping_of_q is None
     for qs in sample_region(region, chunk):
-        N = qs.shape[0]
-        if joint_space:
-            Js = np.broadcast_to(np.eye(n), (N, n, n))
-            xs = qs
-        else:
-            xs, Js = robot.kinematics_batch(qs)
-        Ms = robot.mass_matrix_batch(qs)
-        Ds = np.broadcast_to(gains.Dd, (N,) + gains.Dd.shape) if const_D else np.array([gains.damping(q) for q in qs])
-        sv = np.linalg.svd(Js, compute_uv=False)
-        sl = slice(done, done + N)
-        out["q"][sl] = qs
-        out["sigma_min"][sl], out["J_norm"][sl] = sv[:, -1], sv[:, 0]
-        out["S"][sl] = 2.0 * np.einsum("nki,nkl,nlj->nij", Js, Ds, Js, optimize=True)
-        # eig(Λ) = 1 / eig(J M⁻¹ Jᵀ)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            G = Js @ np.linalg.solve(Ms, np.swapaxes(Js, 1, 2))
-            ev = np.linalg.eigvalsh(0.5 * (G + np.swapaxes(G, 1, 2)))
-            out["lam_min"][sl] = np.where(ev[:, -1] > 0, 1.0 / ev[:, -1], np.inf)
-            out["lam_max"][sl] = np.where(ev[:, 0] > 0, 1.0 / ev[:, 0], np.inf)
-        out["chart"][sl] = robot.task_map.chart_margin(xs)
-        done += N
+        data = evaluate_chunk(robot, gains, qs)
+        for key in CHUNK_FIELDS:
+            out[key][done:done + qs.shape[0]] = data[key]
+        done += qs.shape[0]
         if progress:
             progress("region", done, total)
-    cat = out
-    return RegionSamples(cat["q"][:done], cat["S"][:done], cat["sigma_min"][:done], cat["J_norm"][:done],
-                         cat["lam_min"][:done], cat["lam_max"][:done], cat["chart"][:done], evaluations=done)
+    return RegionSamples(out["q"][:done], out["S"][:done], out["sigma_min"][:done], out["J_norm"][:done],
+                         out["lam_min"][:done], out["lam_max"][:done], out["chart"][:done], evaluations=done)

@@ -1,0 +1,219 @@
+"""The flexible-joint plant (1)-(3): a dynamics backend, a task, and the joint data K and B.
+
+:class:`FlexiblePlant` is the one robot object of flexcert: the simulator
+integrates it (:meth:`FlexiblePlant.rhs`), a controller holds one as its model,
+and the certificate evaluates its kinematics. The built-in robots of
+:mod:`flexcert.sim.robots` are plants with their backend and task chosen.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InputError
+from .task import solve_jacobian
+
+__all__ = ["FlexiblePlant", "RobotModel", "DynamicsTerms"]
+
+
+@dataclass
+class DynamicsTerms:
+    """Everything the impedance law (21) needs at one state (or a batch along a leading axis).
+
+    Attributes
+    ----------
+    M, C : ndarray (n, n)
+        Mass and Coriolis matrices of (1) (``Ṁ − 2C`` skew-symmetric).
+    g : ndarray (n,)
+        Gravity torque.
+    x : ndarray (m,)
+        Task coordinates ``f(q)``.
+    J, Jdot : ndarray (m, n)
+        Task Jacobian and its time derivative along ``q̇``.
+    """
+
+    M: np.ndarray | None
+    C: np.ndarray | None
+    g: np.ndarray
+    x: np.ndarray
+    J: np.ndarray
+    Jdot: np.ndarray | None
+
+
+def _positive_vector(value, n: int, field: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float).reshape(-1) if np.ndim(value) <= 1 else None
+    if arr is None or arr.shape != (n,):
+        raise InputError(field, f"expected a list of {n} numbers, got {np.shape(value)}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(field, "expected finite numbers")
+    if np.any(arr <= 0):
+        raise InputError(field, "expected positive numbers")
+    return arr
+
+
+class FlexiblePlant:
+    """The flexible-joint robot (1)-(3): a rigid-body :class:`~flexcert.sim.dynamics.Dynamics`
+    backend, a :class:`~flexcert.sim.task.Task`, and the joint data ``K`` and ``B``.
+
+    Immutable once built. The built-in models (:class:`SingleJoint`,
+    :class:`PlanarChain`, :class:`UrdfRobot`) are plants with their backend and
+    task chosen; any other backend or task is plugged in here.
+
+    Parameters
+    ----------
+    dynamics : Dynamics
+    task : Task
+    stiffness : sequence of float
+        Joint stiffnesses, the diagonal of K in (3), N m/rad.
+    motor_inertia : sequence of float
+        Motor inertias, the diagonal of B in (2), kg m².
+    """
+
+    name = "robot"
+
+    def __init__(self, dynamics, task, stiffness, motor_inertia, *, name: str | None = None, _freeze: bool = True):
+        self.dynamics = dynamics
+        self.task_map = task
+        self.n = int(dynamics.n)
+        self.K = _positive_vector(stiffness, self.n, "stiffness")
+        self.B = _positive_vector(motor_inertia, self.n, "motor_inertia")
+        if name is not None:
+            self.name = name
+        elif getattr(dynamics, "name", None):
+            self.name = dynamics.name
+        if _freeze:
+            self._frozen = True
+
+    def __setattr__(self, key, value):
+        if self.__dict__.get("_frozen"):
+            raise AttributeError(f"{type(self).__name__} is immutable: build a new plant instead of setting {key!r}")
+        object.__setattr__(self, key, value)
+
+    # -- what the task says ---------------------------------------------------------------------------------
+    @property
+    def task(self) -> str:
+        """``joint`` or ``cartesian``."""
+        return self.task_map.space
+
+    @property
+    def angular(self) -> tuple:
+        """Indices of task coordinates that are angles."""
+        return tuple(self.task_map.angular)
+
+    @property
+    def task_dim(self) -> int:
+        return int(self.task_map.m)
+
+    # -- rigid-body terms of (1) ------------------------------------------------------------------------------
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        return self.dynamics.mass_matrix(np.asarray(q, dtype=float))
+
+    def coriolis_matrix(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return self.dynamics.coriolis_matrix(np.asarray(q, dtype=float), np.asarray(v, dtype=float))
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        return self.dynamics.gravity(np.asarray(q, dtype=float))
+
+    def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Link acceleration ``q̈ = M⁻¹(τ − C q̇ − g)`` from (1); ``tau`` includes τ_ext."""
+        return self.dynamics.aba(q, v, tau)
+
+    def forward_dynamics_rate(self, q, v, tau, qddot, tau_rate):
+        """Exact ``q⃛ = d/dt q̈`` given ``τ̇`` (including τ̇_ext), or None when the backend has no exact form."""
+        return self.dynamics.aba_rate(q, v, tau, qddot, tau_rate)
+
+    # -- task kinematics (14)-(15) -----------------------------------------------------------------------------
+    def _map(self, qs, vs, need_dot):
+        frame = None
+        if self.task_map.space != "joint":
+            frame = self.dynamics.terms(qs, vs, frozenset(("frame_dot",) if need_dot else ("frame",)))[3]
+        return self.task_map.map(qs, vs, frame, need_dot)
+
+    def kinematics(self, q: np.ndarray, v: np.ndarray | None = None, need_dot: bool = False):
+        """Return ``(x, J, J̇)`` at ``q`` (``J̇`` only when ``need_dot``)."""
+        q = np.asarray(q, dtype=float)
+        x, J, Jdot = self._map(q[None], None if v is None else np.asarray(v, dtype=float)[None], need_dot)
+        return x[0], J[0], (None if Jdot is None else Jdot[0])
+
+    def kinematics_batch(self, qs: np.ndarray):
+        """``(x, J)`` for many configurations at once: arrays (N, m) and (N, m, n)."""
+        x, J, _ = self._map(np.asarray(qs, dtype=float), None, False)
+        return x, J
+
+    def mass_matrix_batch(self, qs: np.ndarray) -> np.ndarray:
+        """``M(q)`` for many configurations: array (N, n, n)."""
+        return np.asarray(self.dynamics.terms(np.asarray(qs, dtype=float), None, frozenset("M"))[0])
+
+    def dynamics_terms_batch(self, qs: np.ndarray, vs: np.ndarray, full: bool = True) -> DynamicsTerms:
+        """All terms of the impedance law at many states (one backend pass); ``full=False``: only g, x, J."""
+        qs, vs = np.asarray(qs, dtype=float), np.asarray(vs, dtype=float)
+        joint = self.task_map.space == "joint"
+        need = {"g"} | ({"M", "C"} if full else set()) | (set() if joint else {"frame_dot" if full else "frame"})
+        M, C, g, frame = self.dynamics.terms(qs, vs, frozenset(need))
+        x, J, Jdot = self.task_map.map(qs, vs, frame, full)
+        return DynamicsTerms(M, C, g, x, J, Jdot)
+
+    def dynamics_terms(self, q: np.ndarray, v: np.ndarray, full: bool = True) -> DynamicsTerms:
+        """All terms of the impedance law at one state (``full=False``: only ``g``, ``x`` and ``J``)."""
+        t = self.dynamics_terms_batch(np.asarray(q, dtype=float)[None], np.asarray(v, dtype=float)[None], full)
+        first = lambda a: None if a is None else a[0]  # noqa: E731
+        return DynamicsTerms(first(t.M), first(t.C), t.g[0], t.x[0], t.J[0], first(t.Jdot))
+
+    def task_position(self, q: np.ndarray) -> np.ndarray:
+        """Task coordinates ``x = f(q)``."""
+        return self.kinematics(q)[0]
+
+    def task_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """Task Jacobian ``J(q) = ∂f/∂q`` (14)."""
+        return self.kinematics(q)[1]
+
+    def task_jacobian_dot(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``J̇(q, q̇)`` of (15)."""
+        return self.kinematics(q, v, need_dot=True)[2]
+
+    def task_error(self, x: np.ndarray, xd: np.ndarray) -> np.ndarray:
+        """``e_x = x − x_d`` (20), with angular task coordinates wrapped to (−π, π]."""
+        return self.task_map.task_error(x, xd)
+
+    def task_inertia(self, q: np.ndarray) -> np.ndarray:
+        """``Λ = J⁻ᵀ M J⁻¹`` of (18), by solves."""
+        J = self.task_jacobian(q)
+        A = solve_jacobian(J, self.mass_matrix(q), transpose=True)          # J⁻ᵀ M
+        return solve_jacobian(J, A.T, transpose=True).T                     # (J⁻ᵀ (J⁻ᵀ M)ᵀ)ᵀ = J⁻ᵀ M J⁻¹
+
+    def task_coriolis(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``μ = J⁻ᵀ (C − M J⁻¹ J̇) J⁻¹`` of (18), by solves."""
+        _, J, Jdot = self.kinematics(q, v, need_dot=True)
+        M = self.mass_matrix(q)
+        inner = self.coriolis_matrix(q, v) - M @ solve_jacobian(J, Jdot)
+        A = solve_jacobian(J, inner, transpose=True)                         # J⁻ᵀ (C − M J⁻¹ J̇)
+        return solve_jacobian(J, A.T, transpose=True).T
+
+    def jacobian_lipschitz(self) -> np.ndarray | None:
+        """L with ``‖ΔJ_{:,k}‖₂ ≤ Σ_r L_kr |Δq_r|`` over every configuration, or None (no rigorous bound)."""
+        return self.task_map.jacobian_lipschitz(self.dynamics)
+
+    def rhs(self, t: float, y: np.ndarray, tau_m: np.ndarray, tau_ext: np.ndarray,
+            qddot: np.ndarray | None = None) -> np.ndarray:
+        """``d/dt (q, q̇, θ, θ̇)`` of (1)-(3) under the motor torque ``τ_m`` and the external torque ``τ_ext``.
+
+        ``qddot`` may pass the plant's own ``q̈`` when it is already known.
+        """
+        n = self.n
+        q, v, th, thd = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n]
+        tau = self.K * (th - q)
+        qdd = self.forward_dynamics(q, v, tau + tau_ext) if qddot is None else qddot
+        return np.concatenate([v, qdd, thd, (tau_m - tau) / self.B])
+
+    def describe(self) -> dict:
+        """Plain description for reports and certificates."""
+        d = {"model": self.name, "n": self.n, "task": self.task, "stiffness": self.K.tolist(),
+             "motor_inertia": self.B.tolist()}
+        d.update(self.dynamics.describe())
+        return d
+
+
+#: the name the rest of flexcert (and its users) know the plant by
+RobotModel = FlexiblePlant
