@@ -192,7 +192,13 @@ def desired_torque_jet(robot: RobotModel, gains: GainSet, trajectory, force, t: 
         Link position and velocity, joint torque and its rate (``τ̇ = K(θ̇ − q̇)``).
     step_scale : float
         Multiplies the difference steps (used to measure the error).
+
+    A dynamics backend with exact jets (``robot.dynamics.torque_jet`` returning a
+    :class:`TorqueJet`) is used instead of the differences (``step`` is then 0).
     """
+    exact = robot.dynamics.torque_jet(gains, trajectory, force, t, q, v, tau, tau_dot)
+    if exact is not None:
+        return exact
     constant = bool(getattr(trajectory, "constant", False))
     has_force = bool(getattr(force, "present", False))
     tau_ext, F_ext = external_torque(robot, force, t, q, v)

@@ -76,6 +76,9 @@ class Dynamics(Protocol):
     def position_jacobian_lipschitz(self) -> np.ndarray | None:
         """L with ``‖ΔJ_p[:, k]‖₂ ≤ Σ_r L_kr |Δq_r|`` for the frame's position Jacobian, or None."""
 
+    def torque_jet(self, gains, trajectory, force, t, q, v, tau, tau_dot):
+        """Exact ``τ_d, τ̇_d, τ̈_d`` (a :class:`~flexcert.sim.control.TorqueJet`), or None: then differences are used."""
+
     def describe(self) -> dict: ...
 
 
@@ -120,6 +123,9 @@ class SingleJointDynamics:
         return np.array([[self.mgl * math.cos(q[0])]])
 
     def position_jacobian_lipschitz(self):
+        return None
+
+    def torque_jet(self, gains, trajectory, force, t, q, v, tau, tau_dot):
         return None
 
     def describe(self):
@@ -207,6 +213,9 @@ class PlanarChainDynamics:
         """Rigorous and global: ``∂J_{:,k}/∂q_r = Σ_{j ≥ max(k, r)} l_j (−cos φ_j, −sin φ_j)`` (docs/theory.md §4)."""
         n = self.n
         return np.array([[float(np.sum(self.lengths[max(k, r):])) for r in range(n)] for k in range(n)])
+
+    def torque_jet(self, gains, trajectory, force, t, q, v, tau, tau_dot):
+        return None
 
     def describe(self):
         return {"lengths": self.lengths.tolist(), "masses": self.masses.tolist(), "gravity": self.g0}
@@ -297,6 +306,9 @@ class PinocchioDynamics:
         return np.array(self._pin.computeGeneralizedGravityDerivatives(self.model, self.data, np.asarray(q, float)))
 
     def position_jacobian_lipschitz(self):
+        return None
+
+    def torque_jet(self, gains, trajectory, force, t, q, v, tau, tau_dot):
         return None
 
     def describe(self):

@@ -50,6 +50,20 @@ class ToyDynamics:
     def position_jacobian_lipschitz(self):
         return None
 
+    exact_jets = False
+
+    def torque_jet(self, gains, trajectory, force, t, q, v, tau, tau_dot):
+        """Exact for the toy with x = A q, a constant target and no force (when switched on)."""
+        if not self.exact_jets:
+            return None
+        A, K, D = ToyTask.A, gains.Kd, gains.Dd
+        qdd = self.aba(q, v, tau)
+        qddd = self.aba_rate(q, v, tau, qdd, tau_dot)
+        Hq, Hv = self.G - A.T @ K @ A, -A.T @ D @ A
+        xd = trajectory.jet(t)[0]
+        tau_d = self.G @ q - A.T @ (D @ (A @ v) + K @ (A @ q - xd))
+        return sim.TorqueJet(tau_d, Hq @ v + Hv @ qdd, Hq @ qdd + Hv @ qddd, qdd, qddd, np.zeros(2), np.zeros(2), 0.0)
+
     def describe(self):
         return {"toy": True}
 
@@ -178,3 +192,17 @@ def test_the_library_asks_capabilities_and_never_inverts_a_jacobian():
                 if re.search(r"hasattr\(robot\b|isinstance\(robot\b|np\.linalg\.inv\(J\b", line):
                     offenders.append(f"{path.name}:{k}: {line.strip()}")
     assert offenders == []
+
+
+def test_a_backend_with_exact_jets_is_used_and_agrees_with_the_differences(toy):
+    plant, gains = toy
+    traj, force = sim.ConstantTarget([0.05, 0.02]), sim.NoForce()
+    rng = np.random.default_rng(2)
+    q, v, tau, tau_dot = rng.normal(size=(4, 2))
+    stencil = sim.desired_torque_jet(plant, gains, traj, force, 0.0, q, v, tau, tau_dot)
+    plant.dynamics.exact_jets = True
+    exact = sim.desired_torque_jet(plant, gains, traj, force, 0.0, q, v, tau, tau_dot)
+    assert exact.step == 0.0 and stencil.step > 0.0
+    np.testing.assert_allclose(stencil.tau_d, exact.tau_d, rtol=1e-12)
+    np.testing.assert_allclose(stencil.tau_d_dot, exact.tau_d_dot, rtol=1e-8)
+    np.testing.assert_allclose(stencil.tau_d_ddot, exact.tau_d_ddot, rtol=1e-7)
