@@ -242,3 +242,24 @@ def test_report_renders_from_the_bare_certificate_dict(tmp_path):
     assert "carries no linearized analysis" in html and "No simulation is embedded" in html
     assert "— (not recorded)" in html
     assert render_pdf(json.loads(json.dumps(d)))[:5] == b"%PDF-"
+
+
+def inked_height(pdf, tmp_path):
+    """Per page: how far down the body (above the footer) the last drawn row is, as a fraction of the page."""
+    import numpy as np
+    from PIL import Image
+
+    subprocess.run(["pdftoppm", "-r", "30", "-png", str(pdf), str(tmp_path / "ink")], check=True)
+    out = []
+    for f in sorted(tmp_path.glob("ink-*.png")):
+        img = np.asarray(Image.open(f).convert("L"))
+        rows = np.flatnonzero((img[: int(0.93 * img.shape[0])] < 200).any(axis=1))
+        out.append(rows.max() / img.shape[0] if rows.size else 0.0)
+    return out
+
+
+def test_pdf_has_no_half_empty_pages(certified_report, tmp_path):
+    need("pdftoppm")
+    filled = inked_height(certified_report["pdf"], tmp_path)
+    assert all(h > 0.8 for h in filled[:-1]), filled       # no page broken off early by a figure
+    assert filled[-1] > 0.3, filled                         # nor a last page with a stray row
