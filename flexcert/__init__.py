@@ -28,6 +28,8 @@ _EXPORTS = {
     "SingleJoint": "flexcert.sim", "PlanarChain": "flexcert.sim", "UrdfRobot": "flexcert.sim",
     "planar_2r": "flexcert.sim", "planar_3r": "flexcert.sim", "RobotModel": "flexcert.sim",
     "FlexcertError": "flexcert.sim", "InputError": "flexcert.sim",
+    "FlexiblePlant": "flexcert.sim", "Decoupling": "flexcert.sim", "SingularPerturbation": "flexcert.sim",
+    "Timing": "flexcert.sim",
 }
 
 __all__ = ["__version__", *_EXPORTS]

@@ -184,6 +184,7 @@ def _scope(coverage: str, rate_hz, samples: int, n: int) -> dict:
         "global": "every configuration (joint-space task: J ≡ I, constant D_d)",
         "box": f"every configuration of the joint-space box q_min ≤ q ≤ q_max ({n} joints)",
         "samples": f"the {samples} sampled configurations of the box only: evidence, not a proof between samples",
+        "none": "none: a condition before the LMI failed, so no configuration was certified",
     }[coverage]
     time_model = "continuous time"
     if rate_hz is not None:
@@ -291,7 +292,7 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
     floats = float_recheck_stage(robot, gains, samples, lmi)
     conds += floats.conditions
     coverage = coverage_stage(robot, gains, region, lmi, sigma_floor, global_case, opts) if floats.ran else \
-        CoverageResult("samples", reason="not checked: the LMI was not solved")
+        CoverageResult("none", reason="not checked: the LMI was not solved")
     conds += _coverage_conditions(coverage, sigma_floor, global_case, opts)
     exact, exact_condition = exact_stage(A, lmi, samples, floats.worst, opts) if floats.ran and _holds(conds) \
         else (None, None)

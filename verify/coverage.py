@@ -49,7 +49,8 @@ class CoverageResult:
 
     Attributes
     ----------
-    coverage : {"box", "samples"}
+    coverage : {"global", "box", "samples", "none"}
+        ``none`` when nothing was checked (the LMI was not solved).
     covered_cells, open_cells : int
     violation : dict or None
         A cell centre that fails (σ_min below the floor or a non-positive LMI margin).

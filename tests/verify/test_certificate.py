@@ -80,3 +80,9 @@ def test_samples_only_verdict_exits_3_with_an_amber_banner(tmp_path, capsys):
     assert main(["report", str(js), "--html", str(html), "--quiet"]) == 3
     text = html.read_text()
     assert 'class="banner amber"' in text and "SAMPLES — NOT A PROOF" in text and "UGAS" not in text
+
+
+def test_a_refusal_before_the_lmi_covers_nothing(single_joint):
+    cert = verify.certify(single_joint, table1_gains(), rate_hz=60.0)
+    assert cert.coverage == "none" and cert.verdict == "not-certified"
+    assert cert.scope["configurations"].startswith("none: a condition before the LMI failed")
