@@ -17,13 +17,16 @@ SERIES_POINTS = 400
 
 
 def nominal_pose(cfg, robot) -> np.ndarray:
-    """Pose for linearizations: the spec's nominal_q, else the simulation's q0, else the region's centre."""
-    imp = cfg.data.get("impedance", {}) if cfg else {}
-    for sec, key in ((imp, "nominal_q"), (cfg.data.get("simulation", {}) if cfg else {}, "q0")):
-        if isinstance(sec, dict) and key in sec:
-            return np.asarray(sec[key], dtype=float).reshape(-1)
-    reg = cfg.data.get("region", {}) if cfg else {}
-    if isinstance(reg, dict) and "q_min" in reg and "q_max" in reg:
+    """Pose for the linearizations of the report: the spec's nominal_q, else the region's centre, else zeros.
+
+    The simulation's q0 plays no part in the certificate and its report (it may lie outside the region,
+    even at a singularity).
+    """
+    data = cfg.data if cfg else {}
+    imp, reg = data.get("impedance", {}), data.get("region", {})
+    if "nominal_q" in imp:
+        return np.asarray(imp["nominal_q"], dtype=float).reshape(-1)
+    if "q_min" in reg and "q_max" in reg:
         return 0.5 * (np.asarray(reg["q_min"], float) + np.asarray(reg["q_max"], float))
     return np.zeros(robot.n)
 

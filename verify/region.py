@@ -73,7 +73,7 @@ def sample_region(region: Region, chunk: int = 4096):
         with warnings.catch_warnings():  # the last chunk need not be a power of two
             warnings.simplefilter("ignore", UserWarning)
             pts = sobol.random(m)
-        yield qmc.scale(pts, lo, hi) if np.any(hi > lo) else np.tile(lo, (m, 1))
+        yield lo + pts * (hi - lo)          # a zero-width range is a fixed coordinate
         left -= m
 
 

@@ -30,3 +30,30 @@ def test_simulation_series_carry_their_units(single_joint):
                        sim.Scenario(sim.ConstantTarget([0.1]), [0.09], 0.02, samples=5))
     d = res.to_dict(series=True)
     assert set(d["units"]) == set(d["series"]) and d["units"]["z"] == "N m" and d["units"]["t"] == "s"
+
+
+def test_a_zero_width_range_is_a_fixed_coordinate():
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], [45.24] * 2, [-7209.0, -3876.0])
+    region = verify.Region([0.3, 0.6], [0.3, 2.2], samples=64)           # q1 fixed at 0.3
+    samples = verify.evaluate_samples(robot, gains, region)
+    assert np.all(samples.q[:, 0] == 0.3) and np.ptp(samples.q[:, 1]) > 1.5
+    cert = verify.certify(robot, gains, region)
+    assert cert.verdict == "certified" and cert.coverage == "box"
+
+
+def test_the_simulation_start_plays_no_part_in_certify(tmp_path):
+    from pathlib import Path
+
+    from flexcert.reports.cli import main
+
+    examples = Path(__file__).resolve().parents[2] / "examples"
+    text = (examples / "planar_2r.toml").read_text().replace("q0 = [0.2, 1.4]", "q0 = [0.2, 0.0]")  # singular q0
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(text)
+    out = tmp_path / "c.json"
+    assert main(["certify", str(cfg), "--json", str(out), "--quiet"]) == 0
+    import json
+
+    nominal = json.loads(out.read_text())["sp_scan"]["nominal_q"]
+    np.testing.assert_allclose(nominal, [0.5 * (-0.6 + 0.9), 0.5 * (0.6 + 2.2)], rtol=1e-15)   # the region centre
