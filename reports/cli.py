@@ -339,14 +339,6 @@ def _gains_toml(cfg, gains, robot, source: str, command: str) -> str:
     return "\n".join(header) + "\n" + toml_dumps(out)
 
 
-def _sp_limit_text(sp) -> str:
-    if sp.limit_hz is None:
-        return "no limit found in the scan"
-    if sp.limit_scale == 0.0:
-        return f"unstable at every bandwidth of the scan (down to {sp.bandwidths_hz[0][0]:.3g} Hz)"
-    return "stable up to an impedance bandwidth of " + ", ".join(f"{h:.4f}" for h in sp.limit_hz) + " Hz"
-
-
 def _cmd_tune(args) -> int:
     import warnings
     from pathlib import Path
@@ -388,7 +380,7 @@ def _cmd_tune(args) -> int:
         for mde in modes:
             print(f"  omega = {mde['omega_hz']:10.4f} Hz   xi = {mde['damping_ratio']:.4f}")
     if sp is not None:
-        print(f"singular-perturbation controller: {_sp_limit_text(sp)} (decoupling: no limit)")
+        print(f"singular-perturbation controller: {sp.summary()} (decoupling: no limit)")
     if args.output:
         print(f"wrote {args.output}")
     return 0

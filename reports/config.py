@@ -185,6 +185,9 @@ def gain_spec(cfg: Config, robot: sim.RobotModel) -> dict:
     else:
         out["impedance_gains"] = (gain_matrix(imp, "stiffness", "impedance.stiffness", m),
                                   gain_matrix(imp, "damping", "impedance.damping", m))
+        if imp.get("configuration_dependent_damping", False):  # as `flexcert tune -o` writes it
+            out.update(configuration_dependent_damping=True,
+                       impedance_damping_ratio=vector(imp, "damping_ratio", "impedance.damping_ratio", m))
     if "nominal_q" in imp:
         out["nominal_q"] = vector(imp, "nominal_q", "impedance.nominal_q", n)
     return out
@@ -200,24 +203,11 @@ _TUNE_FIELDS = {"torque_bandwidth_hz": "torque.bandwidth_hz", "torque_damping_ra
 
 def build_gains(cfg: Config, robot: sim.RobotModel) -> sim.GainSet:
     """The gains of ``[impedance]`` and ``[torque]``: explicit, or tuned from a spec (per loop)."""
-    imp = cfg.section("impedance")
-    m = robot.task_dim
+    from flexcert import tuning
+
     with _fields("impedance", **_TUNE_FIELDS):
-        if has_gain_spec(cfg):
-            from flexcert import tuning
-
-            gains = tuning.tune(robot, **gain_spec(cfg, robot))
-        else:
-            spec = gain_spec(cfg, robot)
-            Kd, Dd = spec["impedance_gains"]
-            damping_of_q = None
-            if imp.get("configuration_dependent_damping", False):  # as `flexcert tune -o` writes it
-                from flexcert import tuning
-
-                damping_of_q = tuning.ConfigurationDependentDamping(robot, Kd, vector(
-                    imp, "damping_ratio", "impedance.damping_ratio", m))
-            gains = sim.GainSet(Kd, Dd, *spec["torque_gains"], damping_of_q=damping_of_q)
-        gains.check_dimensions(robot.n, m)
+        gains = tuning.tune(robot, **gain_spec(cfg, robot))
+        gains.check_dimensions(robot.n, robot.task_dim)
     return gains
 
 

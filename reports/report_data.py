@@ -52,14 +52,7 @@ def sp_scan(robot, gains, q_nom) -> dict:
 
 def _sp_summary(lim, f0: float) -> str:
     """One sentence on the SP limit, in the numbers the text and the figure legend both use."""
-    these = f"these gains: {f0:.4g} Hz, the fastest impedance mode"
-    if lim.limit_hz is None:
-        return (f"Singular-perturbation controller: stable over the whole scan, up to "
-                f"{lim.bandwidths_hz[-1][0]:.4g} Hz ({these}).")
-    if lim.limit_scale == 0.0:
-        return (f"Singular-perturbation controller: unstable at every impedance bandwidth of the scan, down to "
-                f"{lim.bandwidths_hz[0][0]:.4g} Hz ({these}).")
-    return f"Singular-perturbation controller: stable up to an impedance bandwidth of {lim.limit_hz[0]:.4g} Hz ({these})."
+    return f"Singular-perturbation controller: {lim.summary()} (these gains: {f0:.4g} Hz, the fastest impedance mode)."
 
 
 def run_simulations(robot, gains, scenario, controllers, P=None, progress=None) -> list:

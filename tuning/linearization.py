@@ -70,6 +70,14 @@ class SPLimit:
     poles_sp: list = field(default_factory=list)
     poles_decoupling: list = field(default_factory=list)
 
+    def summary(self) -> str:
+        """The limit in words: stable up to X Hz, unstable over the whole scan, or no limit in the scan."""
+        if self.limit_hz is None:
+            return f"stable over the whole scan, up to {self.bandwidths_hz[-1][0]:.4g} Hz"
+        if self.limit_scale == 0.0:
+            return f"unstable at every impedance bandwidth of the scan, down to {self.bandwidths_hz[0][0]:.4g} Hz"
+        return "stable up to an impedance bandwidth of " + ", ".join(f"{h:.4g}" for h in self.limit_hz) + " Hz"
+
     def to_dict(self):
         return {"limit_scale": self.limit_scale, "limit_hz": self.limit_hz, "scales": self.scales,
                 "bandwidths_hz": self.bandwidths_hz, "sp_max_real": self.sp_max_real,

@@ -68,7 +68,9 @@ def tune(robot: RobotModel, *, torque_bandwidth_hz=None, torque_damping_ratio=No
     configuration_dependent_damping : bool
         Make D_d(q) the double-diagonalization damping at every q (K_d fixed).
     impedance_gains : tuple (K_d, D_d), optional
-        Explicit impedance gains instead of an impedance spec.
+        Explicit impedance gains instead of an impedance spec (with
+        ``configuration_dependent_damping``, ``impedance_damping_ratio`` gives D_d(q)
+        and D_d is its nominal value).
     torque_gains : tuple (K_s, K_t), optional
         Explicit torque-loop gains instead of a torque spec.
 
@@ -83,7 +85,8 @@ def tune(robot: RobotModel, *, torque_bandwidth_hz=None, torque_damping_ratio=No
         raise InputError("nominal_q", f"expected {n} finite numbers")
     spec: dict = {"nominal_q": q_nom.tolist(), "rate_hz": rate_hz}
     if impedance_gains is not None:
-        if impedance_bandwidth_hz is not None or impedance_stiffness is not None or impedance_damping_ratio is not None:
+        if impedance_bandwidth_hz is not None or impedance_stiffness is not None or (
+                impedance_damping_ratio is not None and not configuration_dependent_damping):
             raise InputError("impedance_gains", "conflicts with an impedance spec: give one or the other")
         Kd, Dd = (as_matrix(impedance_gains[0], m, "Kd"), as_matrix(impedance_gains[1], m, "Dd"))
     else:
