@@ -155,8 +155,7 @@ class PlanarChainDynamics:
         """Batched: angles φ (N, n), the point-mass Jacobians (N, n, 2, n) and ∂U/∂φ (N, n, 2)."""
         phi = np.cumsum(qs, axis=1)
         c, s = np.cos(phi), np.sin(phi)
-        U = self.lengths * np.stack([-s, c], axis=2).transpose(2, 0, 1)      # (2, N, n)
-        U = U.transpose(1, 2, 0)                                              # (N, n, 2): d p_j / d phi_j
+        U = self.lengths[None, :, None] * np.stack([-s, c], axis=2)          # (N, n, 2): d p_j / d phi_j
         W = self.lengths[None, :, None] * np.stack([-c, -s], axis=2)          # (N, n, 2): d U / d phi_j
         Jp = np.einsum("ikj,Njd->Nidk", self._mask, U)                        # (N, n, 2, n)
         return phi, c, s, Jp, W
