@@ -1,6 +1,8 @@
 """flexcert.sim — the flexible-joint plant, the controllers of the paper and the reference simulator."""
 
 from .errors import FlexcertError, InputError, SolverError, renamed_fields
+from . import chain
+from .chain import SerialChain, CellJacobian
 from .dynamics import Dynamics, FrameKinematics, SingleJointDynamics, PlanarChainDynamics, PinocchioDynamics
 from .task import Task, JointTask, PositionTask, PlanarPoseTask, ZyxPoseTask, solve_jacobian
 from .plant import FlexiblePlant, RobotModel, DynamicsTerms
@@ -22,6 +24,7 @@ from .checks import (CascadeCheck, LyapunovCheck, PassivityCheck, ConvergenceChe
                      convergence)
 
 __all__ = [
+    "chain", "SerialChain", "CellJacobian",
     "FlexcertError", "InputError", "SolverError", "renamed_fields",
     "Dynamics", "FrameKinematics", "SingleJointDynamics", "PlanarChainDynamics", "PinocchioDynamics",
     "Task", "JointTask", "PositionTask", "PlanarPoseTask", "ZyxPoseTask", "solve_jacobian",

@@ -19,6 +19,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from .chain import SerialChain
+
 __all__ = ["Dynamics", "FrameKinematics", "SingleJointDynamics", "PlanarChainDynamics", "PinocchioDynamics"]
 
 
@@ -73,8 +75,9 @@ class Dynamics(Protocol):
     def gravity_jacobian(self, q: np.ndarray) -> np.ndarray:
         """``∂g/∂q`` (n, n)."""
 
-    def position_jacobian_lipschitz(self) -> np.ndarray | None:
-        """L with ``‖ΔJ_p[:, k]‖₂ ≤ Σ_r L_kr |Δq_r|`` for the frame's position Jacobian, or None."""
+    def serial_chain(self):
+        """The :class:`~flexcert.sim.chain.SerialChain` geometry that bounds the frame Jacobian's
+        derivatives (revolute serial chains), or None: then no box coverage is claimed."""
 
     def torque_jet(self, gains, trajectory, force, t, q, v, tau, tau_dot):
         """Exact ``τ_d, τ̇_d, τ̈_d`` (a :class:`~flexcert.sim.control.TorqueJet`), or None: then differences are used."""
@@ -122,7 +125,7 @@ class SingleJointDynamics:
     def gravity_jacobian(self, q):
         return np.array([[self.mgl * math.cos(q[0])]])
 
-    def position_jacobian_lipschitz(self):
+    def serial_chain(self):
         return None
 
     def torque_jet(self, gains, trajectory, force, t, q, v, tau, tau_dot):
@@ -208,10 +211,10 @@ class PlanarChainDynamics:
         h = 1e-6
         return np.column_stack([(self.gravity(q + h * e) - self.gravity(q - h * e)) / (2 * h) for e in np.eye(self.n)])
 
-    def position_jacobian_lipschitz(self):
-        """Rigorous and global: ``∂J_{:,k}/∂q_r = Σ_{j ≥ max(k, r)} l_j (−cos φ_j, −sin φ_j)`` (docs/theory.md §4)."""
-        n = self.n
-        return np.array([[float(np.sum(self.lengths[max(k, r):])) for r in range(n)] for k in range(n)])
+    def serial_chain(self):
+        """All axes along z; joint k's origin is ``Σ_{j<k} l_j`` along the chain, so ``ρ_k = Σ_{j≥k} l_j``."""
+        return SerialChain(np.array([float(np.sum(np.abs(self.lengths[k:]))) for k in range(self.n)]),
+                           parallel_axes=True)
 
     def torque_jet(self, gains, trajectory, force, t, q, v, tau, tau_dot):
         return None
@@ -304,8 +307,23 @@ class PinocchioDynamics:
     def gravity_jacobian(self, q):
         return np.array(self._pin.computeGeneralizedGravityDerivatives(self.model, self.data, np.asarray(q, float)))
 
-    def position_jacobian_lipschitz(self):
-        return None
+    def serial_chain(self):
+        """Revolute joints in one serial chain ending at the task frame: ``ρ_k`` is the sum of the norms of
+        the fixed placements from joint k to the frame (each joint's origin lies on its axis)."""
+        model, fid = self.model, self.frame
+        if fid is None or model.nq != model.nv:
+            return None
+        joints = range(1, model.njoints)
+        revolute = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned")
+        if any(model.parents[j] != j - 1 or model.joints[j].shortname() not in revolute for j in joints):
+            return None
+        frame = model.frames[fid]
+        if frame.parentJoint != model.njoints - 1:
+            return None
+        offsets = [float(np.linalg.norm(model.jointPlacements[j].translation)) for j in joints]
+        tip = float(np.linalg.norm(frame.placement.translation))
+        reach = np.array([sum(offsets[k + 1:]) + tip for k in range(self.n)])
+        return SerialChain(reach * (1.0 + 1e-12))       # rounding of the sums, outward
 
     def torque_jet(self, gains, trajectory, force, t, q, v, tau, tau_dot):
         return None

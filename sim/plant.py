@@ -191,9 +191,13 @@ class FlexiblePlant:
         A = solve_jacobian(J, inner, transpose=True)                         # J⁻ᵀ (C − M J⁻¹ J̇)
         return solve_jacobian(J, A.T, transpose=True).T
 
-    def jacobian_lipschitz(self) -> np.ndarray | None:
-        """L with ``‖ΔJ_{:,k}‖₂ ≤ Σ_r L_kr |Δq_r|`` over every configuration, or None (no rigorous bound)."""
-        return self.task_map.jacobian_lipschitz(self.dynamics)
+    def jacobian_cell_bounds(self, centres: np.ndarray, half_widths: np.ndarray):
+        """J, ∂J/∂q at the cell centres and second-derivative bounds over the cells
+        (:class:`~flexcert.sim.chain.CellJacobian`), or None when no rigorous bound is known."""
+        centres = np.atleast_2d(np.asarray(centres, dtype=float))
+        frame = None if self.task_map.space == "joint" else self.dynamics.terms(centres, None, frozenset(("frame",)))[3]
+        chain = None if self.task_map.space == "joint" else self.dynamics.serial_chain()
+        return self.task_map.jacobian_cell_bounds(centres, frame, chain, np.atleast_2d(half_widths))
 
     def rhs(self, t: float, y: np.ndarray, tau_m: np.ndarray, tau_ext: np.ndarray,
             qddot: np.ndarray | None = None) -> np.ndarray:

@@ -18,6 +18,9 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from .chain import (CellJacobian, euler_zyx_cell_bounds, jacobian_derivatives, second_derivative_bounds,
+                    spatial_jacobian)
+
 __all__ = ["Task", "JointTask", "PositionTask", "PlanarPoseTask", "ZyxPoseTask", "solve_jacobian",
            "euler_zyx_rate_matrix", "euler_zyx_from_rotation"]
 
@@ -40,8 +43,26 @@ class Task(Protocol):
     def chart_margin(self, x: np.ndarray) -> np.ndarray:
         """Distance to the chart's singularity (1 when it has none), (N,)."""
 
-    def jacobian_lipschitz(self, dynamics) -> np.ndarray | None:
-        """L (n, n) with ``‖ΔJ_{:,k}‖₂ ≤ Σ_r L_kr |Δq_r|``, or None when no rigorous bound is known."""
+    def jacobian_cell_bounds(self, qs: np.ndarray, frame, chain, h: np.ndarray):
+        """:class:`~flexcert.sim.chain.CellJacobian` for cells with centres ``qs`` and half-widths ``h``
+        (N, n), or None when no rigorous bound is known (``chain`` is the backend's
+        :class:`~flexcert.sim.chain.SerialChain`, or None)."""
+
+
+def _chain_cell_bounds(frame, chain, h, rows):
+    """Cell bounds of rows of the geometric Jacobian (linear rows 0-2, angular rows 3-5) of a serial chain."""
+    if chain is None or frame is None:
+        return None
+    Jg = spatial_jacobian(frame)
+    H_lin, H_ang, _ = second_derivative_bounds(chain)
+    N = Jg.shape[0]
+    lin = [i for i, r in enumerate(rows) if r < 3]
+    ang = [i for i, r in enumerate(rows) if r >= 3]
+    blocks = [(lin, np.sqrt(np.sum(H_lin ** 2, axis=2))[None])]       # Frobenius over the columns k
+    if ang:
+        blocks.append((ang, np.sqrt(np.sum(H_ang ** 2, axis=2))[None]))
+    ones = np.ones(N)
+    return CellJacobian(Jg[:, rows], jacobian_derivatives(Jg)[:, :, rows], tuple(blocks), ones, ones)
 
 
 def solve_jacobian(J: np.ndarray, b: np.ndarray, transpose: bool = False) -> np.ndarray:
@@ -87,8 +108,11 @@ class JointTask(_TaskBase):
         J = np.broadcast_to(np.eye(self.n), (N, self.n, self.n)).copy()
         return qs.copy(), J, (np.zeros((N, self.n, self.n)) if need_dot else None)
 
-    def jacobian_lipschitz(self, dynamics):
-        return np.zeros((self.n, self.n))
+    def jacobian_cell_bounds(self, qs, frame, chain, h):
+        N, n = np.shape(qs)
+        ones = np.ones(N)
+        return CellJacobian(np.broadcast_to(np.eye(n), (N, n, n)).copy(), np.zeros((N, n, n, n)),
+                            ((list(range(n)), np.zeros((N, n, n))),), ones, ones)
 
 
 class PositionTask(_TaskBase):
@@ -104,8 +128,8 @@ class PositionTask(_TaskBase):
         return (frame.position[:, :d].copy(), frame.jacobian[:, :d].copy(),
                 None if not need_dot else frame.jacobian_dot[:, :d].copy())
 
-    def jacobian_lipschitz(self, dynamics):
-        return dynamics.position_jacobian_lipschitz()
+    def jacobian_cell_bounds(self, qs, frame, chain, h):
+        return _chain_cell_bounds(frame, chain, h, list(range(self.m)))
 
 
 class PlanarPoseTask(_TaskBase):
@@ -119,8 +143,8 @@ class PlanarPoseTask(_TaskBase):
         x = np.concatenate([frame.position, frame.angle[:, None]], axis=1)
         return x, frame.jacobian.copy(), (None if not need_dot else frame.jacobian_dot.copy())
 
-    def jacobian_lipschitz(self, dynamics):
-        return dynamics.position_jacobian_lipschitz()    # the angle row (all ones) does not change
+    def jacobian_cell_bounds(self, qs, frame, chain, h):
+        return _chain_cell_bounds(frame, chain, h, [0, 1, 5])     # x, y and the angle (the z axis row)
 
 
 def euler_zyx_rate_matrix(angles: np.ndarray) -> np.ndarray:
@@ -178,5 +202,17 @@ class ZyxPoseTask(_TaskBase):
     def chart_margin(self, x):
         return np.abs(np.cos(np.asarray(x)[..., 4]))
 
-    def jacobian_lipschitz(self, dynamics):
-        return None
+    def jacobian_cell_bounds(self, qs, frame, chain, h):
+        if chain is None or frame is None:
+            return None
+        Jg = spatial_jacobian(frame)
+        dJg = jacobian_derivatives(Jg)
+        H_lin, H_ang, F_ang = second_derivative_bounds(chain)
+        angles, Eul = euler_zyx_from_rotation(frame.rotation)
+        rows, d_rows, H_eul, c_low = euler_zyx_cell_bounds(angles, Eul, Jg[:, 3:], dJg[:, :, 3:], h, H_ang, F_ang,
+                                                           chain.parallel_axes)
+        J = np.concatenate([Jg[:, :3], rows], axis=1)
+        dJ = np.concatenate([dJg[:, :, :3], d_rows], axis=2)
+        blocks = (([0, 1, 2], np.sqrt(np.sum(H_lin ** 2, axis=2))[None]),     # Frobenius over the columns k
+                  ([3, 4, 5], np.sqrt(np.sum(H_eul ** 2, axis=3))))
+        return CellJacobian(J, dJ, blocks, c_low, np.abs(np.cos(angles[:, 1])))

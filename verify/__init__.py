@@ -4,7 +4,7 @@ from .conditions import Condition, SENSES, check, definiteness_condition, float_
 from .torque_loop import torque_loop_conditions, discrete_torque_loop_radius
 from .region import Region, RegionSamples, sample_region, evaluate_chunk, evaluate_samples, CHUNK_FIELDS
 from .lmi import SolverStatus, LMIResult, N_matrix, sample_margins, sample_pivots, solve_lmi, joint_space_lyapunov_bound
-from .coverage import CoverageResult, jacobian_lipschitz_matrix, cover_box
+from .coverage import CoverageResult, cover_box, coverage_weights, FLOAT_ERROR, WEIGHT_SLACK
 from .exact import to_rational, exact_positive_definite, exact_ldl_pivots
 from .certificate import CERTIFICATE_FORMAT, Certificate, certify
 
@@ -13,7 +13,7 @@ __all__ = [
     "torque_loop_conditions", "discrete_torque_loop_radius",
     "Region", "RegionSamples", "sample_region", "evaluate_chunk", "evaluate_samples", "CHUNK_FIELDS",
     "SolverStatus", "LMIResult", "N_matrix", "sample_margins", "sample_pivots", "solve_lmi", "joint_space_lyapunov_bound",
-    "CoverageResult", "jacobian_lipschitz_matrix", "cover_box",
+    "CoverageResult", "cover_box", "coverage_weights", "FLOAT_ERROR", "WEIGHT_SLACK",
     "to_rational", "exact_positive_definite", "exact_ldl_pivots",
     "CERTIFICATE_FORMAT", "Certificate", "certify",
 ]

@@ -291,7 +291,7 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
     conds.append(_solver_condition(lmi))
     floats = float_recheck_stage(robot, gains, samples, lmi)
     conds += floats.conditions
-    coverage = coverage_stage(robot, gains, region, lmi, sigma_floor, global_case, opts) if floats.ran else \
+    coverage = coverage_stage(robot, gains, region, lmi, sigma_floor, global_case, opts, progress) if floats.ran else \
         CoverageResult("none", reason="not checked: the LMI was not solved")
     conds += _coverage_conditions(coverage, sigma_floor, global_case, opts)
     exact, exact_condition = exact_stage(A, lmi, samples, floats.worst, opts) if floats.ran and _holds(conds) \
@@ -389,13 +389,14 @@ def float_recheck_stage(robot, gains, samples: RegionSamples, lmi: LMIResult) ->
 
 
 def coverage_stage(robot, gains, region: Region, lmi: LMIResult, sigma_floor: float, global_case: bool,
-                   opts: CertifyOptions) -> CoverageResult:
+                   opts: CertifyOptions, progress=None) -> CoverageResult:
     """From samples to the claimed set: global, the whole box by bisection, or the samples only."""
     if global_case:
         return CoverageResult("global", reason="joint-space task with constant D_d: J ≡ I everywhere")
     if gains.damping_of_q is not None:
         return CoverageResult("samples", reason="configuration-dependent D_d: no Lipschitz bound on D_d(q), samples only")
-    return cover_box(robot, gains.Dd, lmi.Q, region.q_min, region.q_max, sigma_floor, opts.max_cells)
+    return cover_box(robot, gains.Dd, lmi.Q, region.q_min, region.q_max, sigma_floor, opts.max_cells,
+                     chart_floor=opts.chart_floor, progress=progress)
 
 
 def _coverage_conditions(coverage: CoverageResult, sigma_floor: float, global_case: bool,

@@ -1,46 +1,49 @@
-r"""From samples to the whole box: Lipschitz bounds on J and adaptive subdivision (docs/theory.md §4).
+r"""From samples to the whole box: centred Taylor bounds on J and adaptive subdivision (DESIGN §6).
 
-For a cell with centre c and half-widths h, if ``‖J(q) − J(c)‖₂ ≤ ℓ`` for every q in the
-cell, then for every q in the cell
+For a cell with centre c and half-widths h, the task backend bounds (``Plant.jacobian_cell_bounds``)
 
-- ``σ_min(J(q)) ≥ σ_min(J(c)) − ℓ`` (σ_min is 1-Lipschitz in ‖ΔJ‖₂, Weyl), and
+    ‖J(q) − J(c)‖₂ ≤ Σ_k h_k ‖∂_kJ(c)‖₂ + Σ_b ½ hᵀH_b h   for every q of the cell,
+
+with ∂_kJ(c) exact at the centre and H_b bounds on the second derivatives of each row
+block b over the cell (flexcert.sim.chain: from the chain geometry and, for ZYX Euler
+angles, from ``|cos β| ≥ c̲`` on the cell). Then for every q of the cell
+
+- ``σ_min(J(q)) ≥ σ_min(J(c)) − ℓ_J`` (σ_min is 1-Lipschitz in ‖ΔJ‖₂, Weyl), and
 - with ``R = (Q⁻¹)_zz``, N(q) ≻ 0 ⇔ ``2J(q)ᵀD_dJ(q) ≻ R`` ⇔ ``σ_min(G(q)) > 1`` for
-  ``G(q) = √2 D_d^½ J(q) R^−½``, and ``G`` changes by at most ``√2‖D_d^½‖‖R^−½‖ ℓ``, so
-  ``σ_min(G(q)) ≥ σ_min(G(c)) − √2‖D_d^½‖‖R^−½‖ ℓ``.
+  ``G(q) = W_L J(q) W_R``, ``W_L = √2 D_d^½``, ``W_R = R^−½``, and
+  ``σ_min(G(q)) ≥ σ_min(G(c)) − Σ_k h_k ‖W_L ∂_kJ(c) W_R‖₂ − ‖W_R‖ Σ_b ‖W_L[:, b]‖ ½hᵀH_b h``.
 
-A cell is covered when both bounds stay above their thresholds; otherwise it is
-bisected along the joint that contributes most to ℓ, up to a cell budget. A
-cell centre that itself fails is a violation (a new sample that fails); cells
-left when the budget runs out make the coverage ``samples`` instead of ``box``.
+Rounding: every bound is enlarged by :data:`FLOAT_ERROR` times the norms it involves (a stated
+bound ≥ 10⁴ times the float64 error of these few-flop evaluations), and the float W_L, W_R are
+confirmed in exact arithmetic: ``(1 + η)·2D_d − W_LᵀW_L ⪰ 0`` and ``W_R R W_R ⪯ (1 + η)I``, so
+``σ_min(G) > 1 + η`` (η = :data:`WEIGHT_SLACK`) implies the exact ``2JᵀD_dJ ≻ R``.
 
-Lipschitz bound of the planar chain (rigorous, global). With φ_j = q_1 + … + q_j,
-column k of the position Jacobian is ``Σ_{j≥k} l_j (−sin φ_j, cos φ_j)``, and
-
-    ∂J_{:,k}/∂q_r = Σ_{j ≥ max(k, r)} l_j (−cos φ_j, −sin φ_j),   ‖·‖₂ ≤ L_kr = Σ_{j ≥ max(k,r)} l_j.
-
-So ``‖ΔJ_{:,k}‖ ≤ Σ_r L_kr |Δq_r|`` and ``‖ΔJ‖₂ ≤ ‖ΔJ‖_F ≤ (Σ_k (Σ_r L_kr h_r)²)^½ = ℓ``.
-The orientation row of the 3R task (all ones) is constant. For a joint-space
-task ``J ≡ I`` and ``ℓ = 0``.
+A cell is covered when σ_min(J), σ_min(G) and the chart distance keep their thresholds over the
+whole cell. Cells are refined weakest-first in batches (a priority queue on the weakest margin),
+each split in half along the joint that contributes most to the binding bound. A cell centre that
+fails is a violation (a configuration inside the box that fails); cells left when the budget runs
+out make the coverage ``samples`` instead of ``box``.
 """
 
 from __future__ import annotations
 
+import heapq
+import itertools
+import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from flexcert.sim import RobotModel
+from flexcert.sim.chain import cell_remainder
 
-__all__ = ["CoverageResult", "jacobian_lipschitz_matrix", "cover_box"]
+__all__ = ["CoverageResult", "cover_box", "FLOAT_ERROR", "WEIGHT_SLACK", "coverage_weights"]
 
-
-def jacobian_lipschitz_matrix(robot: RobotModel) -> np.ndarray | None:
-    """Matrix L (n, n) with ``‖ΔJ_{:,k}‖₂ ≤ Σ_r L_kr |Δq_r|``, or None when no rigorous bound is known.
-
-    The task and the dynamics backend say it (:meth:`Task.jacobian_lipschitz`): zero for a
-    joint-space task, the chain geometry for a planar chain, None where no bound is implemented.
-    """
-    return robot.jacobian_lipschitz()
+#: relative error bound added to every float bound of a cell
+FLOAT_ERROR = 1e-9
+#: η: the float weights W_L, W_R are confirmed exactly up to the factor 1 + η
+WEIGHT_SLACK = 1e-8
 
 
 @dataclass
@@ -52,12 +55,21 @@ class CoverageResult:
     coverage : {"global", "box", "samples", "none"}
         ``none`` when nothing was checked (the LMI was not solved).
     covered_cells, open_cells : int
+    evaluated_cells : int
+        Cells whose bounds were evaluated (the work done).
     violation : dict or None
-        A cell centre that fails (σ_min below the floor or a non-positive LMI margin).
+        A cell centre that fails (σ_min below the floor, N not positive definite, or the
+        Euler chart below its floor).
     sigma_lower : float
         Lower bound of σ_min(J) over the covered cells.
     margin_lower : float
-        Lower bound of the LMI margin over the covered cells.
+        Lower bound of ``σ_min(G) − 1`` over the covered cells (N ≻ 0 where > 0).
+    chart_lower : float
+        Lower bound of the chart distance (``|cos β|``) over the covered cells.
+    elapsed : float
+        Seconds.
+    weights : dict or None
+        ``W_L``, ``W_R`` and η, for the exact confirmation of the weights.
     reason : str
     """
 
@@ -69,80 +81,176 @@ class CoverageResult:
     margin_lower: float = float("nan")
     reason: str = ""
     open_examples: list = field(default_factory=list)
+    evaluated_cells: int = 0
+    chart_lower: float = float("nan")
+    elapsed: float = 0.0
+    weights: dict | None = None
 
     def to_dict(self):
         return {"coverage": self.coverage, "covered_cells": self.covered_cells, "open_cells": self.open_cells,
-                "violation": self.violation, "sigma_lower": self.sigma_lower, "margin_lower": self.margin_lower,
-                "reason": self.reason, "open_examples": self.open_examples}
+                "evaluated_cells": self.evaluated_cells, "violation": self.violation,
+                "sigma_lower": self.sigma_lower, "margin_lower": self.margin_lower, "chart_lower": self.chart_lower,
+                "elapsed": self.elapsed, "reason": self.reason, "open_examples": self.open_examples}
+
+
+def _sqrtm(M: np.ndarray, power: float) -> np.ndarray:
+    w, V = np.linalg.eigh(0.5 * (M + M.T))
+    return (V * w ** power) @ V.T
+
+
+def coverage_weights(Dd: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """``W_L = √2 D_d^½`` and ``W_R = ((Q⁻¹)_zz)^−½`` (float), or None when not positive definite."""
+    n = Q.shape[0] // 2
+    R = np.linalg.inv(Q)[:n, :n]
+    if np.linalg.eigvalsh(0.5 * (R + R.T)).min() <= 0 or np.linalg.eigvalsh(0.5 * (Dd + Dd.T)).min() <= 0:
+        return None
+    return math.sqrt(2.0) * _sqrtm(Dd, 0.5), _sqrtm(R, -0.5)
+
+
+class _Cells:
+    """Bounds of a batch of cells (centres c, half-widths h) for :func:`cover_box`."""
+
+    def __init__(self, robot, W_L, W_R, sigma_floor, chart_floor):
+        self.robot, self.W_L, self.W_R = robot, W_L, W_R
+        self.sigma_floor, self.chart_floor = sigma_floor, chart_floor
+        self.wr = float(np.linalg.norm(W_R, 2))
+        self.has_chart = robot.task_map.chart is not None
+
+    def evaluate(self, c: np.ndarray, h: np.ndarray) -> dict | None:
+        cb = self.robot.jacobian_cell_bounds(c, h)
+        if cb is None:
+            return None
+        W_L, W_R = self.W_L, self.W_R
+        G = W_L @ cb.J @ W_R
+        s_J = np.linalg.svd(cb.J, compute_uv=False)[:, -1]
+        s_G = np.linalg.svd(G, compute_uv=False)
+        dJn = np.linalg.norm(cb.dJ, 2, axis=(2, 3))                          # (N, n): ‖∂_kJ(c)‖₂
+        dGn = np.linalg.norm(W_L @ cb.dJ @ W_R, 2, axis=(2, 3))
+        rem_J = np.zeros(c.shape[0])
+        rem_G = np.zeros(c.shape[0])
+        for rows, H in cb.blocks:
+            r = cell_remainder(H, h)
+            rem_J += r
+            rem_G += self.wr * float(np.linalg.norm(W_L[:, rows], 2)) * r
+        lin_J = np.minimum(np.sum(h * dJn, axis=1), _vertex_norm(cb.dJ, h))
+        lin_G = np.minimum(np.sum(h * dGn, axis=1), _vertex_norm(W_L @ cb.dJ @ W_R, h))
+        ell_J = (lin_J + rem_J) * (1 + FLOAT_ERROR) + FLOAT_ERROR * s_J
+        ell_G = (lin_G + rem_G) * (1 + FLOAT_ERROR) + FLOAT_ERROR * s_G[:, 0]
+        low_J, low_G = s_J - ell_J, s_G[:, -1] - ell_G
+        low_C = cb.chart_lower - FLOAT_ERROR if self.has_chart else np.full(c.shape[0], np.inf)
+        keys = np.stack([(low_J - self.sigma_floor) / max(self.sigma_floor, 1e-300),
+                         low_G - (1.0 + WEIGHT_SLACK), low_C - self.chart_floor], axis=1)
+        binding = np.argmin(keys, axis=1)
+        # split along the joint that contributes most to the binding bound
+        cont_J = h * dJn + h * sum(np.einsum("Nij,Nj->Ni", np.broadcast_to(H, h.shape[:1] + H.shape[-2:]), h)
+                                   for _, H in cb.blocks)
+        cont_G = h * dGn + h * sum(self.wr * float(np.linalg.norm(W_L[:, rows], 2)) *
+                                   np.einsum("Nij,Nj->Ni", np.broadcast_to(H, h.shape[:1] + H.shape[-2:]), h)
+                                   for rows, H in cb.blocks)
+        cont = np.where((binding == 0)[:, None], cont_J, np.where((binding == 1)[:, None], cont_G, h))
+        cont = np.where(np.all(np.isfinite(cont), axis=1, keepdims=True), cont, h)   # unbounded: the widest joint
+        fail_centre = np.where(s_J < self.sigma_floor, 1, np.where(s_G[:, -1] <= 1.0, 2, 0))
+        if self.has_chart:
+            fail_centre = np.where((fail_centre == 0) & (cb.chart_center < self.chart_floor), 3, fail_centre)
+        return {"key": keys.min(axis=1), "split": np.argmax(cont, axis=1), "fail": fail_centre,
+                "s_J": s_J, "s_G": s_G[:, -1], "chart": cb.chart_center, "low_J": low_J, "low_G": low_G,
+                "low_C": low_C}
+
+
+def _vertex_norm(D: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """``max over |δ_k| ≤ h_k of ‖Σ_k δ_k D_k‖₂`` per cell: the norm is convex in δ, so the maximum is at a
+    vertex of the box, and ``±δ`` give the same norm (2ⁿ⁻¹ sign patterns). D (N, n, m, n), h (N, n)."""
+    n = h.shape[1]
+    if n > 10:
+        return np.full(h.shape[0], np.inf)
+    signs = np.array(list(itertools.product((1.0, -1.0), repeat=n - 1)))
+    signs = np.concatenate([np.ones((signs.shape[0], 1)), signs], axis=1)          # (S, n)
+    X = np.einsum("sk,Nk,Nkab->Nsab", signs, h, D, optimize=True)
+    return np.linalg.norm(X, 2, axis=(2, 3)).max(axis=1)
+
+
+_FAILURES = {1: "σ_min(J) below the floor", 2: "N not positive definite", 3: "the Euler chart below its floor"}
 
 
 def cover_box(robot: RobotModel, Dd: np.ndarray, Q: np.ndarray, q_min, q_max, sigma_floor: float,
-              max_cells: int = 50000) -> CoverageResult:
-    """Carry the σ_min and N margins from cell centres to the whole box by bisection.
+              max_cells: int = 50000, chart_floor: float = 0.0, batch: int = 512, progress=None) -> CoverageResult:
+    """Carry the σ_min(J), N and chart margins from cell centres to the whole box by bisection.
 
-    Cells are refined weakest-first (a priority queue on the lower bound), so a
-    singular set inside the box is approached directly.
+    Cells are refined weakest-first in batches of ``batch`` (a priority queue on the lowest
+    margin), so a failing configuration inside the box is approached directly; ``progress(
+    "coverage", evaluated, max_cells)`` is called after each batch.
     """
-    import heapq
-
-    L = jacobian_lipschitz_matrix(robot)
-    if L is None:
-        return CoverageResult("samples", reason=f"no rigorous Lipschitz bound on J is implemented for {robot.name} "
-                                                f"({robot.task} task): only the samples are checked")
-    n = robot.n
-    R = np.linalg.inv(Q)[:n, :n]
-    w, V = np.linalg.eigh(0.5 * (R + R.T))
-    if w.min() <= 0:
-        return CoverageResult("samples", reason="(Q⁻¹)_zz not positive definite")
-    R_isqrt = V @ np.diag(w ** -0.5) @ V.T
-    dw, dV = np.linalg.eigh(0.5 * (Dd + Dd.T))
-    D_sqrt = dV @ np.diag(np.sqrt(np.maximum(dw, 0.0))) @ dV.T
-    g_lip = np.sqrt(2.0) * float(np.linalg.norm(D_sqrt, 2)) * float(np.linalg.norm(R_isqrt, 2))
+    start = time.perf_counter()
+    weights = coverage_weights(Dd, Q)
+    if weights is None:
+        return CoverageResult("samples", reason="D_d or (Q⁻¹)_zz not positive definite: the box is not covered")
+    cells = _Cells(robot, weights[0], weights[1], sigma_floor, chart_floor)
     lo, hi = np.asarray(q_min, float), np.asarray(q_max, float)
-    col = np.sum(L, axis=0)
-    heap, counter = [], 0
-    covered, evaluated = 0, 0
-    sig_low, marg_low = np.inf, np.inf
+    c0, h0 = (0.5 * (lo + hi))[None], (0.5 * (hi - lo))[None]
+    ev = cells.evaluate(c0, h0)
+    if ev is None:
+        return CoverageResult("samples", reason=f"no rigorous bound on J over a cell is implemented for {robot.name} "
+                                                f"({robot.task} task): only the samples are checked")
+    heap, store, counter = [], {}, 0
+    evaluated = 1
+    low = {"J": np.inf, "G": np.inf, "C": np.inf}
+    covered = 0
 
-    def push(c, h):
-        nonlocal counter, evaluated
-        evaluated += 1
-        J = robot.task_jacobian(c)
-        s_J = float(np.linalg.svd(J, compute_uv=False)[-1])
-        s_G = float(np.linalg.svd(np.sqrt(2.0) * D_sqrt @ J @ R_isqrt, compute_uv=False)[-1])
-        ell = float(np.linalg.norm(L @ h))
-        key = min(s_J - ell - sigma_floor, s_G - g_lip * ell - 1.0)
-        heapq.heappush(heap, (key, counter, c, h, s_J, s_G, ell))
-        counter += 1
+    def push(c, h, ev):
+        nonlocal counter
+        for b in range(c.shape[0]):
+            store[counter] = (c[b], h[b], {k: v[b] for k, v in ev.items()})
+            heapq.heappush(heap, (float(ev["key"][b]), counter))
+            counter += 1
 
-    push(0.5 * (lo + hi), 0.5 * (hi - lo))
+    def result(kind, violation=None, reason="", examples=()):
+        return CoverageResult(kind, covered, len(heap), violation, float(low["J"]), float(low["G"] - 1.0), reason,
+                              list(examples), evaluated, float(low["C"]), time.perf_counter() - start,
+                              {"W_L": weights[0], "W_R": weights[1], "eta": WEIGHT_SLACK})
+
+    push(c0, h0, ev)
     while heap:
-        key, _, c, h, s_J, s_G, ell = heapq.heappop(heap)
-        if s_J < sigma_floor or s_G <= 1.0:
-            what = "σ_min(J) below the floor" if s_J < sigma_floor else "N not positive definite"
-            return CoverageResult("samples", covered, len(heap) + 1,
-                                  {"q": c.tolist(), "sigma_min": s_J, "margin": s_G - 1.0, "what": what},
-                                  float(min(sig_low, s_J)), float(min(marg_low, s_G - 1.0)),
-                                  f"a configuration inside the box fails: {what} at q = {np.round(c, 6).tolist()}")
-        if key >= 0:
-            # the weakest cell is covered, hence so are all the others in the queue
-            for item in [(key, 0, c, h, s_J, s_G, ell)] + heap:
+        popped = [heapq.heappop(heap) for _ in range(min(batch, len(heap)))]
+        split = []
+        for key, ident in popped:
+            c, h, e = store.pop(ident)
+            if e["fail"]:
+                what = _FAILURES[int(e["fail"])]
+                heapq.heappush(heap, (key, ident))
+                return result("samples", {"q": c.tolist(), "sigma_min": float(e["s_J"]),
+                                          "margin": float(e["s_G"] - 1.0), "chart": float(e["chart"]), "what": what},
+                              f"a configuration inside the box fails: {what} at q = {np.round(c, 6).tolist()} "
+                              f"(after {covered} cells covered)")
+            if key >= 0:
                 covered += 1
-                sig_low = min(sig_low, item[4] - item[6])
-                marg_low = min(marg_low, item[5] - g_lip * item[6] - 1.0)
-            return CoverageResult("box", covered, 0, None, float(sig_low), float(marg_low),
-                                  f"every point of the box is covered by {covered} cells "
-                                  f"(σ_min(J) ≥ {sig_low:.4g}, σ_min(G) − 1 ≥ {marg_low:.3g})")
-        if evaluated + 2 > max_cells:
-            heapq.heappush(heap, (key, -1, c, h, s_J, s_G, ell))
-            examples = [{"center": it[2].tolist(), "half_width": it[3].tolist()} for it in heapq.nsmallest(5, heap)]
-            return CoverageResult("samples", covered, len(heap), None, float(sig_low), float(marg_low),
-                                  f"cell budget of {max_cells} reached with {len(heap)} cells not covered", examples)
-        r = int(np.argmax(col * h))
-        h2 = h.copy()
-        h2[r] *= 0.5
-        for sgn in (-1.0, 1.0):
-            c2 = c.copy()
-            c2[r] += sgn * h2[r]
-            push(c2, h2)
-    return CoverageResult("box", covered, 0, None, float(sig_low), float(marg_low), "empty box")
+                low["J"], low["G"], low["C"] = (min(low["J"], e["low_J"]), min(low["G"], e["low_G"]),
+                                                min(low["C"], e["low_C"]))
+            else:
+                split.append((key, ident, c, h, int(e["split"]), e))
+        if not split:
+            continue
+        if evaluated + 2 * len(split) > max_cells:
+            for key, ident, c, h, _, e in split:
+                store[ident] = (c, h, e)
+                heapq.heappush(heap, (key, ident))
+            examples = [{"center": store[i][0].tolist(), "half_width": store[i][1].tolist()}
+                        for _, i in heapq.nsmallest(5, heap)]
+            return result("samples", None, f"cell budget of {max_cells} reached with {len(heap)} cells not covered "
+                                           f"({covered} covered)", examples)
+        m = len(split)
+        C = np.array([it[2] for it in split])
+        Hw = np.array([it[3] for it in split])
+        r = np.array([it[4] for it in split])
+        Hw[np.arange(m), r] *= 0.5
+        kids_c = np.concatenate([C, C])
+        kids_h = np.concatenate([Hw, Hw])
+        kids_c[np.arange(m), r] -= Hw[np.arange(m), r]
+        kids_c[m + np.arange(m), r] += Hw[np.arange(m), r]
+        ev = cells.evaluate(kids_c, kids_h)
+        evaluated += kids_c.shape[0]
+        push(kids_c, kids_h, ev)
+        if progress:
+            progress("coverage", evaluated, max_cells)
+    return result("box", reason=f"every point of the box is covered by {covered} cells "
+                                f"(σ_min(J) ≥ {low['J']:.4g}, σ_min(G) − 1 ≥ {low['G'] - 1.0:.3g}"
+                                + (f", |cos β| ≥ {low['C']:.3g}" if cells.has_chart else "") + ")")

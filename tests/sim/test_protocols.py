@@ -47,7 +47,7 @@ class ToyDynamics:
     def gravity_jacobian(self, q):
         return self.G
 
-    def position_jacobian_lipschitz(self):
+    def serial_chain(self):
         return None
 
     exact_jets = False
@@ -88,8 +88,10 @@ class ToyTask:
     def chart_margin(self, x):
         return np.ones(np.shape(x)[:-1])
 
-    def jacobian_lipschitz(self, dynamics):
-        return np.zeros((2, 2))
+    def jacobian_cell_bounds(self, qs, frame, chain, h):
+        N = np.shape(qs)[0]
+        return sim.chain.CellJacobian(np.broadcast_to(self.A, (N, 2, 2)).copy(), np.zeros((N, 2, 2, 2)),
+                                      (([0, 1], np.zeros((1, 2, 2))),), np.ones(N), np.ones(N))
 
 
 @pytest.fixture
