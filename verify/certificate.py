@@ -152,8 +152,9 @@ def _worst_configurations(samples: RegionSamples, margins: np.ndarray | None, k:
     return out
 
 
-def _exact_recheck(A, P, Q, samples: RegionSamples, indices) -> dict:
-    """Exact rational re-check: P ≻ 0, Q = −(AᵀP + PA) ≻ 0, and the LMI blocks at ``indices``."""
+def _exact_recheck(A, P, Q, samples: RegionSamples, indices, Dd=None, weights: dict | None = None) -> dict:
+    """Exact rational re-check: P ≻ 0, Q = −(AᵀP + PA) ≻ 0, the LMI blocks at ``indices`` and, for a box
+    coverage, its float weights W_L, W_R."""
     Pr = ex.to_rational(0.5 * (P + P.T))
     Ar = ex.to_rational(A)
     Qr = ex.exact_lyapunov_Q(Ar, Pr)
@@ -165,9 +166,13 @@ def _exact_recheck(A, P, Q, samples: RegionSamples, indices) -> dict:
         ok, piv = ex.exact_positive_definite(ex.exact_lmi_block(ex.to_rational(0.5 * (S + S.T)), Qr))
         blocks.append({"sample": int(i), "q": samples.q[i].tolist(), "positive_definite": bool(ok),
                        "smallest_pivot": float(piv)})
+    cover = None if weights is None else ex.exact_coverage_weights(weights["W_L"], weights["W_R"], Dd, Qr,
+                                                                    weights["eta"])
     return {"P_positive_definite": bool(p_ok), "P_smallest_pivot": float(p_piv),
             "Q_positive_definite": bool(q_ok), "Q_smallest_pivot": float(q_piv),
-            "blocks": blocks, "all_passed": bool(p_ok and q_ok and all(b["positive_definite"] for b in blocks)),
+            "blocks": blocks, "coverage_weights": cover,
+            "all_passed": bool(p_ok and q_ok and all(b["positive_definite"] for b in blocks)
+                               and (cover is None or cover["passed"])),
             "method": "P rounded to its exact binary rational value; Q = −(AᵀP + PA) and the LMI blocks "
                       "[[2JᵀD_dJ, E₁ᵀ], [E₁, Q]] in exact rationals (python-flint), LDLᵀ pivots"}
 
@@ -175,6 +180,8 @@ def _exact_recheck(A, P, Q, samples: RegionSamples, indices) -> dict:
 def _exact_violation(exact: dict) -> str:
     bad = [name for name in ("P", "Q") if not exact[f"{name}_positive_definite"]]
     bad += [f"the LMI block at q = {np.round(b['q'], 6).tolist()}" for b in exact["blocks"] if not b["positive_definite"]]
+    if exact.get("coverage_weights") and not exact["coverage_weights"]["passed"]:
+        bad.append("the weights W_L, W_R of the box coverage")
     return "exact LDLᵀ found a pivot ≤ 0 in " + ", ".join(bad) if bad else ""
 
 
@@ -294,7 +301,8 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
     coverage = coverage_stage(robot, gains, region, lmi, sigma_floor, global_case, opts, progress) if floats.ran else \
         CoverageResult("none", reason="not checked: the LMI was not solved")
     conds += _coverage_conditions(coverage, sigma_floor, global_case, opts)
-    exact, exact_condition = exact_stage(A, lmi, samples, floats.worst, opts) if floats.ran and _holds(conds) \
+    exact, exact_condition = exact_stage(A, lmi, samples, floats.worst, opts, gains.Dd, coverage) \
+        if floats.ran and _holds(conds) \
         else (None, None)
     conds += [exact_condition] if exact_condition else []
     return _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, conds, floats, coverage,
@@ -416,15 +424,18 @@ def _coverage_conditions(coverage: CoverageResult, sigma_floor: float, global_ca
     return [check("region_coverage", True, coverage.reason)]
 
 
-def exact_stage(A, lmi: LMIResult, samples: RegionSamples, worst, opts: CertifyOptions):
+def exact_stage(A, lmi: LMIResult, samples: RegionSamples, worst, opts: CertifyOptions, Dd=None,
+                coverage: CoverageResult | None = None):
     """Exact rational re-check at the critical and worst samples: (data, condition); data None when not run."""
     if not opts.exact:
         return None, check("exact_recheck", False, "exact rational re-check of P, Q and the LMI blocks",
                            violation="exact re-check not run (exact=False)")
     idx = sorted(set(lmi.critical) | set(int(i) for i in worst))
-    data = _exact_recheck(A, lmi.P, lmi.Q, samples, idx)
+    weights = coverage.weights if coverage is not None and coverage.coverage == "box" else None
+    data = _exact_recheck(A, lmi.P, lmi.Q, samples, idx, Dd, weights)
     return data, check("exact_recheck", data["all_passed"],
-                       f"exact rational LDLᵀ of P, Q and the LMI blocks at {len(idx)} critical/worst samples",
+                       f"exact rational LDLᵀ of P, Q and the LMI blocks at {len(idx)} critical/worst samples"
+                       + (", and the box coverage's weights" if weights else ""),
                        violation=_exact_violation(data))
 
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 from flint import fmpq, fmpq_mat
 
-__all__ = ["to_rational", "exact_ldl_pivots", "exact_positive_definite", "exact_lyapunov_Q", "exact_lmi_block"]
+__all__ = ["to_rational", "exact_ldl_pivots", "exact_positive_definite", "exact_lyapunov_Q", "exact_lmi_block",
+           "exact_coverage_weights"]
 
 
 def to_rational(M: np.ndarray) -> fmpq_mat:
@@ -72,3 +73,30 @@ def exact_lmi_block(S: fmpq_mat, Q: fmpq_mat) -> fmpq_mat:
         for j in range(Q.nrows()):
             rows[n + i][n + j] = Q[i, j]
     return fmpq_mat(rows)
+
+
+def exact_coverage_weights(W_L: np.ndarray, W_R: np.ndarray, Dd: np.ndarray, Q: fmpq_mat, eta: float) -> dict:
+    """Confirm the float weights of the box coverage exactly (docs/theory.md §4):
+    ``(1 + η)·2D_d − W_LᵀW_L ≻ 0`` and ``W_Rᵀ (Q⁻¹)_zz W_R ≺ (1 + η) I``, the latter as the
+    Schur complement of ``[[(1 + η)I, W_RᵀE₁ᵀ], [E₁W_R, Q]] ≻ 0`` (Q ≻ 0).
+
+    Then ``σ_min(W_L J W_R) > 1 + η`` implies ``2JᵀD_dJ ≻ (Q⁻¹)_zz`` exactly.
+    """
+    scale = fmpq(*float(1.0 + eta).as_integer_ratio())
+    L, R, D = to_rational(W_L), to_rational(W_R), to_rational(0.5 * (Dd + Dd.T))
+    left_ok, left_piv = exact_positive_definite(scale * 2 * D - L.transpose() * L)
+    n = R.nrows()
+    m = n + Q.nrows()
+    rows = [[fmpq(0)] * m for _ in range(m)]
+    for i in range(n):
+        rows[i][i] = scale
+        for j in range(n):
+            rows[i][n + j] = R[j, i]          # X = W_Rᵀ E₁ᵀ beside the Q block, Xᵀ below it
+            rows[n + j][i] = R[j, i]
+    for i in range(Q.nrows()):
+        for j in range(Q.nrows()):
+            rows[n + i][n + j] = Q[i, j]
+    right_ok, right_piv = exact_positive_definite(fmpq_mat(rows))
+    return {"left_positive_definite": bool(left_ok), "left_smallest_pivot": float(left_piv),
+            "right_positive_definite": bool(right_ok), "right_smallest_pivot": float(right_piv),
+            "passed": bool(left_ok and right_ok), "eta": eta}

@@ -1,0 +1,83 @@
+"""Box coverage: singular configurations between sparse samples are found, a small URDF box is
+covered, and the exact confirmation of the coverage weights can fail."""
+
+import numpy as np
+import pytest
+
+from flexcert import sim, verify
+from flexcert.verify import exact as ex
+
+UR5_K = [15000.0, 15000.0, 10000.0, 4000.0, 4000.0, 4000.0]
+UR5_B = [0.6, 0.6, 0.4, 0.12, 0.12, 0.12]
+UR5_Q0 = np.array([0.0, -1.2, 1.4, -1.6, 1.5, -1.57])
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    robot = sim.UrdfRobot("builtin:ur5", UR5_K, UR5_B, "cartesian", "tool0")
+    gains = sim.GainSet(np.diag([1500.0] * 3 + [60.0] * 3), np.diag([90.0] * 3 + [3.0] * 3), [75.4] * 6,
+                        [-9208.8] * 3 + [-17542.1] * 3)
+    return robot, gains
+
+
+def test_2r_singularity_between_sparse_samples_is_found():
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet(np.diag([900.0, 900.0]), np.diag([60.0, 60.0]), [45.24] * 2, [-7209.0, -3876.0])
+    region = verify.Region([-1.0, -0.4], [1.0, 0.6], samples=1)       # J singular at q2 = 0, between samples
+    samples = verify.evaluate_samples(robot, gains, region)
+    assert samples.sigma_min.min() > 20 * 1e-3 * np.median(samples.J_norm)   # every sample above the floor
+    cert = verify.certify(robot, gains, region)
+    assert cert.verdict == "not-certified" and cert.guarantees == []
+    assert [c.name for c in cert.failed] == ["region_between_samples"]
+    assert abs(cert.region["coverage"]["violation"]["q"][1]) < 0.05
+
+
+def test_ur5_wrist_singularity_between_sparse_samples_is_found(ur5):
+    robot, gains = ur5
+    lo, hi = UR5_Q0 - 0.05, UR5_Q0 + 0.05
+    lo[4], hi[4] = -0.3, 0.5                                             # q5 = 0 is the wrist singularity
+    region = verify.Region(lo, hi, samples=3)
+    assert verify.evaluate_samples(robot, gains, region).sigma_min.min() > 0.01
+    cert = verify.certify(robot, gains, region)
+    assert cert.verdict == "not-certified" and "region_between_samples" in [c.name for c in cert.failed]
+    assert abs(cert.region["coverage"]["violation"]["q"][4]) < 0.05
+
+
+def test_a_small_ur5_box_is_covered_rigorously(ur5):
+    robot, gains = ur5
+    cert = verify.certify(robot, gains, verify.Region(UR5_Q0 - 0.03, UR5_Q0 + 0.03, samples=50), region_backoff=1.0)
+    assert cert.verdict == "certified" and cert.coverage == "box"
+    cov = cert.region["coverage"]
+    assert cov["covered_cells"] > 1 and cov["margin_lower"] > 0 and cov["chart_lower"] > 0.05
+    assert cert.rechecks["exact"]["coverage_weights"]["passed"]
+    # the covered lower bound is below every sampled value, as a bound must be
+    assert cov["sigma_lower"] <= cert.region["sigma_lower"]
+
+
+def test_coverage_bounds_hold_at_random_points_of_covered_cells(ur5):
+    robot, gains = ur5
+    cert = verify.certify(robot, gains, verify.Region(UR5_Q0 - 0.03, UR5_Q0 + 0.03, samples=20), region_backoff=1.0)
+    W_L, W_R = verify.coverage_weights(gains.Dd, cert.Q)
+    rng = np.random.default_rng(2)
+    qs = rng.uniform(UR5_Q0 - 0.03, UR5_Q0 + 0.03, (300, 6))
+    s_G = np.array([np.linalg.svd(W_L @ robot.task_jacobian(q) @ W_R, compute_uv=False)[-1] for q in qs])
+    assert s_G.min() - 1.0 >= cert.region["coverage"]["margin_lower"]
+
+
+def test_the_budget_leaves_the_box_uncovered(ur5):
+    robot, gains = ur5
+    cert = verify.certify(robot, gains, verify.Region(UR5_Q0 - 0.03, UR5_Q0 + 0.03, samples=20), region_backoff=1.0,
+                          max_cells=20)
+    assert cert.verdict == "not-certified" and cert.coverage == "samples"
+    assert "cell budget of 20 reached" in cert.region["coverage"]["reason"]
+
+
+def test_exact_confirmation_of_coverage_weights_can_fail():
+    Dd = np.diag([90.0, 3.0])
+    A = np.array([[0, 0, 1, 0], [0, 0, 0, 1], [-900.0, 0, -30.0, 0], [0, -400.0, 0, -20.0]])
+    P = verify.joint_space_lyapunov_bound(A, 2 * Dd) * 1.5
+    Qr = ex.exact_lyapunov_Q(ex.to_rational(A), ex.to_rational(P))
+    W_L, W_R = verify.coverage_weights(Dd, -(A.T @ P + P @ A))
+    assert ex.exact_coverage_weights(W_L, W_R, Dd, Qr, 1e-8)["passed"]
+    assert not ex.exact_coverage_weights(W_L * 1.001, W_R, Dd, Qr, 1e-8)["left_positive_definite"]
+    assert not ex.exact_coverage_weights(W_L, W_R * 1.001, Dd, Qr, 1e-8)["right_positive_definite"]
