@@ -55,6 +55,8 @@ class Dynamics(Protocol):
 
     n: int
     name: str
+    #: optional capability: True when M(q) does not depend on q (then γ at rest holds everywhere)
+    mass_matrix_is_constant: bool = False
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray: ...
     def coriolis_matrix(self, q: np.ndarray, v: np.ndarray) -> np.ndarray: ...
@@ -91,6 +93,8 @@ def _as_batch(q) -> np.ndarray:
 
 class SingleJointDynamics:
     """The paper's pendulum joint (§VI): ``M = m``, ``C = 0``, ``g(q) = mgl sin q``. No task frame."""
+
+    mass_matrix_is_constant = True
 
     name = "single-joint"
     n = 1

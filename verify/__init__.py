@@ -3,7 +3,9 @@
 from .conditions import Condition, SENSES, check, definiteness_condition, float_tolerance
 from .torque_loop import torque_loop_conditions, discrete_torque_loop_radius
 from .region import Region, RegionSamples, sample_region, evaluate_chunk, evaluate_samples, CHUNK_FIELDS
-from .lmi import SolverStatus, LMIResult, N_matrix, sample_margins, sample_pivots, solve_lmi, joint_space_lyapunov_bound
+from .lmi import (SolverStatus, LMIResult, N_matrix, sample_margins, sample_pivots, solve_lmi, joint_space_lyapunov_bound,
+                  scaling_matrix, lyapunov_solution, strict_backoff, lemma2_lmi, GAMMA_SLACK,
+                  gamma_at_rest)
 from .coverage import CoverageResult, cover_box, coverage_weights, FLOAT_ERROR, WEIGHT_SLACK
 from .exact import to_rational, exact_positive_definite, exact_ldl_pivots
 from .certificate import CERTIFICATE_FORMAT, Certificate, certify
@@ -13,6 +15,7 @@ __all__ = [
     "torque_loop_conditions", "discrete_torque_loop_radius",
     "Region", "RegionSamples", "sample_region", "evaluate_chunk", "evaluate_samples", "CHUNK_FIELDS",
     "SolverStatus", "LMIResult", "N_matrix", "sample_margins", "sample_pivots", "solve_lmi", "joint_space_lyapunov_bound",
+    "scaling_matrix", "lyapunov_solution", "strict_backoff", "lemma2_lmi", "GAMMA_SLACK", "gamma_at_rest",
     "CoverageResult", "cover_box", "coverage_weights", "FLOAT_ERROR", "WEIGHT_SLACK",
     "to_rational", "exact_positive_definite", "exact_ldl_pivots",
     "CERTIFICATE_FORMAT", "Certificate", "certify",

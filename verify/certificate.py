@@ -14,12 +14,13 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from flexcert.sim import GainSet, InputError, RobotModel, plain_data, torque_loop_matrix
+from flexcert.sim import GainSet, InputError, RobotModel, SolverError, plain_data, torque_loop_matrix
 
 from . import exact as ex
 from .conditions import Condition, check, definiteness_condition, float_tolerance
 from .coverage import CoverageResult, cover_box
-from .lmi import MARGIN, LMIResult, N_matrix, SolverStatus, sample_margins, solve_lmi
+from .lmi import (MARGIN, LMIResult, N_matrix, SolverStatus, gamma_at_rest, lemma2_lmi, sample_margins,
+                  solve_lmi)
 from .region import Region, RegionSamples, evaluate_samples
 from .torque_loop import torque_loop_conditions
 
@@ -45,7 +46,15 @@ class Certificate:
         constant D_d), every point of the box, or the samples.
     conditions : list of Condition
     gamma : float or None
-        Certified torque-error gain ``sqrt(λ_max(P_zz)/λ_min(K_d))``.
+        Certified torque-error gain ``sqrt(λ_max(P_zz)/λ_min(K_d))``: ‖e(t)‖ ≤ γ‖z₀‖ for a start on
+        the target with ``w(0) = (z₀, 0)`` (ż(0) = 0; not a start at rest).
+    gamma_at_rest : float or None
+        The same bound for a start at rest on the target (``ż(0) = JᵀD_dJM⁻¹z₀``): the maximum of
+        ``sqrt(λ_max(TᵀPT)/λ_min(K_d))``, ``T = [I; JᵀD_dJM⁻¹]``, over the configurations in
+        ``margins["gamma_at_rest"]`` (which says whether that is every configuration or samples).
+    margins : dict
+        How far the certified P is from failing: γ against its infimum, the relative changes of
+        K, B, K_s, K_t it tolerates, the tolerated change of J.
     A, P, Q : ndarray
     region : dict
         Samples, worst configurations, σ̲, λ₁, λ₂.
@@ -73,6 +82,8 @@ class Certificate:
     elapsed: float = 0.0
     scope: dict = field(default_factory=dict)
     verdict: str = "not-certified"
+    gamma_at_rest: float | None = None
+    margins: dict = field(default_factory=dict)
 
     @property
     def failed(self) -> list:
@@ -90,6 +101,7 @@ class Certificate:
         mat = lambda M: None if M is None else np.asarray(M).tolist()  # noqa: E731
         return plain_data({"format": CERTIFICATE_FORMAT, "toolkit_version": tv, "input_sha256": self.input_sha256,
                 "verdict": self.verdict, "certified": self.certified, "coverage": self.coverage, "gamma": self.gamma,
+                "gamma_at_rest": self.gamma_at_rest, "margins": self.margins,
                 "conditions": [c.to_dict() for c in self.conditions],
                 "failed": [c.name for c in self.failed],
                 "matrices": {"A": mat(self.A), "P": mat(self.P), "Q": mat(self.Q)},
@@ -202,7 +214,7 @@ def _scope(coverage: str, rate_hz, samples: int, n: int) -> dict:
             "configurations": configurations}
 
 
-def _guarantees(gamma, lam1, lam2, coverage, joint_space) -> list[str]:
+def _guarantees(gamma, lam1, lam2, coverage, joint_space, rest: dict | None = None) -> list[str]:
     where = ("for every configuration" if coverage == "global" else
              "for trajectories that stay in the region R" + (" (every point of the box)" if coverage == "box"
                                                               else " (checked at the samples)"))
@@ -212,8 +224,10 @@ def _guarantees(gamma, lam1, lam2, coverage, joint_space) -> list[str]:
         "Passivity: for ẋ_d = 0 the map F_ext → ė_x is passive with storage V_c (Prop. 2): "
         "V_c(t) − V_c(0) ≤ ∫ ė_xᵀF_ext dt.",
         "Error bound: ‖e_x(t)‖ ≤ sqrt(2 V_c(0) / λ_min(K_d)) for all t ≥ 0.",
-        f"Torque-error gain: starting at rest on the target with torque error z₀, ‖e_x(t)‖ ≤ γ ‖z₀‖ with "
-        f"γ = {gamma:.6g} (m or rad per N m)." if gamma is not None else "Torque-error gain: not available.",
+        f"Torque-error gain: starting on the target with ė_x(0) = 0 and w(0) = (z₀, 0), i.e. torque error z₀ and "
+        f"ż(0) = 0, ‖e_x(t)‖ ≤ γ ‖z₀‖ with γ = {gamma:.6g} (m or rad per N m). This is not a start at rest: "
+        f"at rest ż(0) = JᵀD_dJM⁻¹z₀ ≠ 0." if gamma is not None else "Torque-error gain: not available.",
+    ] + ([rest["statement"]] if rest else []) + [
         f"Task inertia bounds used by V_c: λ₁ = {lam1:.6g}, λ₂ = {lam2:.6g} (measured at the samples; over a "
         f"compact region with J nonsingular Λ is bounded above and below by continuity).",
     ]
@@ -296,6 +310,7 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
              + _region_conditions(robot, samples, sigma_floor, opts.chart_floor))
     lmi, gamma_inf = lmi_stage(A, samples, gains, conds, global_case, opts, progress)
     conds.append(_solver_condition(lmi))
+    conds += _cross_check_condition(lmi)
     floats = float_recheck_stage(robot, gains, samples, lmi)
     conds += floats.conditions
     coverage = coverage_stage(robot, gains, region, lmi, sigma_floor, global_case, opts, progress) if floats.ran else \
@@ -305,8 +320,32 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
         if floats.ran and _holds(conds) \
         else (None, None)
     conds += [exact_condition] if exact_condition else []
+    rest = rest_gain_stage(robot, gains, lmi, samples, global_case)
     return _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, conds, floats, coverage,
-                     exact, opts, input_sha256, time.perf_counter() - start)
+                     exact, opts, input_sha256, time.perf_counter() - start, rest)
+
+
+def rest_gain_stage(robot, gains: GainSet, lmi: LMIResult, samples: RegionSamples, global_case: bool) -> dict | None:
+    """γ for a start at rest on the target (DESIGN §6): the maximum of ``sqrt(λ_max(TᵀPT)/λ_min(K_d))``,
+    ``T = [I; JᵀD_dJM⁻¹]``, over the configurations it is evaluated at, and a statement of which."""
+    if lmi.P is None or lmi.status != SolverStatus.OPTIMAL:
+        return None
+    X, where, proven = samples.rest_rate, f"at any of the {samples.count} sampled configurations of the region", False
+    if global_case and getattr(robot.dynamics, "mass_matrix_is_constant", False):
+        where, proven = "for every configuration (M constant)", True
+    elif global_case:
+        torus = Region(np.full(robot.n, -np.pi), np.full(robot.n, np.pi), samples=REST_SAMPLES)
+        X = evaluate_samples(robot, gains, torus).rest_rate
+        where = f"at any of {X.shape[0]} sampled configurations of [−π, π]ⁿ"
+    value, i = gamma_at_rest(lmi.P, X, gains.Kd)
+    tail = "." if proven else " (the maximum over those configurations; between them it is evidence, not a proof)."
+    return {"value": value, "proven_everywhere": proven, "configurations": int(X.shape[0]), "where": where,
+            "statement": f"Torque-error gain from rest: starting at rest (q̇ = θ̇ = 0) on the target with torque error "
+                         f"z₀, ‖e_x(t)‖ ≤ γ_rest ‖z₀‖ with γ_rest = {value:.6g} (m or rad per N m), {where}{tail}"}
+
+
+#: configurations of the torus at which γ at rest is evaluated for a global certificate with M(q) varying
+REST_SAMPLES = 4096
 
 
 def _holds(conds) -> bool:
@@ -340,7 +379,9 @@ def lmi_stage(A, samples: RegionSamples, gains: GainSet, conds, global_case: boo
     if failed:
         return LMIResult(SolverStatus.NOT_RUN, None, None, None,
                          message="not run: the LMI needs " + ", ".join(failed) + " to hold first"), None
-    backoff = 0.0 if global_case else float(opts.region_backoff)
+    if global_case:
+        return _lemma2_stage(A, samples, gains, opts), None
+    backoff = float(opts.region_backoff)
 
     def report_round(rounds, blocks, status):
         if progress:
@@ -351,16 +392,46 @@ def lmi_stage(A, samples: RegionSamples, gains: GainSet, conds, global_case: boo
     lmi = replace(lmi, backoff=backoff)
     if backoff > 0 and lmi.status == SolverStatus.OPTIMAL:
         return lmi, solve_lmi(A, samples.S, gains.Kd, margin=opts.margin, max_iters=opts.max_iters,
-                              initial=lmi.critical).gamma
-    return lmi, lmi.gamma
+                              initial=lmi.critical, slack=0.0).gamma
+    return lmi, lmi.gamma_infimum
+
+
+def _lemma2_stage(A, samples: RegionSamples, gains: GainSet, opts: CertifyOptions) -> LMIResult:
+    """Joint space, constant D_d: the closed-form P (Lemma 2) with its margin, cross-checked by the SDP.
+
+    The SDP cannot refuse here (the closed form is re-checked in float and exactly like any P);
+    its γ must not be below the infimum γ* (beyond the solver's tolerance) — a test of both.
+    """
+    lmi = lemma2_lmi(A, samples.S[0], gains.Kd)
+    try:
+        sdp = solve_lmi(A, samples.S, gains.Kd, margin=opts.margin, max_iters=opts.max_iters, slack=0.0)
+        check_sdp = {"status": sdp.status, "gamma": sdp.gamma,
+                     "ratio_to_infimum": None if sdp.gamma is None else sdp.gamma / lmi.gamma_infimum}
+    except SolverError as exc:
+        check_sdp = {"status": "solver_error", "gamma": None, "ratio_to_infimum": None, "message": str(exc)}
+    return replace(lmi, cross_check=check_sdp, gamma_infimum=lmi.gamma_infimum)
 
 
 def _solver_condition(lmi: LMIResult) -> Condition:
+    if lmi.solver == "lemma-2 closed form":
+        return check("lmi_solver_status", True, f"P in closed form, no solver: {lmi.message}")
     return check("lmi_solver_status", lmi.status == SolverStatus.OPTIMAL,
                  f"SDP solved by constraint generation: {lmi.message} after {lmi.iterations} round(s), "
                  f"{len(lmi.critical)} critical sample(s)",
                  violation=lmi.message if lmi.status == SolverStatus.NOT_RUN else
                  f"the SDP was not solved to optimality: {lmi.message} after {lmi.iterations} round(s)")
+
+
+def _cross_check_condition(lmi: LMIResult) -> list[Condition]:
+    """The SDP against the closed-form infimum (Lemma 2): its γ may not be below γ* (solver tolerance 1e-3)."""
+    cc = lmi.cross_check
+    if not cc or cc.get("ratio_to_infimum") is None or cc["status"] != SolverStatus.OPTIMAL:
+        return []
+    ratio = float(cc["ratio_to_infimum"])
+    return [Condition("lemma2_sdp_cross_check", ratio, 1.0 - 1e-3,
+                      f"the SDP's γ is not below the closed-form infimum γ*: γ_SDP/γ* = {ratio:.6f}", ">=",
+                      in_verdict=False, violation=f"the SDP's γ is {ratio:.6f} × the closed-form infimum: one of "
+                                                  f"them is wrong (the certified P is checked independently)")]
 
 
 @dataclass(frozen=True)
@@ -440,7 +511,7 @@ def exact_stage(A, lmi: LMIResult, samples: RegionSamples, worst, opts: CertifyO
 
 
 def _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, conds, floats, coverage, exact, opts,
-              input_sha256, elapsed) -> Certificate:
+              input_sha256, elapsed, rest=None) -> Certificate:
     """The verdict from the conditions and the coverage, and the certificate built once."""
     passed = _holds(conds) and lmi.status == SolverStatus.OPTIMAL and exact is not None
     verdict = ("certified" if coverage.coverage in ("global", "box") else "samples-only") if passed else "not-certified"
@@ -452,7 +523,7 @@ def _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, con
     solver = lmi.to_dict()
     solver.pop("P"), solver.pop("Q")
     solver["gamma_samples_infimum"] = gamma_inf
-    guarantees = (_guarantees(lmi.gamma, lam1, lam2, coverage.coverage, robot.task == "joint")
+    guarantees = (_guarantees(lmi.gamma, lam1, lam2, coverage.coverage, robot.task == "joint", rest)
                   if verdict == "certified" else
                   [f"Evidence only: every condition passed at the {samples.count} sampled configurations; this is not a "
                    f"proof for the configurations between them, and no stability guarantee is given."]
@@ -460,7 +531,41 @@ def _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, con
     return Certificate(verdict == "certified", coverage.coverage, conds, lmi.gamma, A, lmi.P, lmi.Q, region_summary,
                        solver, {"float": floats.data, "exact": exact}, guarantees, robot.describe(), gains.to_dict(),
                        input_sha256, elapsed, _scope(coverage.coverage, opts.rate_hz, int(samples.count), robot.n),
-                       verdict)
+                       verdict, None if rest is None else rest["value"],
+                       _margins(robot, gains, samples, lmi, coverage, rest, verdict))
+
+
+def _proven_ratio(samples: RegionSamples, lmi: LMIResult, coverage: CoverageResult) -> tuple[float, str]:
+    """c with ``S(q) ⪰ c (Q⁻¹)_zz`` on the claimed set, and where it comes from."""
+    from .coverage import WEIGHT_SLACK, coverage_weights
+
+    if coverage.coverage == "box":
+        return ((1.0 + coverage.margin_lower) / (1.0 + WEIGHT_SLACK)) ** 2, "box coverage lower bound"
+    _, W_R = coverage_weights(np.eye(samples.S.shape[1]), lmi.Q)
+    c = float(np.linalg.eigvalsh(W_R.T @ samples.S @ W_R)[:, 0].min())
+    return c, ("every configuration (one block)" if coverage.coverage == "global" else "at the samples only")
+
+
+def _margins(robot, gains, samples, lmi, coverage, rest, verdict) -> dict:
+    """γ against its infimum, γ at rest, and the parameter changes the certified P tolerates."""
+    from .coverage import coverage_weights
+    from .margins import tolerated_changes
+
+    out = {"gamma_at_rest": None if rest is None else {k: v for k, v in rest.items() if k != "statement"},
+           "gamma_to_infimum": None if not lmi.gamma or not lmi.gamma_infimum else lmi.gamma / lmi.gamma_infimum}
+    if verdict == "not-certified" or lmi.Q is None:
+        return out
+    c, where = _proven_ratio(samples, lmi, coverage)
+    out["tolerated_relative_change"] = tolerated_changes(robot.K, robot.B, gains.Ks, gains.Kt, lmi.P, lmi.Q, c,
+                                                         blocks=[samples.S[0]] if coverage.coverage == "global" else None)
+    W_L, W_R = coverage_weights(gains.Dd, lmi.Q)
+    dJ = max(math.sqrt(max(c, 0.0)) - 1.0, 0.0) / (float(np.linalg.norm(W_L, 2)) * float(np.linalg.norm(W_R, 2)))
+    out["tolerated_jacobian_change"] = {
+        "absolute": dJ, "relative_to_largest_sampled_norm": dJ / float(np.max(samples.J_norm)),
+        "condition_ratio": c, "ratio_from": where,
+        "meaning": "N ≻ 0 still holds with the same P if J(q) is replaced by any J(q) + ΔJ with ‖ΔJ‖₂ below "
+                   "'absolute' (σ_min(√2D_d^½ J R^−½) ≥ √c, minus ‖W_L‖‖W_R‖‖ΔJ‖₂)"}
+    return out
 
 
 #: configurations kept in the JSON for the region figures

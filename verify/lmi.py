@@ -22,7 +22,8 @@ import numpy as np
 
 from flexcert.sim import SolverError
 
-__all__ = ["SolverStatus", "LMIResult", "N_matrix", "sample_margins", "sample_pivots", "solve_lmi", "joint_space_lyapunov_bound", "scaling_matrix"]
+__all__ = ["SolverStatus", "LMIResult", "N_matrix", "sample_margins", "sample_pivots", "solve_lmi", "joint_space_lyapunov_bound", "scaling_matrix",
+           "lyapunov_solution", "strict_backoff", "lemma2_lmi", "GAMMA_SLACK", "gamma_at_rest"]
 
 class SolverStatus:
     """Canonical solver statuses, as in cvxpy: only ``OPTIMAL`` can certify (and is re-checked);
@@ -45,6 +46,9 @@ _STATUS = {cp.OPTIMAL: SolverStatus.OPTIMAL, cp.OPTIMAL_INACCURATE: SolverStatus
 
 #: relative margin added to the strict inequalities
 MARGIN = 1e-6
+
+#: the certified P backs off from the γ-optimal boundary: γ at most this much (relative) above the optimum
+GAMMA_SLACK = 0.01
 
 
 @dataclass
@@ -80,13 +84,16 @@ class LMIResult:
     solver: str = "CLARABEL"
     solver_version: str = ""
     backoff: float = 0.0
+    gamma_infimum: float | None = None
+    cross_check: dict | None = None
 
     def to_dict(self) -> dict:
         return {"status": self.status, "P": None if self.P is None else self.P.tolist(),
                 "Q": None if self.Q is None else self.Q.tolist(), "gamma": self.gamma, "critical": list(self.critical),
                 "iterations": self.iterations, "solver_iterations": self.solver_iterations,
                 "solve_time": self.solve_time, "message": self.message, "solver": self.solver,
-                "solver_version": self.solver_version, "region_backoff": self.backoff}
+                "solver_version": self.solver_version, "region_backoff": self.backoff,
+                "gamma_infimum": self.gamma_infimum, "cross_check": self.cross_check}
 
 
 def N_matrix(Dd: np.ndarray, J: np.ndarray, Q: np.ndarray) -> np.ndarray:
@@ -146,13 +153,55 @@ def joint_space_lyapunov_bound(A: np.ndarray, S: np.ndarray) -> np.ndarray:
     Loewner order, and the LMI needs ``Q ⪰ E₁S⁻¹E₁ᵀ``, so P* is the infimum of
     the feasible P (docs/theory.md §4, "Lemma 2 path").
     """
-    import control
-
     n = S.shape[0]
     E1 = np.vstack([np.eye(n), np.zeros((n, n))])
-    R = E1 @ np.linalg.inv(S) @ E1.T
-    P = control.lyap(A.T, 0.5 * (R + R.T))
+    return lyapunov_solution(A, E1 @ np.linalg.inv(S) @ E1.T)
+
+
+def lyapunov_solution(A: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """The P of ``AᵀP + PA = −Q`` (A Hurwitz), symmetrized; ``control.lyap(A.T, Q)``."""
+    import control
+
+    P = control.lyap(A.T, 0.5 * (Q + Q.T))
     return 0.5 * (P + P.T)
+
+
+def strict_backoff(A: np.ndarray, P: np.ndarray, slack: float = GAMMA_SLACK) -> tuple[np.ndarray, dict]:
+    """Move P off the γ-optimal boundary: ``P' = (1 + ε)P + δP_T`` with ``AᵀP_T + P_TA = −TᵀT``
+    (T the conditioning scaling of :func:`scaling_matrix`).
+
+    Then ``Q' = (1 + ε)Q + δTᵀT``: every LMI of P holds with the relative margin ε (the N
+    condition ``(Q'⁻¹)_zz ⪯ (Q⁻¹)_zz / (1 + ε)``) and Q' ≻ 0 with at least δ in scaled
+    coordinates, while ``λ_max(P'_zz) ≤ (1 + slack)² λ_max(P_zz)``, so γ grows by at most
+    the factor ``1 + slack``. Returns P' and ``{epsilon, delta}``.
+    """
+    n = A.shape[0] // 2
+    T = scaling_matrix(A)
+    P_T = lyapunov_solution(A, T.T @ T)
+    budget = (1.0 + slack) ** 2 - 1.0
+    eps = 0.5 * budget
+    top = float(np.linalg.eigvalsh(P[:n, :n]).max())
+    delta = 0.5 * budget * top / float(np.linalg.eigvalsh(P_T[:n, :n]).max())
+    P2 = (1.0 + eps) * P + delta * P_T
+    return 0.5 * (P2 + P2.T), {"epsilon": eps, "delta": delta}
+
+
+def lemma2_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, slack: float = GAMMA_SLACK) -> "LMIResult":
+    """Lemma-2 path (J ≡ I, constant D_d, one block ``S = 2D_d``): the infimum P* of
+    :func:`joint_space_lyapunov_bound`, backed off by :func:`strict_backoff` (γ within ``slack``
+    of the infimum ``γ*``). Closed form, no solver: float and exact re-checks follow as for the SDP.
+    """
+    start = time.perf_counter()
+    kd_min = float(np.linalg.eigvalsh(0.5 * (Kd + Kd.T)).min())
+    P_star = joint_space_lyapunov_bound(A, S)
+    P, info = strict_backoff(A, P_star, slack)
+    Q = -(A.T @ P + P @ A)
+    res = LMIResult(SolverStatus.OPTIMAL, P, 0.5 * (Q + Q.T), _gamma(P, kd_min), [0], 1, 0,
+                    time.perf_counter() - start, "closed form (Lemma 2): P* from the Lyapunov equation with "
+                    "Q* = E₁(2D_d)⁻¹E₁ᵀ, backed off by ε = {:.3g}, δ = {:.3g}".format(info["epsilon"], info["delta"]),
+                    solver="lemma-2 closed form")
+    res.gamma_infimum = _gamma(P_star, kd_min)
+    return res
 
 
 def _solve_sdp(A_s, S_list, margin, max_iters, verbose=False):
@@ -188,6 +237,21 @@ def _solve_sdp(A_s, S_list, margin, max_iters, verbose=False):
     return status, p0 * np.array(Ph.value), p0 * float(t.value), iters, f"solver status {status}"
 
 
+def gamma_at_rest(P: np.ndarray, X: np.ndarray, Kd: np.ndarray) -> tuple[float, int]:
+    """``sqrt(max_i λ_max(T_iᵀ P T_i) / λ_min(K_d))`` with ``T_i = [I; X_i]`` over a batch X (N, n, n) of
+    ``X = JᵀD_dJ M⁻¹`` (DESIGN §6): the peak ‖e‖/‖z₀‖ bound for a start at rest on the target, where
+    ``w(0) = (z₀, X z₀)``. Returns the value and the index of the worst configuration.
+    """
+    n = P.shape[0] // 2
+    Pzz, Pzd, Pdd = P[:n, :n], P[:n, n:], P[n:, n:]
+    X = np.asarray(X, dtype=float).reshape(-1, n, n)
+    TPT = Pzz + Pzd @ X + np.swapaxes(Pzd @ X, 1, 2) + np.swapaxes(X, 1, 2) @ Pdd @ X
+    top = np.linalg.eigvalsh(0.5 * (TPT + np.swapaxes(TPT, 1, 2)))[:, -1]
+    i = int(np.argmax(top))
+    kd_min = float(np.linalg.eigvalsh(0.5 * (Kd + Kd.T)).min())
+    return float(np.sqrt(max(top[i], 0.0) / kd_min)), i
+
+
 def _gamma(P, kd_min):
     n = P.shape[0] // 2
     return float(np.sqrt(max(float(np.linalg.eigvalsh(P[:n, :n]).max()), 0.0) / kd_min))
@@ -195,7 +259,8 @@ def _gamma(P, kd_min):
 
 def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int] | None = None,
               all_samples: bool = False, max_rounds: int = 50, add_per_round: int = 8, margin: float = MARGIN,
-              max_iters: int | None = None, backoff: float = 0.0, progress=None) -> LMIResult:
+              max_iters: int | None = None, backoff: float = 0.0, progress=None,
+              slack: float = GAMMA_SLACK) -> LMIResult:
     """Minimise γ subject to the LMIs at every sample, by constraint generation.
 
     Parameters
@@ -218,6 +283,9 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
     backoff : float
         κ ≥ 0: require ``S_i ⪰ (1 + κ)(Q⁻¹)_zz`` instead of ``≻``, a margin
         the continuous-region check can carry from samples to cells.
+    slack : float
+        The optimal P is backed off (:func:`strict_backoff`) so that every LMI keeps a relative
+        margin; γ is then at most ``1 + slack`` times the optimum (0: the optimum itself).
     """
     import clarabel
 
@@ -262,5 +330,12 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
                              f"constraint generation did not converge in {max_rounds} rounds "
                              f"({len(violated)} samples still violated)", solver_version=version)
         active += violated[:add_per_round]
-    return LMIResult(SolverStatus.OPTIMAL, P, Q, _gamma(P, kd_min), active, rounds, total_iters, time.perf_counter() - start,
-                     "solver status optimal", solver_version=version)
+    gamma_opt = _gamma(P, kd_min)
+    if slack > 0:
+        P, info = strict_backoff(A, P, slack)
+        Q = -(A.T @ P + P @ A)
+        Q = 0.5 * (Q + Q.T)
+    res = LMIResult(SolverStatus.OPTIMAL, P, Q, _gamma(P, kd_min), active, rounds, total_iters,
+                    time.perf_counter() - start, "solver status optimal", solver_version=version)
+    res.gamma_infimum = gamma_opt
+    return res

@@ -94,6 +94,9 @@ class RegionSamples:
         Eigenvalue bounds of Λ = J⁻ᵀMJ⁻¹ (inf where J is singular).
     chart_margin : ndarray (N,)
         ``|cos β|`` for a ZYX Euler task (distance to the Euler singularity), else 1.
+    rest_rate : ndarray (N, n, n)
+        ``X = JᵀD_dJ M⁻¹``: a start at rest on the target with torque error z₀ has ``ż(0) = X z₀``
+        (DESIGN §6, γ at rest).
     """
 
     q: np.ndarray
@@ -103,6 +106,7 @@ class RegionSamples:
     lam_min: np.ndarray
     lam_max: np.ndarray
     chart_margin: np.ndarray
+    rest_rate: np.ndarray | None = None
     evaluations: int = 0
     extra: dict = field(default_factory=dict)
 
@@ -113,11 +117,13 @@ class RegionSamples:
     def subset(self, keep) -> "RegionSamples":
         """The samples ``keep`` (the LMI data); the inertia bounds stay those of all samples."""
         return RegionSamples(self.q[keep], self.S[keep], self.sigma_min[keep], self.J_norm[keep], self.lam_min,
-                             self.lam_max, self.chart_margin[keep], self.evaluations, dict(self.extra))
+                             self.lam_max, self.chart_margin[keep],
+                             None if self.rest_rate is None else self.rest_rate[keep], self.evaluations,
+                             dict(self.extra))
 
 
 #: per-sample fields of one evaluated chunk
-CHUNK_FIELDS = ("q", "S", "sigma_min", "J_norm", "lam_min", "lam_max", "chart")
+CHUNK_FIELDS = ("q", "S", "sigma_min", "J_norm", "lam_min", "lam_max", "chart", "X")
 
 
 def evaluate_chunk(robot: RobotModel, gains: GainSet, qs: np.ndarray) -> dict:
@@ -139,8 +145,10 @@ def evaluate_chunk(robot: RobotModel, gains: GainSet, qs: np.ndarray) -> dict:
         ev = np.linalg.eigvalsh(0.5 * (G + np.swapaxes(G, 1, 2)))
         lam_min = np.where(ev[:, -1] > 0, 1.0 / ev[:, -1], np.inf)
         lam_max = np.where(ev[:, 0] > 0, 1.0 / ev[:, 0], np.inf)
-    return {"q": qs, "S": 2.0 * np.einsum("nki,nkl,nlj->nij", Js, Ds, Js, optimize=True), "sigma_min": sv[:, -1],
-            "J_norm": sv[:, 0], "lam_min": lam_min, "lam_max": lam_max, "chart": robot.task_map.chart_margin(xs)}
+    S = 2.0 * np.einsum("nki,nkl,nlj->nij", Js, Ds, Js, optimize=True)
+    X = np.swapaxes(np.linalg.solve(Ms, 0.5 * S), 1, 2)                  # (M⁻¹ JᵀD_dJ)ᵀ = JᵀD_dJ M⁻¹
+    return {"q": qs, "S": S, "sigma_min": sv[:, -1], "J_norm": sv[:, 0], "lam_min": lam_min, "lam_max": lam_max,
+            "chart": robot.task_map.chart_margin(xs), "X": X}
 
 
 def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: int = 4096,
@@ -156,7 +164,7 @@ def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: i
     n = robot.n
     total = len(_fixed_points(region)) + region.samples
     # preallocated, so the peak memory is the arrays themselves plus one chunk
-    shapes = {"q": (n,), "S": (n, n)}
+    shapes = {"q": (n,), "S": (n, n), "X": (n, n)}
     out = {key: np.empty((total,) + shapes.get(key, ())) for key in CHUNK_FIELDS}
     done = 0
     for qs in sample_region(region, chunk):
@@ -167,4 +175,5 @@ def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: i
         if progress:
             progress("region", done, total)
     return RegionSamples(out["q"][:done], out["S"][:done], out["sigma_min"][:done], out["J_norm"][:done],
-                         out["lam_min"][:done], out["lam_max"][:done], out["chart"][:done], evaluations=done)
+                         out["lam_min"][:done], out["lam_max"][:done], out["chart"][:done], out["X"][:done],
+                         evaluations=done)

@@ -12,7 +12,8 @@ def test_certify_paper_example(tmp_path, capsys):
     d = json.loads(out.read_text())
     assert d["format"] == "flexcert-certificate/2" and d["verdict"] == "certified" and d["certified"] is True and d["coverage"] == "global"
     assert len(d["input_sha256"]) == 64 and d["toolkit_version"]
-    assert d["solver"]["solver"] == "CLARABEL" and d["solver"]["status"] == "optimal"
+    assert d["solver"]["solver"] == "lemma-2 closed form" and d["solver"]["status"] == "optimal"
+    assert d["solver"]["cross_check"]["status"] == "optimal"
     for c in d["conditions"]:
         assert set(c) >= {"name", "passed", "value", "threshold", "detail", "margin"}
     assert len(d["matrices"]["P"]) == 2 and d["gamma"] > 0

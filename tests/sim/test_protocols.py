@@ -126,7 +126,7 @@ def test_a_toy_plant_certifies_on_a_box_and_matches_the_one_block_sdp(toy):
     assert cert.verdict == "certified" and cert.coverage == "box"
     S = 2 * ToyTask.A.T @ gains.Dd @ ToyTask.A          # J ≡ A everywhere: one LMI block
     ref = verify.solve_lmi(sim.torque_loop_matrix(plant, gains), S[None], gains.Kd)
-    assert cert.lmi["gamma_samples_infimum"] == pytest.approx(ref.gamma, rel=1e-4)
+    assert cert.lmi["gamma_samples_infimum"] == pytest.approx(ref.gamma_infimum, rel=1e-4)
 
 
 def test_a_controller_registered_by_a_user_is_usable_by_name(single_joint, monkeypatch):

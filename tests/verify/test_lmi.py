@@ -26,9 +26,12 @@ def test_single_joint_gamma_matches_closed_form(single_joint):
     cert = verify.certify(single_joint, gains)
     assert cert.certified and cert.coverage == "global"
     ref = closed_form_gamma_single_joint(gains.Kd[0, 0], gains.Dd[0, 0], gains.Ks[0, 0], gains.Kt[0, 0] + 24000.0)
-    # the SDP adds a relative margin of 1e-6 to the strict inequalities: γ is within that of the infimum
-    assert cert.gamma == pytest.approx(ref, rel=1e-4)
-    assert cert.gamma >= ref * (1 - 1e-9)
+    # Lemma 2: the closed-form infimum, and a certified P backed off to within 1 % of it
+    assert cert.lmi["solver"] == "lemma-2 closed form"
+    assert cert.lmi["gamma_infimum"] == pytest.approx(ref, rel=1e-9)
+    assert ref * (1 + 1e-3) < cert.gamma <= ref * 1.01
+    # the SDP, run as a cross-check, reaches the same infimum
+    assert cert.lmi["cross_check"]["ratio_to_infimum"] == pytest.approx(1.0, abs=1e-4)
 
 
 def test_joint_space_gamma_matches_lemma_2_path():
@@ -42,7 +45,34 @@ def test_joint_space_gamma_matches_lemma_2_path():
     E1 = np.vstack([np.eye(2), np.zeros((2, 2))])
     Pstar = scipy.linalg.solve_continuous_lyapunov(A.T, -E1 @ np.linalg.inv(2 * gains.Dd) @ E1.T)
     ref = math.sqrt(np.linalg.eigvalsh(Pstar[:2, :2]).max() / np.linalg.eigvalsh(gains.Kd).min())
-    assert cert.gamma == pytest.approx(ref, rel=1e-4) and cert.gamma >= ref * (1 - 1e-9)
+    assert cert.lmi["gamma_infimum"] == pytest.approx(ref, rel=1e-9) and ref < cert.gamma <= 1.01 * ref
+    assert cert.lmi["cross_check"]["ratio_to_infimum"] == pytest.approx(1.0, abs=1e-4)
+
+
+def _random_joint_space_gains(rng, robot):
+    """A valid joint-space gain set: K_d, D_d random SPD, K_s > 0, K_t + K/B > 0 (K_t may be negative)."""
+    n = robot.n
+    X, Y = rng.normal(size=(n, n)), rng.normal(size=(n, n))
+    Kd = X @ X.T * 10 ** rng.uniform(1, 4) + np.eye(n)
+    Dd = Y @ Y.T * 10 ** rng.uniform(-1, 2) + 0.01 * np.eye(n)
+    wz = 2 * math.pi * 10 ** rng.uniform(0.5, 2.5, n)
+    return sim.GainSet(Kd, Dd, 2 * rng.uniform(0.05, 1.0, n) * wz, wz ** 2 - robot.K / robot.B)
+
+
+@pytest.mark.parametrize("model", ["planar-2r", "planar-3r"])
+def test_no_valid_joint_space_gain_set_is_refused(model):
+    """The red team found 44 of 169 valid joint-space sets refused for round-off (λ_min(Q) ≈ 1e-17)."""
+    robot = (sim.planar_2r if model == "planar-2r" else sim.planar_3r)(task="joint")
+    rng = np.random.default_rng(17)
+    for _ in range(12):
+        gains = _random_joint_space_gains(rng, robot)
+        cert = verify.certify(robot, gains, exact=True)
+        assert cert.verdict == "certified", [c.finding for c in cert.failed]
+        # margins far above rounding: Q's smallest eigenvalue relative to its norm in the scaled state (z, ż/ω)
+        Ti = np.linalg.inv(verify.scaling_matrix(cert.A))
+        Qs = Ti.T @ cert.Q @ Ti
+        assert np.linalg.eigvalsh(Qs).min() > 1e-4 * np.linalg.norm(Qs, 2)
+        assert cert.gamma <= 1.01 * cert.lmi["gamma_infimum"]
 
 
 def planar_2r_setup(samples=500, q_min=(-0.6, 0.6), q_max=(0.9, 2.2)):
