@@ -55,8 +55,8 @@ class Dynamics(Protocol):
 
     n: int
     name: str
-    #: optional capability: True when M(q) does not depend on q (then γ at rest holds everywhere)
-    mass_matrix_is_constant: bool = False
+    # optional capability, read with getattr: ``mass_matrix_is_constant = True`` when M does not
+    # depend on q (then γ at rest is proven for every configuration)
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray: ...
     def coriolis_matrix(self, q: np.ndarray, v: np.ndarray) -> np.ndarray: ...
