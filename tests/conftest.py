@@ -1,9 +1,38 @@
+import importlib.util
 import math
+import os
+import sys
+from pathlib import Path
 
-import numpy as np
-import pytest
 
-from flexcert import sim
+def _mutated_packages_first():
+    """Under mutmut (``MUTANT_UNDER_TEST`` set, run from ``mutants/``) import ``flexcert.tuning`` and
+    ``flexcert.verify`` from the mutated copies there instead of the editable install. mutmut names
+    a mutant by its file path (``verify.lmi.…``), so the copies are imported as ``tuning``/``verify``
+    and every ``flexcert.<pkg>[.<module>]`` name is an alias of the same module object."""
+    if "MUTANT_UNDER_TEST" not in os.environ:
+        return
+    import flexcert
+
+    for pkg in ("tuning", "verify"):
+        init = Path.cwd() / pkg / "__init__.py"
+        if not init.exists() or f"flexcert.{pkg}" in sys.modules:
+            continue
+        sys.path.insert(0, str(Path.cwd()))
+        package = importlib.import_module(pkg)
+        sys.modules[f"flexcert.{pkg}"] = package
+        setattr(flexcert, pkg, package)
+        for source in sorted(init.parent.glob("*.py")):
+            if source.stem != "__init__":
+                sys.modules[f"flexcert.{pkg}.{source.stem}"] = importlib.import_module(f"{pkg}.{source.stem}")
+
+
+_mutated_packages_first()
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from flexcert import sim  # noqa: E402
 from helpers import UR5_Q0, table1_gains, torque_gains  # noqa: F401
 
 

@@ -55,6 +55,9 @@ class Certificate:
     margins : dict
         How far the certified P is from failing: γ against its infimum, the relative changes of
         K, B, K_s, K_t it tolerates, the tolerated change of J.
+    attraction : dict or None
+        The region of attraction of a box certificate (:class:`~flexcert.verify.attraction.AttractionResult`):
+        ``c_star``, the target, the admitted position and torque errors.
     A, P, Q : ndarray
     region : dict
         Samples, worst configurations, σ̲, λ₁, λ₂.
@@ -84,6 +87,7 @@ class Certificate:
     verdict: str = "not-certified"
     gamma_at_rest: float | None = None
     margins: dict = field(default_factory=dict)
+    attraction: dict | None = None
 
     @property
     def failed(self) -> list:
@@ -101,7 +105,7 @@ class Certificate:
         mat = lambda M: None if M is None else np.asarray(M).tolist()  # noqa: E731
         return plain_data({"format": CERTIFICATE_FORMAT, "toolkit_version": tv, "input_sha256": self.input_sha256,
                 "verdict": self.verdict, "certified": self.certified, "coverage": self.coverage, "gamma": self.gamma,
-                "gamma_at_rest": self.gamma_at_rest, "margins": self.margins,
+                "gamma_at_rest": self.gamma_at_rest, "margins": self.margins, "attraction": self.attraction,
                 "conditions": [c.to_dict() for c in self.conditions],
                 "failed": [c.name for c in self.failed],
                 "matrices": {"A": mat(self.A), "P": mat(self.P), "Q": mat(self.Q)},
@@ -214,16 +218,22 @@ def _scope(coverage: str, rate_hz, samples: int, n: int) -> dict:
             "configurations": configurations}
 
 
-def _guarantees(gamma, lam1, lam2, coverage, joint_space, rest: dict | None = None) -> list[str]:
-    where = ("for every configuration" if coverage == "global" else
-             "for trajectories that stay in the region R" + (" (every point of the box)" if coverage == "box"
-                                                              else " (checked at the samples)"))
-    return [
-        f"UGAS: the closed loop (22)-(23) with F_ext = 0 is uniformly asymptotically stable {where} (Prop. 1, "
-        f"Lyapunov function V_c of (28) with the certified P).",
+def _guarantees(gamma, lam1, lam2, coverage, joint_space, rest: dict | None = None, attraction=None) -> list[str]:
+    if coverage == "global":
+        stability = ("UGAS: the closed loop (22)-(23) with F_ext = 0 is uniformly globally asymptotically stable, for "
+                     "every configuration (Prop. 1, Lyapunov function V_c of (28) with the certified P).")
+    else:
+        stability = ("Lyapunov decrease: with F_ext = 0, V_c of (28) with the certified P decreases at every state "
+                     "with q in the box R (N(q) ≻ 0 at every point of R) away from the equilibrium (Prop. 1); "
+                     "which initial states provably stay in R is the region of attraction below.")
+    lines = [stability]
+    if attraction is not None:
+        lines.append(_attraction_text(attraction))
+    return lines + [
         "Passivity: for ẋ_d = 0 the map F_ext → ė_x is passive with storage V_c (Prop. 2): "
-        "V_c(t) − V_c(0) ≤ ∫ ė_xᵀF_ext dt.",
-        "Error bound: ‖e_x(t)‖ ≤ sqrt(2 V_c(0) / λ_min(K_d)) for all t ≥ 0.",
+        "V_c(t) − V_c(0) ≤ ∫ ė_xᵀF_ext dt" + ("." if coverage == "global" else ", while q stays in R."),
+        "Error bound: ‖e_x(t)‖ ≤ sqrt(2 V_c(0) / λ_min(K_d)) for all t ≥ 0" +
+        ("." if coverage == "global" else " while q stays in R (in particular inside the region of attraction)."),
         f"Torque-error gain: starting on the target with ė_x(0) = 0 and w(0) = (z₀, 0), i.e. torque error z₀ and "
         f"ż(0) = 0, ‖e_x(t)‖ ≤ γ ‖z₀‖ with γ = {gamma:.6g} (m or rad per N m). This is not a start at rest: "
         f"at rest ż(0) = JᵀD_dJM⁻¹z₀ ≠ 0." if gamma is not None else "Torque-error gain: not available.",
@@ -231,6 +241,21 @@ def _guarantees(gamma, lam1, lam2, coverage, joint_space, rest: dict | None = No
         f"Task inertia bounds used by V_c: λ₁ = {lam1:.6g}, λ₂ = {lam2:.6g} (measured at the samples; over a "
         f"compact region with J nonsingular Λ is bounded above and below by continuity).",
     ]
+
+
+def _attraction_text(att) -> str:
+    q = np.round(att.target_q, 6).tolist()
+    if att.c_star is None:
+        return f"Region of attraction: none claimed for the set point at q_d = {q}: {att.reason}."
+    limit = ("the target q_d (f is one-to-one on R)" if att.one_to_one else
+             "an equilibrium with f(q) = x_d, ė = 0, z = ż = 0 in R (f is not proven one-to-one on R, so it may be "
+             "another configuration with the same task coordinates)")
+    torque = ("" if att.max_torque_error is None else
+              f" — for example a start at rest on the target with torque error ‖z₀‖ < {att.max_torque_error:.6g} N m")
+    return (f"Region of attraction: for the set point x_d = f(q_d), q_d = {q}, every initial state with q(0) in R and "
+            f"V_c(0) < c* = {att.c_star:.6g} J stays in R and converges to {limit}{torque}, or a start with ė = 0, "
+            f"w = 0 and ‖e_x(0)‖ < {att.max_position_error:.6g} (m or rad). c* is a rigorous lower bound of the "
+            f"minimum of ½eᵀK_de over the boundary of R (≤ {att.c_upper:.6g}).")
 
 
 @dataclass(frozen=True)
@@ -261,6 +286,9 @@ class CertifyOptions:
         "certified" needs every point of the claimed set proven (coverage ``global`` or
         ``box``). Passing at the samples only is "not-certified" (condition
         ``region_coverage``); with True it is "samples-only": evidence, no guarantee.
+    target_q : sequence of float, optional
+        Configuration of the set point ``x_d = f(q_d)`` of the region of attraction (box
+        coverage); default the centre of the box. It must lie inside the box.
 
     Raises
     ------
@@ -277,6 +305,7 @@ class CertifyOptions:
     max_iters: int | None = None
     region_backoff: float = 0.2
     accept_samples: bool = False
+    target_q: tuple | None = None
 
     def __post_init__(self):
         for name, low, strict in (("rate_hz", 0.0, True), ("sigma_floor", 0.0, True), ("chart_floor", 0.0, False),
@@ -288,6 +317,14 @@ class CertifyOptions:
             if isinstance(val, bool) or not isinstance(val, (int, float, np.integer, np.floating)) or \
                     not math.isfinite(val) or (val <= low if strict else val < low):
                 raise InputError(name, f"expected a finite number {'>' if strict else '>='} {low:g}, got {val!r}")
+        if self.target_q is not None:
+            try:
+                q = np.asarray(self.target_q, dtype=float).reshape(-1)
+            except (TypeError, ValueError):
+                raise InputError("target_q", f"expected a list of numbers, got {self.target_q!r}") from None
+            if not np.all(np.isfinite(q)):
+                raise InputError("target_q", "expected finite numbers")
+            object.__setattr__(self, "target_q", tuple(q.tolist()))
 
 
 def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, progress=None,
@@ -304,6 +341,7 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
     start = time.perf_counter()
     opts = CertifyOptions(**options)
     region, global_case = claimed_set(robot, gains, region)
+    _check_target(opts.target_q, region, robot.n)
     samples, sigma_floor = region_stage(robot, gains, region, global_case, opts, progress)
     A = torque_loop_matrix(robot, gains)
     conds = (_input_conditions(robot, gains, samples) + torque_loop_conditions(robot, gains, opts.rate_hz)
@@ -321,8 +359,29 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
         else (None, None)
     conds += [exact_condition] if exact_condition else []
     rest = rest_gain_stage(robot, gains, lmi, samples, global_case)
+    attraction = attraction_stage(robot, gains, region, lmi, coverage, conds, exact, opts)
+    conds += _continuity_condition(attraction)
     return _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, conds, floats, coverage,
-                     exact, opts, input_sha256, time.perf_counter() - start, rest)
+                     exact, opts, input_sha256, time.perf_counter() - start, rest, attraction)
+
+
+def attraction_stage(robot, gains, region: Region, lmi: LMIResult, coverage: CoverageResult, conds, exact,
+                     opts: CertifyOptions):
+    """The region of attraction inside a covered box (:mod:`.attraction`), or None."""
+    from .attraction import region_of_attraction
+
+    if coverage.coverage != "box" or exact is None or not _holds(conds):
+        return None
+    return region_of_attraction(robot, gains, region, lmi.P, opts.target_q)
+
+
+def _continuity_condition(attraction) -> list[Condition]:
+    """A box on which the wrapped angle error can jump is refused: V_c (and the control law) jump there."""
+    if attraction is None or attraction.error_continuous is None:
+        return []
+    return [check("task_error_continuous", attraction.error_continuous,
+                  "the wrapped angle errors stay below π on the box (e(q), V_c continuous on R)",
+                  violation=attraction.reason)]
 
 
 def rest_gain_stage(robot, gains: GainSet, lmi: LMIResult, samples: RegionSamples, global_case: bool) -> dict | None:
@@ -348,6 +407,30 @@ def rest_gain_stage(robot, gains: GainSet, lmi: LMIResult, samples: RegionSample
 REST_SAMPLES = 4096
 
 
+def _check_finite(robot, gains: GainSet) -> None:
+    """Re-check, at certify time, that the robot's and the gains' numbers are finite (an object built
+    elsewhere, or changed after construction, cannot smuggle a NaN past the conditions)."""
+    arrays = {"stiffness": robot.K, "motor_inertia": robot.B, "Kd": gains.Kd, "Dd": gains.Dd, "Ks": gains.Ks,
+              "Kt": gains.Kt}
+    for name, value in arrays.items():
+        if not np.all(np.isfinite(np.asarray(value, dtype=float))):
+            raise InputError(name, "expected finite numbers")
+    q = np.zeros(robot.n)
+    for name, value in (("mass_matrix", robot.mass_matrix(q)), ("gravity", robot.gravity(q))):
+        if not np.all(np.isfinite(value)):
+            raise InputError(f"robot.{name}", "expected finite numbers from the dynamics model at q = 0")
+
+
+def _check_target(target_q, region: Region, n: int) -> None:
+    if target_q is None:
+        return
+    if len(target_q) != n:
+        raise InputError("target_q", f"expected {n} numbers (one per joint), got {len(target_q)}")
+    q = np.asarray(target_q)
+    if np.any(q < region.q_min) or np.any(q > region.q_max):
+        raise InputError("target_q", "expected a configuration inside the region box q_min ≤ q ≤ q_max")
+
+
 def _holds(conds) -> bool:
     return all(c.passed for c in conds if c.in_verdict)
 
@@ -355,6 +438,7 @@ def _holds(conds) -> bool:
 def claimed_set(robot: RobotModel, gains: GainSet, region: Region | None) -> tuple[Region, bool]:
     """The set the verdict claims: the box, or every configuration (joint space, constant D_d)."""
     gains.check_dimensions(robot.n, robot.task_dim)
+    _check_finite(robot, gains)
     global_case = robot.task == "joint" and gains.damping_of_q is None
     if region is None:
         if not global_case:
@@ -511,7 +595,7 @@ def exact_stage(A, lmi: LMIResult, samples: RegionSamples, worst, opts: CertifyO
 
 
 def _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, conds, floats, coverage, exact, opts,
-              input_sha256, elapsed, rest=None) -> Certificate:
+              input_sha256, elapsed, rest=None, attraction=None) -> Certificate:
     """The verdict from the conditions and the coverage, and the certificate built once."""
     passed = _holds(conds) and lmi.status == SolverStatus.OPTIMAL and exact is not None
     verdict = ("certified" if coverage.coverage in ("global", "box") else "samples-only") if passed else "not-certified"
@@ -523,7 +607,7 @@ def _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, con
     solver = lmi.to_dict()
     solver.pop("P"), solver.pop("Q")
     solver["gamma_samples_infimum"] = gamma_inf
-    guarantees = (_guarantees(lmi.gamma, lam1, lam2, coverage.coverage, robot.task == "joint", rest)
+    guarantees = (_guarantees(lmi.gamma, lam1, lam2, coverage.coverage, robot.task == "joint", rest, attraction)
                   if verdict == "certified" else
                   [f"Evidence only: every condition passed at the {samples.count} sampled configurations; this is not a "
                    f"proof for the configurations between them, and no stability guarantee is given."]
@@ -532,7 +616,8 @@ def _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, con
                        solver, {"float": floats.data, "exact": exact}, guarantees, robot.describe(), gains.to_dict(),
                        input_sha256, elapsed, _scope(coverage.coverage, opts.rate_hz, int(samples.count), robot.n),
                        verdict, None if rest is None else rest["value"],
-                       _margins(robot, gains, samples, lmi, coverage, rest, verdict))
+                       _margins(robot, gains, samples, lmi, coverage, rest, verdict),
+                       None if attraction is None else attraction.to_dict())
 
 
 def _proven_ratio(samples: RegionSamples, lmi: LMIResult, coverage: CoverageResult) -> tuple[float, str]:

@@ -86,3 +86,48 @@ def test_a_refusal_before_the_lmi_covers_nothing(single_joint):
     cert = verify.certify(single_joint, table1_gains(), rate_hz=60.0)
     assert cert.coverage == "none" and cert.verdict == "not-certified"
     assert cert.scope["configurations"].startswith("none: a condition before the LMI failed")
+
+
+def test_certify_rechecks_the_robot_numbers(single_joint):
+    import pytest
+
+    from flexcert.sim import InputError
+
+    gains = table1_gains()
+    bad = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5)
+    object.__setattr__(bad, "K", np.array([np.nan]))          # past the plant's immutability
+    with pytest.raises(InputError, match="stiffness: expected finite numbers"):
+        verify.certify(bad, gains)
+    nan_gains = sim.GainSet([1.0], [1.0], [1.0], [1.0])
+    object.__setattr__(nan_gains, "Dd", np.array([[np.inf]]))
+    with pytest.raises(InputError, match="Dd: expected finite numbers"):
+        verify.certify(single_joint, nan_gains)
+
+
+def _lying_solver(P):
+    """A solve_lmi that reports 'optimal' with a given P (Q = −(AᵀP + PA) need not be positive)."""
+    def solve(A, S, Kd, **kwargs):
+        Q = -(A.T @ P + P @ A)
+        return verify.LMIResult(verify.SolverStatus.OPTIMAL, P, 0.5 * (Q + Q.T), 1.0, [0], 1, 1, 0.0,
+                                "solver status optimal")
+    return solve
+
+
+def test_solver_says_optimal_but_Q_is_indefinite(monkeypatch):
+    import flexcert.verify.certificate as certificate
+
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], [45.24, 45.24], [-7209.0, -3876.0])
+    region = verify.Region([-0.6, 0.6], [0.9, 2.2], samples=50)
+    P = np.eye(4)                                          # P ≻ 0, but AᵀP + PA is indefinite here
+    A = sim.torque_loop_matrix(robot, gains)
+    assert np.linalg.eigvalsh(-(A.T @ P + P @ A)).min() < 0
+    monkeypatch.setattr(certificate, "solve_lmi", _lying_solver(P))
+    cert = verify.certify(robot, gains, region)
+    assert cert.verdict == "not-certified"
+    assert "lyapunov_Q_positive" in [c.name for c in cert.failed]
+    # and the exact re-check alone refuses it too
+    lmi = _lying_solver(P)(A, None, gains.Kd)
+    samples = verify.evaluate_samples(robot, gains, region)
+    data, condition = certificate.exact_stage(A, lmi, samples, np.arange(3), certificate.CertifyOptions())
+    assert not condition.passed and data["Q_positive_definite"] is False and data["P_positive_definite"] is True
