@@ -30,7 +30,7 @@ def test_scope_of_a_sampled_box_says_samples_are_not_a_proof():
     robot = sim.UrdfRobot("builtin:ur5", [1e4] * 6, [0.5] * 6, "cartesian", "tool0")
     gains = sim.GainSet(np.diag([1500.0] * 3 + [60.0] * 3), np.diag([90.0] * 3 + [3.0] * 3), [75.4] * 6, [-9208.8] * 6)
     region = verify.Region([-0.3, -1.5, 1.1, -1.9, 1.2, -1.87], [0.3, -0.9, 1.7, -1.3, 1.8, -1.27], samples=200)
-    cert = verify.certify(robot, gains, region)
+    cert = verify.certify(robot, gains, region, max_cells=2000)
     assert cert.coverage == "samples"
     assert cert.scope["configurations"] == f"the {cert.region['samples']} sampled configurations of the box only: " \
                                            "evidence, not a proof between samples"
@@ -68,7 +68,7 @@ def test_samples_only_verdict_exits_3_with_an_amber_banner(tmp_path, capsys):
 
     examples = Path(__file__).resolve().parents[2] / "examples"
     cfg = tmp_path / "ur5.toml"
-    cfg.write_text((examples / "ur5_cartesian.toml").read_text().replace("samples = 20000", "samples = 500"))
+    cfg.write_text((examples / "ur5_cartesian.toml").read_text().replace("samples = 20000", "samples = 500\nmax_cells = 2000"))
     assert main(["certify", str(cfg), "--quiet"]) == 1
     assert "region_coverage" in capsys.readouterr().err
     cfg.write_text(cfg.read_text() + "\n[verify]\naccept_samples = true\n")
