@@ -206,17 +206,13 @@ def _verdict_line(d: dict) -> str:
 
 
 def _cmd_certify(args) -> int:
-    from flexcert import verify
-
     from . import config as cfgmod
     from .output import write_json
     from .report_data import report_data
 
     cfg, robot, gains = _load(args.config, {"--json": args.json, "--html": args.html, "--pdf": args.pdf})
-    region = cfgmod.build_region(cfg, robot)
     progress = _Progress(args.quiet)
-    cert = verify.certify(robot, gains, region, input_sha256=cfg.sha256, progress=progress,
-                          **cfgmod.certify_options(cfg))
+    cert = cfgmod.certify_config(cfg, robot, gains, progress)
     simulate = bool(args.simulate or args.html or args.pdf)
     data = report_data(cert, cfg, robot, gains, simulate=simulate, command=args.command_line, progress=progress)
     progress.finish()

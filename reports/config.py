@@ -271,12 +271,26 @@ def build_region(cfg: Config, robot: sim.RobotModel):
                              samples=int(reg.get("samples", 2000)), seed=int(reg.get("seed", 0)))
 
 
+def certify_config(cfg: Config, robot: sim.RobotModel, gains: sim.GainSet, progress=None):
+    """:func:`flexcert.verify.certify` on the config's region and options; an API error about an
+    option is re-raised naming its TOML field (``verify.target_q``, ``region.max_cells``)."""
+    from flexcert import verify
+
+    region = build_region(cfg, robot)
+    with _fields("verify", max_cells="region.max_cells", sigma_floor="region.sigma_floor", q_min="region.q_min",
+                 q_max="region.q_max", region="region"):
+        return verify.certify(robot, gains, region, input_sha256=cfg.sha256, progress=progress,
+                              **certify_options(cfg))
+
+
 def certify_options(cfg: Config) -> dict:
     """Keyword options of :func:`flexcert.verify.certify` from ``[region]``, ``[verify]`` (and ``torque.rate_hz``)."""
     reg = cfg.section("region", required=False)
     ver = cfg.section("verify", required=False)
     opts = {key: reg[key] for key in ("max_cells", "sigma_floor") if key in reg}
     opts.update({key: ver[key] for key in ("rate_hz", "margin", "region_backoff", "accept_samples") if key in ver})
+    if "target_q" in ver:
+        opts["target_q"] = vector(ver, "target_q", "verify.target_q")
     rate = cfg.section("torque").get("rate_hz")
     if rate is not None:  # the spec's controller rate is the rate the sampled loop is checked at
         opts["rate_hz"] = rate

@@ -243,6 +243,8 @@ SCHEMA: dict = {t.name: t for t in [
         "accept_samples": Key("bool", "when the region is covered at the samples only, report the verdict "
                                       "samples-only (exit 3: evidence, not a proof) instead of not certified",
                               default=False),
+        "target_q": Key("numbers", "set-point configuration q_d of the region of attraction (inside the box; "
+                                   "default its centre)", "rad", "n"),
     }),
     Table("simulation", "The scenario of flexcert simulate (and of the report's simulations).", {
         "controller": Key("string", "torque controller(s) to simulate", default="both", choices=CONTROLLERS),

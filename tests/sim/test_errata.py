@@ -1,6 +1,7 @@
 """Each erratum of docs/theory.md §2-4 pinned: the corrected form holds, the paper's printed form fails."""
 
 import numpy as np
+import pytest
 import scipy.linalg
 
 from flexcert import sim
@@ -130,6 +131,7 @@ class _TruncatedJet:
         return out
 
 
+@pytest.mark.heavy
 def test_erratum_trajectory_must_be_C4(single_joint):
     """τ̈_d needs x_d up to the 4th derivative: without them the cascade (13) breaks."""
     gains = table1_gains()

@@ -65,6 +65,7 @@ def test_linearization_matches_the_simulator(single_joint):
         np.testing.assert_allclose(A, Jfd, rtol=1e-5, atol=1e-5 * np.abs(A).max())
 
 
+@pytest.mark.heavy
 def test_sp_limit_between_3_5_and_6_hz_and_agrees_with_simulation(single_joint):
     def make(bw):
         return tune_quiet(single_joint, **{**TABLE1, "impedance_bandwidth_hz": bw})

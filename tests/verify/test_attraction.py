@@ -43,6 +43,7 @@ def test_c_star_is_a_tight_lower_bound_of_the_boundary_minimum(task, lo, hi):
     assert any(g.startswith("Region of attraction: for the set point") for g in cert.guarantees)
 
 
+@pytest.mark.heavy
 def test_a_start_inside_the_region_of_attraction_stays_in_the_box():
     robot = sim.planar_2r(task="cartesian")
     gains = _gains()
@@ -83,6 +84,7 @@ def test_a_fixed_coordinate_has_no_region_of_attraction():
     assert att.c_star is None and "no interior" in att.reason
 
 
+@pytest.mark.heavy
 def test_certify_refuses_a_box_whose_wrapped_error_jumps():
     robot = sim.planar_3r(task="cartesian")
     gains = sim.GainSet([900.0, 900.0, 40.0], [60.0, 60.0, 4.0], [45.24] * 3, [-7209.0, -3876.0, -4000.0])

@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from flexcert import sim, verify
 from helpers import table1_gains
@@ -26,6 +27,7 @@ def test_to_dict_is_plain_json_with_the_scope(single_joint):
     assert all(isinstance(c["passed"], bool) and "finding" in c for c in d["conditions"])
 
 
+@pytest.mark.heavy
 def test_scope_of_a_sampled_box_says_samples_are_not_a_proof():
     robot = sim.UrdfRobot("builtin:ur5", [1e4] * 6, [0.5] * 6, "cartesian", "tool0")
     gains = sim.GainSet(np.diag([1500.0] * 3 + [60.0] * 3), np.diag([90.0] * 3 + [3.0] * 3), [75.4] * 6, [-9208.8] * 6)
@@ -61,6 +63,7 @@ def test_passing_at_samples_is_not_a_certificate():
     assert not any("UGAS" in g for g in evidence.guarantees)
 
 
+@pytest.mark.heavy
 def test_samples_only_verdict_exits_3_with_an_amber_banner(tmp_path, capsys):
     from pathlib import Path
 

@@ -82,6 +82,7 @@ def planar_2r_setup(samples=500, q_min=(-0.6, 0.6), q_max=(0.9, 2.2)):
     return robot, gains, region
 
 
+@pytest.mark.heavy
 def test_constraint_generation_reaches_the_all_samples_optimum():
     robot, gains, region = planar_2r_setup(500)
     samples = verify.evaluate_samples(robot, gains, region, progress=False)

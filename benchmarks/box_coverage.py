@@ -1,0 +1,76 @@
+"""Rigorous box coverage (DESIGN §6): cells, time and the worst margin, side by side with a baseline.
+
+For each case the script certifies with coverage and prints the cells evaluated and covered, the
+coverage time, the proven lower bounds (σ_min(J), σ_min(G) − 1 for N ≻ 0, |cos β| for the Euler
+chart), and the ratio of the coverage time to the baseline measured in the same run: evaluating
+the same number of configurations as plain samples (J, M, S at each point), i.e. what a
+samples-only check of that many points costs.
+
+Cases: the planar 2R Cartesian box of examples/planar_2r.toml; the UR5-class arm (builtin:ur5,
+ZYX pose task) on boxes of half-width 0.03 and 0.06 rad around the example's q0, and the shipped
+example's full box (half-widths 0.3 rad) with a cell budget, which it does not cover yet.
+
+Usage: python benchmarks/box_coverage.py [--full-budget 200000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from flexcert import sim, verify
+from flexcert.reports import config as cfgmod
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _example(name):
+    cfg = cfgmod.load_config(ROOT / "examples" / name)
+    robot = cfgmod.build_robot(cfg)
+    return robot, cfgmod.build_gains(cfg, robot), cfgmod.build_region(cfg, robot), cfgmod.certify_options(cfg)
+
+
+def _baseline(robot, gains, region, count):
+    """Seconds to evaluate ``count`` plain samples of the box (the per-point work of a samples-only check)."""
+    rng = np.random.default_rng(0)
+    qs = rng.uniform(region.q_min, region.q_max, (max(count, 1), robot.n))
+    start = time.perf_counter()
+    for chunk in np.array_split(qs, max(1, count // 4096)):
+        verify.evaluate_chunk(robot, gains, chunk)
+    return time.perf_counter() - start
+
+
+def run(label, robot, gains, region, **options):
+    cert = verify.certify(robot, gains, region, **options)
+    cov = cert.region["coverage"]
+    base = _baseline(robot, gains, region, cov["evaluated_cells"])
+    print(f"{label}: verdict {cert.verdict}, coverage {cert.coverage}; {cov['evaluated_cells']} cells evaluated, "
+          f"{cov['covered_cells']} covered in {cov['elapsed']:.2f} s "
+          f"({cov['elapsed'] / max(base, 1e-9):.1f}x the {base:.2f} s of as many plain samples)")
+    print(f"    σ_min(J) ≥ {cov['sigma_lower']:.4g}, σ_min(G) − 1 ≥ {cov['margin_lower']:.4g}, "
+          f"|cos β| ≥ {cov['chart_lower']:.4g}; γ = {cert.gamma:.4g}"
+          + (f", c* = {cert.attraction['c_star']:.4g}" if cert.attraction and cert.attraction["c_star"] else "")
+          + f"; {cov['reason']}")
+    return cert
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--full-budget", type=int, default=200000, help="cell budget of the full UR5 box")
+    args = ap.parse_args()
+    robot, gains, region, opts = _example("planar_2r.toml")
+    run("planar 2R example box", robot, gains, region, **opts)
+    robot, gains, region, opts = _example("ur5_cartesian.toml")
+    q0 = np.array([0.0, -1.2, 1.4, -1.6, 1.5, -1.57])
+    for half, backoff in ((0.03, 1.0), (0.06, 3.0)):
+        run(f"UR5 ±{half} rad box (region_backoff {backoff})", robot, gains,
+            verify.Region(q0 - half, q0 + half, samples=200), region_backoff=backoff)
+    run("UR5 example box (±0.3 rad, region_backoff 8)", robot, gains, region, region_backoff=8.0,
+        max_cells=args.full_budget)
+
+
+if __name__ == "__main__":
+    main()
