@@ -74,14 +74,15 @@ class AttractionResult:
                 "error_continuous": self.error_continuous}
 
 
-def _cell_spread(robot, c: np.ndarray, h: np.ndarray):
-    """Errors at the centres and the bound ``(‖J(c)‖₂ + ℓ_J)‖h‖₂`` of how far e moves over each cell."""
+def _cell_spread(robot, c: np.ndarray, h: np.ndarray, weight: np.ndarray | None = None):
+    """``ℓ_J`` and the bound ``(‖W J(c)‖₂ + ‖W‖ℓ_J)‖h‖₂`` of how far ``W e`` moves over each cell (W = I default)."""
     cb = robot.jacobian_cell_bounds(c, h)
-    Jn = np.linalg.norm(cb.J, 2, axis=(1, 2))
+    W = np.eye(cb.J.shape[1]) if weight is None else weight
+    Jn = np.linalg.norm(W @ cb.J, 2, axis=(1, 2))
     ell = np.sum(h * np.linalg.norm(cb.dJ, 2, axis=(2, 3)), axis=1)
     ell = ell + sum(cell_remainder(H, h) for _, H in cb.blocks)
     ell = np.where(cb.chart_lower > 0, ell, np.inf) * (1 + 1e-9)
-    return ell, (Jn + ell) * np.linalg.norm(h, axis=1) * (1 + 1e-9)
+    return ell, (Jn + float(np.linalg.norm(W, 2)) * ell) * np.linalg.norm(h, axis=1) * (1 + 1e-9)
 
 
 def _errors(robot, qs, xd):
@@ -125,20 +126,21 @@ def _angles_continuous(robot, lo, hi, xd, max_cells) -> tuple[bool, int, str]:
     return True, evaluated, "every wrapped angle error stays below π on R"
 
 
-def _boundary_minimum(robot, Kd, lo, hi, xd, max_cells, rel_gap=0.01):
+def _boundary_minimum(robot, Kd, lo, hi, xd, max_cells, rel_gap=0.05):
     """Branch and bound of min over ∂R of ½eᵀK_de: (lower bound, best value found, cells)."""
-    kh = float(np.sqrt(np.linalg.eigvalsh(0.5 * (Kd + Kd.T)).max()))
+    w, V = np.linalg.eigh(0.5 * (Kd + Kd.T))
+    K_half = (V * np.sqrt(w)) @ V.T
     n = lo.size
     heap, counter, evaluated = [], 0, 0
     best = np.inf
 
     def push(c, h):
         nonlocal counter, evaluated, best
-        _, spread = _cell_spread(robot, c, h)
+        _, spread = _cell_spread(robot, c, h, K_half)                 # bound on ‖K_d^½ (e(q) − e(c))‖
         e = _errors(robot, c, xd)
         val = 0.5 * np.einsum("Ni,ij,Nj->N", e, Kd, e)
         best = min(best, float(val.min()))
-        low = 0.5 * np.maximum(np.sqrt(np.maximum(2 * val, 0.0)) - kh * spread, 0.0) ** 2
+        low = 0.5 * np.maximum(np.sqrt(np.maximum(2 * val, 0.0)) - spread, 0.0) ** 2
         evaluated += c.shape[0]
         for b in range(c.shape[0]):
             heapq.heappush(heap, (float(low[b]), counter, c[b], h[b]))
@@ -207,6 +209,10 @@ def region_of_attraction(robot, gains, region, P: np.ndarray, target_q=None, max
     kd = np.linalg.eigvalsh(0.5 * (gains.Kd + gains.Kd.T))
     top_rest = g_rest ** 2 * kd.min()                                    # λ_max(T_dᵀ P T_d)
     c = float(c_low)
+    if not c > 0:
+        return AttractionResult(None, float(c_up), **base, cells=cells, error_continuous=True if cells_angles else None,
+                                reason=f"no positive lower bound of min over ∂R of ½eᵀK_de was proven within "
+                                       f"{max_cells} cells (the smallest value found is {c_up:.6g})")
     return AttractionResult(c, float(c_up), **base, max_position_error=math.sqrt(2 * c / kd.max()),
                             max_torque_error=math.sqrt(2 * c / top_rest) if top_rest > 0 else None,
                             one_to_one=one_to_one, cells=cells,

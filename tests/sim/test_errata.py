@@ -85,6 +85,10 @@ def test_erratum_N_matrix_quadratic_form():
     vdot = -edot @ Dd @ edot - 0.5 * w @ Q @ w + edot @ Jinv.T @ w[:n]
     xi = np.concatenate([edot, w])
     assert abs(-xi @ corrected_N(Dd, Jinv, Q) @ xi - vdot) < 1e-10 * abs(vdot)
+    # the project's N (by a solve with J, not an inverse) is this matrix
+    from flexcert import verify
+
+    np.testing.assert_allclose(verify.N_matrix(Dd, J, Q), corrected_N(Dd, Jinv, Q), rtol=1e-12, atol=1e-12)
     printed = corrected_N(Dd, Jinv, Q)
     printed[n:, n:] = Q          # the paper writes Q, not ½Q, in the lower block
     assert abs(-xi @ printed @ xi - vdot) > 1e-3 * abs(vdot)
@@ -105,6 +109,14 @@ def test_erratum_N_condition_half_not_quarter():
     Q2 = np.diag([0.6, 1.0])
     lmi2 = np.block([[2 * J.T @ Dd @ J, E1.T], [E1, Q2]])
     assert np.linalg.eigvalsh(corrected_N(Dd, np.linalg.inv(J), Q2)).min() > 0 and np.linalg.eigvalsh(lmi2).min() > 0
+    # the project's functions agree: N_matrix's sign, and the per-sample margin λ_min(2JᵀDJ − (Q⁻¹)_zz)
+    from flexcert import verify
+
+    S = (2 * J.T @ Dd @ J)[None]
+    assert np.linalg.eigvalsh(verify.N_matrix(Dd, J, Q)).min() < 0 and verify.sample_margins(S, Q)[0] < 0
+    assert verify.sample_pivots(S, Q)[0] < 0
+    assert np.linalg.eigvalsh(verify.N_matrix(Dd, J, Q2)).min() > 0 and verify.sample_margins(S, Q2)[0] > 0
+    assert verify.sample_margins(S, Q2)[0] == pytest.approx(2.0 - 1.0 / 0.6, rel=1e-12)
 
 
 def test_erratum_Kt_may_be_negative(single_joint):

@@ -38,7 +38,7 @@ def test_c_star_is_a_tight_lower_bound_of_the_boundary_minimum(task, lo, hi):
     att = cert.attraction
     ref = _boundary_min_by_grid(robot, gains, region.q_min, region.q_max, np.array(att["target_x"]))
     assert att["c_star"] <= ref <= att["c_upper"] + 1e-12
-    assert att["c_star"] >= 0.98 * ref
+    assert att["c_star"] >= 0.95 * ref                     # branch and bound stops within 5 %
     assert att["max_position_error"] == pytest.approx(np.sqrt(2 * att["c_star"] / 900.0), rel=1e-12)
     assert any(g.startswith("Region of attraction: for the set point") for g in cert.guarantees)
 

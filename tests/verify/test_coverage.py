@@ -81,3 +81,63 @@ def test_exact_confirmation_of_coverage_weights_can_fail():
     assert ex.exact_coverage_weights(W_L, W_R, Dd, Qr, 1e-8)["passed"]
     assert not ex.exact_coverage_weights(W_L * 1.001, W_R, Dd, Qr, 1e-8)["left_positive_definite"]
     assert not ex.exact_coverage_weights(W_L, W_R * 1.001, Dd, Qr, 1e-8)["right_positive_definite"]
+
+
+@pytest.mark.parametrize("half", [0.05, 0.2])
+def test_cell_bounds_are_valid_and_tight_on_the_planar_chain(half):
+    """ℓ_J ≥ max over the cell of ‖J(q) − J(c)‖ (valid), and not much larger (the planar bound is exact at
+    second order): a halved or dropped term of the bound fails one of the two."""
+    from flexcert.verify.coverage import _Cells
+
+    robot = sim.planar_2r(task="cartesian")
+    rng = np.random.default_rng(8)
+    Dd = np.diag([60.0, 40.0])
+    W_L, W_R = np.sqrt(2.0) * np.sqrt(Dd), np.diag([1.3, 0.7])
+    cells = _Cells(robot, W_L, W_R, 1e-6, 0.0)
+    c = rng.uniform(-np.pi, np.pi, (12, 2))
+    h = np.full((12, 2), half)
+    ev = cells.evaluate(c, h)
+    ell_J, ell_G = ev["s_J"] - ev["low_J"], ev["s_G"] - ev["low_G"]
+    t = np.linspace(-1.0, 1.0, 41)
+    grid = np.stack(np.meshgrid(t, t, indexing="ij"), axis=-1).reshape(-1, 2)
+    for b in range(12):
+        qs = c[b] + grid * h[b]
+        J = robot.kinematics_batch(qs)[1]
+        dJ = np.linalg.norm(J - robot.task_jacobian(c[b]), 2, axis=(1, 2)).max()
+        dG = np.linalg.norm(W_L @ (J - robot.task_jacobian(c[b])) @ W_R, 2, axis=(1, 2)).max()
+        assert dJ <= ell_J[b] <= 1.6 * dJ
+        assert dG <= ell_G[b] <= 3.0 * dG
+        # and the lower bounds hold at every grid point
+        sJ = np.linalg.svd(J, compute_uv=False)[:, -1]
+        assert sJ.min() >= ev["low_J"][b]
+
+
+def test_cell_bound_is_first_order_vertex_maximum_plus_the_chain_remainder(ur5):
+    """ℓ_J and ℓ_G of a cell, recomputed from the chain's CellJacobian with an explicit loop over the vertices."""
+    import itertools
+
+    from flexcert.sim.chain import cell_remainder
+    from flexcert.verify.coverage import FLOAT_ERROR, _Cells
+
+    robot, gains = ur5
+    rng = np.random.default_rng(12)
+    W_L, W_R = np.sqrt(2 * gains.Dd), np.diag(rng.uniform(0.5, 2.0, 6))
+    cells = _Cells(robot, W_L, W_R, 1e-6, 0.05)
+    c = rng.uniform(UR5_Q0 - 0.2, UR5_Q0 + 0.2, (4, 6))
+    h = rng.uniform(0.005, 0.02, (4, 6))
+    ev = cells.evaluate(c, h)
+    cb = robot.jacobian_cell_bounds(c, h)
+    for b in range(4):
+        lin_J = max(np.linalg.norm(np.tensordot(np.array(s) * h[b], cb.dJ[b], axes=1), 2)
+                    for s in itertools.product((1.0, -1.0), repeat=6))
+        lin_G = max(np.linalg.norm(W_L @ np.tensordot(np.array(s) * h[b], cb.dJ[b], axes=1) @ W_R, 2)
+                    for s in itertools.product((1.0, -1.0), repeat=6))
+        rems = [cell_remainder(H[min(b, H.shape[0] - 1)][None], h[b][None])[0] for _, H in cb.blocks]
+        rem_G = np.linalg.norm(W_R, 2) * sum(np.linalg.norm(W_L[:, rows], 2) * r
+                                             for (rows, _), r in zip(cb.blocks, rems))
+        ell_J = (lin_J + sum(rems)) * (1 + FLOAT_ERROR) + FLOAT_ERROR * ev["s_J"][b]
+        ell_G = (lin_G + rem_G) * (1 + FLOAT_ERROR) + FLOAT_ERROR * np.linalg.norm(W_L @ cb.J[b] @ W_R, 2)
+        assert ev["s_J"][b] - ev["low_J"][b] == pytest.approx(ell_J, rel=1e-9)
+        assert ev["s_G"][b] - ev["low_G"][b] == pytest.approx(ell_G, rel=1e-9)
+        beta = robot.kinematics_batch(c[b][None])[0][0, 4]                  # the ZYX pitch at the centre
+        assert ev["low_C"][b] == pytest.approx(abs(np.cos(beta)) - h[b].sum() - FLOAT_ERROR, abs=1e-12)
