@@ -225,10 +225,36 @@ def _cmd_certify(args) -> int:
             mark = "ok  " if cond.passed else ("FAIL" if cond.in_verdict else "note")
             print(f"  {mark} {cond.name:34} value {cond.value:< 12.5g} threshold {cond.threshold:< 10.3g} "
                   f"{cond.detail if cond.passed else cond.finding}")
+        for line in _summary_lines(cert):
+            print(f"  {line}")
     if cert.verdict == "not-certified":
         names = ", ".join(f"{c.name} ({c.finding})" for c in cert.failed) or "see the conditions"
         print(f"flexcert: not certified: {names}", file=sys.stderr)
     return _VERDICT_EXIT[cert.verdict]
+
+
+def _summary_lines(cert) -> list[str]:
+    """The certificate's numbers beyond the conditions: γ at rest, margins, the region of attraction."""
+    lines = []
+    if cert.verdict != "certified":
+        return lines
+    m = cert.margins
+    if cert.gamma_at_rest is not None:
+        lines.append(f"γ = {cert.gamma:.4g} for w(0) = (z₀, 0); γ_rest = {cert.gamma_at_rest:.4g} from rest "
+                     f"({m['gamma_at_rest']['where']}); γ/γ* = {m['gamma_to_infimum']:.4f}")
+    tol = m.get("tolerated_relative_change")
+    if tol:
+        parts = ", ".join(f"{k} ±{100 * tol[k]:.3g} %" for k in ("K", "B", "Ks", "Kt") if tol.get(k) is not None)
+        lines.append(f"the certified P tolerates per-joint relative changes of {parts}; "
+                     f"‖ΔJ‖₂ ≤ {m['tolerated_jacobian_change']['absolute']:.3g}")
+    att = cert.attraction
+    if att and att.get("c_star"):
+        lines.append(f"region of attraction around q_d = {[round(x, 4) for x in att['target_q']]}: V_c(0) < c* = "
+                     f"{att['c_star']:.4g} J (admits ‖z₀‖ < {att['max_torque_error']:.4g} N m at rest on the target, "
+                     f"or ‖e(0)‖ < {att['max_position_error']:.4g} with ė = 0, w = 0)")
+    elif att:
+        lines.append(f"region of attraction: none claimed ({att['reason']})")
+    return lines
 
 
 def _write_reports(data: dict, html: str | None, pdf: str | None, figure_dir=None) -> None:

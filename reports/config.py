@@ -288,7 +288,8 @@ def certify_options(cfg: Config) -> dict:
     reg = cfg.section("region", required=False)
     ver = cfg.section("verify", required=False)
     opts = {key: reg[key] for key in ("max_cells", "sigma_floor") if key in reg}
-    opts.update({key: ver[key] for key in ("rate_hz", "margin", "region_backoff", "accept_samples") if key in ver})
+    opts.update({key: ver[key] for key in ("rate_hz", "margin", "region_backoff", "accept_samples", "gamma_slack")
+                 if key in ver})
     if "target_q" in ver:
         opts["target_q"] = vector(ver, "target_q", "verify.target_q")
     rate = cfg.section("torque").get("rate_hz")

@@ -243,6 +243,8 @@ SCHEMA: dict = {t.name: t for t in [
         "accept_samples": Key("bool", "when the region is covered at the samples only, report the verdict "
                                       "samples-only (exit 3: evidence, not a proof) instead of not certified",
                               default=False),
+        "gamma_slack": Key("number", "the certified P may have γ up to this much (relative) above the optimum; "
+                                     "more slack tolerates larger parameter changes", default=0.01, **_POS),
         "target_q": Key("numbers", "set-point configuration q_d of the region of attraction (inside the box; "
                                    "default its centre)", "rad", "n"),
     }),

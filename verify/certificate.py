@@ -286,6 +286,10 @@ class CertifyOptions:
         "certified" needs every point of the claimed set proven (coverage ``global`` or
         ``box``). Passing at the samples only is "not-certified" (condition
         ``region_coverage``); with True it is "samples-only": evidence, no guarantee.
+    gamma_slack : float
+        The certified P is backed off from the γ-optimal boundary by up to this relative
+        increase of γ (default 1 %): more slack, more tolerance to parameter changes
+        (``margins.tolerated_relative_change``).
     target_q : sequence of float, optional
         Configuration of the set point ``x_d = f(q_d)`` of the region of attraction (box
         coverage); default the centre of the box. It must lie inside the box.
@@ -306,11 +310,12 @@ class CertifyOptions:
     region_backoff: float = 0.2
     accept_samples: bool = False
     target_q: tuple | None = None
+    gamma_slack: float = 0.01
 
     def __post_init__(self):
         for name, low, strict in (("rate_hz", 0.0, True), ("sigma_floor", 0.0, True), ("chart_floor", 0.0, False),
                                   ("margin", 0.0, True), ("max_cells", 1, False), ("max_iters", 1, False),
-                                  ("region_backoff", 0.0, False)):
+                                  ("region_backoff", 0.0, False), ("gamma_slack", 0.0, True)):
             val = getattr(self, name)
             if val is None and name in ("rate_hz", "sigma_floor", "max_iters"):
                 continue
@@ -472,7 +477,7 @@ def lmi_stage(A, samples: RegionSamples, gains: GainSet, conds, global_case: boo
             progress("lmi", rounds, blocks)
 
     lmi = solve_lmi(A, samples.S, gains.Kd, margin=opts.margin, max_iters=opts.max_iters, backoff=backoff,
-                    progress=report_round)
+                    progress=report_round, slack=opts.gamma_slack)
     lmi = replace(lmi, backoff=backoff)
     if backoff > 0 and lmi.status == SolverStatus.OPTIMAL:
         return lmi, solve_lmi(A, samples.S, gains.Kd, margin=opts.margin, max_iters=opts.max_iters,
@@ -486,7 +491,7 @@ def _lemma2_stage(A, samples: RegionSamples, gains: GainSet, opts: CertifyOption
     The SDP cannot refuse here (the closed form is re-checked in float and exactly like any P);
     its γ must not be below the infimum γ* (beyond the solver's tolerance) — a test of both.
     """
-    lmi = lemma2_lmi(A, samples.S[0], gains.Kd)
+    lmi = lemma2_lmi(A, samples.S[0], gains.Kd, opts.gamma_slack)
     try:
         sdp = solve_lmi(A, samples.S, gains.Kd, margin=opts.margin, max_iters=opts.max_iters, slack=0.0)
         check_sdp = {"status": sdp.status, "gamma": sdp.gamma,

@@ -252,5 +252,6 @@ def cover_box(robot: RobotModel, Dd: np.ndarray, Q: np.ndarray, q_min, q_max, si
         if progress:
             progress("coverage", evaluated, max_cells)
     return result("box", reason=f"every point of the box is covered by {covered} cells "
-                                f"(σ_min(J) ≥ {low['J']:.4g}, σ_min(G) − 1 ≥ {low['G'] - 1.0:.3g}"
+                                f"({evaluated} evaluated, {time.perf_counter() - start:.2f} s; "
+                                f"σ_min(J) ≥ {low['J']:.4g}, σ_min(G) − 1 ≥ {low['G'] - 1.0:.3g}"
                                 + (f", |cos β| ≥ {low['C']:.3g}" if cells.has_chart else "") + ")")

@@ -84,3 +84,17 @@ def test_jacobian_tolerance_is_reported_for_a_global_certificate(joint_cert):
         E = rng.normal(size=(2, 2))
         J = np.eye(2) + 0.999 * dJ["absolute"] * E / np.linalg.norm(E, 2)
         assert np.linalg.svd(W_L @ J @ W_R, compute_uv=False)[-1] > 1.0
+
+
+def test_more_gamma_slack_buys_more_tolerance(single_joint):
+    gains = table1_gains()
+    tolerances, ratios = [], []
+    for slack in (0.01, 0.1, 0.5):
+        cert = verify.certify(single_joint, gains, gamma_slack=slack)
+        assert cert.verdict == "certified"
+        ratios.append(cert.margins["gamma_to_infimum"])
+        tolerances.append(cert.margins["tolerated_relative_change"]["K"])
+        assert ratios[-1] <= 1 + slack + 1e-12
+    assert tolerances[0] < tolerances[1] < tolerances[2] and tolerances[2] > 0.05
+    with pytest.raises(sim.InputError, match="gamma_slack"):
+        verify.certify(single_joint, gains, gamma_slack=0.0)
