@@ -4,10 +4,14 @@ from .torque import TuningWarning, torque_loop_gains, sampled_torque_loop_radius
 from .impedance import double_diagonalization, impedance_from_bandwidth, damping_for_stiffness, inertia_at
 from .linearization import gravity_jacobian, linearized_closed_loop, SPLimit, sp_stability_limit, sp_scan, max_real_part
 from .spec import tune, achieved_modes, ConfigurationDependentDamping
+from .implementation import (PlantError, LoopStability, controller_feedback, implemented_loop, loop_stability,
+                             stable_bands, bandwidth_limit)
 
 __all__ = [
     "TuningWarning", "torque_loop_gains", "sampled_torque_loop_radius",
     "double_diagonalization", "impedance_from_bandwidth", "damping_for_stiffness", "inertia_at",
     "gravity_jacobian", "linearized_closed_loop", "SPLimit", "sp_stability_limit", "sp_scan", "max_real_part",
     "tune", "achieved_modes", "ConfigurationDependentDamping",
+    "PlantError", "LoopStability", "controller_feedback", "implemented_loop", "loop_stability", "stable_bands",
+    "bandwidth_limit",
 ]

@@ -1,0 +1,193 @@
+r"""The loop as implemented, linearized: sampled data, delay and model error (DESIGN §7).
+
+Reference semantics. The true plant (the model × the ``[plant]`` scales) is linearized at a rest
+pose q_eq in ``x = (δq, δq̇, δτ, δτ̇)`` with the motor torque as input:
+
+    δq̈ = M_t⁻¹(δτ − G_t δq),     δτ̈ = K_t B_t⁻¹(δτ_m − δτ) − K_t δq̈,
+
+(``τ = K_t(θ − q)`` measured exactly, as is ``τ̇``). The controller computes ``τ_m`` with the
+*model* (M, G = ∂g/∂q, K, B of the model; ``q̈`` and ``q⃛`` from the model's (1)), linearized as
+``δτ_m = F x``:
+
+- compensation (6): ``B M⁻¹(δτ − G δq)``;
+- impedance (21): ``δτ_d = H_q δq + H_v δq̇`` with ``H_q = G − JᵀK_dJ``, ``H_v = −JᵀD_dJ``, and its
+  derivatives through the model's ``δq̈ = M⁻¹(δτ − Gδq)``, ``δq⃛ = M⁻¹(δτ̇ − Gδq̇)``;
+- decoupling (11): ``δu = δτ_d + BK⁻¹(δτ̈_d − K_s δż − K_t δz)``; SP (10):
+  ``δu = δτ_d + BK⁻¹(−K_s δτ̇ − K_t δz)``.
+
+Continuous time: ``ẋ = (A_p + B_pF)x``, stable iff Hurwitz. Sampled at ``f_s`` with a zero-order
+hold: ``(Φ, Γ)`` of the true plant over ``T = 1/f_s``; no delay ``x_{k+1} = (Φ + ΓF)x_k``; one
+sample of delay (command computed at t_k applied on ``[t_{k+1}, t_{k+2})``)
+``[x_{k+1}; u_{k+1}] = [[Φ, Γ], [F, 0]] [x_k; u_k]``; stable iff the spectral radius is < 1.
+With the true plant equal to the model and continuous time this is the loop of
+:meth:`flexcert.sim.Decoupling.linearize` (a test pins it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from flexcert.sim import GainSet, InputError, RobotModel, Timing, zero_order_hold
+
+__all__ = ["PlantError", "LoopStability", "controller_feedback", "implemented_loop", "loop_stability",
+           "stable_bands", "bandwidth_limit"]
+
+
+@dataclass(frozen=True)
+class PlantError:
+    """How the true plant differs from the model: ``true = model × scale`` (DESIGN §7 ``[plant]``).
+
+    ``link_mass_scale`` scales every link mass and inertia, hence M, C and g together.
+    """
+
+    stiffness_scale: object = 1.0
+    motor_inertia_scale: object = 1.0
+    link_mass_scale: float = 1.0
+
+    def __post_init__(self):
+        for name in ("stiffness_scale", "motor_inertia_scale", "link_mass_scale"):
+            v = np.asarray(getattr(self, name), dtype=float)
+            if not np.all(np.isfinite(v)) or np.any(v <= 0):
+                raise InputError(name, f"expected positive finite scale factors, got {getattr(self, name)!r}")
+
+    def scales(self, n: int):
+        k = np.broadcast_to(np.asarray(self.stiffness_scale, dtype=float), (n,))
+        b = np.broadcast_to(np.asarray(self.motor_inertia_scale, dtype=float), (n,))
+        return k, b, float(self.link_mass_scale)
+
+
+def _link_terms(model: RobotModel, gains: GainSet, q: np.ndarray):
+    M = model.mass_matrix(q)
+    G = np.asarray(model.dynamics.gravity_jacobian(q), dtype=float)
+    J = model.task_jacobian(q)
+    return M, G, J, G - J.T @ gains.Kd @ J, -J.T @ gains.damping(q) @ J
+
+
+def controller_feedback(model: RobotModel, gains: GainSet, controller: str, q_eq) -> np.ndarray:
+    """``F`` (n × 4n) with ``δτ_m = F x``, the model-based law linearized at q_eq (module docstring)."""
+    q = np.asarray(q_eq, dtype=float)
+    n = model.n
+    M, G, J, Hq, Hv = _link_terms(model, gains, q)
+    Minv = np.linalg.inv(M)
+    I, Z = np.eye(n), np.zeros((n, n))
+    qdd = np.hstack([-Minv @ G, Z, Minv, Z])                 # the model's δq̈
+    qddd = np.hstack([Z, -Minv @ G, Z, Minv])                # the model's δq⃛
+    tau, tau_dot = np.hstack([Z, Z, I, Z]), np.hstack([Z, Z, Z, I])
+    tau_d = np.hstack([Hq, Hv, Z, Z])
+    tau_d_dot = np.hstack([Z, Hq, Z, Z]) + Hv @ qdd
+    tau_d_ddot = Hq @ qdd + Hv @ qddd
+    BKinv = np.diag(model.B / model.K)
+    if controller == "decoupling":
+        u = tau_d + BKinv @ (tau_d_ddot - gains.Ks @ (tau_dot - tau_d_dot) - gains.Kt @ (tau - tau_d))
+    elif controller == "singular-perturbation":
+        u = tau_d + BKinv @ (-gains.Ks @ tau_dot - gains.Kt @ (tau - tau_d))
+    else:
+        raise InputError("controller", f"expected decoupling or singular-perturbation, got {controller!r}")
+    return u + np.diag(model.B) @ qdd                       # + the compensation (6), linearized
+
+
+def _true_plant(model: RobotModel, q: np.ndarray, error: PlantError):
+    """``(A_p, B_p)`` of the true plant in (δq, δq̇, δτ, δτ̇) with input δτ_m."""
+    n = model.n
+    ks, bs, ms = error.scales(n)
+    M, G = ms * model.mass_matrix(q), ms * np.asarray(model.dynamics.gravity_jacobian(q), dtype=float)
+    K, B = model.K * ks, model.B * bs
+    Minv = np.linalg.inv(M)
+    I, Z = np.eye(n), np.zeros((n, n))
+    qdd = np.hstack([-Minv @ G, Z, Minv, Z])
+    tau = np.hstack([Z, Z, I, Z])
+    A = np.vstack([np.hstack([Z, I, Z, Z]), qdd, np.hstack([Z, Z, Z, I]),
+                   -np.diag(K / B) @ tau - np.diag(K) @ qdd])
+    return A, np.vstack([Z, Z, Z, np.diag(K / B)])
+
+
+def implemented_loop(model: RobotModel, gains: GainSet, controller: str, q_eq, timing: Timing | None = None,
+                     error: PlantError | None = None) -> np.ndarray:
+    """The linearized closed loop as implemented: continuous ``A_p + B_pF`` (4n) or the discrete map
+    (4n without delay, 5n with one sample of delay)."""
+    timing, error = timing or Timing(), error or PlantError()
+    q = np.asarray(q_eq, dtype=float)
+    F = controller_feedback(model, gains, controller, q)
+    Ap, Bp = _true_plant(model, q, error)
+    if timing.continuous:
+        return Ap + Bp @ F
+    Phi, Gamma = zero_order_hold(Ap, Bp, timing.period)
+    if timing.delay_samples == 0:
+        return Phi + Gamma @ F
+    n = model.n
+    return np.block([[Phi, Gamma], [F, np.zeros((n, n))]])
+
+
+@dataclass(frozen=True)
+class LoopStability:
+    """Stability of a linearized implemented loop.
+
+    ``margin`` is ``−max Re λ`` (continuous, 1/s) or ``1 − max |λ|`` (sampled); stable iff > 0.
+    """
+
+    stable: bool
+    margin: float
+    time: str
+
+    def to_dict(self) -> dict:
+        return {"stable": self.stable, "margin": self.margin, "time": self.time}
+
+
+def loop_stability(model, gains, controller, q_eq, timing: Timing | None = None,
+                   error: PlantError | None = None) -> LoopStability:
+    """Hurwitz (continuous) or Schur (sampled) test of :func:`implemented_loop`, with its margin."""
+    timing = timing or Timing()
+    ev = np.linalg.eigvals(implemented_loop(model, gains, controller, q_eq, timing, error))
+    if timing.continuous:
+        margin = float(-ev.real.max())
+        return LoopStability(margin > 0, margin, "continuous")
+    margin = float(1.0 - np.abs(ev).max())
+    return LoopStability(margin > 0, margin, f"{timing.rate_hz:g} Hz, delay {timing.delay_samples}")
+
+
+def stable_bands(model, make_gains, bandwidths_hz, controller, q_eq, timing=None, error=None,
+                 tol: float = 1e-5) -> list[tuple[float, float | None]]:
+    """The stable band(s) of impedance bandwidth: intervals ``(lo, hi)`` of the scanned bandwidths
+    (``make_gains(bw) -> GainSet``), each edge refined by bisection to ``tol`` relative; ``hi`` is None
+    when the band reaches the end of the scan (no upper limit found)."""
+    bws = np.asarray(bandwidths_hz, dtype=float)
+
+    def stable(bw):
+        return loop_stability(model, make_gains(bw), controller, q_eq, timing, error).stable
+
+    flags = [stable(b) for b in bws]
+    bands, start = [], None
+    for i, ok in enumerate(flags):
+        if ok and start is None:
+            start = float(bws[0]) if i == 0 else _edge(stable, bws[i - 1], bws[i], tol)
+        if not ok and start is not None:
+            bands.append((start, _edge(stable, bws[i - 1], bws[i], tol)))
+            start = None
+    if start is not None:
+        bands.append((start, None))
+    return bands
+
+
+def _edge(stable, a: float, b: float, tol: float) -> float:
+    """Bisection between a and b (stability differs there) to the crossing."""
+    sa = stable(a)
+    a, b = float(a), float(b)
+    while b - a > tol * b:
+        mid = 0.5 * (a + b)
+        if stable(mid) == sa:
+            a = mid
+        else:
+            b = mid
+    return 0.5 * (a + b)
+
+
+def bandwidth_limit(model, make_gains, controller, q_eq, timing=None, error=None, start_hz: float = 0.5,
+                    stop_hz: float = 500.0, points: int = 200) -> float | None:
+    """The upper end of the stable band containing ``start_hz`` (None: stable up to ``stop_hz``)."""
+    bws = np.geomspace(start_hz, stop_hz, points)
+    for lo, hi in stable_bands(model, make_gains, bws, controller, q_eq, timing, error):
+        if lo <= start_hz * (1 + 1e-9):
+            return hi
+    return 0.0
