@@ -164,9 +164,6 @@ def _check_inputs(robot, controller, scenario):
     if controller.model.n != robot.n or controller.model.task_dim != robot.task_dim:
         raise InputError("controller", f"its model has {controller.model.n} joints and {controller.model.task_dim} task "
                                        f"coordinates, the plant {robot.n} and {robot.task_dim}")
-    if not controller.timing.continuous:
-        raise InputError("controller.timing", "sampled-data simulation is not implemented yet: simulate in continuous "
-                                              "time (the sampled torque loop is checked by certify)")
     xd = scenario.trajectory.jet(0.0)
     if xd.shape[1] != robot.task_dim:
         raise InputError("scenario.trajectory", f"expected {robot.task_dim} task coordinates, got {xd.shape[1]}")
@@ -264,10 +261,14 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
     diverging.direction = -1
     t_eval = np.linspace(0.0, scenario.duration, scenario.samples)
     start = time.perf_counter()
+    failure = ""
     with np.errstate(all="ignore"):
         try:
-            sol = solve_ivp(rhs, (0.0, scenario.duration), y0, method=method, t_eval=t_eval, rtol=rtol, atol=atol,
-                            max_step=max_step, events=diverging)
+            if controller.timing.continuous:
+                sol = solve_ivp(rhs, (0.0, scenario.duration), y0, method=method, t_eval=t_eval, rtol=rtol, atol=atol,
+                                max_step=max_step, events=diverging)
+            else:
+                sol = _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol)
         except np.linalg.LinAlgError as exc:
             sol = None
             failure = f"integration failed: {exc}"
@@ -289,6 +290,54 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
     x_ideal = simulate_ideal(robot, gains, scenario, times, rtol=rtol, atol=atol) if ideal else None
     return SimResult(controller.name, not diverged, 1 if hit else (-1 if sol.status == -1 else 0), message, diverged,
                      int(sol.nfev), wall, x_ideal=x_ideal, **signals)
+
+
+class _SampledSolution:
+    """What :func:`_sampled_data` returns, shaped like a ``solve_ivp`` result."""
+
+    def __init__(self, t, y, t_event, y_event, status, nfev, message):
+        self.t, self.y, self.status, self.nfev, self.message = t, y, status, nfev, message
+        self.t_events = [np.array([] if t_event is None else [t_event])]
+        self.y_events = [np.array([] if y_event is None else [y_event])]
+
+
+def _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol) -> _SampledSolution:
+    """Sampled-data control (DESIGN §7): at each ``t_k = kT`` the controller reads the exact plant state
+    and computes τ_m with its model; the command is held (zero-order hold) over ``[t_k, t_{k+1})``, or
+    with one sample of delay over ``[t_{k+1}, t_{k+2})`` (the first interval holds the first command).
+    The plant is integrated between samples (DOP853), the external force evaluated continuously."""
+    n, K = plant.n, plant.K
+    T = controller.timing.period
+    force, traj = scenario.force, scenario.trajectory
+    steps = int(np.ceil(scenario.duration / T - 1e-9))
+    y, held, nfev = y0.copy(), None, 0
+    ts, ys = [], []
+    for k in range(steps):
+        t0, t1 = k * T, min((k + 1) * T, scenario.duration)
+        q, v, th, thd = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n]
+        tau_m = controller.output(t0, Measurement(q, v, K * (th - q), K * (thd - v)), scenario).tau_m
+        applied = tau_m if (controller.timing.delay_samples == 0 or held is None) else held
+        held = tau_m
+        if diverging(t0, y) <= 0:
+            return _SampledSolution(np.array(ts), np.array(ys).T, t0, y, 1, nfev,
+                                    "a state bound was crossed")
+
+        def rhs(t, yy, applied=applied):
+            qq, vv = yy[:n], yy[n:2 * n]
+            tau_ext, F = external_torque(plant, force, t, qq, vv)
+            power = float(vv @ tau_ext - traj.jet(t)[1] @ F) if getattr(force, "present", False) else 0.0
+            return np.concatenate([plant.rhs(t, yy, applied, tau_ext), [power]])
+
+        inside = t_eval[(t_eval >= t0) & (t_eval < t1)] if k < steps - 1 else t_eval[t_eval >= t0]
+        sol = solve_ivp(rhs, (t0, t1), y, method="DOP853", rtol=rtol, atol=atol, dense_output=bool(inside.size))
+        nfev += int(sol.nfev)
+        if sol.status == -1:
+            return _SampledSolution(np.array(ts), np.array(ys).T, None, None, -1, nfev, sol.message)
+        if inside.size:
+            ts.extend(inside.tolist())
+            ys.extend(sol.sol(inside).T.tolist())
+        y = sol.y[:, -1]
+    return _SampledSolution(np.array(ts), np.array(ys).T, None, None, 0, nfev, "reached the end of the simulation")
 
 
 def _failed_result(robot, controller, y0, message, wall):

@@ -161,15 +161,15 @@ def test_the_plant_follows_its_own_dynamics_when_it_differs_from_the_model(singl
     assert sim.cascade_residual(other, single_joint, gains).residual > 1e-3   # (13) holds only for the model
 
 
-def test_timing_is_validated_and_a_sampled_simulation_is_refused(single_joint):
+def test_timing_is_validated(single_joint):
     assert sim.Timing().continuous and sim.Timing(1000.0).period == pytest.approx(1e-3)
     for kwargs, field in ((dict(rate_hz=0.0), "rate_hz"), (dict(rate_hz=float("nan")), "rate_hz"),
                           (dict(rate_hz=1e3, delay_samples=2), "delay_samples"), (dict(delay_samples=1), "delay_samples")):
         with pytest.raises(sim.InputError, match=f"^{field}: "):
             sim.Timing(**kwargs)
     controller = sim.Decoupling(single_joint, table1_gains(), sim.Timing(1000.0, 1))
-    with pytest.raises(sim.InputError, match="^controller.timing: sampled-data simulation is not implemented"):
-        sim.simulate(single_joint, controller, sim.Scenario(sim.ConstantTarget([0.1]), [0.1], 0.01))
+    res = sim.simulate(single_joint, controller, sim.Scenario(sim.ConstantTarget([0.1]), [0.1], 0.01))
+    assert res.success and res.t[-1] == pytest.approx(0.01)            # sampled data: tests/sim/test_sampled.py
 
 
 def test_zero_order_hold_matches_the_augmented_exponential():
