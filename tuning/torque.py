@@ -17,7 +17,10 @@ class TuningWarning(UserWarning):
 
 
 def _spec(values, n: int, field: str) -> np.ndarray:
-    arr = np.atleast_1d(np.asarray(values, dtype=float))
+    try:
+        arr = np.atleast_1d(np.asarray(values, dtype=float))
+    except (TypeError, ValueError):
+        raise InputError(field, f"expected 1 or {n} positive numbers, got {values!r}") from None
     if arr.size == 1:
         arr = np.full(n, arr[0])
     if arr.shape != (n,):

@@ -78,9 +78,17 @@ def test_exact_confirmation_of_coverage_weights_can_fail():
     P = verify.joint_space_lyapunov_bound(A, 2 * Dd) * 1.5
     Qr = ex.exact_lyapunov_Q(ex.to_rational(A), ex.to_rational(P))
     W_L, W_R = verify.coverage_weights(Dd, -(A.T @ P + P @ A))
-    assert ex.exact_coverage_weights(W_L, W_R, Dd, Qr, 1e-8)["passed"]
-    assert not ex.exact_coverage_weights(W_L * 1.001, W_R, Dd, Qr, 1e-8)["left_positive_definite"]
-    assert not ex.exact_coverage_weights(W_L, W_R * 1.001, Dd, Qr, 1e-8)["right_positive_definite"]
+    good = ex.exact_coverage_weights(W_L, W_R, Dd, Qr, 1e-8)
+    assert good["passed"] is True and good["left_positive_definite"] is True and good["right_positive_definite"] is True
+    assert good["left_smallest_pivot"] > 0 and good["right_smallest_pivot"] > 0 and good["eta"] == 1e-8
+    left = ex.exact_coverage_weights(W_L * 1.001, W_R, Dd, Qr, 1e-8)
+    assert left["left_positive_definite"] is False and left["right_positive_definite"] is True
+    assert left["passed"] is False and left["left_smallest_pivot"] <= 0
+    right = ex.exact_coverage_weights(W_L, W_R * 1.001, Dd, Qr, 1e-8)
+    assert right["right_positive_definite"] is False and right["left_positive_definite"] is True
+    assert right["passed"] is False and right["right_smallest_pivot"] <= 0
+    # the slack η is what the float weights may be off by: 0.1 % off passes with η = 1 %
+    assert ex.exact_coverage_weights(W_L * 1.001, W_R * 1.001, Dd, Qr, 1e-2)["passed"] is True
 
 
 @pytest.mark.parametrize("half", [0.05, 0.2])
@@ -141,3 +149,17 @@ def test_cell_bound_is_first_order_vertex_maximum_plus_the_chain_remainder(ur5):
         assert ev["s_G"][b] - ev["low_G"][b] == pytest.approx(ell_G, rel=1e-9)
         beta = robot.kinematics_batch(c[b][None])[0][0, 4]                  # the ZYX pitch at the centre
         assert ev["low_C"][b] == pytest.approx(abs(np.cos(beta)) - h[b].sum() - FLOAT_ERROR, abs=1e-12)
+
+
+def test_vertex_norm_is_the_maximum_over_the_box_corners():
+    from flexcert.verify.coverage import _vertex_norm
+
+    rng = np.random.default_rng(5)
+    D = rng.normal(size=(3, 4, 2, 4))
+    h = rng.uniform(0.0, 1.0, (3, 4))
+    corners = np.array(np.meshgrid(*[[-1.0, 1.0]] * 4, indexing="ij")).reshape(4, -1).T
+    ref = [max(np.linalg.norm(np.tensordot(s * h[b], D[b], axes=1), 2) for s in corners) for b in range(3)]
+    np.testing.assert_allclose(_vertex_norm(D, h), ref, rtol=1e-13)
+    # the 2ⁿ⁻¹ patterns stop at 10 joints: beyond, no vertex bound (infinite), so the triangle bound is used
+    assert np.isfinite(_vertex_norm(np.zeros((2, 10, 1, 10)), np.ones((2, 10)))).all()
+    assert _vertex_norm(np.zeros((2, 11, 1, 11)), np.ones((2, 11))).tolist() == [np.inf, np.inf]

@@ -27,7 +27,10 @@ def test_single_joint_gamma_matches_closed_form(single_joint):
     assert cert.certified and cert.coverage == "global"
     ref = closed_form_gamma_single_joint(gains.Kd[0, 0], gains.Dd[0, 0], gains.Ks[0, 0], gains.Kt[0, 0] + 24000.0)
     # Lemma 2: the closed-form infimum, and a certified P backed off to within 1 % of it
-    assert cert.lmi["solver"] == "lemma-2 closed form"
+    assert cert.lmi["solver"] == "lemma-2 closed form" and cert.lmi["status"] == "optimal"
+    assert cert.lmi["iterations"] == 1 and cert.lmi["solver_iterations"] == 0 and 0 <= cert.lmi["solve_time"] < 5
+    assert cert.lmi["message"].startswith("closed form (Lemma 2): P* from the Lyapunov equation with "
+                                          "Q* = E₁(2D_d)⁻¹E₁ᵀ, backed off by ε = 0.01")
     assert cert.lmi["gamma_infimum"] == pytest.approx(ref, rel=1e-9)
     assert ref * (1 + 1e-3) < cert.gamma <= ref * 1.01
     # the SDP, run as a cross-check, reaches the same infimum
