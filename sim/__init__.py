@@ -3,9 +3,10 @@
 from .errors import FlexcertError, InputError, SolverError, renamed_fields
 from . import chain
 from .chain import SerialChain, CellJacobian
-from .dynamics import Dynamics, FrameKinematics, SingleJointDynamics, PlanarChainDynamics, PinocchioDynamics
+from .dynamics import (Dynamics, FrameKinematics, SingleJointDynamics, PlanarChainDynamics, PinocchioDynamics,
+                       ScaledDynamics)
 from .task import Task, JointTask, PositionTask, PlanarPoseTask, ZyxPoseTask, solve_jacobian
-from .plant import FlexiblePlant, RobotModel, DynamicsTerms
+from .plant import FlexiblePlant, RobotModel, DynamicsTerms, true_plant
 from .robots import (SingleJoint, PlanarChain, UrdfRobot, planar_2r, planar_3r,
                      builtin_urdf, load_urdf, UrdfModel, euler_zyx_rate_matrix)
 from .gains import GainSet, as_matrix
@@ -26,9 +27,9 @@ from .checks import (CascadeCheck, LyapunovCheck, PassivityCheck, ConvergenceChe
 __all__ = [
     "chain", "SerialChain", "CellJacobian",
     "FlexcertError", "InputError", "SolverError", "renamed_fields",
-    "Dynamics", "FrameKinematics", "SingleJointDynamics", "PlanarChainDynamics", "PinocchioDynamics",
+    "Dynamics", "FrameKinematics", "SingleJointDynamics", "PlanarChainDynamics", "PinocchioDynamics", "ScaledDynamics",
     "Task", "JointTask", "PositionTask", "PlanarPoseTask", "ZyxPoseTask", "solve_jacobian",
-    "FlexiblePlant", "RobotModel", "DynamicsTerms", "SingleJoint", "PlanarChain", "UrdfRobot", "planar_2r", "planar_3r",
+    "FlexiblePlant", "RobotModel", "DynamicsTerms", "true_plant", "SingleJoint", "PlanarChain", "UrdfRobot", "planar_2r", "planar_3r",
     "builtin_urdf", "load_urdf", "UrdfModel", "euler_zyx_rate_matrix",
     "GainSet", "as_matrix",
     "ConstantTarget", "RestToRest", "Sinusoid", "NoForce", "ConstantForce", "SmoothRandomForce", "PassiveWall",

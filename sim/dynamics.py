@@ -21,7 +21,8 @@ import numpy as np
 
 from .chain import SerialChain
 
-__all__ = ["Dynamics", "FrameKinematics", "SingleJointDynamics", "PlanarChainDynamics", "PinocchioDynamics"]
+__all__ = ["Dynamics", "FrameKinematics", "SingleJointDynamics", "PlanarChainDynamics", "PinocchioDynamics",
+           "ScaledDynamics"]
 
 
 @dataclass(frozen=True)
@@ -334,3 +335,50 @@ class PinocchioDynamics:
 
     def describe(self):
         return {}
+
+
+class ScaledDynamics:
+    """Another backend with every link mass and inertia scaled by ``s``: M, C and g scale by s
+    (they are linear in the inertial parameters), the kinematics do not (the ``[plant]`` table's
+    ``link_mass_scale``, DESIGN §7)."""
+
+    def __init__(self, base, scale: float):
+        self.base, self.scale = base, float(scale)
+        self.n, self.name = base.n, f"{base.name}×{self.scale:g}"
+        if getattr(base, "mass_matrix_is_constant", False):
+            self.mass_matrix_is_constant = True
+
+    def mass_matrix(self, q):
+        return self.scale * self.base.mass_matrix(q)
+
+    def coriolis_matrix(self, q, v):
+        return self.scale * self.base.coriolis_matrix(q, v)
+
+    def gravity(self, q):
+        return self.scale * self.base.gravity(q)
+
+    def terms(self, qs, vs, need):
+        M, C, g, frame = self.base.terms(qs, vs, need)
+        s = self.scale
+        return (None if M is None else s * M, None if C is None else s * C, None if g is None else s * g, frame)
+
+    def aba(self, q, v, tau):
+        # M_s q̈ + C_s q̇ + g_s = τ  ⇔  M q̈ + C q̇ + g = τ / s
+        return self.base.aba(q, v, np.asarray(tau, dtype=float) / self.scale)
+
+    def aba_rate(self, q, v, tau, qddot, tau_rate):
+        rate = self.base.aba_rate(q, v, np.asarray(tau, dtype=float) / self.scale, qddot,
+                                  np.asarray(tau_rate, dtype=float) / self.scale)
+        return rate
+
+    def gravity_jacobian(self, q):
+        return self.scale * np.asarray(self.base.gravity_jacobian(q), dtype=float)
+
+    def serial_chain(self):
+        return self.base.serial_chain()
+
+    def torque_jet(self, gains, trajectory, force, t, q, v, tau, tau_dot):
+        return None
+
+    def describe(self):
+        return {"scaled": self.base.describe(), "link_mass_scale": self.scale}

@@ -221,3 +221,18 @@ class FlexiblePlant:
 
 #: the name the rest of flexcert (and its users) know the plant by
 RobotModel = FlexiblePlant
+
+
+def true_plant(model: "FlexiblePlant", stiffness_scale=1.0, motor_inertia_scale=1.0,
+               link_mass_scale: float = 1.0) -> "FlexiblePlant":
+    """The robot as it is: the model × the ``[plant]`` scales (DESIGN §7). The controller keeps the model."""
+    from .dynamics import ScaledDynamics
+
+    ks = np.broadcast_to(np.asarray(stiffness_scale, dtype=float), (model.n,))
+    bs = np.broadcast_to(np.asarray(motor_inertia_scale, dtype=float), (model.n,))
+    for name, v in (("stiffness_scale", ks), ("motor_inertia_scale", bs),
+                    ("link_mass_scale", np.asarray(link_mass_scale, dtype=float))):
+        if not np.all(np.isfinite(v)) or np.any(v <= 0):
+            raise InputError(name, "expected positive finite scale factors")
+    dyn = model.dynamics if link_mass_scale == 1.0 else ScaledDynamics(model.dynamics, link_mass_scale)
+    return FlexiblePlant(dyn, model.task_map, model.K * ks, model.B * bs, name=f"{model.name} (true plant)")

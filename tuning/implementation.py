@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexcert.sim import GainSet, InputError, RobotModel, Timing, zero_order_hold
+from flexcert.sim import GainSet, InputError, RobotModel, Timing, true_plant, zero_order_hold
 
 __all__ = ["PlantError", "LoopStability", "controller_feedback", "implemented_loop", "loop_stability",
            "stable_bands", "bandwidth_limit"]
@@ -52,10 +52,9 @@ class PlantError:
             if not np.all(np.isfinite(v)) or np.any(v <= 0):
                 raise InputError(name, f"expected positive finite scale factors, got {getattr(self, name)!r}")
 
-    def scales(self, n: int):
-        k = np.broadcast_to(np.asarray(self.stiffness_scale, dtype=float), (n,))
-        b = np.broadcast_to(np.asarray(self.motor_inertia_scale, dtype=float), (n,))
-        return k, b, float(self.link_mass_scale)
+    def plant(self, model: RobotModel) -> RobotModel:
+        """The true plant: :func:`flexcert.sim.true_plant` of the model with these scales."""
+        return true_plant(model, self.stiffness_scale, self.motor_inertia_scale, self.link_mass_scale)
 
 
 def _link_terms(model: RobotModel, gains: GainSet, q: np.ndarray):
@@ -91,9 +90,9 @@ def controller_feedback(model: RobotModel, gains: GainSet, controller: str, q_eq
 def _true_plant(model: RobotModel, q: np.ndarray, error: PlantError):
     """``(A_p, B_p)`` of the true plant in (δq, δq̇, δτ, δτ̇) with input δτ_m."""
     n = model.n
-    ks, bs, ms = error.scales(n)
-    M, G = ms * model.mass_matrix(q), ms * np.asarray(model.dynamics.gravity_jacobian(q), dtype=float)
-    K, B = model.K * ks, model.B * bs
+    plant = error.plant(model)
+    M, G = plant.mass_matrix(q), np.asarray(plant.dynamics.gravity_jacobian(q), dtype=float)
+    K, B = plant.K, plant.B
     Minv = np.linalg.inv(M)
     I, Z = np.eye(n), np.zeros((n, n))
     qdd = np.hstack([-Minv @ G, Z, Minv, Z])

@@ -48,3 +48,17 @@ def test_one_sample_of_delay_holds_the_previous_command():
     first = now.t <= 0.02 + 1e-12
     np.testing.assert_allclose(late.theta[now.t <= 0.01 + 1e-12], now.theta[now.t <= 0.01 + 1e-12], rtol=0, atol=1e-12)
     assert np.abs(late.theta[first] - now.theta[first]).max() > 1e-9      # they part after the first sample
+
+
+@pytest.mark.heavy
+@pytest.mark.parametrize("bw,stable", [(60.0, True), (72.0, False)])
+def test_a_stiffer_true_joint_agrees_with_the_mismatched_linearization(bw, stable):
+    """The true joint 20 % stiffer than the model: the decoupling limit at 1 kHz + delay drops to 66.2 Hz."""
+    model = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5)
+    plant = sim.true_plant(model, stiffness_scale=1.2)
+    gains, timing = table1_gains(wq_hz=bw), Timing(1000.0, 1)
+    linear = tuning.loop_stability(model, gains, "decoupling", [Q_EQ], timing, tuning.PlantError(stiffness_scale=1.2))
+    assert linear.stable is stable
+    scenario = sim.Scenario(sim.ConstantTarget([Q_EQ]), [Q_EQ + 0.005], 1.0, samples=201)
+    res = sim.simulate(plant, sim.make_controller("decoupling", model, gains, timing), scenario)
+    assert res.diverged is (not stable)
