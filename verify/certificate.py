@@ -201,7 +201,7 @@ def _exact_violation(exact: dict) -> str:
     return "exact LDLᵀ found a pivot ≤ 0 in " + ", ".join(bad) if bad else ""
 
 
-def _scope(coverage: str, rate_hz, samples: int, n: int) -> dict:
+def _scope(coverage: str, rate_hz, samples: int, n: int, implemented: dict | None = None) -> dict:
     """What the verdict is about: controller, time model, plant model and configurations."""
     configurations = {
         "global": "every configuration (joint-space task: J ≡ I, constant D_d)",
@@ -212,10 +212,14 @@ def _scope(coverage: str, rate_hz, samples: int, n: int) -> dict:
     time_model = "continuous time"
     if rate_hz is not None:
         time_model += f"; the torque loop alone is also checked as sampled data at {rate_hz:g} Hz (zero-order hold)"
+    model = "perfect model: the plant is the model the controller uses (no model error, no delay)"
+    if implemented is not None:
+        time_model = (f"UGAS, passivity and the bounds: continuous time, perfect model; the loop as implemented "
+                      f"({implemented['time']}) only locally: its linearization at {implemented['configurations']} "
+                      f"configurations is exponentially stable (not UGAS)")
+        model = f"the guarantees: perfect model; the local check: true plant with {implemented['plant_text']}"
     return {"controller": "decoupling torque controller (11) with the impedance law (21) after the compensation (6)",
-            "time": time_model,
-            "model": "perfect model: the plant is the model the controller uses (no model error, no delay)",
-            "configurations": configurations}
+            "time": time_model, "model": model, "configurations": configurations}
 
 
 def _guarantees(gamma, lam1, lam2, coverage, joint_space, rest: dict | None = None, attraction=None) -> list[str]:
@@ -237,10 +241,21 @@ def _guarantees(gamma, lam1, lam2, coverage, joint_space, rest: dict | None = No
         f"Torque-error gain: starting on the target with ė_x(0) = 0 and w(0) = (z₀, 0), i.e. torque error z₀ and "
         f"ż(0) = 0, ‖e_x(t)‖ ≤ γ ‖z₀‖ with γ = {gamma:.6g} (m or rad per N m). This is not a start at rest: "
         f"at rest ż(0) = JᵀD_dJM⁻¹z₀ ≠ 0." if gamma is not None else "Torque-error gain: not available.",
-    ] + ([rest["statement"]] if rest else []) + [
+    ] + ([rest["statement"]] if rest else []) + _implemented_text(rest) + [
         f"Task inertia bounds used by V_c: λ₁ = {lam1:.6g}, λ₂ = {lam2:.6g} (measured at the samples; over a "
         f"compact region with J nonsingular Λ is bounded above and below by continuity).",
     ]
+
+
+def _implemented_text(rest) -> list[str]:
+    imp = None if rest is None else rest.get("implemented")
+    if not imp:
+        return []
+    return [f"Implemented loop (local, linearized): the decoupling loop as implemented ({imp['time']}; true plant "
+            f"with {imp['plant_text']}) linearized at each of {imp['configurations']} configurations of the region is "
+            f"exponentially stable, smallest margin {imp['margin_min']:.4g} ({imp['margin_unit']}). This is a local "
+            f"statement about the linearization at those configurations, not UGAS; the guarantees above are for the "
+            f"continuous loop with the perfect model."]
 
 
 def _attraction_text(att) -> str:
@@ -286,6 +301,12 @@ class CertifyOptions:
         "certified" needs every point of the claimed set proven (coverage ``global`` or
         ``box``). Passing at the samples only is "not-certified" (condition
         ``region_coverage``); with True it is "samples-only": evidence, no guarantee.
+    delay_samples : {0, 1}
+        With ``rate_hz``: the controller's delay (DESIGN §7).
+    plant : flexcert.tuning.PlantError, optional
+        How the true robot differs from the model. With a rate or a plant error, certify adds
+        the local exponential stability of the implemented loop, linearized at the region's
+        samples (condition ``implemented_loop_stable``; local, not UGAS).
     gamma_slack : float
         The certified P is backed off from the γ-optimal boundary by up to this relative
         increase of γ (default 1 %): more slack, more tolerance to parameter changes
@@ -311,6 +332,8 @@ class CertifyOptions:
     accept_samples: bool = False
     target_q: tuple | None = None
     gamma_slack: float = 0.01
+    delay_samples: int = 0
+    plant: object = None
 
     def __post_init__(self):
         for name, low, strict in (("rate_hz", 0.0, True), ("sigma_floor", 0.0, True), ("chart_floor", 0.0, False),
@@ -322,6 +345,15 @@ class CertifyOptions:
             if isinstance(val, bool) or not isinstance(val, (int, float, np.integer, np.floating)) or \
                     not math.isfinite(val) or (val <= low if strict else val < low):
                 raise InputError(name, f"expected a finite number {'>' if strict else '>='} {low:g}, got {val!r}")
+        if self.delay_samples not in (0, 1) or isinstance(self.delay_samples, bool):
+            raise InputError("delay_samples", f"expected 0 or 1, got {self.delay_samples!r}")
+        if self.delay_samples and self.rate_hz is None:
+            raise InputError("delay_samples", "a delay needs a controller rate (rate_hz)")
+        if self.plant is not None:
+            from flexcert.tuning import PlantError
+
+            if not isinstance(self.plant, PlantError):
+                raise InputError("plant", f"expected a flexcert.tuning.PlantError, got {type(self.plant).__name__}")
         if self.target_q is not None:
             try:
                 q = np.asarray(self.target_q, dtype=float).reshape(-1)
@@ -359,11 +391,14 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
     coverage = coverage_stage(robot, gains, region, lmi, sigma_floor, global_case, opts, progress) if floats.ran else \
         CoverageResult("none", reason="not checked: the LMI was not solved")
     conds += _coverage_conditions(coverage, sigma_floor, global_case, opts)
+    implemented, implemented_conds = implementation_stage(robot, gains, samples, region, global_case, opts)
+    conds += implemented_conds
     exact, exact_condition = exact_stage(A, lmi, samples, floats.worst, opts, gains.Dd, coverage) \
         if floats.ran and _holds(conds) \
         else (None, None)
     conds += [exact_condition] if exact_condition else []
     rest = rest_gain_stage(robot, gains, lmi, samples, global_case)
+    rest = rest if rest is None else dict(rest, implemented=implemented)
     attraction = attraction_stage(robot, gains, region, lmi, coverage, conds, exact, opts)
     conds += _continuity_condition(attraction)
     return _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, conds, floats, coverage,
@@ -410,6 +445,51 @@ def rest_gain_stage(robot, gains: GainSet, lmi: LMIResult, samples: RegionSample
 
 #: configurations of the torus at which γ at rest is evaluated for a global certificate with M(q) varying
 REST_SAMPLES = 4096
+
+
+#: configurations at which the implemented loop is linearized (the samples, evenly thinned to this many)
+IMPLEMENTED_SAMPLES = 400
+
+
+def implementation_stage(robot, gains, samples: RegionSamples, region: Region, global_case: bool,
+                         opts: CertifyOptions):
+    """The loop as implemented (rate, delay, plant error), linearized at the region's samples: (data, conditions).
+
+    Local exponential stability of each linearization (Hurwitz, or spectral radius < 1 sampled), the
+    smallest margin and where. None, [] for the continuous perfect model (nothing to add).
+    """
+    from flexcert.sim import Timing
+    from flexcert.tuning import PlantError, loop_stability
+
+    if opts.rate_hz is None and opts.plant is None:
+        return None, []
+    timing = Timing(opts.rate_hz, opts.delay_samples) if opts.rate_hz is not None else Timing()
+    error = opts.plant or PlantError()
+    qs = samples.q
+    if global_case:        # one LMI block, but the linearization depends on q: the box, or the whole torus
+        box = region if np.any(region.q_max > region.q_min) else \
+            Region(np.full(robot.n, -np.pi), np.full(robot.n, np.pi), samples=IMPLEMENTED_SAMPLES)
+        qs = evaluate_samples(robot, gains, box).q
+    if qs.shape[0] > IMPLEMENTED_SAMPLES:
+        qs = qs[np.linspace(0, qs.shape[0] - 1, IMPLEMENTED_SAMPLES).astype(int)]
+    margins = np.array([loop_stability(robot, gains, "decoupling", q, timing, error).margin for q in qs])
+    i = int(np.argmin(margins))
+    unit = "1/s, −max Re λ" if timing.continuous else "1 − spectral radius"
+    scales = {"stiffness_scale": np.asarray(error.stiffness_scale, float).tolist(),
+              "motor_inertia_scale": np.asarray(error.motor_inertia_scale, float).tolist(),
+              "link_mass_scale": float(error.link_mass_scale)}
+    data = {"time": "continuous" if timing.continuous else f"{timing.rate_hz:g} Hz, delay {timing.delay_samples}",
+            "plant": scales, "plant_text": (f"stiffness × {scales['stiffness_scale']}, motor inertia × "
+                                            f"{scales['motor_inertia_scale']}, link masses × {scales['link_mass_scale']:g}"),
+            "configurations": int(qs.shape[0]), "margin_min": float(margins[i]), "worst_q": qs[i].tolist(),
+            "margin_unit": unit}
+    cond = Condition("implemented_loop_stable", float(margins[i]), 0.0,
+                     f"local exponential stability of the loop as implemented ({data['time']}; true plant: "
+                     f"{data['plant_text']}), "
+                     f"linearized at {qs.shape[0]} configurations: smallest margin {margins[i]:.4g} ({unit})",
+                     violation=f"the implemented loop's linearization is unstable at q = {np.round(qs[i], 6).tolist()} "
+                               f"(margin {margins[i]:.4g}, {unit})")
+    return data, [cond]
 
 
 def _check_finite(robot, gains: GainSet) -> None:
@@ -619,7 +699,8 @@ def _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, con
                   if verdict == "samples-only" else [])
     return Certificate(verdict == "certified", coverage.coverage, conds, lmi.gamma, A, lmi.P, lmi.Q, region_summary,
                        solver, {"float": floats.data, "exact": exact}, guarantees, robot.describe(), gains.to_dict(),
-                       input_sha256, elapsed, _scope(coverage.coverage, opts.rate_hz, int(samples.count), robot.n),
+                       input_sha256, elapsed, _scope(coverage.coverage, opts.rate_hz, int(samples.count), robot.n,
+                                                     None if rest is None else rest.get("implemented")),
                        verdict, None if rest is None else rest["value"],
                        _margins(robot, gains, samples, lmi, coverage, rest, verdict),
                        None if attraction is None else attraction.to_dict())
@@ -641,7 +722,9 @@ def _margins(robot, gains, samples, lmi, coverage, rest, verdict) -> dict:
     from .coverage import coverage_weights
     from .margins import tolerated_changes
 
-    out = {"gamma_at_rest": None if rest is None else {k: v for k, v in rest.items() if k != "statement"},
+    out = {"gamma_at_rest": None if rest is None else {k: v for k, v in rest.items()
+                                                         if k not in ("statement", "implemented")},
+           "implemented_loop": None if rest is None else rest.get("implemented"),
            "gamma_to_infimum": None if not lmi.gamma or not lmi.gamma_infimum else lmi.gamma / lmi.gamma_infimum}
     if verdict == "not-certified" or lmi.Q is None:
         return out
