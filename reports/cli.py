@@ -168,7 +168,8 @@ def _cmd_simulate(args) -> int:
     scenario = cfgmod.build_scenario(cfg, robot)
     progress = _Progress(args.quiet)
     results = run_simulations(robot, gains, scenario, cfgmod.simulation_controllers(cfg, args.controller),
-                              progress=progress)
+                              progress=progress, timing=cfgmod.controller_timing(cfg),
+                              plant=cfgmod.true_plant(cfg, robot))
     progress.finish()
     if args.json:
         write_json(args.json, {"format": SIMULATION_FORMAT, "toolkit_version": toolkit_version(),

@@ -278,9 +278,40 @@ def certify_config(cfg: Config, robot: sim.RobotModel, gains: sim.GainSet, progr
 
     region = build_region(cfg, robot)
     with _fields("verify", max_cells="region.max_cells", sigma_floor="region.sigma_floor", q_min="region.q_min",
-                 q_max="region.q_max", region="region"):
+                 q_max="region.q_max", region="region", rate_hz="controller.rate_hz",
+                 delay_samples="controller.delay_samples", stiffness_scale="plant.stiffness_scale",
+                 motor_inertia_scale="plant.motor_inertia_scale", link_mass_scale="plant.link_mass_scale"):
         return verify.certify(robot, gains, region, input_sha256=cfg.sha256, progress=progress,
                               **certify_options(cfg))
+
+
+def controller_timing(cfg: Config) -> sim.Timing:
+    """``[controller]`` (or the spec's ``torque.rate_hz``) as a :class:`flexcert.sim.Timing`."""
+    ctl = cfg.section("controller", required=False)
+    rate = ctl.get("rate_hz", cfg.section("torque").get("rate_hz"))
+    with _fields("controller"):
+        return sim.Timing(rate, int(ctl.get("delay_samples", 0)))
+
+
+def plant_error(cfg: Config):
+    """``[plant]`` as a :class:`flexcert.tuning.PlantError`, or None when the table is absent."""
+    from flexcert import tuning
+
+    sec = cfg.section("plant", required=False)
+    if not sec:
+        return None
+    with _fields("plant"):
+        return tuning.PlantError(sec.get("stiffness_scale", 1.0), sec.get("motor_inertia_scale", 1.0),
+                                 sec.get("link_mass_scale", 1.0))
+
+
+def true_plant(cfg: Config, robot: sim.RobotModel) -> sim.RobotModel:
+    """The robot the simulation integrates: the model × ``[plant]`` (the model itself without the table)."""
+    error = plant_error(cfg)
+    if error is None:
+        return robot
+    with _fields("plant"):
+        return error.plant(robot)
 
 
 def certify_options(cfg: Config) -> dict:
@@ -288,11 +319,12 @@ def certify_options(cfg: Config) -> dict:
     reg = cfg.section("region", required=False)
     ver = cfg.section("verify", required=False)
     opts = {key: reg[key] for key in ("max_cells", "sigma_floor") if key in reg}
-    opts.update({key: ver[key] for key in ("rate_hz", "margin", "region_backoff", "accept_samples", "gamma_slack")
-                 if key in ver})
+    opts.update({key: ver[key] for key in ("margin", "region_backoff", "accept_samples", "gamma_slack") if key in ver})
+    timing, error = controller_timing(cfg), plant_error(cfg)
+    if timing.rate_hz is not None:
+        opts["rate_hz"], opts["delay_samples"] = timing.rate_hz, timing.delay_samples
+    if error is not None:
+        opts["plant"] = error
     if "target_q" in ver:
         opts["target_q"] = vector(ver, "target_q", "verify.target_q")
-    rate = cfg.section("torque").get("rate_hz")
-    if rate is not None:  # the spec's controller rate is the rate the sampled loop is checked at
-        opts["rate_hz"] = rate
     return opts

@@ -55,20 +55,25 @@ def _sp_summary(lim, f0: float) -> str:
     return f"Singular-perturbation controller: {lim.summary()} (these gains: {f0:.4g} Hz, the fastest impedance mode)."
 
 
-def run_simulations(robot, gains, scenario, controllers, P=None, progress=None) -> list:
+def run_simulations(robot, gains, scenario, controllers, P=None, progress=None, timing=None, plant=None) -> list:
     """Simulate each controller; each ``SimResult`` gets the claim checks in its ``metrics``.
 
-    ``progress(stage, done, total)`` is called before each run (stage ``"simulate"``).
+    ``timing`` (``[controller]``) and ``plant`` (the true robot of ``[plant]``) describe the robot as
+    implemented; the controllers keep ``robot`` as their model. ``progress(stage, done, total)``
+    is called before each run (stage ``"simulate"``).
     """
     out = []
+    ideal = (timing is None or timing.continuous) and (plant is None or plant is robot)
     for k, name in enumerate(controllers):
         if progress:
             progress("simulate", k, len(controllers))
-        res = sim.simulate(robot, gains, name, scenario)
+        res = sim.simulate(robot, gains, name, scenario) if ideal else \
+            sim.simulate(plant or robot, sim.make_controller(name, robot, gains, timing), scenario)
         if P is None:
             P = default_lyapunov_matrix(robot, gains, scenario.q0)
         out.append(dataclasses.replace(res, metrics={
             "cascade_residual": sim.cascade_residual(res, robot, gains).residual,
+            "cascade_expected_to_vanish": bool(ideal and name == "decoupling"),
             "lyapunov_max_increase": sim.lyapunov_decrease(res, P).max_increase,
             "passivity_max_violation": sim.passivity_balance(res, P).max_violation}))
     return out
@@ -97,12 +102,14 @@ def _downsample(arr, k):
     return arr[idx]
 
 
-def simulation_data(robot, gains, scenario, P, progress=None) -> list[dict]:
-    """Both controllers simulated, with the claim checks and downsampled series."""
+def simulation_data(robot, gains, scenario, P, progress=None, timing=None, plant=None) -> list[dict]:
+    """Both controllers simulated (as implemented: ``timing``, ``plant``), with the claim checks and
+    downsampled series."""
     if P is None:
         P = default_lyapunov_matrix(robot, gains, scenario.q0)
     out = []
-    for res in run_simulations(robot, gains, scenario, list(sim.CONTROLLERS), P=P, progress=progress):
+    for res in run_simulations(robot, gains, scenario, list(sim.CONTROLLERS), P=P, progress=progress, timing=timing,
+                               plant=plant):
         V = sim.lyapunov_function(res, P)
         series = {"t": res.t, "x": res.x, "x_d": res.x_d, "z": res.z, "V_c": V, "supplied_energy": res.supplied_energy}
         if res.x_ideal is not None:
@@ -135,7 +142,8 @@ def report_data(cert, cfg=None, robot=None, gains=None, *, simulate: bool = True
 
             scenario = cfgmod.build_scenario(cfg, robot)
             P = None if cert.P is None else np.asarray(cert.P)
-            d["simulation"] = simulation_data(robot, gains, scenario, P, progress=progress)
+            d["simulation"] = simulation_data(robot, gains, scenario, P, progress=progress,
+                                              timing=cfgmod.controller_timing(cfg), plant=cfgmod.true_plant(cfg, robot))
     from .output import plain_json
 
     return plain_json(d)

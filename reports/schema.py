@@ -169,11 +169,18 @@ def _torque_rules(sec: dict) -> None:
     else:
         if "rate_hz" in sec:
             raise InputError("torque.rate_hz", "applies to a spec (bandwidth_hz, damping_ratio); with explicit "
-                                               "Ks, Kt give the controller rate as verify.rate_hz")
+                                               "Ks, Kt give the controller rate as controller.rate_hz")
         for k in ("Ks", "Kt"):
             if k not in sec:
                 raise InputError(f"torque.{k}", "missing (expected Ks and Kt, or a spec: bandwidth_hz and "
                                                 "damping_ratio)")
+
+
+def _controller_rules(sec: dict) -> None:
+    if sec.get("delay_samples", 0) > 1:
+        raise InputError("controller.delay_samples", f"expected 0 or 1, got {sec['delay_samples']}")
+    if sec.get("delay_samples", 0) and "rate_hz" not in sec:
+        raise InputError("controller.delay_samples", "a delay needs a sampled controller (controller.rate_hz)")
 
 
 def _simulation_rules(sec: dict) -> None:
@@ -235,8 +242,19 @@ SCHEMA: dict = {t.name: t for t in [
         "max_cells": Key("integer", "cell budget of the continuous-box check", default=50000, minimum=1),
         "sigma_floor": Key("number", "floor σ̲ of σ_min(J) (default 1e-3 × the median ‖J‖)", **_POS),
     }),
+    Table("controller", "How the controller is implemented (DESIGN §7): its rate and delay.", {
+        "rate_hz": Key("number", "control rate with a zero-order hold (omit: continuous time); certify adds the "
+                                 "sampled torque loop and the implemented loop, linearized; simulate samples", "Hz",
+                       **_POS),
+        "delay_samples": Key("integer", "0, or 1: the command computed at t_k is applied on [t_k+1, t_k+2)",
+                             default=0, minimum=0),
+    }, rules=(_controller_rules,)),
+    Table("plant", "How the true robot differs from the model the controller uses: true = model × scale.", {
+        "stiffness_scale": Key("numbers", "joint stiffness K", "", "1 or n", **_POS),
+        "motor_inertia_scale": Key("numbers", "motor inertia B", "", "1 or n", **_POS),
+        "link_mass_scale": Key("number", "every link mass and inertia (M, C and g)", **_POS),
+    }),
     Table("verify", "Options of the certificate.", {
-        "rate_hz": Key("number", "controller rate: adds the Schur stability of the sampled torque loop", "Hz", **_POS),
         "margin": Key("number", "relative margin of the strict LMIs", default=1e-6, **_POS),
         "region_backoff": Key("number", "κ: 2JᵀD_dJ ⪰ (1 + κ)(Q⁻¹)_zz at the samples, carried to the box",
                               default=0.2, **_NONNEG),
@@ -405,10 +423,10 @@ def validate(data: dict) -> None:
     for name in _TOP:
         if name in data:
             _validate_table(SCHEMA[name], data[name], context)
-    tor, ver = data.get("torque", {}), data.get("verify", {})
-    if "rate_hz" in tor and "rate_hz" in ver and tor["rate_hz"] != ver["rate_hz"]:
-        raise InputError("verify.rate_hz", f"conflicts with torque.rate_hz: two controller rates "
-                                           f"({ver['rate_hz']:g} and {tor['rate_hz']:g} Hz)")
+    tor, ctl = data.get("torque", {}), data.get("controller", {})
+    if "rate_hz" in tor and "rate_hz" in ctl and tor["rate_hz"] != ctl["rate_hz"]:
+        raise InputError("controller.rate_hz", f"conflicts with torque.rate_hz: two controller rates "
+                                               f"({ctl['rate_hz']:g} and {tor['rate_hz']:g} Hz)")
 
 
 # -- the reference page ---------------------------------------------------------------------------------------
@@ -447,8 +465,8 @@ _RULES_TEXT = {
                  "`stiffness`. `bandwidth_hz` with `stiffness`, `bandwidth_hz` with `damping`, and `damping_ratio` with "
                  "`damping` (unless `configuration_dependent_damping = true`) are conflicts.",
     "torque": "Explicit gains are `Ks` and `Kt`; a spec is `bandwidth_hz` and `damping_ratio` (optionally `rate_hz`). "
-              "Mixing them is a conflict; `rate_hz` with explicit gains is refused (use `verify.rate_hz`). "
-              "`torque.rate_hz` and `verify.rate_hz` with different values are a conflict.",
+              "Mixing them is a conflict; `rate_hz` with explicit gains is refused (use `controller.rate_hz`). "
+              "`torque.rate_hz` and `controller.rate_hz` with different values are a conflict.",
     "simulation": "Exactly one of `target` and `[simulation.trajectory]`.",
 }
 

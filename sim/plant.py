@@ -228,8 +228,11 @@ def true_plant(model: "FlexiblePlant", stiffness_scale=1.0, motor_inertia_scale=
     """The robot as it is: the model × the ``[plant]`` scales (DESIGN §7). The controller keeps the model."""
     from .dynamics import ScaledDynamics
 
-    ks = np.broadcast_to(np.asarray(stiffness_scale, dtype=float), (model.n,))
-    bs = np.broadcast_to(np.asarray(motor_inertia_scale, dtype=float), (model.n,))
+    for name, v in (("stiffness_scale", stiffness_scale), ("motor_inertia_scale", motor_inertia_scale)):
+        if np.size(v) not in (1, model.n):
+            raise InputError(name, f"expected 1 or {model.n} numbers, got {np.size(v)}")
+    ks = np.broadcast_to(np.asarray(stiffness_scale, dtype=float).reshape(-1), (model.n,))
+    bs = np.broadcast_to(np.asarray(motor_inertia_scale, dtype=float).reshape(-1), (model.n,))
     for name, v in (("stiffness_scale", ks), ("motor_inertia_scale", bs),
                     ("link_mass_scale", np.asarray(link_mass_scale, dtype=float))):
         if not np.all(np.isfinite(v)) or np.any(v <= 0):

@@ -215,7 +215,7 @@ def test_no_raw_json_in_the_reports(ur5_report, certified_report):
 
 def test_a_failure_prints_the_violation(tmp_path, capsys):
     cfg = tmp_path / "rate.toml"
-    cfg.write_text((EXAMPLES / "single_joint.toml").read_text() + "\n[verify]\nrate_hz = 60.0\n")
+    cfg.write_text((EXAMPLES / "single_joint.toml").read_text() + "\n[controller]\nrate_hz = 60.0\n")
     html = tmp_path / "r.html"
     assert main(["certify", str(cfg), "--html", str(html), "--quiet"]) == 1
     err = capsys.readouterr().err

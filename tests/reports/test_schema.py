@@ -26,7 +26,7 @@ def refused(text: str, match: str):
 
 
 # the 60 Hz sampled-data check that a typo used to skip (a CERTIFIED exit 0 instead of exit 1)
-RATE_60 = SINGLE + "\n[verify]\nrate_hz = 60.0\n"
+RATE_60 = SINGLE + "\n[controller]\nrate_hz = 60.0\n"
 
 
 def test_the_sampled_data_check_refuses_60_hz(tmp_path, capsys):
@@ -37,9 +37,9 @@ def test_the_sampled_data_check_refuses_60_hz(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("old, new, message", [
-    ("[verify]\nrate_hz", "[verfy]\nrate_hz", r"^verfy: unknown table \(did you mean verify\?\)$"),
-    ("rate_hz = 60.0", "rate_Hz = 60.0", r"^verify.rate_Hz: unknown key \(did you mean rate_hz\?\)$"),
-    ("rate_hz = 60.0", "rate = 60.0", r"^verify.rate: unknown key \(did you mean rate_hz\?\)$"),
+    ("[controller]\nrate_hz", "[controler]\nrate_hz", r"^controler: unknown table \(did you mean controller\?\)$"),
+    ("rate_hz = 60.0", "rate_Hz = 60.0", r"^controller.rate_Hz: unknown key \(did you mean rate_hz\?\)$"),
+    ("rate_hz = 60.0", "rate = 60.0", r"^controller.rate: unknown key \(did you mean rate_hz\?\)$"),
 ])
 def test_a_typo_in_the_rate_is_an_error_not_a_skipped_check(tmp_path, capsys, old, new, message):
     text = _with(RATE_60, old, new)
@@ -55,7 +55,7 @@ def test_a_typo_in_the_rate_is_an_error_not_a_skipped_check(tmp_path, capsys, ol
 UNKNOWN = [
     (_with(SINGLE, "samples = 10000", "sampels = 10000"), r"^region.sampels: unknown key \(did you mean samples\?\)"),
     (_with(SINGLE, "[region]\nq_min", "[region]\nrate_hz = 1000.0\nq_min"),
-     r"^region.rate_hz: unknown key \(did you mean torque.rate_hz or verify.rate_hz\?\)"),
+     r"^region.rate_hz: unknown key \(did you mean torque.rate_hz or controller.rate_hz\?\)"),
     ("extra = 1\n" + SINGLE, r"^extra: unknown key"),
     (SINGLE + "\nextra = 1\n", r"^simulation.extra: unknown key \(expected one of controller, duration"),
     (SINGLE + "\n[plotting]\ndpi = 1\n", r"^plotting: unknown table"),
@@ -82,13 +82,13 @@ CONFLICTS = [
     (_with(SINGLE, "Kt = [-11209.0]", "Kt = [-11209.0]\nbandwidth_hz = [18.0]"),
      r"^torque.bandwidth_hz: conflicts with torque.Ks: explicit gains and a spec for the same loop"),
     (_with(SINGLE, "Kt = [-11209.0]", "Kt = [-11209.0]\nrate_hz = 1000.0"),
-     r"^torque.rate_hz: applies to a spec .* verify.rate_hz"),
+     r"^torque.rate_hz: applies to a spec .* controller.rate_hz"),
     (_with(SINGLE, "target = [0.17453]", "target = [0.17453]\n[simulation.trajectory]\ntype = \"rest-to-rest\"\n"
                                          "start = [0.1]\ngoal = [0.2]\nduration = 0.5"),
      r"^simulation.target: conflicts with simulation.trajectory"),
     (_with((EXAMPLES / "single_joint_spec.toml").read_text(), "damping_ratio = [0.2]",
-           "damping_ratio = [0.2]\nrate_hz = 1000.0") + "\n[verify]\nrate_hz = 2000.0\n",
-     r"^verify.rate_hz: conflicts with torque.rate_hz: two controller rates \(2000 and 1000 Hz\)"),
+           "damping_ratio = [0.2]\nrate_hz = 1000.0") + "\n[controller]\nrate_hz = 2000.0\n",
+     r"^controller.rate_hz: conflicts with torque.rate_hz: two controller rates \(2000 and 1000 Hz\)"),
 ]
 
 
@@ -176,3 +176,37 @@ def test_compact_toml_round_trips():
     text = schema.toml_dumps(data)
     assert tomllib.loads(text) == data
     assert "[\n" not in text and "[a.sub]" in text and "[c.only]" in text
+
+
+def test_the_verify_rate_moved_to_the_controller_table(tmp_path, capsys):
+    from flexcert.reports.cli import main
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(SINGLE + "\n[verify]\nrate_hz = 1000.0\n")
+    assert main(["certify", str(cfg), "--quiet"]) == 2
+    assert "verify.rate_hz: unknown key (did you mean" in capsys.readouterr().err
+    cfg.write_text(SINGLE + "\n[controller]\ndelay_samples = 1\n")
+    assert main(["certify", str(cfg), "--quiet"]) == 2
+    assert "controller.delay_samples: a delay needs a sampled controller" in capsys.readouterr().err
+    cfg.write_text(SINGLE + "\n[plant]\nstiffness_scale = [1.2, 1.0]\n")
+    assert main(["certify", str(cfg), "--quiet"]) == 2
+    assert "plant.stiffness_scale: expected 1 or 1 numbers, got 2" in capsys.readouterr().err
+
+
+def test_controller_and_plant_tables_reach_certify_and_simulate(tmp_path, capsys):
+    import json
+
+    from flexcert.reports.cli import main
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(SINGLE + "\n[controller]\nrate_hz = 1000.0\ndelay_samples = 1\n\n[plant]\nstiffness_scale = 1.2\n")
+    out = tmp_path / "c.json"
+    assert main(["certify", str(cfg), "--quiet", "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    imp = d["margins"]["implemented_loop"]
+    assert imp["time"] == "1000 Hz, delay 1" and imp["plant"]["stiffness_scale"] == 1.2
+    assert "not UGAS" in d["scope"]["time"]
+    sim_json = tmp_path / "s.json"
+    assert main(["simulate", str(cfg), "--quiet", "--json", str(sim_json), "--controller", "decoupling"]) == 0
+    res = json.loads(sim_json.read_text())["results"][0]
+    assert res["cascade_expected_to_vanish"] is False and res["success"] is True
