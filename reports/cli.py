@@ -389,10 +389,11 @@ def _cmd_tune(args) -> int:
         np.asarray(bw, dtype=float), (robot.task_dim,)))
     if args.output:
         atomic_write(args.output, _gains_toml(cfg, gains, robot, str(Path(args.spec).resolve()), args.command_line))
-    limit = None if sp is None or sp.limit_hz is None else (sp.limit_hz[0] if len(sp.limit_hz) == 1 else sp.limit_hz)
+    timing, error = cfgmod.controller_timing(cfg), cfgmod.plant_error(cfg)
+    implemented = _implemented_limits(robot, cfg, kwargs, gains, q_nom, timing, error)
     data = {"format": TUNING_FORMAT, "toolkit_version": toolkit_version(), "input_sha256": cfg.sha256,
             "Ks": gains.Ks.tolist(), "Kt": gains.Kt.tolist(), "Kd": gains.Kd.tolist(), "Dd": gains.Dd.tolist(),
-            "spec": gains.spec, "achieved": modes, "sp_limit_hz": limit,
+            "spec": gains.spec, "achieved": modes, **implemented,
             "sp_scan": None if sp is None else sp.to_dict(), "warnings": [str(w.message) for w in caught]}
     if args.json:
         write_json(args.json, data)
@@ -402,11 +403,49 @@ def _cmd_tune(args) -> int:
         print("achieved closed-loop modes (decoupling controller, linearized at the nominal pose):")
         for mde in modes:
             print(f"  omega = {mde['omega_hz']:10.4f} Hz   xi = {mde['damping_ratio']:.4f}")
-    if sp is not None:
-        print(f"singular-perturbation controller: {sp.summary()} (decoupling: no limit)")
+    if not args.quiet:
+        where = implemented["implementation"]
+        for name in ("singular-perturbation", "decoupling"):
+            lim = implemented["sp_limit_hz" if name == "singular-perturbation" else "decoupling_limit_hz"]
+            print(f"{name}: impedance bandwidth limit {'none' if lim is None else f'{lim:.4g} Hz'} ({where})")
+        tol = implemented["tolerated_plant_error"]
+        print("the decoupling gains stay stable for " + "; ".join(
+            f"{k} in [{_end(v['low'])}, {_end(v['high'])}]" if v["stable_at_model"] else f"{k}: unstable already"
+            for k, v in tol.items()))
     if args.output:
         print(f"wrote {args.output}")
     return 0
+
+
+def _end(value) -> str:
+    return "beyond the scan" if value is None else f"{value:.3g}"
+
+
+def _implemented_limits(robot, cfg, kwargs, gains, q_nom, timing, error) -> dict:
+    """The impedance bandwidth limits of both controllers as implemented (rate, delay, plant error), the
+    largest model errors the decoupling gains tolerate, at the nominal pose (DESIGN §7)."""
+    import numpy as np
+
+    from flexcert import tuning
+
+    from . import config as cfgmod
+
+    bw = kwargs.get("impedance_bandwidth_hz")
+    out = {"implementation": ("continuous" if timing.continuous else
+                              f"{timing.rate_hz:g} Hz, delay {timing.delay_samples}") + ("" if error is None else
+                                                                                         ", plant error"),
+           "sp_limit_hz": None, "decoupling_limit_hz": None}
+    if bw is not None:
+        base = np.broadcast_to(np.asarray(bw, dtype=float), (robot.task_dim,))
+
+        def make(b):
+            return tuning.tune(robot, **dict(kwargs, impedance_bandwidth_hz=base * (b / base.max())))
+
+        for name, key in (("singular-perturbation", "sp_limit_hz"), ("decoupling", "decoupling_limit_hz")):
+            out[key] = tuning.bandwidth_limit(robot, make, name, q_nom, timing, error,
+                                              start_hz=min(0.5, 0.5 * float(base.max())))
+    out["tolerated_plant_error"] = tuning.tolerated_plant_error(robot, gains, "decoupling", q_nom, timing)
+    return out
 
 
 def _cmd_init(args) -> int:

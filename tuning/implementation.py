@@ -32,7 +32,7 @@ import numpy as np
 from flexcert.sim import GainSet, InputError, RobotModel, Timing, true_plant, zero_order_hold
 
 __all__ = ["PlantError", "LoopStability", "controller_feedback", "implemented_loop", "loop_stability",
-           "stable_bands", "bandwidth_limit"]
+           "stable_bands", "bandwidth_limit", "tolerated_plant_error", "PLANT_SCALES"]
 
 
 @dataclass(frozen=True)
@@ -190,3 +190,35 @@ def bandwidth_limit(model, make_gains, controller, q_eq, timing=None, error=None
         if lo <= start_hz * (1 + 1e-9):
             return hi
     return 0.0
+
+
+#: the [plant] scales whose stable range :func:`tolerated_plant_error` reports
+PLANT_SCALES = ("stiffness_scale", "motor_inertia_scale", "link_mass_scale")
+
+
+def tolerated_plant_error(model, gains, controller, q_eq, timing=None, low: float = 0.2, high: float = 5.0,
+                          tol: float = 1e-4) -> dict:
+    """For each ``[plant]`` scale (all joints together), the range around 1 over which the given gains
+    keep the linearized implemented loop stable: ``{"low": lo, "high": hi, "stable_at_model": bool}``
+    (bisection; an end is None when the loop is still stable at ``low`` or ``high``; both None when the
+    loop is unstable with the model itself)."""
+    def stable(name, s):
+        return loop_stability(model, gains, controller, q_eq, timing, PlantError(**{name: s})).stable
+
+    out = {}
+    for name in PLANT_SCALES:
+        if not stable(name, 1.0):
+            out[name] = {"low": None, "high": None, "stable_at_model": False}
+            continue
+        ends = []
+        for far in (low, high):
+            if stable(name, far):
+                ends.append(None)
+                continue
+            a, b = 1.0, far
+            while abs(b - a) > tol * max(abs(a), abs(b)):
+                mid = 0.5 * (a + b)
+                a, b = (mid, b) if stable(name, mid) else (a, mid)
+            ends.append(a)
+        out[name] = {"low": ends[0], "high": ends[1], "stable_at_model": True}
+    return out

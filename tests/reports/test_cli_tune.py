@@ -72,3 +72,26 @@ def test_spec_config_warning_is_one_line_and_quiet_drops_it(capsys):
     assert err.startswith("flexcert: warning: K_t < 0") and err.count("\n") == 1
     assert main(["certify", str(EXAMPLES / "single_joint_spec.toml"), "--quiet"]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_tune_reports_the_limits_of_the_loop_as_implemented(tmp_path):
+    """[controller] at 1 kHz with one sample of delay: SP 6.715 Hz, decoupling 74.98 Hz (DESIGN §7)."""
+    import json
+    from pathlib import Path
+
+    from flexcert.reports.cli import main
+
+    examples = Path(__file__).resolve().parents[2] / "examples"
+    text = (examples / "single_joint_spec.toml").read_text()
+    cfg = tmp_path / "spec.toml"
+    cfg.write_text(text.replace("[region]", "[controller]\nrate_hz = 1000.0\ndelay_samples = 1\n\n[region]"))
+    out = tmp_path / "t.json"
+    assert main(["tune", str(cfg), "--json", str(out), "--quiet"]) == 0
+    d = json.loads(out.read_text())
+    assert d["implementation"] == "1000 Hz, delay 1"
+    assert abs(d["sp_limit_hz"] / 6.715 - 1) < 5e-3 and abs(d["decoupling_limit_hz"] / 74.98 - 1) < 5e-3
+    assert d["tolerated_plant_error"]["stiffness_scale"]["stable_at_model"] is True
+    cfg.write_text(text)
+    assert main(["tune", str(cfg), "--json", str(out), "--quiet"]) == 0
+    d = json.loads(out.read_text())
+    assert abs(d["sp_limit_hz"] / 4.755 - 1) < 5e-3 and d["decoupling_limit_hz"] is None
