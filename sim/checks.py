@@ -145,37 +145,56 @@ def lyapunov_decrease(result: SimResult, P: np.ndarray) -> LyapunovCheck:
 
 @dataclass
 class PassivityCheck:
-    """The passivity inequality (29), ``V_c(t) − V_c(0) ≤ ∫₀ᵗ ė_xᵀF_ext``.
+    """The passivity inequality (29) on every interval: ``V_c(t₂) − V_c(t₁) ≤ ∫_{t₁}^{t₂} ė_xᵀF_ext`` (DESIGN §8).
 
     Attributes
     ----------
     max_violation : float
-        ``max_t [V_c(t) − V_c(0) − ∫₀ᵗ ė_xᵀF_ext]`` relative to the energy scale
-        (``V_c(0)`` plus the largest absolute supplied energy); ≤ 0 up to
-        integration error.
+        ``max over t₁ < t₂ of [V_c(t₂) − V_c(t₁) − ∫_{t₁}^{t₂} ė_xᵀF_ext]`` in joules: ≤ 0 up to
+        integration error when the map F_ext → ė_x is passive with storage V_c. Against t = 0 only,
+        a large V_c(0) (mostly ½wᵀPw) would hide any later violation.
+    interval : tuple of float
+        The (t₁, t₂) of that maximum.
+    relative : float
+        ``max_violation / scale``.
     dissipated : float
-        ``∫ ė_xᵀF_ext − (V_c(T) − V_c(0))`` at the end, J (≥ 0).
+        ``∫ ė_xᵀF_ext − (V_c(T) − V_c(0))`` at the end, J.
     supplied : float
         ``∫₀ᵀ ė_xᵀF_ext``, J.
     scale : float
+        The energy scale, J: the largest change of V_c plus the largest supplied energy.
     """
 
     max_violation: float
     dissipated: float
     supplied: float
     scale: float
+    interval: tuple = (0.0, 0.0)
+    relative: float = 0.0
 
     def to_dict(self):
         return asdict(self)
 
 
 def passivity_balance(result: SimResult, P: np.ndarray) -> PassivityCheck:
-    """Energy balance of Prop. 2 along a trajectory with ``ẋ_d = 0``."""
+    """Energy balance of Prop. 2 along a trajectory with ``ẋ_d = 0``, on every interval [t₁, t₂]:
+    with ``g = V_c − ∫ė_xᵀF_ext`` the violation is ``max_{t₂} [g(t₂) − min_{t₁ ≤ t₂} g(t₁)]`` (O(N))."""
     V = lyapunov_function(result, P)
     S = result.supplied_energy
-    gap = (V - V[0]) - S
-    scale = max(abs(V[0]) + float(np.max(np.abs(S))) + float(np.max(np.abs(V - V[0]))), 1e-300)
-    return PassivityCheck(float(np.max(gap)) / scale, float(-gap[-1]), float(S[-1]), scale)
+    g = V - S
+    running_min = np.minimum.accumulate(g)
+    argmins = np.zeros(g.size, dtype=int)
+    best = 0
+    for k in range(1, g.size):              # index of the running minimum, for the interval reported
+        if g[k] < g[best]:
+            best = k
+        argmins[k] = best
+    rise = g - running_min
+    k2 = int(np.argmax(rise))
+    scale = max(float(np.ptp(V)) + float(np.max(np.abs(S))), 1e-300)
+    t = result.t
+    return PassivityCheck(float(rise[k2]), float(-(g[-1] - g[0])), float(S[-1]), scale,
+                          (float(t[argmins[k2]]), float(t[k2])), float(rise[k2]) / scale)
 
 
 @dataclass

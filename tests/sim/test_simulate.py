@@ -119,7 +119,7 @@ def test_passivity_with_random_external_force(seed):
     res = sim.simulate(robot, gains, "decoupling", sc, ideal=False)
     check = sim.passivity_balance(res, P)
     assert res.success
-    assert check.max_violation < 1e-7
+    assert check.max_violation < 1e-6 * check.scale          # joules, on every interval
     assert check.dissipated > 0
 
 
@@ -138,7 +138,7 @@ def test_passivity_in_contact_with_a_passive_wall():
     lam = min(np.linalg.eigvalsh(robot.task_jacobian(q).T @ gains.Dd @ robot.task_jacobian(q)).min() for q in res.q)
     P = sim.lyapunov_matrix(robot, gains, np.eye(4) / lam)
     check = sim.passivity_balance(res, P)
-    assert check.max_violation < 1e-7
+    assert check.max_violation < 1e-6 * check.scale
     # the wall stores energy: V_c + wall energy balance is dissipative too
     assert res.environment_energy[-1] > 0
 
@@ -213,3 +213,40 @@ def test_simresult_repr_is_a_short_summary(single_joint):
     text = repr(res)
     assert text.startswith("SimResult('decoupling', ok, t_end=0.05 s, final_error=") and len(text) < 200
     assert "message='reached the end of the simulation'" in text
+
+
+def test_passivity_check_fails_for_the_sp_controller_against_a_wall():
+    """DESIGN §8: the check can fail — the singular-perturbation loop is not passive with V_c's storage."""
+    robot = sim.SingleJoint(2.5, 0.0, 12000.0, 0.5)
+    gains = table1_gains(wq_hz=4.5)                         # below the SP limit: the motion itself is stable
+    P = joint_space_P(robot, gains)
+    wall = sim.PassiveWall([-1.0], offset=0.02, stiffness=2000.0, damping=20.0)          # a wall at q = 0.02
+    sc = sim.Scenario(sim.ConstantTarget([0.1]), [0.0], 1.0, force=wall, samples=2001)
+    checks = {}
+    for name in ("decoupling", "singular-perturbation"):
+        res = sim.simulate(robot, gains, name, sc, ideal=False)
+        assert res.success and np.max([wall.penetration(x) for x in res.x]) > 1e-3
+        checks[name] = sim.passivity_balance(res, P)
+    assert checks["decoupling"].max_violation < 1e-6 * checks["decoupling"].scale
+    assert checks["singular-perturbation"].max_violation > 1e-3 * checks["singular-perturbation"].scale
+    t1, t2 = checks["singular-perturbation"].interval
+    assert 0.0 <= t1 < t2 <= 1.0
+
+
+def test_passivity_check_sees_a_violation_after_the_start():
+    """A storage that rises late on is a violation on [t₁, t₂] even when V(t) − V(0) stays negative."""
+    from types import SimpleNamespace
+
+    t = np.linspace(0.0, 1.0, 11)
+    V = np.array([10.0, 5.0, 2.0, 1.0, 0.5, 3.0, 0.4, 0.3, 0.2, 0.1, 0.0])   # rises by 2.5 J on [0.4, 0.5]
+    res = SimpleNamespace(t=t, supplied_energy=np.zeros(11))
+    import flexcert.sim.checks as checks
+
+    original = checks.lyapunov_function
+    checks.lyapunov_function = lambda result, P: V
+    try:
+        c = checks.passivity_balance(res, None)
+    finally:
+        checks.lyapunov_function = original
+    assert c.max_violation == pytest.approx(2.5) and c.interval == (pytest.approx(0.4), pytest.approx(0.5))
+    assert np.max(V - V[0]) <= 0                                          # the old check (against t = 0) passed
