@@ -163,3 +163,24 @@ def test_vertex_norm_is_the_maximum_over_the_box_corners():
     # the 2ⁿ⁻¹ patterns stop at 10 joints: beyond, no vertex bound (infinite), so the triangle bound is used
     assert np.isfinite(_vertex_norm(np.zeros((2, 10, 1, 10)), np.ones((2, 10)))).all()
     assert _vertex_norm(np.zeros((2, 11, 1, 11)), np.ones((2, 11))).tolist() == [np.inf, np.inf]
+
+
+def test_a_sigma_floor_violation_between_samples_is_reported_as_such():
+    """The condition of a σ_min(J) violation found between the samples carries σ_min and the floor."""
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet(np.diag([900.0, 900.0]), np.diag([60.0, 60.0]), [45.24] * 2, [-7209.0, -3876.0])
+    region = verify.Region([-1.0, -0.4], [1.0, 0.6], samples=1)       # J singular at q2 = 0
+    cert = verify.certify(robot, gains, region, sigma_floor=1e-3)
+    bad = {c.name: c for c in cert.failed}["region_between_samples"]
+    v = cert.region["coverage"]["violation"]
+    assert v["what"].startswith("σ_min(J) below the floor")
+    assert bad.value == pytest.approx(v["sigma_min"]) and bad.threshold == pytest.approx(1e-3)
+    assert bad.sense == ">=" and bad.value < 1e-3
+
+
+def test_an_lmi_failure_on_a_box_adds_no_coverage_condition():
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet(np.diag([900.0, 900.0]), np.diag([60.0, 60.0]), [-1.0, 45.24], [-7209.0, -3876.0])
+    cert = verify.certify(robot, gains, verify.Region([-0.6, 0.6], [0.9, 2.2], samples=10))
+    assert [c.name for c in cert.failed] == ["torque_damping_Ks", "torque_loop_hurwitz", "lmi_solver_status"]
+    assert "region_coverage" not in [c.name for c in cert.conditions] and cert.coverage == "none"

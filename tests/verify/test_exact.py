@@ -1,0 +1,44 @@
+"""Exact rational checks: LDLᵀ pivots by hand, and the cases that must fail (asymmetric, singular)."""
+
+import numpy as np
+import pytest
+from flint import fmpq
+
+from flexcert import verify
+from flexcert.verify import exact as ex
+
+
+@pytest.mark.parametrize("M,pivots", [
+    ([[4, 2], [2, 3]], [4, 2]),                                   # 3 − 2·2/4 = 2
+    ([[2, 1], [1, 1]], [2, fmpq(1, 2)]),                          # an off-diagonal 1 is eliminated too
+    ([[4, 2, 2], [2, 5, 3], [2, 3, 6]], [4, 4, 4]),              # 5 − 2·2/4 = 4; 6 − 2·2/4 − 2·2/4 = 4
+])
+def test_ldl_pivots_by_hand(M, pivots):
+    got = ex.exact_ldl_pivots(ex.to_rational(np.array(M, dtype=float)))
+    assert got == [fmpq(p) for p in pivots]
+
+
+def test_ldl_pivots_agree_with_the_float_batch_version():
+    rng = np.random.default_rng(4)
+    for scale in (1.0, 0.01):                                       # small pivots (below 1) too
+        X = rng.normal(size=(5, 4, 4))
+        W = scale * (X @ np.swapaxes(X, 1, 2) + 0.1 * np.eye(4))
+        W[3] -= 0.5 * scale * np.eye(4) * 40                        # one indefinite matrix
+        floats = verify.lmi._smallest_pivots(W)
+        for i in range(5):
+            piv = ex.exact_ldl_pivots(ex.to_rational(W[i]))       # stops at the first pivot ≤ 0
+            if min(piv) > 0:
+                assert floats[i] == pytest.approx(float(min(piv)), rel=1e-9)
+            else:
+                assert floats[i] <= 0                              # the same sign: not positive definite
+
+
+def test_positive_definite_must_be_symmetric_and_strict():
+    ok, piv = ex.exact_positive_definite(ex.to_rational(np.array([[2.0, 1.0], [1.0, 2.0]])))
+    assert ok is True and piv == fmpq(3, 2)
+    ok, piv = ex.exact_positive_definite(ex.to_rational(np.array([[2.0, 1.0], [0.999, 2.0]])))   # not symmetric
+    assert ok is False and piv == 0
+    ok, piv = ex.exact_positive_definite(ex.to_rational(np.array([[1.0, 1.0], [1.0, 1.0]])))     # singular PSD
+    assert ok is False and piv == 0
+    ok, _ = ex.exact_positive_definite(ex.to_rational(np.array([[1.0, 2.0], [2.0, 1.0]])))       # indefinite
+    assert ok is False
