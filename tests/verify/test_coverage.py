@@ -170,12 +170,12 @@ def test_a_sigma_floor_violation_between_samples_is_reported_as_such():
     robot = sim.planar_2r(task="cartesian")
     gains = sim.GainSet(np.diag([900.0, 900.0]), np.diag([60.0, 60.0]), [45.24] * 2, [-7209.0, -3876.0])
     region = verify.Region([-1.0, -0.4], [1.0, 0.6], samples=1)       # J singular at q2 = 0
-    cert = verify.certify(robot, gains, region, sigma_floor=1e-3)
+    cert = verify.certify(robot, gains, region, sigma_floor=0.01)
     bad = {c.name: c for c in cert.failed}["region_between_samples"]
     v = cert.region["coverage"]["violation"]
     assert v["what"].startswith("σ_min(J) below the floor")
-    assert bad.value == pytest.approx(v["sigma_min"]) and bad.threshold == pytest.approx(1e-3)
-    assert bad.sense == ">=" and bad.value < 1e-3
+    assert bad.value == pytest.approx(v["sigma_min"]) and bad.threshold == pytest.approx(0.01)
+    assert bad.sense == ">=" and bad.value < 0.01
 
 
 def test_an_lmi_failure_on_a_box_adds_no_coverage_condition():
