@@ -84,6 +84,8 @@ def _parser():
     t.add_argument("spec", help="config file with a spec in [impedance] and/or [torque]")
     t.add_argument("-o", "--output", metavar="GAINS.toml", help="write the same config with explicit gains")
     t.add_argument("--json", metavar="F", help="write gains, achieved poles and the SP limit as JSON")
+    t.add_argument("--maps", metavar="F", help="write the stability maps of both controllers (bandwidth × rate, "
+                                              "bandwidth × stiffness error; PNG, SVG or PDF)")
     _quiet(t)
     s = _sub(sub, "simulate", "simulate the closed loop with one or both torque controllers",
              "Simulate the flexible-joint robot under the impedance law and the torque controller(s) of "
@@ -374,7 +376,7 @@ def _cmd_tune(args) -> int:
     from .output import atomic_write, check_outputs, toolkit_version, write_json
 
     cfg = cfgmod.load_config(args.spec)
-    check_outputs({"--output": args.output, "--json": args.json}, _inputs(cfg))
+    check_outputs({"--output": args.output, "--json": args.json, "--maps": args.maps}, _inputs(cfg))
     robot = cfgmod.build_robot(cfg)
     if not cfgmod.has_gain_spec(cfg):
         raise sim.InputError("impedance.bandwidth_hz", "no spec to tune: [impedance] and [torque] hold explicit gains")
@@ -395,6 +397,8 @@ def _cmd_tune(args) -> int:
             "Ks": gains.Ks.tolist(), "Kt": gains.Kt.tolist(), "Kd": gains.Kd.tolist(), "Dd": gains.Dd.tolist(),
             "spec": gains.spec, "achieved": modes, **implemented,
             "sp_scan": None if sp is None else sp.to_dict(), "warnings": [str(w.message) for w in caught]}
+    if args.maps:
+        data["stability_maps"] = _write_maps(args.maps, robot, kwargs, q_nom, timing)
     if args.json:
         write_json(args.json, data)
     if not args.quiet:
@@ -415,6 +419,35 @@ def _cmd_tune(args) -> int:
     if args.output:
         print(f"wrote {args.output}")
     return 0
+
+
+def _write_maps(path: str, robot, kwargs, q_nom, timing) -> dict:
+    """Compute the stability maps around the spec's bandwidth and write the figure atomically."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from flexcert import tuning
+    from flexcert.sim import InputError
+
+    from .output import atomic_write
+    from .plots import stability_map_figure
+
+    bw = kwargs.get("impedance_bandwidth_hz")
+    if bw is None:
+        raise InputError("--maps", "needs an impedance bandwidth spec ([impedance] bandwidth_hz)")
+    base = np.broadcast_to(np.asarray(bw, dtype=float), (robot.task_dim,))
+
+    def make(b):
+        return tuning.tune(robot, **dict(kwargs, impedance_bandwidth_hz=base * (b / base.max())))
+
+    maps = tuning.stability_maps(robot, make, q_nom, np.geomspace(0.5, 150.0, 36), np.geomspace(100.0, 10000.0, 21),
+                                 np.linspace(0.5, 1.5, 21), timing,
+                                 delay_samples=timing.delay_samples if not timing.continuous else 1)
+    fig = stability_map_figure(maps)
+    fmt = Path(path).suffix.lstrip(".").lower() or "png"
+    atomic_write(path, b"", writer=lambda tmp: fig.savefig(tmp, format=fmt, dpi=120))
+    return maps
 
 
 def _end(value) -> str:

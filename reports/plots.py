@@ -8,7 +8,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["simulation_figure"]
+__all__ = ["simulation_figure", "stability_map_figure"]
 
 
 def _series(res, name):
@@ -70,4 +70,35 @@ def simulation_figure(results, labels=None, angular=None, diverged=None):
                 ax.axvline(t[-1], color="#b3261e", lw=1.2, ls="-.", label=f"diverged at t = {t[-1]:.3f} s")
             ax.legend(fontsize=7, loc="best")
             ax.grid(alpha=0.3)
+    return fig
+
+
+def stability_map_figure(maps: dict):
+    """Stable (blue) and unstable (red) regions of both controllers: impedance bandwidth × control rate,
+    and impedance bandwidth × stiffness error, from :func:`flexcert.tuning.stability_maps` (DESIGN §7).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    bw = np.asarray(maps["bandwidth_hz"])
+    fig, axes = plt.subplots(2, 2, figsize=(9.0, 6.5), sharex=True, constrained_layout=True)
+    for col, controller in enumerate(("singular-perturbation", "decoupling")):
+        for row, (key, ylab, y) in enumerate((("by_rate", f"control rate (Hz), delay {maps['delay_samples']}",
+                                               maps["rate_hz"]),
+                                              ("by_stiffness", f"true / model joint stiffness ({maps['timing']})",
+                                               maps["stiffness_scale"]))):
+            ax = axes[row, col]
+            M = np.asarray(maps["maps"][controller][key])
+            stable = (M > 0).astype(float)
+            ax.contourf(bw, y, stable, levels=[-0.5, 0.5, 1.5], colors=["#f4b6b6", "#b6d4f4"])
+            ax.contour(bw, y, M, levels=[0.0], colors="k", linewidths=1.2)
+            ax.set_xscale("log")
+            if key == "by_rate":
+                ax.set_yscale("log")
+            ax.set_title(f"{controller}: {'rate' if key == 'by_rate' else 'stiffness error'}", fontsize=10)
+            ax.set_ylabel(ylab, fontsize=9)
+            if row == 1:
+                ax.set_xlabel("impedance bandwidth (Hz)")
+    fig.suptitle("Linearized loop as implemented: stable (blue) / unstable (red)", fontsize=11)
     return fig

@@ -5,7 +5,8 @@ from .impedance import double_diagonalization, impedance_from_bandwidth, damping
 from .linearization import gravity_jacobian, linearized_closed_loop, SPLimit, sp_stability_limit, sp_scan, max_real_part
 from .spec import tune, achieved_modes, ConfigurationDependentDamping
 from .implementation import (PlantError, LoopStability, controller_feedback, implemented_loop, loop_stability,
-                             stable_bands, bandwidth_limit, tolerated_plant_error, PLANT_SCALES)
+                             stable_bands, bandwidth_limit, tolerated_plant_error, PLANT_SCALES,
+                             stability_maps)
 
 __all__ = [
     "TuningWarning", "torque_loop_gains", "sampled_torque_loop_radius",
@@ -13,5 +14,5 @@ __all__ = [
     "gravity_jacobian", "linearized_closed_loop", "SPLimit", "sp_stability_limit", "sp_scan", "max_real_part",
     "tune", "achieved_modes", "ConfigurationDependentDamping",
     "PlantError", "LoopStability", "controller_feedback", "implemented_loop", "loop_stability", "stable_bands",
-    "bandwidth_limit", "tolerated_plant_error", "PLANT_SCALES",
+    "bandwidth_limit", "tolerated_plant_error", "PLANT_SCALES", "stability_maps",
 ]

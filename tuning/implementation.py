@@ -32,7 +32,7 @@ import numpy as np
 from flexcert.sim import GainSet, InputError, RobotModel, Timing, true_plant, zero_order_hold
 
 __all__ = ["PlantError", "LoopStability", "controller_feedback", "implemented_loop", "loop_stability",
-           "stable_bands", "bandwidth_limit", "tolerated_plant_error", "PLANT_SCALES"]
+           "stable_bands", "bandwidth_limit", "tolerated_plant_error", "PLANT_SCALES", "stability_maps"]
 
 
 @dataclass(frozen=True)
@@ -221,4 +221,24 @@ def tolerated_plant_error(model, gains, controller, q_eq, timing=None, low: floa
                 a, b = (mid, b) if stable(name, mid) else (a, mid)
             ends.append(a)
         out[name] = {"low": ends[0], "high": ends[1], "stable_at_model": True}
+    return out
+
+
+def stability_maps(model, make_gains, q_eq, bandwidths_hz, rates_hz, stiffness_scales, timing=None,
+                   delay_samples: int = 1) -> dict:
+    """Stability margins of both controllers on two grids (DESIGN §7 maps):
+    impedance bandwidth × control rate (with ``delay_samples``), and impedance bandwidth × stiffness
+    error (``true K = model K × scale``, at ``timing``). Margins as :class:`LoopStability` (> 0 stable;
+    1 − spectral radius when sampled, −max Re λ in 1/s when continuous)."""
+    bws = np.asarray(bandwidths_hz, dtype=float)
+    out = {"bandwidth_hz": bws.tolist(), "rate_hz": np.asarray(rates_hz, float).tolist(),
+           "stiffness_scale": np.asarray(stiffness_scales, float).tolist(), "delay_samples": int(delay_samples),
+           "timing": "continuous" if (timing is None or timing.continuous) else
+           f"{timing.rate_hz:g} Hz, delay {timing.delay_samples}", "maps": {}}
+    for controller in ("singular-perturbation", "decoupling"):
+        by_rate = [[loop_stability(model, make_gains(b), controller, q_eq, Timing(float(r), delay_samples)).margin
+                    for b in bws] for r in out["rate_hz"]]
+        by_k = [[loop_stability(model, make_gains(b), controller, q_eq, timing, PlantError(stiffness_scale=float(s))).margin
+                 for b in bws] for s in out["stiffness_scale"]]
+        out["maps"][controller] = {"by_rate": by_rate, "by_stiffness": by_k}
     return out

@@ -95,3 +95,27 @@ def test_tune_reports_the_limits_of_the_loop_as_implemented(tmp_path):
     assert main(["tune", str(cfg), "--json", str(out), "--quiet"]) == 0
     d = json.loads(out.read_text())
     assert abs(d["sp_limit_hz"] / 4.755 - 1) < 5e-3 and d["decoupling_limit_hz"] is None
+
+
+def test_tune_writes_the_stability_maps(tmp_path):
+    import json
+    from pathlib import Path
+
+    import numpy as np
+
+    from flexcert.reports.cli import main
+
+    examples = Path(__file__).resolve().parents[2] / "examples"
+    cfg = tmp_path / "spec.toml"
+    cfg.write_text((examples / "single_joint_spec.toml").read_text().replace(
+        "[region]", "[controller]\nrate_hz = 1000.0\ndelay_samples = 1\n\n[region]"))
+    png, out = tmp_path / "maps.png", tmp_path / "t.json"
+    assert main(["tune", str(cfg), "--maps", str(png), "--json", str(out), "--quiet"]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    maps = json.loads(out.read_text())["stability_maps"]
+    bw, rates = np.array(maps["bandwidth_hz"]), np.array(maps["rate_hz"])
+    k = int(np.argmin(np.abs(rates - 1000.0)))
+    stable = np.array(maps["maps"]["decoupling"]["by_rate"][k]) > 0
+    # at 1 kHz (delay 1) the decoupling map changes from stable to unstable near the 74.98 Hz limit
+    edge = bw[np.flatnonzero(~stable)[0]]
+    assert rates[k] == 1000.0 and 60.0 < edge < 100.0 and stable[bw < 60.0].all()
