@@ -15,14 +15,15 @@ def test_repr_is_a_short_summary(single_joint):
     assert text == f"Certificate(certified, coverage='global', gamma={cert.gamma:.4g}, failed=[])"
     refused = verify.certify(single_joint, table1_gains(), rate_hz=60.0)
     assert repr(refused).startswith("Certificate(not-certified, coverage=")
-    assert "failed=['sampled_torque_loop_schur', 'lmi_solver_status']" in repr(refused) and len(repr(refused)) < 200
+    assert "failed=['sampled_torque_loop_schur', 'lmi_solver_status', 'implemented_loop_stable']" in repr(refused)
+    assert len(repr(refused)) < 200
 
 
 def test_to_dict_is_plain_json_with_the_scope(single_joint):
     d = verify.certify(single_joint, table1_gains(), rate_hz=1000.0).to_dict()
     assert json.loads(json.dumps(d, allow_nan=False)) == d
-    assert d["scope"]["time"].startswith("continuous time; the torque loop alone is also checked as sampled data "
-                                         "at 1000 Hz")
+    assert d["scope"]["time"].startswith("UGAS, passivity and the bounds: continuous time, perfect model; the loop "
+                                         "as implemented (1000 Hz, delay 0) only locally")
     assert d["scope"]["configurations"].startswith("every configuration")
     assert all(isinstance(c["passed"], bool) and "finding" in c for c in d["conditions"])
 
