@@ -85,6 +85,19 @@ def _cell_spread(robot, c: np.ndarray, h: np.ndarray, weight: np.ndarray | None 
     return ell, (Jn + float(np.linalg.norm(W, 2)) * ell) * np.linalg.norm(h, axis=1) * (1 + 1e-9)
 
 
+def _halves(c: np.ndarray, h: np.ndarray):
+    """The two halves of a cell, split across its widest side: [(centre, half-widths), ...]."""
+    k = int(np.argmax(h))
+    hh = h.copy()
+    hh[k] *= 0.5
+    out = []
+    for sgn in (-1.0, 1.0):
+        cc = c.copy()
+        cc[k] += sgn * hh[k]
+        out.append((cc, hh))
+    return out
+
+
 def _errors(robot, qs, xd):
     x, _ = robot.kinematics_batch(qs)
     return robot.task_error(x, np.broadcast_to(xd, x.shape))
@@ -116,13 +129,7 @@ def _angles_continuous(robot, lo, hi, xd, max_cells) -> tuple[bool, int, str]:
         open_ = worst + spread >= math.pi
         cells = []
         for ci, hi_, ei, si in zip(c[open_], h[open_], e[open_], spread[open_]):
-            k = int(np.argmax(hi_))
-            hh = hi_.copy()
-            hh[k] *= 0.5
-            for sgn in (-1.0, 1.0):
-                cc = ci.copy()
-                cc[k] += sgn * hh[k]
-                cells.append((cc, hh, ei, si))
+            cells += [(cc, hh, ei, si) for cc, hh in _halves(ci, hi_)]
     return True, evaluated, "every wrapped angle error stays below π on R"
 
 
@@ -161,12 +168,7 @@ def _boundary_minimum(robot, Kd, lo, hi, xd, max_cells, rel_gap=0.05):
         batch = [heapq.heappop(heap) for _ in range(min(256, len(heap)))]
         kids_c, kids_h = [], []
         for _, _, c, h in batch:
-            k = int(np.argmax(h))
-            hh = h.copy()
-            hh[k] *= 0.5
-            for sgn in (-1.0, 1.0):
-                cc = c.copy()
-                cc[k] += sgn * hh[k]
+            for cc, hh in _halves(c, h):
                 kids_c.append(cc)
                 kids_h.append(hh)
         push(np.array(kids_c), np.array(kids_h))

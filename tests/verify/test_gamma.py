@@ -5,7 +5,7 @@ import pytest
 import scipy.linalg
 
 from flexcert import sim, verify
-from helpers import table1_gains
+from helpers import table1_gains, joint_space_2r
 
 
 def _peak_error(M, Dd, Kd, A_torque, z0, zdot0, t_end=3.0, steps=30000):
@@ -44,10 +44,7 @@ def test_plain_gamma_is_exceeded_from_rest_and_gamma_at_rest_is_not():
 
 
 def test_gamma_at_rest_bounds_the_2r_joint_space_linearizations():
-    robot = sim.planar_2r(task="joint")
-    wz = 2 * np.pi * 18
-    gains = sim.GainSet([[300.0, 20.0], [20.0, 200.0]], [[40.0, 5.0], [5.0, 25.0]], [2 * 0.2 * wz] * 2,
-                        wz ** 2 - robot.K / robot.B)
+    robot, gains = joint_space_2r()
     cert = verify.certify(robot, gains)
     assert cert.verdict == "certified" and not cert.margins["gamma_at_rest"]["proven_everywhere"]
     assert "sampled configurations" in cert.margins["gamma_at_rest"]["where"]

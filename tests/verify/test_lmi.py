@@ -7,7 +7,7 @@ import sympy as sp
 
 from flexcert import sim
 from flexcert import verify
-from helpers import table1_gains
+from helpers import table1_gains, joint_space_2r
 
 
 def closed_form_gamma_single_joint(kd, dd, ks, w2):
@@ -38,10 +38,7 @@ def test_single_joint_gamma_matches_closed_form(single_joint):
 
 
 def test_joint_space_gamma_matches_lemma_2_path():
-    robot = sim.planar_2r(task="joint")
-    wz = 2 * math.pi * 18
-    gains = sim.GainSet([[300.0, 20.0], [20.0, 200.0]], [[40.0, 5.0], [5.0, 25.0]], [2 * 0.2 * wz] * 2,
-                        wz ** 2 - robot.K / robot.B)
+    robot, gains = joint_space_2r()
     cert = verify.certify(robot, gains)
     assert cert.certified and cert.coverage == "global"
     A = sim.torque_loop_matrix(robot, gains)

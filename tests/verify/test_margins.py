@@ -5,7 +5,7 @@ import pytest
 
 from flexcert import sim, verify
 from flexcert.verify.margins import _perturbed_A, tolerated_changes
-from helpers import table1_gains
+from helpers import table1_gains, joint_space_2r
 
 
 def _Q_of(A, P):
@@ -21,10 +21,7 @@ def _n_holds(Q, S):
 
 @pytest.fixture(scope="module")
 def joint_cert():
-    robot = sim.planar_2r(task="joint")
-    wz = 2 * np.pi * 18
-    gains = sim.GainSet([[300.0, 20.0], [20.0, 200.0]], [[40.0, 5.0], [5.0, 25.0]], [2 * 0.2 * wz] * 2,
-                        wz ** 2 - robot.K / robot.B)
+    robot, gains = joint_space_2r()
     return robot, gains, verify.certify(robot, gains)
 
 
