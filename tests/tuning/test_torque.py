@@ -40,3 +40,11 @@ def test_no_warning_when_Kt_is_zero_or_small_positive(two_joints):
 def test_bad_torque_specs_name_the_field(two_joints, bandwidth, damping, match):
     with pytest.raises(InputError, match=match):
         tuning.torque_loop_gains(two_joints, bandwidth, damping)
+
+
+def test_the_warning_lists_only_the_joints_with_negative_Kt(two_joints):
+    # joint 1 just above its own frequency (0 < K_t < 1), joint 2 below it (K_t < 0)
+    w1 = np.sqrt(8000.0 / 0.5) / (2 * np.pi) * (1 + 1e-6)
+    with pytest.warns(tuning.TuningWarning, match=r"K_t < 0 for joint\(s\) \[2\]:"):
+        _, Kt = tuning.torque_loop_gains(two_joints, [w1, 10.0], 0.3)
+    assert 0 < Kt[0, 0] < 1 and Kt[1, 1] < 0

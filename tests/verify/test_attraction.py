@@ -90,6 +90,8 @@ def test_certify_refuses_a_box_whose_wrapped_error_jumps():
     gains = sim.GainSet([900.0, 900.0, 40.0], [60.0, 60.0, 4.0], [45.24] * 3, [-7209.0, -3876.0, -4000.0])
     cert = verify.certify(robot, gains, verify.Region([0.0, 0.4, -3.2], [0.3, 1.0, 3.2], samples=200))
     assert cert.verdict == "not-certified" and [c.name for c in cert.failed] == ["task_error_continuous"]
+    assert cert.failed[0].finding.startswith("the wrapped angle error jumps by about 2π inside R")
+    assert "wrapped angle errors stay below π" in cert.failed[0].detail
     # the same robot on a box that stays on one side of the cut is certified with a region of attraction
     cert = verify.certify(robot, gains, verify.Region([0.0, 0.4, -1.0], [0.3, 1.0, 1.0], samples=200))
     assert cert.verdict == "certified" and cert.attraction["error_continuous"] is True
