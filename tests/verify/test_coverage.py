@@ -30,6 +30,11 @@ def test_2r_singularity_between_sparse_samples_is_found():
     assert cert.verdict == "not-certified" and cert.guarantees == []
     assert [c.name for c in cert.failed] == ["region_between_samples"]
     assert abs(cert.region["coverage"]["violation"]["q"][1]) < 0.05
+    bad, v = cert.failed[0], cert.region["coverage"]["violation"]
+    assert v["what"] == "N not positive definite"
+    assert bad.value == pytest.approx(v["margin"]) and bad.threshold == 0.0 and bad.sense == ">"
+    assert bad.finding == cert.region["coverage"]["reason"] and bad.finding.startswith("a configuration inside")
+    assert bad.detail == "every configuration between the samples passes (bisection of the box)"
 
 
 def test_ur5_wrist_singularity_between_sparse_samples_is_found(ur5):
