@@ -171,7 +171,7 @@ def _cmd_simulate(args) -> int:
     progress = _Progress(args.quiet)
     results = run_simulations(robot, gains, scenario, cfgmod.simulation_controllers(cfg, args.controller),
                               progress=progress, timing=cfgmod.controller_timing(cfg),
-                              plant=cfgmod.true_plant(cfg, robot))
+                              plant=cfgmod.true_plant(cfg, robot), error=cfgmod.plant_error(cfg))
     progress.finish()
     if args.json:
         write_json(args.json, {"format": SIMULATION_FORMAT, "toolkit_version": toolkit_version(),
@@ -185,14 +185,21 @@ def _cmd_simulate(args) -> int:
         atomic_write(args.plot, b"", writer=lambda tmp: fig.savefig(tmp, format=fmt, dpi=120))
     for r in results:
         s = r.summary()
-        state = _colour("DIVERGED", "31") if s["diverged"] else _colour("ok", "32")
+        slow = (not s["diverged"] and s.get("linear_margin_final_pose") is not None
+                and s["linear_margin_final_pose"] <= 0)
+        state = _colour("DIVERGED", "31") if s["diverged"] else (_colour("UNSTABLE", "31") if slow else
+                                                                 _colour("ok", "32"))
         line = f"{s['controller']}: {state}"
         if not args.quiet:
             line = (f"{s['controller']:>22}: {state:8} final |e| = {s['final_error']:.3e}  max |z| = "
                     f"{s['max_torque_error']:.3e}  cascade residual = {s['cascade_residual']:.2e}  "
-                    f"ideal deviation = {s['ideal_deviation']:.3e}  ({s['message']})")
+                    f"ideal deviation = {s['ideal_deviation']:.3e}  ({s['message']}"
+                    + (f"; linearized at the final pose: unstable, margin {s['linear_margin_final_pose']:.3g}"
+                       if slow else "") + ")")
         print(line)
-    return 1 if any(r.diverged for r in results) else 0
+    unstable = [r for r in results if r.diverged or (r.metrics.get("linear_margin_final_pose") is not None
+                                                       and r.metrics["linear_margin_final_pose"] <= 0)]
+    return 1 if unstable else 0
 
 
 _VERDICT_EXIT = {"certified": 0, "not-certified": 1, "samples-only": 3}

@@ -55,11 +55,15 @@ def _sp_summary(lim, f0: float) -> str:
     return f"Singular-perturbation controller: {lim.summary()} (these gains: {f0:.4g} Hz, the fastest impedance mode)."
 
 
-def run_simulations(robot, gains, scenario, controllers, P=None, progress=None, timing=None, plant=None) -> list:
+def run_simulations(robot, gains, scenario, controllers, P=None, progress=None, timing=None, plant=None,
+                    error=None) -> list:
     """Simulate each controller; each ``SimResult`` gets the claim checks in its ``metrics``.
 
-    ``timing`` (``[controller]``) and ``plant`` (the true robot of ``[plant]``) describe the robot as
-    implemented; the controllers keep ``robot`` as their model. ``progress(stage, done, total)``
+    ``timing`` (``[controller]``) and ``plant`` (the true robot of ``[plant]``, ``error`` its scales)
+    describe the robot as implemented; the controllers keep ``robot`` as their model. Each result
+    also gets the margin of the implemented loop linearized at its final pose
+    (``linear_margin_final_pose``, > 0 stable), so a slow divergence within the simulated time is
+    not reported as converging. ``progress(stage, done, total)``
     is called before each run (stage ``"simulate"``).
     """
     out = []
@@ -74,9 +78,20 @@ def run_simulations(robot, gains, scenario, controllers, P=None, progress=None, 
         out.append(dataclasses.replace(res, metrics={
             "cascade_residual": sim.cascade_residual(res, robot, gains).residual,
             "cascade_expected_to_vanish": bool(ideal and name == "decoupling"),
+            "linear_margin_final_pose": _final_pose_margin(robot, gains, name, res, timing, error),
             "lyapunov_max_increase": sim.lyapunov_decrease(res, P).max_increase,
             "passivity_max_violation": sim.passivity_balance(res, P).max_violation}))
     return out
+
+
+def _final_pose_margin(robot, gains, controller, res, timing, error):
+    """The implemented loop's linearized stability margin at the simulation's last pose (None if it blew up)."""
+    from flexcert import tuning
+
+    q = np.asarray(res.q[-1], dtype=float)
+    if not np.all(np.isfinite(q)):
+        return None
+    return tuning.loop_stability(robot, gains, controller, q, timing, error).margin
 
 
 def default_lyapunov_matrix(robot, gains, q0=None):
@@ -102,14 +117,14 @@ def _downsample(arr, k):
     return arr[idx]
 
 
-def simulation_data(robot, gains, scenario, P, progress=None, timing=None, plant=None) -> list[dict]:
+def simulation_data(robot, gains, scenario, P, progress=None, timing=None, plant=None, error=None) -> list[dict]:
     """Both controllers simulated (as implemented: ``timing``, ``plant``), with the claim checks and
     downsampled series."""
     if P is None:
         P = default_lyapunov_matrix(robot, gains, scenario.q0)
     out = []
     for res in run_simulations(robot, gains, scenario, list(sim.CONTROLLERS), P=P, progress=progress, timing=timing,
-                               plant=plant):
+                               plant=plant, error=error):
         V = sim.lyapunov_function(res, P)
         series = {"t": res.t, "x": res.x, "x_d": res.x_d, "z": res.z, "V_c": V, "supplied_energy": res.supplied_energy}
         if res.x_ideal is not None:
@@ -143,7 +158,8 @@ def report_data(cert, cfg=None, robot=None, gains=None, *, simulate: bool = True
             scenario = cfgmod.build_scenario(cfg, robot)
             P = None if cert.P is None else np.asarray(cert.P)
             d["simulation"] = simulation_data(robot, gains, scenario, P, progress=progress,
-                                              timing=cfgmod.controller_timing(cfg), plant=cfgmod.true_plant(cfg, robot))
+                                              timing=cfgmod.controller_timing(cfg), plant=cfgmod.true_plant(cfg, robot),
+                                              error=cfgmod.plant_error(cfg))
     from .output import plain_json
 
     return plain_json(d)

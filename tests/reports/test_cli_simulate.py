@@ -119,3 +119,22 @@ def test_unknown_option_exits_2(capsys):
         main(["simulate", "x.toml", "--frobnicate"])
     assert info.value.code == 2
     assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_a_slow_divergence_within_the_simulated_time_is_not_ok(tmp_path, capsys):
+    """SP at 6 Hz over 0.3 s stays within the bounds, but its linearization at the final pose is unstable."""
+    import json
+    from pathlib import Path
+
+    from flexcert.reports.cli import main
+
+    examples = Path(__file__).resolve().parents[2] / "examples"
+    cfg = tmp_path / "sp.toml"
+    cfg.write_text((examples / "single_joint_sp_limit.toml").read_text().replace("duration = 2.0", "duration = 0.3"))
+    out = tmp_path / "s.json"
+    assert main(["simulate", str(cfg), "--json", str(out)]) == 1
+    text = capsys.readouterr().out
+    assert "singular-perturbation: UNSTABLE" in text and "decoupling: ok" in text
+    runs = {r["controller"]: r for r in json.loads(out.read_text())["results"]}
+    assert runs["singular-perturbation"]["diverged"] is False
+    assert runs["singular-perturbation"]["linear_margin_final_pose"] < 0 < runs["decoupling"]["linear_margin_final_pose"]
