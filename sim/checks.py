@@ -117,30 +117,51 @@ def lyapunov_function(result: SimResult, P: np.ndarray) -> np.ndarray:
 
 @dataclass
 class LyapunovCheck:
-    """``V_c`` along a trajectory.
+    """``V_c`` along a trajectory, where ``F_ext = 0`` (Prop. 1 says nothing while a force acts).
 
     Attributes
     ----------
     max_increase : float
-        Largest rise ``V_c(t_k) − min_{j<k} V_c(t_j)``, relative to ``V_c(0)``.
+        Largest rise ``V_c(t₂) − V_c(t₁)``, t₁ < t₂ within one stretch with ``F_ext = 0``, relative to
+        the energy that V_c spends over the run (``max V_c − V_c(T)``): ≤ 0 up to integration error.
     initial, final : float
         ``V_c(0)`` and ``V_c(T)``.
+    max_increase_joules : float
+        The same rise in joules.
+    checked_fraction : float
+        Fraction of the samples with ``F_ext = 0``.
     """
 
     max_increase: float
     initial: float
     final: float
+    max_increase_joules: float = 0.0
+    checked_fraction: float = 1.0
 
     def to_dict(self):
         return asdict(self)
 
 
 def lyapunov_decrease(result: SimResult, P: np.ndarray) -> LyapunovCheck:
-    """How much ``V_c`` (28) ever rises along the trajectory (Prop. 1: it must not)."""
+    """How much ``V_c`` (28) ever rises along the trajectory where ``F_ext = 0`` (Prop. 1: it must not).
+
+    Use the certificate's P: the rise is measured on every interval inside a stretch without
+    external force, against the energy V_c spends over the run (not against V_c(0), which ½wᵀPw
+    dominates)."""
     V = lyapunov_function(result, P)
-    running_min = np.minimum.accumulate(V)
-    rise = float(np.max(V - running_min))
-    return LyapunovCheck(rise / max(V[0], 1e-300), float(V[0]), float(V[-1]))
+    free = np.all(np.asarray(result.F_ext, dtype=float) == 0.0, axis=1)
+    rise = 0.0
+    start = None
+    for k in range(V.size + 1):                    # stretches of consecutive force-free samples
+        if k < V.size and free[k]:
+            start = k if start is None else start
+            continue
+        if start is not None:
+            seg = V[start:k]
+            rise = max(rise, float(np.max(seg - np.minimum.accumulate(seg))))
+            start = None
+    spent = max(float(np.max(V) - V[-1]), 1e-300)
+    return LyapunovCheck(rise / spent, float(V[0]), float(V[-1]), rise, float(np.mean(free)))
 
 
 @dataclass

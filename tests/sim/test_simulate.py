@@ -250,3 +250,38 @@ def test_passivity_check_sees_a_violation_after_the_start():
         checks.lyapunov_function = original
     assert c.max_violation == pytest.approx(2.5) and c.interval == (pytest.approx(0.4), pytest.approx(0.5))
     assert np.max(V - V[0]) <= 0                                          # the old check (against t = 0) passed
+
+
+class _OffByOnePercent(sim.Decoupling):
+    """The decoupling law (11) with τ̈_d 1 % too large: (13) no longer holds exactly."""
+
+    name = "decoupling"
+
+    def output(self, t, m, scenario):
+        from flexcert.sim.control import compensation, decoupling_torque_control, desired_torque_jet
+
+        model, gains = self.model, self.gains
+        jet = desired_torque_jet(model, gains, scenario.trajectory, scenario.force, t, m.q, m.v, m.tau, m.tau_dot)
+        z, z_dot = m.tau - jet.tau_d, m.tau_dot - jet.tau_d_dot
+        u = decoupling_torque_control(model, gains, jet.tau_d, 1.01 * jet.tau_d_ddot, z, z_dot)
+        return sim.ControlOutput(u + compensation(model, m.q, m.v, m.tau, jet.tau_ext, qddot=jet.qddot),
+                                 jet.tau_ext, jet.F_ext, jet.qddot)
+
+
+def test_lyapunov_check_fails_when_the_desired_torque_jet_is_one_percent_off():
+    """DESIGN §8: a 1 % error in τ̈_d breaks the exact cascade, and V_c with the certificate's P rises."""
+    from flexcert import verify
+
+    robot = sim.planar_2r(task="joint")
+    Ks, Kt = torque_gains(robot, 18.0, 0.2)
+    gains = sim.GainSet([300.0, 200.0], [40.0, 25.0], Ks, Kt)
+    P = verify.certify(robot, gains).P
+    traj = sim.RestToRest([0.2, 0.9], [0.9, 0.2], duration=0.4, t0=0.05)
+    sc = sim.Scenario(traj, [0.2, 0.9], 0.6, samples=1201)
+    exact = sim.simulate(robot, sim.Decoupling(robot, gains), sc, ideal=False)
+    off = sim.simulate(robot, _OffByOnePercent(robot, gains), sc, ideal=False)
+    assert exact.success and off.success
+    good, bad = sim.lyapunov_decrease(exact, P), sim.lyapunov_decrease(off, P)
+    assert good.checked_fraction == 1.0 and bad.checked_fraction == 1.0
+    assert bad.max_increase_joules > 100 * max(good.max_increase_joules, 1e-12)
+    assert sim.cascade_residual(off, robot, gains).residual > 100 * sim.cascade_residual(exact, robot, gains).residual
