@@ -307,11 +307,22 @@ def plant_error(cfg: Config):
 
 def true_plant(cfg: Config, robot: sim.RobotModel) -> sim.RobotModel:
     """The robot the simulation integrates: the model × ``[plant]`` (the model itself without the table)."""
+    from flexcert import tuning
+
     error = plant_error(cfg)
+    sec = cfg.section("plant", required=False)
     if error is None:
         return robot
-    with _fields("plant"):
-        return error.plant(robot)
+    keys = {"motor_torque_limit": "torque_limit", "motor_viscous_friction": "viscous_friction",
+            "motor_coulomb_friction": "coulomb_friction"}
+    with _fields("plant", **{v: f"plant.{k}" for k, v in keys.items()}):
+        n = robot.n
+        for key in keys:
+            if key in sec and np.size(sec[key]) not in (1, n):
+                raise InputError(f"plant.{key}", f"expected 1 or {n} numbers, got {np.size(sec[key])}")
+        act = sim.MotorActuation(**{v: sec[k] for k, v in keys.items() if k in sec}) if any(k in sec for k in keys) \
+            else None
+        return sim.true_plant(robot, error.stiffness_scale, error.motor_inertia_scale, error.link_mass_scale, act)
 
 
 def certify_options(cfg: Config) -> dict:

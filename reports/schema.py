@@ -253,6 +253,11 @@ SCHEMA: dict = {t.name: t for t in [
         "stiffness_scale": Key("numbers", "joint stiffness K", "", "1 or n", **_POS),
         "motor_inertia_scale": Key("numbers", "motor inertia B", "", "1 or n", **_POS),
         "link_mass_scale": Key("number", "every link mass and inertia (M, C and g)", **_POS),
+        "motor_torque_limit": Key("numbers", "|τ_m| ≤ limit (simulation only)", "N m", "1 or n", **_POS),
+        "motor_viscous_friction": Key("numbers", "motor-side viscous friction (simulation only)", "N m s/rad",
+                                      "1 or n", **_NONNEG),
+        "motor_coulomb_friction": Key("numbers", "motor-side Coulomb friction, smoothed by tanh(θ̇/1e-3) "
+                                                 "(simulation only)", "N m", "1 or n", **_NONNEG),
     }),
     Table("verify", "Options of the certificate.", {
         "margin": Key("number", "relative margin of the strict LMIs", default=1e-6, **_POS),

@@ -8,6 +8,7 @@ and the certificate evaluates its kinematics. The built-in robots of
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,8 +74,10 @@ class FlexiblePlant:
 
     name = "robot"
 
-    def __init__(self, dynamics, task, stiffness, motor_inertia, *, name: str | None = None, _freeze: bool = True):
+    def __init__(self, dynamics, task, stiffness, motor_inertia, *, name: str | None = None,
+                 actuation: "MotorActuation | None" = None, _freeze: bool = True):
         self.dynamics = dynamics
+        self.actuation = actuation
         self.task_map = task
         self.n = int(dynamics.n)
         self.K = _positive_vector(stiffness, self.n, "stiffness")
@@ -209,6 +212,8 @@ class FlexiblePlant:
         q, v, th, thd = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n]
         tau = self.K * (th - q)
         qdd = self.forward_dynamics(q, v, tau + tau_ext) if qddot is None else qddot
+        if self.actuation is not None:
+            tau_m = self.actuation.applied(tau_m, thd)
         return np.concatenate([v, qdd, thd, (tau_m - tau) / self.B])
 
     def describe(self) -> dict:
@@ -219,13 +224,57 @@ class FlexiblePlant:
         return d
 
 
+@dataclass(frozen=True)
+class MotorActuation:
+    """What the motors really apply (DESIGN §7 ``[plant]``): a torque limit and friction on the motor side.
+
+    ``B θ̈ + τ = sat(τ_m) − d_v θ̇ − τ_c tanh(θ̇/ε)``, per joint.
+
+    Parameters
+    ----------
+    torque_limit : float or sequence, optional
+        ``|τ_m| ≤ limit`` (N m); None: no limit.
+    viscous_friction : float or sequence
+        d_v (N m s/rad).
+    coulomb_friction : float or sequence
+        τ_c (N m), smoothed by ``tanh(θ̇/ε)``.
+    coulomb_smoothing : float
+        ε (rad/s).
+    """
+
+    torque_limit: object = None
+    viscous_friction: object = 0.0
+    coulomb_friction: object = 0.0
+    coulomb_smoothing: float = 1e-3
+
+    def __post_init__(self):
+        for name in ("viscous_friction", "coulomb_friction"):
+            v = np.asarray(getattr(self, name), dtype=float)
+            if not np.all(np.isfinite(v)) or np.any(v < 0):
+                raise InputError(name, f"expected finite numbers >= 0, got {getattr(self, name)!r}")
+        if self.torque_limit is not None:
+            v = np.asarray(self.torque_limit, dtype=float)
+            if not np.all(np.isfinite(v)) or np.any(v <= 0):
+                raise InputError("torque_limit", f"expected finite numbers > 0, got {self.torque_limit!r}")
+        if not (math.isfinite(self.coulomb_smoothing) and self.coulomb_smoothing > 0):
+            raise InputError("coulomb_smoothing", f"expected a finite number > 0, got {self.coulomb_smoothing!r}")
+
+    def applied(self, tau_m: np.ndarray, theta_dot: np.ndarray) -> np.ndarray:
+        """The motor torque that acts: saturated command minus friction."""
+        tau = tau_m if self.torque_limit is None else np.clip(tau_m, -np.asarray(self.torque_limit, float),
+                                                              np.asarray(self.torque_limit, float))
+        return (tau - np.asarray(self.viscous_friction, float) * theta_dot
+                - np.asarray(self.coulomb_friction, float) * np.tanh(theta_dot / self.coulomb_smoothing))
+
+
 #: the name the rest of flexcert (and its users) know the plant by
 RobotModel = FlexiblePlant
 
 
 def true_plant(model: "FlexiblePlant", stiffness_scale=1.0, motor_inertia_scale=1.0,
-               link_mass_scale: float = 1.0) -> "FlexiblePlant":
-    """The robot as it is: the model × the ``[plant]`` scales (DESIGN §7). The controller keeps the model."""
+               link_mass_scale: float = 1.0, actuation: MotorActuation | None = None) -> "FlexiblePlant":
+    """The robot as it is: the model × the ``[plant]`` scales, with the motors' ``actuation`` (limit,
+    friction) (DESIGN §7). The controller keeps the model."""
     from .dynamics import ScaledDynamics
 
     for name, v in (("stiffness_scale", stiffness_scale), ("motor_inertia_scale", motor_inertia_scale)):
@@ -238,4 +287,5 @@ def true_plant(model: "FlexiblePlant", stiffness_scale=1.0, motor_inertia_scale=
         if not np.all(np.isfinite(v)) or np.any(v <= 0):
             raise InputError(name, "expected positive finite scale factors")
     dyn = model.dynamics if link_mass_scale == 1.0 else ScaledDynamics(model.dynamics, link_mass_scale)
-    return FlexiblePlant(dyn, model.task_map, model.K * ks, model.B * bs, name=f"{model.name} (true plant)")
+    return FlexiblePlant(dyn, model.task_map, model.K * ks, model.B * bs, name=f"{model.name} (true plant)",
+                         actuation=actuation)

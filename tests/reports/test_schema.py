@@ -210,3 +210,18 @@ def test_controller_and_plant_tables_reach_certify_and_simulate(tmp_path, capsys
     assert main(["simulate", str(cfg), "--quiet", "--json", str(sim_json), "--controller", "decoupling"]) == 0
     res = json.loads(sim_json.read_text())["results"][0]
     assert res["cascade_expected_to_vanish"] is False and res["success"] is True
+
+
+def test_plant_actuation_keys_reach_the_simulation(tmp_path):
+    import json
+
+    from flexcert.reports.cli import main
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(SINGLE + "\n[plant]\nmotor_torque_limit = 60.0\nmotor_viscous_friction = 0.2\n")
+    out = tmp_path / "s.json"
+    assert main(["simulate", str(cfg), "--quiet", "--json", str(out), "--controller", "decoupling"]) == 0
+    res = json.loads(out.read_text())["results"][0]
+    assert res["cascade_expected_to_vanish"] is False and res["cascade_residual"] > 1e-4   # (13) no longer exact
+    cfg.write_text(SINGLE + "\n[plant]\nmotor_torque_limit = [60.0, 50.0]\n")
+    assert main(["simulate", str(cfg), "--quiet"]) == 2          # one joint, two limits
