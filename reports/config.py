@@ -238,7 +238,8 @@ def _force(simsec: dict, m: int):
             return sim.SmoothRandomForce(m, float(force["amplitude"]), float(force.get("max_frequency_hz", 2.0)),
                                          int(force.get("seed", 0)))
         return sim.PassiveWall(vector(force, "normal", f + ".normal", m), float(force["offset"]),
-                               float(force["stiffness"]), float(force.get("damping", 0.0)))
+                               float(force["stiffness"]), float(force.get("damping", 0.0)),
+                               float(force.get("onset", 1e-4)))
 
 
 def build_scenario(cfg: Config, robot: sim.RobotModel) -> sim.Scenario:

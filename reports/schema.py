@@ -115,6 +115,8 @@ _FORCE = Table(
             "stiffness": Key("number", "contact stiffness k (Hunt–Crossley)", "N/m", required=True, **_POS),
             "damping": Key("number", "Hunt–Crossley damping λ per unit penetration", "N s/m²", default=0.0,
                            **_NONNEG),
+            "onset": Key("number", "penetration over which the force is blended in (C¹ onset; 0: C⁰)", "m",
+                         default=1e-4, **_NONNEG),
         },
     })
 

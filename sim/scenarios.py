@@ -174,10 +174,13 @@ class PassiveWall:
     """A task-space wall that pushes back only when penetrated.
 
     With unit normal ``n`` and the wall at ``n·x = offset``, the penetration is
-    ``δ = offset − n·x``. The force on the robot is the Hunt–Crossley law
-    ``F = n · max(0, δ (k + λ δ̇))`` for ``δ > 0`` and zero otherwise: continuous
-    in the state, and passive with storage ``½ k δ²`` (the power the robot puts
-    into the wall, ``−ẋ·F``, is at least ``d/dt ½kδ²``).
+    ``δ = offset − n·x``. The force on the robot is the Hunt–Crossley law on a
+    smoothed penetration ``s(δ)``: ``F = n · max(0, s(δ) (k + λ δ̇))``, with
+    ``s = δ²/(2δ₀)`` for ``0 < δ < δ₀`` and ``δ − δ₀/2`` beyond, zero for ``δ ≤ 0``.
+    The onset is C¹ in the state (``s(0) = s'(0) = 0``), so the difference stencils of
+    τ̇_d, τ̈_d see a smooth force; with ``onset = 0`` it is the plain ``δ(k + λδ̇)``
+    (C⁰). Passive with storage ``E(δ) = ∫₀^δ k s``: the power the robot puts into the
+    wall, ``−ẋ·F = δ̇ s (k + λδ̇)``, is at least ``dE/dt = k s δ̇``.
 
     Parameters
     ----------
@@ -189,12 +192,14 @@ class PassiveWall:
         k, N/m.
     damping : float
         λ, N s/m² (Hunt–Crossley damping per unit penetration).
+    onset : float
+        δ₀, m: the penetration over which the contact force is blended in (C¹ onset).
     """
 
     present = True
     rate = 0.0
 
-    def __init__(self, normal, offset: float, stiffness: float, damping: float = 0.0):
+    def __init__(self, normal, offset: float, stiffness: float, damping: float = 0.0, onset: float = 1e-4):
         nrm = np.asarray(normal, dtype=float).reshape(-1)
         if not np.linalg.norm(nrm) > 0:
             raise InputError("normal", "expected a non-zero vector")
@@ -202,8 +207,14 @@ class PassiveWall:
             raise InputError("stiffness", "expected a positive number")
         if not damping >= 0:
             raise InputError("damping", "expected a number >= 0")
+        if not onset >= 0:
+            raise InputError("onset", "expected a number >= 0")
         self.normal = nrm / np.linalg.norm(nrm)
-        self.offset, self.k, self.lam = float(offset), float(stiffness), float(damping)
+        self.offset, self.k, self.lam, self.onset = float(offset), float(stiffness), float(damping), float(onset)
+
+    def _smoothed(self, delta: float) -> float:
+        d0 = self.onset
+        return delta ** 2 / (2 * d0) if delta < d0 else delta - 0.5 * d0
 
     def penetration(self, x):
         return self.offset - float(self.normal @ x)
@@ -213,12 +224,17 @@ class PassiveWall:
         if delta <= 0:
             return np.zeros_like(x, dtype=float)
         ddelta = -float(self.normal @ xdot)
-        return self.normal * max(0.0, delta * (self.k + self.lam * ddelta))
+        return self.normal * max(0.0, self._smoothed(delta) * (self.k + self.lam * ddelta))
 
     def energy(self, x):
-        """Energy stored in the wall, ``½ k δ²`` for ``δ > 0``."""
-        delta = self.penetration(x)
-        return 0.5 * self.k * delta ** 2 if delta > 0 else 0.0
+        """Energy stored in the wall, ``E(δ) = ∫₀^δ k s``: ``kδ³/(6δ₀)`` below δ₀, then
+        ``k((δ − δ₀/2)²/2 + δ₀²/24)`` (``½kδ²`` for ``onset = 0``)."""
+        delta, d0 = self.penetration(x), self.onset
+        if delta <= 0:
+            return 0.0
+        if delta < d0:
+            return self.k * delta ** 3 / (6 * d0)
+        return self.k * (0.5 * (delta - 0.5 * d0) ** 2 + d0 ** 2 / 24)
 
 
 @dataclass

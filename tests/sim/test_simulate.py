@@ -285,3 +285,32 @@ def test_lyapunov_check_fails_when_the_desired_torque_jet_is_one_percent_off():
     assert good.checked_fraction == 1.0 and bad.checked_fraction == 1.0
     assert bad.max_increase_joules > 100 * max(good.max_increase_joules, 1e-12)
     assert sim.cascade_residual(off, robot, gains).residual > 100 * sim.cascade_residual(exact, robot, gains).residual
+
+
+def test_wall_force_and_energy_have_a_smooth_onset():
+    wall = sim.PassiveWall([1.0], offset=0.0, stiffness=1000.0, damping=0.0, onset=1e-3)
+    deltas = np.linspace(-2e-3, 3e-3, 5001)
+    F = np.array([wall.force(0.0, np.array([-d]), np.zeros(1))[0] for d in deltas])
+    E = np.array([wall.energy(np.array([-d])) for d in deltas])
+    dF = np.gradient(F, deltas)
+    assert np.max(np.abs(np.diff(dF))) < 1.0 * (deltas[1] - deltas[0]) * 1000.0 / 1e-3 * 3   # no jump in dF/dδ
+    np.testing.assert_allclose(np.gradient(E, deltas)[1:-1], F[1:-1], atol=1e-3)               # dE/dδ = k s(δ)
+    assert wall.force(0.0, np.array([-5e-3]), np.zeros(1))[0] == pytest.approx(1000.0 * (5e-3 - 0.5e-3))
+
+
+@pytest.mark.heavy
+def test_the_decoupling_cascade_holds_through_a_smooth_contact():
+    """DESIGN §8: with the C¹ onset the cascade residual stays below 1e-6 through contact (2.8e-6 with C⁰)."""
+    robot = sim.planar_2r(task="cartesian")
+    Ks, Kt = torque_gains(robot, 18.0, 0.2)
+    gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], Ks, Kt)
+    q0 = np.array([0.2, 1.4])
+    x0 = robot.task_position(q0)
+    residual = {}
+    for onset in (0.0, 1e-4):
+        wall = sim.PassiveWall([-1.0, 0.0], offset=-(x0[0] + 0.02), stiffness=5000.0, damping=200.0, onset=onset)
+        sc = sim.Scenario(sim.ConstantTarget(x0 + [0.06, 0.0]), q0, 1.0, force=wall, samples=1001)
+        res = sim.simulate(robot, gains, "decoupling", sc, ideal=False)
+        assert res.success and max(wall.penetration(x) for x in res.x) > 1e-2
+        residual[onset] = sim.cascade_residual(res, robot, gains).residual
+    assert residual[1e-4] < 1e-6 < residual[0.0]
