@@ -58,9 +58,13 @@ def test_passing_at_samples_is_not_a_certificate():
     cert = verify.certify(robot, gains, region)
     assert cert.verdict == "not-certified" and not cert.certified and cert.guarantees == []
     assert [c.name for c in cert.failed] == ["region_coverage"]
+    cond = cert.failed[0]
+    assert cond.finding == cert.region["coverage"]["reason"] and cond.finding.startswith("configuration-dependent D_d")
+    assert cond.detail == "every point of the box covered by the Lipschitz bounds" and cond.in_verdict
     evidence = verify.certify(robot, gains, region, accept_samples=True)
     assert evidence.verdict == "samples-only" and not evidence.certified
     assert len(evidence.guarantees) == 1 and evidence.guarantees[0].startswith("Evidence only")
+    assert not {c.name: c for c in evidence.conditions}["region_coverage"].in_verdict
     assert not any("UGAS" in g for g in evidence.guarantees)
 
 
