@@ -165,11 +165,24 @@ def _energy(d):
     return fig
 
 
+def _maps(d):
+    if not d.get("stability_maps"):
+        return None
+    from .plots import stability_map_figure
+
+    fig = stability_map_figure(d["stability_maps"])
+    for ax in fig.axes:
+        ax.axvline(d["stability_maps"]["gains_bandwidth_hz"], color="k", linestyle=":", linewidth=1)
+    return fig
+
+
 _FIGURES = [("region", _region_caption, _region),
             ("poles", "Pole map: torque loop and linearized closed loops", _poles),
             ("sp_limit", "Singular-perturbation stability limit (max real part of the closed-loop poles)", _sp_limit),
             ("simulation", "Simulation: x against x_ideal and the torque error z (the paper's Figs. 2-4)", _sim_series),
-            ("energy", "Simulation: V_c over time and the passivity energy balance", _energy)]
+            ("energy", "Simulation: V_c over time and the passivity energy balance", _energy),
+            ("maps", "The loop as implemented, linearized at the nominal pose: stable regions of both controllers over "
+                     "impedance bandwidth × control rate and × stiffness error (dotted: these gains)", _maps)]
 
 
 def report_figures(d: dict) -> list[dict]:

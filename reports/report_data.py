@@ -94,6 +94,22 @@ def _final_pose_margin(robot, gains, controller, res, timing, error):
     return tuning.loop_stability(robot, gains, controller, q, timing, error).margin
 
 
+def implemented_maps(robot, gains, q_nom, cfg) -> dict:
+    """Stability maps of both controllers around these gains (bandwidth × rate, bandwidth × stiffness error),
+    at the nominal pose, for the report (DESIGN §7)."""
+    from flexcert import tuning
+
+    from . import config as cfgmod
+
+    make, b0 = tuning.scaled_impedance(robot, gains, q_nom)
+    timing = cfgmod.controller_timing(cfg)
+    maps = tuning.stability_maps(robot, make, q_nom, b0 * np.geomspace(0.1, 40.0, 28), np.geomspace(100.0, 10000.0, 17),
+                                 np.linspace(0.5, 1.5, 17), timing,
+                                 delay_samples=timing.delay_samples if not timing.continuous else 1)
+    maps["gains_bandwidth_hz"] = b0
+    return maps
+
+
 def default_lyapunov_matrix(robot, gains, q0=None):
     """P of (28) for the simulation checks: the Lyapunov solution for ``Q = q I``.
 
@@ -152,6 +168,8 @@ def report_data(cert, cfg=None, robot=None, gains=None, *, simulate: bool = True
     if robot is not None and gains is not None:
         q_nom = nominal_pose(cfg, robot)
         d["sp_scan"] = sp_scan(robot, gains, q_nom)
+        if cfg is not None and ("controller" in cfg.data or "plant" in cfg.data):
+            d["stability_maps"] = implemented_maps(robot, gains, q_nom, cfg)
         if simulate and cfg is not None and "simulation" in cfg.data:
             from . import config as cfgmod
 

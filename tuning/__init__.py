@@ -2,7 +2,8 @@
 
 from .torque import TuningWarning, torque_loop_gains, sampled_torque_loop_radius
 from .impedance import double_diagonalization, impedance_from_bandwidth, damping_for_stiffness, inertia_at
-from .linearization import gravity_jacobian, linearized_closed_loop, SPLimit, sp_stability_limit, sp_scan, max_real_part
+from .linearization import (gravity_jacobian, linearized_closed_loop, SPLimit, sp_stability_limit, sp_scan,
+                            max_real_part, scaled_impedance)
 from .spec import tune, achieved_modes, ConfigurationDependentDamping
 from .implementation import (PlantError, LoopStability, controller_feedback, implemented_loop, loop_stability,
                              stable_bands, bandwidth_limit, tolerated_plant_error, PLANT_SCALES,
@@ -11,7 +12,7 @@ from .implementation import (PlantError, LoopStability, controller_feedback, imp
 __all__ = [
     "TuningWarning", "torque_loop_gains", "sampled_torque_loop_radius",
     "double_diagonalization", "impedance_from_bandwidth", "damping_for_stiffness", "inertia_at",
-    "gravity_jacobian", "linearized_closed_loop", "SPLimit", "sp_stability_limit", "sp_scan", "max_real_part",
+    "gravity_jacobian", "linearized_closed_loop", "SPLimit", "sp_stability_limit", "sp_scan", "max_real_part", "scaled_impedance",
     "tune", "achieved_modes", "ConfigurationDependentDamping",
     "PlantError", "LoopStability", "controller_feedback", "implemented_loop", "loop_stability", "stable_bands",
     "bandwidth_limit", "tolerated_plant_error", "PLANT_SCALES", "stability_maps",

@@ -135,6 +135,21 @@ def sp_stability_limit(robot: RobotModel, make_gains, bandwidth_hz, q_eq, scales
     return out
 
 
+def scaled_impedance(robot: RobotModel, gains: GainSet, q_eq):
+    """``(make, b0)``: ``make(b)`` is the gain set with its impedance moved to bandwidth b (``K_d s²``,
+    ``D_d s``, ``s = b/b0``; the damping ratios kept), b0 the fastest mode of ``(K_d, H(q_eq))`` in Hz."""
+    from .impedance import inertia_at
+
+    lam = np.linalg.eigvals(np.linalg.solve(inertia_at(robot, np.asarray(q_eq, dtype=float)), gains.Kd)).real
+    b0 = float(np.sqrt(max(lam.max(), 1e-12)) / (2 * np.pi))
+
+    def make(b):
+        s = float(np.atleast_1d(b)[0]) / b0
+        return GainSet(gains.Kd * s * s, gains.Dd * s, gains.Ks, gains.Kt)
+
+    return make, b0
+
+
 def sp_scan(robot: RobotModel, gains: GainSet, q_eq, bandwidth_hz=None, scales=None) -> SPLimit:
     """The SP limit of a gain set: the impedance scaled with its damping ratios kept (``K_d s²``, ``D_d s``).
 

@@ -76,3 +76,20 @@ def test_region_caption_names_only_the_panels_drawn():
     region = next(f for f in figures.report_figures({**base, "matrices": {"A": [[0.0, 1.0], [-1.0, -1.0]]}})
                   if f["key"] == "region")
     assert region["panels"] == 2 and region["caption"].endswith("and the N margin over the sampled configurations")
+
+
+def test_the_report_shows_the_stability_maps_when_the_implementation_is_described(tmp_path):
+    from pathlib import Path
+
+    from flexcert.reports.cli import main
+
+    examples = Path(__file__).resolve().parents[2] / "examples"
+    cfg = tmp_path / "c.toml"
+    base = (examples / "single_joint.toml").read_text()
+    cfg.write_text(base + "\n[controller]\nrate_hz = 1000.0\ndelay_samples = 1\n")
+    html = tmp_path / "r.html"
+    assert main(["certify", str(cfg), "--html", str(html), "--quiet"]) == 0
+    assert 'id="fig-maps"' in html.read_text() and "stable regions of both controllers" in html.read_text()
+    cfg.write_text(base)
+    assert main(["certify", str(cfg), "--html", str(html), "--quiet"]) == 0
+    assert 'id="fig-maps"' not in html.read_text()            # the continuous perfect model: no maps
