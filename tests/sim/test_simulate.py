@@ -123,15 +123,20 @@ def test_passivity_with_random_external_force(seed):
     assert check.dissipated > 0
 
 
-def test_passivity_in_contact_with_a_passive_wall():
+def _push_into_a_wall(onset=1e-4):
+    """The planar 2R pushing 4 cm into a wall 2 cm in front of it (decoupling controller)."""
     robot = sim.planar_2r(task="cartesian")
     Ks, Kt = torque_gains(robot, 18.0, 0.2)
     gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], Ks, Kt)
     q0 = np.array([0.2, 1.4])
     x0 = robot.task_position(q0)
-    wall = sim.PassiveWall([-1.0, 0.0], offset=-(x0[0] + 0.02), stiffness=5000.0, damping=200.0)  # wall at x = x0 + 2 cm
+    wall = sim.PassiveWall([-1.0, 0.0], offset=-(x0[0] + 0.02), stiffness=5000.0, damping=200.0, onset=onset)
     sc = sim.Scenario(sim.ConstantTarget(x0 + [0.06, 0.0]), q0, 1.0, force=wall, samples=1001)
-    res = sim.simulate(robot, gains, "decoupling", sc, ideal=False)
+    return robot, gains, wall, sim.simulate(robot, gains, "decoupling", sc, ideal=False)
+
+
+def test_passivity_in_contact_with_a_passive_wall():
+    robot, gains, wall, res = _push_into_a_wall()
     assert res.success
     assert np.max([wall.penetration(x) for x in res.x]) > 1e-3        # it did touch the wall
     # P with N ≻ 0 along the whole trajectory: Q = q I with 2 JᵀDJ ≻ q⁻¹ I
@@ -301,16 +306,9 @@ def test_wall_force_and_energy_have_a_smooth_onset():
 @pytest.mark.heavy
 def test_the_decoupling_cascade_holds_through_a_smooth_contact():
     """DESIGN §8: with the C¹ onset the cascade residual stays below 1e-6 through contact (2.8e-6 with C⁰)."""
-    robot = sim.planar_2r(task="cartesian")
-    Ks, Kt = torque_gains(robot, 18.0, 0.2)
-    gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], Ks, Kt)
-    q0 = np.array([0.2, 1.4])
-    x0 = robot.task_position(q0)
     residual = {}
     for onset in (0.0, 1e-4):
-        wall = sim.PassiveWall([-1.0, 0.0], offset=-(x0[0] + 0.02), stiffness=5000.0, damping=200.0, onset=onset)
-        sc = sim.Scenario(sim.ConstantTarget(x0 + [0.06, 0.0]), q0, 1.0, force=wall, samples=1001)
-        res = sim.simulate(robot, gains, "decoupling", sc, ideal=False)
+        robot, gains, wall, res = _push_into_a_wall(onset)
         assert res.success and max(wall.penetration(x) for x in res.x) > 1e-2
         residual[onset] = sim.cascade_residual(res, robot, gains).residual
     assert residual[1e-4] < 1e-6 < residual[0.0]
