@@ -323,7 +323,14 @@ def true_plant(cfg: Config, robot: sim.RobotModel) -> sim.RobotModel:
                 raise InputError(f"plant.{key}", f"expected 1 or {n} numbers, got {np.size(sec[key])}")
         act = sim.MotorActuation(**{v: sec[k] for k, v in keys.items() if k in sec}) if any(k in sec for k in keys) \
             else None
-        return sim.true_plant(robot, error.stiffness_scale, error.motor_inertia_scale, error.link_mass_scale, act)
+    sensing = {"torque_noise": "noise", "torque_rate_noise": "noise_rate", "torque_resolution": "resolution",
+               "noise_seed": "seed"}
+    with _fields("plant", **{v: f"plant.{k}" for k, v in sensing.items()}):
+        sensor = sim.TorqueSensor(**{v: sec[k] for k, v in sensing.items() if k in sec}) \
+            if any(k in sec for k in sensing if k != "noise_seed") else None
+    with _fields("plant", **{v: f"plant.{k}" for k, v in keys.items()}):
+        return sim.true_plant(robot, error.stiffness_scale, error.motor_inertia_scale, error.link_mass_scale, act,
+                              sensor)
 
 
 def certify_options(cfg: Config) -> dict:

@@ -260,6 +260,11 @@ SCHEMA: dict = {t.name: t for t in [
                                       "1 or n", **_NONNEG),
         "motor_coulomb_friction": Key("numbers", "motor-side Coulomb friction, smoothed by tanh(θ̇/1e-3) "
                                                  "(simulation only)", "N m", "1 or n", **_NONNEG),
+        "torque_noise": Key("number", "torque-sensor noise, standard deviation (sampled simulation only)", "N m",
+                            **_NONNEG),
+        "torque_rate_noise": Key("number", "noise on the measured τ̇, standard deviation", "N m/s", **_NONNEG),
+        "torque_resolution": Key("number", "torque-sensor quantization step (0: none)", "N m", **_NONNEG),
+        "noise_seed": Key("integer", "seed of the sensor noise", default=0),
     }),
     Table("verify", "Options of the certificate.", {
         "margin": Key("number", "relative margin of the strict LMIs", default=1e-6, **_POS),

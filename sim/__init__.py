@@ -6,7 +6,7 @@ from .chain import SerialChain, CellJacobian
 from .dynamics import (Dynamics, FrameKinematics, SingleJointDynamics, PlanarChainDynamics, PinocchioDynamics,
                        ScaledDynamics)
 from .task import Task, JointTask, PositionTask, PlanarPoseTask, ZyxPoseTask, solve_jacobian
-from .plant import FlexiblePlant, RobotModel, DynamicsTerms, true_plant, MotorActuation
+from .plant import FlexiblePlant, RobotModel, DynamicsTerms, true_plant, MotorActuation, TorqueSensor
 from .robots import (SingleJoint, PlanarChain, UrdfRobot, planar_2r, planar_3r,
                      builtin_urdf, load_urdf, UrdfModel, euler_zyx_rate_matrix)
 from .gains import GainSet, as_matrix
@@ -29,7 +29,7 @@ __all__ = [
     "FlexcertError", "InputError", "SolverError", "renamed_fields",
     "Dynamics", "FrameKinematics", "SingleJointDynamics", "PlanarChainDynamics", "PinocchioDynamics", "ScaledDynamics",
     "Task", "JointTask", "PositionTask", "PlanarPoseTask", "ZyxPoseTask", "solve_jacobian",
-    "FlexiblePlant", "RobotModel", "DynamicsTerms", "true_plant", "MotorActuation", "SingleJoint", "PlanarChain", "UrdfRobot", "planar_2r", "planar_3r",
+    "FlexiblePlant", "RobotModel", "DynamicsTerms", "true_plant", "MotorActuation", "TorqueSensor", "SingleJoint", "PlanarChain", "UrdfRobot", "planar_2r", "planar_3r",
     "builtin_urdf", "load_urdf", "UrdfModel", "euler_zyx_rate_matrix",
     "GainSet", "as_matrix",
     "ConstantTarget", "RestToRest", "Sinusoid", "NoForce", "ConstantForce", "SmoothRandomForce", "PassiveWall",

@@ -75,9 +75,11 @@ class FlexiblePlant:
     name = "robot"
 
     def __init__(self, dynamics, task, stiffness, motor_inertia, *, name: str | None = None,
-                 actuation: "MotorActuation | None" = None, _freeze: bool = True):
+                 actuation: "MotorActuation | None" = None, sensor: "TorqueSensor | None" = None,
+                 _freeze: bool = True):
         self.dynamics = dynamics
         self.actuation = actuation
+        self.sensor = sensor
         self.task_map = task
         self.n = int(dynamics.n)
         self.K = _positive_vector(stiffness, self.n, "stiffness")
@@ -267,12 +269,44 @@ class MotorActuation:
                 - np.asarray(self.coulomb_friction, float) * np.tanh(theta_dot / self.coulomb_smoothing))
 
 
+@dataclass(frozen=True)
+class TorqueSensor:
+    """The joint torque sensors as the sampled controller reads them (DESIGN §7 ``[plant]``): Gaussian noise
+    of standard deviation ``noise`` (N m) on τ, ``noise_rate`` (N m/s) on τ̇, then quantization to
+    ``resolution`` (N m; 0: none). ``seed`` makes a run reproducible. Sampled-data simulation only."""
+
+    noise: float = 0.0
+    noise_rate: float = 0.0
+    resolution: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self):
+        for name in ("noise", "noise_rate", "resolution"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise InputError(name, f"expected a finite number >= 0, got {v!r}")
+
+    def reader(self):
+        """A function ``(tau, tau_dot) -> (tau_read, tau_dot_read)`` drawing from its own seeded generator."""
+        rng = np.random.default_rng(self.seed)
+
+        def read(tau, tau_dot):
+            t = tau + self.noise * rng.standard_normal(np.shape(tau))
+            td = tau_dot + self.noise_rate * rng.standard_normal(np.shape(tau_dot))
+            if self.resolution > 0:
+                t = self.resolution * np.round(t / self.resolution)
+            return t, td
+
+        return read
+
+
 #: the name the rest of flexcert (and its users) know the plant by
 RobotModel = FlexiblePlant
 
 
 def true_plant(model: "FlexiblePlant", stiffness_scale=1.0, motor_inertia_scale=1.0,
-               link_mass_scale: float = 1.0, actuation: MotorActuation | None = None) -> "FlexiblePlant":
+               link_mass_scale: float = 1.0, actuation: MotorActuation | None = None,
+               sensor: TorqueSensor | None = None) -> "FlexiblePlant":
     """The robot as it is: the model × the ``[plant]`` scales, with the motors' ``actuation`` (limit,
     friction) (DESIGN §7). The controller keeps the model."""
     from .dynamics import ScaledDynamics
@@ -288,4 +322,4 @@ def true_plant(model: "FlexiblePlant", stiffness_scale=1.0, motor_inertia_scale=
             raise InputError(name, "expected positive finite scale factors")
     dyn = model.dynamics if link_mass_scale == 1.0 else ScaledDynamics(model.dynamics, link_mass_scale)
     return FlexiblePlant(dyn, model.task_map, model.K * ks, model.B * bs, name=f"{model.name} (true plant)",
-                         actuation=actuation)
+                         actuation=actuation, sensor=sensor)

@@ -164,6 +164,9 @@ def _check_inputs(robot, controller, scenario):
     if controller.model.n != robot.n or controller.model.task_dim != robot.task_dim:
         raise InputError("controller", f"its model has {controller.model.n} joints and {controller.model.task_dim} task "
                                        f"coordinates, the plant {robot.n} and {robot.task_dim}")
+    if getattr(robot, "sensor", None) is not None and controller.timing.continuous:
+        raise InputError("plant.sensor", "torque-sensor noise and quantization need a sampled controller "
+                                         "(controller.rate_hz)")
     xd = scenario.trajectory.jet(0.0)
     if xd.shape[1] != robot.task_dim:
         raise InputError("scenario.trajectory", f"expected {robot.task_dim} task coordinates, got {xd.shape[1]}")
@@ -302,8 +305,8 @@ class _SampledSolution:
 
 
 def _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol) -> _SampledSolution:
-    """Sampled-data control (DESIGN §7): at each ``t_k = kT`` the controller reads the exact plant state
-    and computes τ_m with its model; the command is held (zero-order hold) over ``[t_k, t_{k+1})``, or
+    """Sampled-data control (DESIGN §7): at each ``t_k = kT`` the controller reads the plant state (the
+    torques through the plant's :class:`~flexcert.sim.plant.TorqueSensor`, if any) and computes τ_m with its model; the command is held (zero-order hold) over ``[t_k, t_{k+1})``, or
     with one sample of delay over ``[t_{k+1}, t_{k+2})`` (the first interval holds the first command).
     The plant is integrated between samples (DOP853), the external force evaluated continuously."""
     n, K = plant.n, plant.K
@@ -312,10 +315,12 @@ def _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol
     steps = int(np.ceil(scenario.duration / T - 1e-9))
     y, held, nfev = y0.copy(), None, 0
     ts, ys = [], []
+    read = plant.sensor.reader() if getattr(plant, "sensor", None) is not None else (lambda a, b: (a, b))
     for k in range(steps):
         t0, t1 = k * T, min((k + 1) * T, scenario.duration)
         q, v, th, thd = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n]
-        tau_m = controller.output(t0, Measurement(q, v, K * (th - q), K * (thd - v)), scenario).tau_m
+        tau_read, tau_dot_read = read(K * (th - q), K * (thd - v))
+        tau_m = controller.output(t0, Measurement(q, v, tau_read, tau_dot_read), scenario).tau_m
         applied = tau_m if (controller.timing.delay_samples == 0 or held is None) else held
         held = tau_m
         if diverging(t0, y) <= 0:

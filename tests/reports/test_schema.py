@@ -225,3 +225,14 @@ def test_plant_actuation_keys_reach_the_simulation(tmp_path):
     assert res["cascade_expected_to_vanish"] is False and res["cascade_residual"] > 1e-4   # (13) no longer exact
     cfg.write_text(SINGLE + "\n[plant]\nmotor_torque_limit = [60.0, 50.0]\n")
     assert main(["simulate", str(cfg), "--quiet"]) == 2          # one joint, two limits
+
+
+def test_torque_sensor_keys_need_a_sampled_controller(tmp_path, capsys):
+    from flexcert.reports.cli import main
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(SINGLE + "\n[plant]\ntorque_noise = 0.2\n")
+    assert main(["simulate", str(cfg), "--quiet", "--controller", "decoupling"]) == 2
+    assert "plant.sensor: torque-sensor noise and quantization need a sampled controller" in capsys.readouterr().err
+    cfg.write_text(SINGLE + "\n[controller]\nrate_hz = 1000.0\n\n[plant]\ntorque_noise = 0.2\ntorque_resolution = 0.05\n")
+    assert main(["simulate", str(cfg), "--quiet", "--controller", "decoupling"]) == 0
