@@ -303,7 +303,7 @@ def plant_error(cfg: Config):
         return None
     with _fields("plant"):
         return tuning.PlantError(sec.get("stiffness_scale", 1.0), sec.get("motor_inertia_scale", 1.0),
-                                 sec.get("link_mass_scale", 1.0))
+                                 sec.get("link_mass_scale", 1.0), float(sec.get("payload_mass", 0.0)))
 
 
 def true_plant(cfg: Config, robot: sim.RobotModel) -> sim.RobotModel:
@@ -330,7 +330,7 @@ def true_plant(cfg: Config, robot: sim.RobotModel) -> sim.RobotModel:
             if any(k in sec for k in sensing if k != "noise_seed") else None
     with _fields("plant", **{v: f"plant.{k}" for k, v in keys.items()}):
         return sim.true_plant(robot, error.stiffness_scale, error.motor_inertia_scale, error.link_mass_scale, act,
-                              sensor)
+                              sensor, error.payload_mass)
 
 
 def certify_options(cfg: Config) -> dict:

@@ -255,6 +255,7 @@ SCHEMA: dict = {t.name: t for t in [
         "stiffness_scale": Key("numbers", "joint stiffness K", "", "1 or n", **_POS),
         "motor_inertia_scale": Key("numbers", "motor inertia B", "", "1 or n", **_POS),
         "link_mass_scale": Key("number", "every link mass and inertia (M, C and g)", **_POS),
+        "payload_mass": Key("number", "a point mass at the task frame (planar and URDF models)", "kg", **_NONNEG),
         "motor_torque_limit": Key("numbers", "|τ_m| ≤ limit (simulation only)", "N m", "1 or n", **_POS),
         "motor_viscous_friction": Key("numbers", "motor-side viscous friction (simulation only)", "N m s/rad",
                                       "1 or n", **_NONNEG),

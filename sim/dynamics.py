@@ -133,6 +133,10 @@ class SingleJointDynamics:
     def serial_chain(self):
         return None
 
+    def with_payload(self, mass: float):
+        """Not defined: the single joint has no task frame to carry a payload (give its inertia and moment)."""
+        return None
+
     def torque_jet(self, gains, trajectory, force, t, q, v, tau, tau_dot):
         return None
 
@@ -215,6 +219,12 @@ class PlanarChainDynamics:
     def gravity_jacobian(self, q):
         h = 1e-6
         return np.column_stack([(self.gravity(q + h * e) - self.gravity(q - h * e)) / (2 * h) for e in np.eye(self.n)])
+
+    def with_payload(self, mass: float) -> "PlanarChainDynamics":
+        """The same chain with a point mass ``mass`` added at the end of the last link (the task frame)."""
+        masses = self.masses.copy()
+        masses[-1] += float(mass)
+        return PlanarChainDynamics(self.lengths, masses, self.g0)
 
     def serial_chain(self):
         """All axes along z; joint k's origin is ``Σ_{j<k} l_j`` along the chain, so ``ρ_k = Σ_{j≥k} l_j``."""
@@ -312,6 +322,18 @@ class PinocchioDynamics:
     def gravity_jacobian(self, q):
         return np.array(self._pin.computeGeneralizedGravityDerivatives(self.model, self.data, np.asarray(q, float)))
 
+    def with_payload(self, mass: float) -> "PinocchioDynamics | None":
+        """The same model with a point mass ``mass`` at the task frame's origin, added to the inertia of the
+        frame's parent joint (None without a task frame)."""
+        pin = self._pin
+        if self.frame is None:
+            return None
+        model = self.model.copy()
+        frame = model.frames[self.frame]
+        point = pin.Inertia(float(mass), frame.placement.translation.copy(), np.zeros((3, 3)))
+        model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + point
+        return PinocchioDynamics(model, self.frame, f"{self.name}+{float(mass):g} kg")
+
     def serial_chain(self):
         """Revolute joints in one serial chain ending at the task frame: ``ρ_k`` is the sum of the norms of
         the fixed placements from joint k to the frame (each joint's origin lies on its axis)."""
@@ -376,6 +398,10 @@ class ScaledDynamics:
 
     def serial_chain(self):
         return self.base.serial_chain()
+
+    def with_payload(self, mass: float):
+        base = getattr(self.base, "with_payload", lambda m: None)(mass / self.scale)
+        return None if base is None else ScaledDynamics(base, self.scale)
 
     def torque_jet(self, gains, trajectory, force, t, q, v, tau, tau_dot):
         return None

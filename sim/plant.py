@@ -306,9 +306,10 @@ RobotModel = FlexiblePlant
 
 def true_plant(model: "FlexiblePlant", stiffness_scale=1.0, motor_inertia_scale=1.0,
                link_mass_scale: float = 1.0, actuation: MotorActuation | None = None,
-               sensor: TorqueSensor | None = None) -> "FlexiblePlant":
-    """The robot as it is: the model × the ``[plant]`` scales, with the motors' ``actuation`` (limit,
-    friction) (DESIGN §7). The controller keeps the model."""
+               sensor: TorqueSensor | None = None, payload_mass: float = 0.0) -> "FlexiblePlant":
+    """The robot as it is: the model × the ``[plant]`` scales, plus a point ``payload_mass`` (kg) at the
+    task frame, with the motors' ``actuation`` (limit, friction) and the torque ``sensor`` (DESIGN §7).
+    The controller keeps the model."""
     from .dynamics import ScaledDynamics
 
     for name, v in (("stiffness_scale", stiffness_scale), ("motor_inertia_scale", motor_inertia_scale)):
@@ -321,5 +322,12 @@ def true_plant(model: "FlexiblePlant", stiffness_scale=1.0, motor_inertia_scale=
         if not np.all(np.isfinite(v)) or np.any(v <= 0):
             raise InputError(name, "expected positive finite scale factors")
     dyn = model.dynamics if link_mass_scale == 1.0 else ScaledDynamics(model.dynamics, link_mass_scale)
+    if payload_mass:
+        if not (math.isfinite(payload_mass) and payload_mass > 0):
+            raise InputError("payload_mass", f"expected a finite number > 0, got {payload_mass!r}")
+        carrying = getattr(dyn, "with_payload", lambda m: None)(payload_mass)
+        if carrying is None:
+            raise InputError("payload_mass", f"{model.name} has no task frame to carry a payload")
+        dyn = carrying
     return FlexiblePlant(dyn, model.task_map, model.K * ks, model.B * bs, name=f"{model.name} (true plant)",
                          actuation=actuation, sensor=sensor)

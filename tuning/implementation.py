@@ -39,12 +39,14 @@ __all__ = ["PlantError", "LoopStability", "controller_feedback", "implemented_lo
 class PlantError:
     """How the true plant differs from the model: ``true = model × scale`` (DESIGN §7 ``[plant]``).
 
-    ``link_mass_scale`` scales every link mass and inertia, hence M, C and g together.
+    ``link_mass_scale`` scales every link mass and inertia, hence M, C and g together;
+    ``payload_mass`` (kg) is a point mass at the task frame.
     """
 
     stiffness_scale: object = 1.0
     motor_inertia_scale: object = 1.0
     link_mass_scale: float = 1.0
+    payload_mass: float = 0.0
 
     def __post_init__(self):
         for name in ("stiffness_scale", "motor_inertia_scale", "link_mass_scale"):
@@ -54,7 +56,8 @@ class PlantError:
 
     def plant(self, model: RobotModel) -> RobotModel:
         """The true plant: :func:`flexcert.sim.true_plant` of the model with these scales."""
-        return true_plant(model, self.stiffness_scale, self.motor_inertia_scale, self.link_mass_scale)
+        return true_plant(model, self.stiffness_scale, self.motor_inertia_scale, self.link_mass_scale,
+                          payload_mass=self.payload_mass)
 
 
 def _link_terms(model: RobotModel, gains: GainSet, q: np.ndarray):

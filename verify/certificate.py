@@ -477,10 +477,11 @@ def implementation_stage(robot, gains, samples: RegionSamples, region: Region, g
     unit = "1/s, −max Re λ" if timing.continuous else "1 − spectral radius"
     scales = {"stiffness_scale": np.asarray(error.stiffness_scale, float).tolist(),
               "motor_inertia_scale": np.asarray(error.motor_inertia_scale, float).tolist(),
-              "link_mass_scale": float(error.link_mass_scale)}
+              "link_mass_scale": float(error.link_mass_scale), "payload_mass": float(error.payload_mass)}
     data = {"time": "continuous" if timing.continuous else f"{timing.rate_hz:g} Hz, delay {timing.delay_samples}",
             "plant": scales, "plant_text": (f"stiffness × {scales['stiffness_scale']}, motor inertia × "
-                                            f"{scales['motor_inertia_scale']}, link masses × {scales['link_mass_scale']:g}"),
+                                            f"{scales['motor_inertia_scale']}, link masses × {scales['link_mass_scale']:g}"
+                                            + (f", payload {scales['payload_mass']:g} kg" if scales["payload_mass"] else "")),
             "configurations": int(qs.shape[0]), "margin_min": float(margins[i]), "worst_q": qs[i].tolist(),
             "margin_unit": unit}
     cond = Condition("implemented_loop_stable", float(margins[i]), 0.0,
