@@ -222,7 +222,7 @@ def _scope(coverage: str, rate_hz, samples: int, n: int, implemented: dict | Non
             "time": time_model, "model": model, "configurations": configurations}
 
 
-def _guarantees(gamma, lam1, lam2, coverage, joint_space, rest: dict | None = None, attraction=None) -> list[str]:
+def _guarantees(gamma, lam1, lam2, coverage, joint_space, rest: dict, attraction=None) -> list[str]:
     if coverage == "global":
         stability = ("UGAS: the closed loop (22)-(23) with F_ext = 0 is uniformly globally asymptotically stable, for "
                      "every configuration (Prop. 1, Lyapunov function V_c of (28) with the certified P).")
@@ -241,14 +241,14 @@ def _guarantees(gamma, lam1, lam2, coverage, joint_space, rest: dict | None = No
         f"Torque-error gain: starting on the target with ė_x(0) = 0 and w(0) = (z₀, 0), i.e. torque error z₀ and "
         f"ż(0) = 0, ‖e_x(t)‖ ≤ γ ‖z₀‖ with γ = {gamma:.6g} (m or rad per N m). This is not a start at rest: "
         f"at rest ż(0) = JᵀD_dJM⁻¹z₀ ≠ 0." if gamma is not None else "Torque-error gain: not available.",
-    ] + ([rest["statement"]] if rest else []) + _implemented_text(rest) + [
+    ] + ([rest["statement"]] if rest.get("statement") else []) + _implemented_text(rest) + [
         f"Task inertia bounds used by V_c: λ₁ = {lam1:.6g}, λ₂ = {lam2:.6g} (measured at the samples; over a "
         f"compact region with J nonsingular Λ is bounded above and below by continuity).",
     ]
 
 
 def _implemented_text(rest) -> list[str]:
-    imp = None if rest is None else rest.get("implemented")
+    imp = rest.get("implemented")
     if not imp:
         return []
     return [f"Implemented loop (local, linearized): the decoupling loop as implemented ({imp['time']}; true plant "
@@ -398,7 +398,7 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
         else (None, None)
     conds += [exact_condition] if exact_condition else []
     rest = rest_gain_stage(robot, gains, lmi, samples, global_case)
-    rest = rest if rest is None else dict(rest, implemented=implemented)
+    rest = dict(rest or {}, implemented=implemented)       # the implemented loop is reported even without a P
     attraction = attraction_stage(robot, gains, region, lmi, coverage, conds, exact, opts)
     conds += _continuity_condition(attraction)
     return _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, conds, floats, coverage,
@@ -701,8 +701,8 @@ def _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, con
     return Certificate(verdict == "certified", coverage.coverage, conds, lmi.gamma, A, lmi.P, lmi.Q, region_summary,
                        solver, {"float": floats.data, "exact": exact}, guarantees, robot.describe(), gains.to_dict(),
                        input_sha256, elapsed, _scope(coverage.coverage, opts.rate_hz, int(samples.count), robot.n,
-                                                     None if rest is None else rest.get("implemented")),
-                       verdict, None if rest is None else rest["value"],
+                                                     rest.get("implemented")),
+                       verdict, rest.get("value"),
                        _margins(robot, gains, samples, lmi, coverage, rest, verdict),
                        None if attraction is None else attraction.to_dict())
 
@@ -723,9 +723,9 @@ def _margins(robot, gains, samples, lmi, coverage, rest, verdict) -> dict:
     from .coverage import coverage_weights
     from .margins import tolerated_changes
 
-    out = {"gamma_at_rest": None if rest is None else {k: v for k, v in rest.items()
-                                                         if k not in ("statement", "implemented")},
-           "implemented_loop": None if rest is None else rest.get("implemented"),
+    out = {"gamma_at_rest": None if "value" not in rest else {k: v for k, v in rest.items()
+                                                                if k not in ("statement", "implemented")},
+           "implemented_loop": rest.get("implemented"),
            "gamma_to_infimum": None if not lmi.gamma or not lmi.gamma_infimum else lmi.gamma / lmi.gamma_infimum}
     if verdict == "not-certified" or lmi.Q is None:
         return out

@@ -47,3 +47,10 @@ def test_the_continuous_perfect_model_adds_no_implemented_condition(joint):
 def test_implementation_options_are_validated(joint, kwargs, match):
     with pytest.raises(InputError, match=match):
         verify.certify(joint, table1_gains(), **kwargs)
+
+
+def test_the_scope_names_the_implementation_even_when_the_lmi_is_not_solved(joint):
+    cert = verify.certify(joint, table1_gains(), rate_hz=60.0)       # the sampled torque loop fails first
+    assert cert.verdict == "not-certified" and cert.P is None
+    assert "not UGAS" in cert.scope["time"] and cert.margins["implemented_loop"]["margin_min"] < 0
+    assert cert.gamma_at_rest is None and cert.margins["gamma_at_rest"] is None
