@@ -36,7 +36,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flexcert.sim import RobotModel
-from flexcert.sim.chain import cell_remainder
 
 __all__ = ["CoverageResult", "cover_box", "FLOAT_ERROR", "WEIGHT_SLACK", "coverage_weights"]
 
@@ -124,16 +123,19 @@ class _Cells:
         G = W_L @ cb.J @ W_R
         s_J = np.linalg.svd(cb.J, compute_uv=False)[:, -1]
         s_G = np.linalg.svd(G, compute_uv=False)
+        dG = W_L @ cb.dJ @ W_R
         dJn = np.linalg.norm(cb.dJ, 2, axis=(2, 3))                          # (N, n): ‖∂_kJ(c)‖₂
-        dGn = np.linalg.norm(W_L @ cb.dJ @ W_R, 2, axis=(2, 3))
-        rem_J = np.zeros(c.shape[0])
-        rem_G = np.zeros(c.shape[0])
+        dGn = np.linalg.norm(dG, 2, axis=(2, 3))
+        # per row block: H h (the remainder ½hᵀHh and each joint's share h_k (Hh)_k) and its weight in G
+        Hh_J = np.zeros_like(h)
+        Hh_G = np.zeros_like(h)
         for rows, H in cb.blocks:
-            r = cell_remainder(H, h)
-            rem_J += r
-            rem_G += self.wr * float(np.linalg.norm(W_L[:, rows], 2)) * r
+            Hh = np.einsum("Nij,Nj->Ni", np.broadcast_to(H, h.shape[:1] + H.shape[-2:]), h)
+            Hh_J += Hh
+            Hh_G += self.wr * float(np.linalg.norm(W_L[:, rows], 2)) * Hh
+        rem_J, rem_G = 0.5 * np.sum(h * Hh_J, axis=1), 0.5 * np.sum(h * Hh_G, axis=1)
         lin_J = np.minimum(np.sum(h * dJn, axis=1), _vertex_norm(cb.dJ, h))
-        lin_G = np.minimum(np.sum(h * dGn, axis=1), _vertex_norm(W_L @ cb.dJ @ W_R, h))
+        lin_G = np.minimum(np.sum(h * dGn, axis=1), _vertex_norm(dG, h))
         ell_J = (lin_J + rem_J) * (1 + FLOAT_ERROR) + FLOAT_ERROR * s_J
         ell_G = (lin_G + rem_G) * (1 + FLOAT_ERROR) + FLOAT_ERROR * s_G[:, 0]
         low_J, low_G = s_J - ell_J, s_G[:, -1] - ell_G
@@ -142,11 +144,7 @@ class _Cells:
                          low_G - (1.0 + WEIGHT_SLACK), low_C - self.chart_floor], axis=1)
         binding = np.argmin(keys, axis=1)
         # split along the joint that contributes most to the binding bound
-        cont_J = h * dJn + h * sum(np.einsum("Nij,Nj->Ni", np.broadcast_to(H, h.shape[:1] + H.shape[-2:]), h)
-                                   for _, H in cb.blocks)
-        cont_G = h * dGn + h * sum(self.wr * float(np.linalg.norm(W_L[:, rows], 2)) *
-                                   np.einsum("Nij,Nj->Ni", np.broadcast_to(H, h.shape[:1] + H.shape[-2:]), h)
-                                   for rows, H in cb.blocks)
+        cont_J, cont_G = h * (dJn + Hh_J), h * (dGn + Hh_G)
         cont = np.where((binding == 0)[:, None], cont_J, np.where((binding == 1)[:, None], cont_G, h))
         cont = np.where(np.all(np.isfinite(cont), axis=1, keepdims=True), cont, h)   # unbounded: the widest joint
         fail_centre = np.where(s_J < self.sigma_floor, 1, np.where(s_G[:, -1] <= 1.0, 2, 0))
