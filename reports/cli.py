@@ -18,7 +18,8 @@ import sys
 __all__ = ["main", "console_main", "EXIT_CODES"]
 
 EXIT_CODES = {0: "certified / every simulation bounded / done",
-              1: "not certified (the failed conditions on stderr), or a simulation diverged",
+              1: "not certified (the failed conditions on stderr), a simulation diverged, or a campaign run was "
+                 "unstable or failed",
               3: "samples-only: every condition passed at the samples, but that is evidence, not a proof "
                  "([verify] accept_samples = true)",
               2: "bad input: one line on stderr naming the field; nothing is written",
@@ -96,6 +97,23 @@ def _parser():
     s.add_argument("--json", metavar="F", help="write the results and time series as JSON")
     s.add_argument("--plot", metavar="F", help="write x, x_ideal and z for each controller (PNG, SVG or PDF)")
     _quiet(s)
+    m = _sub(sub, "campaign", "Monte Carlo validation on Dask: many sampled robots, prediction vs outcome",
+             "Run the [simulation] scenario on plants, initial states and forces drawn from [campaign.*] "
+             "(docs/campaigns.md); each run sets the linearized prediction for its plant beside the nonlinear "
+             "outcome. Runs execute on Dask: in-process for --workers 1, a LocalCluster, or an existing scheduler.")
+    m.add_argument("config", help="config file with a [campaign] table")
+    m.add_argument("--runs", type=int, metavar="N", help="override campaign.runs")
+    m.add_argument("--seed", type=int, metavar="S", help="override campaign.seed")
+    w = m.add_mutually_exclusive_group()
+    w.add_argument("--workers", type=int, metavar="W", default=1,
+                   help="worker processes of a local Dask cluster (default 1: in-process)")
+    w.add_argument("--scheduler", metavar="ADDRESS", help="join an existing Dask cluster (tcp://host:8786)")
+    m.add_argument("--store", metavar="DIR", help="store each run as it finishes (DIR/runs.jsonl); the worst runs' "
+                                                "replay configs go to DIR/worst/")
+    m.add_argument("--resume", action="store_true", help="continue the campaign in --store: compute only missing runs")
+    m.add_argument("--json", metavar="F", help="write every run and the summary as JSON")
+    m.add_argument("--html", metavar="F", help="write the campaign report (HTML)")
+    _quiet(m)
     i = _sub(sub, "init", "write a commented starter config",
              "Write a commented starter config for a built-in model; every key comes from the schema.")
     i.add_argument("output", nargs="?", default="flexcert.toml", help="file to write (default: flexcert.toml; - for "
@@ -127,6 +145,9 @@ class _Progress:
         if stage == "region":
             bar = "#" * int(30 * min(1.0, done / max(total, 1)))
             text = f"sampling region: {done}/{total} [{bar:30}]"
+        elif stage == "campaign":
+            bar = "#" * int(30 * min(1.0, done / max(total, 1)))
+            text = f"campaign: {done}/{total} runs [{bar:30}]"
         elif stage == "lmi":
             text = f"LMI: constraint-generation round {done}, {total} block(s)"
         else:
@@ -521,7 +542,55 @@ def _one_line_warning(default, quiet: bool):
     return show
 
 
-_COMMANDS = {"simulate": _cmd_simulate, "certify": _cmd_certify, "tune": _cmd_tune, "report": _cmd_report,
+def _cmd_campaign(args) -> int:
+    from pathlib import Path
+
+    from . import config as cfgmod
+    from .campaign import run_campaign
+    from .output import atomic_write, check_outputs, write_json
+
+    cfg = cfgmod.load_config(args.config)
+    cfg.section("campaign")
+    check_outputs({"--json": args.json, "--html": args.html}, _inputs(cfg))
+    progress = _Progress(args.quiet)
+    try:
+        result = run_campaign(cfg, runs=args.runs, seed=args.seed, workers=args.workers, scheduler=args.scheduler,
+                              store=args.store, resume=args.resume, progress=progress)
+    except KeyboardInterrupt:
+        progress.finish()
+        if args.store:
+            print(f"flexcert: interrupted; the finished runs are in {args.store}: add --resume to continue",
+                  file=sys.stderr)
+        raise
+    progress.finish()
+    d = result.to_dict()
+    from .campaign_report import render_campaign_html, replay_configs
+
+    replays = replay_configs(d, cfg.data)
+    if args.store:
+        worst = Path(args.store) / "worst"
+        worst.mkdir(exist_ok=True)
+        for index, text in replays.items():
+            atomic_write(worst / f"run-{index:05d}.toml", text)
+    if args.json:
+        write_json(args.json, d)
+    if args.html:
+        atomic_write(args.html, render_campaign_html(d, replays))
+    s = d["summary"]
+    bad = s["errors"] > 0
+    for name, c in s["controllers"].items():
+        bad = bad or c["observed_stable"] < c["runs"]
+        agreement = "—" if c["agreement"] is None else f"{100 * c['agreement']:.1f} %"
+        print(f"{name:>22}: {c['observed_stable']}/{c['runs']} observed stable ({c['growing']} growing, "
+              f"{c['diverged']} diverged); predicted stable {c['predicted_stable']}; prediction agrees in "
+              f"{agreement} ({c['agree']}/{c['runs']})")
+    if not args.quiet:
+        print(f"{len(result.records)} runs ({result.computed} computed, {result.reused} reused), {s['errors']} with an "
+              f"error; {result.workers}; {result.elapsed:.1f} s")
+    return 1 if bad else 0
+
+
+_COMMANDS = {"campaign": _cmd_campaign, "simulate": _cmd_simulate, "certify": _cmd_certify, "tune": _cmd_tune, "report": _cmd_report,
              "demo": _cmd_demo, "init": _cmd_init}
 
 

@@ -237,6 +237,9 @@ def _force(simsec: dict, m: int):
         if kind == "random":
             return sim.SmoothRandomForce(m, float(force["amplitude"]), float(force.get("max_frequency_hz", 2.0)),
                                          int(force.get("seed", 0)))
+        if kind == "pulse":
+            return sim.ForcePulse(vector(force, "value", f + ".value", m), float(force.get("start", 0.1)),
+                                  float(force["duration"]), float(force.get("ramp", 0.02)))
         return sim.PassiveWall(vector(force, "normal", f + ".normal", m), float(force["offset"]),
                                float(force["stiffness"]), float(force.get("damping", 0.0)),
                                float(force.get("onset", 1e-4)))
@@ -250,7 +253,9 @@ def build_scenario(cfg: Config, robot: sim.RobotModel) -> sim.Scenario:
         return sim.Scenario(_trajectory(simsec, m), vector(simsec, "q0", "simulation.q0", n),
                             float(simsec["duration"]), _force(simsec, m),
                             vector(simsec, "v0", "simulation.v0", n, required=False),
-                            samples=int(simsec.get("samples", 601)))
+                            samples=int(simsec.get("samples", 601)),
+                            torque_offset=vector(simsec, "torque_offset", "simulation.torque_offset", n,
+                                                 required=False))
 
 
 def simulation_controllers(cfg: Config, override: str | None = None) -> list[str]:

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from flexcert.sim.errors import InputError
 
 __all__ = ["Key", "Table", "SCHEMA", "MODELS", "validate", "reference_markdown", "starter_config",
-           "impedance_mode", "torque_mode", "toml_value", "toml_dumps"]
+           "impedance_mode", "torque_mode", "toml_value", "toml_dumps", "DISTRIBUTIONS"]
 
 MODELS = ("single-joint", "planar-2r", "planar-3r", "urdf")
 CONTROLLERS = ("decoupling", "singular-perturbation", "both")
@@ -34,9 +34,12 @@ class Key:
 
     Parameters
     ----------
-    kind : {"string", "number", "integer", "bool", "numbers", "gain"}
+    kind : {"string", "number", "integer", "bool", "numbers", "gain", "distribution"}
         ``numbers`` is a number or a list of numbers; ``gain`` a list (a
-        diagonal) or a list of lists (a matrix).
+        diagonal) or a list of lists (a matrix); ``distribution`` a number (fixed)
+        or an inline table ``{ uniform = [low, high] }``, ``{ normal = [mean, sd] }`` or
+        ``{ lognormal = [mu, sigma] }`` (of the logarithm), with ``per_joint = true`` for an
+        independent draw per joint where the shape allows it.
     doc : str
         One line for the reference page and the starter configs.
     unit : str
@@ -100,7 +103,7 @@ _TRAJECTORY = Table(
 
 _FORCE = Table(
     "simulation.force", "An external task-space force F_ext on the robot.",
-    {"type": Key("string", "kind of force", choices=("constant", "random", "wall"), required=True)},
+    {"type": Key("string", "kind of force", choices=("constant", "random", "wall", "pulse"), required=True)},
     variants={
         "constant": {"value": Key("numbers", "the constant force", "N or N m", "m", required=True)},
         "random": {
@@ -118,6 +121,36 @@ _FORCE = Table(
             "onset": Key("number", "penetration over which the force is blended in (C¹ onset; 0: C⁰)", "m",
                          default=1e-4, **_NONNEG),
         },
+        "pulse": {
+            "value": Key("numbers", "the force at the plateau", "N or N m", "m", required=True),
+            "start": Key("number", "start of the pulse", "s", default=0.1, **_NONNEG),
+            "duration": Key("number", "length of the pulse, ramps included", "s", required=True, **_POS),
+            "ramp": Key("number", "rise and fall time (degree-9 polynomial, C⁴)", "s", default=0.02, **_POS),
+        },
+    })
+
+_CAMPAIGN_PLANT = Table(
+    "campaign.plant", "Distributions of the [plant] scales, one draw per run (they replace [plant]'s values).", {
+        "stiffness_scale": Key("distribution", "true joint stiffness / model", "", "1 or n", **_POS),
+        "motor_inertia_scale": Key("distribution", "true motor inertia / model", "", "1 or n", **_POS),
+        "link_mass_scale": Key("distribution", "true link masses and inertias / model", "", "1", **_POS),
+        "payload_mass": Key("distribution", "point mass at the task frame", "kg", "1", **_NONNEG),
+    })
+
+_CAMPAIGN_INITIAL = Table(
+    "campaign.initial", "Distributions of the initial state, drawn per joint.", {
+        "q0_offset": Key("distribution", "offset added to simulation.q0, per joint", "rad", "n"),
+        "torque_offset": Key("distribution", "initial torque offset τ(0) − g(q0), per joint (at rest on a set-point "
+                                             "target: the initial torque error z(0))", "N m", "n"),
+    })
+
+_CAMPAIGN_FORCE = Table(
+    "campaign.force", "A random external force pulse per run: random direction, drawn magnitude and duration "
+                      "(it replaces [simulation.force]).", {
+        "magnitude": Key("distribution", "norm of the plateau force", "N or N m", "1", required=True, **_NONNEG),
+        "duration": Key("distribution", "length of the pulse", "s", "1", required=True, **_POS),
+        "start": Key("number", "start of the pulse", "s", default=0.1, **_NONNEG),
+        "ramp": Key("number", "rise and fall time", "s", default=0.02, **_POS),
     })
 
 
@@ -286,13 +319,30 @@ SCHEMA: dict = {t.name: t for t in [
         "v0": Key("numbers", "initial link velocity", "rad/s", "n"),
         "target": Key("numbers", "constant x_d: a step", "m or rad", "m"),
         "samples": Key("integer", "output samples (uniform in time)", default=601, minimum=2),
+        "torque_offset": Key("numbers", "initial torque offset: τ(0) = g(q0) + torque_offset (at rest on a set-point "
+                                        "target, the initial torque error z(0))", "N m", "n"),
     }, rules=(_simulation_rules,)),
     _TRAJECTORY,
     _FORCE,
+    Table("campaign", "A Monte Carlo campaign (flexcert campaign): runs of the [simulation] scenario on plants, "
+                      "initial states and forces drawn from [campaign.plant], [campaign.initial], [campaign.force].", {
+        "runs": Key("integer", "number of runs", default=100, minimum=1),
+        "seed": Key("integer", "seed; run i draws from (seed, i), whatever the workers and their order", default=0,
+                    minimum=0),
+        "controllers": Key("string", "torque controller(s) of each run (default: simulation.controller)",
+                           choices=CONTROLLERS),
+        "settle_window": Key("number", "length W of the two windows at the end of each run whose peak joint speeds "
+                                       "give the observed growth rate", "s", **_POS),
+    }),
+    _CAMPAIGN_PLANT,
+    _CAMPAIGN_INITIAL,
+    _CAMPAIGN_FORCE,
 ]}
 
 #: sub-tables, by parent table and key
-_SUBTABLES = {("simulation", "trajectory"): _TRAJECTORY, ("simulation", "force"): _FORCE}
+_SUBTABLES = {("simulation", "trajectory"): _TRAJECTORY, ("simulation", "force"): _FORCE,
+              ("campaign", "plant"): _CAMPAIGN_PLANT, ("campaign", "initial"): _CAMPAIGN_INITIAL,
+              ("campaign", "force"): _CAMPAIGN_FORCE}
 _TOP = [name for name in SCHEMA if "." not in name]
 
 
@@ -349,8 +399,55 @@ def _check_value(field_name: str, key: Key, val) -> None:
                                          f"got {_describe(val)}")
         if not all(math.isfinite(x) for x in flat):
             raise InputError(field_name, "expected finite numbers")
+    elif kind == "distribution":
+        _check_distribution(field_name, key, val)
     else:  # pragma: no cover - a schema error, not an input error
         raise AssertionError(f"unknown kind {kind!r}")
+
+
+#: the distributions of a ``distribution`` key and what their two parameters are
+DISTRIBUTIONS = {"uniform": "[low, high]", "normal": "[mean, standard deviation]",
+                 "lognormal": "[mu, sigma] of the logarithm"}
+
+
+def _check_distribution(field_name: str, key: Key, val) -> None:
+    """A fixed number, or ``{uniform|normal|lognormal = [a, b], per_joint = bool}`` inside the key's bounds."""
+    if _is_number(val):
+        if not math.isfinite(val):
+            raise InputError(field_name, "expected a finite number")
+        _check_bound(field_name, key, [val])
+        return
+    expected = "a number or an inline table { uniform = [low, high] }, { normal = [mean, sd] } or { lognormal = [mu, sigma] }"
+    if not isinstance(val, dict):
+        raise InputError(field_name, f"expected {expected}, got {_describe(val)}")
+    kinds = [k for k in val if k != "per_joint"]
+    unknown = [k for k in kinds if k not in DISTRIBUTIONS]
+    if unknown:
+        raise InputError(f"{field_name}.{unknown[0]}", "unknown distribution" + _suggestion(unknown[0], DISTRIBUTIONS))
+    if len(kinds) != 1:
+        raise InputError(field_name, f"expected exactly one of {', '.join(DISTRIBUTIONS)}, got {len(kinds)}")
+    if "per_joint" in val:
+        if not isinstance(val["per_joint"], bool):
+            raise InputError(f"{field_name}.per_joint", f"expected true or false, got {_describe(val['per_joint'])}")
+        if "n" not in key.shape:
+            raise InputError(f"{field_name}.per_joint", "this quantity is one number per run (no per-joint draws)")
+    kind = kinds[0]
+    ab = val[kind]
+    fname = f"{field_name}.{kind}"
+    if not (isinstance(ab, list) and len(ab) == 2 and all(_is_number(x) and math.isfinite(x) for x in ab)):
+        raise InputError(fname, f"expected two finite numbers {DISTRIBUTIONS[kind]}, got {_describe(ab)}")
+    a, b = float(ab[0]), float(ab[1])
+    if kind == "uniform" and not a <= b:
+        raise InputError(fname, f"expected low <= high, got [{a:g}, {b:g}]")
+    if kind != "uniform" and b < 0:
+        raise InputError(fname, f"expected a spread >= 0, got {b:g}")
+    if key.minimum is None or kind == "lognormal":
+        return
+    low = a if kind == "uniform" else a - 5.0 * b          # a normal draw may reach mean − 5 sd
+    if low < key.minimum or (key.exclusive and low <= key.minimum):
+        what = f"> {key.minimum:g}" if key.exclusive else f">= {key.minimum:g}"
+        raise InputError(fname, f"the draws must be {what}: " + (f"low = {a:g}" if kind == "uniform" else
+                                                               f"mean - 5 sd = {low:g}; use lognormal"))
 
 
 def _suggestion(name: str, options, elsewhere: str | None = None) -> str:
@@ -456,7 +553,8 @@ def _default_text(key: Key) -> str:
 
 def _type_text(key: Key) -> str:
     base = {"string": "string", "number": "number", "integer": "integer", "bool": "bool",
-            "numbers": "number or list", "gain": "list or matrix"}[key.kind]
+            "numbers": "number or list", "gain": "list or matrix",
+            "distribution": "number or {uniform\\|normal\\|lognormal = [a, b]}"}[key.kind]
     if key.choices:
         base += ": " + " \\| ".join(f"`{c}`" for c in key.choices)
     if key.minimum is not None:
@@ -481,6 +579,11 @@ _RULES_TEXT = {
               "Mixing them is a conflict; `rate_hz` with explicit gains is refused (use `controller.rate_hz`). "
               "`torque.rate_hz` and `controller.rate_hz` with different values are a conflict.",
     "simulation": "Exactly one of `target` and `[simulation.trajectory]`.",
+    "campaign": "A distribution is a number (fixed) or an inline table with one of `uniform = [low, high]`, "
+                "`normal = [mean, sd]`, `lognormal = [mu, sigma]` (of the logarithm), and `per_joint = true` for "
+                "independent draws per joint (keys of shape `n`). For a positive quantity a normal distribution must "
+                "keep mean − 5 sd above the bound (use lognormal otherwise). Every other table of the config is the "
+                "base of each run. See docs/campaigns.md.",
 }
 
 

@@ -11,7 +11,7 @@ from .robots import (SingleJoint, PlanarChain, UrdfRobot, planar_2r, planar_3r,
                      builtin_urdf, load_urdf, UrdfModel, euler_zyx_rate_matrix)
 from .gains import GainSet, as_matrix
 from .scenarios import (ConstantTarget, RestToRest, Sinusoid, NoForce, ConstantForce, SmoothRandomForce,
-                        PassiveWall, Scenario)
+                        PassiveWall, ForcePulse, Scenario)
 from .control import (desired_torque, desired_torque_batch, external_torque, compensation, singular_perturbation_torque_control,
                       decoupling_torque_control, torque_loop_matrix, TorqueJet, desired_torque_jet,
                       desired_torque_jet_error)
@@ -33,7 +33,7 @@ __all__ = [
     "builtin_urdf", "load_urdf", "UrdfModel", "euler_zyx_rate_matrix",
     "GainSet", "as_matrix",
     "ConstantTarget", "RestToRest", "Sinusoid", "NoForce", "ConstantForce", "SmoothRandomForce", "PassiveWall",
-    "Scenario",
+    "ForcePulse", "Scenario",
     "desired_torque", "desired_torque_batch", "external_torque", "compensation", "singular_perturbation_torque_control",
     "decoupling_torque_control", "torque_loop_matrix", "TorqueJet", "desired_torque_jet", "desired_torque_jet_error",
     "Timing", "zero_order_hold",

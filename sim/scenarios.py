@@ -22,6 +22,7 @@ __all__ = [
     "ConstantForce",
     "SmoothRandomForce",
     "PassiveWall",
+    "ForcePulse",
     "Scenario",
 ]
 
@@ -237,6 +238,50 @@ class PassiveWall:
         return self.k * (0.5 * (delta - 0.5 * d0) ** 2 + d0 ** 2 / 24)
 
 
+class ForcePulse:
+    """A task-space force pulse: ``F(t) = value · s(t)``, zero outside ``[start, start + duration]``.
+
+    ``s`` rises from 0 to 1 over ``ramp`` seconds with the degree-9 polynomial of
+    :class:`RestToRest` and falls back the same way at the end, so ``F`` is C⁴ in time
+    (the decoupling controller's τ̈_d sees a smooth force). ``ramp`` is at most half the
+    duration.
+
+    Parameters
+    ----------
+    value : sequence of float
+        The force at the plateau (task coordinates, N or N m).
+    start, duration, ramp : float
+        Seconds.
+    """
+
+    present = True
+
+    def __init__(self, value, start: float, duration: float, ramp: float = 0.02):
+        self.value = np.asarray(value, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(self.value)):
+            raise InputError("value", "expected finite numbers")
+        for name, val in (("start", start), ("duration", duration), ("ramp", ramp)):
+            if not (math.isfinite(val) and val >= 0):
+                raise InputError(name, f"expected a finite number >= 0, got {val!r}")
+        if not duration > 0 or not ramp > 0:
+            raise InputError("duration" if not duration > 0 else "ramp", "expected a positive number of seconds")
+        self.start, self.duration = float(start), float(duration)
+        self.ramp = min(float(ramp), 0.5 * self.duration)
+        self._rise = RestToRest([0.0], [1.0], self.ramp, self.start)
+        self._fall = RestToRest([0.0], [1.0], self.ramp, self.start + self.duration - self.ramp)
+        self.rate = 1.0 / self.ramp
+
+    def profile(self, t: float) -> float:
+        """``s(t)`` ∈ [0, 1]."""
+        return float(self._rise.jet(t)[0, 0] - self._fall.jet(t)[0, 0])
+
+    def force(self, t, x, xdot):
+        return self.value * self.profile(t)
+
+    def energy(self, x):
+        return 0.0
+
+
 @dataclass
 class Scenario:
     """What to simulate.
@@ -259,6 +304,10 @@ class Scenario:
         and ``θ̇0 = q̇0``.
     samples : int
         Number of output samples (uniform in time).
+    torque_offset : ndarray, optional
+        Initial joint torque offset: ``τ(0) = g(q0) + torque_offset`` (with the plant's g and K,
+        ``θ0 = q0 + K⁻¹(g(q0) + torque_offset)``). At rest on a set-point target this is the
+        initial torque error z(0). Not used when ``theta0`` is given.
     """
 
     trajectory: object
@@ -269,6 +318,7 @@ class Scenario:
     theta0: np.ndarray | None = None
     theta_dot0: np.ndarray | None = None
     samples: int = 601
+    torque_offset: np.ndarray | None = None
 
     def __post_init__(self):
         self.q0 = np.asarray(self.q0, dtype=float).reshape(-1)
@@ -279,3 +329,7 @@ class Scenario:
         if int(self.samples) < 2:
             raise InputError("samples", "expected at least 2 output samples")
         self.samples = int(self.samples)
+        if self.torque_offset is not None:
+            self.torque_offset = np.asarray(self.torque_offset, dtype=float).reshape(-1)
+            if not np.all(np.isfinite(self.torque_offset)):
+                raise InputError("torque_offset", "expected finite numbers")

@@ -142,7 +142,7 @@ class SimResult:
 
 
 def initial_state(robot: RobotModel, scenario: Scenario) -> np.ndarray:
-    """``(q, q̇, θ, θ̇)`` at t = 0: by default at rest with ``τ(0) = g(q0)``."""
+    """``(q, q̇, θ, θ̇)`` at t = 0: by default at rest with ``τ(0) = g(q0)`` (+ the scenario's torque offset)."""
     n = robot.n
     if scenario.q0.shape != (n,):
         raise InputError("scenario.q0", f"expected {n} numbers, got {scenario.q0.size}")
@@ -150,7 +150,10 @@ def initial_state(robot: RobotModel, scenario: Scenario) -> np.ndarray:
     if v0.shape != (n,):
         raise InputError("scenario.v0", f"expected {n} numbers, got {v0.size}")
     if scenario.theta0 is None:
-        theta0 = scenario.q0 + robot.gravity(scenario.q0) / robot.K
+        offset = np.zeros(n) if scenario.torque_offset is None else scenario.torque_offset
+        if offset.shape != (n,):
+            raise InputError("scenario.torque_offset", f"expected {n} numbers, got {offset.size}")
+        theta0 = scenario.q0 + (robot.gravity(scenario.q0) + offset) / robot.K
     else:
         theta0 = np.asarray(scenario.theta0, dtype=float).reshape(-1)
     theta_dot0 = v0.copy() if scenario.theta_dot0 is None else np.asarray(scenario.theta_dot0, dtype=float).reshape(-1)
