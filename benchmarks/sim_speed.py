@@ -7,13 +7,18 @@ Side by side, in one run:
   (3) baseline: a plain rigid-body simulation of the same arm with Pinocchio's
       ABA (joint PD + gravity compensation), same integrator and tolerances.
 
-Target: (2) at least real time (ratio >= 1) on a 2-core machine.
+Cases (1) and (2) run twice: with the exact jets (automatic differentiation, compiled; the
+default) and with the difference stencils (FLEXCERT_JETS=differences).
+
+Target: (2) at least real time (ratio >= 1) on a 2-core machine (the exact/fast issue asks for
+3x, with 10x as the goal: not reached, see README).
 Usage: python benchmarks/sim_speed.py [--rtol 1e-10] [--method LSODA]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -27,7 +32,8 @@ from flexcert.reports import config as cfgmod
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def flexible(path: Path, duration: float, method: str, rtol: float, atol: float):
+def flexible(path: Path, duration: float, method: str, rtol: float, atol: float, jets: str = "auto"):
+    os.environ["FLEXCERT_JETS"] = jets
     cfg = cfgmod.load_config(path)
     robot = cfgmod.build_robot(cfg)
     gains = cfgmod.build_gains(cfg, robot)
@@ -36,6 +42,7 @@ def flexible(path: Path, duration: float, method: str, rtol: float, atol: float)
     t0 = time.perf_counter()
     res = sim.simulate(robot, gains, "decoupling", sc, method=method, rtol=rtol, atol=atol, ideal=False)
     total = time.perf_counter() - t0
+    os.environ.pop("FLEXCERT_JETS")
     return res.wall_time, total, res.nfev, res.success
 
 
@@ -65,11 +72,16 @@ def main():
     args = ap.parse_args()
     T = args.duration
     rows = []
-    wall, total, nfev, ok = flexible(ROOT / "examples/single_joint.toml", T, args.method, args.rtol, args.atol)
-    rows.append(("single joint, decoupling (flexible)", T / wall, T / total, nfev, ok))
-    wall, total, nfev, ok = flexible(ROOT / "examples/ur5_cartesian.toml", T, args.method, args.rtol, args.atol)
-    arm = T / wall
-    rows.append(("UR5 6-joint, Cartesian, decoupling (flexible)", arm, T / total, nfev, ok))
+    for jets in ("auto", "differences"):
+        label = "exact jets" if jets == "auto" else "differences"
+        flexible(ROOT / "examples/ur5_cartesian.toml", 0.01, args.method, args.rtol, args.atol, jets)   # build, compile
+        wall, total, nfev, ok = flexible(ROOT / "examples/single_joint.toml", T, args.method, args.rtol, args.atol, jets)
+        rows.append((f"single joint, decoupling, {label}", T / wall, T / total, nfev, ok))
+        wall, total, nfev, ok = flexible(ROOT / "examples/ur5_cartesian.toml", T, args.method, args.rtol, args.atol,
+                                         jets)
+        rows.append((f"UR5 6-joint, Cartesian, decoupling, {label}", T / wall, T / total, nfev, ok))
+        if jets == "auto":
+            arm = T / wall
     wall, nfev, ok = rigid_aba(T, args.method, args.rtol, args.atol)
     base = T / wall
     rows.append(("UR5 6-joint rigid, Pinocchio ABA (baseline)", base, base, nfev, ok))

@@ -2,6 +2,7 @@
 
 from .errors import FlexcertError, InputError, SolverError, renamed_fields
 from . import chain
+from . import autodiff
 from .chain import SerialChain, CellJacobian
 from .dynamics import (Dynamics, FrameKinematics, SingleJointDynamics, PlanarChainDynamics, PinocchioDynamics,
                        ScaledDynamics)
@@ -14,18 +15,18 @@ from .scenarios import (ConstantTarget, RestToRest, Sinusoid, NoForce, ConstantF
                         PassiveWall, ForcePulse, Scenario)
 from .control import (desired_torque, desired_torque_batch, external_torque, compensation, singular_perturbation_torque_control,
                       decoupling_torque_control, torque_loop_matrix, TorqueJet, desired_torque_jet,
-                      desired_torque_jet_error)
+                      desired_torque_jet_error, JET_METHODS, jet_method)
 from .timing import Timing, zero_order_hold
 from .controllers import (Measurement, ControlOutput, Controller, Decoupling, SingularPerturbation, CONTROLLERS,
                           make_controller)
-from .simulate import SimResult, SIGNAL_UNITS, simulate, simulate_ideal, initial_state
+from .simulate import SimResult, SIGNAL_UNITS, simulate, simulate_ideal, initial_state, jet_report
 from .serialization import plain_data
 from .checks import (CascadeCheck, LyapunovCheck, PassivityCheck, ConvergenceCheck, predicted_torque_error,
                      cascade_residual, lyapunov_matrix, lyapunov_function, lyapunov_decrease, passivity_balance,
                      convergence)
 
 __all__ = [
-    "chain", "SerialChain", "CellJacobian",
+    "chain", "autodiff", "SerialChain", "CellJacobian",
     "FlexcertError", "InputError", "SolverError", "renamed_fields",
     "Dynamics", "FrameKinematics", "SingleJointDynamics", "PlanarChainDynamics", "PinocchioDynamics", "ScaledDynamics",
     "Task", "JointTask", "PositionTask", "PlanarPoseTask", "ZyxPoseTask", "solve_jacobian",
@@ -36,9 +37,10 @@ __all__ = [
     "ForcePulse", "Scenario",
     "desired_torque", "desired_torque_batch", "external_torque", "compensation", "singular_perturbation_torque_control",
     "decoupling_torque_control", "torque_loop_matrix", "TorqueJet", "desired_torque_jet", "desired_torque_jet_error",
+    "JET_METHODS", "jet_method",
     "Timing", "zero_order_hold",
     "Measurement", "ControlOutput", "Controller", "Decoupling", "SingularPerturbation", "CONTROLLERS", "make_controller",
-    "SimResult", "SIGNAL_UNITS", "simulate", "simulate_ideal", "initial_state",
+    "SimResult", "SIGNAL_UNITS", "simulate", "simulate_ideal", "initial_state", "jet_report",
     "CascadeCheck", "LyapunovCheck", "PassivityCheck", "ConvergenceCheck", "predicted_torque_error",
     "cascade_residual", "lyapunov_matrix", "lyapunov_function", "lyapunov_decrease", "passivity_balance",
     "convergence", "plain_data",

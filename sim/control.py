@@ -40,6 +40,8 @@ __all__ = [
     "TorqueJet",
     "desired_torque_jet",
     "desired_torque_jet_error",
+    "JET_METHODS",
+    "jet_method",
 ]
 
 #: steps of the central differences, in units of the motion's time scale
@@ -149,7 +151,10 @@ class TorqueJet:
     tau_ext, F_ext : ndarray
         External torque and task force at the state.
     step : float
-        Difference step (s) used for ``τ̇_d, τ̈_d``.
+        Difference step (s) used for ``τ̇_d, τ̈_d`` (0 for exact jets).
+    backend : str
+        How the jets were computed: ``casadi-compiled`` or ``casadi`` (exact, automatic
+        differentiation), ``model`` (the backend's own exact jets) or ``differences``.
     """
 
     tau_d: np.ndarray
@@ -160,6 +165,25 @@ class TorqueJet:
     tau_ext: np.ndarray
     F_ext: np.ndarray
     step: float
+    backend: str = "differences"
+
+
+#: how :func:`desired_torque_jet` computes the jets by default: ``auto`` (exact where
+#: :func:`flexcert.sim.autodiff.jet_support` allows, else differences), ``exact`` or ``differences``;
+#: the environment variable ``FLEXCERT_JETS`` overrides it
+JET_METHODS = ("auto", "exact", "differences")
+
+
+def jet_method() -> str:
+    """The jet method in force: ``$FLEXCERT_JETS`` if set, else ``auto``."""
+    import os
+
+    method = os.environ.get("FLEXCERT_JETS", "auto")
+    if method not in JET_METHODS:
+        from .errors import InputError
+
+        raise InputError("FLEXCERT_JETS", f"expected one of {', '.join(JET_METHODS)}, got {method!r}")
+    return method
 
 
 def _time_scale(*rates: float) -> float:
@@ -167,10 +191,16 @@ def _time_scale(*rates: float) -> float:
 
 
 def desired_torque_jet(robot: RobotModel, gains: GainSet, trajectory, force, t: float, q: np.ndarray,
-                       v: np.ndarray, tau: np.ndarray, tau_dot: np.ndarray, step_scale: float = 1.0) -> TorqueJet:
+                       v: np.ndarray, tau: np.ndarray, tau_dot: np.ndarray, step_scale: float = 1.0,
+                       method: str | None = None) -> TorqueJet:
     """``τ_d``, ``τ̇_d`` and ``τ̈_d`` of (21) along the motion, for the decoupling controller (11).
 
-    Method: with ``q̈`` from (1), ``q⃛`` comes from the model's analytic ABA
+    Exact jets (``method`` ``auto`` or ``exact``, the default from :func:`jet_method`) come from
+    automatic differentiation, :func:`flexcert.sim.autodiff.exact_torque_jet`, wherever
+    :func:`~flexcert.sim.autodiff.jet_support` allows; ``exact`` raises where it does not, ``auto``
+    falls back to the differences below (``TorqueJet.backend`` says which ran).
+
+    Differences: with ``q̈`` from (1), ``q⃛`` comes from the model's analytic ABA
     derivatives when it has them (URDF, no external force), else it is the
     derivative at ``s = 0`` of ``s ↦ q̈(q + q̇s + q̈s²/2, q̇ + q̈s, τ + τ̇s, t + s)``; then ``τ̇_d`` and
     ``τ̈_d`` are the first two derivatives at ``s = 0`` of
@@ -196,9 +226,20 @@ def desired_torque_jet(robot: RobotModel, gains: GainSet, trajectory, force, t: 
     A dynamics backend with exact jets (``robot.dynamics.torque_jet`` returning a
     :class:`TorqueJet`) is used instead of the differences (``step`` is then 0).
     """
-    exact = robot.dynamics.torque_jet(gains, trajectory, force, t, q, v, tau, tau_dot)
-    if exact is not None:
-        return exact
+    method = jet_method() if method is None else method
+    if method != "differences" and step_scale == 1.0:
+        exact = robot.dynamics.torque_jet(gains, trajectory, force, t, q, v, tau, tau_dot)
+        if exact is not None:
+            return exact
+        from . import autodiff
+
+        jet = autodiff.exact_torque_jet(robot, gains, trajectory, force, t, q, v, tau, tau_dot)
+        if jet is not None:
+            return jet
+        if method == "exact":
+            from .errors import InputError
+
+            raise InputError("jets", "no exact jets here: " + str(autodiff.jet_support(robot, gains, force)))
     constant = bool(getattr(trajectory, "constant", False))
     has_force = bool(getattr(force, "present", False))
     tau_ext, F_ext = external_torque(robot, force, t, q, v)
@@ -251,8 +292,9 @@ def desired_torque_jet_error(robot: RobotModel, gains: GainSet, trajectory, forc
         ``tau_d_dot`` and ``tau_d_ddot``: estimated absolute errors (max norm),
         and ``relative_*``: the same divided by the size of the derivative.
     """
-    a = desired_torque_jet(robot, gains, trajectory, force, t, q, v, tau, tau_dot)
-    b = desired_torque_jet(robot, gains, trajectory, force, t, q, v, tau, tau_dot, step_scale=0.5)
+    a = desired_torque_jet(robot, gains, trajectory, force, t, q, v, tau, tau_dot, method="differences")
+    b = desired_torque_jet(robot, gains, trajectory, force, t, q, v, tau, tau_dot, step_scale=0.5,
+                           method="differences")
     err1 = 16 / 15 * float(np.max(np.abs(a.tau_d_dot - b.tau_d_dot)))
     err2 = 16 / 15 * float(np.max(np.abs(a.tau_d_ddot - b.tau_d_ddot)))
     s1 = max(float(np.max(np.abs(b.tau_d_dot))), 1e-300)

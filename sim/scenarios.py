@@ -278,6 +278,10 @@ class ForcePulse:
     def force(self, t, x, xdot):
         return self.value * self.profile(t)
 
+    def derivative(self, t):
+        """``Ḟ_ext(t)``."""
+        return self.value * float(self._rise.jet(t)[1, 0] - self._fall.jet(t)[1, 0])
+
     def energy(self, x):
         return 0.0
 

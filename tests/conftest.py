@@ -31,6 +31,7 @@ _mutated_packages_first()
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+import sympy as sp  # noqa: E402
 
 from flexcert import sim  # noqa: E402
 from helpers import UR5_Q0, table1_gains, torque_gains  # noqa: F401
@@ -66,3 +67,37 @@ def ur5_tracking_state(ur5_cartesian):
     xd_jet = np.vstack([ur5_cartesian.task_position(q) + 0.01, rng.normal(size=(2, 6))])
     gains = sim.GainSet(np.diag([1500.0] * 3 + [60.0] * 3), np.diag([90.0] * 3 + [3.0] * 3), [75.0] * 6, [0.0] * 6)
     return q, v, xd_jet, gains
+
+
+@pytest.fixture(scope="module")
+def sympy_planar_2r_cartesian():
+    """An independent symbolic 2R (point masses at the link ends, gravity −y), Cartesian
+    regulation law τ_d = g − Jᵀ(D J q̇ + K (f − x_d)) and its exact time derivatives."""
+    l1, l2, m1, m2, g0 = 0.5, 0.4, 3.0, 2.0, 9.81
+    q1, q2, v1, v2, t1, t2, td1, td2 = sp.symbols("q1 q2 v1 v2 t1 t2 td1 td2")
+    q, v, tau, taud = sp.Matrix([q1, q2]), sp.Matrix([v1, v2]), sp.Matrix([t1, t2]), sp.Matrix([td1, td2])
+    p1 = sp.Matrix([l1 * sp.cos(q1), l1 * sp.sin(q1)])
+    p2 = p1 + sp.Matrix([l2 * sp.cos(q1 + q2), l2 * sp.sin(q1 + q2)])
+    J1, J2 = p1.jacobian(q), p2.jacobian(q)
+    M = m1 * J1.T * J1 + m2 * J2.T * J2
+    U = g0 * (m1 * p1[1] + m2 * p2[1])
+    g = sp.Matrix([sp.diff(U, s) for s in q])
+    C = sp.zeros(2, 2)
+    for k in range(2):
+        for j in range(2):
+            C[k, j] = sum(sp.Rational(1, 2) * (sp.diff(M[k, j], q[i]) + sp.diff(M[k, i], q[j]) - sp.diff(M[i, j], q[k])) * v[i]
+                          for i in range(2))
+    Kd, Dd, xd = sp.diag(900, 700), sp.Matrix([[60, 5], [5, 40]]), sp.Matrix([0.5, 0.45])
+    tau_d = g - J2.T * (Dd * J2 * v + Kd * (p2 - xd))
+    qdd = M.LUsolve(tau - C * v - g)
+
+    def ddt(expr):  # d/dt along q̇ = v, v̇ = q̈, τ̇ = td
+        return expr.jacobian(q) * v + expr.jacobian(v) * qdd + expr.jacobian(tau) * taud
+
+    d1 = ddt(tau_d)
+    d2 = ddt(d1)
+    args = (q1, q2, v1, v2, t1, t2, td1, td2)
+    f = sp.lambdify(args, [tau_d, d1, d2], "numpy")
+    robot = sim.PlanarChain([l1, l2], [m1, m2], [8000.0, 5000.0], [0.4, 0.3], "cartesian", g0)
+    gains = sim.GainSet(np.diag([900.0, 700.0]), np.array([[60.0, 5.0], [5.0, 40.0]]), [45.0, 45.0], [-7000.0, -3000.0])
+    return f, robot, gains, np.array([0.5, 0.45])

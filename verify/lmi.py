@@ -9,6 +9,16 @@ minimising ``λ_max(P_zz)``, i.e. the torque-error gain
 constraint generation: the SDP holds the blocks of a few critical samples;
 all samples are tested with a vectorised check (``S_i ≻ (Q⁻¹)_zz``, the
 Schur complement), violators are added, and the loop repeats.
+
+Two equivalent forms of the sample constraints (``formulation``):
+
+- ``blocks``: the 3n×3n block above per sample;
+- ``schur`` (the default): by the Schur complement the block is ``Q ≻ E₁S_i⁻¹E₁ᵀ``, and with
+  one n×n epigraph variable Y this is ``Q ⪰ E₁YE₁ᵀ + margin``, ``Y ⪰ S_i⁻¹ + margin`` — one n×n
+  cone per sample instead of a 3n×3n block (equivalent: take ``Y = ((Q⁻¹)_zz)⁻¹``). When the
+  solver does not end ``optimal`` on it (many near-duplicate cones can end ``AlmostSolved``),
+  or an ``S_i`` is too ill-conditioned to invert accurately, the round is solved again with the
+  blocks. Either way the verdict re-checks P and Q itself (float and exact), never the status.
 """
 
 from __future__ import annotations
@@ -86,6 +96,7 @@ class LMIResult:
     backoff: float = 0.0
     gamma_infimum: float | None = None
     cross_check: dict | None = None
+    formulation: str = "blocks"
 
     def to_dict(self) -> dict:
         return {"status": self.status, "P": None if self.P is None else self.P.tolist(),
@@ -93,7 +104,7 @@ class LMIResult:
                 "iterations": self.iterations, "solver_iterations": self.solver_iterations,
                 "solve_time": self.solve_time, "message": self.message, "solver": self.solver,
                 "solver_version": self.solver_version, "region_backoff": self.backoff,
-                "gamma_infimum": self.gamma_infimum, "cross_check": self.cross_check}
+                "gamma_infimum": self.gamma_infimum, "cross_check": self.cross_check, "formulation": self.formulation}
 
 
 def N_matrix(Dd: np.ndarray, J: np.ndarray, Q: np.ndarray) -> np.ndarray:
@@ -204,8 +215,13 @@ def lemma2_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, slack: float = GAMM
     return res
 
 
-def _solve_sdp(A_s, S_list, margin, max_iters, verbose=False):
-    """One SDP in scaled coordinates on the given blocks. Returns (status, P̃, t, iters, message)."""
+#: an S_i with a condition number above this is not inverted for the Schur form (the blocks are used)
+SCHUR_CONDITION_LIMIT = 1e10
+
+
+def _solve_sdp(A_s, S_list, margin, max_iters, verbose=False, form="blocks"):
+    """One SDP in scaled coordinates on the given samples (module docstring: ``form`` is ``blocks`` or
+    ``schur``). Returns (status, P̃, t, iters, message)."""
     m = A_s.shape[0]
     n = m // 2
     E1 = np.vstack([np.eye(n), np.zeros((n, n))])
@@ -217,11 +233,22 @@ def _solve_sdp(A_s, S_list, margin, max_iters, verbose=False):
     Qh = -(A_s.T @ Ph + Ph @ A_s)
     q0 = float(np.linalg.norm(A_s.T @ np.eye(m) + A_s, 2))
     cons = [Ph >> margin * np.eye(m), Qh >> margin * q0 * np.eye(m), Ph[:n, :n] << t * np.eye(n)]
-    for S in S_list:
-        # congruence diag(a^-½ I, a^½ I) balances the block: [[S/a, E₁ᵀ], [E₁, a Q]] (a = ‖S‖), Q = p0 Q̂
-        a = float(np.linalg.norm(S, 2))
-        blk = cp.bmat([[S / a, E1.T], [E1, (a * p0) * Qh]])
-        cons.append(0.5 * (blk + blk.T) >> margin * np.eye(3 * n))
+    if form == "schur":
+        # Q = p0 Q̂ ⪰ E₁ S⁻¹ E₁ᵀ for every sample ⇔ Q̂ ⪰ E₁ Ŷ E₁ᵀ, Ŷ ⪰ S_i⁻¹/p0 (each cone scaled to O(1))
+        Yh = cp.Variable((n, n), symmetric=True)
+        Yfull = cp.bmat([[Yh, np.zeros((n, n))], [np.zeros((n, n)), np.zeros((n, n))]])
+        cons.append(Qh - Yfull >> margin * q0 * np.eye(m))
+        for S in S_list:
+            Sinv = np.linalg.inv(S) / p0
+            Sinv = 0.5 * (Sinv + Sinv.T)
+            b = float(np.linalg.norm(Sinv, 2))
+            cons.append((Yh - Sinv) / b >> margin * np.eye(n))
+    else:
+        for S in S_list:
+            # congruence diag(a^-½ I, a^½ I) balances the block: [[S/a, E₁ᵀ], [E₁, a Q]] (a = ‖S‖), Q = p0 Q̂
+            a = float(np.linalg.norm(S, 2))
+            blk = cp.bmat([[S / a, E1.T], [E1, (a * p0) * Qh]])
+            cons.append(0.5 * (blk + blk.T) >> margin * np.eye(3 * n))
     prob = cp.Problem(cp.Minimize(t), cons)
     opts = {} if max_iters is None else {"max_iter": int(max_iters)}
     try:
@@ -260,7 +287,7 @@ def _gamma(P, kd_min):
 def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int] | None = None,
               all_samples: bool = False, max_rounds: int = 50, add_per_round: int = 8, margin: float = MARGIN,
               max_iters: int | None = None, backoff: float = 0.0, progress=None,
-              slack: float = GAMMA_SLACK) -> LMIResult:
+              slack: float = GAMMA_SLACK, formulation: str = "schur") -> LMIResult:
     """Minimise γ subject to the LMIs at every sample, by constraint generation.
 
     Parameters
@@ -286,7 +313,14 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
     slack : float
         The optimal P is backed off (:func:`strict_backoff`) so that every LMI keeps a relative
         margin; γ is then at most ``1 + slack`` times the optimum (0: the optimum itself).
+    formulation : {"schur", "blocks"}
+        Form of the sample constraints (module docstring); ``schur`` falls back to ``blocks`` for a
+        round where it does not end ``optimal``. ``LMIResult.formulation`` says what was used.
     """
+    if formulation not in ("schur", "blocks"):
+        from flexcert.sim import InputError
+
+        raise InputError("formulation", f"expected schur or blocks, got {formulation!r}")
     import clarabel
 
     start = time.perf_counter()
@@ -303,10 +337,20 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
         active = list(initial) if initial else [int(np.argmin(np.linalg.eigvalsh(S)[:, 0]))]
     total_iters, rounds = 0, 0
     version = getattr(clarabel, "__version__", "")
+    used = set()
     while True:
         rounds += 1
-        status, Ps, t, iters, msg = _solve_sdp(A_s, [S[i] / (1.0 + backoff) for i in active], margin, max_iters)
+        blocks = [S[i] / (1.0 + backoff) for i in active]
+        form = formulation
+        if form == "schur" and max(np.linalg.cond(b) for b in blocks) > SCHUR_CONDITION_LIMIT:
+            form = "blocks"
+        status, Ps, t, iters, msg = _solve_sdp(A_s, blocks, margin, max_iters, form=form)
         total_iters += iters
+        if form == "schur" and (status != SolverStatus.OPTIMAL or Ps is None):
+            form = "blocks"
+            status, Ps, t, iters, msg = _solve_sdp(A_s, blocks, margin, max_iters, form=form)
+            total_iters += iters
+        used.add(form)
         if progress:
             progress(rounds, len(active), status)
         if status != SolverStatus.OPTIMAL or Ps is None:
@@ -314,7 +358,8 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
             P = None if Ps is None else T.T @ (0.5 * (Ps + Ps.T)) @ T
             Q = None if P is None else -(A.T @ P + P @ A)
             return LMIResult(status, P, Q, None if P is None else _gamma(P, kd_min), active, rounds, total_iters,
-                             time.perf_counter() - start, msg, solver_version=version)
+                             time.perf_counter() - start, msg, solver_version=version,
+                             formulation="+".join(sorted(used)))
         P = T.T @ (0.5 * (Ps + Ps.T)) @ T
         Q = -(A.T @ P + P @ A)
         Q = 0.5 * (Q + Q.T)
@@ -328,7 +373,8 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
         if rounds >= max_rounds:
             return LMIResult(SolverStatus.USER_LIMIT, P, Q, None, active, rounds, total_iters, time.perf_counter() - start,
                              f"constraint generation did not converge in {max_rounds} rounds "
-                             f"({len(violated)} samples still violated)", solver_version=version)
+                             f"({len(violated)} samples still violated)", solver_version=version,
+                             formulation="+".join(sorted(used)))
         active += violated[:add_per_round]
     gamma_opt = _gamma(P, kd_min)
     if slack > 0:
@@ -336,6 +382,7 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
         Q = -(A.T @ P + P @ A)
         Q = 0.5 * (Q + Q.T)
     res = LMIResult(SolverStatus.OPTIMAL, P, Q, _gamma(P, kd_min), active, rounds, total_iters,
-                    time.perf_counter() - start, "solver status optimal", solver_version=version)
+                    time.perf_counter() - start, "solver status optimal", solver_version=version,
+                    formulation="+".join(sorted(used)))
     res.gamma_infimum = gamma_opt
     return res

@@ -143,7 +143,7 @@ def test_every_key_has_a_doc_and_a_known_kind():
         assert table.doc
         for keys in [table.keys, *table.variants.values()]:
             for name, key in keys.items():
-                assert key.doc and key.kind in ("string", "number", "integer", "bool", "numbers", "gain"), name
+                assert key.doc and key.kind in ("string", "number", "integer", "bool", "numbers", "gain", "distribution"), name
                 if key.default is not None:
                     schema._check_value(name, key, key.default)   # a default passes its own check
 

@@ -304,11 +304,19 @@ def test_wall_force_and_energy_have_a_smooth_onset():
 
 
 @pytest.mark.heavy
-def test_the_decoupling_cascade_holds_through_a_smooth_contact():
-    """DESIGN §8: with the C¹ onset the cascade residual stays below 1e-6 through contact (2.8e-6 with C⁰)."""
+@pytest.mark.parametrize("jets", ["differences", "exact"])
+def test_the_decoupling_cascade_holds_through_a_smooth_contact(jets, monkeypatch):
+    """DESIGN §8: with the difference stencils the C¹ onset keeps the cascade residual below 1e-6 through
+    contact (2.8e-6 with C⁰: the stencils straddle the kink); exact jets differentiate each piece of
+    the contact law and hold it below 1e-7 with either onset."""
+    monkeypatch.setenv("FLEXCERT_JETS", jets)
     residual = {}
     for onset in (0.0, 1e-4):
         robot, gains, wall, res = _push_into_a_wall(onset)
         assert res.success and max(wall.penetration(x) for x in res.x) > 1e-2
+        assert res.jets["backend"] == "differences" if jets == "differences" else res.jets["backend"].startswith("casadi")
         residual[onset] = sim.cascade_residual(res, robot, gains).residual
-    assert residual[1e-4] < 1e-6 < residual[0.0]
+    if jets == "differences":
+        assert residual[1e-4] < 1e-6 < residual[0.0]
+    else:
+        assert max(residual.values()) < 1e-7

@@ -91,7 +91,7 @@ def test_constraint_generation_reaches_the_all_samples_optimum():
     full = verify.solve_lmi(A, samples.S, gains.Kd, all_samples=True)
     assert cg.status == "optimal"
     assert len(cg.critical) < 20
-    assert abs(cg.gamma - full.gamma) <= 1e-6 * full.gamma
+    assert abs(cg.gamma - full.gamma) <= 1e-4 * full.gamma      # schur (cg) against blocks (all samples)
     # and every sample satisfies the LMI with the constraint-generation answer
     assert verify.sample_margins(samples.S, cg.Q).min() > 0
 
@@ -218,3 +218,55 @@ def test_cartesian_task_needs_a_region():
 def test_region_rejects_bad_input(kwargs, field):
     with pytest.raises(sim.InputError, match=f"^{field}: "):
         verify.Region(**kwargs)
+
+
+# -- the Schur (epigraph) form of the sample constraints ---------------------------------------------------------
+
+@pytest.mark.parametrize("samples", [50, 400])
+def test_schur_form_gives_the_blocks_optimum(samples):
+    """One n×n cone per sample (Q ⪰ E₁YE₁ᵀ, Y ⪰ S_i⁻¹) is the same problem as the 3n×3n blocks."""
+    robot, gains, region = planar_2r_setup(samples)
+    S = verify.evaluate_samples(robot, gains, region, progress=False).S
+    A = sim.torque_loop_matrix(robot, gains)
+    schur = verify.solve_lmi(A, S, gains.Kd, formulation="schur", backoff=0.2)
+    blocks = verify.solve_lmi(A, S, gains.Kd, formulation="blocks", backoff=0.2)
+    assert schur.status == blocks.status == "optimal"
+    assert schur.formulation == "schur" and blocks.formulation == "blocks"
+    assert abs(schur.gamma_infimum - blocks.gamma_infimum) <= 1e-4 * blocks.gamma_infimum
+    for res in (schur, blocks):     # the answer is what the float check says, whatever the form
+        assert verify.sample_pivots(S / 1.2, res.Q).min() > 0
+        assert np.linalg.eigvalsh(res.Q).min() > 0
+
+
+def test_schur_form_falls_back_to_the_blocks_when_not_optimal(monkeypatch):
+    from flexcert.verify import lmi
+
+    robot, gains, region = planar_2r_setup(100)
+    S = verify.evaluate_samples(robot, gains, region, progress=False).S
+    A = sim.torque_loop_matrix(robot, gains)
+    real = lmi._solve_sdp
+    forms = []
+
+    def schur_inaccurate(*args, form="blocks", **kw):
+        forms.append(form)
+        out = real(*args, form=form, **kw)
+        return ("optimal_inaccurate",) + out[1:] if form == "schur" else out
+
+    monkeypatch.setattr(lmi, "_solve_sdp", schur_inaccurate)
+    res = verify.solve_lmi(A, S, gains.Kd)
+    assert res.status == "optimal" and res.formulation == "blocks"
+    assert forms[:2] == ["schur", "blocks"]
+
+
+def test_ill_conditioned_samples_use_the_blocks():
+    robot, gains, _ = planar_2r_setup(10)
+    A = sim.torque_loop_matrix(robot, gains)
+    S = np.array([np.diag([1e3, 1e-9]), np.diag([2e3, 3e3])])
+    res = verify.solve_lmi(A, S, gains.Kd, formulation="schur")
+    assert "blocks" in res.formulation
+
+
+def test_unknown_formulation_is_an_input_error():
+    robot, gains, _ = planar_2r_setup(10)
+    with pytest.raises(sim.InputError, match="formulation: expected schur or blocks, got 'dense'"):
+        verify.solve_lmi(sim.torque_loop_matrix(robot, gains), np.eye(2)[None], gains.Kd, formulation="dense")

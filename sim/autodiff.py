@@ -1,0 +1,574 @@
+r"""Exact jets of the desired torque by automatic differentiation (CasADi), compiled when a C compiler is present.
+
+The decoupling controller (11) needs ``τ̇_d`` and ``τ̈_d``, the first two time derivatives of
+``τ_d(q(t), q̇(t), x_d(t))`` of (21), and so ``q̈`` from (1) and ``q⃛``. This module builds CasADi
+expressions of the robot model — M(q), g(q) and the task map x = f(q) — and differentiates
+them exactly (DESIGN §11):
+
+- link side: the single joint and the planar chains from their parameters; URDF arms from
+  Pinocchio's model data (joint placements, axes, inertias, the task frame's placement),
+  with ``M = ∂²T/∂q̇²`` of the kinetic energy and ``g = ∂U/∂q``; ``C(q, q̇)w`` by the
+  Christoffel symbols, ``½ ∂_q(Mw) q̇ + ½ ∂_q(Mq̇) w − ½ ∇_q(wᵀMq̇)``, which is Pinocchio's C
+  (a test pins it) and the planar chains' C;
+- ``q̈ = M⁻¹(τ + JᵀF_ext − C q̇ − g)`` and ``q⃛`` as the derivative at ``s = 0`` of ``q̈`` along
+  the first-order arc ``(q + q̇s, q̇ + q̈s, τ + τ̇s, F_ext(s))``;
+- ``τ̇_d, τ̈_d`` as the first two derivatives at ``s = 0`` of ``τ_d`` along the second-order arcs
+  ``q + q̇s + q̈s²/2``, ``q̇ + q̈s + q⃛s²/2`` and ``x_d^{(k)} + x_d^{(k+1)}s + x_d^{(k+2)}s²/2``.
+  The arcs agree with the motion to the order each derivative needs, so the jets are exact
+  (up to rounding), not differences.
+
+External forces: none; a force of time alone (``ConstantForce``, ``ForcePulse``,
+``SmoothRandomForce``: ``F`` and ``Ḟ`` are inputs); the passive wall (its force law in the
+expression graph, ``if_else`` on the contact pieces). The gains ``K_d, D_d`` (constant) are inputs,
+so the code does not depend on them. Anything else — a configuration-dependent D_d, another
+force, a backend this module does not know — is not supported (:func:`jet_support` says why),
+and the controllers fall back to the difference stencils of
+:func:`flexcert.sim.control.desired_torque_jet`, reported as such.
+
+Compilation: with a C compiler (``cc``, or ``$CC``) the function is generated as C and compiled
+into a shared library once, cached under ``$FLEXCERT_CACHE`` (default ``~/.cache/flexcert``)
+by a hash of the generated code (which holds the model's numbers but no gains); otherwise, or
+with ``FLEXCERT_COMPILE=0``, CasADi's own evaluator runs it.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["casadi_available", "jet_support", "SymbolicModel", "symbolic_model", "TorqueJetFunction",
+           "torque_jet_function", "exact_torque_jet", "compiler", "cache_dir", "JET_OUTPUTS"]
+
+#: outputs of the jet function, in order
+JET_OUTPUTS = ("tau_d", "tau_d_dot", "tau_d_ddot", "qddot", "qdddot", "tau_ext", "F_ext")
+
+
+def casadi_available() -> bool:
+    try:
+        import casadi  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def compiler() -> str | None:
+    """The C compiler used for generated code (``$CC`` or ``cc``/``gcc``), or None (then no compilation).
+    ``FLEXCERT_COMPILE=0`` turns compilation off."""
+    if os.environ.get("FLEXCERT_COMPILE", "1") == "0":
+        return None
+    return _find_compiler(os.environ.get("CC"), os.environ.get("PATH", ""))
+
+
+@functools.lru_cache(maxsize=4)
+def _find_compiler(cc: str | None, path: str) -> str | None:
+    for name in (cc, "cc", "gcc"):
+        if name and shutil.which(name, path=path):
+            return shutil.which(name, path=path)
+    return None
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("FLEXCERT_CACHE") or Path.home() / ".cache" / "flexcert") / "casadi"
+
+
+# -- the model as expressions ----------------------------------------------------------------------------------
+
+class SymbolicModel:
+    """CasADi functions of one robot model, from its kinetic energy ``T(q, q̇) = ½q̇ᵀM(q)q̇``, its
+    potential energy U(q) and its task map x(q) (unwrapped angles).
+
+    Products with M and C come from T without forming M symbolically (small expressions that
+    differentiate cheaply): ``M(q)u = ∇_q̇T(q, u)``; ``c(q, u) = C(q, u)u = ∂_q(∇_q̇T)u − ∇_qT`` at
+    ``q̇ = u``; and, the Christoffel symbols being symmetric in their two velocity indices,
+    ``C(q, v)w = ¼[c(q, v + w) − c(q, v − w)]``.
+
+    Attributes
+    ----------
+    n, m : int
+    mass : casadi.Function
+        ``M(q)`` (for the numeric solves).
+    momentum : casadi.Function
+        ``(q, u) ↦ M(q)u``.
+    coriolis_product : casadi.Function
+        ``(q, v, w) ↦ C(q, v)w``.
+    gravity, task_map, task_jacobian : casadi.Function
+        ``g(q) = ∇U``, ``x(q)``, ``J(q) = ∂x/∂q``.
+    key : str
+        What the functions are made of (for the compile cache).
+    """
+
+    def __init__(self, n: int, m: int, q, v, T, U, x, key: str):
+        import casadi as ca
+
+        self.n, self.m, self.key = n, m, key
+        u = ca.SX.sym("u", n)
+        w = ca.SX.sym("w", n)
+        p = ca.gradient(T, v)                                   # M(q) v
+        self.mass = ca.Function("M", [q], [ca.densify(ca.jacobian(p, v))])
+        self.momentum = ca.Function("Mu", [q, v], [p])
+        c = ca.jtimes(p, q, v) - ca.gradient(T, q)              # C(q, v) v
+        c_fn = ca.Function("c", [q, v], [c])
+        self.coriolis_velocity = c_fn
+        self.coriolis_product = ca.Function("Cw", [q, u, w], [0.25 * (c_fn(q, u + w) - c_fn(q, u - w))])
+        self.gravity = ca.Function("g", [q], [ca.densify(ca.gradient(U, q) if not isinstance(U, (int, float))
+                                                         else ca.SX.zeros(n))])
+        self.task_map = ca.Function("x", [q], [x])
+        self.task_jacobian = ca.Function("J", [q], [ca.jacobian(x, q)])
+
+
+def _rot(ca, axis, angle):
+    """Rotation matrix about a unit axis (Rodrigues), as an SX expression of the angle."""
+    x, y, z = (float(a) for a in axis)
+    c, s = ca.cos(angle), ca.sin(angle)
+    C = 1 - c
+    return ca.vertcat(ca.horzcat(c + x * x * C, x * y * C - z * s, x * z * C + y * s),
+                      ca.horzcat(y * x * C + z * s, c + y * y * C, y * z * C - x * s),
+                      ca.horzcat(z * x * C - y * s, z * y * C + x * s, c + z * z * C))
+
+
+def _zyx_angles(ca, R):
+    """ZYX Euler angles of R (as :func:`flexcert.sim.task.euler_zyx_from_rotation`)."""
+    return ca.vertcat(ca.atan2(R[1, 0], R[0, 0]), -ca.asin(R[2, 0]), ca.atan2(R[2, 1], R[2, 2]))
+
+
+def _pinocchio_link_side(ca, dyn, q, v):
+    """T(q, v), U(q) and the task frame's (position, rotation) of a Pinocchio model with revolute joints
+    (a tree)."""
+    model = dyn.model
+    axes = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
+    R = [ca.SX.eye(3)]
+    p = [ca.SX.zeros(3)]
+    omega = [ca.SX.zeros(3)]
+    T = 0
+    U = 0
+    grav = np.asarray(model.gravity.linear, dtype=float)
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        kind = jm.shortname()
+        if kind == "JointModelRevoluteUnaligned":
+            axis = np.asarray(jm.axis, dtype=float).reshape(3)
+        elif kind in axes:
+            axis = np.array(axes[kind])
+        else:
+            raise NotImplementedError(f"joint {model.names[j]} is {kind} (revolute joints only)")
+        parent = model.parents[j]
+        place = model.jointPlacements[j]
+        Rj0 = ca.mtimes(R[parent], ca.DM(place.rotation))
+        pj = p[parent] + ca.mtimes(R[parent], ca.DM(place.translation))
+        qi = q[jm.idx_q]
+        Rj = ca.mtimes(Rj0, _rot(ca, axis, qi))
+        world_axis = ca.mtimes(Rj0, ca.DM(axis))
+        wj = omega[parent] + world_axis * v[jm.idx_v]
+        R.append(Rj)
+        p.append(pj)
+        omega.append(wj)
+        inertia = model.inertias[j]
+        mass = float(inertia.mass)
+        if mass > 0 or np.any(inertia.inertia):
+            com = pj + ca.mtimes(Rj, ca.DM(np.asarray(inertia.lever, dtype=float)))
+            vc = ca.jtimes(com, q, v)
+            Iw = ca.mtimes([Rj, ca.DM(np.asarray(inertia.inertia, dtype=float)), Rj.T])
+            T = T + 0.5 * mass * ca.dot(vc, vc) + 0.5 * ca.dot(wj, ca.mtimes(Iw, wj))
+            U = U - mass * ca.dot(ca.DM(grav), com)
+    frame = None
+    if dyn.frame is not None:
+        f = model.frames[dyn.frame]
+        j = f.parentJoint
+        frame = (p[j] + ca.mtimes(R[j], ca.DM(f.placement.translation)),
+                 ca.mtimes(R[j], ca.DM(f.placement.rotation)))
+    return T, U, frame
+
+
+def _numbers_key(*arrays) -> str:
+    h = hashlib.sha256()
+    for a in arrays:
+        h.update(np.ascontiguousarray(np.asarray(a, dtype=float)).tobytes())
+    return h.hexdigest()[:16]
+
+
+def _link_side(ca, dyn, q, v):
+    """``(T, U, frame, key)``; ``frame`` is (position, rotation or planar angle) or None."""
+    from .dynamics import PinocchioDynamics, PlanarChainDynamics, ScaledDynamics, SingleJointDynamics
+
+    if isinstance(dyn, ScaledDynamics):
+        T, U, frame, key = _link_side(ca, dyn.base, q, v)
+        return dyn.scale * T, dyn.scale * U, frame, f"{key}*{dyn.scale!r}"
+    if isinstance(dyn, SingleJointDynamics):
+        return 0.5 * dyn.m * v[0] ** 2, -dyn.mgl * ca.cos(q[0]), None, f"single:{dyn.m!r}:{dyn.mgl!r}"
+    if isinstance(dyn, PlanarChainDynamics):
+        phi = ca.cumsum(q)
+        pos = []
+        x = y = 0
+        for i in range(dyn.n):
+            x = x + dyn.lengths[i] * ca.cos(phi[i])
+            y = y + dyn.lengths[i] * ca.sin(phi[i])
+            pos.append(ca.vertcat(x, y))
+        T = U = 0
+        for i in range(dyn.n):
+            vel = ca.jtimes(pos[i], q, v)
+            T = T + 0.5 * dyn.masses[i] * ca.dot(vel, vel)
+            U = U + dyn.masses[i] * dyn.g0 * pos[i][1]
+        key = "planar:" + _numbers_key(dyn.lengths, dyn.masses, [dyn.g0])
+        return T, U, (pos[-1], phi[dyn.n - 1]), key
+    if isinstance(dyn, PinocchioDynamics):
+        model = dyn.model
+        T, U, frame = _pinocchio_link_side(ca, dyn, q, v)
+        nums = []
+        for j in range(1, model.njoints):
+            nums += [model.jointPlacements[j].homogeneous, [model.inertias[j].mass], model.inertias[j].lever,
+                     model.inertias[j].inertia, [model.parents[j]]]
+        if dyn.frame is not None:
+            nums.append(model.frames[dyn.frame].placement.homogeneous)
+        return T, U, frame, "pinocchio:" + _numbers_key(*[np.ravel(a) for a in nums], model.gravity.linear)
+    raise NotImplementedError(f"no expressions for the dynamics backend {type(dyn).__name__}")
+
+
+def _task_expression(ca, robot, q, frame):
+    from .task import JointTask, PlanarPoseTask, PositionTask, ZyxPoseTask
+
+    task = robot.task_map
+    if isinstance(task, JointTask):
+        return q, "joint"
+    if frame is None:
+        raise NotImplementedError("a Cartesian task without a task frame")
+    pos, rot = frame
+    if isinstance(task, PositionTask):
+        return pos[:task.m], f"position{task.m}"
+    if isinstance(task, PlanarPoseTask):
+        return ca.vertcat(pos, rot), "planar-pose"
+    if isinstance(task, ZyxPoseTask):
+        return ca.vertcat(pos, _zyx_angles(ca, rot)), "zyx"
+    raise NotImplementedError(f"no expressions for the task {type(task).__name__}")
+
+
+_SYMBOLIC: dict = {}
+
+
+def symbolic_model(robot) -> SymbolicModel:
+    """The :class:`SymbolicModel` of a robot (built once per dynamics and task object)."""
+    import casadi as ca
+
+    cache_key = (id(robot.dynamics), id(robot.task_map))
+    hit = _SYMBOLIC.get(cache_key)
+    if hit is not None and hit[0] is robot.dynamics and hit[1] is robot.task_map:
+        return hit[2]
+    n = robot.n
+    q, v = ca.SX.sym("q", n), ca.SX.sym("v", n)
+    T, U, frame, key = _link_side(ca, robot.dynamics, q, v)
+    x, tkey = _task_expression(ca, robot, q, frame)
+    model = SymbolicModel(n, int(robot.task_dim), q, v, T, U, x, f"{key}|{tkey}")
+    _SYMBOLIC[cache_key] = (robot.dynamics, robot.task_map, model)
+    return model
+
+
+# -- the jet function ----------------------------------------------------------------------------------------
+
+def _force_kind(force) -> str | None:
+    from .scenarios import ConstantForce, ForcePulse, NoForce, PassiveWall, SmoothRandomForce
+
+    if force is None or isinstance(force, NoForce) or not getattr(force, "present", False):
+        return "none"
+    if isinstance(force, (ConstantForce, ForcePulse, SmoothRandomForce)):
+        return "time"
+    if isinstance(force, PassiveWall):
+        return "wall"
+    return None
+
+
+def jet_support(robot, gains, force) -> str | None:
+    """None when :func:`exact_torque_jet` handles this robot, gains and force; else the reason it does not."""
+    if not casadi_available():
+        return "CasADi is not installed"
+    if gains.damping_of_q is not None:
+        return "a configuration-dependent D_d(q) (its double diagonalization is not in the expression graph)"
+    if _force_kind(force) is None:
+        return f"the external force {type(force).__name__} has no expression"
+    try:
+        symbolic_model(robot)
+    except NotImplementedError as exc:
+        return str(exc)
+    return None
+
+
+def _wall_force(ca, x, xdot, normal, offset, k, lam, onset):
+    """The passive wall's force (:class:`flexcert.sim.PassiveWall`), piecewise with ``if_else``."""
+    delta = offset - ca.dot(normal, x)
+    ddelta = -ca.dot(normal, xdot)
+    smooth = ca.if_else(delta < onset, delta ** 2 / (2 * ca.fmax(onset, 1e-300)), delta - 0.5 * onset)
+    smooth = ca.if_else(delta > 0, smooth, 0)
+    return normal * ca.fmax(0, smooth * (k + lam * ddelta))
+
+
+class TorqueJetFunction:
+    """The exact jets of one model, a force kind and tracking or set-point targets (module docstring).
+
+    Solve-free CasADi SX functions (common subexpressions eliminated), called between the
+    backend's own forward dynamics and a few numeric solves:
+
+    - ``q̈`` from the backend (ABA); the wall's ``F_ext, τ_ext`` by ``stage_force(q, v, wall)`` and its
+      ``τ̇_ext`` by ``stage_force_rate(q, v, q̈, wall)``; a force of time: ``τ_ext = JᵀF``,
+      ``τ̇_ext = J̇ᵀF + JᵀḞ``;
+    - ``q⃛`` from the backend's exact ABA derivatives when it has them (Pinocchio, the single joint),
+      else ``q⃛ = M⁻¹(τ̇ + τ̇_ext − d/dt[M w + h]|_{w = q̈})`` with ``stage_rate(q, v, q̈)``;
+    - tracking: ``stage_track(q, v, q̈, q⃛, w) ↦ (J̇w, J̈w, J⃛w)`` along the cubic arc of q; the
+      reference velocity ``r = q̇_r = J⁻¹ẋ_d`` and its derivatives ``a = ṙ = q̈_r``, ``ȧ``, ``ä`` from
+      ``J r⁽ᵏ⁾ = x_d⁽ᵏ⁺¹⁾ − Σ_{i<k} C(k, i) J⁽ᵏ⁻ⁱ⁾ r⁽ⁱ⁾`` (Leibniz), each a solve with J;
+    - ``stage_torque(q, v, q̈, q⃛, X, r, a, ȧ, ä, shift, K_d, D_d) ↦ (τ_d, τ̇_d, τ̈_d)``: (21) as
+      ``g + M a + C(q, q̇) r − Jᵀ(D_d ė + K_d e)`` on the second-order arcs, differentiated twice in s.
+    """
+
+    def __init__(self, sym: SymbolicModel, force_kind: str, tracking: bool, compile_code: bool = True):
+        import casadi as ca
+
+        n, m = sym.n, sym.m
+        SX = ca.SX
+        q, v, qdd, qddd, w = (SX.sym(k, n) for k in ("q", "v", "qdd", "qddd", "w"))
+        wall = SX.sym("wall", m + 4)
+        s = SX.sym("s")
+
+        def fn(name, ins, outs):
+            outs = ca.cse([ca.densify(o) for o in outs])
+            return ca.Function(name, ins, outs)
+
+        def wall_force(qq, vv):
+            xx, JJ = sym.task_map(qq), sym.task_jacobian(qq)
+            return _wall_force(ca, xx, ca.mtimes(JJ, vv), wall[:m], wall[m], wall[m + 1], wall[m + 2], wall[m + 3])
+
+        F_in = SX.sym("F", m)
+        q1 = q + v * s
+        functions = {"task": fn("stage_task", [q, v, F_in],
+                                [sym.task_map(q), sym.task_jacobian(q),
+                                 ca.substitute(ca.jacobian(ca.mtimes(sym.task_jacobian(q1).T, F_in), s), s, 0)])}
+        if force_kind == "wall":
+            F = wall_force(q, v)
+            functions["force"] = fn("stage_force", [q, v, wall], [F, ca.mtimes(sym.task_jacobian(q).T, F)])
+            q1, v1 = q + v * s, v + qdd * s
+            ext = ca.mtimes(sym.task_jacobian(q1).T, wall_force(q1, v1))
+            functions["force_rate"] = fn("stage_force_rate", [q, v, qdd, wall],
+                                         [ca.substitute(ca.jacobian(ext, s), s, 0)])
+        q1, v1 = q + v * s, v + qdd * s
+        inertial = sym.momentum(q1, w) + sym.coriolis_velocity(q1, v1) + sym.gravity(q1)
+        functions["rate"] = fn("stage_rate", [q, v, qdd],
+                               [ca.substitute(ca.substitute(ca.jacobian(inertial, s), s, 0), w, qdd),
+                                sym.mass(q)])
+        if tracking:
+            q3 = q + v * s + 0.5 * qdd * s ** 2 + qddd * s ** 3 / 6
+            Jw = ca.mtimes(sym.task_jacobian(q3), w)
+            d1 = ca.jacobian(Jw, s)
+            d2 = ca.jacobian(d1, s)
+            d3 = ca.jacobian(d2, s)
+            functions["track"] = fn("stage_track", [q, v, qdd, qddd, w], [ca.substitute(d, s, 0) for d in (d1, d2, d3)])
+        X = SX.sym("X", 5 * m)
+        r, a, ad, add = (SX.sym(k, n) for k in ("r", "a", "ad", "add"))
+        shift, Kd, Dd = SX.sym("shift", m), SX.sym("Kd", m, m), SX.sym("Dd", m, m)
+        xd = [X[k * m:(k + 1) * m] for k in range(5)]
+        qs = q + v * s + 0.5 * qdd * s ** 2
+        vs = v + qdd * s + 0.5 * qddd * s ** 2
+        x0 = xd[0] + xd[1] * s + 0.5 * xd[2] * s ** 2
+        x1 = xd[1] + xd[2] * s + 0.5 * xd[3] * s ** 2
+        Js = sym.task_jacobian(qs)
+        e = sym.task_map(qs) - x0 + shift
+        edot = ca.mtimes(Js, vs) - x1
+        tau_d = sym.gravity(qs) - ca.mtimes(Js.T, ca.mtimes(Dd, edot) + ca.mtimes(Kd, e))
+        if tracking:
+            rs = r + a * s + 0.5 * ad * s ** 2
+            as_ = a + ad * s + 0.5 * add * s ** 2
+            tau_d = tau_d + sym.momentum(qs, as_) + sym.coriolis_product(qs, vs, rs)
+        t1 = ca.jacobian(tau_d, s)
+        t2 = ca.jacobian(t1, s)
+        functions["torque"] = fn("stage_torque", [q, v, qdd, qddd, X, r, a, ad, add, shift, Kd, Dd],
+                                 [ca.substitute(t, s, 0) for t in (tau_d, t1, t2)])
+        self.n, self.m, self.force_kind, self.tracking = n, m, force_kind, tracking
+        self.backend = "casadi"
+        calls = {k: _VMFunction(f) for k, f in functions.items()}
+        if compile_code and compiler() is not None:
+            compiled = {k: _compiled(f, f"{sym.key}|{force_kind}|{tracking}") for k, f in functions.items()}
+            if all(c is not None for c in compiled.values()):
+                calls, self.backend = compiled, "casadi-compiled"
+        self._calls = calls
+
+    def __call__(self, robot, q, v, tau, tau_dot, X, F, F_dot, wall, Kd, Dd):
+        """:data:`JET_OUTPUTS` at one state (numpy arrays); ``robot`` gives q̈, q⃛ (when it can) and the
+        wrapping of the task error; ``X`` is (5, m): x_d and its first four derivatives."""
+        n, m = self.n, self.m
+        calls = self._calls
+        zeros_n = np.zeros(n)
+        x, J, JdotF = calls["task"](q, v, F)
+        J = J.reshape(m, n, order="F")
+        shift = robot.task_error(x, X[0]) - (x - X[0])
+        if self.force_kind == "wall":
+            F_ext, tau_ext = calls["force"](q, v, wall)
+        elif self.force_kind == "time":
+            F_ext, tau_ext = np.asarray(F, dtype=float), J.T @ F
+        else:
+            F_ext, tau_ext = np.zeros(m), zeros_n
+        qdd = robot.forward_dynamics(q, v, tau + tau_ext)
+        if self.force_kind == "wall":
+            ext_rate = calls["force_rate"](q, v, qdd, wall)[0]
+        elif self.force_kind == "time":
+            ext_rate = JdotF + J.T @ F_dot
+        else:
+            ext_rate = zeros_n
+        qddd = robot.forward_dynamics_rate(q, v, tau + tau_ext, qdd, tau_dot + ext_rate)
+        if qddd is None:
+            inertial_rate, M = calls["rate"](q, v, qdd)
+            qddd = np.linalg.solve(M.reshape(n, n, order="F"), tau_dot + ext_rate - inertial_rate)
+        r = a = ad = add = zeros_n
+        if self.tracking:
+            solve = _factor(J)
+            track = calls["track"]
+            r = solve(X[1])
+            d_r = track(q, v, qdd, qddd, r)                              # J⁽ᵏ⁾ r, k = 1..3
+            a = solve(X[2] - d_r[0])
+            d_a = track(q, v, qdd, qddd, a)
+            ad = solve(X[3] - 2 * d_a[0] - d_r[1])
+            d_ad = track(q, v, qdd, qddd, ad)
+            add = solve(X[4] - 3 * d_ad[0] - 3 * d_a[1] - d_r[2])
+        tau_d, d1, d2 = calls["torque"](q, v, qdd, qddd, X.reshape(-1), r, a, ad, add, shift, Kd, Dd)
+        return [tau_d, d1, d2, qdd, qddd, tau_ext, F_ext]
+
+
+def _factor(A: np.ndarray):
+    """Solves with A, LU-factorized once (LAPACK getrf/getrs directly: microseconds for small A)."""
+    from scipy.linalg.lapack import dgetrf, dgetrs
+
+    lu, piv, info = dgetrf(A)
+    if info > 0:
+        raise np.linalg.LinAlgError("singular matrix in a jet solve (the task Jacobian)")
+    return lambda b: dgetrs(lu, piv, b)[0]
+
+
+class _VMFunction:
+    """A CasADi function run by CasADi's evaluator; dense numpy outputs (column-major flattening)."""
+
+    def __init__(self, fn):
+        self.fn = fn
+
+    def __call__(self, *args):
+        import casadi as ca
+
+        out = self.fn.call([ca.DM(np.asarray(a, dtype=float)) for a in args])
+        return [np.asarray(o.full(), dtype=float).reshape(-1, order="F") for o in out]
+
+
+class _CFunction:
+    """A generated and compiled CasADi function called through ctypes with preallocated buffers
+    (a few µs per call, against tens for a call through CasADi's Python layer)."""
+
+    def __init__(self, lib, fn):
+        import ctypes
+
+        name = fn.name()
+        self._f = getattr(lib, name)
+        work = getattr(lib, name + "_work")
+        c_int = ctypes.c_longlong
+        sizes = [c_int() for _ in range(4)]
+        work.argtypes = [ctypes.POINTER(c_int)] * 4
+        if work(*[ctypes.byref(x) for x in sizes]) != 0:
+            raise RuntimeError(f"{name}_work failed")
+        sz_arg, sz_res, sz_iw, sz_w = (int(x.value) for x in sizes)
+        self._iw = np.zeros(max(sz_iw, 1), dtype=np.int64)
+        self._w = np.zeros(max(sz_w, 1), dtype=np.float64)
+        self._in = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self._out = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        ptr = ctypes.POINTER(ctypes.c_double)
+        self._arg = (ptr * max(sz_arg, 1))(*[b.ctypes.data_as(ptr) for b in self._in])
+        self._res = (ptr * max(sz_res, 1))(*[b.ctypes.data_as(ptr) for b in self._out])
+        self._f.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
+        self._f.restype = ctypes.c_int
+        self._ptrs = (ctypes.addressof(self._arg), ctypes.addressof(self._res), self._iw.ctypes.data,
+                      self._w.ctypes.data)
+
+    def __call__(self, *args):
+        for buf, a in zip(self._in, args):
+            if getattr(a, "ndim", 0) > 1:
+                a = a.ravel(order="F")
+            buf[:] = a
+        if self._f(*self._ptrs, 0) != 0:
+            raise RuntimeError("a compiled jet function failed")
+        return [o.copy() for o in self._out]
+
+
+def _compiled(fn, model_key: str):
+    """One function generated as C, compiled to a cached shared library and called through ctypes (None
+    without a compiler, or when compiling fails: then CasADi's evaluator runs). Large functions are
+    compiled without optimisation (``-O0``: seconds instead of minutes, about 3× slower code)."""
+    import ctypes
+
+    import casadi as ca
+
+    cc = compiler()
+    if cc is None:
+        return None
+    name = fn.name()
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        cg.add(fn)
+        cg.generate(tmp + os.sep)
+        source = Path(tmp, f"{name}.c").read_text()
+    level = "-O1" if len(source) < _LARGE_SOURCE else "-O0"
+    digest = hashlib.sha256((ca.__version__ + "|" + model_key + "|" + level + "|" + source).encode()).hexdigest()[:20]
+    directory = cache_dir()
+    lib = directory / f"{name}_{digest}.so"
+    if not lib.exists():
+        try:
+            directory.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=directory) as tmp:
+                src = Path(tmp, f"{name}.c")
+                src.write_text(source)
+                out = Path(tmp, lib.name)
+                subprocess.run([cc, level, "-fPIC", "-shared", str(src), "-o", str(out), "-lm"], check=True,
+                               capture_output=True, timeout=900)
+                os.replace(out, lib)                       # atomic: a concurrent process sees all or nothing
+        except (OSError, subprocess.SubprocessError):
+            return None
+    try:
+        return _CFunction(ctypes.CDLL(str(lib)), fn)
+    except (OSError, AttributeError, RuntimeError):
+        return None
+
+
+#: generated sources above this size (bytes) are compiled with -O0 (gcc's -O1 takes minutes on them)
+_LARGE_SOURCE = 300_000
+
+_JETS: dict = {}
+
+
+def torque_jet_function(robot, force_kind: str, tracking: bool) -> TorqueJetFunction:
+    """The (cached) :class:`TorqueJetFunction` of a robot model."""
+    sym = symbolic_model(robot)
+    key = (sym.key, force_kind, bool(tracking), os.environ.get("FLEXCERT_COMPILE", "1"))
+    fn = _JETS.get(key)
+    if fn is None:
+        fn = _JETS[key] = TorqueJetFunction(sym, force_kind, bool(tracking))
+    return fn
+
+
+def exact_torque_jet(robot, gains, trajectory, force, t: float, q, v, tau, tau_dot):
+    """The exact :class:`~flexcert.sim.control.TorqueJet` at one state, or None when not supported
+    (:func:`jet_support`)."""
+    from .control import TorqueJet
+
+    if jet_support(robot, gains, force) is not None:
+        return None
+    kind = _force_kind(force)
+    fn = torque_jet_function(robot, kind, not bool(getattr(trajectory, "constant", False)))
+    m = fn.m
+    F = Fdot = np.zeros(m)
+    wall = np.zeros(m + 4)
+    if kind == "time":
+        F = np.asarray(force.force(t, None, None), dtype=float)
+        Fdot = np.asarray(force.derivative(t), dtype=float) if hasattr(force, "derivative") else np.zeros(m)
+    elif kind == "wall":
+        wall = np.concatenate([force.normal, [force.offset, force.k, force.lam, force.onset]])
+    out = fn(robot, np.asarray(q, dtype=float), np.asarray(v, dtype=float), np.asarray(tau, dtype=float),
+             np.asarray(tau_dot, dtype=float), np.asarray(trajectory.jet(t), dtype=float), F, Fdot, wall, gains.Kd,
+             gains.damping(q))
+    return TorqueJet(*out, 0.0, fn.backend)
