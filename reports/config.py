@@ -128,14 +128,18 @@ def urdf_path(cfg: Config) -> str:
 
 
 #: Python parameters of the robot models -> TOML fields
-_ROBOT_FIELDS = {"stiffness": "joints.stiffness", "motor_inertia": "joints.motor_inertia", "task": "task.space"}
+_ROBOT_FIELDS = {"stiffness": "joints.stiffness", "motor_inertia": "joints.motor_inertia", "task": "task.space",
+                 "extra_joint": "task.extra_joint"}
 
 
 def build_robot(cfg: Config) -> sim.RobotModel:
     """The robot model of ``[robot]``, ``[joints]`` and ``[task]`` (the URDF is parsed once)."""
     rob, joints = cfg.section("robot"), cfg.section("joints")
     model = rob["model"]
-    task = cfg.section("task", required=False).get("space", "joint")
+    task_sec = cfg.section("task", required=False)
+    task = task_sec.get("space", "joint")
+    if "extra_joint" in task_sec and model != "urdf":
+        raise InputError("task.extra_joint", "only for a Cartesian task on a 7-joint URDF arm")
     urdf = None
     if model == "urdf":
         with _fields("robot"):
@@ -151,7 +155,7 @@ def build_robot(cfg: Config) -> sim.RobotModel:
         if model in ("planar-2r", "planar-3r"):
             return sim.PlanarChain(vector(rob, "lengths", "robot.lengths", n), vector(rob, "masses", "robot.masses", n),
                                    K, B, task, float(rob.get("gravity", sim.robots.STANDARD_GRAVITY)))
-        return sim.UrdfRobot(urdf, K, B, task, rob.get("tip"))
+        return sim.UrdfRobot(urdf, K, B, task, rob.get("tip"), task_sec.get("extra_joint"))
 
 
 def has_gain_spec(cfg: Config) -> bool:

@@ -138,6 +138,8 @@ def _angular(d) -> list[int]:
     n = int(robot.get("n", 0))
     if robot.get("task") != "cartesian":
         return list(range(n))
+    if "angular" in robot:
+        return list(robot["angular"])
     if robot.get("model") == "planar-3r":
         return [2]
     return [3, 4, 5] if n == 6 else []

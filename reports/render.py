@@ -115,6 +115,9 @@ def _units(robot: dict) -> dict:
         kd, dd = "N/m (x, y), N m/rad (φ)", "N s/m (x, y), N m s/rad (φ)"
     elif robot.get("n") == 6:
         kd, dd = "N/m (position), N m/rad (orientation)", "N s/m (position), N m s/rad (orientation)"
+    elif robot.get("n") == 7:
+        kd, dd = ("N/m (position), N m/rad (orientation, self-motion joint)",
+                  "N s/m (position), N m s/rad (orientation, self-motion joint)")
     else:
         kd, dd = "N/m", "N s/m"
     return {"Kd": kd, "Dd": dd, "Ks": "1/s", "Kt": "1/s²", "K": "N m/rad", "B": "kg m²"}

@@ -237,7 +237,7 @@ SCHEMA: dict = {t.name: t for t in [
                       models=("planar-2r", "planar-3r"), **_POS),
         "gravity": Key("number", "gravitational acceleration (along −y)", "m/s²", default=9.81,
                        models=("planar-2r", "planar-3r"), **_NONNEG),
-        "urdf": Key("string", "URDF file (relative to the config file) or builtin:ur5", required=True,
+        "urdf": Key("string", "URDF file (relative to the config file), builtin:ur5 or builtin:panda", required=True,
                     models=("urdf",)),
         "tip": Key("string", "task frame of a Cartesian task", models=("urdf",)),
     }, required=True),
@@ -246,8 +246,11 @@ SCHEMA: dict = {t.name: t for t in [
         "motor_inertia": Key("numbers", "reflected motor inertia B (diagonal)", "kg m²", "n", required=True, **_POS),
     }, required=True),
     Table("task", "Task coordinates of the impedance law (21).", {
-        "space": Key("string", "joint: x = q; cartesian: x = f(q) (position, + ZYX Euler angles for 6 joints)",
+        "space": Key("string", "joint: x = q; cartesian: x = f(q) (position, + ZYX Euler angles for 6 joints, "
+                               "+ the angle of task.extra_joint for 7 joints)",
                      default="joint", choices=("joint", "cartesian")),
+        "extra_joint": Key("integer", "7-joint Cartesian task: the joint (1..7) whose angle is the seventh task "
+                                      "coordinate, parametrizing the self-motion (docs/redundancy.md)", minimum=1),
     }),
     Table("impedance", "Impedance gains K_d, D_d of (21): explicit, or a spec tuned by double diagonalization.", {
         "stiffness": Key("gain", "K_d: explicit, or a spec's stiffness in physical units", "N/m, N m/rad",

@@ -6,7 +6,7 @@ from . import autodiff
 from .chain import SerialChain, CellJacobian
 from .dynamics import (Dynamics, FrameKinematics, SingleJointDynamics, PlanarChainDynamics, PinocchioDynamics,
                        ScaledDynamics)
-from .task import Task, JointTask, PositionTask, PlanarPoseTask, ZyxPoseTask, solve_jacobian
+from .task import Task, JointTask, PositionTask, PlanarPoseTask, ZyxPoseTask, ExtendedPoseTask, solve_jacobian
 from .plant import FlexiblePlant, RobotModel, DynamicsTerms, true_plant, MotorActuation, TorqueSensor
 from .robots import (SingleJoint, PlanarChain, UrdfRobot, planar_2r, planar_3r,
                      builtin_urdf, load_urdf, UrdfModel, euler_zyx_rate_matrix)
@@ -29,7 +29,7 @@ __all__ = [
     "chain", "autodiff", "SerialChain", "CellJacobian",
     "FlexcertError", "InputError", "SolverError", "renamed_fields",
     "Dynamics", "FrameKinematics", "SingleJointDynamics", "PlanarChainDynamics", "PinocchioDynamics", "ScaledDynamics",
-    "Task", "JointTask", "PositionTask", "PlanarPoseTask", "ZyxPoseTask", "solve_jacobian",
+    "Task", "JointTask", "PositionTask", "PlanarPoseTask", "ZyxPoseTask", "ExtendedPoseTask", "solve_jacobian",
     "FlexiblePlant", "RobotModel", "DynamicsTerms", "true_plant", "MotorActuation", "TorqueSensor", "SingleJoint", "PlanarChain", "UrdfRobot", "planar_2r", "planar_3r",
     "builtin_urdf", "load_urdf", "UrdfModel", "euler_zyx_rate_matrix",
     "GainSet", "as_matrix",

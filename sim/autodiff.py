@@ -231,7 +231,7 @@ def _link_side(ca, dyn, q, v):
 
 
 def _task_expression(ca, robot, q, frame):
-    from .task import JointTask, PlanarPoseTask, PositionTask, ZyxPoseTask
+    from .task import ExtendedPoseTask, JointTask, PlanarPoseTask, PositionTask, ZyxPoseTask
 
     task = robot.task_map
     if isinstance(task, JointTask):
@@ -243,6 +243,8 @@ def _task_expression(ca, robot, q, frame):
         return pos[:task.m], f"position{task.m}"
     if isinstance(task, PlanarPoseTask):
         return ca.vertcat(pos, rot), "planar-pose"
+    if isinstance(task, ExtendedPoseTask):
+        return ca.vertcat(pos, _zyx_angles(ca, rot), q[task.index]), f"zyx+q{task.extra_joint}"
     if isinstance(task, ZyxPoseTask):
         return ca.vertcat(pos, _zyx_angles(ca, rot)), "zyx"
     raise NotImplementedError(f"no expressions for the task {type(task).__name__}")

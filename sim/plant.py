@@ -220,8 +220,8 @@ class FlexiblePlant:
 
     def describe(self) -> dict:
         """Plain description for reports and certificates."""
-        d = {"model": self.name, "n": self.n, "task": self.task, "stiffness": self.K.tolist(),
-             "motor_inertia": self.B.tolist()}
+        d = {"model": self.name, "n": self.n, "task": self.task, "task_dim": self.task_dim,
+             "angular": list(self.angular), "stiffness": self.K.tolist(), "motor_inertia": self.B.tolist()}
         d.update(self.dynamics.describe())
         return d
 

@@ -23,7 +23,7 @@ import numpy as np
 from .dynamics import PinocchioDynamics, PlanarChainDynamics, SingleJointDynamics
 from .errors import InputError
 from .plant import DynamicsTerms, FlexiblePlant, RobotModel, _positive_vector
-from .task import JointTask, PlanarPoseTask, PositionTask, ZyxPoseTask, euler_zyx_rate_matrix
+from .task import ExtendedPoseTask, JointTask, PlanarPoseTask, PositionTask, ZyxPoseTask, euler_zyx_rate_matrix
 
 __all__ = [
     "FlexiblePlant",
@@ -125,10 +125,10 @@ def planar_3r(lengths=(0.5, 0.4, 0.15), masses=(3.0, 2.0, 1.0), stiffness=(8000.
 
 
 def builtin_urdf(name: str = "ur5") -> Path:
-    """Path of a URDF shipped with flexcert (``"ur5"``)."""
+    """Path of a URDF shipped with flexcert (``"ur5"``, ``"panda"``)."""
     ref = resources.files("flexcert.sim") / "data" / f"{name}.urdf"
     if not ref.is_file():
-        raise InputError("urdf", f"no built-in URDF named {name!r} (available: ur5)")
+        raise InputError("urdf", f"no built-in URDF named {name!r} (available: ur5, panda)")
     return Path(str(ref))
 
 
@@ -173,7 +173,9 @@ class UrdfRobot(FlexiblePlant):
     The Cartesian task at frame ``tip`` is position plus ZYX Euler angles
     (``x = (p, α, β, γ)``, ``R = Rz(α) Ry(β) Rx(γ)``) with the analytic
     Jacobian ``J_a = diag(I, T⁻¹) J`` (``J`` in LOCAL_WORLD_ALIGNED) for six
-    joints, or the tip position alone for three joints.
+    joints, the tip position alone for three joints, and for seven joints the
+    extended task ``(p, α, β, γ, q_k)`` of :class:`~flexcert.sim.task.ExtendedPoseTask`
+    with ``k = extra_joint``.
 
     Parameters
     ----------
@@ -183,9 +185,13 @@ class UrdfRobot(FlexiblePlant):
         Name of the task frame (Cartesian task only).
     stiffness, motor_inertia : sequence of float
     task : {"joint", "cartesian"}
+    extra_joint : int, optional
+        Seven joints, Cartesian task: the joint number (1-based) whose angle is the seventh task
+        coordinate (required there, refused elsewhere).
     """
 
-    def __init__(self, urdf, stiffness, motor_inertia, task: str = "joint", tip: str | None = None):
+    def __init__(self, urdf, stiffness, motor_inertia, task: str = "joint", tip: str | None = None,
+                 extra_joint: int | None = None):
         loaded = urdf if isinstance(urdf, UrdfModel) else load_urdf(urdf)
         model, path = loaded.model, loaded.path
         frame = None
@@ -195,10 +201,15 @@ class UrdfRobot(FlexiblePlant):
             if not model.existFrame(tip):
                 names = ", ".join(f.name for f in model.frames if f.name != "universe")
                 raise InputError("tip", f"frame {tip!r} not in the URDF (frames: {names})")
-            if model.nv not in (3, 6):
-                raise InputError("task", f"a Cartesian task needs 3 or 6 joints (m = n), the URDF has {model.nv}")
+            if model.nv not in (3, 6, 7):
+                raise InputError("task", f"a Cartesian task needs 3, 6 or 7 joints (m = n), the URDF has {model.nv}")
+            if model.nv == 7 and extra_joint is None:
+                raise InputError("extra_joint", "a Cartesian task on 7 joints needs the joint whose angle is the "
+                                                "seventh task coordinate (1..7)")
             frame = model.getFrameId(tip)
-        cartesian = ZyxPoseTask if model.nv == 6 else (lambda: PositionTask(3))
+        if extra_joint is not None and not (task == "cartesian" and model.nv == 7):
+            raise InputError("extra_joint", "only for a Cartesian task on a 7-joint arm")
+        cartesian = {6: ZyxPoseTask, 7: lambda: ExtendedPoseTask(extra_joint, 7)}.get(model.nv, lambda: PositionTask(3))
         dynamics = PinocchioDynamics(model, frame, name=f"urdf:{path.name}")
         super().__init__(dynamics, _task_for(task, model.nv, cartesian), stiffness, motor_inertia, _freeze=False)
         self.model, self.data, self.urdf_path, self.tip = model, dynamics.data, path, tip
@@ -207,4 +218,6 @@ class UrdfRobot(FlexiblePlant):
     def describe(self):
         d = super().describe()
         d.update(urdf=str(self.urdf_path.name), tip=self.tip)
+        if isinstance(self.task_map, ExtendedPoseTask):
+            d["extra_joint"] = self.task_map.extra_joint
         return d

@@ -329,7 +329,7 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
     signals = _post_process(plant, controller, scenario, times, Y)
     x_ideal = simulate_ideal(robot, gains, scenario, times, rtol=rtol, atol=atol) if ideal else None
     return SimResult(controller.name, not diverged, 1 if hit else (-1 if sol.status == -1 else 0), message, diverged,
-                     int(sol.nfev), wall, x_ideal=x_ideal, jets=jet_report(robot, gains, scenario, y0[:4 * n]),
+                     int(sol.nfev), wall, x_ideal=x_ideal, jets=jet_report(robot, gains, scenario, y0[:4 * n]) if controller.name == "decoupling" else {},
                      **signals)
 
 

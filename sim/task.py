@@ -7,8 +7,9 @@ its chart. Every use of ``J⁻¹`` goes through :func:`solve_jacobian` (a solve,
 never an inverse).
 
 Implementations: :class:`JointTask` (``x = q``), :class:`PositionTask` (the
-frame's position), :class:`PlanarPoseTask` (planar position and angle) and
-:class:`ZyxPoseTask` (position and ZYX Euler angles, analytic Jacobian).
+frame's position), :class:`PlanarPoseTask` (planar position and angle),
+:class:`ZyxPoseTask` (position and ZYX Euler angles, analytic Jacobian) and
+:class:`ExtendedPoseTask` (the 6-D pose plus one joint angle, for seven-joint arms).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import numpy as np
 from .chain import (CellJacobian, euler_zyx_cell_bounds, jacobian_derivatives, second_derivative_bounds,
                     spatial_jacobian)
 
-__all__ = ["Task", "JointTask", "PositionTask", "PlanarPoseTask", "ZyxPoseTask", "solve_jacobian",
+__all__ = ["Task", "JointTask", "PositionTask", "PlanarPoseTask", "ZyxPoseTask", "ExtendedPoseTask", "solve_jacobian",
            "euler_zyx_rate_matrix", "euler_zyx_from_rotation"]
 
 
@@ -216,3 +217,64 @@ class ZyxPoseTask(_TaskBase):
         blocks = (([0, 1, 2], np.sqrt(np.sum(H_lin ** 2, axis=2))[None]),     # Frobenius over the columns k
                   ([3, 4, 5], np.sqrt(np.sum(H_eul ** 2, axis=3))))
         return CellJacobian(J, dJ, blocks, c_low, np.abs(np.cos(angles[:, 1])))
+
+
+class ExtendedPoseTask(ZyxPoseTask):
+    """The extended task space of a seven-joint arm (DESIGN §10): the 6-D pose (position and ZYX
+    Euler angles) plus the angle of one joint, ``x = (p, α, β, γ, q_k)``, so J is 7×7:
+
+        J = [J_a; e_kᵀ],   J̇ = [J̇_a; 0].
+
+    The extra coordinate parametrizes the self-motion: with the pose held, the arm can still
+    move along a one-dimensional family of configurations, and q_k picks one of them. J is
+    singular where the pose Jacobian restricted to the other six joints is (the self-motion
+    cannot be described by q_k there), and where the Euler chart is (cos β = 0); the region
+    check finds both like any other singularity. ``K_d`` for this coordinate is a joint-space
+    stiffness, N m/rad about joint k, acting only on the self-motion.
+
+    Parameters
+    ----------
+    extra_joint : int
+        Joint number k, 1-based (``3``: the upper-arm rotation of a Panda-class arm, which moves
+        the elbow around the shoulder-wrist line).
+    n : int
+        Number of joints (7).
+    """
+
+    m = 7
+    angular = (3, 4, 5, 6)
+    chart = "ZYX Euler angles"
+
+    def __init__(self, extra_joint: int, n: int = 7):
+        from .errors import InputError
+
+        if isinstance(extra_joint, bool) or not isinstance(extra_joint, (int, np.integer)) or not 1 <= extra_joint <= n:
+            raise InputError("extra_joint", f"expected a joint number 1..{n}, got {extra_joint!r}")
+        self.extra_joint = int(extra_joint)
+        self.index = self.extra_joint - 1
+        self.n = int(n)
+
+    def map(self, qs, vs, frame, need_dot=False):
+        x, J, Jdot = super().map(qs, vs, frame, need_dot)
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        N = qs.shape[0]
+        row = np.zeros((N, 1, self.n))
+        row[:, 0, self.index] = 1.0
+        x = np.concatenate([x, qs[:, self.index:self.index + 1]], axis=1)
+        J = np.concatenate([J, row], axis=1)
+        if Jdot is not None:
+            Jdot = np.concatenate([Jdot, np.zeros((N, 1, self.n))], axis=1)
+        return x, J, Jdot
+
+    def jacobian_cell_bounds(self, qs, frame, chain, h):
+        cell = super().jacobian_cell_bounds(qs, frame, chain, h)
+        if cell is None:
+            return None
+        N, n = np.shape(qs)
+        row = np.zeros((N, 1, n))
+        row[:, 0, self.index] = 1.0
+        J = np.concatenate([cell.J, row], axis=1)
+        dJ = np.concatenate([cell.dJ, np.zeros((N, n, 1, n))], axis=2)
+        blocks = tuple(cell.blocks) + (([6], np.zeros((1, n, n))),)       # a constant row: no remainder
+        return CellJacobian(J, dJ, blocks, cell.chart_lower, cell.chart_center)
+

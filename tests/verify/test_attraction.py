@@ -88,7 +88,10 @@ def test_a_fixed_coordinate_has_no_region_of_attraction():
 def test_certify_refuses_a_box_whose_wrapped_error_jumps():
     robot = sim.planar_3r(task="cartesian")
     gains = sim.GainSet([900.0, 900.0, 40.0], [60.0, 60.0, 4.0], [45.24] * 3, [-7209.0, -3876.0, -4000.0])
-    cert = verify.certify(robot, gains, verify.Region([0.0, 0.4, -3.2], [0.3, 1.0, 3.2], samples=200))
+    # κ = 1: the box coverage passes with a margin (2e-3; 3.5e-5 at the default κ = 0.2, where the solver's
+    # last digits decide), so that the one failing condition is the continuity of the wrapped error
+    cert = verify.certify(robot, gains, verify.Region([0.0, 0.4, -3.2], [0.3, 1.0, 3.2], samples=200),
+                          region_backoff=1.0)
     assert cert.verdict == "not-certified" and [c.name for c in cert.failed] == ["task_error_continuous"]
     assert cert.failed[0].finding.startswith("the wrapped angle error jumps by about 2π inside R")
     assert "wrapped angle errors stay below π" in cert.failed[0].detail
