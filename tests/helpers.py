@@ -28,3 +28,15 @@ def joint_space_2r():
     gains = sim.GainSet([[300.0, 20.0], [20.0, 200.0]], [[40.0, 5.0], [5.0, 25.0]], [2 * 0.2 * wz] * 2,
                         wz ** 2 - robot.K / robot.B)
     return robot, gains
+
+
+def sympy_2r_states(f, count: int, seed: int = 2):
+    """Random states ``(q, v, τ, τ̇)`` of the Cartesian 2R of the ``sympy_planar_2r_cartesian`` fixture with
+    the reference ``(τ_d, τ̇_d, τ̈_d)`` of its symbolic law ``f`` at each."""
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        q = rng.uniform([-0.5, 0.5], [0.8, 2.0])
+        v = rng.normal(scale=1.5, size=2)
+        tau, tau_dot = rng.normal(scale=20, size=2), rng.normal(scale=500, size=2)
+        ref = [np.asarray(a, dtype=float).reshape(-1) for a in f(*q, *v, *tau, *tau_dot)]
+        yield q, v, tau, tau_dot, ref

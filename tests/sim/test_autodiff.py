@@ -7,7 +7,7 @@ import pytest
 from flexcert import sim
 from flexcert.sim import autodiff
 from flexcert.sim.autodiff import symbolic_model
-from helpers import torque_gains
+from helpers import sympy_2r_states, torque_gains
 
 pytestmark = pytest.mark.skipif(not autodiff.casadi_available(), reason="CasADi is not installed")
 
@@ -48,12 +48,7 @@ def test_expressions_equal_the_backend(name):
 def test_jets_match_sympy_to_rounding(sympy_planar_2r_cartesian):
     """Exact to 1e-11 relative, where the differences are good to about 1e-8."""
     f, robot, gains, xd = sympy_planar_2r_cartesian
-    rng = np.random.default_rng(2)
-    for _ in range(6):
-        q = rng.uniform([-0.5, 0.5], [0.8, 2.0])
-        v = rng.normal(scale=1.5, size=2)
-        tau, tau_dot = rng.normal(scale=20, size=2), rng.normal(scale=500, size=2)
-        ref = [np.asarray(a, dtype=float).reshape(-1) for a in f(*q, *v, *tau, *tau_dot)]
+    for q, v, tau, tau_dot, ref in sympy_2r_states(f, 6):
         args = (robot, gains, sim.ConstantTarget(xd), sim.NoForce(), 0.0, q, v, tau, tau_dot)
         exact = sim.desired_torque_jet(*args, method="exact")
         diff = sim.desired_torque_jet(*args, method="differences")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from flexcert import sim
-from helpers import table1_gains
+from helpers import sympy_2r_states, table1_gains
 
 
 def exact_single_joint_jet(m, mgl, kd, dd, xd, q, v, tau, tau_dot):
@@ -18,27 +18,24 @@ def exact_single_joint_jet(m, mgl, kd, dd, xd, q, v, tau, tau_dot):
     return t1, t2, qddd
 
 
+@pytest.mark.parametrize("method, tol", [("differences", 1e-8), ("exact", 1e-13)])
 @pytest.mark.parametrize("state", [(0.3, 1.2, 20.0, 300.0), (0.1745, 0.0, 8.5, 0.0), (-1.0, 4.0, -50.0, 3000.0)])
-def test_single_joint_jet_matches_hand_derivatives(single_joint, state):
+def test_single_joint_jet_matches_hand_derivatives(single_joint, state, method, tol):
     gains = table1_gains()
     q, v, tau, tau_dot = state
     jet = sim.desired_torque_jet(single_joint, gains, sim.ConstantTarget([0.2]), sim.NoForce(), 0.0,
-                                 np.array([q]), np.array([v]), np.array([tau]), np.array([tau_dot]))
+                                 np.array([q]), np.array([v]), np.array([tau]), np.array([tau_dot]), method=method)
     t1, t2, qddd = exact_single_joint_jet(2.5, 49.05, gains.Kd[0, 0], gains.Dd[0, 0], 0.2, q, v, tau, tau_dot)
-    assert abs(jet.tau_d_dot[0] - t1) <= 1e-8 * max(1.0, abs(t1))
-    assert abs(jet.tau_d_ddot[0] - t2) <= 1e-8 * max(1.0, abs(t2))
-    assert abs(jet.qdddot[0] - qddd) <= 1e-8 * max(1.0, abs(qddd))
+    assert abs(jet.tau_d_dot[0] - t1) <= tol * max(1.0, abs(t1))
+    assert abs(jet.tau_d_ddot[0] - t2) <= tol * max(1.0, abs(t2))
+    assert abs(jet.qdddot[0] - qddd) <= tol * max(1.0, abs(qddd))
 
 
 def test_planar_2r_jet_matches_sympy(sympy_planar_2r_cartesian):
     f, robot, gains, xd = sympy_planar_2r_cartesian
-    rng = np.random.default_rng(2)
-    for _ in range(8):
-        q = rng.uniform([-0.5, 0.5], [0.8, 2.0])
-        v = rng.normal(scale=1.5, size=2)
-        tau, tau_dot = rng.normal(scale=20, size=2), rng.normal(scale=500, size=2)
-        ref = [np.asarray(a, dtype=float).reshape(-1) for a in f(*q, *v, *tau, *tau_dot)]
-        jet = sim.desired_torque_jet(robot, gains, sim.ConstantTarget(xd), sim.NoForce(), 0.0, q, v, tau, tau_dot)
+    for q, v, tau, tau_dot, ref in sympy_2r_states(f, 8):
+        jet = sim.desired_torque_jet(robot, gains, sim.ConstantTarget(xd), sim.NoForce(), 0.0, q, v, tau, tau_dot,
+                                     method="differences")          # the fallback stencils (exact: test_autodiff)
         np.testing.assert_allclose(jet.tau_d, ref[0], rtol=1e-12, atol=1e-10)
         np.testing.assert_allclose(jet.tau_d_dot, ref[1], rtol=1e-8, atol=1e-8 * np.abs(ref[1]).max())
         np.testing.assert_allclose(jet.tau_d_ddot, ref[2], rtol=1e-7, atol=1e-7 * np.abs(ref[2]).max())
