@@ -3,7 +3,8 @@
 (a) flexcert certify on the UR5-class arm (examples/ur5_cartesian.toml) in Cartesian
     space over its box with N samples (default 10^5);
 (b) the floor: bare Pinocchio evaluation of J and M at the same samples;
-(c) the all-samples SDP at 500 samples against constraint generation at 500 samples;
+(c) the all-samples SDP at 500 samples against constraint generation at 500 samples, and the
+    Schur (epigraph) form of the sample LMIs (the default) against the 3n×3n blocks;
 (d) peak memory of sampling + the vectorised LMI check at 10^6 samples (in a subprocess).
 
 Targets: (a)/(b) <= 3; (c) constraint generation >= 20x faster; (d) < 1 GB.
@@ -92,6 +93,11 @@ def main():
           f"constraint generation {t_cg:.3f} s (status {cg.status}, gamma {cg.gamma:.6g}, {len(cg.critical)} blocks)")
     print(f"    speed-up {t_full / t_cg:.1f}x (target >= 20); relative gamma difference "
           f"{abs(cg.gamma - full.gamma) / full.gamma:.2e}")
+    t0 = time.perf_counter()
+    blocks = verify.solve_lmi(A, s.S, gains.Kd, formulation="blocks")
+    t_blocks = time.perf_counter() - t0
+    print(f"    constraint generation, Schur form ({cg.formulation}) {t_cg:.3f} s vs 3n×3n blocks {t_blocks:.3f} s: "
+          f"{t_blocks / t_cg:.1f}x; relative gamma difference {abs(cg.gamma - blocks.gamma) / blocks.gamma:.2e}")
     if args.memory_samples:
         out = subprocess.run([sys.executable, __file__, "--memory-child", str(args.memory_samples)],
                              capture_output=True, text=True, check=True)

@@ -235,6 +235,7 @@ def _solve_sdp(A_s, S_list, margin, max_iters, verbose=False, form="blocks"):
     cons = [Ph >> margin * np.eye(m), Qh >> margin * q0 * np.eye(m), Ph[:n, :n] << t * np.eye(n)]
     if form == "schur":
         # Q = p0 Q̂ ⪰ E₁ S⁻¹ E₁ᵀ for every sample ⇔ Q̂ ⪰ E₁ Ŷ E₁ᵀ, Ŷ ⪰ S_i⁻¹/p0 (each cone scaled to O(1))
+        built = f"Schur form: {len(S_list)} {n}×{n} cone(s)"
         Yh = cp.Variable((n, n), symmetric=True)
         Yfull = cp.bmat([[Yh, np.zeros((n, n))], [np.zeros((n, n)), np.zeros((n, n))]])
         cons.append(Qh - Yfull >> margin * q0 * np.eye(m))
@@ -244,6 +245,7 @@ def _solve_sdp(A_s, S_list, margin, max_iters, verbose=False, form="blocks"):
             b = float(np.linalg.norm(Sinv, 2))
             cons.append((Yh - Sinv) / b >> margin * np.eye(n))
     else:
+        built = f"blocks: {len(S_list)} {3 * n}×{3 * n} block(s)"
         for S in S_list:
             # congruence diag(a^-½ I, a^½ I) balances the block: [[S/a, E₁ᵀ], [E₁, a Q]] (a = ‖S‖), Q = p0 Q̂
             a = float(np.linalg.norm(S, 2))
@@ -260,8 +262,8 @@ def _solve_sdp(A_s, S_list, margin, max_iters, verbose=False, form="blocks"):
     status = _STATUS.get(prob.status, str(prob.status))
     iters = int(getattr(prob.solver_stats, "num_iters", 0) or 0)
     if Ph.value is None:
-        return status, None, None, iters, f"solver status {status}"
-    return status, p0 * np.array(Ph.value), p0 * float(t.value), iters, f"solver status {status}"
+        return status, None, None, iters, f"solver status {status} ({built})"
+    return status, p0 * np.array(Ph.value), p0 * float(t.value), iters, f"solver status {status} ({built})"
 
 
 def gamma_at_rest(P: np.ndarray, X: np.ndarray, Kd: np.ndarray) -> tuple[float, int]:
@@ -382,7 +384,6 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
         Q = -(A.T @ P + P @ A)
         Q = 0.5 * (Q + Q.T)
     res = LMIResult(SolverStatus.OPTIMAL, P, Q, _gamma(P, kd_min), active, rounds, total_iters,
-                    time.perf_counter() - start, "solver status optimal", solver_version=version,
-                    formulation="+".join(sorted(used)))
+                    time.perf_counter() - start, msg, solver_version=version, formulation="+".join(sorted(used)))
     res.gamma_infimum = gamma_opt
     return res

@@ -270,3 +270,32 @@ def test_unknown_formulation_is_an_input_error():
     robot, gains, _ = planar_2r_setup(10)
     with pytest.raises(sim.InputError, match="formulation: expected schur or blocks, got 'dense'"):
         verify.solve_lmi(sim.torque_loop_matrix(robot, gains), np.eye(2)[None], gains.Kd, formulation="dense")
+
+
+@pytest.mark.parametrize("form, built", [("schur", "Schur form: 3 2×2 cone(s)"), ("blocks", "blocks: 3 6×6 block(s)")])
+def test_the_sdp_is_built_in_the_form_asked_for(form, built):
+    from flexcert.verify import lmi
+
+    robot, gains, region = planar_2r_setup(50)
+    S = verify.evaluate_samples(robot, gains, region, progress=False).S[:3]
+    A = sim.torque_loop_matrix(robot, gains)
+    T = lmi.scaling_matrix(A)
+    status, Ps, t, iters, msg = lmi._solve_sdp(T @ A @ np.linalg.inv(T), list(S), lmi.MARGIN, None, form=form)
+    assert status == "optimal" and msg == f"solver status optimal ({built})"
+    res = verify.solve_lmi(A, S, gains.Kd, formulation=form)
+    assert res.formulation == form and built.split(":")[0] in res.message
+
+
+@pytest.mark.parametrize("form", ["schur", "blocks"])
+def test_the_sdp_reaches_the_lemma_2_infimum(form):
+    """Joint space with constant D_d: every sample is S = 2D_d, and the SDP's optimum is the closed-form
+    infimum P* of Lemma 2 (an independent answer: a Lyapunov equation)."""
+    robot, gains = joint_space_2r()
+    A = sim.torque_loop_matrix(robot, gains)
+    S = np.repeat((2.0 * gains.Dd)[None], 4, axis=0)
+    res = verify.solve_lmi(A, S, gains.Kd, formulation=form, slack=0.0)
+    E1 = np.vstack([np.eye(2), np.zeros((2, 2))])
+    Pstar = scipy.linalg.solve_continuous_lyapunov(A.T, -E1 @ np.linalg.inv(2 * gains.Dd) @ E1.T)
+    ref = math.sqrt(np.linalg.eigvalsh(Pstar[:2, :2]).max() / np.linalg.eigvalsh(gains.Kd).min())
+    assert res.status == "optimal" and res.formulation == form
+    assert res.gamma == pytest.approx(ref, rel=1e-4)
