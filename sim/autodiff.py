@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["casadi_available", "jet_support", "SymbolicModel", "symbolic_model", "TorqueJetFunction",
-           "torque_jet_function", "exact_torque_jet", "compiler", "cache_dir", "JET_OUTPUTS"]
+           "torque_jet_function", "exact_torque_jet", "exact_desired_torque", "compiler", "cache_dir", "JET_OUTPUTS"]
 
 #: outputs of the jet function, in order
 JET_OUTPUTS = ("tau_d", "tau_d_dot", "tau_d_ddot", "qddot", "qdddot", "tau_ext", "F_ext")
@@ -437,6 +437,21 @@ class TorqueJetFunction:
         return [tau_d, d1, d2, qdd, qddd, tau_ext, F_ext]
 
 
+def _desired_torque_only(fn, robot, q, v, X, Kd, Dd):
+    """τ_d of (21) alone at one state (the s = 0 output of the torque stage; no q̈, q⃛ needed)."""
+    n, m = fn.n, fn.m
+    calls = fn._calls
+    zeros_n = np.zeros(n)
+    x, J, _ = calls["task"](q, v, np.zeros(m))
+    shift = robot.task_error(x, X[0]) - (x - X[0])
+    r = a = zeros_n
+    if fn.tracking:
+        solve = _factor(J.reshape(m, n, order="F"))
+        r = solve(X[1])
+        a = solve(X[2] - calls["track"](q, v, zeros_n, zeros_n, r)[0])    # J̇ r needs q̇ only
+    return calls["torque"](q, v, zeros_n, zeros_n, X.reshape(-1), r, a, zeros_n, zeros_n, shift, Kd, Dd)[0]
+
+
 def _factor(A: np.ndarray):
     """Solves with A, LU-factorized once (LAPACK getrf/getrs directly: microseconds for small A)."""
     from scipy.linalg.lapack import dgetrf, dgetrs
@@ -551,6 +566,16 @@ def torque_jet_function(robot, force_kind: str, tracking: bool) -> TorqueJetFunc
     if fn is None:
         fn = _JETS[key] = TorqueJetFunction(sym, force_kind, bool(tracking))
     return fn
+
+
+def exact_desired_torque(robot, gains, trajectory, force, t: float, q, v):
+    """τ_d of (21) at one state from the compiled expressions (the simulator's divergence event), or None
+    when :func:`jet_support` refuses."""
+    if jet_support(robot, gains, force) is not None:
+        return None
+    fn = torque_jet_function(robot, _force_kind(force), not bool(getattr(trajectory, "constant", False)))
+    return _desired_torque_only(fn, robot, np.asarray(q, dtype=float), np.asarray(v, dtype=float),
+                                np.asarray(trajectory.jet(t), dtype=float), gains.Kd, gains.damping(q))
 
 
 def exact_torque_jet(robot, gains, trajectory, force, t: float, q, v, tau, tau_dot):

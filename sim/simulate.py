@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .control import desired_torque, desired_torque_jet, desired_torque_jet_error, external_torque
+from .control import desired_torque, desired_torque_jet, desired_torque_jet_error, external_torque, jet_method
 from .controllers import Measurement, make_controller
 from .errors import InputError
 from .gains import GainSet
@@ -279,6 +279,13 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
     z_limit = (100.0 * max(float(np.linalg.norm(tau0 - tau_d0)), float(np.linalg.norm(tau_d0)), 1.0)
                if torque_error_limit is None else float(torque_error_limit))
     same_model = controller.model is plant
+    from . import autodiff
+
+    fast = jet_method() != "differences" and autodiff.jet_support(robot, gains, force) is None
+
+    def fast_tau_d(t, q, v):
+        """τ_d from the compiled expressions: the divergence event's torque error at a fraction of the cost."""
+        return autodiff.exact_desired_torque(robot, gains, traj, force, t, q, v)
 
     def rhs(t, y):
         q, v, th, thd = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n]
@@ -294,7 +301,10 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
             return -1.0
         e = float(np.linalg.norm(plant.task_error(plant.task_position(q), traj.jet(t)[0])))
         tau = K * (y[2 * n:3 * n] - q)
-        z = float(np.linalg.norm(tau - desired_torque(robot, gains, q, v, traj.jet(t), constant)))
+        tau_d = fast_tau_d(t, q, v) if fast else None
+        if tau_d is None:
+            tau_d = desired_torque(robot, gains, q, v, traj.jet(t), constant)
+        z = float(np.linalg.norm(tau - tau_d))
         return min(1.0 - e / limit, 1.0 - z / z_limit, 1.0 - float(np.max(np.abs(v))) / speed_limit)
 
     diverging.terminal = True

@@ -180,3 +180,19 @@ def test_2r_pushing_into_a_wall_has_a_cascade_residual_below_1e_7():
     res = sim.simulate(robot, gains, "decoupling", sc, ideal=False)
     assert max(wall.penetration(x) for x in res.x) > 1e-3 and res.jets["backend"].startswith("casadi")
     assert sim.cascade_residual(res, robot, gains).residual < 1e-7
+
+
+@pytest.mark.parametrize("name, traj", [("ur5", "set-point"), ("ur5", "tracking"), ("planar-3r", "tracking")])
+def test_compiled_desired_torque_equals_21(name, traj):
+    """The divergence event's τ_d (compiled expressions) is (21) itself."""
+    robot = _robots()[name]
+    n, m = robot.n, robot.task_dim
+    rng = np.random.default_rng(9)
+    q = (UR5_Q if n == 6 else np.array([0.2, 1.2, -0.6])) + rng.normal(scale=0.05, size=n)
+    v = rng.normal(size=n)
+    gains = sim.GainSet(np.diag(rng.uniform(50, 1500, m)), np.diag(rng.uniform(2, 90, m)), [75.0] * n, [0.0] * n)
+    x0 = robot.task_position(q)
+    trajectory = sim.ConstantTarget(x0 + 0.02) if traj == "set-point" else sim.RestToRest(x0, x0 + 0.05, 0.5)
+    tau_d = autodiff.exact_desired_torque(robot, gains, trajectory, sim.NoForce(), 0.2, q, v)
+    np.testing.assert_allclose(tau_d, sim.desired_torque(robot, gains, q, v, trajectory.jet(0.2)), rtol=1e-12,
+                               atol=1e-11)
