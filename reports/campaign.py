@@ -574,7 +574,10 @@ def _run_distributed(task, todo, payload, spec, workers, scheduler, client, fini
         try:
             if client is None:
                 if scheduler is not None:
-                    own = Client(scheduler, timeout=30)
+                    try:
+                        own = Client(scheduler, timeout=30)
+                    except (OSError, ValueError, TypeError) as exc:
+                        raise InputError("--scheduler", f"cannot connect to {scheduler!r}: {exc}") from None
                     how = f"scheduler {scheduler}"
                 else:
                     import logging

@@ -357,3 +357,18 @@ def test_linear_prediction_agrees_with_the_nonlinear_outcome_near_the_sp_limit(t
     assert c["runs"] == runs and res.summary["errors"] == 0
     assert 0.25 * runs <= c["predicted_stable"] <= 0.75 * runs
     assert c["agreement"] >= 0.9, c
+
+
+def test_joining_an_existing_scheduler(serial_result):
+    from distributed import LocalCluster
+
+    path, serial = serial_result
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0", processes=True) as cluster:
+        res = camp.run_campaign(cfgmod.load_config(path), runs=3, scheduler=cluster.scheduler_address)
+    assert res.workers == f"scheduler {cluster.scheduler_address}" and res.complete
+    assert _params(res) == {i: p for i, p in _params(serial).items() if i < 3}
+
+
+def test_an_unreachable_scheduler_is_an_input_error(short_config):
+    with pytest.raises(InputError, match="--scheduler: cannot connect to 'nowhere://x'"):
+        camp.run_campaign(cfgmod.load_config(short_config), scheduler="nowhere://x")
