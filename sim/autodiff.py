@@ -43,6 +43,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .scenarios import ConstantForce, ForcePulse, NoForce, PassiveWall, SmoothRandomForce
+
 __all__ = ["casadi_available", "jet_support", "SymbolicModel", "symbolic_model", "TorqueJetFunction",
            "torque_jet_function", "exact_torque_jet", "exact_desired_torque", "compiler", "cache_dir", "JET_OUTPUTS"]
 
@@ -273,8 +275,6 @@ def symbolic_model(robot) -> SymbolicModel:
 # -- the jet function ----------------------------------------------------------------------------------------
 
 def _force_kind(force) -> str | None:
-    from .scenarios import ConstantForce, ForcePulse, NoForce, PassiveWall, SmoothRandomForce
-
     if force is None or isinstance(force, NoForce) or not getattr(force, "present", False):
         return "none"
     if isinstance(force, (ConstantForce, ForcePulse, SmoothRandomForce)):
@@ -326,7 +326,9 @@ class TorqueJetFunction:
       ``g + M a + C(q, q̇) r − Jᵀ(D_d ė + K_d e)`` on the second-order arcs, differentiated twice in s.
     """
 
-    def __init__(self, sym: SymbolicModel, force_kind: str, tracking: bool, compile_code: bool = True):
+    def __init__(self, sym: SymbolicModel, force_kind: str, tracking: bool, compile_code: bool = True,
+                 model_rate: bool = False):
+        """``model_rate``: the backend has exact ABA derivatives (q⃛), so ``stage_rate`` is not built."""
         import casadi as ca
 
         n, m = sym.n, sym.m
@@ -355,11 +357,12 @@ class TorqueJetFunction:
             ext = ca.mtimes(sym.task_jacobian(q1).T, wall_force(q1, v1))
             functions["force_rate"] = fn("stage_force_rate", [q, v, qdd, wall],
                                          [ca.substitute(ca.jacobian(ext, s), s, 0)])
-        q1, v1 = q + v * s, v + qdd * s
-        inertial = sym.momentum(q1, w) + sym.coriolis_velocity(q1, v1) + sym.gravity(q1)
-        functions["rate"] = fn("stage_rate", [q, v, qdd],
-                               [ca.substitute(ca.substitute(ca.jacobian(inertial, s), s, 0), w, qdd),
-                                sym.mass(q)])
+        if not model_rate:
+            q1, v1 = q + v * s, v + qdd * s
+            inertial = sym.momentum(q1, w) + sym.coriolis_velocity(q1, v1) + sym.gravity(q1)
+            functions["rate"] = fn("stage_rate", [q, v, qdd],
+                                   [ca.substitute(ca.substitute(ca.jacobian(inertial, s), s, 0), w, qdd),
+                                    sym.mass(q)])
         if tracking:
             q3 = q + v * s + 0.5 * qdd * s ** 2 + qddd * s ** 3 / 6
             Jw = ca.mtimes(sym.task_jacobian(q3), w)
@@ -556,15 +559,20 @@ def _compiled(fn, model_key: str):
 _LARGE_SOURCE = 300_000
 
 _JETS: dict = {}
+_MODEL_RATE: dict = {}
 
 
 def torque_jet_function(robot, force_kind: str, tracking: bool) -> TorqueJetFunction:
     """The (cached) :class:`TorqueJetFunction` of a robot model."""
     sym = symbolic_model(robot)
-    key = (sym.key, force_kind, bool(tracking), os.environ.get("FLEXCERT_COMPILE", "1"))
+    model_rate = _MODEL_RATE.get(sym.key)
+    if model_rate is None:       # does the backend give q⃛ itself (once per model: a probe at rest)
+        zero = np.zeros(robot.n)
+        model_rate = _MODEL_RATE[sym.key] = robot.forward_dynamics_rate(zero, zero, zero, zero, zero) is not None
+    key = (sym.key, force_kind, bool(tracking), model_rate, os.environ.get("FLEXCERT_COMPILE", "1"))
     fn = _JETS.get(key)
     if fn is None:
-        fn = _JETS[key] = TorqueJetFunction(sym, force_kind, bool(tracking))
+        fn = _JETS[key] = TorqueJetFunction(sym, force_kind, bool(tracking), model_rate=model_rate)
     return fn
 
 
