@@ -247,15 +247,32 @@ def test_schur_form_falls_back_to_the_blocks_when_not_optimal(monkeypatch):
     real = lmi._solve_sdp
     forms = []
 
+    iters = []
+
     def schur_inaccurate(*args, form="blocks", **kw):
         forms.append(form)
         out = real(*args, form=form, **kw)
+        iters.append(out[3])
         return ("optimal_inaccurate",) + out[1:] if form == "schur" else out
 
     monkeypatch.setattr(lmi, "_solve_sdp", schur_inaccurate)
     res = verify.solve_lmi(A, S, gains.Kd)
     assert res.status == "optimal" and res.formulation == "blocks"
     assert forms[:2] == ["schur", "blocks"]
+    # each round tries the Schur form, then the blocks: the counts reported are those of the solves made
+    assert res.iterations == len(forms) // 2 and forms == ["schur", "blocks"] * res.iterations
+    assert res.solver_iterations == sum(iters)
+
+
+def test_all_samples_sdp_holds_every_block_and_agrees_with_constraint_generation():
+    robot, gains, region = planar_2r_setup(20)
+    S = verify.evaluate_samples(robot, gains, region, progress=False).S
+    A = sim.torque_loop_matrix(robot, gains)
+    full = verify.solve_lmi(A, S, gains.Kd, all_samples=True, formulation="blocks")
+    cg = verify.solve_lmi(A, S, gains.Kd, formulation="blocks")
+    assert full.status == cg.status == "optimal"
+    assert full.critical == list(range(S.shape[0])) and full.iterations == 1
+    assert abs(full.gamma - cg.gamma) <= 1e-4 * full.gamma
 
 
 def test_ill_conditioned_samples_use_the_blocks():
