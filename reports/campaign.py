@@ -635,8 +635,8 @@ def summarize(records: list, spec: CampaignSpec, worst: int = 5) -> dict:
 
         def badness(item):
             o = item[1]
-            return (0 if o["observed_stable"] else 1, o["max_error"] if math.isfinite(o["max_error"] or math.nan)
-                    else math.inf)
+            err = o["max_error"]
+            return (0 if o["observed_stable"] else 1, math.inf if err is None or not math.isfinite(err) else err)
 
         ranked = sorted(rows, key=badness, reverse=True)[:worst]
         c["worst"] = [{"index": r["index"], "observed_stable": o["observed_stable"], "diverged": o["diverged"],

@@ -372,3 +372,18 @@ def test_joining_an_existing_scheduler(serial_result):
 def test_an_unreachable_scheduler_is_an_input_error(short_config):
     with pytest.raises(InputError, match="--scheduler: cannot connect to 'nowhere://x'"):
         camp.run_campaign(cfgmod.load_config(short_config), scheduler="nowhere://x")
+
+
+def test_worst_runs_rank_unstable_first_then_by_error():
+    spec = camp.CampaignSpec(4, 0, ("decoupling",))
+
+    def rec(i, stable, err):
+        return {"index": i, "wall_time": 1.0, "error": None, "results": [
+            {"controller": "decoupling", "linear_stable": True, "observed_stable": stable, "diverged": False,
+             "agrees": stable, "torque_limit_hit": False, "force_in_window": False, "max_error": err,
+             "growth_rate": -1.0, "observed_growth_rate": None}]}
+
+    s = camp.summarize([rec(0, True, 0.0), rec(1, True, 0.5), rec(2, False, 0.1), rec(3, False, None)], spec)
+    c = s["controllers"]["decoupling"]
+    assert [w["index"] for w in c["worst"]] == [3, 2, 1, 0]       # a zero error is the best, not the worst
+    assert c["agree"] == 2 and c["false_stable"] == 2 and c["agreement"] == 0.5
