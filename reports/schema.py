@@ -277,7 +277,7 @@ SCHEMA: dict = {t.name: t for t in [
         "samples": Key("integer", "scrambled Sobol samples (plus the centre and the 2ⁿ corners)", default=2000,
                        minimum=1),
         "seed": Key("integer", "seed of the Sobol sequence", default=0),
-        "max_cells": Key("integer", "cell budget of the continuous-box check", default=50000, minimum=1),
+        "max_cells": Key("integer", "cell budget of the continuous-box check (and of the region of attraction)", default=50000, minimum=1),
         "sigma_floor": Key("number", "floor σ̲ of σ_min(J) (default 1e-3 × the median ‖J‖)", **_POS),
     }),
     Table("controller", "How the controller is implemented (DESIGN §7): its rate and delay.", {

@@ -1,47 +1,53 @@
 r"""Rigorous bounds on the task Jacobian of a serial revolute chain over a box of configurations.
 
 The box coverage of the certificate (DESIGN §6) needs, for a cell with centre c and
-half-widths h, a bound on ``‖J(q) − J(c)‖₂`` for every q of the cell. It uses a
-Taylor expansion at the centre,
+half-widths h, the task Jacobian at every q = c + δ (|δ_k| ≤ h_k) of the cell. It gets a
+second-order Taylor model of every entry,
 
-    ‖J(q) − J(c)‖₂ ≤ Σ_k h_k ‖∂_k J(c)‖₂ + ½ Σ_ij H_ij h_i h_j,    H_ij ≥ sup_cell ‖∂_i∂_j J‖₂,
+    J(c + δ) = J(c) + Σ_k δ_k ∂_kJ(c) + ½ Σ_ij δ_iδ_j ∂_i∂_jJ(c) + R(δ),   |R_entry(δ)| ≤ ρ_entry,
 
-with the first derivatives computed exactly at the centre and the second derivatives
-bounded from the chain geometry.
+with the polynomial part exact at the centre and ρ a rigorous bound over the cell of everything
+of third order and above.
 
-Geometric Jacobian (world-aligned, at the task point p): column k is
-``J_k = (a_k × (p − o_k), a_k)`` with a_k the unit axis of joint k and o_k a point on it.
-Joint i moves every point and direction distal to it (a_k, o_k for k > i; p always), so
+Kinematics over the cell, product of exponentials around the centre: every joint i turns the
+links after it about its axis at the centre, a line with unit direction a_i and a point o_i, so
 
-    ∂_i J_k = a_i × J_k                      (both parts)   for i < k,
-    ∂_i J_k = (a_k × J_i^lin, 0)                             for i ≥ k,
+    p(c + δ) = e^{δ_1 S_1} ⋯ e^{δ_n S_n} p(c),   a_k(c + δ) = R_1(δ_1) ⋯ R_{k−1}(δ_{k−1}) a_k(c),
 
-(Jacobi identity for i < k). With the reach ``ρ_k ≥ ‖p − o_k‖`` (the sum of the link
-offsets from joint k to the task frame) and ``‖∂_j a_i‖ ≤ [j < i]`` (zero when all axes are
-parallel, as in a planar chain), the first derivatives are bounded by
-``F^lin_ik = ρ_k`` (i < k), ``ρ_i`` (i ≥ k), ``F^ang_ik = [i < k]``, and differentiating once
-more gives the second-derivative bounds of :func:`second_derivative_bounds`.
+with ``R_i(δ) v = v + sin δ (a_i × v) + (1 − cos δ) a_i × (a_i × v)`` and the screw motion
+``e^{δ S_i} x = o_i + R_i(δ)(x − o_i)``; a_i, o_i and p(c) come from the frame Jacobian at the
+centre (``o_i = p − J_i^lin × a_i``, the foot of the perpendicular from p on axis i). Rigid
+motions keep cross products, so column k of the geometric Jacobian is
 
-ZYX Euler angles (``R = Rz(α)Ry(β)Rx(γ)``): the analytic rows are ``E(α, β) a_k`` with
-``E = T⁻¹``; ``|∂β/∂q_i| ≤ 1`` (the β row of E has unit norm), so on a cell
-``|cos β| ≥ |cos β(c)| − ‖h‖₁ = c̲``, and E and its α, β derivatives are bounded by powers
-of ``1/c̲`` (:func:`euler_zyx_cell_bounds`).
+    J_k^lin(c + δ) = R_1 ⋯ R_{k−1} (a_k × (e^{δ_k S_k} ⋯ e^{δ_n S_n} p(c) − o_k)),   J_k^ang = a_k(c + δ).
+
+These are evaluated in Taylor-model arithmetic (``_TaylorModel``): ``sin δ = δ + r``,
+``|r| ≤ h³/6`` and ``1 − cos δ = δ²/2 + r``, ``|r| ≤ h⁴/24``; a product keeps its terms up to
+degree two and bounds the others over the cell by the absolute values of their coefficients, so
+the bound knows which joints an entry depends on and how strongly, and it shrinks like h³.
+
+ZYX Euler angles (``R = Rz(α)Ry(β)Rx(γ)``): with ``x = (cα cβ, sα cβ, −sβ)`` the task frame's
+x axis (turned like the axes) and ``u = 1 − x_2² = cos²β``, the analytic rows of column k are
+
+    α_k = a_z − x_2 w/u,   β_k = (x_0 a_y − x_1 a_x)/√u,   γ_k = w/u,   w = x_0 a_x + x_1 a_y,
+
+for ``a = a_k``; ``1/u`` and ``u^−½`` are composed with their third derivative bounded on the
+range of u over the cell, which also gives the chart's lower bound ``cos β ≥ √(min u)``.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["SerialChain", "CellJacobian", "spatial_jacobian", "jacobian_derivatives", "second_derivative_bounds",
-           "euler_zyx_cell_bounds", "cell_remainder"]
+__all__ = ["SerialChain", "CellJacobian", "spatial_jacobian", "chain_taylor_models", "euler_zyx_taylor_models",
+           "geometric_cell_jacobian", "zyx_cell_jacobian", "taylor_deviation_bound"]
 
 
 @dataclass(frozen=True)
 class SerialChain:
-    """Geometry of a serial chain of revolute joints that bounds its Jacobian's derivatives.
+    """A serial chain of revolute joints ending at the task frame, for which the bounds hold.
 
     Attributes
     ----------
@@ -49,7 +55,7 @@ class SerialChain:
         ``ρ_k ≥ ‖p − o_k‖`` for every configuration: the sum of the link offsets from
         joint k's origin (on its axis) to the task point.
     parallel_axes : bool
-        All joint axes parallel (a planar chain): the axes do not turn, ``∂a = 0``.
+        All joint axes parallel (a planar chain).
     """
 
     reach: np.ndarray
@@ -66,9 +72,12 @@ class CellJacobian:
         ``J(c)`` at the centres.
     dJ : ndarray (N, n, m, n)
         ``dJ[:, i] = ∂J/∂q_i (c)``.
-    blocks : tuple of (list of int, ndarray (N, n, n))
-        Row blocks of J with ``H_ij ≥ sup over the cell of ‖∂_i∂_j J[rows]‖₂`` for each
-        (kept apart so that a weighting of the rows, such as D_d^½, weighs each block's remainder).
+    d2J : ndarray (N, n, n, m, n)
+        ``d2J[:, i, j] = ∂²J/∂q_i∂q_j (c)``.
+    blocks : tuple of (list of int, ndarray (N,))
+        Row blocks of J with a bound on ``‖J_b(q) − J_b(c) − Σδ_k∂_kJ_b − ½Σδ_iδ_j∂_i∂_jJ_b‖₂`` over
+        the cell (inf where none is known), kept apart so that a weighting of the rows, such as
+        D_d^½, weighs each block's remainder.
     chart_lower : ndarray (N,)
         Lower bound over the cell of the distance to the chart's singularity
         (``|cos β|`` for ZYX Euler angles; 1 when the chart has none).
@@ -78,6 +87,7 @@ class CellJacobian:
 
     J: np.ndarray
     dJ: np.ndarray
+    d2J: np.ndarray
     blocks: tuple
     chart_lower: np.ndarray
     chart_center: np.ndarray
@@ -97,106 +107,248 @@ def spatial_jacobian(frame) -> np.ndarray:
     return out
 
 
-def jacobian_derivatives(Jg: np.ndarray) -> np.ndarray:
-    """``∂J_k/∂q_i`` of the geometric Jacobian, exactly, from the Jacobian itself: (N, n(i), 6, n(k)).
-
-    ``a_i × J_k`` for i < k; ``(a_k × J_i^lin, 0)`` for i ≥ k (module docstring).
-    """
-    lin, ax = Jg[:, :3, :], Jg[:, 3:, :]
-    n = Jg.shape[2]
-    rot_lin = np.cross(ax[:, :, :, None], lin[:, :, None, :], axis=1)      # [N, :, i, k] = a_i × lin_k
-    rot_ang = np.cross(ax[:, :, :, None], ax[:, :, None, :], axis=1)       # a_i × a_k
-    tip_lin = np.cross(ax[:, :, None, :], lin[:, :, :, None], axis=1)      # a_k × lin_i
-    before = (np.arange(n)[:, None] < np.arange(n)[None, :])               # i < k
-    d_lin = np.where(before, rot_lin, tip_lin)
-    d_ang = np.where(before, rot_ang, 0.0)
-    return np.concatenate([d_lin, d_ang], axis=1).transpose(0, 2, 1, 3)   # (N, i, 6, k)
+def _spatial_position(frame) -> np.ndarray:
+    p = np.asarray(frame.position, dtype=float)
+    return p if p.shape[1] == 3 else np.concatenate([p, np.zeros((p.shape[0], 3 - p.shape[1]))], axis=1)
 
 
-def second_derivative_bounds(chain: SerialChain) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Global bounds ``(H_lin, H_ang, F_ang)``: ``H[i, j, k] ≥ sup ‖∂_i∂_j J_k‖`` of the linear and angular
-    parts of column k, and ``F_ang[i, k] ≥ sup ‖∂_i a_k‖``.
-
-    From ``∂_j(a_i × J_k) = ∂_j a_i × J_k + a_i × ∂_j J_k`` (i < k) and
-    ``∂_j(a_k × J_i^lin) = ∂_j a_k × J_i^lin + a_k × ∂_j J_i^lin`` (i ≥ k), with
-    ``‖J_k^lin‖ ≤ ρ_k``; the smaller of the two orders (i, j), (j, i) is kept.
-    """
-    rho = np.asarray(chain.reach, dtype=float)
-    n = rho.size
-    rate = 0.0 if chain.parallel_axes else 1.0
-    i, k = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    A = rate * (i < k)                                   # A[j, i] ≥ ‖∂_j a_i‖  (indices: A[first, second])
-    F_lin = np.where(i < k, rho[k], rho[i])              # F_lin[i, k] ≥ ‖∂_i J_k^lin‖
-    F_ang = A.copy()                                     # F_ang[i, k] ≥ ‖∂_i a_k‖
-    H_lin = np.empty((n, n, n))
-    H_ang = np.empty((n, n, n))
-    for a in range(n):
-        for b in range(n):
-            for c in range(n):
-                H_lin[a, b, c] = min(_lin_bound(a, b, c, A, F_lin, rho), _lin_bound(b, a, c, A, F_lin, rho))
-                H_ang[a, b, c] = min(_ang_bound(a, b, c, A, F_ang), _ang_bound(b, a, c, A, F_ang))
-    return H_lin, H_ang, F_ang
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a × b`` over the last axis, with broadcasting (faster than numpy.cross on small trailing axes)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
-def _lin_bound(i, j, k, A, F_lin, rho) -> float:
-    """Bound on ‖∂_j ∂_i J_k^lin‖ differentiating the formula of ∂_i J_k by q_j."""
-    if i < k:
-        return A[j, i] * rho[k] + F_lin[j, k]
-    return A[j, k] * rho[i] + F_lin[j, i]
+class _TaylorModel:
+    """Second-order Taylor models in the cell offsets δ (|δ_k| ≤ h_k), batched over cells:
+    ``c0 + c1·δ + δᵀc2δ`` (c2 symmetric) plus a remainder ``|r| ≤ rem``, for arrays of shape S:
+    c0 (N, *S), c1 (N, n, *S), c2 (N, n, n, *S), rem (N, *S), h (N, n)."""
+
+    __slots__ = ("c0", "c1", "c2", "rem", "h")
+
+    def __init__(self, c0, c1, c2, rem, h):
+        self.c0, self.c1, self.c2, self.rem, self.h = c0, c1, c2, rem, h
+
+    @classmethod
+    def constant(cls, value: np.ndarray, h: np.ndarray) -> "_TaylorModel":
+        N, n = h.shape
+        value = np.asarray(value, dtype=float)
+        S = value.shape[1:]
+        return cls(value, np.zeros((N, n) + S), np.zeros((N, n, n) + S), np.zeros(value.shape), h)
+
+    def _hs(self, extra: int):
+        return self.h.reshape(self.h.shape + (1,) * extra)
+
+    def degree_bounds(self):
+        """``Σ|c1|h`` and ``Σ|c2|hh`` (bounds of the linear and quadratic parts over the cell)."""
+        k = self.c0.ndim - 1
+        h1 = self._hs(k)
+        hh = (self.h[:, :, None] * self.h[:, None, :]).reshape(self.h.shape + (self.h.shape[1],) + (1,) * k)
+        return np.sum(np.abs(self.c1) * h1, axis=1), np.sum(np.abs(self.c2) * hh, axis=(1, 2))
+
+    def box(self) -> np.ndarray:
+        """A bound of |value| over the cell."""
+        b1, b2 = self.degree_bounds()
+        return np.abs(self.c0) + b1 + b2 + self.rem
+
+    def __add__(self, o):
+        return _TaylorModel(self.c0 + o.c0, self.c1 + o.c1, self.c2 + o.c2, self.rem + o.rem, self.h)
+
+    def __sub__(self, o):
+        return _TaylorModel(self.c0 - o.c0, self.c1 - o.c1, self.c2 - o.c2, self.rem + o.rem, self.h)
+
+    def scale(self, f: np.ndarray) -> "_TaylorModel":
+        """Times an array f (N, *S) that does not depend on δ."""
+        return _TaylorModel(self.c0 * f, self.c1 * f[:, None], self.c2 * f[:, None, None], self.rem * np.abs(f),
+                            self.h)
+
+    def shift(self, v: np.ndarray) -> "_TaylorModel":
+        return _TaylorModel(self.c0 + v, self.c1, self.c2, self.rem, self.h)
+
+    def __mul__(self, o):
+        a0, a1, a2, b0, b1, b2 = self.c0, self.c1, self.c2, o.c0, o.c1, o.c2
+        A1, A2 = self.degree_bounds()
+        B1, B2 = o.degree_bounds()
+        c2 = a2 * b0[:, None, None] + a0[:, None, None] * b2 \
+            + 0.5 * (a1[:, :, None] * b1[:, None, :] + a1[:, None, :] * b1[:, :, None])
+        high = A1 * B2 + A2 * B1 + A2 * B2                                   # degrees 3 and 4
+        pa, pb = np.abs(a0) + A1 + A2, np.abs(b0) + B1 + B2
+        rem = high + pa * o.rem + pb * self.rem + self.rem * o.rem
+        return _TaylorModel(a0 * b0, a1 * b0[:, None] + a0[:, None] * b1, c2, rem, self.h)
+
+    def cross(self, a: np.ndarray) -> "_TaylorModel":
+        """``a × self`` over the last axis (3 components) for a constant a (broadcast to c0's shape)."""
+        c = _cross
+        ab = np.abs(a)
+        r = self.rem
+        rem = np.stack([ab[..., 1] * r[..., 2] + ab[..., 2] * r[..., 1], ab[..., 0] * r[..., 2] + ab[..., 2] * r[..., 0],
+                        ab[..., 0] * r[..., 1] + ab[..., 1] * r[..., 0]], axis=-1)
+        return _TaylorModel(c(a, self.c0), c(a[:, None], self.c1), c(a[:, None, None], self.c2), rem, self.h)
+
+    def times_univariate(self, j: int, s1: float, s2: float, rs: np.ndarray) -> "_TaylorModel":
+        """Times ``s(δ_j) = s1 δ_j + s2 δ_j² + r``, ``|r| ≤ rs`` (N,)."""
+        k = self.c0.ndim - 1
+        hj = self.h[:, j].reshape((-1,) + (1,) * k)
+        rs = rs.reshape((-1,) + (1,) * k)
+        V1, V2 = self.degree_bounds()
+        c1 = np.zeros_like(self.c1)
+        c1[:, j] = s1 * self.c0
+        c2 = np.zeros_like(self.c2)
+        c2[:, j, :] += 0.5 * s1 * self.c1
+        c2[:, :, j] += 0.5 * s1 * self.c1
+        c2[:, j, j] += s2 * self.c0
+        s_box = abs(s1) * hj + abs(s2) * hj ** 2 + rs
+        rem = abs(s1) * hj * V2 + abs(s2) * hj ** 2 * (V1 + V2) + rs * (np.abs(self.c0) + V1 + V2) + s_box * self.rem
+        return _TaylorModel(np.zeros_like(self.c0), c1, c2, rem, self.h)
+
+    def rotate(self, j: int, a: np.ndarray) -> "_TaylorModel":
+        """``R_j(δ_j) v`` about the constant unit axis a (N, 3) (vectors on the last axis)."""
+        hj = self.h[:, j]
+        av = self.cross(a[:, None, :] if self.c0.ndim == 3 else a)
+        aav = av.cross(a[:, None, :] if self.c0.ndim == 3 else a)
+        return self + av.times_univariate(j, 1.0, 0.0, hj ** 3 / 6.0) + aav.times_univariate(j, 0.0, 0.5, hj ** 4 / 24.0)
+
+    def __getitem__(self, idx):
+        """A component over the last axis."""
+        return _TaylorModel(self.c0[..., idx], self.c1[..., idx], self.c2[..., idx], self.rem[..., idx], self.h)
+
+    def compose(self, f0, f1, f2, f3_sup) -> "_TaylorModel":
+        """``φ(self)`` from φ, φ', φ'' at c0 and ``f3_sup(lower, upper)`` ≥ sup |φ'''| on the range of the model."""
+        delta = _TaylorModel(np.zeros_like(self.c0), self.c1, self.c2, self.rem, self.h)
+        D = delta.box()
+        sq = delta * delta
+        out = delta.scale(f1) + sq.scale(0.5 * f2)
+        out = out.shift(f0)
+        out.rem = out.rem + f3_sup(self.c0 - D, self.c0 + D) * D ** 3 / 6.0
+        return out
 
 
-def _ang_bound(i, j, k, A, F_ang) -> float:
-    """Bound on ‖∂_j ∂_i a_k‖: ``∂_j(a_i × a_k)`` for i < k, else 0."""
-    return A[j, i] + F_ang[j, k] if i < k else 0.0
+def _axes_and_points(frame):
+    """Axes a_k, points o_k on them and the task point p at the centres: (N, n, 3), (N, n, 3), (N, 3)."""
+    Jg = spatial_jacobian(frame)
+    A = np.ascontiguousarray(Jg[:, 3:].transpose(0, 2, 1))
+    L = np.ascontiguousarray(Jg[:, :3].transpose(0, 2, 1))
+    p = _spatial_position(frame)
+    o = p[:, None, :] - _cross(L, A)
+    return A, o, p
 
 
-def euler_zyx_cell_bounds(angles: np.ndarray, Eul: np.ndarray, ax: np.ndarray, d_ax: np.ndarray,
-                          h: np.ndarray, H_ang: np.ndarray, F_ang: np.ndarray, parallel_axes: bool):
-    """The ZYX analytic rows ``E(α, β) a_k`` at the centres, their exact derivatives and second-order bounds.
-
-    Parameters
-    ----------
-    angles : (N, 3) ZYX angles at the centres; Eul : (N, 3, 3) ``E = T⁻¹`` there;
-    ax : (N, 3, n) joint axes; d_ax : (N, n, 3, n) ``∂a_k/∂q_i``; h : (N, n) half-widths;
-    H_ang, F_ang : the global bounds of :func:`second_derivative_bounds`.
-
-    Returns
-    -------
-    rows : (N, 3, n); d_rows : (N, n, 3, n); H : (N, n, n, n) bounds ``[i, j, k]``;
-    c_low : (N,) lower bound of ``|cos β|`` on the cell (≤ 0 when not bounded away from 0).
-    """
-    al, be = angles[:, 0], angles[:, 1]
-    ca, sa, cb, sb = np.cos(al), np.sin(al), np.cos(be), np.sin(be)
-    rows = Eul @ ax                                                         # (α_k, β_k, γ_k) = ∂φ/∂q_k
-    E_a = np.zeros_like(Eul)                                                # ∂E/∂α
-    E_a[:, 0, 0], E_a[:, 0, 1] = -sa * sb / cb, ca * sb / cb
-    E_a[:, 1, 0], E_a[:, 1, 1] = -ca, -sa
-    E_a[:, 2, 0], E_a[:, 2, 1] = -sa / cb, ca / cb
-    E_b = np.zeros_like(Eul)                                                # ∂E/∂β
-    E_b[:, 0, 0], E_b[:, 0, 1] = ca / cb ** 2, sa / cb ** 2
-    E_b[:, 2, 0], E_b[:, 2, 1] = ca * sb / cb ** 2, sa * sb / cb ** 2
-    dE = E_a[:, None] * rows[:, 0, :, None, None] + E_b[:, None] * rows[:, 1, :, None, None]   # (N, i, 3, 3)
-    d_rows = dE @ ax[:, None] + Eul[:, None] @ d_ax                          # (N, i, 3, k)
-    c = np.abs(cb) - np.sum(h, axis=1)                                      # |cos β| ≥ c on the cell
-    n = ax.shape[2]
-    safe = np.where(c > 0, c, np.nan)[:, None, None, None]
-    r2 = math.sqrt(2.0)
-    eA, eB, eAA, eAB, eBB = r2 / safe, r2 / safe ** 2, r2 / safe, r2 / safe ** 2, 2 * r2 / safe ** 3
-    e0 = np.sqrt(1.0 + 2.0 / safe ** 2)                                     # ‖E‖_F
-    dE_sup = eA / safe + eB                                                 # ‖∂_i E‖ (|α_i| ≤ 1/c, |β_i| ≤ 1)
-    rate = 0.0 if parallel_axes else 1.0
-    ii, jj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    A = (rate * (jj < ii))[None, :, :, None]                                # ‖∂_j a_i‖ ≤ [j < i], as [i, j]
-    dalpha = dE_sup + A / safe                                              # |∂_j α_i|
-    dbeta = 1.0 / safe + A                                                  # |∂_j β_i|
-    ddE = (eAA / safe + eAB) / safe + eA * dalpha + (eAB / safe + eBB) + eB * dbeta      # ‖∂_j ∂_i E‖, [i, j]
-    Fa = F_ang[None]                                                        # [i, k]
-    H = ddE + dE_sup * (Fa[:, None, :, :] + Fa[:, :, None, :]) + e0 * H_ang[None]
-    H = np.minimum(H, H.transpose(0, 2, 1, 3))
-    H = np.where(np.isnan(H), np.inf, H)
-    return rows, d_rows, H, c
+def _proximal_rotations(tm: _TaylorModel, A: np.ndarray, first_column: int = 1) -> _TaylorModel:
+    """Column k of ``tm`` (columns on axis 1, vectors last) turned by ``R_1 ⋯ R_{k−1}`` (module docstring)."""
+    n = A.shape[1]
+    for j in range(min(n, tm.c0.shape[1] - 1) - 1, -1, -1):
+        turned = _take_columns(tm, slice(j + 1, None)).rotate(j, A[:, j])
+        tm = _TaylorModel(*(np.concatenate([getattr(tm, f)[idx], getattr(turned, f)], axis=axis)
+                            for f, idx, axis in (("c0", np.s_[:, :j + 1], 1), ("c1", np.s_[:, :, :j + 1], 2),
+                                                 ("c2", np.s_[:, :, :, :j + 1], 3), ("rem", np.s_[:, :j + 1], 1))),
+                          tm.h)
+    return tm
 
 
-def cell_remainder(H: np.ndarray, h: np.ndarray) -> np.ndarray:
-    """``½ hᵀ H h`` per cell: the second-order Taylor remainder bound, (N,)."""
-    return 0.5 * np.einsum("Ni,Nij,Nj->N", h, np.broadcast_to(H, h.shape[:1] + H.shape[-2:]), h)
+def chain_taylor_models(frame, h: np.ndarray):
+    """Taylor models of the geometric Jacobian's columns over the cells: (linear part, axes, x axis of the
+    task frame or None), each a ``_TaylorModel`` of shape (N, n, 3) (the x axis (N, 1, 3))."""
+    h = np.asarray(h, dtype=float)
+    A, o, p = _axes_and_points(frame)
+    N, n, _ = A.shape
+    # p̃_k = e^{δ_k S_k} ⋯ e^{δ_n S_n} p(c), from the tip inwards
+    pt = _TaylorModel.constant(p, h)
+    levers = [None] * n
+    for k in range(n - 1, -1, -1):
+        rel = pt.shift(-o[:, k])
+        pt = rel.rotate(k, A[:, k]).shift(o[:, k])
+        levers[k] = pt.shift(-o[:, k])
+    rel = _TaylorModel(*(np.stack([getattr(lv, f) for lv in levers], axis=1 if f in ("c0", "rem") else
+                                  (2 if f == "c1" else 3)) for f in ("c0", "c1", "c2", "rem")), h)
+    lin = _proximal_rotations(rel.cross(A), A)
+    rot = getattr(frame, "rotation", None)
+    cols = A if rot is None else np.concatenate([A, np.asarray(rot, float)[:, None, :, 0]], axis=1)
+    ang = _proximal_rotations(_TaylorModel.constant(cols, h), A)
+    if rot is None:
+        return lin, ang, None
+    return lin, _take_columns(ang, slice(0, n)), _take_columns(ang, slice(n, n + 1))
+
+
+def _take_columns(tm: _TaylorModel, sl) -> _TaylorModel:
+    return _TaylorModel(tm.c0[:, sl], tm.c1[:, :, sl], tm.c2[:, :, :, sl], tm.rem[:, sl], tm.h)
+
+
+def _inverse_third(lo, hi):
+    """sup |d³/du³ u⁻¹| = 6/u⁴ on [lo, hi] (inf unless lo > 0)."""
+    with np.errstate(all="ignore"):
+        return np.where(lo > 0, 6.0 / np.where(lo > 0, lo, 1.0) ** 4, np.inf)
+
+
+def _rsqrt_third(lo, hi):
+    """sup |d³/du³ u^−½| = (15/8) u^−7/2 on [lo, hi] (inf unless lo > 0)."""
+    with np.errstate(all="ignore"):
+        return np.where(lo > 0, 1.875 / np.where(lo > 0, lo, 1.0) ** 3.5, np.inf)
+
+
+def euler_zyx_taylor_models(ang: _TaylorModel, x_axis: _TaylorModel):
+    """Taylor models of the ZYX rows (α, β, γ), each of shape (N, n), and ``(cos β lower, cos β centre)``."""
+    x0, x1, x2 = x_axis[0], x_axis[1], x_axis[2]                            # (N, 1)
+    ax, ay, az = ang[0], ang[1], ang[2]                                     # (N, n)
+    u = (x2 * x2).scale(-np.ones_like(x2.c0)).shift(1.0)                   # cos²β = 1 − x_2² (x is a unit vector)
+    u0 = u.c0
+    lower = u0 - (u.box() - np.abs(u0))
+    ok = (u0 > 0) & (lower > 0)
+    safe = np.where(u0 > 0, u0, 1.0)
+    inv = u.compose(1.0 / safe, -1.0 / safe ** 2, 2.0 / safe ** 3, _inverse_third)
+    rsq = u.compose(safe ** -0.5, -0.5 * safe ** -1.5, 0.75 * safe ** -2.5, _rsqrt_third)
+    w = x0 * ax + x1 * ay
+    v = x0 * ay - x1 * ax
+    gam = w * inv
+    beta = v * rsq
+    alpha = az - x2 * gam
+    rows = []
+    for tm in (alpha, beta, gam):
+        tm.rem = np.where(ok, tm.rem, np.inf)
+        rows.append(tm)
+    c_low = np.sqrt(np.maximum(lower[:, 0], 0.0))
+    return rows, c_low, np.sqrt(np.maximum(u0[:, 0], 0.0))
+
+
+def _matrix(rows_tm: list) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(J, dJ, d2J, rem) from Taylor models of rows (each (N, n)): (N, r, n), (N, n, r, n), (N, n, n, r, n)."""
+    J = np.stack([t.c0 for t in rows_tm], axis=1)
+    dJ = np.stack([t.c1 for t in rows_tm], axis=2)
+    d2J = 2.0 * np.stack([t.c2 for t in rows_tm], axis=3)
+    rem = np.stack([t.rem for t in rows_tm], axis=1)
+    return J, dJ, d2J, rem
+
+
+def _block_remainder(rem: np.ndarray) -> np.ndarray:
+    """``‖R‖₂ ≤ ‖R‖_F ≤ ‖rem‖_F`` per cell for entry bounds rem (N, r, n)."""
+    with np.errstate(invalid="ignore"):
+        out = np.sqrt(np.sum(rem ** 2, axis=(1, 2)))
+    return np.where(np.isnan(out), np.inf, out) * (1 + 1e-12)
+
+
+def geometric_cell_jacobian(frame, h: np.ndarray, rows: list[int]) -> CellJacobian:
+    """:class:`CellJacobian` of rows of the 6-row geometric Jacobian (0-2 linear, 3-5 angular) over cells
+    with half-widths h (N, n), one block for the linear rows and one for the angular rows."""
+    lin, ang, _ = chain_taylor_models(frame, h)
+    J, dJ, d2J, rem = _matrix([lin[r] if r < 3 else ang[r - 3] for r in rows])
+    groups = [[i for i, r in enumerate(rows) if r < 3], [i for i, r in enumerate(rows) if r >= 3]]
+    blocks = tuple((g, _block_remainder(rem[:, g])) for g in groups if g)
+    ones = np.ones(J.shape[0])
+    return CellJacobian(J, dJ, d2J, blocks, ones, ones)
+
+
+def zyx_cell_jacobian(frame, h: np.ndarray) -> CellJacobian:
+    """:class:`CellJacobian` of the position + ZYX Euler analytic Jacobian over cells with half-widths h (N, n):
+    blocks position and Euler rows, chart distance ``cos β``."""
+    with np.errstate(invalid="ignore", over="ignore"):            # unbounded cells carry inf (or nan → inf)
+        lin, ang, x_axis = chain_taylor_models(frame, h)
+        eul, c_low, c_centre = euler_zyx_taylor_models(ang, x_axis)
+    J, dJ, d2J, rem = _matrix([lin[0], lin[1], lin[2]] + eul)
+    blocks = (([0, 1, 2], _block_remainder(rem[:, :3])), ([3, 4, 5], _block_remainder(rem[:, 3:])))
+    return CellJacobian(J, dJ, d2J, blocks, c_low, c_centre)
+
+
+def taylor_deviation_bound(dJ: np.ndarray, d2J: np.ndarray, remainder: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """``Σ_k h_k‖∂_kJ‖ + ½ Σ_ij h_ih_j‖∂_i∂_jJ‖ + remainder ≥ ‖J(q) − J(c)‖₂`` on each cell (the triangle form), (N,)."""
+    lin = np.sum(h * np.linalg.norm(dJ, 2, axis=(2, 3)), axis=1)
+    quad = 0.5 * np.einsum("Ni,Nj,Nij->N", h, h, np.linalg.norm(d2J, axis=(3, 4)))       # Frobenius ≥ ‖·‖₂
+    return lin + quad + remainder

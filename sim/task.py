@@ -19,8 +19,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from .chain import (CellJacobian, euler_zyx_cell_bounds, jacobian_derivatives, second_derivative_bounds,
-                    spatial_jacobian)
+from .chain import CellJacobian, geometric_cell_jacobian, zyx_cell_jacobian
 
 __all__ = ["Task", "JointTask", "PositionTask", "PlanarPoseTask", "ZyxPoseTask", "ExtendedPoseTask", "solve_jacobian",
            "euler_zyx_rate_matrix", "euler_zyx_from_rotation"]
@@ -54,16 +53,7 @@ def _chain_cell_bounds(frame, chain, h, rows):
     """Cell bounds of rows of the geometric Jacobian (linear rows 0-2, angular rows 3-5) of a serial chain."""
     if chain is None or frame is None:
         return None
-    Jg = spatial_jacobian(frame)
-    H_lin, H_ang, _ = second_derivative_bounds(chain)
-    N = Jg.shape[0]
-    lin = [i for i, r in enumerate(rows) if r < 3]
-    ang = [i for i, r in enumerate(rows) if r >= 3]
-    blocks = [(lin, np.sqrt(np.sum(H_lin ** 2, axis=2))[None])]       # Frobenius over the columns k
-    if ang:
-        blocks.append((ang, np.sqrt(np.sum(H_ang ** 2, axis=2))[None]))
-    ones = np.ones(N)
-    return CellJacobian(Jg[:, rows], jacobian_derivatives(Jg)[:, :, rows], tuple(blocks), ones, ones)
+    return geometric_cell_jacobian(frame, h, rows)
 
 
 def solve_jacobian(J: np.ndarray, b: np.ndarray, transpose: bool = False) -> np.ndarray:
@@ -113,7 +103,7 @@ class JointTask(_TaskBase):
         N, n = np.shape(qs)
         ones = np.ones(N)
         return CellJacobian(np.broadcast_to(np.eye(n), (N, n, n)).copy(), np.zeros((N, n, n, n)),
-                            ((list(range(n)), np.zeros((N, n, n))),), ones, ones)
+                            np.zeros((N, n, n, n, n)), ((list(range(n)), np.zeros(N)),), ones, ones)
 
 
 class PositionTask(_TaskBase):
@@ -206,17 +196,7 @@ class ZyxPoseTask(_TaskBase):
     def jacobian_cell_bounds(self, qs, frame, chain, h):
         if chain is None or frame is None:
             return None
-        Jg = spatial_jacobian(frame)
-        dJg = jacobian_derivatives(Jg)
-        H_lin, H_ang, F_ang = second_derivative_bounds(chain)
-        angles, Eul = euler_zyx_from_rotation(frame.rotation)
-        rows, d_rows, H_eul, c_low = euler_zyx_cell_bounds(angles, Eul, Jg[:, 3:], dJg[:, :, 3:], h, H_ang, F_ang,
-                                                           chain.parallel_axes)
-        J = np.concatenate([Jg[:, :3], rows], axis=1)
-        dJ = np.concatenate([dJg[:, :, :3], d_rows], axis=2)
-        blocks = (([0, 1, 2], np.sqrt(np.sum(H_lin ** 2, axis=2))[None]),     # Frobenius over the columns k
-                  ([3, 4, 5], np.sqrt(np.sum(H_eul ** 2, axis=3))))
-        return CellJacobian(J, dJ, blocks, c_low, np.abs(np.cos(angles[:, 1])))
+        return zyx_cell_jacobian(frame, h)
 
 
 class ExtendedPoseTask(ZyxPoseTask):
@@ -275,6 +255,7 @@ class ExtendedPoseTask(ZyxPoseTask):
         row[:, 0, self.index] = 1.0
         J = np.concatenate([cell.J, row], axis=1)
         dJ = np.concatenate([cell.dJ, np.zeros((N, n, 1, n))], axis=2)
-        blocks = tuple(cell.blocks) + (([6], np.zeros((1, n, n))),)       # a constant row: no remainder
-        return CellJacobian(J, dJ, blocks, cell.chart_lower, cell.chart_center)
+        d2J = np.concatenate([cell.d2J, np.zeros((N, n, n, 1, n))], axis=3)
+        blocks = tuple(cell.blocks) + (([6], np.zeros(N)),)                # a constant row: no remainder
+        return CellJacobian(J, dJ, d2J, blocks, cell.chart_lower, cell.chart_center)
 

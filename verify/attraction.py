@@ -9,10 +9,17 @@ a trajectory with q(0) ∈ R and V_c(0) < c* can never reach ∂R (there V_c ≥
 stays in R, and by LaSalle it converges to an equilibrium ``ė = 0, z = ż = 0, f(q) = x_d`` in R —
 the target q_d itself when f is one-to-one on R.
 
-c* is a rigorous lower bound by branch and bound on the 2n faces of R: on a face cell with centre c
-and half-widths h, ``‖K_d^½(e(q) − e(c))‖ ≤ ‖K_d^½‖ (‖J(c)‖₂ + ℓ_J) ‖h‖₂`` with ℓ_J the cell bound
-of ‖J(q) − J(c)‖ (flexcert.sim.chain), refined weakest-first until the lower bound is within 1 % of
-the smallest sampled value or the budget is spent.
+c* is a rigorous lower bound by branch and bound on the 2n faces of R. On a face cell with centre c
+and half-widths h, with ``y = K_d^½e(c)/‖K_d^½e(c)‖`` (any unit vector would do) and
+``e(c + δ) − e(c) = ∫₀¹ J(c + tδ)δ dt`` expanded with the cell's Taylor model of J,
+
+    ‖K_d^½e(q)‖ ≥ yᵀK_d^½e(q) ≥ ‖K_d^½e(c)‖ − Σ_k h_k|yᵀK_d^½J_k| − ½Σ_ij h_ih_j|yᵀK_d^½∂_iJ_j|
+                  − ‖K_d^½‖(⅙ Σ_ijk h_ih_jh_k‖∂_i∂_jJ_k‖ + ρ‖h‖₂),
+
+(J_k the columns of J(c), ρ the remainder of the Taylor model of J on the cell): only the change of
+e along its own direction counts to first and second order. Cells are refined weakest-first until
+the lower bound is at least half the smallest value found (c* within a factor 2 of the minimum) or the
+budget (the region's ``max_cells``) is spent.
 
 Continuity of the wrapped angle errors: on a cell, ``|e_a(q)| ≤ |e_a(c)| + (‖J(c)‖₂ + ℓ_J)‖h‖₂``
 for an angular coordinate a; R is refused when that cannot be kept below π (the wrapped error could
@@ -28,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexcert.sim.chain import cell_remainder
+from flexcert.sim.chain import taylor_deviation_bound
 
 from .lmi import gamma_at_rest
 
@@ -79,8 +86,8 @@ def _cell_spread(robot, c: np.ndarray, h: np.ndarray, weight: np.ndarray | None 
     cb = robot.jacobian_cell_bounds(c, h)
     W = np.eye(cb.J.shape[1]) if weight is None else weight
     Jn = np.linalg.norm(W @ cb.J, 2, axis=(1, 2))
-    ell = np.sum(h * np.linalg.norm(cb.dJ, 2, axis=(2, 3)), axis=1)
-    ell = ell + sum(cell_remainder(H, h) for _, H in cb.blocks)
+    remainder = np.sqrt(sum(np.where(np.isnan(r), np.inf, r) ** 2 for _, r in cb.blocks))   # stacked row blocks
+    ell = taylor_deviation_bound(cb.dJ, cb.d2J, remainder, h)
     ell = np.where(cb.chart_lower > 0, ell, np.inf) * (1 + 1e-9)
     return ell, (Jn + float(np.linalg.norm(W, 2)) * ell) * np.linalg.norm(h, axis=1) * (1 + 1e-9)
 
@@ -133,7 +140,22 @@ def _angles_continuous(robot, lo, hi, xd, max_cells) -> tuple[bool, int, str]:
     return True, evaluated, "every wrapped angle error stays below π on R"
 
 
-def _boundary_minimum(robot, Kd, lo, hi, xd, max_cells, rel_gap=0.05):
+def _directional_lower(robot, c: np.ndarray, h: np.ndarray, xd, K_half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``‖K_d^½e(c)‖`` and a lower bound of ``‖K_d^½e(q)‖`` on each cell (module docstring), (N,) each."""
+    cb = robot.jacobian_cell_bounds(c, h)
+    a = _errors(robot, c, xd) @ K_half.T                                   # K_d^½ e(c)
+    norm = np.linalg.norm(a, axis=1)
+    y = a / np.where(norm > 0, norm, 1.0)[:, None]
+    KJ = K_half @ cb.J                                                      # (N, m, n)
+    first = np.sum(h * np.abs(np.einsum("Nm,Nmk->Nk", y, KJ)), axis=1)
+    second = 0.5 * np.einsum("Ni,Nj,Nij->N", h, h, np.abs(np.einsum("Nm,Nimj->Nij", y, K_half @ cb.dJ)))
+    third = np.einsum("Ni,Nj,Nk,Nijk->N", h, h, h, np.linalg.norm(cb.d2J, axis=3)) / 6.0
+    rho = np.sqrt(sum(np.where(np.isnan(r), np.inf, r) ** 2 for _, r in cb.blocks))
+    loss = first + second + float(np.linalg.norm(K_half, 2)) * (third + rho * np.linalg.norm(h, axis=1))
+    return norm, norm - loss * (1 + 1e-9)
+
+
+def _boundary_minimum(robot, Kd, lo, hi, xd, max_cells, rel_gap=0.5):
     """Branch and bound of min over ∂R of ½eᵀK_de: (lower bound, best value found, cells)."""
     w, V = np.linalg.eigh(0.5 * (Kd + Kd.T))
     K_half = (V * np.sqrt(w)) @ V.T
@@ -143,11 +165,10 @@ def _boundary_minimum(robot, Kd, lo, hi, xd, max_cells, rel_gap=0.05):
 
     def push(c, h):
         nonlocal counter, evaluated, best
-        _, spread = _cell_spread(robot, c, h, K_half)                 # bound on ‖K_d^½ (e(q) − e(c))‖
-        e = _errors(robot, c, xd)
-        val = 0.5 * np.einsum("Ni,ij,Nj->N", e, Kd, e)
+        norm, lower = _directional_lower(robot, c, h, xd, K_half)
+        val = 0.5 * norm ** 2
         best = min(best, float(val.min()))
-        low = 0.5 * np.maximum(np.sqrt(np.maximum(2 * val, 0.0)) - spread, 0.0) ** 2
+        low = 0.5 * np.maximum(np.where(np.isnan(lower), -np.inf, lower), 0.0) ** 2
         evaluated += c.shape[0]
         for b in range(c.shape[0]):
             heapq.heappush(heap, (float(low[b]), counter, c[b], h[b]))

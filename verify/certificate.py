@@ -412,7 +412,7 @@ def attraction_stage(robot, gains, region: Region, lmi: LMIResult, coverage: Cov
 
     if coverage.coverage != "box" or exact is None or not _holds(conds):
         return None
-    return region_of_attraction(robot, gains, region, lmi.P, opts.target_q)
+    return region_of_attraction(robot, gains, region, lmi.P, opts.target_q, max_cells=opts.max_cells)
 
 
 def _continuity_condition(attraction) -> list[Condition]:
@@ -660,7 +660,7 @@ def _coverage_conditions(coverage: CoverageResult, sigma_floor: float, global_ca
                           "every configuration between the samples passes (bisection of the box)",
                           ">=" if sigma else ">", violation=coverage.reason)]
     if coverage.coverage != "box":
-        return [check("region_coverage", False, "every point of the box covered by the Lipschitz bounds",
+        return [check("region_coverage", False, "every point of the box covered by the cell bounds (Taylor models, bisection)",
                       violation=coverage.reason, in_verdict=not opts.accept_samples)]
     return [check("region_coverage", True, coverage.reason)]
 

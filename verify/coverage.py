@@ -1,17 +1,25 @@
 r"""From samples to the whole box: centred Taylor bounds on J and adaptive subdivision (DESIGN §6).
 
-For a cell with centre c and half-widths h, the task backend bounds (``Plant.jacobian_cell_bounds``)
+For a cell with centre c and half-widths h, the task backend gives (``Plant.jacobian_cell_bounds``)
+J(c), its exact first and second derivatives there and, per row block b, ``T_b ≥ sup ‖d³J_b/dt³‖``
+along every segment ``c + tδ`` of the cell (flexcert.sim.chain: from the chain geometry and, for
+ZYX Euler angles, from a lower bound of ``cos β`` on the cell). So for every q = c + δ of the cell
 
-    ‖J(q) − J(c)‖₂ ≤ Σ_k h_k ‖∂_kJ(c)‖₂ + Σ_b ½ hᵀH_b h   for every q of the cell,
+    G(q) = G(c) + L(δ) + ½ B(δ, δ) + R,   L = Σ_k δ_k ∂_kG(c),  B = Σ_ij δ_iδ_j ∂_i∂_jG(c),
+    ‖R‖₂ ≤ ‖W_R‖ Σ_b ‖W_L[:, b]‖ T_b / 6,
 
-with ∂_kJ(c) exact at the centre and H_b bounds on the second derivatives of each row
-block b over the cell (flexcert.sim.chain: from the chain geometry and, for ZYX Euler
-angles, from ``|cos β| ≥ c̲`` on the cell). Then for every q of the cell
+with ``R = (Q⁻¹)_zz``, ``G(q) = W_L J(q) W_R``, ``W_L = √2 D_d^½``, ``W_R = R^−½`` (N(q) ≻ 0 ⇔
+``2J(q)ᵀD_dJ(q) ≻ R`` ⇔ ``σ_min(G(q)) > 1``). The deviation is measured relative to G(c): with
+X ≈ G(c)⁻¹ (any matrix; its error is accounted for by the residual ``‖XG(c) − I‖``),
 
-- ``σ_min(J(q)) ≥ σ_min(J(c)) − ℓ_J`` (σ_min is 1-Lipschitz in ‖ΔJ‖₂, Weyl), and
-- with ``R = (Q⁻¹)_zz``, N(q) ≻ 0 ⇔ ``2J(q)ᵀD_dJ(q) ≻ R`` ⇔ ``σ_min(G(q)) > 1`` for
-  ``G(q) = W_L J(q) W_R``, ``W_L = √2 D_d^½``, ``W_R = R^−½``, and
-  ``σ_min(G(q)) ≥ σ_min(G(c)) − Σ_k h_k ‖W_L ∂_kJ(c) W_R‖₂ − ‖W_R‖ Σ_b ‖W_L[:, b]‖ ½hᵀH_b h``.
+    σ_min(G(q)) ≥ (1 − ‖XG(c) − I‖ − max_δ‖XL(δ)‖ − ½ Σ_ij h_ih_j ‖X ∂_i∂_jG‖ − ‖X‖‖R‖) / ‖X‖,
+
+because ``σ_min(XG(q)) ≤ ‖X‖ σ_min(G(q))``; the same with X on the right (``G(q)X``), and the
+larger of the two bounds is kept. ``max_δ ‖XL(δ)‖`` is attained at a vertex of the cell (a convex
+function of δ). Measured relative to G(c), the bound does not depend on how the task coordinates
+are scaled (W_L cancels on the left side, W_R on the right), which is what lets a six-joint arm
+with metres and radians in one Jacobian be covered with cells of a few hundredths of a radian.
+σ_min(J) gets the larger of ``σ_min(J(c)) − ‖ΔJ‖`` (Weyl) and ``σ_min(G)/(‖W_L‖‖W_R‖)``.
 
 Rounding: every bound is enlarged by :data:`FLOAT_ERROR` times the norms it involves (a stated
 bound ≥ 10⁴ times the float64 error of these few-flop evaluations), and the float W_L, W_R are
@@ -36,6 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flexcert.sim import RobotModel
+from flexcert.sim.chain import taylor_deviation_bound
 
 __all__ = ["CoverageResult", "cover_box", "FLOAT_ERROR", "WEIGHT_SLACK", "coverage_weights"]
 
@@ -113,6 +122,7 @@ class _Cells:
         self.robot, self.W_L, self.W_R = robot, W_L, W_R
         self.sigma_floor, self.chart_floor = sigma_floor, chart_floor
         self.wr = float(np.linalg.norm(W_R, 2))
+        self.wl = float(np.linalg.norm(W_L, 2))
         self.has_chart = robot.task_map.chart is not None
 
     def evaluate(self, c: np.ndarray, h: np.ndarray) -> dict | None:
@@ -121,38 +131,74 @@ class _Cells:
             return None
         W_L, W_R = self.W_L, self.W_R
         G = W_L @ cb.J @ W_R
-        s_J = np.linalg.svd(cb.J, compute_uv=False)[:, -1]
-        s_G = np.linalg.svd(G, compute_uv=False)
         dG = W_L @ cb.dJ @ W_R
-        dJn = np.linalg.norm(cb.dJ, 2, axis=(2, 3))                          # (N, n): ‖∂_kJ(c)‖₂
-        dGn = np.linalg.norm(dG, 2, axis=(2, 3))
-        # per row block: H h (the remainder ½hᵀHh and each joint's share h_k (Hh)_k) and its weight in G
-        Hh_J = np.zeros_like(h)
-        Hh_G = np.zeros_like(h)
-        for rows, H in cb.blocks:
-            Hh = np.einsum("Nij,Nj->Ni", np.broadcast_to(H, h.shape[:1] + H.shape[-2:]), h)
-            Hh_J += Hh
-            Hh_G += self.wr * float(np.linalg.norm(W_L[:, rows], 2)) * Hh
-        rem_J, rem_G = 0.5 * np.sum(h * Hh_J, axis=1), 0.5 * np.sum(h * Hh_G, axis=1)
-        lin_J = np.minimum(np.sum(h * dJn, axis=1), _vertex_norm(cb.dJ, h))
-        lin_G = np.minimum(np.sum(h * dGn, axis=1), _vertex_norm(dG, h))
-        ell_J = (lin_J + rem_J) * (1 + FLOAT_ERROR) + FLOAT_ERROR * s_J
-        ell_G = (lin_G + rem_G) * (1 + FLOAT_ERROR) + FLOAT_ERROR * s_G[:, 0]
-        low_J, low_G = s_J - ell_J, s_G[:, -1] - ell_G
+        d2G = W_L @ cb.d2J @ W_R
+        rems = [np.where(np.isnan(r), np.inf, r) for _, r in cb.blocks]        # ‖remainder‖₂ of each row block
+        rem_G = self.wr * sum(float(np.linalg.norm(W_L[:, rows], 2)) * r for (rows, _), r in zip(cb.blocks, rems))
+        s_G, low_G, share_G = _relative_lower(G, dG, d2G, rem_G, h)
+        s_J = np.linalg.svd(cb.J, compute_uv=False)[:, -1]
+        rem_J = np.sqrt(sum(r ** 2 for r in rems))                          # stacked row blocks
+        ell_J = taylor_deviation_bound(cb.dJ, cb.d2J, rem_J, h) * (1 + FLOAT_ERROR) + FLOAT_ERROR * s_J
+        low_J = np.maximum(s_J - ell_J, low_G / (self.wl * self.wr * (1 + FLOAT_ERROR)))
+        low_J = np.where(np.isnan(low_J), -np.inf, low_J)
         low_C = cb.chart_lower - FLOAT_ERROR if self.has_chart else np.full(c.shape[0], np.inf)
         keys = np.stack([(low_J - self.sigma_floor) / max(self.sigma_floor, 1e-300),
                          low_G - (1.0 + WEIGHT_SLACK), low_C - self.chart_floor], axis=1)
         binding = np.argmin(keys, axis=1)
-        # split along the joint that contributes most to the binding bound
-        cont_J, cont_G = h * (dJn + Hh_J), h * (dGn + Hh_G)
-        cont = np.where((binding == 0)[:, None], cont_J, np.where((binding == 1)[:, None], cont_G, h))
+        # split along the joint that contributes most to the binding bound (the chart: the widest joint)
+        share_J = h * (np.linalg.norm(cb.dJ, axis=(2, 3)) + np.einsum("Nj,Nij->Ni", h, np.linalg.norm(cb.d2J, axis=(3, 4))))
+        cont = np.where((binding == 0)[:, None], share_J, np.where((binding == 1)[:, None], share_G, h))
         cont = np.where(np.all(np.isfinite(cont), axis=1, keepdims=True), cont, h)   # unbounded: the widest joint
-        fail_centre = np.where(s_J < self.sigma_floor, 1, np.where(s_G[:, -1] <= 1.0, 2, 0))
+        fail_centre = np.where(s_J < self.sigma_floor, 1, np.where(s_G <= 1.0, 2, 0))
         if self.has_chart:
             fail_centre = np.where((fail_centre == 0) & (cb.chart_center < self.chart_floor), 3, fail_centre)
         return {"key": keys.min(axis=1), "split": np.argmax(cont, axis=1), "fail": fail_centre,
-                "s_J": s_J, "s_G": s_G[:, -1], "chart": cb.chart_center, "low_J": low_J, "low_G": low_G,
+                "s_J": s_J, "s_G": s_G, "chart": cb.chart_center, "low_J": low_J, "low_G": low_G,
                 "low_C": low_C}
+
+
+def _spectral_norm(X: np.ndarray) -> np.ndarray:
+    """``‖X‖₂`` of each matrix of a batch (…, p, q): the root of the largest eigenvalue of XᵀX."""
+    XtX = np.swapaxes(X, -1, -2) @ X
+    return np.sqrt(np.maximum(np.linalg.eigvalsh(XtX)[..., -1], 0.0))
+
+
+def _relative_lower(M: np.ndarray, dM: np.ndarray, d2M: np.ndarray, rem: np.ndarray, h: np.ndarray):
+    """``σ_min(M(c))`` and a lower bound of ``σ_min(M(q))`` over each cell from the Taylor form relative to
+    M(c) (module docstring), with X on the side (left or right) whose first-order term is smaller; and
+    each joint's share of the bound (to split).
+
+    M (N, m, m), dM (N, n, m, m), d2M (N, n, n, m, m), rem (N,) ≥ ‖remainder‖₂, h (N, n).
+    """
+    N, n = h.shape
+    s = np.linalg.svd(M, compute_uv=False)
+    s_min = s[:, -1]
+    with np.errstate(all="ignore"):
+        X = np.linalg.inv(np.where((s_min > 0)[:, None, None], M, np.eye(M.shape[1])))
+    x_norm = _spectral_norm(X) * (1 + FLOAT_ERROR)
+    eye = np.eye(M.shape[1])
+    Y1 = {"left": X[:, None] @ dM, "right": dM @ X[:, None]}
+    y1 = {side: _spectral_norm(Y) for side, Y in Y1.items()}                # (N, n)
+    left = np.sum(h * y1["left"], axis=1) < np.sum(h * y1["right"], axis=1)
+    res = np.where(left, np.linalg.norm(X @ M - eye, axis=(1, 2)), np.linalg.norm(M @ X - eye, axis=(1, 2)))
+    Y1s = np.where(left[:, None, None, None], Y1["left"], Y1["right"])
+    y1s = np.where(left[:, None], y1["left"], y1["right"])
+    iu, ju = np.triu_indices(n)
+    pairs = d2M[:, iu, ju]
+    Y2 = np.where(left[:, None, None, None], X[:, None] @ pairs, pairs @ X[:, None])
+    y2 = _spectral_norm(Y2)                                                 # (N, pairs)
+    weight = np.where(iu == ju, 0.5, 1.0)                                  # ½ Σ_ij over the symmetric pairs
+    lin = np.minimum(np.sum(h * y1s, axis=1), _vertex_norm(Y1s, h))
+    quad = np.sum(weight * h[:, iu] * h[:, ju] * y2, axis=1)
+    total = (res + lin + quad + x_norm * rem) * (1 + FLOAT_ERROR) + FLOAT_ERROR * x_norm * s[:, 0]
+    with np.errstate(invalid="ignore"):
+        low = (1.0 - total) / x_norm
+    low = np.where((s_min > 0) & np.isfinite(low), low, -np.inf)
+    pair = np.zeros((N, n, n))
+    pair[:, iu, ju] = y2
+    pair[:, ju, iu] = y2
+    share = h * (y1s + np.einsum("Nj,Nij->Ni", h, pair))
+    return s_min, low, share
 
 
 def _vertex_norm(D: np.ndarray, h: np.ndarray) -> np.ndarray:
@@ -164,7 +210,7 @@ def _vertex_norm(D: np.ndarray, h: np.ndarray) -> np.ndarray:
     signs = np.array(list(itertools.product((1.0, -1.0), repeat=n - 1)))
     signs = np.concatenate([np.ones((signs.shape[0], 1)), signs], axis=1)          # (S, n)
     X = np.einsum("sk,Nk,Nkab->Nsab", signs, h, D, optimize=True)
-    return np.linalg.norm(X, 2, axis=(2, 3)).max(axis=1)
+    return _spectral_norm(X).max(axis=1)
 
 
 _FAILURES = {1: "σ_min(J) below the floor", 2: "N not positive definite", 3: "the Euler chart below its floor"}

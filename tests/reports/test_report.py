@@ -146,9 +146,9 @@ def ur5_report(tmp_path_factory):
     """The UR5 certificate (no simulation) rendered to HTML and PDF from its JSON."""
     out = tmp_path_factory.mktemp("ur5")
     cert = out / "cert.json"
-    assert main(["certify", str(EXAMPLES / "ur5_cartesian.toml"), "--json", str(cert), "--quiet"]) in (0, 1)
+    assert main(["certify", str(EXAMPLES / "ur5_cartesian.toml"), "--json", str(cert), "--quiet"]) == 0   # the box
     paths = {"json": cert, "html": out / "ur5.html", "pdf": out / "ur5.pdf"}
-    assert main(["report", str(cert), "--html", str(paths["html"]), "--pdf", str(paths["pdf"]), "--quiet"]) in (0, 1)
+    assert main(["report", str(cert), "--html", str(paths["html"]), "--pdf", str(paths["pdf"]), "--quiet"]) == 0
     return paths
 
 
@@ -194,7 +194,7 @@ def test_banner_says_what_the_verdict_covers(ur5_report, certified_report):
         for word in ("controller", "decoupling torque controller (11)", "time", "continuous time", "model",
                      "perfect model", "configurations"):
             assert word in scope
-    assert "sampled configurations of the box only: evidence, not a proof" in ur5_report["html"].read_text()
+    assert "every configuration of the joint-space box q_min ≤ q ≤ q_max (6 joints)" in ur5_report["html"].read_text()
 
 
 def test_gains_have_units_and_conditions_say_pass_or_fail(ur5_report):

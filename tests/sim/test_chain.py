@@ -1,4 +1,5 @@
-"""The chain-geometry bounds behind box coverage: exact derivatives, valid remainders, the reach."""
+"""The Taylor models behind box coverage: exact derivatives at the centre, valid and tight third-order
+remainders, the chart bound, the Taylor-model arithmetic itself, the reach."""
 
 import numpy as np
 import pytest
@@ -17,62 +18,123 @@ ROBOTS = {
     "planar-2r position": lambda: sim.planar_2r(task="cartesian"),
     "planar-3r pose": lambda: sim.planar_3r(task="cartesian"),
     "ur5 zyx": lambda: _ur5("cartesian"),
+    "panda extended": lambda: sim.UrdfRobot("builtin:panda", [1e4] * 7, [0.1] * 7, task="cartesian", tip="panda_link8",
+                                            extra_joint=3),
 }
+PANDA_C = np.array([0.0, -0.5, 0.0, -2.0, 0.0, 1.5, 0.78])
+
+
+def _centres(name, rng, N):
+    if name.startswith("ur5"):
+        return rng.uniform(UR5_LO, UR5_HI, (N, 6))
+    if name.startswith("panda"):
+        return rng.uniform(PANDA_C - 0.3, PANDA_C + 0.3, (N, 7))
+    return rng.uniform(-np.pi, np.pi, (N, ROBOTS[name]().n))
+
 
 
 @pytest.mark.parametrize("name", sorted(ROBOTS))
 def test_centre_derivatives_match_central_differences(name):
     robot = ROBOTS[name]()
     rng = np.random.default_rng(3)
-    for _ in range(5):
-        c = rng.uniform(-1.5, 1.5, robot.n) if "ur5" not in name else rng.uniform(UR5_LO, UR5_HI)
-        cb = robot.jacobian_cell_bounds(c[None], np.full((1, robot.n), 0.01))
-        np.testing.assert_allclose(cb.J[0], robot.task_jacobian(c), atol=1e-14)
-        eps = 1e-5
+    c = _centres(name, rng, 4)
+    cb = robot.jacobian_cell_bounds(c, np.full(c.shape, 0.01))
+    eps = 1e-5
+    for b in range(c.shape[0]):
+        np.testing.assert_allclose(cb.J[b], robot.task_jacobian(c[b]), atol=1e-14)
         for i in range(robot.n):
             e = np.zeros(robot.n)
             e[i] = eps
-            fd = (robot.task_jacobian(c + e) - robot.task_jacobian(c - e)) / (2 * eps)
-            np.testing.assert_allclose(cb.dJ[0, i], fd, atol=2e-9)
+            fd = (robot.task_jacobian(c[b] + e) - robot.task_jacobian(c[b] - e)) / (2 * eps)
+            np.testing.assert_allclose(cb.dJ[b, i], fd, atol=2e-9)
+            hi = robot.jacobian_cell_bounds((c[b] + e)[None], np.zeros((1, robot.n))).dJ[0]
+            lo = robot.jacobian_cell_bounds((c[b] - e)[None], np.zeros((1, robot.n))).dJ[0]
+            np.testing.assert_allclose(cb.d2J[b, i], (hi - lo) / (2 * eps), atol=5e-9)
+        np.testing.assert_allclose(cb.d2J[b], np.swapaxes(cb.d2J[b], 0, 1), atol=1e-13)    # ∂_i∂_j = ∂_j∂_i
 
 
-def _remainder_ratio(robot, centres, h, rng, draws=30):
-    """max over random q in the cells of ‖J(q) − J(c) − Σ δ_k ∂_kJ(c)‖ / (Σ_b ½ hᵀH_b h) per row block."""
-    worst = 0.0
+def _remainder_ratios(robot, centres, h, rng, draws=30):
+    """Per row block, max over points of the cells (corners and inside) of
+    ‖J(q) − J(c) − Σδ_k∂_kJ(c) − ½Σδ_iδ_j∂_i∂_jJ(c)‖₂ / (the block's remainder bound)."""
     cb = robot.jacobian_cell_bounds(centres, h)
+    worst = np.zeros(len(cb.blocks))
     for b in range(centres.shape[0]):
-        if cb.chart_lower[b] <= 0:
-            continue
-        for _ in range(draws):
-            d = rng.choice([-1.0, 1.0], robot.n) * h[b] * rng.uniform(0.7, 1.0, robot.n)
-            lin = cb.J[b] + np.einsum("i,imn->mn", d, cb.dJ[b])
-            err = robot.task_jacobian(centres[b] + d) - lin
-            for rows, H in cb.blocks:
-                bound = 0.5 * h[b] @ H[min(b, H.shape[0] - 1)] @ h[b]
-                if bound == 0.0:                      # a constant block (the planar angle row)
-                    assert np.linalg.norm(err[rows]) < 1e-12
+        for t in range(draws):
+            scale = 1.0 if t % 2 == 0 else rng.uniform(0.0, 1.0, robot.n)          # corners and inner points
+            d = rng.choice([-1.0, 1.0], robot.n) * h[b] * scale
+            taylor = cb.J[b] + np.einsum("i,imn->mn", d, cb.dJ[b]) + 0.5 * np.einsum("i,j,ijmn->mn", d, d, cb.d2J[b])
+            err = robot.task_jacobian(centres[b] + d) - taylor
+            for k, (rows, rem) in enumerate(cb.blocks):
+                e = np.linalg.norm(err[rows], 2)
+                if rem[b] == 0.0:                             # a constant block (the planar angle row, q_k)
+                    assert e < 1e-12
                     continue
-                worst = max(worst, np.linalg.norm(err[rows], 2) / bound)
-    return worst
+                worst[k] = max(worst[k], e / rem[b])
+    return worst, cb
 
 
-@pytest.mark.parametrize("name,half", [("planar-2r position", 0.3), ("planar-3r pose", 0.2), ("ur5 zyx", 0.05),
-                                       ("ur5 zyx", 0.02)])
-def test_second_order_remainder_is_bounded(name, half):
+@pytest.mark.parametrize("name,half", [("planar-2r position", 0.3), ("planar-3r pose", 0.2), ("ur5 zyx", 0.08),
+                                       ("ur5 zyx", 0.02), ("panda extended", 0.04)])
+def test_third_order_remainder_holds_and_is_not_loose(name, half):
     robot = ROBOTS[name]()
     rng = np.random.default_rng(7)
-    lo, hi = (UR5_LO, UR5_HI) if "ur5" in name else (-np.pi, np.pi)
-    centres = rng.uniform(lo, hi, (25, robot.n))
-    ratio = _remainder_ratio(robot, centres, np.full((25, robot.n), half), rng)
-    assert 0.0 < ratio <= 1.0
+    centres = _centres(name, rng, 20)
+    worst, cb = _remainder_ratios(robot, centres, np.full(centres.shape, half), rng)
+    assert np.all(worst <= 1.0)                                                # a bound
+    floor = {"planar-2r position": [0.8], "planar-3r pose": [0.6], "ur5 zyx": [0.3, 0.04],
+             "panda extended": [0.2, 0.02]}[name]
+    assert np.all(worst[:len(floor)] >= floor)                                 # and not a loose one
 
 
-def test_planar_remainder_bound_is_tight():
-    # the planar chain's bound is its exact second derivative, so random corners come close to it
-    robot = sim.planar_2r(task="cartesian")
-    rng = np.random.default_rng(11)
-    ratio = _remainder_ratio(robot, rng.uniform(-np.pi, np.pi, (40, 2)), np.full((40, 2), 0.05), rng, 60)
-    assert 0.9 < ratio <= 1.0
+def test_remainder_shrinks_like_the_cube_of_the_cell():
+    robot = ROBOTS["ur5 zyx"]()
+    c = np.array([[0.1, -1.2, 1.4, -1.6, 1.5, -1.57]])
+    rem = [np.array([r[0] for _, r in robot.jacobian_cell_bounds(c, np.full((1, 6), half)).blocks])
+           for half in (0.04, 0.02)]
+    ratio = rem[0] / rem[1]                                  # 2³ = 8, plus terms of degree four and higher
+    assert np.all((7.9 < ratio) & (ratio < 10.0))
+
+
+def test_chart_lower_bound_holds_over_the_cell():
+    robot = ROBOTS["ur5 zyx"]()
+    rng = np.random.default_rng(9)
+    c = rng.uniform(UR5_LO, UR5_HI, (10, 6))
+    h = np.full((10, 6), 0.1)
+    cb = robot.jacobian_cell_bounds(c, h)
+    beta_c = robot.kinematics_batch(c)[0][:, 4]
+    np.testing.assert_allclose(cb.chart_center, np.cos(beta_c), atol=1e-13)
+    for b in range(10):
+        qs = c[b] + h[b] * rng.choice([-1.0, 1.0], (64, 6)) * rng.uniform(0.0, 1.0, (64, 6))
+        cos_beta = np.cos(robot.kinematics_batch(qs)[0][:, 4])
+        assert cos_beta.min() >= cb.chart_lower[b] > 0.0
+    # a cell reaching over cos β = 0 has no Euler bound: infinite remainder, no positive chart bound
+    far = robot.jacobian_cell_bounds(c[:1], np.full((1, 6), 2.0))
+    assert far.chart_lower[0] == 0.0 and far.blocks[1][1][0] == np.inf
+
+
+def test_taylor_model_arithmetic_on_known_functions():
+    """sin, products, composition with 1/u: the polynomial is the Taylor polynomial and the remainder holds."""
+    from flexcert.sim.chain import _TaylorModel
+
+    rng = np.random.default_rng(4)
+    N, n = 50, 2
+    c, h = rng.uniform(-1, 1, (N, n)), rng.uniform(0.0, 0.3, (N, n))
+    one = _TaylorModel.constant(np.ones((N,)), h)
+    s0 = one.times_univariate(0, 1.0, 0.0, h[:, 0] ** 3 / 6)               # sin δ_0 ≈ δ_0
+    c1 = one.times_univariate(1, 0.0, 0.5, h[:, 1] ** 4 / 24)              # 1 − cos δ_1 ≈ δ_1²/2
+    prod = (s0 + one) * (one - c1)                                          # (1 + sin δ_0) cos δ_1
+    u = (prod * prod).shift(np.full(N, 2.0))                                # 2 + (1 + sin δ_0)² cos² δ_1
+    inv = u.compose(1 / u.c0, -1 / u.c0 ** 2, 2 / u.c0 ** 3, lambda lo, hi: 6 / lo ** 4)
+    f = lambda d: 1.0 / (2.0 + ((1 + np.sin(d[..., 0])) * np.cos(d[..., 1])) ** 2)
+    for tm, g in ((prod, lambda d: (1 + np.sin(d[..., 0])) * np.cos(d[..., 1])), (inv, f)):
+        for _ in range(40):
+            d = h * rng.uniform(-1, 1, (N, n))
+            poly = tm.c0 + np.einsum("Ni,Ni->N", tm.c1, d) + np.einsum("Ni,Nij,Nj->N", d, tm.c2, d)
+            assert np.all(np.abs(g(d) - poly) <= tm.rem * (1 + 1e-12) + 1e-15)
+    # by hand: 1/(3 + 2δ_0 + δ_0² − δ_1² + …) = 1/3 − (2/9)δ_0 + (1/27)δ_0² + (1/9)δ_1² + (degree ≥ 3)
+    np.testing.assert_allclose(inv.c0, 1 / 3, rtol=1e-14)
+    np.testing.assert_allclose(inv.c1, np.broadcast_to([-2 / 9, 0.0], (N, 2)), atol=1e-15)
+    np.testing.assert_allclose(inv.c2, np.broadcast_to([[1 / 27, 0.0], [0.0, 1 / 9]], (N, 2, 2)), atol=1e-15)
 
 
 def test_ur5_reach_bounds_the_distance_from_each_axis_to_the_flange():

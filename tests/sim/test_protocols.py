@@ -91,7 +91,7 @@ class ToyTask:
     def jacobian_cell_bounds(self, qs, frame, chain, h):
         N = np.shape(qs)[0]
         return sim.chain.CellJacobian(np.broadcast_to(self.A, (N, 2, 2)).copy(), np.zeros((N, 2, 2, 2)),
-                                      (([0, 1], np.zeros((1, 2, 2))),), np.ones(N), np.ones(N))
+                                      np.zeros((N, 2, 2, 2, 2)), (([0, 1], np.zeros(N)),), np.ones(N), np.ones(N))
 
 
 @pytest.fixture

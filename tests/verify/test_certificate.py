@@ -60,7 +60,7 @@ def test_passing_at_samples_is_not_a_certificate():
     assert [c.name for c in cert.failed] == ["region_coverage"]
     cond = cert.failed[0]
     assert cond.finding == cert.region["coverage"]["reason"] and cond.finding.startswith("configuration-dependent D_d")
-    assert cond.detail == "every point of the box covered by the Lipschitz bounds" and cond.in_verdict
+    assert cond.detail == "every point of the box covered by the cell bounds (Taylor models, bisection)" and cond.in_verdict
     evidence = verify.certify(robot, gains, region, accept_samples=True)
     assert evidence.verdict == "samples-only" and not evidence.certified
     assert len(evidence.guarantees) == 1 and evidence.guarantees[0].startswith("Evidence only")

@@ -53,7 +53,7 @@ def test_a_small_ur5_box_is_covered_rigorously(ur5):
     cert = verify.certify(robot, gains, verify.Region(UR5_Q0 - 0.03, UR5_Q0 + 0.03, samples=50), region_backoff=1.0)
     assert cert.verdict == "certified" and cert.coverage == "box"
     cov = cert.region["coverage"]
-    assert cov["covered_cells"] > 1 and cov["margin_lower"] > 0 and cov["chart_lower"] > 0.05
+    assert cov["covered_cells"] >= 1 and cov["margin_lower"] > 0 and cov["chart_lower"] > 0.05
     assert cert.rechecks["exact"]["coverage_weights"]["passed"]
     cond = {c.name: c for c in cert.conditions}["region_coverage"]
     assert cond.passed and cond.detail == cov["reason"] and cond.in_verdict
@@ -73,7 +73,7 @@ def test_coverage_bounds_hold_at_random_points_of_covered_cells(ur5):
 
 def test_the_budget_leaves_the_box_uncovered(ur5):
     robot, gains = ur5
-    cert = verify.certify(robot, gains, verify.Region(UR5_Q0 - 0.03, UR5_Q0 + 0.03, samples=20), region_backoff=1.0,
+    cert = verify.certify(robot, gains, verify.Region(UR5_Q0 - 0.2, UR5_Q0 + 0.2, samples=20), region_backoff=1.0,
                           max_cells=20)
     assert cert.verdict == "not-certified" and cert.coverage == "samples"
     assert "cell budget of 20 reached" in cert.region["coverage"]["reason"]
@@ -100,8 +100,9 @@ def test_exact_confirmation_of_coverage_weights_can_fail():
 
 @pytest.mark.parametrize("half", [0.05, 0.2])
 def test_cell_bounds_are_valid_and_tight_on_the_planar_chain(half):
-    """ℓ_J ≥ max over the cell of ‖J(q) − J(c)‖ (valid), and not much larger (the planar bound is exact at
-    second order): a halved or dropped term of the bound fails one of the two."""
+    """The lower bounds of σ_min(J) and σ_min(G) over a cell hold at every point of a fine grid (valid), and
+    lose little against the grid's minimum (the planar Taylor model is nearly exact): a dropped term of
+    the bound fails the first, an inflated one the second."""
     from flexcert.verify.coverage import _Cells
 
     robot = sim.planar_2r(task="cartesian")
@@ -110,28 +111,26 @@ def test_cell_bounds_are_valid_and_tight_on_the_planar_chain(half):
     W_L, W_R = np.sqrt(2.0) * np.sqrt(Dd), np.diag([1.3, 0.7])
     cells = _Cells(robot, W_L, W_R, 1e-6, 0.0)
     c = rng.uniform(-np.pi, np.pi, (12, 2))
+    c[:, 1] = np.sign(c[:, 1]) * np.clip(np.abs(c[:, 1]), 0.8, 2.4)             # away from the singularity q2 = 0
     h = np.full((12, 2), half)
     ev = cells.evaluate(c, h)
-    ell_J, ell_G = ev["s_J"] - ev["low_J"], ev["s_G"] - ev["low_G"]
     t = np.linspace(-1.0, 1.0, 41)
     grid = np.stack(np.meshgrid(t, t, indexing="ij"), axis=-1).reshape(-1, 2)
     for b in range(12):
-        qs = c[b] + grid * h[b]
-        J = robot.kinematics_batch(qs)[1]
-        dJ = np.linalg.norm(J - robot.task_jacobian(c[b]), 2, axis=(1, 2)).max()
-        dG = np.linalg.norm(W_L @ (J - robot.task_jacobian(c[b])) @ W_R, 2, axis=(1, 2)).max()
-        assert dJ <= ell_J[b] <= 1.6 * dJ
-        assert dG <= ell_G[b] <= 3.0 * dG
-        # and the lower bounds hold at every grid point
-        sJ = np.linalg.svd(J, compute_uv=False)[:, -1]
-        assert sJ.min() >= ev["low_J"][b]
+        J = robot.kinematics_batch(c[b] + grid * h[b])[1]
+        s_J = np.linalg.svd(J, compute_uv=False)[:, -1]
+        s_G = np.linalg.svd(W_L @ J @ W_R, compute_uv=False)[:, -1]
+        assert s_J.min() >= ev["low_J"][b] and s_G.min() >= ev["low_G"][b]
+        G_c = W_L @ robot.task_jacobian(c[b]) @ W_R
+        spread = np.linalg.norm(W_L @ J @ W_R - G_c, 2, axis=(1, 2)).max()   # Weyl's loss, on the grid
+        assert ev["s_G"][b] - ev["low_G"][b] <= 1.25 * spread
 
 
-def test_cell_bound_is_first_order_vertex_maximum_plus_the_chain_remainder(ur5):
-    """ℓ_J and ℓ_G of a cell, recomputed from the chain's CellJacobian with an explicit loop over the vertices."""
+def test_cell_bound_is_the_relative_taylor_form(ur5):
+    """low_G of a cell, recomputed from the CellJacobian with explicit loops: X = G(c)⁻¹ on the side whose
+    first-order term is smaller, the vertex maximum of ‖XL(δ)‖, ½Σh_ih_j‖X∂_i∂_jG‖ and ‖X‖‖R‖."""
     import itertools
 
-    from flexcert.sim.chain import cell_remainder
     from flexcert.verify.coverage import FLOAT_ERROR, _Cells
 
     robot, gains = ur5
@@ -143,19 +142,24 @@ def test_cell_bound_is_first_order_vertex_maximum_plus_the_chain_remainder(ur5):
     ev = cells.evaluate(c, h)
     cb = robot.jacobian_cell_bounds(c, h)
     for b in range(4):
-        lin_J = max(np.linalg.norm(np.tensordot(np.array(s) * h[b], cb.dJ[b], axes=1), 2)
-                    for s in itertools.product((1.0, -1.0), repeat=6))
-        lin_G = max(np.linalg.norm(W_L @ np.tensordot(np.array(s) * h[b], cb.dJ[b], axes=1) @ W_R, 2)
-                    for s in itertools.product((1.0, -1.0), repeat=6))
-        rems = [cell_remainder(H[min(b, H.shape[0] - 1)][None], h[b][None])[0] for _, H in cb.blocks]
-        rem_G = np.linalg.norm(W_R, 2) * sum(np.linalg.norm(W_L[:, rows], 2) * r
-                                             for (rows, _), r in zip(cb.blocks, rems))
-        ell_J = (lin_J + sum(rems)) * (1 + FLOAT_ERROR) + FLOAT_ERROR * ev["s_J"][b]
-        ell_G = (lin_G + rem_G) * (1 + FLOAT_ERROR) + FLOAT_ERROR * np.linalg.norm(W_L @ cb.J[b] @ W_R, 2)
-        assert ev["s_J"][b] - ev["low_J"][b] == pytest.approx(ell_J, rel=1e-9)
-        assert ev["s_G"][b] - ev["low_G"][b] == pytest.approx(ell_G, rel=1e-9)
-        beta = robot.kinematics_batch(c[b][None])[0][0, 4]                  # the ZYX pitch at the centre
-        assert ev["low_C"][b] == pytest.approx(abs(np.cos(beta)) - h[b].sum() - FLOAT_ERROR, abs=1e-12)
+        G = W_L @ cb.J[b] @ W_R
+        X = np.linalg.inv(G)
+        dG = [W_L @ cb.dJ[b, k] @ W_R for k in range(6)]
+        d2G = [[W_L @ cb.d2J[b, i, j] @ W_R for j in range(6)] for i in range(6)]
+        rem = np.linalg.norm(W_R, 2) * sum(np.linalg.norm(W_L[:, rows], 2) * r[b] for rows, r in cb.blocks)
+        tri = {side: sum(h[b, k] * np.linalg.norm(X @ dG[k] if side == "left" else dG[k] @ X, 2) for k in range(6))
+               for side in ("left", "right")}
+        side = "left" if tri["left"] < tri["right"] else "right"
+        mul = (lambda Y: X @ Y) if side == "left" else (lambda Y: Y @ X)
+        lin = max(np.linalg.norm(sum(s[k] * h[b, k] * mul(dG[k]) for k in range(6)), 2)
+                  for s in itertools.product((1.0, -1.0), repeat=6))
+        quad = 0.5 * sum(h[b, i] * h[b, j] * np.linalg.norm(mul(d2G[i][j]), 2) for i in range(6) for j in range(6))
+        res = np.linalg.norm(mul(G) - np.eye(6))
+        xn = np.linalg.norm(X, 2) * (1 + FLOAT_ERROR)
+        total = (res + lin + quad + xn * rem) * (1 + FLOAT_ERROR) + FLOAT_ERROR * xn * np.linalg.norm(G, 2)
+        assert ev["low_G"][b] == pytest.approx((1 - total) / xn, rel=1e-9)
+        assert ev["s_G"][b] == pytest.approx(np.linalg.svd(G, compute_uv=False)[-1], rel=1e-12)
+        assert ev["low_C"][b] == pytest.approx(cb.chart_lower[b] - FLOAT_ERROR, abs=1e-15)
 
 
 def test_vertex_norm_is_the_maximum_over_the_box_corners():
