@@ -8,9 +8,10 @@ samples-only check of that many points costs.
 
 Cases: the planar 2R Cartesian box of examples/planar_2r.toml; the UR5-class arm (builtin:ur5,
 ZYX pose task) on boxes of half-width 0.03 and 0.06 rad around the example's q0, and the shipped
-example's full box (half-widths 0.3 rad) with a cell budget, which it does not cover yet.
+example's full box (half-widths 0.3 rad) at the back-offs κ = 1 and 2 (the example uses 2); the
+Panda example (±0.02 rad) and its box doubled (±0.04 rad).
 
-Usage: python benchmarks/box_coverage.py [--full-budget 200000]
+Usage: python benchmarks/box_coverage.py [--full-budget 300000] [--quick]
 """
 
 from __future__ import annotations
@@ -59,7 +60,8 @@ def run(label, robot, gains, region, **options):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--full-budget", type=int, default=200000, help="cell budget of the full UR5 box")
+    ap.add_argument("--full-budget", type=int, default=300000, help="cell budget of the full UR5 and Panda boxes")
+    ap.add_argument("--quick", action="store_true", help="only the small boxes")
     args = ap.parse_args()
     robot, gains, region, opts = _example("planar_2r.toml")
     run("planar 2R example box", robot, gains, region, **opts)
@@ -68,8 +70,16 @@ def main() -> None:
     for half, backoff in ((0.03, 1.0), (0.06, 3.0)):
         run(f"UR5 ±{half} rad box (region_backoff {backoff})", robot, gains,
             verify.Region(q0 - half, q0 + half, samples=200), region_backoff=backoff)
-    run("UR5 example box (±0.3 rad, region_backoff 8)", robot, gains, region, region_backoff=8.0,
-        max_cells=args.full_budget)
+    if args.quick:
+        return
+    for backoff in (2.0, 1.0):
+        run(f"UR5 example box (±0.3 rad, region_backoff {backoff:g})", robot, gains, region,
+            **dict(opts, region_backoff=backoff, max_cells=args.full_budget))
+    robot, gains, region, opts = _example("panda_cartesian.toml")
+    run("Panda example box (±0.02 rad)", robot, gains, region, **opts)
+    c, h = 0.5 * (region.q_min + region.q_max), 0.5 * (region.q_max - region.q_min)
+    run("Panda box doubled (±0.04 rad)", robot, gains, verify.Region(c - 2 * h, c + 2 * h, samples=region.samples),
+        **dict(opts, max_cells=args.full_budget))
 
 
 if __name__ == "__main__":

@@ -271,8 +271,13 @@ def _summary_lines(cert) -> list[str]:
         return lines
     m = cert.margins
     if cert.gamma_at_rest is not None:
-        lines.append(f"γ = {cert.gamma:.4g} for w(0) = (z₀, 0); γ_rest = {cert.gamma_at_rest:.4g} from rest "
-                     f"({m['gamma_at_rest']['where']}); γ/γ* = {m['gamma_to_infimum']:.4f}")
+        line = (f"γ = {cert.gamma:.4g} for w(0) = (z₀, 0); γ_rest = {cert.gamma_at_rest:.4g} from rest "
+                f"({m['gamma_at_rest']['where']}); γ/γ* = {m['gamma_to_infimum']:.4f}")
+        solver = cert.lmi or {}
+        if solver.get("region_backoff") and solver.get("gamma_samples_infimum"):
+            line += (f" (γ* with the back-off κ = {solver['region_backoff']:g}; without it γ* = "
+                     f"{solver['gamma_samples_infimum']:.4g}, γ/γ* = {cert.gamma / solver['gamma_samples_infimum']:.3g})")
+        lines.append(line)
     tol = m.get("tolerated_relative_change")
     if tol:
         parts = ", ".join(f"{k} ±{100 * tol[k]:.3g} %" for k in ("K", "B", "Ks", "Kt") if tol.get(k) is not None)

@@ -42,3 +42,18 @@ def test_certify_bad_region_exits_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err == "flexcert: error: region.q_min: expected 2 numbers, got 1\n"
     assert not (tmp_path / "c.json").exists()
+
+
+def test_certify_prints_gamma_against_both_infima(tmp_path, capsys):
+    """With a region back-off the summary gives γ against the backed-off infimum and against the one
+    without back-off (what the margin costs), both from the certificate's own numbers."""
+    import json
+
+    out = tmp_path / "c.json"
+    assert main(["certify", str(EXAMPLES / "planar_3r.toml"), "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    text = capsys.readouterr().out
+    free = d["solver"]["gamma_samples_infimum"]
+    assert d["solver"]["region_backoff"] == 1.0 and free < d["gamma"]
+    assert (f"γ/γ* = {d['margins']['gamma_to_infimum']:.4f} (γ* with the back-off κ = 1; without it γ* = {free:.4g}, "
+            f"γ/γ* = {d['gamma'] / free:.3g})") in text

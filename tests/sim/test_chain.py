@@ -162,3 +162,31 @@ def test_a_chain_the_bounds_do_not_cover_has_no_serial_chain():
     fid = model.getFrameId("forearm_link")
     assert sim.PinocchioDynamics(model, fid).serial_chain() is None
     assert sim.PinocchioDynamics(model, None).serial_chain() is None
+
+
+def test_taylor_model_products_and_rotations_cover_large_cells():
+    """On cells too large for the truncated terms to be small (h = 1), every remainder term is needed:
+    a product of two pure remainders, a rotation by up to 1 rad, and 1/u composed over a wide range."""
+    from flexcert.sim.chain import _TaylorModel
+
+    h = np.ones((1, 1))
+    pure = _TaylorModel(np.zeros(1), np.zeros((1, 1)), np.zeros((1, 1, 1)), np.array([0.5]), h)
+    assert (pure * pure).rem[0] >= 0.25                                       # |r_a r_b| ≤ rem_a rem_b
+    axis = np.array([[0.0, 0.0, 1.0]])
+    v = _TaylorModel.constant(np.array([[1.0, 0.0, 0.3]]), h).rotate(0, axis)
+    u = _TaylorModel.constant(np.full(1, 2.0), h) + _TaylorModel(np.zeros(1), np.ones((1, 1)), np.zeros((1, 1, 1)),
+                                                                  np.zeros(1), h)                   # u = 2 + δ
+    inv = u.compose(np.full(1, 0.5), np.full(1, -0.25), np.full(1, 0.25), lambda lo, hi: 6.0 / lo ** 4)
+    for d in np.linspace(-1.0, 1.0, 21):
+        exact = np.array([np.cos(d), np.sin(d), 0.3])
+        poly = v.c0[0] + v.c1[0, 0] * d + v.c2[0, 0, 0] * d * d
+        assert np.all(np.abs(exact - poly) <= v.rem[0] + 1e-15)
+        assert abs(1.0 / (2.0 + d) - (inv.c0[0] + inv.c1[0, 0] * d + inv.c2[0, 0, 0] * d * d)) <= inv.rem[0] + 1e-15
+
+
+def test_a_block_remainder_that_is_not_a_number_is_infinite():
+    from flexcert.sim.chain import _block_remainder
+
+    rem = np.array([[[1e-3, np.nan]], [[3e-4, 4e-4]]])
+    out = _block_remainder(rem)
+    assert out[0] == np.inf and out[1] == pytest.approx(5e-4)

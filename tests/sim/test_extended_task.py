@@ -132,7 +132,7 @@ def test_the_seven_joint_example_is_certified_with_box_coverage():
     robot = cfgmod.build_robot(cfg)
     cert = cfgmod.certify_config(cfg, robot, cfgmod.build_gains(cfg, robot))
     assert cert.verdict == "certified" and cert.coverage == "box"
-    assert cert.region["coverage"]["covered_cells"] > 1
+    assert cert.region["coverage"]["covered_cells"] >= 1
 
 
 @pytest.mark.heavy

@@ -43,10 +43,13 @@ def test_c_star_is_a_tight_lower_bound_of_the_boundary_minimum(task, lo, hi):
     assert any(g.startswith("Region of attraction: for the set point") for g in cert.guarantees)
 
 
-@pytest.mark.parametrize("half", [0.02, 0.1])
+@pytest.mark.parametrize("half", [0.003, 0.02, 0.1])
 def test_directional_lower_bound_holds_on_ur5_cells(half):
-    """‖K_d^½e(q)‖ ≥ the cell's directional lower bound at corners and inner points of the cell; a cell
-    near the target has a bound ≤ 0 (nothing is claimed there), one far from it a positive one."""
+    """The proof's own claim, ``yᵀK_d^½e(q) ≥ lower`` (y the direction of K_d^½e(c)), at every corner of
+    each cell (where the first-order loss is attained, so a missing higher-order term shows) and at
+    inner points; a cell at the target has nothing to claim; small cells lose little."""
+    import itertools
+
     from flexcert.verify.attraction import _directional_lower, _errors
 
     robot = sim.UrdfRobot("builtin:ur5", [1e4] * 6, [0.5] * 6, "cartesian", "tool0")
@@ -55,13 +58,15 @@ def test_directional_lower_bound_holds_on_ur5_cells(half):
     qd = np.array([0.0, -1.2, 1.4, -1.6, 1.5, -1.57])
     xd = robot.kinematics_batch(qd[None])[0][0]
     rng = np.random.default_rng(6)
-    c = qd + rng.uniform(-0.3, 0.3, (20, 6))
-    h = np.full((20, 6), half)
+    c = qd + rng.uniform(-0.3, 0.3, (12, 6))
+    h = np.full((12, 6), half)
     norm, lower = _directional_lower(robot, c, h, xd, K_half)
-    for b in range(20):
-        d = h[b] * rng.choice([-1.0, 1.0], (40, 6)) * np.where(rng.random((40, 1)) < 0.5, 1.0, rng.random((40, 6)))
-        e = _errors(robot, c[b] + d, xd) @ K_half.T
-        assert np.linalg.norm(e, axis=1).min() >= lower[b]
+    corners = np.array(list(itertools.product((-1.0, 1.0), repeat=6)))
+    for b in range(12):
+        y = (_errors(robot, c[b][None], xd) @ K_half.T)[0] / norm[b]
+        d = h[b] * np.concatenate([corners, rng.uniform(-1.0, 1.0, (32, 6))])
+        proj = (_errors(robot, c[b] + d, xd) @ K_half.T) @ y
+        assert proj.min() >= lower[b]
     assert np.all(lower < norm)
     if half == 0.02:                                        # small cells lose little: the bound is not loose
         assert np.median(lower / norm) > 0.8
@@ -125,3 +130,29 @@ def test_certify_refuses_a_box_whose_wrapped_error_jumps():
     cert = verify.certify(robot, gains, verify.Region([0.0, 0.4, -1.0], [0.3, 1.0, 1.0], samples=200))
     assert cert.verdict == "certified" and cert.attraction["error_continuous"] is True
     assert cert.attraction["c_star"] > 0
+
+
+def test_directional_lower_bound_is_the_documented_formula():
+    """lower = ‖K^½e(c)‖ − [Σ_k h_k|yᵀK^½J_k| + ½Σ_ij h_ih_j|yᵀK^½∂_iJ_j| + ‖K^½‖(⅙Σ_ijk h_ih_jh_k‖∂_i∂_jJ_k‖ + ρ‖h‖)],
+    recomputed with loops from the cell's Taylor model."""
+    from flexcert.verify.attraction import _directional_lower, _errors
+
+    robot = sim.planar_3r(task="cartesian")
+    K_half = np.diag([30.0, 20.0, 4.0])
+    rng = np.random.default_rng(2)
+    c, h = rng.uniform(-1.0, 1.0, (3, 3)), rng.uniform(0.01, 0.2, (3, 3))
+    xd = np.array([0.3, 0.2, 0.1])
+    norm, lower = _directional_lower(robot, c, h, xd, K_half)
+    cb = robot.jacobian_cell_bounds(c, h)
+    for b in range(3):
+        a = K_half @ _errors(robot, c[b][None], xd)[0]
+        y = a / np.linalg.norm(a)
+        first = sum(h[b, k] * abs(y @ K_half @ cb.J[b][:, k]) for k in range(3))
+        second = 0.5 * sum(h[b, i] * h[b, j] * abs(y @ K_half @ cb.dJ[b, i][:, j]) for i in range(3) for j in range(3))
+        third = sum(h[b, i] * h[b, j] * h[b, k] * np.linalg.norm(cb.d2J[b, i, j][:, k])
+                    for i in range(3) for j in range(3) for k in range(3)) / 6.0
+        rho = np.sqrt(sum(r[b] ** 2 for _, r in cb.blocks))
+        loss = first + second + np.linalg.norm(K_half, 2) * (third + rho * np.linalg.norm(h[b]))
+        assert norm[b] == pytest.approx(np.linalg.norm(a), rel=1e-14)
+        assert lower[b] == pytest.approx(norm[b] - loss * (1 + 1e-9), rel=1e-12, abs=1e-14)
+        assert third > 0 and rho > 0

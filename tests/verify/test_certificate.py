@@ -76,10 +76,11 @@ def test_samples_only_verdict_exits_3_with_an_amber_banner(tmp_path, capsys):
 
     examples = Path(__file__).resolve().parents[2] / "examples"
     cfg = tmp_path / "ur5.toml"
-    cfg.write_text((examples / "ur5_cartesian.toml").read_text().replace("samples = 20000", "samples = 500\nmax_cells = 2000"))
+    text = (examples / "ur5_cartesian.toml").read_text()
+    cfg.write_text(text.replace("samples = 20000", "samples = 500").replace("max_cells = 150000", "max_cells = 2000"))
     assert main(["certify", str(cfg), "--quiet"]) == 1
     assert "region_coverage" in capsys.readouterr().err
-    cfg.write_text(cfg.read_text() + "\n[verify]\naccept_samples = true\n")
+    cfg.write_text(cfg.read_text().replace("[verify]\n", "[verify]\naccept_samples = true\n"))
     html, js = tmp_path / "r.html", tmp_path / "c.json"
     assert main(["certify", str(cfg), "--quiet", "--json", str(js)]) == 3
     assert capsys.readouterr().out.startswith("PASSED AT ")

@@ -195,3 +195,34 @@ def test_an_lmi_failure_on_a_box_adds_no_coverage_condition():
     cert = verify.certify(robot, gains, verify.Region([-0.6, 0.6], [0.9, 2.2], samples=10))
     assert [c.name for c in cert.failed] == ["torque_damping_Ks", "torque_loop_hurwitz", "lmi_solver_status"]
     assert "region_coverage" not in [c.name for c in cert.conditions] and cert.coverage == "none"
+
+
+def test_an_inaccurate_inverse_is_paid_for_by_its_residual(monkeypatch):
+    """X need not be G(c)⁻¹: the bound pays ‖XG(c) − I‖. With a 1 % wrong inverse and no deviation at
+    all, the lower bound stays below σ_min(G(c))."""
+    from flexcert.verify import coverage as cov
+
+    rng = np.random.default_rng(1)
+    M = rng.normal(size=(8, 4, 4)) + 3 * np.eye(4)
+    true_inv = np.linalg.inv
+    monkeypatch.setattr(cov.np.linalg, "inv", lambda A: true_inv(A) * 0.99)   # ‖X‖ too small
+    s_min, low, _ = cov._relative_lower(M, np.zeros((8, 2, 4, 4)), np.zeros((8, 2, 2, 4, 4)), np.zeros(8),
+                                        np.full((8, 2), 0.1))
+    assert np.all(low <= s_min) and np.all(low > 0.95 * s_min)
+
+
+def test_sigma_min_of_J_from_G_accounts_for_both_weights(ur5):
+    """σ_min(J) ≥ σ_min(G)/(‖W_L‖‖W_R‖): with large joint-space weights the G route must divide by ‖W_R‖."""
+    from flexcert.verify.coverage import _Cells
+
+    robot, gains = ur5
+    rng = np.random.default_rng(4)
+    W_L, W_R = np.sqrt(2 * gains.Dd), 8.0 * np.eye(6)
+    cells = _Cells(robot, W_L, W_R, 1e-6, 0.05)
+    c = rng.uniform(UR5_Q0 - 0.2, UR5_Q0 + 0.2, (6, 6))
+    h = np.full((6, 6), 0.004)
+    ev = cells.evaluate(c, h)
+    for b in range(6):
+        qs = c[b] + h[b] * rng.choice([-1.0, 1.0], (32, 6))
+        s_J = np.linalg.svd(robot.kinematics_batch(qs)[1], compute_uv=False)[:, -1]
+        assert s_J.min() >= ev["low_J"][b]
