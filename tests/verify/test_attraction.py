@@ -58,9 +58,10 @@ def test_directional_lower_bound_holds_on_ur5_cells(half):
     qd = np.array([0.0, -1.2, 1.4, -1.6, 1.5, -1.57])
     xd = robot.kinematics_batch(qd[None])[0][0]
     rng = np.random.default_rng(6)
-    c = qd + rng.uniform(-0.3, 0.3, (12, 6))
-    h = np.full((12, 6), half)
+    c = qd + rng.uniform(-0.3, 0.3, (12, 6)) * np.where(np.arange(12) < 6, 1.0, 0.01)[:, None]   # half near q_d
+    h = np.full((12, 6), half) * np.where(np.arange(12) < 6, 1.0, 0.02)[:, None]
     norm, lower = _directional_lower(robot, c, h, xd, K_half)
+    assert norm[6:].max() < 1.0 < norm[:6].min()           # ‖K^½e(c)‖ on both sides of 1
     corners = np.array(list(itertools.product((-1.0, 1.0), repeat=6)))
     for b in range(12):
         y = (_errors(robot, c[b][None], xd) @ K_half.T)[0] / norm[b]

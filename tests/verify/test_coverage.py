@@ -157,7 +157,7 @@ def test_cell_bound_is_the_relative_taylor_form(ur5):
         res = np.linalg.norm(mul(G) - np.eye(6))
         xn = np.linalg.norm(X, 2) * (1 + FLOAT_ERROR)
         total = (res + lin + quad + xn * rem) * (1 + FLOAT_ERROR) + FLOAT_ERROR * xn * np.linalg.norm(G, 2)
-        assert ev["low_G"][b] == pytest.approx((1 - total) / xn, rel=1e-9)
+        assert ev["low_G"][b] == pytest.approx((1 - total) / xn, rel=1e-12)      # the rounding terms included
         assert ev["s_G"][b] == pytest.approx(np.linalg.svd(G, compute_uv=False)[-1], rel=1e-12)
         assert ev["low_C"][b] == pytest.approx(cb.chart_lower[b] - FLOAT_ERROR, abs=1e-15)
 
@@ -226,3 +226,31 @@ def test_sigma_min_of_J_from_G_accounts_for_both_weights(ur5):
         qs = c[b] + h[b] * rng.choice([-1.0, 1.0], (32, 6))
         s_J = np.linalg.svd(robot.kinematics_batch(qs)[1], compute_uv=False)[:, -1]
         assert s_J.min() >= ev["low_J"][b]
+
+
+def test_each_cell_takes_its_own_better_side():
+    """Two cells: for the first X on the right is better, for the second X on the left; each gets the
+    bound of its better side, (1 − h·0.01)/‖X‖, not that of a side chosen for the batch."""
+    from flexcert.verify.coverage import FLOAT_ERROR, _relative_lower
+
+    M = np.broadcast_to(np.diag([1.0, 100.0]), (2, 2, 2)).copy()
+    dM = np.zeros((2, 1, 2, 2))
+    dM[0, 0, 0, 1] = 1.0                      # X dM has norm 1, dM X norm 0.01: the right side
+    dM[1, 0, 1, 0] = 1.0                      # the left side
+    h = np.full((2, 1), 0.5)
+    s_min, low, share = _relative_lower(M, dM, np.zeros((2, 1, 1, 2, 2)), np.zeros(2), h)
+    expected = (1.0 - 0.5 * 0.01 * (1 + FLOAT_ERROR) * (1 + FLOAT_ERROR) - FLOAT_ERROR * 100.0 * (1 + FLOAT_ERROR)) \
+        / (1 + FLOAT_ERROR)
+    np.testing.assert_allclose(low, expected, rtol=1e-9)          # the worse side would give 0.5
+    np.testing.assert_allclose(share[:, 0], 0.5 * 0.01, rtol=1e-12)
+    assert s_min.tolist() == [1.0, 1.0]
+
+
+def test_a_singular_cell_centre_has_no_lower_bound():
+    from flexcert.verify.coverage import _relative_lower
+
+    M = np.zeros((2, 3, 3))
+    M[1] = np.eye(3)
+    s_min, low, _ = _relative_lower(M, np.zeros((2, 1, 3, 3)), np.zeros((2, 1, 1, 3, 3)), np.zeros(2),
+                                    np.full((2, 1), 0.1))
+    assert s_min[0] == 0.0 and low[0] == -np.inf and low[1] == pytest.approx(1.0, rel=1e-6)
