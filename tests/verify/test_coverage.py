@@ -254,3 +254,29 @@ def test_a_singular_cell_centre_has_no_lower_bound():
     s_min, low, _ = _relative_lower(M, np.zeros((2, 1, 3, 3)), np.zeros((2, 1, 1, 3, 3)), np.zeros(2),
                                     np.full((2, 1), 0.1))
     assert s_min[0] == 0.0 and low[0] == -np.inf and low[1] == pytest.approx(1.0, rel=1e-6)
+
+
+def test_relative_bound_holds_on_random_affine_cells():
+    """For M(q) = M + Σ δ_k dM_k + ½Σ δ_kδ_l d2M_kl (an exact Taylor model, no remainder) the bound must not exceed σ_min(M(q))
+    at any point of the cell: random ill-conditioned M, corners and inner points. Mixing the two sides
+    (the vertex norm of one with the residual of the other) fails here."""
+    import itertools
+
+    from flexcert.verify.coverage import _relative_lower
+
+    rng = np.random.default_rng(21)
+    N, n, m = 400, 3, 3
+    U = np.linalg.qr(rng.normal(size=(N, m, m)))[0]
+    V = np.linalg.qr(rng.normal(size=(N, m, m)))[0]
+    M = U * np.exp(rng.uniform(-2.0, 2.0, (N, 1, m))) @ V
+    dM = rng.normal(size=(N, n, m, m)) * np.exp(rng.uniform(-2.0, 1.0, (N, n, 1, 1)))
+    d2M = rng.normal(size=(N, n, n, m, m)) * np.exp(rng.uniform(-1.0, 2.0, (N, 1, 1, 1, 1)))
+    d2M = 0.5 * (d2M + d2M.transpose(0, 2, 1, 3, 4))
+    h = rng.uniform(0.0, 0.1, (N, n))
+    _, low, _ = _relative_lower(M, dM, d2M, np.zeros(N), h)
+    corners = np.array(list(itertools.product((-1.0, 1.0), repeat=n)))
+    pts = np.concatenate([corners, rng.uniform(-1.0, 1.0, (24, n))])
+    for b in range(N):
+        d = pts * h[b]
+        Mq = M[b] + np.einsum("pk,kij->pij", d, dM[b]) + 0.5 * np.einsum("pk,pl,klij->pij", d, d, d2M[b])
+        assert np.linalg.svd(Mq, compute_uv=False)[:, -1].min() >= low[b] - 1e-12
