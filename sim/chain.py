@@ -92,6 +92,14 @@ class CellJacobian:
     chart_lower: np.ndarray
     chart_center: np.ndarray
 
+    def block_remainders(self) -> list:
+        """Each row block's remainder bound (N,), with a bound that is not a number taken as infinite."""
+        return [np.where(np.isnan(r), np.inf, r) for _, r in self.blocks]
+
+    def remainder(self) -> np.ndarray:
+        """The remainder bound of the whole J (N,): ``‖[R_1; R_2; …]‖₂ ≤ (Σ_b ‖R_b‖₂²)^½``."""
+        return np.sqrt(sum(r ** 2 for r in self.block_remainders()))
+
 
 def spatial_jacobian(frame) -> np.ndarray:
     """The world-aligned 6-row Jacobian (linear; angular) of a frame, (N, 6, n).

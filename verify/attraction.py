@@ -86,8 +86,7 @@ def _cell_spread(robot, c: np.ndarray, h: np.ndarray, weight: np.ndarray | None 
     cb = robot.jacobian_cell_bounds(c, h)
     W = np.eye(cb.J.shape[1]) if weight is None else weight
     Jn = np.linalg.norm(W @ cb.J, 2, axis=(1, 2))
-    remainder = np.sqrt(sum(np.where(np.isnan(r), np.inf, r) ** 2 for _, r in cb.blocks))   # stacked row blocks
-    ell = taylor_deviation_bound(cb.dJ, cb.d2J, remainder, h)
+    ell = taylor_deviation_bound(cb.dJ, cb.d2J, cb.remainder(), h)
     ell = np.where(cb.chart_lower > 0, ell, np.inf) * (1 + 1e-9)
     return ell, (Jn + float(np.linalg.norm(W, 2)) * ell) * np.linalg.norm(h, axis=1) * (1 + 1e-9)
 
@@ -150,7 +149,7 @@ def _directional_lower(robot, c: np.ndarray, h: np.ndarray, xd, K_half: np.ndarr
     first = np.sum(h * np.abs(np.einsum("Nm,Nmk->Nk", y, KJ)), axis=1)
     second = 0.5 * np.einsum("Ni,Nj,Nij->N", h, h, np.abs(np.einsum("Nm,Nimj->Nij", y, K_half @ cb.dJ)))
     third = np.einsum("Ni,Nj,Nk,Nijk->N", h, h, h, np.linalg.norm(cb.d2J, axis=3)) / 6.0
-    rho = np.sqrt(sum(np.where(np.isnan(r), np.inf, r) ** 2 for _, r in cb.blocks))
+    rho = cb.remainder()
     loss = first + second + float(np.linalg.norm(K_half, 2)) * (third + rho * np.linalg.norm(h, axis=1))
     return norm, norm - loss * (1 + 1e-9)
 

@@ -1,12 +1,13 @@
 r"""From samples to the whole box: centred Taylor bounds on J and adaptive subdivision (DESIGN §6).
 
 For a cell with centre c and half-widths h, the task backend gives (``Plant.jacobian_cell_bounds``)
-J(c), its exact first and second derivatives there and, per row block b, ``T_b ≥ sup ‖d³J_b/dt³‖``
-along every segment ``c + tδ`` of the cell (flexcert.sim.chain: from the chain geometry and, for
-ZYX Euler angles, from a lower bound of ``cos β`` on the cell). So for every q = c + δ of the cell
+J(c), its exact first and second derivatives there and, per row block b, a bound ρ_b of the
+Taylor remainder of that block over the whole cell (flexcert.sim.chain: second-order Taylor models
+from the product of exponentials, the ZYX rows with a lower bound of ``cos β`` on the cell). So for
+every q = c + δ of the cell
 
     G(q) = G(c) + L(δ) + ½ B(δ, δ) + R,   L = Σ_k δ_k ∂_kG(c),  B = Σ_ij δ_iδ_j ∂_i∂_jG(c),
-    ‖R‖₂ ≤ ‖W_R‖ Σ_b ‖W_L[:, b]‖ T_b / 6,
+    ‖R‖₂ ≤ ‖W_R‖ Σ_b ‖W_L[:, b]‖ ρ_b,
 
 with ``R = (Q⁻¹)_zz``, ``G(q) = W_L J(q) W_R``, ``W_L = √2 D_d^½``, ``W_R = R^−½`` (N(q) ≻ 0 ⇔
 ``2J(q)ᵀD_dJ(q) ≻ R`` ⇔ ``σ_min(G(q)) > 1``). The deviation is measured relative to G(c): with
@@ -14,8 +15,8 @@ X ≈ G(c)⁻¹ (any matrix; its error is accounted for by the residual ``‖XG(
 
     σ_min(G(q)) ≥ (1 − ‖XG(c) − I‖ − max_δ‖XL(δ)‖ − ½ Σ_ij h_ih_j ‖X ∂_i∂_jG‖ − ‖X‖‖R‖) / ‖X‖,
 
-because ``σ_min(XG(q)) ≤ ‖X‖ σ_min(G(q))``; the same with X on the right (``G(q)X``), and the
-larger of the two bounds is kept. ``max_δ ‖XL(δ)‖`` is attained at a vertex of the cell (a convex
+because ``σ_min(XG(q)) ≤ ‖X‖ σ_min(G(q))``; the same with X on the right (``G(q)X``), each cell
+taking the side whose first-order triangle sum ``Σ_k h_k‖X∂_kG‖`` is smaller. ``max_δ ‖XL(δ)‖`` is attained at a vertex of the cell (a convex
 function of δ). Measured relative to G(c), the bound does not depend on how the task coordinates
 are scaled (W_L cancels on the left side, W_R on the right), which is what lets a six-joint arm
 with metres and radians in one Jacobian be covered with cells of a few hundredths of a radian.
@@ -133,12 +134,11 @@ class _Cells:
         G = W_L @ cb.J @ W_R
         dG = W_L @ cb.dJ @ W_R
         d2G = W_L @ cb.d2J @ W_R
-        rems = [np.where(np.isnan(r), np.inf, r) for _, r in cb.blocks]        # ‖remainder‖₂ of each row block
-        rem_G = self.wr * sum(float(np.linalg.norm(W_L[:, rows], 2)) * r for (rows, _), r in zip(cb.blocks, rems))
+        rem_G = self.wr * sum(float(np.linalg.norm(W_L[:, rows], 2)) * r
+                              for (rows, _), r in zip(cb.blocks, cb.block_remainders()))
         s_G, low_G, share_G = _relative_lower(G, dG, d2G, rem_G, h)
         s_J = np.linalg.svd(cb.J, compute_uv=False)[:, -1]
-        rem_J = np.sqrt(sum(r ** 2 for r in rems))                          # stacked row blocks
-        ell_J = taylor_deviation_bound(cb.dJ, cb.d2J, rem_J, h) * (1 + FLOAT_ERROR) + FLOAT_ERROR * s_J
+        ell_J = taylor_deviation_bound(cb.dJ, cb.d2J, cb.remainder(), h) * (1 + FLOAT_ERROR) + FLOAT_ERROR * s_J
         low_J = np.maximum(s_J - ell_J, low_G / (self.wl * self.wr * (1 + FLOAT_ERROR)))
         low_J = np.where(np.isnan(low_J), -np.inf, low_J)
         low_C = cb.chart_lower - FLOAT_ERROR if self.has_chart else np.full(c.shape[0], np.inf)
@@ -185,7 +185,9 @@ def _relative_lower(M: np.ndarray, dM: np.ndarray, d2M: np.ndarray, rem: np.ndar
     y1s = np.where(left[:, None], y1["left"], y1["right"])
     iu, ju = np.triu_indices(n)
     pairs = d2M[:, iu, ju]
-    Y2 = np.where(left[:, None, None, None], X[:, None] @ pairs, pairs @ X[:, None])
+    Y2 = np.empty_like(pairs)
+    Y2[left] = X[left, None] @ pairs[left]
+    Y2[~left] = pairs[~left] @ X[~left, None]
     y2 = _spectral_norm(Y2)                                                 # (N, pairs)
     weight = np.where(iu == ju, 0.5, 1.0)                                  # ½ Σ_ij over the symmetric pairs
     lin = np.minimum(np.sum(h * y1s, axis=1), _vertex_norm(Y1s, h))
