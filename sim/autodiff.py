@@ -83,17 +83,22 @@ def cache_dir() -> Path:
 # -- the model as expressions ----------------------------------------------------------------------------------
 
 class SymbolicModel:
-    """CasADi functions of one robot model, from its kinetic energy ``T(q, q̇) = ½q̇ᵀM(q)q̇``, its
-    potential energy U(q) and its task map x(q) (unwrapped angles).
+    """CasADi functions of one robot model: its inverse dynamics ``ID(q, q̇, q̈) = M(q)q̈ + C(q, q̇)q̇ + g(q)``
+    and its task map x(q) (unwrapped angles).
 
-    Products with M and C come from T without forming M symbolically (small expressions that
-    differentiate cheaply): ``M(q)u = ∇_q̇T(q, u)``; ``c(q, u) = C(q, u)u = ∂_q(∇_q̇T)u − ∇_qT`` at
-    ``q̇ = u``; and, the Christoffel symbols being symmetric in their two velocity indices,
-    ``C(q, v)w = ¼[c(q, v + w) − c(q, v − w)]``.
+    URDF arms get ID by the recursive Newton-Euler algorithm on Pinocchio's model data (about 500
+    operations for six joints, a tenth of the same from the kinetic energy); the single joint and the
+    planar chains from their kinetic energy ``T(q, q̇) = ½q̇ᵀM(q)q̇`` and potential energy U(q):
+    ``ID = ∂_q(∇_q̇T)q̇ − ∇_qT + ∇_q̇T|_{q̇ = q̈} + ∇U``. Everything else is ID evaluated:
+    ``M(q)u = ID₀(q, 0, u)``, ``C(q, q̇)q̇ = ID₀(q, q̇, 0)`` (ID₀: without gravity) and, the Christoffel symbols
+    being symmetric in their two velocity indices, ``C(q, v)w = ¼[ID₀(q, v + w, 0) − ID₀(q, v − w, 0)]``,
+    which is Pinocchio's C (a test pins it).
 
     Attributes
     ----------
     n, m : int
+    inverse_dynamics : casadi.Function
+        ``(q, q̇, q̈) ↦ M q̈ + C q̇ + g``.
     mass : casadi.Function
         ``M(q)`` (for the numeric solves).
     momentum : casadi.Function
@@ -101,28 +106,45 @@ class SymbolicModel:
     coriolis_product : casadi.Function
         ``(q, v, w) ↦ C(q, v)w``.
     gravity, task_map, task_jacobian : casadi.Function
-        ``g(q) = ∇U``, ``x(q)``, ``J(q) = ∂x/∂q``.
+        ``g(q)``, ``x(q)``, ``J(q) = ∂x/∂q``.
     key : str
         What the functions are made of (for the compile cache).
     """
 
-    def __init__(self, n: int, m: int, q, v, T, U, x, key: str):
+    def __init__(self, n: int, m: int, q, v, inverse_dynamics, x, key: str):
+        """``inverse_dynamics(q, v, a, gravity)``: SX expressions of ID (with or without the gravity term)."""
         import casadi as ca
 
         self.n, self.m, self.key = n, m, key
-        u = ca.SX.sym("u", n)
-        w = ca.SX.sym("w", n)
-        p = ca.gradient(T, v)                                   # M(q) v
-        self.mass = ca.Function("M", [q], [ca.densify(ca.jacobian(p, v))])
-        self.momentum = ca.Function("Mu", [q, v], [p])
-        c = ca.jtimes(p, q, v) - ca.gradient(T, q)              # C(q, v) v
-        c_fn = ca.Function("c", [q, v], [c])
-        self.coriolis_velocity = c_fn
-        self.coriolis_product = ca.Function("Cw", [q, u, w], [0.25 * (c_fn(q, u + w) - c_fn(q, u - w))])
-        self.gravity = ca.Function("g", [q], [ca.densify(ca.gradient(U, q) if not isinstance(U, (int, float))
-                                                         else ca.SX.zeros(n))])
+        a, u, w = (ca.SX.sym(k, n) for k in ("a", "u", "w"))
+        zero = ca.SX.zeros(n)
+        self.inverse_dynamics = ca.Function("ID", [q, v, a], [inverse_dynamics(q, v, a, True)])
+        inertial = ca.Function("ID0", [q, v, a], [inverse_dynamics(q, v, a, False)])
+        self.inertial = inertial
+        self.gravity = ca.Function("g", [q], [ca.densify(inverse_dynamics(q, zero, zero, True))])
+        self.momentum = ca.Function("Mu", [q, u], [inertial(q, zero, u)])
+        self.mass = ca.Function("M", [q], [ca.densify(ca.jacobian(inertial(q, zero, u), u))])
+        self.coriolis_velocity = ca.Function("c", [q, v], [inertial(q, v, zero)])
+        self.coriolis_product = ca.Function("Cw", [q, u, w],
+                                            [0.25 * (inertial(q, u + w, zero) - inertial(q, u - w, zero))])
         self.task_map = ca.Function("x", [q], [x])
         self.task_jacobian = ca.Function("J", [q], [ca.jacobian(x, q)])
+
+
+def _energy_inverse_dynamics(ca, T, U, q, v):
+    """ID from the kinetic and potential energy (the symbols q, v of T and U): a builder for :class:`SymbolicModel`."""
+    p = ca.gradient(T, v)                                               # M(q) v
+    c = ca.jtimes(p, q, v) - ca.gradient(T, q)                          # C(q, v) v
+    g = ca.gradient(U, q) if not isinstance(U, (int, float)) else ca.SX.zeros(q.numel())
+    inertial = ca.Function("inertial", [q, v], [p, c])
+    grav = ca.Function("grav", [q], [ca.densify(g)])
+
+    def build(qq, vv, aa, gravity):
+        Ma = inertial(qq, aa)[0]
+        out = Ma + inertial(qq, vv)[1]
+        return out + grav(qq) if gravity else out
+
+    return build
 
 
 def _rot(ca, axis, angle):
@@ -140,52 +162,81 @@ def _zyx_angles(ca, R):
     return ca.vertcat(ca.atan2(R[1, 0], R[0, 0]), -ca.asin(R[2, 0]), ca.atan2(R[2, 1], R[2, 2]))
 
 
-def _pinocchio_link_side(ca, dyn, q, v):
-    """T(q, v), U(q) and the task frame's (position, rotation) of a Pinocchio model with revolute joints
-    (a tree)."""
-    model = dyn.model
-    axes = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
-    R = [ca.SX.eye(3)]
-    p = [ca.SX.zeros(3)]
-    omega = [ca.SX.zeros(3)]
-    T = 0
-    U = 0
-    grav = np.asarray(model.gravity.linear, dtype=float)
+_AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
+
+
+def _revolute_axes(model) -> list:
+    """The unit axis of each joint of a Pinocchio model (revolute joints only), index 0 for the universe."""
+    axes = [None]
     for j in range(1, model.njoints):
         jm = model.joints[j]
         kind = jm.shortname()
         if kind == "JointModelRevoluteUnaligned":
-            axis = np.asarray(jm.axis, dtype=float).reshape(3)
-        elif kind in axes:
-            axis = np.array(axes[kind])
+            axes.append(np.asarray(jm.axis, dtype=float).reshape(3))
+        elif kind in _AXES:
+            axes.append(np.array(_AXES[kind]))
         else:
             raise NotImplementedError(f"joint {model.names[j]} is {kind} (revolute joints only)")
-        parent = model.parents[j]
-        place = model.jointPlacements[j]
-        Rj0 = ca.mtimes(R[parent], ca.DM(place.rotation))
-        pj = p[parent] + ca.mtimes(R[parent], ca.DM(place.translation))
-        qi = q[jm.idx_q]
-        Rj = ca.mtimes(Rj0, _rot(ca, axis, qi))
-        world_axis = ca.mtimes(Rj0, ca.DM(axis))
-        wj = omega[parent] + world_axis * v[jm.idx_v]
-        R.append(Rj)
-        p.append(pj)
-        omega.append(wj)
-        inertia = model.inertias[j]
-        mass = float(inertia.mass)
-        if mass > 0 or np.any(inertia.inertia):
-            com = pj + ca.mtimes(Rj, ca.DM(np.asarray(inertia.lever, dtype=float)))
-            vc = ca.jtimes(com, q, v)
-            Iw = ca.mtimes([Rj, ca.DM(np.asarray(inertia.inertia, dtype=float)), Rj.T])
-            T = T + 0.5 * mass * ca.dot(vc, vc) + 0.5 * ca.dot(wj, ca.mtimes(Iw, wj))
-            U = U - mass * ca.dot(ca.DM(grav), com)
-    frame = None
-    if dyn.frame is not None:
-        f = model.frames[dyn.frame]
-        j = f.parentJoint
-        frame = (p[j] + ca.mtimes(R[j], ca.DM(f.placement.translation)),
-                 ca.mtimes(R[j], ca.DM(f.placement.rotation)))
-    return T, U, frame
+    return axes
+
+
+def _pinocchio_frame(ca, dyn, q):
+    """The task frame's (position, rotation) in the world, or None without a task frame."""
+    model = dyn.model
+    if dyn.frame is None:
+        return None
+    axes = _revolute_axes(model)
+    R, p = [ca.SX.eye(3)], [ca.SX.zeros(3)]
+    for j in range(1, model.njoints):
+        parent, place = model.parents[j], model.jointPlacements[j]
+        p.append(p[parent] + ca.mtimes(R[parent], ca.DM(place.translation)))
+        R.append(ca.mtimes([R[parent], ca.DM(place.rotation), _rot(ca, axes[j], q[model.joints[j].idx_q])]))
+    f = model.frames[dyn.frame]
+    j = f.parentJoint
+    return p[j] + ca.mtimes(R[j], ca.DM(f.placement.translation)), ca.mtimes(R[j], ca.DM(f.placement.rotation))
+
+
+def _pinocchio_inverse_dynamics(model):
+    """ID of a Pinocchio model (a tree of revolute joints) by the recursive Newton-Euler algorithm, in each
+    joint's frame: velocities and accelerations outward from the base (gravity as the base's acceleration
+    ``−g``), each body's force ``f = m a_c`` and moment ``I_c α + ω × I_c ω + c × f`` about its joint, summed
+    inward; ``τ_j = a_jᵀ n_j``. A builder ``(q, v, a, gravity) ↦ SX`` for :class:`SymbolicModel`."""
+    import casadi as ca
+
+    axes = _revolute_axes(model)
+    nj = model.njoints
+    children = [[] for _ in range(nj)]
+    for j in range(1, nj):
+        children[model.parents[j]].append(j)
+    grav = -np.asarray(model.gravity.linear, dtype=float)
+
+    def build(q, v, a, gravity):
+        zero = ca.SX.zeros(3)
+        R, w, alpha, acc = [None] * nj, [zero] * nj, [zero] * nj, [ca.SX(grav) if gravity else zero] + [None] * (nj - 1)
+        force, moment = [None] * nj, [None] * nj
+        for j in range(1, nj):
+            jm, parent, place = model.joints[j], model.parents[j], model.jointPlacements[j]
+            S, pj = ca.DM(axes[j]), ca.DM(place.translation)
+            R[j] = ca.mtimes(ca.DM(place.rotation), _rot(ca, axes[j], q[jm.idx_q]))
+            wp = w[parent]
+            w_in = ca.mtimes(R[j].T, wp)
+            w[j] = w_in + S * v[jm.idx_v]
+            alpha[j] = ca.mtimes(R[j].T, alpha[parent]) + ca.cross(w_in, S * v[jm.idx_v]) + S * a[jm.idx_v]
+            acc[j] = ca.mtimes(R[j].T, acc[parent] + ca.cross(alpha[parent], pj) + ca.cross(wp, ca.cross(wp, pj)))
+            inertia = model.inertias[j]
+            c, Ic = ca.DM(np.asarray(inertia.lever, dtype=float)), ca.DM(np.asarray(inertia.inertia, dtype=float))
+            force[j] = float(inertia.mass) * (acc[j] + ca.cross(alpha[j], c) + ca.cross(w[j], ca.cross(w[j], c)))
+            moment[j] = ca.mtimes(Ic, alpha[j]) + ca.cross(w[j], ca.mtimes(Ic, w[j])) + ca.cross(c, force[j])
+        tau = [None] * model.nv
+        for j in range(nj - 1, 0, -1):
+            for k in children[j]:
+                fk = ca.mtimes(R[k], force[k])
+                force[j] = force[j] + fk
+                moment[j] = moment[j] + ca.mtimes(R[k], moment[k]) + ca.cross(ca.DM(model.jointPlacements[k].translation), fk)
+            tau[model.joints[j].idx_v] = ca.dot(ca.DM(axes[j]), moment[j])
+        return ca.vertcat(*tau)
+
+    return build
 
 
 def _numbers_key(*arrays) -> str:
@@ -196,14 +247,16 @@ def _numbers_key(*arrays) -> str:
 
 
 def _link_side(ca, dyn, q, v):
-    """``(T, U, frame, key)``; ``frame`` is (position, rotation or planar angle) or None."""
+    """``(inverse_dynamics, frame, key)``: the builder of ID for :class:`SymbolicModel`, the task frame
+    (position, rotation or planar angle) or None, and the numbers' key."""
     from .dynamics import PinocchioDynamics, PlanarChainDynamics, ScaledDynamics, SingleJointDynamics
 
     if isinstance(dyn, ScaledDynamics):
-        T, U, frame, key = _link_side(ca, dyn.base, q, v)
-        return dyn.scale * T, dyn.scale * U, frame, f"{key}*{dyn.scale!r}"
+        base, frame, key = _link_side(ca, dyn.base, q, v)
+        return (lambda qq, vv, aa, gravity: dyn.scale * base(qq, vv, aa, gravity)), frame, f"{key}*{dyn.scale!r}"
     if isinstance(dyn, SingleJointDynamics):
-        return 0.5 * dyn.m * v[0] ** 2, -dyn.mgl * ca.cos(q[0]), None, f"single:{dyn.m!r}:{dyn.mgl!r}"
+        builder = _energy_inverse_dynamics(ca, 0.5 * dyn.m * v[0] ** 2, -dyn.mgl * ca.cos(q[0]), q, v)
+        return builder, None, f"single:{dyn.m!r}:{dyn.mgl!r}"
     if isinstance(dyn, PlanarChainDynamics):
         phi = ca.cumsum(q)
         pos = []
@@ -218,17 +271,17 @@ def _link_side(ca, dyn, q, v):
             T = T + 0.5 * dyn.masses[i] * ca.dot(vel, vel)
             U = U + dyn.masses[i] * dyn.g0 * pos[i][1]
         key = "planar:" + _numbers_key(dyn.lengths, dyn.masses, [dyn.g0])
-        return T, U, (pos[-1], phi[dyn.n - 1]), key
+        return _energy_inverse_dynamics(ca, T, U, q, v), (pos[-1], phi[dyn.n - 1]), key
     if isinstance(dyn, PinocchioDynamics):
         model = dyn.model
-        T, U, frame = _pinocchio_link_side(ca, dyn, q, v)
         nums = []
         for j in range(1, model.njoints):
             nums += [model.jointPlacements[j].homogeneous, [model.inertias[j].mass], model.inertias[j].lever,
                      model.inertias[j].inertia, [model.parents[j]]]
         if dyn.frame is not None:
             nums.append(model.frames[dyn.frame].placement.homogeneous)
-        return T, U, frame, "pinocchio:" + _numbers_key(*[np.ravel(a) for a in nums], model.gravity.linear)
+        key = "pinocchio-rnea:" + _numbers_key(*[np.ravel(a) for a in nums], model.gravity.linear)
+        return _pinocchio_inverse_dynamics(model), _pinocchio_frame(ca, dyn, q), key
     raise NotImplementedError(f"no expressions for the dynamics backend {type(dyn).__name__}")
 
 
@@ -265,9 +318,9 @@ def symbolic_model(robot) -> SymbolicModel:
         return hit[2]
     n = robot.n
     q, v = ca.SX.sym("q", n), ca.SX.sym("v", n)
-    T, U, frame, key = _link_side(ca, robot.dynamics, q, v)
+    inverse_dynamics, frame, key = _link_side(ca, robot.dynamics, q, v)
     x, tkey = _task_expression(ca, robot, q, frame)
-    model = SymbolicModel(n, int(robot.task_dim), q, v, T, U, x, f"{key}|{tkey}")
+    model = SymbolicModel(n, int(robot.task_dim), q, v, inverse_dynamics, x, f"{key}|{tkey}")
     _SYMBOLIC[cache_key] = (robot.dynamics, robot.task_map, model)
     return model
 
@@ -308,6 +361,76 @@ def _wall_force(ca, x, xdot, normal, offset, k, lam, onset):
     return normal * ca.fmax(0, smooth * (k + lam * ddelta))
 
 
+def _jet_stages(sym: SymbolicModel, force_kind: str, tracking: bool, model_rate: bool) -> dict:
+    """The stage functions of :class:`TorqueJetFunction` (CasADi SX, common subexpressions eliminated), by
+    name: ``task``, ``force``/``force_rate`` (wall), ``rate`` (unless ``model_rate``), ``track`` (tracking),
+    ``torque``."""
+    import casadi as ca
+
+    n, m = sym.n, sym.m
+    SX = ca.SX
+    q, v, qdd, qddd, w = (SX.sym(k, n) for k in ("q", "v", "qdd", "qddd", "w"))
+    wall = SX.sym("wall", m + 4)
+    s = SX.sym("s")
+
+    def fn(name, ins, outs):
+        outs = ca.cse([ca.densify(o) for o in outs])
+        return ca.Function(name, ins, outs)
+
+    def wall_force(qq, vv):
+        xx, JJ = sym.task_map(qq), sym.task_jacobian(qq)
+        return _wall_force(ca, xx, ca.mtimes(JJ, vv), wall[:m], wall[m], wall[m + 1], wall[m + 2], wall[m + 3])
+
+    F_in = SX.sym("F", m)
+    q1 = q + v * s
+    functions = {"task": fn("stage_task", [q, v, F_in],
+                            [sym.task_map(q), sym.task_jacobian(q),
+                             ca.substitute(ca.jacobian(ca.mtimes(sym.task_jacobian(q1).T, F_in), s), s, 0)])}
+    if force_kind == "wall":
+        F = wall_force(q, v)
+        functions["force"] = fn("stage_force", [q, v, wall], [F, ca.mtimes(sym.task_jacobian(q).T, F)])
+        q1, v1 = q + v * s, v + qdd * s
+        ext = ca.mtimes(sym.task_jacobian(q1).T, wall_force(q1, v1))
+        functions["force_rate"] = fn("stage_force_rate", [q, v, qdd, wall],
+                                     [ca.substitute(ca.jacobian(ext, s), s, 0)])
+    if not model_rate:
+        q1, v1 = q + v * s, v + qdd * s
+        inertial = sym.inverse_dynamics(q1, v1, w)
+        functions["rate"] = fn("stage_rate", [q, v, qdd],
+                               [ca.substitute(ca.substitute(ca.jacobian(inertial, s), s, 0), w, qdd),
+                                sym.mass(q)])
+    if tracking:
+        q3 = q + v * s + 0.5 * qdd * s ** 2 + qddd * s ** 3 / 6
+        Jw = ca.mtimes(sym.task_jacobian(q3), w)
+        d1 = ca.jacobian(Jw, s)
+        d2 = ca.jacobian(d1, s)
+        d3 = ca.jacobian(d2, s)
+        functions["track"] = fn("stage_track", [q, v, qdd, qddd, w], [ca.substitute(d, s, 0) for d in (d1, d2, d3)])
+    X = SX.sym("X", 5 * m)
+    r, a, ad, add = (SX.sym(k, n) for k in ("r", "a", "ad", "add"))
+    shift, Kd, Dd = SX.sym("shift", m), SX.sym("Kd", m, m), SX.sym("Dd", m, m)
+    xd = [X[k * m:(k + 1) * m] for k in range(5)]
+    qs = q + v * s + 0.5 * qdd * s ** 2
+    vs = v + qdd * s + 0.5 * qddd * s ** 2
+    x0 = xd[0] + xd[1] * s + 0.5 * xd[2] * s ** 2
+    x1 = xd[1] + xd[2] * s + 0.5 * xd[3] * s ** 2
+    Js = sym.task_jacobian(qs)
+    e = sym.task_map(qs) - x0 + shift
+    edot = ca.mtimes(Js, vs) - x1
+    impedance = -ca.mtimes(Js.T, ca.mtimes(Dd, edot) + ca.mtimes(Kd, e))
+    if tracking:        # g + M q̈_r + C(q, q̇) q̇_r along the arcs
+        rs = r + a * s + 0.5 * ad * s ** 2
+        as_ = a + ad * s + 0.5 * add * s ** 2
+        tau_d = sym.inverse_dynamics(qs, SX.zeros(n), as_) + sym.coriolis_product(qs, vs, rs) + impedance
+    else:
+        tau_d = sym.gravity(qs) + impedance
+    t1 = ca.jacobian(tau_d, s)
+    t2 = ca.jacobian(t1, s)
+    functions["torque"] = fn("stage_torque", [q, v, qdd, qddd, X, r, a, ad, add, shift, Kd, Dd],
+                             [ca.substitute(t, s, 0) for t in (tau_d, t1, t2)])
+    return functions
+
+
 class TorqueJetFunction:
     """The exact jets of one model, a force kind and tracking or set-point targets (module docstring).
 
@@ -329,67 +452,8 @@ class TorqueJetFunction:
     def __init__(self, sym: SymbolicModel, force_kind: str, tracking: bool, compile_code: bool = True,
                  model_rate: bool = False):
         """``model_rate``: the backend has exact ABA derivatives (q⃛), so ``stage_rate`` is not built."""
-        import casadi as ca
-
         n, m = sym.n, sym.m
-        SX = ca.SX
-        q, v, qdd, qddd, w = (SX.sym(k, n) for k in ("q", "v", "qdd", "qddd", "w"))
-        wall = SX.sym("wall", m + 4)
-        s = SX.sym("s")
-
-        def fn(name, ins, outs):
-            outs = ca.cse([ca.densify(o) for o in outs])
-            return ca.Function(name, ins, outs)
-
-        def wall_force(qq, vv):
-            xx, JJ = sym.task_map(qq), sym.task_jacobian(qq)
-            return _wall_force(ca, xx, ca.mtimes(JJ, vv), wall[:m], wall[m], wall[m + 1], wall[m + 2], wall[m + 3])
-
-        F_in = SX.sym("F", m)
-        q1 = q + v * s
-        functions = {"task": fn("stage_task", [q, v, F_in],
-                                [sym.task_map(q), sym.task_jacobian(q),
-                                 ca.substitute(ca.jacobian(ca.mtimes(sym.task_jacobian(q1).T, F_in), s), s, 0)])}
-        if force_kind == "wall":
-            F = wall_force(q, v)
-            functions["force"] = fn("stage_force", [q, v, wall], [F, ca.mtimes(sym.task_jacobian(q).T, F)])
-            q1, v1 = q + v * s, v + qdd * s
-            ext = ca.mtimes(sym.task_jacobian(q1).T, wall_force(q1, v1))
-            functions["force_rate"] = fn("stage_force_rate", [q, v, qdd, wall],
-                                         [ca.substitute(ca.jacobian(ext, s), s, 0)])
-        if not model_rate:
-            q1, v1 = q + v * s, v + qdd * s
-            inertial = sym.momentum(q1, w) + sym.coriolis_velocity(q1, v1) + sym.gravity(q1)
-            functions["rate"] = fn("stage_rate", [q, v, qdd],
-                                   [ca.substitute(ca.substitute(ca.jacobian(inertial, s), s, 0), w, qdd),
-                                    sym.mass(q)])
-        if tracking:
-            q3 = q + v * s + 0.5 * qdd * s ** 2 + qddd * s ** 3 / 6
-            Jw = ca.mtimes(sym.task_jacobian(q3), w)
-            d1 = ca.jacobian(Jw, s)
-            d2 = ca.jacobian(d1, s)
-            d3 = ca.jacobian(d2, s)
-            functions["track"] = fn("stage_track", [q, v, qdd, qddd, w], [ca.substitute(d, s, 0) for d in (d1, d2, d3)])
-        X = SX.sym("X", 5 * m)
-        r, a, ad, add = (SX.sym(k, n) for k in ("r", "a", "ad", "add"))
-        shift, Kd, Dd = SX.sym("shift", m), SX.sym("Kd", m, m), SX.sym("Dd", m, m)
-        xd = [X[k * m:(k + 1) * m] for k in range(5)]
-        qs = q + v * s + 0.5 * qdd * s ** 2
-        vs = v + qdd * s + 0.5 * qddd * s ** 2
-        x0 = xd[0] + xd[1] * s + 0.5 * xd[2] * s ** 2
-        x1 = xd[1] + xd[2] * s + 0.5 * xd[3] * s ** 2
-        Js = sym.task_jacobian(qs)
-        e = sym.task_map(qs) - x0 + shift
-        edot = ca.mtimes(Js, vs) - x1
-        tau_d = sym.gravity(qs) - ca.mtimes(Js.T, ca.mtimes(Dd, edot) + ca.mtimes(Kd, e))
-        if tracking:
-            rs = r + a * s + 0.5 * ad * s ** 2
-            as_ = a + ad * s + 0.5 * add * s ** 2
-            tau_d = tau_d + sym.momentum(qs, as_) + sym.coriolis_product(qs, vs, rs)
-        t1 = ca.jacobian(tau_d, s)
-        t2 = ca.jacobian(t1, s)
-        functions["torque"] = fn("stage_torque", [q, v, qdd, qddd, X, r, a, ad, add, shift, Kd, Dd],
-                                 [ca.substitute(t, s, 0) for t in (tau_d, t1, t2)])
+        functions = _jet_stages(sym, force_kind, tracking, model_rate)
         self.n, self.m, self.force_kind, self.tracking = n, m, force_kind, tracking
         self.backend = "casadi"
         calls = {k: _VMFunction(f) for k, f in functions.items()}
@@ -477,6 +541,18 @@ class _VMFunction:
         out = self.fn.call([ca.DM(np.asarray(a, dtype=float)) for a in args])
         return [np.asarray(o.full(), dtype=float).reshape(-1, order="F") for o in out]
 
+    def bound(self, constants: dict):
+        """A caller of the other inputs, in order, with the inputs at the positions of ``constants`` fixed."""
+        n_in = self.fn.n_in()
+        free = [i for i in range(n_in) if i not in constants]
+
+        def call(*args):
+            full = dict(constants)
+            full.update(zip(free, args))
+            return self(*[full[i] for i in range(n_in)])
+
+        return call
+
 
 class _CFunction:
     """A generated and compiled CasADi function called through ctypes with preallocated buffers
@@ -486,6 +562,7 @@ class _CFunction:
         import ctypes
 
         name = fn.name()
+        self._lib, self._fn = lib, fn
         self._f = getattr(lib, name)
         work = getattr(lib, name + "_work")
         c_int = ctypes.c_longlong
@@ -515,11 +592,30 @@ class _CFunction:
             raise RuntimeError("a compiled jet function failed")
         return [o.copy() for o in self._out]
 
+    def bound(self, constants: dict):
+        """A caller of the other inputs, in order, with the inputs at the positions of ``constants`` written
+        once into buffers of its own (the per-call cost is then the varying inputs' copies and the C call)."""
+        own = _CFunction(self._lib, self._fn)
+        for i, value in constants.items():
+            value = np.asarray(value, dtype=float)
+            own._in[i][:] = value.ravel(order="F") if value.ndim > 1 else value
+        buffers = [b for i, b in enumerate(own._in) if i not in constants]
+        f, ptrs, out = own._f, own._ptrs, own._out
+
+        def call(*args, _own=own):                  # _own keeps the buffers (and the pointers to them) alive
+            for buf, a in zip(buffers, args):
+                buf[:] = a
+            if f(*ptrs, 0) != 0:
+                raise RuntimeError("a compiled function failed")
+            return [o.copy() for o in out]
+
+        return call
+
 
 def _compiled(fn, model_key: str):
     """One function generated as C, compiled to a cached shared library and called through ctypes (None
     without a compiler, or when compiling fails: then CasADi's evaluator runs). Large functions are
-    compiled without optimisation (``-O0``: seconds instead of minutes, about 3× slower code)."""
+    compiled without optimisation (``-O0``: seconds instead of minutes, about 4× slower code)."""
     import ctypes
 
     import casadi as ca
@@ -555,8 +651,9 @@ def _compiled(fn, model_key: str):
         return None
 
 
-#: generated sources above this size (bytes) are compiled with -O0 (gcc's -O1 takes minutes on them)
-_LARGE_SOURCE = 300_000
+#: generated sources above this size (bytes) are compiled with -O0 (gcc's -O1 took minutes on a 1.2 MB stage; the
+#: UR5's closed loop, 0.4 MB, takes 4 s at -O1 and runs 4× faster than at -O0)
+_LARGE_SOURCE = 1_000_000
 
 _JETS: dict = {}
 _MODEL_RATE: dict = {}

@@ -62,6 +62,12 @@ class SimResult:
         Seconds of wall-clock time for the integration.
     x_ideal : ndarray (N, m) or None
         Solution of the desired impedance (20) (``z ≡ 0``) from the same initial state.
+    jets : dict
+        How the decoupling controller's τ̇_d, τ̈_d were computed (:func:`jet_report`).
+    rhs : str
+        What was integrated: ``casadi-compiled`` (the closed loop as one generated C function,
+        :mod:`flexcert.sim.closed_loop`), ``casadi`` (the same, CasADi's evaluator) or ``python: <reason>``
+        (the controller objects called from Python, and why).
     """
 
     controller: str
@@ -95,6 +101,7 @@ class SimResult:
     x_ideal: np.ndarray | None = None
     metrics: dict = field(default_factory=dict)
     jets: dict = field(default_factory=dict)
+    rhs: str = "python"
 
     def __repr__(self) -> str:
         state = "diverged" if self.diverged else ("ok" if self.success else "failed")
@@ -127,7 +134,7 @@ class SimResult:
                "message": self.message, "diverged": self.diverged, "final_error": self.final_error,
                "max_error": self.max_error, "max_torque_error": self.max_torque_error,
                "ideal_deviation": self.ideal_deviation, "t_end": float(self.t[-1]), "nfev": self.nfev,
-               "wall_time": self.wall_time, "jets": dict(self.jets)}
+               "wall_time": self.wall_time, "jets": dict(self.jets), "rhs": self.rhs}
         out.update(self.metrics)
         return out
 
@@ -279,9 +286,15 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
     z_limit = (100.0 * max(float(np.linalg.norm(tau0 - tau_d0)), float(np.linalg.norm(tau_d0)), 1.0)
                if torque_error_limit is None else float(torque_error_limit))
     same_model = controller.model is plant
-    from . import autodiff
+    from . import autodiff, closed_loop
 
     fast = jet_method() != "differences" and autodiff.jet_support(robot, gains, force) is None
+    loop = closed_loop.closed_loop_function(plant, controller, scenario)
+    if loop is not None:
+        loop_rhs, loop_event, _ = loop.bind(plant, controller, scenario)
+        rhs_backend = loop.backend
+    else:
+        rhs_backend = "python: " + str(closed_loop.closed_loop_support(plant, controller, scenario))
 
     def fast_tau_d(t, q, v):
         """τ_d from the compiled expressions: the divergence event's torque error at a fraction of the cost."""
@@ -299,6 +312,9 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
         q, v = y[:n], y[n:2 * n]
         if not np.all(np.isfinite(y)):
             return -1.0
+        if loop is not None:
+            e, z = loop_event(t, y)
+            return min(1.0 - e / limit, 1.0 - z / z_limit, 1.0 - float(np.max(np.abs(v))) / speed_limit)
         e = float(np.linalg.norm(plant.task_error(plant.task_position(q), traj.jet(t)[0])))
         tau = K * (y[2 * n:3 * n] - q)
         tau_d = fast_tau_d(t, q, v) if fast else None
@@ -315,8 +331,8 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
     with np.errstate(all="ignore"):
         try:
             if controller.timing.continuous:
-                sol = solve_ivp(rhs, (0.0, scenario.duration), y0, method=method, t_eval=t_eval, rtol=rtol, atol=atol,
-                                max_step=max_step, events=diverging)
+                sol = solve_ivp(rhs if loop is None else loop_rhs, (0.0, scenario.duration), y0, method=method,
+                                t_eval=t_eval, rtol=rtol, atol=atol, max_step=max_step, events=diverging)
             else:
                 sol = _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol)
         except np.linalg.LinAlgError as exc:
@@ -338,9 +354,9 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
         (sol.y.T, sol.t)
     signals = _post_process(plant, controller, scenario, times, Y)
     x_ideal = simulate_ideal(robot, gains, scenario, times, rtol=rtol, atol=atol) if ideal else None
+    jets = jet_report(robot, gains, scenario, y0[:4 * n]) if controller.name == "decoupling" else {}
     return SimResult(controller.name, not diverged, 1 if hit else (-1 if sol.status == -1 else 0), message, diverged,
-                     int(sol.nfev), wall, x_ideal=x_ideal, jets=jet_report(robot, gains, scenario, y0[:4 * n]) if controller.name == "decoupling" else {},
-                     **signals)
+                     int(sol.nfev), wall, x_ideal=x_ideal, jets=jets, rhs=rhs_backend, **signals)
 
 
 class _SampledSolution:
@@ -461,6 +477,9 @@ def simulate_ideal(robot: RobotModel, gains: GainSet, scenario: Scenario, times:
     traj, force = scenario.trajectory, scenario.force
     constant = bool(getattr(traj, "constant", False))
     y0 = initial_state(robot, scenario)[:2 * n]
+    from .closed_loop import rigid_loop_function
+
+    compiled = rigid_loop_function(robot, gains, scenario)
 
     def rhs(t, y):
         q, v = y[:n], y[n:]
@@ -471,7 +490,8 @@ def simulate_ideal(robot: RobotModel, gains: GainSet, scenario: Scenario, times:
     out = np.full((len(times), robot.task_dim), np.nan)
     with np.errstate(all="ignore"):
         try:
-            sol = solve_ivp(rhs, (0.0, float(times[-1])), y0, method="LSODA", t_eval=times, rtol=rtol, atol=atol)
+            sol = solve_ivp(rhs if compiled is None else compiled, (0.0, float(times[-1])), y0, method="LSODA",
+                            t_eval=times, rtol=rtol, atol=atol)
         except np.linalg.LinAlgError:
             return out
     for k in range(sol.t.size):

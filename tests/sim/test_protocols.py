@@ -139,7 +139,9 @@ def test_a_controller_registered_by_a_user_is_usable_by_name(single_joint, monke
     mine = sim.simulate(single_joint, gains, "quiet-decoupling", scenario)
     ref = sim.simulate(single_joint, gains, "decoupling", scenario)
     assert mine.controller == "quiet-decoupling"
-    np.testing.assert_array_equal(mine.q, ref.q)
+    # a user's subclass runs the Python right-hand side, the built-in law the compiled closed loop: the same motion
+    assert mine.rhs.startswith("python: the controller QuietDecoupling") and ref.rhs.startswith("casadi")
+    np.testing.assert_allclose(mine.q, ref.q, rtol=0, atol=1e-9)
     np.testing.assert_array_equal(tuning.linearized_closed_loop(single_joint, gains, "quiet-decoupling", [0.1]),
                                   tuning.linearized_closed_loop(single_joint, gains, "decoupling", [0.1]))
     with pytest.raises(sim.InputError, match="^controller: expected one of decoupling, singular-perturbation, "

@@ -1,0 +1,316 @@
+r"""The closed loop's right-hand side as one compiled function (DESIGN §11).
+
+One CasADi expression holds everything :func:`flexcert.sim.simulate` integrates: the plant (1)-(3),
+the compensation (6), the torque controller — decoupling (11) with the exact jets ``τ̇_d, τ̈_d`` of
+:mod:`flexcert.sim.autodiff`, or singular perturbation (10) — and the impedance law (21). It is
+generated as C and compiled once per model (cached like the jet stages), so a right-hand side costs one C call
+and a few numpy copies instead of tens of Python and Pinocchio calls.
+
+Inside, in the order the controller works:
+
+- ``τ = K(θ − q)``, ``τ̇ = K(θ̇ − q̇)`` with the plant's K;
+- the controller's model: ``q̈ = M⁻¹(τ + τ_ext − C q̇ − g)`` by a Cholesky factor of M (ID by
+  recursive Newton-Euler), ``q⃛ = M⁻¹(τ̇ + τ̇_ext − d/dt[M w + C q̇ + g]|_{w = q̈})``, the reference
+  velocity ``q̇_r = J⁻¹ẋ_d`` and its derivatives by a QR factor of J, then ``τ_d, τ̇_d, τ̈_d`` (the
+  torque stage of :class:`~flexcert.sim.autodiff.TorqueJetFunction`);
+- the torque law ``u``, ``τ_m = u + B q̈`` (the model's B), the motors' saturation and friction
+  (:class:`~flexcert.sim.plant.MotorActuation`) when the plant has them;
+- the plant's own ``q̈`` (its own M, C, g and τ_ext when it is not the controller's model) and
+  ``θ̈ = (τ_m − τ)/B``; the port power ``q̇ᵀτ_ext − ẋ_dᵀF_ext``.
+
+Gains, K, B and the actuation's numbers are inputs, so the generated code depends on the two models'
+numbers only. The divergence event and the rigid loop of :func:`~flexcert.sim.simulate_ideal` have their
+own (small) functions. :func:`closed_loop_support` says when this path does not apply (then the
+simulator runs its Python right-hand side, and says so).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import autodiff
+from .autodiff import _compiled, _force_kind, _jet_stages, _VMFunction, _wall_force, symbolic_model
+
+__all__ = ["closed_loop_support", "ClosedLoopFunction", "closed_loop_function", "rigid_loop_function"]
+
+
+def closed_loop_support(plant, controller, scenario) -> str | None:
+    """None when :func:`closed_loop_function` handles this plant, controller and scenario, else the reason."""
+    from .control import jet_method
+    from .controllers import Decoupling, SingularPerturbation
+    from .plant import MotorActuation
+
+    if type(controller) not in (Decoupling, SingularPerturbation):
+        return f"the controller {type(controller).__name__} is not one of the built-in torque laws"
+    if not controller.timing.continuous:
+        return "a sampled controller (the plant alone is integrated between samples)"
+    if jet_method() == "differences":
+        return "differences requested (FLEXCERT_JETS)"
+    reason = autodiff.jet_support(controller.model, controller.gains, scenario.force)
+    if reason is not None:
+        return reason
+    if plant.actuation is not None and type(plant.actuation) is not MotorActuation:
+        return f"the actuation {type(plant.actuation).__name__} has no expression"
+    if plant is not controller.model:
+        try:
+            symbolic_model(plant)
+        except NotImplementedError as exc:
+            return f"the plant: {exc}"
+    return None
+
+
+def _wrapped(ca, e, angular):
+    """``e`` with the ``angular`` entries wrapped as :func:`flexcert.sim.task._wrap` (``remainder(e + π, 2π) − π``)."""
+    if not angular:
+        return e
+    two_pi = 2 * np.pi
+    rows = []
+    for i in range(e.numel()):
+        if i in angular:
+            a = e[i] + np.pi
+            rows.append(a - two_pi * ca.floor(a / two_pi) - np.pi)
+        else:
+            rows.append(e[i])
+    return ca.vertcat(*rows)
+
+
+def _angular(robot) -> tuple:
+    task = robot.task_map
+    return tuple(task.angular) if getattr(task, "wraps", True) else ()
+
+
+class _Factor:
+    """Solves with a symbolic matrix factorized once: Cholesky (``A = RᵀR``) or QR."""
+
+    def __init__(self, ca, A, kind: str):
+        self._ca = ca
+        if kind == "cholesky":
+            R = ca.chol(A)
+            self._solve = lambda b: ca.solve(R, ca.solve(R.T, b))
+        else:
+            Q, R = ca.qr(A)
+            self._solve = lambda b: ca.solve(R, ca.mtimes(Q.T, b))
+
+    def __call__(self, b):
+        return self._solve(b)
+
+
+def _model_side(ca, sym, stages, q, v, tau, tau_dot, X, F, F_dot, wall, Kd, Dd, angular, force_kind, tracking,
+                jets: bool):
+    """The controller's model at one state: ``(τ_d, τ̇_d, τ̈_d, q̈, τ_ext, F_ext)`` (the jets only when ``jets``)."""
+    n, m = sym.n, sym.m
+    zero_n = ca.SX.zeros(n)
+    xd = [X[k * m:(k + 1) * m] for k in range(5)]
+    x, J, JdotF = stages["task"](q, v, F)
+    diff = x - xd[0]
+    shift = _wrapped(ca, diff, angular) - diff
+    if force_kind == "wall":
+        F_ext, tau_ext = stages["force"](q, v, wall)
+    elif force_kind == "time":
+        F_ext, tau_ext = F, ca.mtimes(J.T, F)
+    else:
+        F_ext, tau_ext = ca.SX.zeros(m), zero_n
+    solve_M = _Factor(ca, sym.mass(q), "cholesky")
+    qdd = solve_M(tau + tau_ext - sym.inverse_dynamics(q, v, zero_n))
+    qddd = zero_n
+    if jets:
+        if force_kind == "wall":
+            ext_rate = stages["force_rate"](q, v, qdd, wall)
+        elif force_kind == "time":
+            ext_rate = JdotF + ca.mtimes(J.T, F_dot)
+        else:
+            ext_rate = zero_n
+        qddd = solve_M(tau_dot + ext_rate - stages["rate"](q, v, qdd)[0])
+    r = a = ad = add = zero_n
+    if tracking:
+        solve_J = _Factor(ca, J, "qr")
+        track = stages["track"]
+        r = solve_J(xd[1])
+        d_r = track(q, v, qdd, qddd, r)                              # J⁽ᵏ⁾ r, k = 1..3
+        a = solve_J(xd[2] - d_r[0])
+        if jets:
+            d_a = track(q, v, qdd, qddd, a)
+            ad = solve_J(xd[3] - 2 * d_a[0] - d_r[1])
+            d_ad = track(q, v, qdd, qddd, ad)
+            add = solve_J(xd[4] - 3 * d_ad[0] - 3 * d_a[1] - d_r[2])
+    tau_d, d1, d2 = stages["torque"](q, v, qdd, qddd, X, r, a, ad, add, shift, Kd, Dd)
+    return tau_d, d1, d2, qdd, tau_ext, F_ext
+
+
+def _plant_side(ca, sym, q, v, tau, F, wall, force_kind):
+    """The plant's own ``(q̈, τ_ext)`` given the joint torque (its M, C, g and kinematics)."""
+    n, m = sym.n, sym.m
+    zero_n = ca.SX.zeros(n)
+    J = sym.task_jacobian(q)
+    if force_kind == "wall":
+        F_ext = _wall_force(ca, sym.task_map(q), ca.mtimes(J, v), wall[:m], wall[m], wall[m + 1], wall[m + 2],
+                            wall[m + 3])
+        tau_ext = ca.mtimes(J.T, F_ext)
+    elif force_kind == "time":
+        tau_ext = ca.mtimes(J.T, F)
+    else:
+        tau_ext = zero_n
+    qdd = _Factor(ca, sym.mass(q), "cholesky")(tau + tau_ext - sym.inverse_dynamics(q, v, zero_n))
+    return qdd, tau_ext
+
+
+#: the inputs of the closed-loop function, in order (``actuation``: limits, viscous, Coulomb, smoothing)
+LOOP_INPUTS = ("y", "X", "F", "F_dot", "wall", "Kd", "Dd", "Ks", "Kt", "K_model", "B_model", "K_plant", "B_plant",
+               "actuation")
+
+
+def _loop_expressions(model_sym, plant_sym, law: str, force_kind: str, tracking: bool, actuated: bool,
+                      angular_model: tuple, angular_plant: tuple):
+    """The three CasADi functions: ``loop`` (``ẏ`` of ``(q, q̇, θ, θ̇, energy)``), ``event`` (‖e‖, ‖z‖) and
+    ``rigid`` (the loop with ``z ≡ 0`` on the model, for :func:`~flexcert.sim.simulate_ideal`)."""
+    import casadi as ca
+
+    SX = ca.SX
+    n, m = model_sym.n, model_sym.m
+    stages = _jet_stages(model_sym, force_kind, tracking, model_rate=False)
+    y, X = SX.sym("y", 4 * n), SX.sym("X", 5 * m)
+    F, F_dot, wall = SX.sym("F", m), SX.sym("F_dot", m), SX.sym("wall", m + 4)
+    Kd, Dd, Ks, Kt = SX.sym("Kd", m, m), SX.sym("Dd", m, m), SX.sym("Ks", n, n), SX.sym("Kt", n, n)
+    K_model, B_model, K_plant, B_plant = (SX.sym(k, n) for k in ("K_model", "B_model", "K_plant", "B_plant"))
+    actuation = SX.sym("actuation", 3 * n + 1)
+    q, v, th, thd = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:]
+    tau, tau_dot = K_plant * (th - q), K_plant * (thd - v)
+    jets = law == "decoupling"
+    tau_d, d1, d2, qdd, tau_ext, F_ext = _model_side(ca, model_sym, stages, q, v, tau, tau_dot, X, F, F_dot, wall,
+                                                     Kd, Dd, angular_model, force_kind, tracking, jets)
+    z = tau - tau_d
+    if jets:                                                         # (11)
+        u = tau_d + (B_model / K_model) * (d2 - ca.mtimes(Ks, tau_dot - d1) - ca.mtimes(Kt, z))
+    else:                                                            # (10)
+        u = tau_d + (B_model / K_model) * (-ca.mtimes(Ks, tau_dot) - ca.mtimes(Kt, z))
+    tau_m = u + B_model * qdd                                        # (6)
+    if plant_sym is None:
+        qdd_plant, tau_ext_plant = qdd, tau_ext
+    else:
+        qdd_plant, tau_ext_plant = _plant_side(ca, plant_sym, q, v, tau, F, wall, force_kind)
+    if actuated:
+        limit, viscous, coulomb, eps = (actuation[:n], actuation[n:2 * n], actuation[2 * n:3 * n],
+                                        actuation[3 * n])
+        tau_m = ca.fmin(ca.fmax(tau_m, -limit), limit) - viscous * thd - coulomb * ca.tanh(thd / eps)
+    power = ca.dot(v, tau_ext_plant) - ca.dot(X[m:2 * m], F_ext) if force_kind != "none" else SX(0)
+    ydot = ca.vertcat(v, qdd_plant, thd, (tau_m - tau) / B_plant, power)
+    loop = ca.Function("closed_loop", [y, X, F, F_dot, wall, Kd, Dd, Ks, Kt, K_model, B_model, K_plant, B_plant,
+                                       actuation], [ca.cse(ca.densify(ydot))])
+    # the divergence event: the plant's task error and the torque error against the model's τ_d
+    tau_d0 = _model_side(ca, model_sym, stages, q, v, tau, tau_dot, X, F, F_dot, wall, Kd, Dd, angular_model,
+                         force_kind, tracking, False)[0]
+    task = plant_sym or model_sym
+    e = _wrapped(ca, task.task_map(q) - X[:m], angular_plant)
+    event = ca.Function("loop_event", [y, X, Kd, Dd, K_plant], [ca.cse(ca.vertcat(ca.norm_2(e),
+                                                                               ca.norm_2(tau - tau_d0)))])
+    # the rigid loop M q̈ + C q̇ + g = τ_d + τ_ext on the model (the desired impedance (20))
+    yr = SX.sym("y_rigid", 2 * n)
+    qr_, vr = yr[:n], yr[n:]
+    zero_n = SX.zeros(n)
+    tau_dr, _, _, _, tau_ext_r, _ = _model_side(ca, model_sym, stages, qr_, vr, zero_n, zero_n, X, F, F_dot, wall,
+                                                Kd, Dd, angular_model, force_kind, tracking, False)
+    qdd_r = _Factor(ca, model_sym.mass(qr_), "cholesky")(tau_dr + tau_ext_r - model_sym.inverse_dynamics(qr_, vr,
+                                                                                                        zero_n))
+    rigid = ca.Function("rigid_loop", [yr, X, F, wall, Kd, Dd], [ca.cse(ca.densify(ca.vertcat(vr, qdd_r)))])
+    return {"loop": loop, "event": event, "rigid": rigid}
+
+
+class ClosedLoopFunction:
+    """The compiled closed loop of one plant, controller model, torque law and force kind (module docstring).
+
+    Call :meth:`bind` with the controller and the scenario to get ``rhs(t, y)``, ``event(t, y)`` and
+    ``rigid(t, y)`` for ``solve_ivp``. ``backend`` is ``casadi-compiled`` (C through ctypes) or ``casadi``
+    (CasADi's evaluator, without a compiler).
+    """
+
+    def __init__(self, plant, model, law: str, force_kind: str, tracking: bool):
+        model_sym = symbolic_model(model)
+        plant_sym = None if plant is model else symbolic_model(plant)
+        actuated = plant.actuation is not None
+        functions = _loop_expressions(model_sym, plant_sym, law, force_kind, tracking, actuated, _angular(model),
+                                      _angular(plant))
+        self.n, self.m, self.law, self.force_kind, self.tracking = model.n, model.task_dim, law, force_kind, tracking
+        self.sizes = {k: int(f.n_instructions()) for k, f in functions.items()}
+        key = f"{model_sym.key}|{plant_sym.key if plant_sym else 'same'}|{law}|{force_kind}|{tracking}|{actuated}"
+        calls = {k: _VMFunction(f) for k, f in functions.items()}
+        self.backend = "casadi"
+        if autodiff.compiler() is not None:
+            compiled = {k: _compiled(f, key) for k, f in functions.items()}
+            if all(c is not None for c in compiled.values()):
+                calls, self.backend = compiled, "casadi-compiled"
+        self._calls = calls
+
+    def bind(self, plant, controller, scenario):
+        """``(rhs, event, rigid)``: functions of ``(t, y)`` with the gains, the joint data and the scenario's
+        force fixed. ``rhs`` gives ``ẏ`` of ``(q, q̇, θ, θ̇, supplied energy)``; ``event`` gives
+        ``(‖e‖, ‖z‖)`` at ``(q, q̇, θ, θ̇)``; ``rigid`` gives ``(q̇, q̈)`` of the rigid loop at ``(q, q̇)``."""
+        model, gains = controller.model, controller.gains
+        n, m = self.n, self.m
+        traj, force = scenario.trajectory, scenario.force
+        wall = np.zeros(m + 4)
+        if self.force_kind == "wall":
+            wall = np.concatenate([force.normal, [force.offset, force.k, force.lam, force.onset]])
+        act = np.concatenate([np.full(n, np.inf), np.zeros(2 * n), [1.0]])
+        if plant.actuation is not None:
+            a = plant.actuation
+            limit = np.inf if a.torque_limit is None else a.torque_limit
+            act = np.concatenate([np.broadcast_to(np.asarray(x, dtype=float), (n,)) for x in
+                                  (limit, a.viscous_friction, a.coulomb_friction)] + [[a.coulomb_smoothing]])
+        Kd, Dd = np.asarray(gains.Kd, dtype=float), np.asarray(gains.damping(None), dtype=float)
+        loop = self._calls["loop"].bound({4: wall, 5: Kd, 6: Dd, 7: gains.Ks, 8: gains.Kt, 9: model.K, 10: model.B,
+                                          11: plant.K, 12: plant.B, 13: act})
+        event = self._calls["event"].bound({2: Kd, 3: Dd, 4: plant.K})
+        rigid = self._calls["rigid"].bound({3: wall, 4: Kd, 5: Dd})
+        zero_m = np.zeros(m)
+        timed = self.force_kind == "time"
+        has_rate = hasattr(force, "derivative")
+        jet = traj.jet
+        end = 4 * n
+
+        def forces(t):
+            if not timed:
+                return zero_m, zero_m
+            return (np.asarray(force.force(t, None, None), dtype=float),
+                    np.asarray(force.derivative(t), dtype=float) if has_rate else zero_m)
+
+        def rhs(t, y):
+            F, F_dot = forces(t)
+            return loop(y[:end], jet(t).ravel(), F, F_dot)[0]
+
+        def event_norms(t, y):
+            return event(y[:end], jet(t).ravel())[0]
+
+        def rigid_rhs(t, y):
+            return rigid(y, jet(t).ravel(), forces(t)[0])[0]
+
+        return rhs, event_norms, rigid_rhs
+
+
+_LOOPS: dict = {}
+
+
+def closed_loop_function(plant, controller, scenario) -> ClosedLoopFunction | None:
+    """The (cached) :class:`ClosedLoopFunction` for a plant, a controller and a scenario's force and target,
+    or None when :func:`closed_loop_support` refuses."""
+    if closed_loop_support(plant, controller, scenario) is not None:
+        return None
+    model = controller.model
+    kind = _force_kind(scenario.force)
+    tracking = not bool(getattr(scenario.trajectory, "constant", False))
+    # by what the expressions are made of (the models' numbers), so a robot built again reuses them
+    key = (symbolic_model(model).key, "same" if plant is model else symbolic_model(plant).key, _angular(model),
+           _angular(plant), controller.name, kind, tracking, plant.actuation is not None)
+    fn = _LOOPS.get(key)
+    if fn is None:
+        fn = _LOOPS[key] = ClosedLoopFunction(plant, model, controller.name, kind, tracking)
+    return fn
+
+
+def rigid_loop_function(robot, gains, scenario):
+    """``rigid(t, y)`` of the loop with ``z ≡ 0`` (the desired impedance (20) on ``robot``), or None when the
+    compiled path does not apply."""
+    from .controllers import Decoupling
+
+    controller = Decoupling(robot, gains)
+    fn = closed_loop_function(robot, controller, scenario)
+    return None if fn is None else fn.bind(robot, controller, scenario)[2]
