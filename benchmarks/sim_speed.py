@@ -7,11 +7,12 @@ Side by side, in one run:
   (3) baseline: a plain rigid-body simulation of the same arm with Pinocchio's
       ABA (joint PD + gravity compensation), same integrator and tolerances.
 
-Cases (1) and (2) run twice: with the exact jets (automatic differentiation, compiled; the
-default) and with the difference stencils (FLEXCERT_JETS=differences).
+Cases (1) and (2) run twice: the default (the closed loop compiled as one C function,
+sim/closed_loop.py, with the exact jets) and the Python right-hand side with the difference
+stencils (FLEXCERT_JETS=differences, the old path). "incl. setup" adds building the expressions
+(cached .so files), the post-processing at the output samples and the jet report.
 
-Target: (2) at least real time (ratio >= 1) on a 2-core machine (the exact/fast issue asks for
-3x, with 10x as the goal: not reached, see README).
+Target: (2) at least 3x real time on a 2-core machine, 10x the goal.
 Usage: python benchmarks/sim_speed.py [--rtol 1e-10] [--method LSODA]
 """
 
@@ -73,7 +74,7 @@ def main():
     T = args.duration
     rows = []
     for jets in ("auto", "differences"):
-        label = "exact jets" if jets == "auto" else "differences"
+        label = "compiled loop" if jets == "auto" else "Python, differences"
         flexible(ROOT / "examples/ur5_cartesian.toml", 0.01, args.method, args.rtol, args.atol, jets)   # build, compile
         wall, total, nfev, ok = flexible(ROOT / "examples/single_joint.toml", T, args.method, args.rtol, args.atol, jets)
         rows.append((f"single joint, decoupling, {label}", T / wall, T / total, nfev, ok))
@@ -86,10 +87,11 @@ def main():
     base = T / wall
     rows.append(("UR5 6-joint rigid, Pinocchio ABA (baseline)", base, base, nfev, ok))
     print(f"method {args.method}, rtol {args.rtol:g}, atol {args.atol:g}, {T:g} s simulated")
-    print(f"{'case':48} {'sim-s/wall-s':>13} {'incl. setup':>12} {'nfev':>8} {'ok':>4}")
+    print(f"{'case':56} {'sim-s/wall-s':>13} {'incl. setup':>12} {'nfev':>8} {'ok':>4}")
     for name, ratio, ratio_total, nfev, ok in rows:
-        print(f"{name:48} {ratio:13.2f} {ratio_total:12.2f} {nfev:8d} {str(ok):>4}")
-    print(f"UR5 flexible decoupling vs real time: {arm:.2f}x (target >= 1); vs rigid ABA baseline: {arm / base:.3f}x")
+        print(f"{name:56} {ratio:13.2f} {ratio_total:12.2f} {nfev:8d} {str(ok):>4}")
+    print(f"UR5 flexible decoupling vs real time: {arm:.2f}x (required >= 3, goal 10); vs rigid ABA baseline: "
+          f"{arm / base:.3f}x")
 
 
 if __name__ == "__main__":

@@ -257,31 +257,38 @@ class ClosedLoopFunction:
             act = np.concatenate([np.broadcast_to(np.asarray(x, dtype=float), (n,)) for x in
                                   (limit, a.viscous_friction, a.coulomb_friction)] + [[a.coulomb_smoothing]])
         Kd, Dd = np.asarray(gains.Kd, dtype=float), np.asarray(gains.damping(None), dtype=float)
-        loop = self._calls["loop"].bound({4: wall, 5: Kd, 6: Dd, 7: gains.Ks, 8: gains.Kt, 9: model.K, 10: model.B,
-                                          11: plant.K, 12: plant.B, 13: act})
-        event = self._calls["event"].bound({2: Kd, 3: Dd, 4: plant.K})
-        rigid = self._calls["rigid"].bound({3: wall, 4: Kd, 5: Dd})
+        constants = {4: wall, 5: Kd, 6: Dd, 7: gains.Ks, 8: gains.Kt, 9: model.K, 10: model.B, 11: plant.K,
+                     12: plant.B, 13: act}
         zero_m = np.zeros(m)
         timed = self.force_kind == "time"
+        if not timed:                                   # no force of time: F = Ḟ = 0 once and for all
+            constants.update({2: zero_m, 3: zero_m})
+        loop = self._calls["loop"].bound(constants)
+        event = self._calls["event"].bound({2: Kd, 3: Dd, 4: plant.K})
+        rigid = self._calls["rigid"].bound({3: wall, 4: Kd, 5: Dd} if timed else {2: zero_m, 3: wall, 4: Kd, 5: Dd})
         has_rate = hasattr(force, "derivative")
         jet = traj.jet
         end = 4 * n
 
         def forces(t):
-            if not timed:
-                return zero_m, zero_m
             return (np.asarray(force.force(t, None, None), dtype=float),
                     np.asarray(force.derivative(t), dtype=float) if has_rate else zero_m)
 
-        def rhs(t, y):
-            F, F_dot = forces(t)
-            return loop(y[:end], jet(t).ravel(), F, F_dot)[0]
+        if timed:
+            def rhs(t, y):
+                return loop(y[:end], jet(t).ravel(), *forces(t))[0]
+
+            def rigid_rhs(t, y):
+                return rigid(y, jet(t).ravel(), forces(t)[0])[0]
+        else:
+            def rhs(t, y):
+                return loop(y[:end], jet(t).ravel())[0]
+
+            def rigid_rhs(t, y):
+                return rigid(y, jet(t).ravel())[0]
 
         def event_norms(t, y):
             return event(y[:end], jet(t).ravel())[0]
-
-        def rigid_rhs(t, y):
-            return rigid(y, jet(t).ravel(), forces(t)[0])[0]
 
         return rhs, event_norms, rigid_rhs
 

@@ -63,26 +63,25 @@ class RestToRest:
         self.rate = 1.0 / self.T
         # coefficients and powers of the k-th derivative of s, scaled by 1/T^k
         coef, pw = self._c.copy(), self._p.astype(float)
-        self._deriv = []
+        rows = []
         for k in range(5):
-            self._deriv.append((coef / self.T ** k, pw.copy()))
+            rows.append((coef / self.T ** k, pw.copy()))
             coef, pw = coef * pw, pw - 1
+        self._coef = np.array([c for c, _ in rows])          # (5, 5): derivative k, term j
+        self._pow = np.array([p for _, p in rows])
+        self._step = self.goal - self.start
 
     def _s(self, tau):
-        out = np.zeros(5)
         if tau <= 0.0:
-            return out
+            return np.zeros(5)
         if tau >= 1.0:
+            out = np.zeros(5)
             out[0] = 1.0
             return out
-        for k, (coef, pw) in enumerate(self._deriv):
-            out[k] = coef @ tau ** pw
-        return out
+        return (self._coef * tau ** self._pow).sum(axis=1)
 
     def jet(self, t):
-        s = self._s((t - self.t0) / self.T)
-        d = self.goal - self.start
-        out = np.outer(s, d)
+        out = self._s((t - self.t0) / self.T)[:, None] * self._step
         out[0] += self.start
         return out
 
