@@ -46,7 +46,8 @@ import numpy as np
 from .scenarios import ConstantForce, ForcePulse, NoForce, PassiveWall, SmoothRandomForce
 
 __all__ = ["casadi_available", "jet_support", "SymbolicModel", "symbolic_model", "TorqueJetFunction",
-           "torque_jet_function", "exact_torque_jet", "exact_desired_torque", "compiler", "cache_dir", "JET_OUTPUTS"]
+           "torque_jet_function", "exact_torque_jet", "exact_desired_torque", "compiler", "cache_dir", "JET_OUTPUTS",
+           "BatchKinematics", "batch_kinematics"]
 
 #: outputs of the jet function, in order
 JET_OUTPUTS = ("tau_d", "tau_d_dot", "tau_d_ddot", "qddot", "qdddot", "tau_ext", "F_ext")
@@ -671,6 +672,55 @@ def torque_jet_function(robot, force_kind: str, tracking: bool) -> TorqueJetFunc
     if fn is None:
         fn = _JETS[key] = TorqueJetFunction(sym, force_kind, bool(tracking), model_rate=model_rate)
     return fn
+
+
+class BatchKinematics:
+    """``x(q), J(q), M(q)`` at many configurations: the model's expressions as one compiled function mapped over
+    blocks of ``block`` configurations (CasADi ``map``, serial), for the certificate's per-sample pass. About
+    0.3 µs per configuration for the UR5, a tenth of Pinocchio's J and M called from Python."""
+
+    def __init__(self, sym: SymbolicModel, call, block: int):
+        self.n, self.m, self.block, self._call = sym.n, sym.m, block, call
+
+    def __call__(self, qs: np.ndarray):
+        """``(x, J, M)``: arrays (N, m), (N, m, n), (N, n, n) for the configurations ``qs`` (N, n)."""
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        N, n, m, B = qs.shape[0], self.n, self.m, self.block
+        xs, Js, Ms = np.empty((N, m)), np.empty((N, m, n)), np.empty((N, n, n))
+        padded = np.zeros((B, n))
+        for start in range(0, N, B):
+            k = min(B, N - start)
+            padded[:k] = qs[start:start + k]
+            x, J, M = self._call(padded.ravel())             # column-major (m, B), (m, nB), (n, nB)
+            xs[start:start + k] = x.reshape(B, m)[:k]
+            Js[start:start + k] = J.reshape(B, n, m)[:k].transpose(0, 2, 1)
+            Ms[start:start + k] = M.reshape(B, n, n)[:k].transpose(0, 2, 1)
+        return xs, Js, Ms
+
+
+_BATCH: dict = {}
+
+
+def batch_kinematics(robot, block: int = 256) -> BatchKinematics | None:
+    """The (cached) compiled :class:`BatchKinematics` of a robot, or None without CasADi, a compiler or expressions
+    for its backend (then the backend itself evaluates)."""
+    if not casadi_available() or compiler() is None:
+        return None
+    try:
+        sym = symbolic_model(robot)
+    except NotImplementedError:
+        return None
+    key = (sym.key, block)
+    hit = _BATCH.get(key)
+    if hit is None:
+        import casadi as ca
+
+        q = ca.SX.sym("q", sym.n)
+        f = ca.Function("sample_terms", [q], [ca.densify(sym.task_map(q)), ca.densify(sym.task_jacobian(q)),
+                                              sym.mass(q)])
+        call = _compiled(f.map(block, "serial"), f"{sym.key}|batch{block}")
+        hit = _BATCH[key] = BatchKinematics(sym, call, block) if call is not None else False
+    return hit or None
 
 
 def exact_desired_torque(robot, gains, trajectory, force, t: float, q, v):

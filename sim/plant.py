@@ -147,6 +147,19 @@ class FlexiblePlant:
         x, J, _ = self._map(np.asarray(qs, dtype=float), None, False)
         return x, J
 
+    def kinematics_mass_batch(self, qs: np.ndarray):
+        """``(x, J, M)`` at many configurations: arrays (N, m), (N, m, n), (N, n, n). The compiled expressions of
+        :func:`flexcert.sim.autodiff.batch_kinematics` where there is a compiler (built from the same model data
+        and tested against the backend), else the backend."""
+        from . import autodiff
+
+        qs = np.asarray(qs, dtype=float)
+        fast = autodiff.batch_kinematics(self)
+        if fast is None:
+            x, J = self.kinematics_batch(qs)
+            return x, J, self.mass_matrix_batch(qs)
+        return fast(qs)
+
     def mass_matrix_batch(self, qs: np.ndarray) -> np.ndarray:
         """``M(q)`` for many configurations: array (N, n, n)."""
         return np.asarray(self.dynamics.terms(np.asarray(qs, dtype=float), None, frozenset("M"))[0])

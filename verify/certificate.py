@@ -19,9 +19,9 @@ from flexcert.sim import GainSet, InputError, RobotModel, SolverError, plain_dat
 from . import exact as ex
 from .conditions import Condition, check, definiteness_condition, float_tolerance
 from .coverage import CoverageResult, cover_box
-from .lmi import (MARGIN, LMIResult, N_matrix, SolverStatus, gamma_at_rest, lemma2_lmi, sample_margins,
+from .lmi import (BLOCK, MARGIN, LMIResult, SolverStatus, gamma_at_rest, lemma2_lmi, per_sample, sample_margins,
                   solve_lmi)
-from .region import Region, RegionSamples, evaluate_samples
+from .region import Region, RegionSamples, evaluate_samples, rest_rates
 from .torque_loop import torque_loop_conditions
 
 __all__ = ["CERTIFICATE_FORMAT", "Certificate", "CertifyOptions", "FloatRecheck", "certify", "claimed_set",
@@ -429,16 +429,18 @@ def rest_gain_stage(robot, gains: GainSet, lmi: LMIResult, samples: RegionSample
     ``T = [I; JᵀD_dJM⁻¹]``, over the configurations it is evaluated at, and a statement of which."""
     if lmi.P is None or lmi.status != SolverStatus.OPTIMAL:
         return None
-    X, where, proven = samples.rest_rate, f"at any of the {samples.count} sampled configurations of the region", False
+    qs, where, proven = samples.q, f"at any of the {samples.count} sampled configurations of the region", False
     if global_case and getattr(robot.dynamics, "mass_matrix_is_constant", False):
         where, proven = "for every configuration (M constant)", True
     elif global_case:
         torus = Region(np.full(robot.n, -np.pi), np.full(robot.n, np.pi), samples=REST_SAMPLES)
-        X = evaluate_samples(robot, gains, torus).rest_rate
-        where = f"at any of {X.shape[0]} sampled configurations of [−π, π]ⁿ"
-    value, i = gamma_at_rest(lmi.P, X, gains.Kd)
+        qs = evaluate_samples(robot, gains, torus).q
+        where = f"at any of {qs.shape[0]} sampled configurations of [−π, π]ⁿ"
+    # X = JᵀD_dJM⁻¹ block by block (the samples keep S only): the largest value over all blocks
+    value = max(gamma_at_rest(lmi.P, rest_rates(robot, gains, qs[i:i + BLOCK]), gains.Kd)[0]
+                for i in range(0, qs.shape[0], BLOCK))
     tail = "." if proven else " (the maximum over those configurations; between them it is evidence, not a proof)."
-    return {"value": value, "proven_everywhere": proven, "configurations": int(X.shape[0]), "where": where,
+    return {"value": value, "proven_everywhere": proven, "configurations": int(qs.shape[0]), "where": where,
             "statement": f"Torque-error gain from rest: starting at rest (q̇ = θ̇ = 0) on the target with torque error "
                          f"z₀, ‖e_x(t)‖ ≤ γ_rest ‖z₀‖ with γ_rest = {value:.6g} (m or rad per N m), {where}{tail}"}
 
@@ -623,7 +625,7 @@ def float_recheck_stage(robot, gains, samples: RegionSamples, lmi: LMIResult) ->
     margins = sample_margins(samples.S, Q)
     worst = np.argsort(margins)[:EXACT_WORST]
     tol = max(float_tolerance(S) for S in samples.S[worst])
-    n_eigs = [_N_min_eig(robot, gains, samples.q[i], Q) for i in worst]
+    n_eigs = _N_min_eigs(robot, gains, samples.q[worst], Q).tolist()
     conds = [definiteness_condition("lyapunov_P_positive", P, "P ≻ 0 (float64 re-check)"),
              definiteness_condition("lyapunov_Q_positive", Q, "Q = −(AᵀP + PA) ≻ 0 (float64 re-check)"),
              Condition("N_positive_on_samples", float(margins.min()), tol,
@@ -631,10 +633,29 @@ def float_recheck_stage(robot, gains, samples: RegionSamples, lmi: LMIResult) ->
                        f"complement of the LMI block); smallest eig N at the worst samples = {min(n_eigs):.6g}",
                        violation=f"N(q) not positive definite: λ_min(2JᵀD_dJ − (Q⁻¹)_zz) = {margins.min():.4g} "
                                  f"≤ {tol:.2g} at q = {np.round(samples.q[worst[0]], 6).tolist()}")]
+    conds.append(_kinematics_cross_check(robot, gains, samples, worst))
     data = {"P_min_eig": float(np.linalg.eigvalsh(P).min()), "Q_min_eig": float(np.linalg.eigvalsh(Q).min()),
             "N_min_eig_worst_samples": min(n_eigs), "lmi_margin_min": float(margins.min()),
             "samples_checked": int(samples.count), "tolerance": tol}
     return FloatRecheck(True, conds, data, margins, worst)
+
+
+#: largest relative difference allowed between the per-sample pass's S and the backend's at the worst samples
+KINEMATICS_TOLERANCE = 1e-9
+
+
+def _kinematics_cross_check(robot, gains, samples: RegionSamples, worst) -> Condition:
+    """``S = 2JᵀD_dJ`` at the worst samples from the robot's own backend (Pinocchio for a URDF) against the per-sample
+    pass, which may have used the compiled expressions (:meth:`~flexcert.sim.FlexiblePlant.kinematics_mass_batch`)."""
+    qs = samples.q[worst]
+    _, Js = robot.kinematics_batch(qs)
+    S_ref = 2.0 * (np.swapaxes(Js, 1, 2) @ (gains.damping_batch(qs) @ Js))
+    dev = float(np.max(np.abs(S_ref - samples.S[worst])) / max(float(np.max(np.abs(S_ref))), 1e-300))
+    return Condition("sample_kinematics_cross_check", -dev, -KINEMATICS_TOLERANCE,
+                     f"S = 2JᵀD_dJ at the {len(worst)} worst samples from the robot's own backend agrees with the "
+                     f"per-sample pass: relative difference {dev:.1e} ≤ {KINEMATICS_TOLERANCE:g} (value is −difference)",
+                     ">=", violation=f"the per-sample pass's S differs from the backend's by {dev:.3g} (relative) at "
+                                     f"the worst samples: the kinematics disagree")
 
 
 def coverage_stage(robot, gains, region: Region, lmi: LMIResult, sigma_floor: float, global_case: bool,
@@ -714,7 +735,7 @@ def _proven_ratio(samples: RegionSamples, lmi: LMIResult, coverage: CoverageResu
     if coverage.coverage == "box":
         return ((1.0 + coverage.margin_lower) / (1.0 + WEIGHT_SLACK)) ** 2, "box coverage lower bound"
     _, W_R = coverage_weights(np.eye(samples.S.shape[1]), lmi.Q)
-    c = float(np.linalg.eigvalsh(W_R.T @ samples.S @ W_R)[:, 0].min())
+    c = float(per_sample(lambda Sb: np.linalg.eigvalsh(W_R.T @ Sb @ W_R)[:, 0], samples.S).min())
     return c, ("every configuration (one block)" if coverage.coverage == "global" else "at the samples only")
 
 
@@ -753,12 +774,23 @@ def _figure_samples(robot, gains, samples: RegionSamples, Q) -> dict:
     keep = np.unique(np.concatenate([order[:50], np.linspace(0, N - 1, min(N, FIGURE_SAMPLES)).astype(int)]))
     n_min = None
     if Q is not None:
-        n_min = [_N_min_eig(robot, gains, samples.q[i], Q) for i in keep]
+        n_min = _N_min_eigs(robot, gains, samples.q[keep], Q).tolist()
     margin = None if Q is None else sample_margins(samples.S[keep], Q).tolist()
     return {"q": samples.q[keep].tolist(), "sigma_min": samples.sigma_min[keep].tolist(), "N_min_eig": n_min,
             "lmi_margin": margin}
 
 
-def _N_min_eig(robot, gains, q, Q) -> float:
-    """Smallest eigenvalue of N(J(q)) for the certified Q (float64)."""
-    return float(np.linalg.eigvalsh(N_matrix(gains.damping(q), robot.task_jacobian(q), Q)).min())
+def _N_min_eigs(robot, gains, qs, Q) -> np.ndarray:
+    """Smallest eigenvalue of N(J(q)) (:func:`~flexcert.verify.lmi.N_matrix`) at each configuration of qs (K, n)
+    for the certified Q (float64, one batch)."""
+    _, Js = robot.kinematics_batch(qs)
+    n = Js.shape[2]
+    Ds = gains.damping_batch(qs)
+    upper = np.zeros((len(qs), n, 2 * n))
+    upper[:, :, :n] = -0.5 * np.linalg.inv(np.swapaxes(Js, 1, 2))          # −½ J⁻ᵀ E₁ᵀ
+    N = np.zeros((len(qs), 3 * n, 3 * n))
+    N[:, :n, :n] = Ds
+    N[:, :n, n:] = upper
+    N[:, n:, :n] = np.swapaxes(upper, 1, 2)
+    N[:, n:, n:] = 0.5 * Q
+    return np.linalg.eigvalsh(N)[:, 0]

@@ -118,28 +118,48 @@ def N_matrix(Dd: np.ndarray, J: np.ndarray, Q: np.ndarray) -> np.ndarray:
     return np.block([[Dd, upper], [upper.T, 0.5 * Q]])
 
 
-def sample_margins(S: np.ndarray, Q: np.ndarray) -> np.ndarray:
-    """Vectorised per-sample margin ``λ_min(S_i − (Q⁻¹)_zz)``; N(q_i) ≻ 0 iff it is > 0 (given Q ≻ 0)."""
-    n = S.shape[1]
+#: samples per block of the per-sample passes over S (their temporaries stay a few MB, never a copy of S)
+BLOCK = 32768
+
+
+def per_sample(fn, *arrays, block: int = BLOCK) -> np.ndarray:
+    """``fn`` applied to consecutive blocks of the leading axis of ``arrays``, results concatenated: a
+    vectorised per-sample pass whose temporaries are one block's, not the whole batch's."""
+    N = arrays[0].shape[0]
+    if N <= block:
+        return fn(*arrays)
+    return np.concatenate([fn(*(a[i:i + block] for a in arrays)) for i in range(0, N, block)])
+
+
+def _zz_inverse(Q: np.ndarray) -> np.ndarray:
+    n = Q.shape[0] // 2
     R = np.linalg.inv(Q)[:n, :n]
-    R = 0.5 * (R + R.T)
-    return np.linalg.eigvalsh(S - R)[:, 0]
+    return 0.5 * (R + R.T)
 
 
-def sample_pivots(S: np.ndarray, Q: np.ndarray) -> np.ndarray:
-    """Smallest LDLᵀ pivot of ``S_i − (Q⁻¹)_zz`` per sample (vectorised): > 0 iff N(q_i) ≻ 0.
+def sample_margins(S: np.ndarray, Q: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    """Vectorised per-sample margin ``λ_min(scale·S_i − (Q⁻¹)_zz)``; N(q_i) ≻ 0 iff it is > 0 (given Q ≻ 0)."""
+    R = _zz_inverse(Q)
+    return per_sample(lambda Sb: np.linalg.eigvalsh(scale * Sb - R)[:, 0], S)
+
+
+def sample_pivots(S: np.ndarray, Q: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    """Smallest LDLᵀ pivot of ``scale·S_i − (Q⁻¹)_zz`` per sample (vectorised): > 0 iff N(q_i) ≻ 0.
 
     Cheaper than eigenvalues; used to find violated samples in constraint generation.
     """
-    n = S.shape[1]
-    R = np.linalg.inv(Q)[:n, :n]
-    return _smallest_pivots(S - 0.5 * (R + R.T))
+    R = _zz_inverse(Q)
+    return per_sample(lambda Sb: _smallest_pivots(scale * Sb - R), S)
+
+
+#: matrices per batched Cholesky attempt in :func:`_violated_samples`
+_CHOLESKY_BLOCK = 512
 
 
 def _smallest_pivots(W: np.ndarray) -> np.ndarray:
     """Smallest LDLᵀ pivot of each symmetric matrix of the batch W (N, n, n)."""
     n = W.shape[1]
-    W = np.array(W, dtype=float)
+    W = np.array(W, dtype=float)          # the caller's block is not changed
     piv = np.full(W.shape[0], np.inf)
     for k in range(n):
         d = W[:, k, k].copy()
@@ -148,6 +168,28 @@ def _smallest_pivots(W: np.ndarray) -> np.ndarray:
         col = W[:, k + 1:, k] / safe[:, None]
         W[:, k + 1:, k + 1:] -= col[:, :, None] * W[:, k, k + 1:][:, None, :]
     return piv
+
+
+def _violated_samples(S: np.ndarray, Q: np.ndarray, scale: float) -> np.ndarray:
+    """The samples where ``scale·S_i − (Q⁻¹)_zz`` is not positive definite, most violated first (smallest LDLᵀ
+    pivot): a batched Cholesky skips each block where none is, the pivots find them in the others."""
+    R = _zz_inverse(Q)
+    found, pivots = [], []
+    for start in range(0, S.shape[0], _CHOLESKY_BLOCK):
+        W = scale * S[start:start + _CHOLESKY_BLOCK] - R
+        try:
+            np.linalg.cholesky(W)
+            continue
+        except np.linalg.LinAlgError:
+            pass
+        piv = _smallest_pivots(W)
+        bad = np.flatnonzero(~(piv > 0))
+        found.append(bad + start)
+        pivots.append(piv[bad])
+    if not found:
+        return np.zeros(0, dtype=int)
+    found, pivots = np.concatenate(found), np.concatenate(pivots)
+    return found[np.argsort(pivots)]
 
 
 def scaling_matrix(A: np.ndarray) -> np.ndarray:
@@ -274,8 +316,12 @@ def gamma_at_rest(P: np.ndarray, X: np.ndarray, Kd: np.ndarray) -> tuple[float, 
     n = P.shape[0] // 2
     Pzz, Pzd, Pdd = P[:n, :n], P[:n, n:], P[n:, n:]
     X = np.asarray(X, dtype=float).reshape(-1, n, n)
-    TPT = Pzz + Pzd @ X + np.swapaxes(Pzd @ X, 1, 2) + np.swapaxes(X, 1, 2) @ Pdd @ X
-    top = np.linalg.eigvalsh(0.5 * (TPT + np.swapaxes(TPT, 1, 2)))[:, -1]
+
+    def largest(Xb):
+        TPT = Pzz + Pzd @ Xb + np.swapaxes(Pzd @ Xb, 1, 2) + np.swapaxes(Xb, 1, 2) @ Pdd @ Xb
+        return np.linalg.eigvalsh(0.5 * (TPT + np.swapaxes(TPT, 1, 2)))[:, -1]
+
+    top = per_sample(largest, X)
     i = int(np.argmax(top))
     kd_min = float(np.linalg.eigvalsh(0.5 * (Kd + Kd.T)).min())
     return float(np.sqrt(max(top[i], 0.0) / kd_min)), i
@@ -336,7 +382,8 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
     else:
         # start from the sample with the weakest damping (smallest eigenvalue of S; a pivot-based
         # start was measured to need more rounds)
-        active = list(initial) if initial else [int(np.argmin(np.linalg.eigvalsh(S)[:, 0]))]
+        active = list(initial) if initial else [int(np.argmin(per_sample(lambda Sb: np.linalg.eigvalsh(Sb)[:, 0],
+                                                                             S)))]
     total_iters, rounds = 0, 0
     version = getattr(clarabel, "__version__", "")
     used = set()
@@ -367,9 +414,7 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
         Q = 0.5 * (Q + Q.T)
         if all_samples:
             break
-        marg = sample_pivots(S / (1.0 + backoff), Q)
-        violated = np.flatnonzero(marg <= 0)
-        violated = [i for i in violated[np.argsort(marg[violated])] if i not in active]
+        violated = [i for i in _violated_samples(S, Q, 1.0 / (1.0 + backoff)) if i not in active]
         if not violated:
             break
         if rounds >= max_rounds:

@@ -25,32 +25,44 @@ __all__ = ["tolerated_changes", "PARAMETER_GROUPS"]
 PARAMETER_GROUPS = ("K", "B", "Ks", "Kt")
 
 
-def _perturbed_A(K, B, Ks, Kt, group: str, delta: np.ndarray) -> np.ndarray:
-    n = K.size
-    scale = np.diag(1.0 + delta)
-    k, binv = K.copy(), 1.0 / B
-    ks, kt = Ks, Kt
-    if group == "K":
-        k = K * (1.0 + delta)
-    elif group == "B":
-        binv = 1.0 / (B * (1.0 + delta))
-    elif group == "Ks":
-        ks = scale @ Ks
-    elif group == "Kt":
-        kt = scale @ Kt
-    return np.block([[np.zeros((n, n)), np.eye(n)], [-(kt + np.diag(k * binv)), -ks]])
+def _perturbed_A(K, B, Ks, Kt, group: str, deltas: np.ndarray) -> np.ndarray:
+    """The torque-loop matrices A' for each row of relative changes ``deltas`` (V, n) of one group: (V, 2n, 2n)
+    (one matrix for one row (n,))."""
+    single = np.ndim(deltas) == 1
+    deltas = np.atleast_2d(np.asarray(deltas, dtype=float))
+    V, n = deltas.shape
+    k = np.broadcast_to(K, (V, n)) * (1.0 + deltas) if group == "K" else np.broadcast_to(K, (V, n))
+    binv = 1.0 / (np.broadcast_to(B, (V, n)) * (1.0 + deltas)) if group == "B" else np.broadcast_to(1.0 / B, (V, n))
+    ks = (1.0 + deltas)[:, :, None] * Ks if group == "Ks" else np.broadcast_to(Ks, (V, n, n))
+    kt = (1.0 + deltas)[:, :, None] * Kt if group == "Kt" else np.broadcast_to(Kt, (V, n, n))
+    A = np.zeros((V, 2 * n, 2 * n))
+    A[:, :n, n:] = np.eye(n)
+    A[:, n:, :n] = -kt
+    idx = np.arange(n)
+    A[:, n + idx, idx] -= k * binv
+    A[:, n:, n:] = -ks
+    return A[0] if single else A
 
 
 def _holds(A2, P, lower_blocks) -> bool:
+    """Q' ≻ 0 and ``[[L, E₁ᵀ], [E₁, Q']] ≻ 0`` for every L, at every A' of the batch A2 (float64 Cholesky)."""
     n = lower_blocks[0].shape[0]
-    Q2 = -(A2.T @ P + P @ A2)
-    Q2 = 0.5 * (Q2 + Q2.T)
-    E1 = np.vstack([np.eye(n), np.zeros((n, n))])
-    for M in [Q2] + [np.block([[L, E1.T], [E1, Q2]]) for L in lower_blocks]:
-        try:
-            np.linalg.cholesky(M)
-        except np.linalg.LinAlgError:
-            return False
+    Q2 = -(np.swapaxes(A2, 1, 2) @ P + P @ A2)
+    Q2 = 0.5 * (Q2 + np.swapaxes(Q2, 1, 2))
+    V = Q2.shape[0]
+    stacks = [Q2]
+    for L in lower_blocks:
+        blk = np.zeros((V, 3 * n, 3 * n))
+        blk[:, :n, :n] = L
+        blk[:, :n, n:2 * n] = np.eye(n)
+        blk[:, n:2 * n, :n] = np.eye(n)
+        blk[:, n:, n:] = Q2
+        stacks.append(blk)
+    try:
+        for M in stacks:
+            np.linalg.cholesky(M)                   # raises when any matrix of the batch is not positive definite
+    except np.linalg.LinAlgError:
+        return False
     return True
 
 
@@ -88,7 +100,7 @@ def tolerated_changes(K, B, Ks, Kt, P: np.ndarray, Q: np.ndarray, c: float, *, b
         vertices = np.array(list(itertools.product((-1.0, 1.0), repeat=n)))
 
         def ok(rho):
-            return all(_holds(_perturbed_A(K, B, Ks, Kt, group, rho * v), P, lower) for v in vertices)
+            return _holds(_perturbed_A(K, B, Ks, Kt, group, rho * vertices), P, lower)
 
         lo, hi = 0.0, 0.99
         if not ok(lo):

@@ -11,7 +11,8 @@ from scipy.stats import qmc
 
 from flexcert.sim import GainSet, InputError, RobotModel
 
-__all__ = ["Region", "RegionSamples", "sample_region", "evaluate_chunk", "evaluate_samples", "CHUNK_FIELDS"]
+__all__ = ["Region", "RegionSamples", "sample_region", "evaluate_chunk", "evaluate_samples", "rest_rates",
+           "CHUNK_FIELDS"]
 
 
 @dataclass
@@ -126,38 +127,53 @@ class RegionSamples:
 CHUNK_FIELDS = ("q", "S", "sigma_min", "J_norm", "lam_min", "lam_max", "chart", "X")
 
 
-def evaluate_chunk(robot: RobotModel, gains: GainSet, qs: np.ndarray) -> dict:
+def evaluate_chunk(robot: RobotModel, gains: GainSet, qs: np.ndarray, rest_rate: bool = True) -> dict:
     """The per-sample data at the configurations ``qs`` (N, n): one independent, picklable unit of work.
 
     Returns a dict of arrays with the keys :data:`CHUNK_FIELDS`: ``S = 2JᵀD_dJ``,
-    σ_min(J), ‖J‖₂, the eigenvalue bounds of Λ = J⁻ᵀMJ⁻¹ (inf where J is singular)
-    and the distance to the task chart's singularity.
+    σ_min(J) and ‖J‖₂ (square roots of the extreme eigenvalues of JᵀJ), the eigenvalue bounds of
+    Λ = J⁻ᵀMJ⁻¹ (inf where J is singular), the distance to the task chart's singularity and (with
+    ``rest_rate``) ``X = JᵀD_dJM⁻¹``. J and M come in one pass (:meth:`~flexcert.sim.FlexiblePlant.kinematics_mass_batch`).
     """
     qs = np.asarray(qs, dtype=float)
     N, n = qs.shape
-    xs, Js = robot.kinematics_batch(qs)
-    Ms = robot.mass_matrix_batch(qs)
-    Ds = np.broadcast_to(gains.Dd, (N,) + gains.Dd.shape) if gains.damping_of_q is None else \
-        np.array([gains.damping(q) for q in qs])
-    sv = np.linalg.svd(Js, compute_uv=False)
+    xs, Js, Ms = robot.kinematics_mass_batch(qs)
+    Ds = gains.damping_batch(qs)
+    Jt = np.swapaxes(Js, 1, 2)
+    ev_J = np.linalg.eigvalsh(Jt @ Js)
     with np.errstate(divide="ignore", invalid="ignore"):   # eig(Λ) = 1 / eig(J M⁻¹ Jᵀ)
-        G = Js @ np.linalg.solve(Ms, np.swapaxes(Js, 1, 2))
+        G = Js @ np.linalg.solve(Ms, Jt)
         ev = np.linalg.eigvalsh(0.5 * (G + np.swapaxes(G, 1, 2)))
         lam_min = np.where(ev[:, -1] > 0, 1.0 / ev[:, -1], np.inf)
         lam_max = np.where(ev[:, 0] > 0, 1.0 / ev[:, 0], np.inf)
-    S = 2.0 * np.einsum("nki,nkl,nlj->nij", Js, Ds, Js, optimize=True)
-    X = np.swapaxes(np.linalg.solve(Ms, 0.5 * S), 1, 2)                  # (M⁻¹ JᵀD_dJ)ᵀ = JᵀD_dJ M⁻¹
-    return {"q": qs, "S": S, "sigma_min": sv[:, -1], "J_norm": sv[:, 0], "lam_min": lam_min, "lam_max": lam_max,
-            "chart": robot.task_map.chart_margin(xs), "X": X}
+    S = 2.0 * (Jt @ (Ds @ Js))
+    out = {"q": qs, "S": S, "sigma_min": np.sqrt(np.maximum(ev_J[:, 0], 0.0)), "J_norm": np.sqrt(ev_J[:, -1]),
+           "lam_min": lam_min, "lam_max": lam_max, "chart": robot.task_map.chart_margin(xs)}
+    if rest_rate:
+        out["X"] = _rest_rate(S, Ms)
+    return out
+
+
+def _rest_rate(S: np.ndarray, Ms: np.ndarray) -> np.ndarray:
+    """``X = JᵀD_dJ M⁻¹ = (M⁻¹ ½S)ᵀ`` per sample."""
+    return np.swapaxes(np.linalg.solve(Ms, 0.5 * S), 1, 2)
+
+
+def rest_rates(robot: RobotModel, gains: GainSet, qs: np.ndarray) -> np.ndarray:
+    """``X = JᵀD_dJM⁻¹`` at the configurations ``qs`` (N, n) (evaluated again where the samples do not keep it)."""
+    _, Js, Ms = robot.kinematics_mass_batch(np.asarray(qs, dtype=float))
+    S = 2.0 * (np.swapaxes(Js, 1, 2) @ (gains.damping_batch(qs) @ Js))
+    return _rest_rate(S, Ms)
 
 
 def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: int = 4096,
-                     progress=None) -> RegionSamples:
+                     progress=None, rest_rate: bool = False) -> RegionSamples:
     """J, σ_min(J), Λ bounds and ``S = 2JᵀD_dJ`` at every sample of the region, chunk by chunk.
 
     Each chunk of :func:`sample_region` is an independent :func:`evaluate_chunk` (so a
     campaign can map them on workers); ``progress(stage, done, total)`` is called after
-    each chunk (stage ``"region"``).
+    each chunk (stage ``"region"``). S is the only per-sample matrix kept (288 MB at 10⁶ samples of
+    six joints); ``rest_rate`` keeps X = JᵀD_dJM⁻¹ too (else :func:`rest_rates` evaluates it again).
     """
     if region.n != robot.n:
         raise InputError("region", f"expected a box of {robot.n} joints (one per joint), got {region.n}")
@@ -165,15 +181,17 @@ def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: i
     total = len(_fixed_points(region)) + region.samples
     # preallocated, so the peak memory is the arrays themselves plus one chunk
     shapes = {"q": (n,), "S": (n, n), "X": (n, n)}
-    out = {key: np.empty((total,) + shapes.get(key, ())) for key in CHUNK_FIELDS}
+    fields = [key for key in CHUNK_FIELDS if rest_rate or key != "X"]
+    out = {key: np.empty((total,) + shapes.get(key, ())) for key in fields}
+    out.setdefault("X", None)
     done = 0
     for qs in sample_region(region, chunk):
-        data = evaluate_chunk(robot, gains, qs)
-        for key in CHUNK_FIELDS:
+        data = evaluate_chunk(robot, gains, qs, rest_rate)
+        for key in fields:
             out[key][done:done + qs.shape[0]] = data[key]
         done += qs.shape[0]
         if progress:
             progress("region", done, total)
     return RegionSamples(out["q"][:done], out["S"][:done], out["sigma_min"][:done], out["J_norm"][:done],
-                         out["lam_min"][:done], out["lam_max"][:done], out["chart"][:done], out["X"][:done],
-                         evaluations=done)
+                         out["lam_min"][:done], out["lam_max"][:done], out["chart"][:done],
+                         None if out["X"] is None else out["X"][:done], evaluations=done)
