@@ -122,9 +122,10 @@ def N_matrix(Dd: np.ndarray, J: np.ndarray, Q: np.ndarray) -> np.ndarray:
 BLOCK = 32768
 
 
-def per_sample(fn, *arrays, block: int = BLOCK) -> np.ndarray:
-    """``fn`` applied to consecutive blocks of the leading axis of ``arrays``, results concatenated: a
-    vectorised per-sample pass whose temporaries are one block's, not the whole batch's."""
+def per_sample(fn, *arrays, block: int | None = None) -> np.ndarray:
+    """``fn`` applied to consecutive blocks (default :data:`BLOCK` samples) of the leading axis of ``arrays``,
+    results concatenated: a vectorised per-sample pass whose temporaries are one block's, not the whole batch's."""
+    block = BLOCK if block is None else int(block)
     N = arrays[0].shape[0]
     if N <= block:
         return fn(*arrays)
