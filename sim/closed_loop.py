@@ -79,20 +79,13 @@ def _angular(robot) -> tuple:
     return tuple(task.angular) if getattr(task, "wraps", True) else ()
 
 
-class _Factor:
-    """Solves with a symbolic matrix factorized once: Cholesky (``A = RᵀR``) or QR."""
-
-    def __init__(self, ca, A, kind: str):
-        self._ca = ca
-        if kind == "cholesky":
-            R = ca.chol(A)
-            self._solve = lambda b: ca.solve(R, ca.solve(R.T, b))
-        else:
-            Q, R = ca.qr(A)
-            self._solve = lambda b: ca.solve(R, ca.mtimes(Q.T, b))
-
-    def __call__(self, b):
-        return self._solve(b)
+def _factor(ca, A, kind: str):
+    """``b ↦ A⁻¹b`` with the symbolic matrix A factorized once: Cholesky (``A = RᵀR``, for M) or QR (for J)."""
+    if kind == "cholesky":
+        R = ca.chol(A)
+        return lambda b: ca.solve(R, ca.solve(R.T, b))
+    Q, R = ca.qr(A)
+    return lambda b: ca.solve(R, ca.mtimes(Q.T, b))
 
 
 def _model_side(ca, sym, stages, q, v, tau, tau_dot, X, F, F_dot, wall, Kd, Dd, angular, force_kind, tracking,
@@ -110,7 +103,7 @@ def _model_side(ca, sym, stages, q, v, tau, tau_dot, X, F, F_dot, wall, Kd, Dd, 
         F_ext, tau_ext = F, ca.mtimes(J.T, F)
     else:
         F_ext, tau_ext = ca.SX.zeros(m), zero_n
-    solve_M = _Factor(ca, sym.mass(q), "cholesky")
+    solve_M = _factor(ca, sym.mass(q), "cholesky")
     qdd = solve_M(tau + tau_ext - sym.inverse_dynamics(q, v, zero_n))
     qddd = zero_n
     if jets:
@@ -123,7 +116,7 @@ def _model_side(ca, sym, stages, q, v, tau, tau_dot, X, F, F_dot, wall, Kd, Dd, 
         qddd = solve_M(tau_dot + ext_rate - stages["rate"](q, v, qdd)[0])
     r = a = ad = add = zero_n
     if tracking:
-        solve_J = _Factor(ca, J, "qr")
+        solve_J = _factor(ca, J, "qr")
         track = stages["track"]
         r = solve_J(xd[1])
         d_r = track(q, v, qdd, qddd, r)                              # J⁽ᵏ⁾ r, k = 1..3
@@ -150,7 +143,7 @@ def _plant_side(ca, sym, q, v, tau, F, wall, force_kind):
         tau_ext = ca.mtimes(J.T, F)
     else:
         tau_ext = zero_n
-    qdd = _Factor(ca, sym.mass(q), "cholesky")(tau + tau_ext - sym.inverse_dynamics(q, v, zero_n))
+    qdd = _factor(ca, sym.mass(q), "cholesky")(tau + tau_ext - sym.inverse_dynamics(q, v, zero_n))
     return qdd, tau_ext
 
 
@@ -209,7 +202,7 @@ def _loop_expressions(model_sym, plant_sym, law: str, force_kind: str, tracking:
     zero_n = SX.zeros(n)
     tau_dr, _, _, _, tau_ext_r, _ = _model_side(ca, model_sym, stages, qr_, vr, zero_n, zero_n, X, F, F_dot, wall,
                                                 Kd, Dd, angular_model, force_kind, tracking, False)
-    qdd_r = _Factor(ca, model_sym.mass(qr_), "cholesky")(tau_dr + tau_ext_r - model_sym.inverse_dynamics(qr_, vr,
+    qdd_r = _factor(ca, model_sym.mass(qr_), "cholesky")(tau_dr + tau_ext_r - model_sym.inverse_dynamics(qr_, vr,
                                                                                                         zero_n))
     rigid = ca.Function("rigid_loop", [yr, X, F, wall, Kd, Dd], [ca.cse(ca.densify(ca.vertcat(vr, qdd_r)))])
     return {"loop": loop, "event": event, "rigid": rigid}
