@@ -436,14 +436,20 @@ def rest_gain_stage(robot, gains: GainSet, lmi: LMIResult, samples: RegionSample
         torus = Region(np.full(robot.n, -np.pi), np.full(robot.n, np.pi), samples=REST_SAMPLES)
         qs = evaluate_samples(robot, gains, torus).q
         where = f"at any of {qs.shape[0]} sampled configurations of [−π, π]ⁿ"
-    # X = JᵀD_dJM⁻¹ block by block (the samples keep S only): the largest value over all blocks
-    value = max(gamma_at_rest(lmi.P, rest_rates(robot, gains, qs[i:i + BLOCK]), gains.Kd)[0]
-                for i in range(0, qs.shape[0], BLOCK))
+    if qs is samples.q and samples.rest_rate is not None:
+        value = gamma_at_rest(lmi.P, samples.rest_rate, gains.Kd)[0]
+    else:   # X = JᵀD_dJM⁻¹ again, block by block (the samples keep S only): the largest value over all blocks
+        value = max(gamma_at_rest(lmi.P, rest_rates(robot, gains, qs[i:i + BLOCK]), gains.Kd)[0]
+                    for i in range(0, qs.shape[0], BLOCK))
     tail = "." if proven else " (the maximum over those configurations; between them it is evidence, not a proof)."
     return {"value": value, "proven_everywhere": proven, "configurations": int(qs.shape[0]), "where": where,
             "statement": f"Torque-error gain from rest: starting at rest (q̇ = θ̇ = 0) on the target with torque error "
                          f"z₀, ‖e_x(t)‖ ≤ γ_rest ‖z₀‖ with γ_rest = {value:.6g} (m or rad per N m), {where}{tail}"}
 
+
+#: the samples keep X = JᵀD_dJM⁻¹ for γ at rest when it takes at most this many bytes (10⁵ samples of six joints:
+#: 29 MB); above, γ at rest evaluates X again block by block, so that S stays the only per-sample matrix
+REST_RATE_BYTES = 64 * 2 ** 20
 
 #: configurations of the torus at which γ at rest is evaluated for a global certificate with M(q) varying
 REST_SAMPLES = 4096
@@ -537,7 +543,8 @@ def claimed_set(robot: RobotModel, gains: GainSet, region: Region | None) -> tup
 
 def region_stage(robot, gains, region: Region, global_case: bool, opts: CertifyOptions, progress=None):
     """Samples of the region (one block when J ≡ I and D_d is constant) and the σ̲ floor."""
-    samples = evaluate_samples(robot, gains, region, progress=progress)
+    keep_rest = (region.samples + 2 ** min(region.n, 10) + 1) * robot.n ** 2 * 8 <= REST_RATE_BYTES
+    samples = evaluate_samples(robot, gains, region, progress=progress, rest_rate=keep_rest)
     if global_case:  # J ≡ I and constant D_d: one block for every configuration
         samples = samples.subset([0])
     floor = 1e-3 * float(np.median(samples.J_norm)) if opts.sigma_floor is None else float(opts.sigma_floor)
@@ -562,9 +569,10 @@ def lmi_stage(A, samples: RegionSamples, gains: GainSet, conds, global_case: boo
     lmi = solve_lmi(A, samples.S, gains.Kd, margin=opts.margin, max_iters=opts.max_iters, backoff=backoff,
                     progress=report_round, slack=opts.gamma_slack)
     lmi = replace(lmi, backoff=backoff)
-    if backoff > 0 and lmi.status == SolverStatus.OPTIMAL:
-        return lmi, solve_lmi(A, samples.S, gains.Kd, margin=opts.margin, max_iters=opts.max_iters,
-                              initial=lmi.critical, slack=0.0).gamma
+    if backoff > 0 and lmi.status == SolverStatus.OPTIMAL and lmi.gamma_infimum is not None:
+        # no second SDP: the problem is homogeneous in P (P ⪰ 0, Q = −(AᵀP + PA) ⪰ c·E₁S_i⁻¹E₁ᵀ, minimise
+        # λ_max(P_zz)), so its optimum for c = 1 + κ is (1 + κ) times the one for c = 1, and γ* scales by √(1 + κ)
+        return lmi, lmi.gamma_infimum / math.sqrt(1.0 + backoff)
     return lmi, lmi.gamma_infimum
 
 

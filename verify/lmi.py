@@ -118,6 +118,9 @@ def N_matrix(Dd: np.ndarray, J: np.ndarray, Q: np.ndarray) -> np.ndarray:
     return np.block([[Dd, upper], [upper.T, 0.5 * Q]])
 
 
+#: samples among which constraint generation picks its first one (the weakest damped)
+START_SAMPLES = 8192
+
 #: samples per block of the per-sample passes over S (their temporaries stay a few MB, never a copy of S)
 BLOCK = 32768
 
@@ -381,10 +384,10 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
     if all_samples:
         active = list(range(N))
     else:
-        # start from the sample with the weakest damping (smallest eigenvalue of S; a pivot-based
-        # start was measured to need more rounds)
-        active = list(initial) if initial else [int(np.argmin(per_sample(lambda Sb: np.linalg.eigvalsh(Sb)[:, 0],
-                                                                             S)))]
+        # start from the sample with the weakest damping (smallest eigenvalue of S; a pivot-based start, or the
+        # smallest σ_min(J), was measured to need more rounds) among the first START_SAMPLES: the box's centre and
+        # corners come first, then Sobol points. The start only sets how many rounds the generation needs.
+        active = list(initial) if initial else [int(np.argmin(np.linalg.eigvalsh(S[:START_SAMPLES])[:, 0]))]
     total_iters, rounds = 0, 0
     version = getattr(clarabel, "__version__", "")
     used = set()

@@ -68,6 +68,8 @@ def test_per_block_passes_equal_the_whole_batch(monkeypatch):
     P = res.P
     X = verify.rest_rates(robot, gains, s.q)
     assert whole_rest == pytest.approx(lmi.gamma_at_rest(P, X, gains.Kd)[0], rel=1e-14)
+    kept = verify.evaluate_samples(robot, gains, region, rest_rate=True)       # small regions keep X
+    assert certificate.rest_gain_stage(robot, gains, res, kept, False)["value"] == pytest.approx(whole_rest, rel=1e-13)
     monkeypatch.setattr(lmi, "BLOCK", 7)
     monkeypatch.setattr(certificate, "BLOCK", 7)
     np.testing.assert_array_equal(verify.sample_margins(s.S, res.Q), whole_m)
@@ -143,3 +145,26 @@ def test_a_per_sample_pass_that_disagrees_with_the_backend_is_not_certified(monk
     cond = {c.name: c for c in bad.conditions}["sample_kinematics_cross_check"]
     assert not cond.passed and -cond.value == pytest.approx(2e-6, rel=1e-3)
     assert bad.verdict == "not-certified" and "sample_kinematics_cross_check" in bad.to_dict()["failed"]
+
+
+def test_gamma_at_rest_is_the_same_whether_the_samples_keep_X_or_not(monkeypatch):
+    robot, gains, region = _ur5()
+    kept = verify.certify(robot, gains, region, max_cells=1, accept_samples=True)
+    monkeypatch.setattr(certificate, "REST_RATE_BYTES", 0)                 # as for 10⁶ samples: X evaluated again
+    lean = verify.certify(robot, gains, region, max_cells=1, accept_samples=True)
+    assert kept.verdict == lean.verdict == "samples-only"
+    assert lean.gamma_at_rest == pytest.approx(kept.gamma_at_rest, rel=1e-13) and kept.gamma_at_rest > 0
+
+
+@pytest.mark.parametrize("kappa", [1.0, 2.0, 5.0])
+def test_the_infimum_without_back_off_is_the_scaled_optimum(kappa):
+    """γ*(κ = 0) = γ*(κ)/√(1 + κ): the SDP is homogeneous in P (what certify reports instead of a second solve)."""
+    robot, gains, region = _ur5()
+    s = verify.evaluate_samples(robot, gains, region)
+    A = sim.torque_loop_matrix(robot, gains)
+    backed = verify.solve_lmi(A, s.S, gains.Kd, backoff=kappa)
+    free = verify.solve_lmi(A, s.S, gains.Kd)
+    assert backed.gamma_infimum / np.sqrt(1.0 + kappa) == pytest.approx(free.gamma_infimum, rel=2e-5)
+    cert = verify.certify(robot, gains, region, region_backoff=kappa, max_cells=1, accept_samples=True)
+    assert cert.lmi["gamma_samples_infimum"] == pytest.approx(free.gamma_infimum, rel=2e-5)
+    assert cert.gamma / cert.lmi["gamma_samples_infimum"] == pytest.approx(np.sqrt(1.0 + kappa), rel=0.02)
