@@ -20,13 +20,14 @@ from .timing import Timing, zero_order_hold
 from .controllers import (Measurement, ControlOutput, Controller, Decoupling, SingularPerturbation, CONTROLLERS,
                           make_controller)
 from .simulate import SimResult, SIGNAL_UNITS, simulate, simulate_ideal, initial_state, jet_report
+from . import closed_loop
 from .serialization import plain_data
 from .checks import (CascadeCheck, LyapunovCheck, PassivityCheck, ConvergenceCheck, predicted_torque_error,
                      cascade_residual, lyapunov_matrix, lyapunov_function, lyapunov_decrease, passivity_balance,
                      convergence)
 
 __all__ = [
-    "chain", "autodiff", "SerialChain", "CellJacobian",
+    "chain", "autodiff", "closed_loop", "SerialChain", "CellJacobian",
     "FlexcertError", "InputError", "SolverError", "renamed_fields",
     "Dynamics", "FrameKinematics", "SingleJointDynamics", "PlanarChainDynamics", "PinocchioDynamics", "ScaledDynamics",
     "Task", "JointTask", "PositionTask", "PlanarPoseTask", "ZyxPoseTask", "ExtendedPoseTask", "solve_jacobian",

@@ -125,10 +125,10 @@ START_SAMPLES = 8192
 BLOCK = 32768
 
 
-def per_sample(fn, *arrays, block: int | None = None) -> np.ndarray:
-    """``fn`` applied to consecutive blocks (default :data:`BLOCK` samples) of the leading axis of ``arrays``,
-    results concatenated: a vectorised per-sample pass whose temporaries are one block's, not the whole batch's."""
-    block = BLOCK if block is None else int(block)
+def per_sample(fn, *arrays) -> np.ndarray:
+    """``fn`` applied to consecutive blocks of :data:`BLOCK` samples of the leading axis of ``arrays``, results
+    concatenated: a vectorised per-sample pass whose temporaries are one block's, not the whole batch's."""
+    block = BLOCK
     N = arrays[0].shape[0]
     if N <= block:
         return fn(*arrays)

@@ -168,3 +168,191 @@ def test_the_infimum_without_back_off_is_the_scaled_optimum(kappa):
     cert = verify.certify(robot, gains, region, region_backoff=kappa, max_cells=1, accept_samples=True)
     assert cert.lmi["gamma_samples_infimum"] == pytest.approx(free.gamma_infimum, rel=2e-5)
     assert cert.gamma / cert.lmi["gamma_samples_infimum"] == pytest.approx(np.sqrt(1.0 + kappa), rel=0.02)
+
+
+@pytest.mark.parametrize("group", margins.PARAMETER_GROUPS)
+def test_the_perturbed_torque_loop_matrices_by_hand(group):
+    """A' = [[0, I], [−(K_t' + K'B'⁻¹), −K_s']] with only the group's parameters changed by diag(1 + δ)."""
+    robot, gains, _ = _ur5()
+    deltas = np.array([[0.1, -0.2, 0.05, 0.3, -0.1, 0.0], [-0.3, 0.2, 0.1, -0.05, 0.4, -0.2]])
+    got = margins._perturbed_A(robot.K, robot.B, gains.Ks, gains.Kt, group, deltas)
+    for d, A in zip(deltas, got):
+        scale = np.diag(1.0 + d)
+        K = robot.K * (1.0 + d) if group == "K" else robot.K
+        B = robot.B * (1.0 + d) if group == "B" else robot.B
+        Ks = scale @ gains.Ks if group == "Ks" else gains.Ks
+        Kt = scale @ gains.Kt if group == "Kt" else gains.Kt
+        ref = np.block([[np.zeros((6, 6)), np.eye(6)], [-(Kt + np.diag(K / B)), -Ks]])
+        np.testing.assert_allclose(A, ref, rtol=1e-14, atol=1e-9)
+
+
+def test_the_vertex_check_needs_the_block_condition_as_well():
+    """Q' ≻ 0 alone is not enough: a lower block too small for the Schur complement fails the check."""
+    robot, gains, region = _ur5()
+    s = verify.evaluate_samples(robot, gains, region)
+    res = verify.solve_lmi(sim.torque_loop_matrix(robot, gains), s.S, gains.Kd)
+    A = margins._perturbed_A(robot.K, robot.B, gains.Ks, gains.Kt, "K", np.zeros((2, 6)))
+    R = np.linalg.inv(res.Q)[:6, :6]
+    assert margins._holds(A, res.P, [1.01 * R]) and not margins._holds(A, res.P, [0.99 * R])
+
+
+def test_the_cross_check_is_relative_for_small_S_and_says_why_it_fails():
+    robot, gains, region = _ur5()
+    small = sim.GainSet(gains.Kd, gains.Dd * 1e-6, gains.Ks, gains.Kt)          # S of order 1e-6
+    s = verify.evaluate_samples(robot, small, region)
+    worst = np.arange(5)
+    assert certificate._kinematics_cross_check(robot, small, s, worst).passed
+    s.S[worst] *= 1.0 + 1e-6
+    cond = certificate._kinematics_cross_check(robot, small, s, worst)
+    assert not cond.passed and -cond.value == pytest.approx(1e-6, rel=1e-3)
+    assert "kinematics disagree" in cond.violation and "relative difference" in cond.detail
+
+
+def test_rest_rates_and_pivots_with_their_defaults():
+    robot, gains, region = _ur5()
+    varying = sim.GainSet(gains.Kd, gains.Dd, gains.Ks, gains.Kt,
+                          damping_of_q=lambda q: gains.Dd * (1.0 + 0.5 * np.sin(q[0])))
+    qs = next(iter(verify.sample_region(region)))[:20]
+    np.testing.assert_allclose(verify.rest_rates(robot, varying, qs), verify.evaluate_chunk(robot, varying, qs)["X"],
+                               rtol=1e-13)
+    rng = np.random.default_rng(0)
+    S = rng.normal(size=(50, 6, 6))
+    S = S @ np.swapaxes(S, 1, 2)
+    C = rng.normal(size=(12, 12))
+    Q = C @ C.T + np.eye(12)
+    R = np.linalg.inv(Q)[:6, :6]
+    np.testing.assert_allclose(verify.sample_pivots(S, Q), lmi._smallest_pivots(S - 0.5 * (R + R.T)), rtol=1e-12)
+
+
+def test_per_sample_works_block_by_block(monkeypatch):
+    monkeypatch.setattr(lmi, "BLOCK", 7)
+    seen = []
+    out = lmi.per_sample(lambda a, b: (seen.append(len(a)), a[:, 0] + b)[1], np.arange(40.0).reshape(20, 2), np.ones(20))
+    assert seen == [7, 7, 6]
+    np.testing.assert_array_equal(out, np.arange(0.0, 40.0, 2.0) + 1.0)
+
+
+def test_the_margins_are_those_of_S_minus_the_Q_block():
+    rng = np.random.default_rng(5)
+    S = rng.normal(size=(30, 6, 6))
+    S = S @ np.swapaxes(S, 1, 2)
+    C = rng.normal(size=(12, 12))
+    Q = C @ C.T + np.eye(12)
+    R = np.linalg.inv(Q)[:6, :6]
+    np.testing.assert_allclose(verify.sample_margins(S, Q), [np.linalg.eigvalsh(Si - R).min() for Si in S], rtol=1e-10,
+                               atol=1e-12)
+
+
+def test_a_given_sigma_floor_is_the_threshold():
+    robot, gains, region = _ur5()
+    cert = verify.certify(robot, gains, region, sigma_floor=0.05, max_cells=1, accept_samples=True)
+    cond = {c.name: c for c in cert.conditions}["jacobian_nonsingular"]
+    assert cond.threshold == 0.05 and cert.region["sigma_floor"] == 0.05
+
+
+def test_gamma_at_rest_says_what_it_covers():
+    """Samples: evidence; joint space with M constant: every configuration; joint space with M(q): the torus."""
+    robot, gains, region = _ur5()
+    boxed = verify.certify(robot, gains, region, max_cells=1, accept_samples=True).margins["gamma_at_rest"]
+    assert boxed["proven_everywhere"] is False and boxed["configurations"] == 300 + 64 + 1
+    assert "sampled configurations of the region" in boxed["where"]
+    single = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5)
+    Ks, Kt = torque_gains(single)
+    one = verify.certify(single, sim.GainSet([1200.0], [77.0], Ks, Kt))
+    rest = one.margins["gamma_at_rest"]
+    assert rest["proven_everywhere"] is True and rest["where"] == "for every configuration (M constant)"
+    assert one.to_dict()["margins"]["gamma_at_rest"]["value"] == pytest.approx(one.gamma_at_rest)
+    arm = sim.planar_2r(task="joint")
+    Ks, Kt = torque_gains(arm)
+    g2 = sim.GainSet([300.0, 200.0], [40.0, 25.0], Ks, Kt)
+    two = verify.certify(arm, g2)
+    rest = two.margins["gamma_at_rest"]
+    assert rest["proven_everywhere"] is False and rest["configurations"] == certificate.REST_SAMPLES + 4 + 1
+    assert rest["where"] == f"at any of {certificate.REST_SAMPLES + 5} sampled configurations of [−π, π]ⁿ"
+    torus = verify.Region([-np.pi] * 2, [np.pi] * 2, samples=certificate.REST_SAMPLES)
+    X = verify.rest_rates(arm, g2, verify.evaluate_samples(arm, g2, torus).q)
+    assert two.gamma_at_rest == pytest.approx(lmi.gamma_at_rest(two.P, X, g2.Kd)[0], rel=1e-12)
+    assert "evidence, not a proof" in two.guarantees[-1] or any("evidence" in g for g in two.guarantees)
+
+
+def test_the_backoff_and_the_slack_reach_the_certificate():
+    robot, gains, region = _ur5()
+    cert = verify.certify(robot, gains, region, region_backoff=1.5, gamma_slack=0.05, max_cells=1, accept_samples=True)
+    assert cert.lmi["region_backoff"] == 1.5
+    assert cert.margins["gamma_to_infimum"] == pytest.approx(1.05, abs=0.01)
+
+
+def test_the_task_inertia_bounds_are_the_eigenvalues_of_lambda():
+    robot, gains, region = _ur5()
+    qs = next(iter(verify.sample_region(region)))[:12]
+    data = verify.evaluate_chunk(robot, gains, qs)
+    for q, lo, hi in zip(qs, data["lam_min"], data["lam_max"]):
+        ev = np.linalg.eigvalsh(robot.task_inertia(q))
+        assert lo == pytest.approx(ev[0], rel=1e-9) and hi == pytest.approx(ev[-1], rel=1e-9)
+
+
+def test_the_default_sigma_floor_is_a_thousandth_of_the_median_norm():
+    robot, gains, region = _ur5()
+    cert = verify.certify(robot, gains, region, max_cells=1, accept_samples=True)
+    qs = np.vstack(list(verify.sample_region(region)))
+    norms = np.linalg.svd(robot.kinematics_batch(qs)[1], compute_uv=False)[:, 0]
+    assert cert.region["sigma_floor"] == pytest.approx(1e-3 * np.median(norms), rel=1e-12)
+
+
+def test_the_screen_reads_every_block_and_is_empty_when_all_hold():
+    rng = np.random.default_rng(9)
+    N, n = 2000, 3
+    B = rng.normal(size=(N, n, n))
+    S = 50.0 * (B @ np.swapaxes(B, 1, 2) + np.eye(n))
+    Q = 4.0 * np.eye(2 * n)
+    assert lmi._violated_samples(S, Q, 1.0).size == 0
+    S[[1990, 1995]] = 1e-3 * np.eye(n)                        # violated in the last block only
+    np.testing.assert_array_equal(np.sort(lmi._violated_samples(S, Q, 1.0)), [1990, 1995])
+
+
+def test_gamma_at_rest_only_for_an_optimal_lmi_and_from_the_torus_in_the_global_case():
+    from dataclasses import replace
+
+    arm = sim.planar_2r(task="joint")
+    Ks, Kt = torque_gains(arm)
+    gains = sim.GainSet([300.0, 200.0], [40.0, 25.0], Ks, Kt)
+    res = verify.solve_lmi(sim.torque_loop_matrix(arm, gains), 2.0 * gains.Dd[None], gains.Kd)
+    box = verify.evaluate_samples(arm, gains, verify.Region([0.4, 1.0], [0.6, 1.2], samples=8),
+                                  rest_rate=True).subset([0])
+    rest = certificate.rest_gain_stage(arm, gains, res, box, True)
+    torus = verify.Region([-np.pi] * 2, [np.pi] * 2, samples=certificate.REST_SAMPLES)
+    X = verify.rest_rates(arm, gains, verify.evaluate_samples(arm, gains, torus).q)
+    assert rest["value"] == pytest.approx(lmi.gamma_at_rest(res.P, X, gains.Kd)[0], rel=1e-12)
+    assert rest["value"] > 1.001 * lmi.gamma_at_rest(res.P, box.rest_rate, gains.Kd)[0]
+    assert rest["statement"].endswith("between them it is evidence, not a proof).")
+    assert certificate.rest_gain_stage(arm, gains, replace(res, status=verify.SolverStatus.USER_LIMIT), box, True) is None
+    single = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5)
+    Ks, Kt = torque_gains(single)
+    one = verify.certify(single, sim.GainSet([1200.0], [77.0], Ks, Kt))
+    assert any(g.endswith("for every configuration (M constant).") for g in one.guarantees)
+
+
+def test_the_task_inertia_bounds_of_a_heavy_planar_arm_and_at_a_singularity():
+    """Λ of order 1 (λ(G) < 1, unlike the UR5's light wrist) and J singular at q = 0 (λ_max(Λ) infinite)."""
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet([900.0, 700.0], [60.0, 40.0], [45.0, 45.0], [-7000.0, -3000.0])
+    qs = np.array([[0.3, 1.2], [-0.4, 2.0], [0.9, 0.7], [0.0, 0.0]])
+    data = verify.evaluate_chunk(robot, gains, qs)
+    for q, lo, hi in zip(qs[:3], data["lam_min"], data["lam_max"]):
+        ev = np.linalg.eigvalsh(robot.task_inertia(q))
+        assert ev[-1] < 30 and lo == pytest.approx(ev[0], rel=1e-9) and hi == pytest.approx(ev[-1], rel=1e-9)
+    assert data["lam_max"][3] == np.inf and np.isfinite(data["lam_min"][3])
+
+
+def test_gamma_at_rest_counts_the_first_sample():
+    robot, gains, region = _ur5()
+    s = verify.evaluate_samples(robot, gains, region)
+    res = verify.solve_lmi(sim.torque_loop_matrix(robot, gains), s.S, gains.Kd)
+    X = verify.rest_rates(robot, gains, s.q)
+    each = np.array([lmi.gamma_at_rest(res.P, X[i:i + 1], gains.Kd)[0] for i in range(s.count)])
+    first = int(np.argmax(each))
+    others = [i for i in range(s.count) if each[i] < (1 - 1e-9) * each[first]]   # (two samples tie for the maximum)
+    worst_first = s.subset([first] + others)                 # the first sample alone holds the maximum
+    assert certificate.rest_gain_stage(robot, gains, res, worst_first, False)["value"] == pytest.approx(each.max(),
+                                                                                                       rel=1e-13)
+    assert len(others) > s.count // 2
