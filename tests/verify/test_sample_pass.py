@@ -11,6 +11,15 @@ from flexcert.verify import certificate, lmi, margins
 from helpers import UR5_Q0, torque_gains
 
 
+def _random_blocks(seed: int, count: int):
+    """Random S (count, 6, 6) positive semidefinite, Q (12, 12) positive definite and R = (Q⁻¹)_zz."""
+    rng = np.random.default_rng(seed)
+    S = rng.normal(size=(count, 6, 6))
+    C = rng.normal(size=(12, 12))
+    Q = C @ C.T + np.eye(12)
+    return S @ np.swapaxes(S, 1, 2), Q, np.linalg.inv(Q)[:6, :6]
+
+
 def _ur5():
     robot = sim.UrdfRobot("builtin:ur5", [15000.0, 15000.0, 10000.0, 4000.0, 4000.0, 4000.0],
                           [0.6, 0.6, 0.4, 0.12, 0.12, 0.12], "cartesian", "tool0")
@@ -215,12 +224,7 @@ def test_rest_rates_and_pivots_with_their_defaults():
     qs = next(iter(verify.sample_region(region)))[:20]
     np.testing.assert_allclose(verify.rest_rates(robot, varying, qs), verify.evaluate_chunk(robot, varying, qs)["X"],
                                rtol=1e-13)
-    rng = np.random.default_rng(0)
-    S = rng.normal(size=(50, 6, 6))
-    S = S @ np.swapaxes(S, 1, 2)
-    C = rng.normal(size=(12, 12))
-    Q = C @ C.T + np.eye(12)
-    R = np.linalg.inv(Q)[:6, :6]
+    S, Q, R = _random_blocks(0, 50)
     np.testing.assert_allclose(verify.sample_pivots(S, Q), lmi._smallest_pivots(S - 0.5 * (R + R.T)), rtol=1e-12)
 
 
@@ -233,12 +237,7 @@ def test_per_sample_works_block_by_block(monkeypatch):
 
 
 def test_the_margins_are_those_of_S_minus_the_Q_block():
-    rng = np.random.default_rng(5)
-    S = rng.normal(size=(30, 6, 6))
-    S = S @ np.swapaxes(S, 1, 2)
-    C = rng.normal(size=(12, 12))
-    Q = C @ C.T + np.eye(12)
-    R = np.linalg.inv(Q)[:6, :6]
+    S, Q, R = _random_blocks(5, 30)
     np.testing.assert_allclose(verify.sample_margins(S, Q), [np.linalg.eigvalsh(Si - R).min() for Si in S], rtol=1e-10,
                                atol=1e-12)
 
