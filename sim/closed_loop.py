@@ -154,7 +154,7 @@ LOOP_INPUTS = ("y", "X", "F", "F_dot", "wall", "Kd", "Dd", "Ks", "Kt", "K_model"
 
 def _loop_expressions(model_sym, plant_sym, law: str, force_kind: str, tracking: bool, actuated: bool,
                       angular_model: tuple, angular_plant: tuple):
-    """The three CasADi functions: ``loop`` (``ẏ`` of ``(q, q̇, θ, θ̇, energy)``), ``event`` (‖e‖, ‖z‖) and
+    """The three CasADi functions: ``loop`` (``ẏ`` of ``(q, q̇, θ, θ̇, energy)``), ``event`` (‖e‖, ‖z‖, max|q̇|) and
     ``rigid`` (the loop with ``z ≡ 0`` on the model, for :func:`~flexcert.sim.simulate_ideal`)."""
     import casadi as ca
 
@@ -194,8 +194,8 @@ def _loop_expressions(model_sym, plant_sym, law: str, force_kind: str, tracking:
                          force_kind, tracking, False)[0]
     task = plant_sym or model_sym
     e = _wrapped(ca, task.task_map(q) - X[:m], angular_plant)
-    event = ca.Function("loop_event", [y, X, Kd, Dd, K_plant], [ca.cse(ca.vertcat(ca.norm_2(e),
-                                                                               ca.norm_2(tau - tau_d0)))])
+    event = ca.Function("loop_event", [y, X, Kd, Dd, K_plant],
+                        [ca.cse(ca.vertcat(ca.norm_2(e), ca.norm_2(tau - tau_d0), ca.mmax(ca.fabs(v))))])
     # the rigid loop M q̈ + C q̇ + g = τ_d + τ_ext on the model (the desired impedance (20))
     yr = SX.sym("y_rigid", 2 * n)
     qr_, vr = yr[:n], yr[n:]
@@ -236,7 +236,7 @@ class ClosedLoopFunction:
     def bind(self, plant, controller, scenario):
         """``(rhs, event, rigid)``: functions of ``(t, y)`` with the gains, the joint data and the scenario's
         force fixed. ``rhs`` gives ``ẏ`` of ``(q, q̇, θ, θ̇, supplied energy)``; ``event`` gives
-        ``(‖e‖, ‖z‖)`` at ``(q, q̇, θ, θ̇)``; ``rigid`` gives ``(q̇, q̈)`` of the rigid loop at ``(q, q̇)``."""
+        ``(‖e‖, ‖z‖, max|q̇|)`` at ``(q, q̇, θ, θ̇)``; ``rigid`` gives ``(q̇, q̈)`` of the rigid loop at ``(q, q̇)``."""
         model, gains = controller.model, controller.gains
         n, m = self.n, self.m
         traj, force = scenario.trajectory, scenario.force

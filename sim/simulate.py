@@ -313,8 +313,8 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
         if not np.all(np.isfinite(y)):
             return -1.0
         if loop is not None:
-            e, z = loop_event(t, y)
-            return min(1.0 - e / limit, 1.0 - z / z_limit, 1.0 - float(np.max(np.abs(v))) / speed_limit)
+            e, z, speed = loop_event(t, y)
+            return min(1.0 - e / limit, 1.0 - z / z_limit, 1.0 - speed / speed_limit)
         e = float(np.linalg.norm(plant.task_error(plant.task_position(q), traj.jet(t)[0])))
         tau = K * (y[2 * n:3 * n] - q)
         tau_d = fast_tau_d(t, q, v) if fast else None

@@ -129,7 +129,7 @@ def test_the_compiled_event_and_rigid_loop(name):
         qq, v = y[:n], y[n:2 * n]
         e = plant.task_error(plant.task_position(qq), traj.jet(t)[0])
         z = plant.K * (y[2 * n:3 * n] - qq) - sim.desired_torque(model, gains, qq, v, traj.jet(t))
-        np.testing.assert_allclose(event(t, y), [np.linalg.norm(e), np.linalg.norm(z)], rtol=1e-10)
+        np.testing.assert_allclose(event(t, y), [np.linalg.norm(e), np.linalg.norm(z), np.abs(v).max()], rtol=1e-10)
         tau_ext = sim.external_torque(model, scenario.force, t, qq, v)[0]
         qdd = model.forward_dynamics(qq, v, sim.desired_torque(model, gains, qq, v, traj.jet(t)) + tau_ext)
         got = rigid(t, y[:2 * n])
