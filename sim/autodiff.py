@@ -91,7 +91,7 @@ class SymbolicModel:
     operations for six joints, a tenth of the same from the kinetic energy); the single joint and the
     planar chains from their kinetic energy ``T(q, q̇) = ½q̇ᵀM(q)q̇`` and potential energy U(q):
     ``ID = ∂_q(∇_q̇T)q̇ − ∇_qT + ∇_q̇T|_{q̇ = q̈} + ∇U``. Everything else is ID evaluated:
-    ``M(q)u = ID₀(q, 0, u)``, ``C(q, q̇)q̇ = ID₀(q, q̇, 0)`` (ID₀: without gravity) and, the Christoffel symbols
+    ``M(q) = ∂ID₀(q, 0, u)/∂u`` (ID₀: without gravity) and, the Christoffel symbols
     being symmetric in their two velocity indices, ``C(q, v)w = ¼[ID₀(q, v + w, 0) − ID₀(q, v − w, 0)]``,
     which is Pinocchio's C (a test pins it).
 
@@ -102,8 +102,6 @@ class SymbolicModel:
         ``(q, q̇, q̈) ↦ M q̈ + C q̇ + g``.
     mass : casadi.Function
         ``M(q)`` (for the numeric solves).
-    momentum : casadi.Function
-        ``(q, u) ↦ M(q)u``.
     coriolis_product : casadi.Function
         ``(q, v, w) ↦ C(q, v)w``.
     gravity, task_map, task_jacobian : casadi.Function
@@ -121,11 +119,8 @@ class SymbolicModel:
         zero = ca.SX.zeros(n)
         self.inverse_dynamics = ca.Function("ID", [q, v, a], [inverse_dynamics(q, v, a, True)])
         inertial = ca.Function("ID0", [q, v, a], [inverse_dynamics(q, v, a, False)])
-        self.inertial = inertial
         self.gravity = ca.Function("g", [q], [ca.densify(inverse_dynamics(q, zero, zero, True))])
-        self.momentum = ca.Function("Mu", [q, u], [inertial(q, zero, u)])
         self.mass = ca.Function("M", [q], [ca.densify(ca.jacobian(inertial(q, zero, u), u))])
-        self.coriolis_velocity = ca.Function("c", [q, v], [inertial(q, v, zero)])
         self.coriolis_product = ca.Function("Cw", [q, u, w],
                                             [0.25 * (inertial(q, u + w, zero) - inertial(q, u - w, zero))])
         self.task_map = ca.Function("x", [q], [x])

@@ -2,7 +2,7 @@
 
 from .conditions import Condition, SENSES, check, definiteness_condition, float_tolerance
 from .torque_loop import torque_loop_conditions, discrete_torque_loop_radius
-from .region import Region, RegionSamples, sample_region, evaluate_chunk, evaluate_samples, rest_rates, CHUNK_FIELDS
+from .region import Region, RegionSamples, sample_region, evaluate_chunk, evaluate_samples, lmi_blocks, rest_rates, CHUNK_FIELDS
 from .lmi import (SolverStatus, LMIResult, N_matrix, sample_margins, sample_pivots, solve_lmi, joint_space_lyapunov_bound,
                   scaling_matrix, lyapunov_solution, strict_backoff, lemma2_lmi, GAMMA_SLACK,
                   gamma_at_rest)
@@ -13,7 +13,7 @@ from .certificate import CERTIFICATE_FORMAT, Certificate, certify
 __all__ = [
     "Condition", "SENSES", "check", "definiteness_condition", "float_tolerance",
     "torque_loop_conditions", "discrete_torque_loop_radius",
-    "Region", "RegionSamples", "sample_region", "evaluate_chunk", "evaluate_samples", "rest_rates", "CHUNK_FIELDS",
+    "Region", "RegionSamples", "sample_region", "evaluate_chunk", "evaluate_samples", "lmi_blocks", "rest_rates", "CHUNK_FIELDS",
     "SolverStatus", "LMIResult", "N_matrix", "sample_margins", "sample_pivots", "solve_lmi", "joint_space_lyapunov_bound",
     "scaling_matrix", "lyapunov_solution", "strict_backoff", "lemma2_lmi", "GAMMA_SLACK", "gamma_at_rest",
     "CoverageResult", "cover_box", "coverage_weights", "FLOAT_ERROR", "WEIGHT_SLACK",

@@ -21,7 +21,7 @@ from .conditions import Condition, check, definiteness_condition, float_toleranc
 from .coverage import CoverageResult, cover_box
 from .lmi import (BLOCK, MARGIN, LMIResult, SolverStatus, gamma_at_rest, lemma2_lmi, per_sample, sample_margins,
                   solve_lmi)
-from .region import Region, RegionSamples, evaluate_samples, rest_rates
+from .region import Region, RegionSamples, evaluate_samples, lmi_blocks, rest_rates
 from .torque_loop import torque_loop_conditions
 
 __all__ = ["CERTIFICATE_FORMAT", "Certificate", "CertifyOptions", "FloatRecheck", "certify", "claimed_set",
@@ -657,7 +657,7 @@ def _kinematics_cross_check(robot, gains, samples: RegionSamples, worst) -> Cond
     pass, which may have used the compiled expressions (:meth:`~flexcert.sim.FlexiblePlant.kinematics_mass_batch`)."""
     qs = samples.q[worst]
     _, Js = robot.kinematics_batch(qs)
-    S_ref = 2.0 * (np.swapaxes(Js, 1, 2) @ (gains.damping_batch(qs) @ Js))
+    S_ref = lmi_blocks(Js, gains.damping_batch(qs))
     dev = float(np.max(np.abs(S_ref - samples.S[worst])) / max(float(np.max(np.abs(S_ref))), 1e-300))
     return Condition("sample_kinematics_cross_check", -dev, -KINEMATICS_TOLERANCE,
                      f"S = 2JᵀD_dJ at the {len(worst)} worst samples from the robot's own backend agrees with the "

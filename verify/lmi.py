@@ -128,11 +128,10 @@ BLOCK = 32768
 def per_sample(fn, *arrays) -> np.ndarray:
     """``fn`` applied to consecutive blocks of :data:`BLOCK` samples of the leading axis of ``arrays``, results
     concatenated: a vectorised per-sample pass whose temporaries are one block's, not the whole batch's."""
-    block = BLOCK
     N = arrays[0].shape[0]
-    if N <= block:
+    if N <= BLOCK:
         return fn(*arrays)
-    return np.concatenate([fn(*(a[i:i + block] for a in arrays)) for i in range(0, N, block)])
+    return np.concatenate([fn(*(a[i:i + BLOCK] for a in arrays)) for i in range(0, N, BLOCK)])
 
 
 def _zz_inverse(Q: np.ndarray) -> np.ndarray:

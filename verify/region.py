@@ -11,8 +11,8 @@ from scipy.stats import qmc
 
 from flexcert.sim import GainSet, InputError, RobotModel
 
-__all__ = ["Region", "RegionSamples", "sample_region", "evaluate_chunk", "evaluate_samples", "rest_rates",
-           "CHUNK_FIELDS"]
+__all__ = ["Region", "RegionSamples", "sample_region", "evaluate_chunk", "evaluate_samples", "lmi_blocks",
+           "rest_rates", "CHUNK_FIELDS"]
 
 
 @dataclass
@@ -146,12 +146,17 @@ def evaluate_chunk(robot: RobotModel, gains: GainSet, qs: np.ndarray, rest_rate:
         ev = np.linalg.eigvalsh(0.5 * (G + np.swapaxes(G, 1, 2)))
         lam_min = np.where(ev[:, -1] > 0, 1.0 / ev[:, -1], np.inf)
         lam_max = np.where(ev[:, 0] > 0, 1.0 / ev[:, 0], np.inf)
-    S = 2.0 * (Jt @ (Ds @ Js))
+    S = lmi_blocks(Js, Ds)
     out = {"q": qs, "S": S, "sigma_min": np.sqrt(np.maximum(ev_J[:, 0], 0.0)), "J_norm": np.sqrt(ev_J[:, -1]),
            "lam_min": lam_min, "lam_max": lam_max, "chart": robot.task_map.chart_margin(xs)}
     if rest_rate:
         out["X"] = _rest_rate(S, Ms)
     return out
+
+
+def lmi_blocks(Js: np.ndarray, Ds: np.ndarray) -> np.ndarray:
+    """``S = 2JᵀD_dJ`` per sample, the data of the LMI: ``Js`` (N, m, n), ``Ds`` (m, m) or (N, m, m)."""
+    return 2.0 * (np.swapaxes(Js, 1, 2) @ (Ds @ Js))
 
 
 def _rest_rate(S: np.ndarray, Ms: np.ndarray) -> np.ndarray:
@@ -162,8 +167,7 @@ def _rest_rate(S: np.ndarray, Ms: np.ndarray) -> np.ndarray:
 def rest_rates(robot: RobotModel, gains: GainSet, qs: np.ndarray) -> np.ndarray:
     """``X = JᵀD_dJM⁻¹`` at the configurations ``qs`` (N, n) (evaluated again where the samples do not keep it)."""
     _, Js, Ms = robot.kinematics_mass_batch(np.asarray(qs, dtype=float))
-    S = 2.0 * (np.swapaxes(Js, 1, 2) @ (gains.damping_batch(qs) @ Js))
-    return _rest_rate(S, Ms)
+    return _rest_rate(lmi_blocks(Js, gains.damping_batch(qs)), Ms)
 
 
 def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: int = 4096,
