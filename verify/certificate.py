@@ -22,6 +22,7 @@ from .coverage import CoverageResult, cover_box
 from .lmi import (BLOCK, MARGIN, LMIResult, SolverStatus, gamma_at_rest, lemma2_lmi, per_sample, sample_margins,
                   solve_lmi)
 from .region import Region, RegionSamples, evaluate_samples, lmi_blocks, rest_rates
+from .spectra import smallest_eigenvalues
 from .torque_loop import torque_loop_conditions
 
 __all__ = ["CERTIFICATE_FORMAT", "Certificate", "CertifyOptions", "FloatRecheck", "certify", "claimed_set",
@@ -743,7 +744,7 @@ def _proven_ratio(samples: RegionSamples, lmi: LMIResult, coverage: CoverageResu
     if coverage.coverage == "box":
         return ((1.0 + coverage.margin_lower) / (1.0 + WEIGHT_SLACK)) ** 2, "box coverage lower bound"
     _, W_R = coverage_weights(np.eye(samples.S.shape[1]), lmi.Q)
-    c = float(per_sample(lambda Sb: np.linalg.eigvalsh(W_R.T @ Sb @ W_R)[:, 0], samples.S).min())
+    c = float(per_sample(lambda Sb: smallest_eigenvalues(W_R.T @ Sb @ W_R), samples.S).min())
     return c, ("every configuration (one block)" if coverage.coverage == "global" else "at the samples only")
 
 
@@ -801,4 +802,4 @@ def _N_min_eigs(robot, gains, qs, Q) -> np.ndarray:
     N[:, :n, n:] = upper
     N[:, n:, :n] = np.swapaxes(upper, 1, 2)
     N[:, n:, n:] = 0.5 * Q
-    return np.linalg.eigvalsh(N)[:, 0]
+    return smallest_eigenvalues(N)

@@ -47,6 +47,8 @@ import numpy as np
 from flexcert.sim import RobotModel
 from flexcert.sim.chain import taylor_deviation_bound
 
+from .spectra import largest_eigenvalues
+
 __all__ = ["CoverageResult", "cover_box", "FLOAT_ERROR", "WEIGHT_SLACK", "coverage_weights"]
 
 #: relative error bound added to every float bound of a cell
@@ -160,7 +162,8 @@ class _Cells:
 def _spectral_norm(X: np.ndarray) -> np.ndarray:
     """``‖X‖₂`` of each matrix of a batch (…, p, q): the root of the largest eigenvalue of XᵀX."""
     XtX = np.swapaxes(X, -1, -2) @ X
-    return np.sqrt(np.maximum(np.linalg.eigvalsh(XtX)[..., -1], 0.0))
+    top = largest_eigenvalues(XtX.reshape((-1,) + XtX.shape[-2:])).reshape(XtX.shape[:-2])
+    return np.sqrt(np.maximum(top, 0.0))
 
 
 def _relative_lower(M: np.ndarray, dM: np.ndarray, d2M: np.ndarray, rem: np.ndarray, h: np.ndarray):

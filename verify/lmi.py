@@ -32,6 +32,8 @@ import numpy as np
 
 from flexcert.sim import SolverError
 
+from .spectra import largest_eigenvalues, smallest_eigenvalues
+
 __all__ = ["SolverStatus", "LMIResult", "N_matrix", "sample_margins", "sample_pivots", "solve_lmi", "joint_space_lyapunov_bound", "scaling_matrix",
            "lyapunov_solution", "strict_backoff", "lemma2_lmi", "GAMMA_SLACK", "gamma_at_rest"]
 
@@ -143,7 +145,7 @@ def _zz_inverse(Q: np.ndarray) -> np.ndarray:
 def sample_margins(S: np.ndarray, Q: np.ndarray, scale: float = 1.0) -> np.ndarray:
     """Vectorised per-sample margin ``λ_min(scale·S_i − (Q⁻¹)_zz)``; N(q_i) ≻ 0 iff it is > 0 (given Q ≻ 0)."""
     R = _zz_inverse(Q)
-    return per_sample(lambda Sb: np.linalg.eigvalsh(scale * Sb - R)[:, 0], S)
+    return per_sample(lambda Sb: smallest_eigenvalues(scale * Sb - R), S)
 
 
 def sample_pivots(S: np.ndarray, Q: np.ndarray, scale: float = 1.0) -> np.ndarray:
@@ -273,29 +275,19 @@ def _solve_sdp(A_s, S_list, margin, max_iters, verbose=False, form="blocks"):
     # normalise P by the Lemma-2 solution at the sample with the weakest damping, so the variables are O(1)
     worst = min(S_list, key=lambda S: float(np.linalg.eigvalsh(S)[0]))
     p0 = float(np.linalg.norm(joint_space_lyapunov_bound(A_s, worst), 2))
+    q0 = float(np.linalg.norm(A_s.T @ np.eye(m) + A_s, 2))
+    if form == "schur":
+        return _solve_schur(A_s, S_list, margin, max_iters, verbose, p0, q0)
     Ph = cp.Variable((m, m), symmetric=True)
     t = cp.Variable()
     Qh = -(A_s.T @ Ph + Ph @ A_s)
-    q0 = float(np.linalg.norm(A_s.T @ np.eye(m) + A_s, 2))
     cons = [Ph >> margin * np.eye(m), Qh >> margin * q0 * np.eye(m), Ph[:n, :n] << t * np.eye(n)]
-    if form == "schur":
-        # Q = p0 Q̂ ⪰ E₁ S⁻¹ E₁ᵀ for every sample ⇔ Q̂ ⪰ E₁ Ŷ E₁ᵀ, Ŷ ⪰ S_i⁻¹/p0 (each cone scaled to O(1))
-        built = f"Schur form: {len(S_list)} {n}×{n} cone(s)"
-        Yh = cp.Variable((n, n), symmetric=True)
-        Yfull = cp.bmat([[Yh, np.zeros((n, n))], [np.zeros((n, n)), np.zeros((n, n))]])
-        cons.append(Qh - Yfull >> margin * q0 * np.eye(m))
-        for S in S_list:
-            Sinv = np.linalg.inv(S) / p0
-            Sinv = 0.5 * (Sinv + Sinv.T)
-            b = float(np.linalg.norm(Sinv, 2))
-            cons.append((Yh - Sinv) / b >> margin * np.eye(n))
-    else:
-        built = f"blocks: {len(S_list)} {3 * n}×{3 * n} block(s)"
-        for S in S_list:
-            # congruence diag(a^-½ I, a^½ I) balances the block: [[S/a, E₁ᵀ], [E₁, a Q]] (a = ‖S‖), Q = p0 Q̂
-            a = float(np.linalg.norm(S, 2))
-            blk = cp.bmat([[S / a, E1.T], [E1, (a * p0) * Qh]])
-            cons.append(0.5 * (blk + blk.T) >> margin * np.eye(3 * n))
+    built = f"blocks: {len(S_list)} {3 * n}×{3 * n} block(s)"
+    for S in S_list:
+        # congruence diag(a^-½ I, a^½ I) balances the block: [[S/a, E₁ᵀ], [E₁, a Q]] (a = ‖S‖), Q = p0 Q̂
+        a = float(np.linalg.norm(S, 2))
+        blk = cp.bmat([[S / a, E1.T], [E1, (a * p0) * Qh]])
+        cons.append(0.5 * (blk + blk.T) >> margin * np.eye(3 * n))
     prob = cp.Problem(cp.Minimize(t), cons)
     opts = {} if max_iters is None else {"max_iter": int(max_iters)}
     try:
@@ -311,6 +303,103 @@ def _solve_sdp(A_s, S_list, margin, max_iters, verbose=False, form="blocks"):
     return status, p0 * np.array(Ph.value), p0 * float(t.value), iters, f"solver status {status} ({built})"
 
 
+#: Clarabel's statuses in canonical terms (as cvxpy maps them; a numerical failure is a status here, so the
+#: round falls back to the blocks, which cvxpy solves and where a crash raises)
+_CLARABEL_STATUS = {"Solved": SolverStatus.OPTIMAL, "AlmostSolved": SolverStatus.OPTIMAL_INACCURATE,
+                    "PrimalInfeasible": SolverStatus.INFEASIBLE, "AlmostPrimalInfeasible": SolverStatus.INFEASIBLE_INACCURATE,
+                    "DualInfeasible": SolverStatus.UNBOUNDED, "AlmostDualInfeasible": SolverStatus.UNBOUNDED_INACCURATE,
+                    "MaxIterations": SolverStatus.USER_LIMIT, "MaxTime": SolverStatus.USER_LIMIT}
+
+
+def _svec_basis(r: int):
+    """Clarabel's ``PSDTriangleConeT`` coordinates of an r×r symmetric matrix: the upper triangle column by
+    column, off-diagonal entries times √2. Returns (rows, cols, scale)."""
+    rows, cols = np.triu_indices(r)
+    order = np.lexsort((rows, cols))                      # column-major: (0,0), (0,1), (1,1), (0,2), ...
+    rows, cols = rows[order], cols[order]
+    return rows, cols, np.where(rows == cols, 1.0, np.sqrt(2.0))
+
+
+def _svec(Ms: np.ndarray) -> np.ndarray:
+    """``svec`` of each symmetric matrix of a batch (K, r, r) → (K, r(r+1)/2)."""
+    rows, cols, scale = _svec_basis(Ms.shape[-1])
+    return Ms[..., rows, cols] * scale
+
+
+def _symmetric_basis(r: int) -> np.ndarray:
+    """The basis E_k = e_ie_jᵀ + e_je_iᵀ (i < j), e_ie_iᵀ of the r×r symmetric matrices, in ``svec`` order."""
+    rows, cols, _ = _svec_basis(r)
+    E = np.zeros((len(rows), r, r))
+    E[np.arange(len(rows)), rows, cols] = 1.0
+    E[np.arange(len(rows)), cols, rows] = 1.0
+    return E
+
+
+def _solve_schur(A_s, S_list, margin, max_iters, verbose, p0, q0):
+    """The Schur (epigraph) form in Clarabel's own conic form: minimise t over x = (P̂, Ŷ, t) (the
+    symmetric matrices by their upper triangles) subject to ``b − Ax ∈`` PSD cones, one per matrix
+    inequality (module docstring): P̂ ⪰ margin·I, Q̂ ⪰ margin·q0·I, tI ⪰ P̂_zz, Q̂ − E₁ŶE₁ᵀ ⪰ margin·q0·I and
+    (Ŷ − S_i⁻¹/p0)/b_i ⪰ margin·I. Built directly (cvxpy's canonicalisation of this small problem took twice
+    as long as Clarabel's solve); the blocks fallback stays in cvxpy. Returns (status, P̃, t, iters, message)."""
+    import clarabel
+    import scipy.sparse as sp
+
+    m = A_s.shape[0]
+    n = m // 2
+    Ep, Ey = _symmetric_basis(m), _symmetric_basis(n)
+    kp, ky = len(Ep), len(Ey)                              # variables: P̂ (kp), Ŷ (ky), t (1)
+    Eq = -(A_s.T @ Ep + Ep @ A_s)                           # Q̂ = −(A_sᵀP̂ + P̂A_s): the image of each P̂ entry
+    Ey_full = np.zeros((ky, m, m))
+    Ey_full[:, :n, :n] = Ey
+    eye_m, eye_n = np.eye(m), np.eye(n)
+    blocks = []                                            # (constant C, images G of (P̂, Ŷ, t)): C + Σ x_k G_k ⪰ 0
+
+    def block(C, Gp=None, Gy=None, Gt=None):
+        r = C.shape[0]
+        G = np.zeros((kp + ky + 1, r, r))
+        if Gp is not None:
+            G[:kp] = Gp
+        if Gy is not None:
+            G[kp:kp + ky] = Gy
+        if Gt is not None:
+            G[-1] = Gt
+        blocks.append((_svec(C[None])[0], _svec(G)))
+
+    block(-margin * eye_m, Gp=Ep)
+    block(-margin * q0 * eye_m, Gp=Eq)
+    block(np.zeros((n, n)), Gp=-Ep[:, :n, :n], Gt=eye_n)
+    block(-margin * q0 * eye_m, Gp=Eq, Gy=-Ey_full)
+    for S in S_list:
+        Sinv = np.linalg.inv(S) / p0
+        Sinv = 0.5 * (Sinv + Sinv.T)
+        bnorm = float(np.linalg.norm(Sinv, 2))
+        block(-Sinv / bnorm - margin * eye_n, Gy=Ey / bnorm)
+    A = sp.csc_matrix(np.vstack([-G.T for _, G in blocks]))      # s = b − Ax = C + Σ x_k G_k
+    b = np.concatenate([C for C, _ in blocks])
+    cones = [clarabel.PSDTriangleConeT(m), clarabel.PSDTriangleConeT(m), clarabel.PSDTriangleConeT(n),
+             clarabel.PSDTriangleConeT(m)] + [clarabel.PSDTriangleConeT(n)] * len(S_list)
+    q = np.zeros(kp + ky + 1)
+    q[-1] = 1.0
+    settings = clarabel.DefaultSettings()
+    settings.verbose = bool(verbose)
+    if max_iters is not None:
+        settings.max_iter = int(max_iters)
+    built = f"Schur form: {len(S_list)} {n}×{n} cone(s)"
+    try:
+        solution = clarabel.DefaultSolver(sp.csc_matrix((len(q), len(q))), q, A, b, cones, settings).solve()
+    except Exception as exc:  # a crash is an exception, not a status
+        raise SolverError(f"Clarabel failed: {str(exc).splitlines()[0] if str(exc) else 'no message'}") from None
+    status = _CLARABEL_STATUS.get(str(solution.status), "solver_error")
+    x = np.asarray(solution.x, dtype=float)
+    if x.shape != q.shape or not np.isfinite(x).all():
+        return status, None, None, int(solution.iterations), f"solver status {status} ({built})"
+    rows, cols, _ = _svec_basis(m)
+    Ph = np.zeros((m, m))
+    Ph[rows, cols] = x[:kp]
+    Ph[cols, rows] = x[:kp]
+    return status, p0 * Ph, p0 * float(x[-1]), int(solution.iterations), f"solver status {status} ({built})"
+
+
 def gamma_at_rest(P: np.ndarray, X: np.ndarray, Kd: np.ndarray) -> tuple[float, int]:
     """``sqrt(max_i λ_max(T_iᵀ P T_i) / λ_min(K_d))`` with ``T_i = [I; X_i]`` over a batch X (N, n, n) of
     ``X = JᵀD_dJ M⁻¹`` (DESIGN §6): the peak ‖e‖/‖z₀‖ bound for a start at rest on the target, where
@@ -321,8 +410,9 @@ def gamma_at_rest(P: np.ndarray, X: np.ndarray, Kd: np.ndarray) -> tuple[float, 
     X = np.asarray(X, dtype=float).reshape(-1, n, n)
 
     def largest(Xb):
-        TPT = Pzz + Pzd @ Xb + np.swapaxes(Pzd @ Xb, 1, 2) + np.swapaxes(Xb, 1, 2) @ Pdd @ Xb
-        return np.linalg.eigvalsh(0.5 * (TPT + np.swapaxes(TPT, 1, 2)))[:, -1]
+        PX = Pzd @ Xb
+        TPT = Pzz + PX + np.swapaxes(PX, 1, 2) + np.swapaxes(Xb, 1, 2) @ (Pdd @ Xb)
+        return largest_eigenvalues(0.5 * (TPT + np.swapaxes(TPT, 1, 2)))
 
     top = per_sample(largest, X)
     i = int(np.argmax(top))
@@ -386,7 +476,7 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
         # start from the sample with the weakest damping (smallest eigenvalue of S; a pivot-based start, or the
         # smallest σ_min(J), was measured to need more rounds) among the first START_SAMPLES: the box's centre and
         # corners come first, then Sobol points. The start only sets how many rounds the generation needs.
-        active = list(initial) if initial else [int(np.argmin(np.linalg.eigvalsh(S[:START_SAMPLES])[:, 0]))]
+        active = list(initial) if initial else [int(np.argmin(smallest_eigenvalues(S[:START_SAMPLES])))]
     total_iters, rounds = 0, 0
     version = getattr(clarabel, "__version__", "")
     used = set()

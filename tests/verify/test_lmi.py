@@ -316,3 +316,130 @@ def test_the_sdp_reaches_the_lemma_2_infimum(form):
     ref = math.sqrt(np.linalg.eigvalsh(Pstar[:2, :2]).max() / np.linalg.eigvalsh(gains.Kd).min())
     assert res.status == "optimal" and res.formulation == form
     assert res.gamma == pytest.approx(ref, rel=1e-4)
+
+
+# -- the Schur form in Clarabel's own conic form ------------------------------------------------------------------
+
+def test_svec_is_clarabels_triangle_layout_and_an_isometry():
+    """PSDTriangleConeT: the upper triangle column by column, off-diagonals times √2, so that
+    svec(A)·svec(B) = tr(AB) (the cone's inner product)."""
+    from flexcert.verify import lmi
+
+    X = np.array([[1.0, 2.0, 4.0], [2.0, 3.0, 5.0], [4.0, 5.0, 6.0]])
+    r2 = math.sqrt(2.0)
+    np.testing.assert_array_equal(lmi._svec(X[None])[0], [1.0, r2 * 2, 3.0, r2 * 4, r2 * 5, 6.0])
+    rng = np.random.default_rng(3)
+    for r in (1, 2, 5, 12):
+        A, B = rng.standard_normal((2, r, r))
+        A, B = A + A.T, B + B.T
+        assert float(lmi._svec(A[None])[0] @ lmi._svec(B[None])[0]) == pytest.approx(np.trace(A @ B), rel=1e-13, abs=1e-13)
+        E = lmi._symmetric_basis(r)
+        assert E.shape == (r * (r + 1) // 2, r, r)
+        # the coordinates of A in that basis are its upper-triangle entries: Σ a_ij E_k = A
+        rows, cols, _ = lmi._svec_basis(r)
+        np.testing.assert_array_equal(np.einsum("k,kij->ij", A[rows, cols], E), A)
+
+
+def test_the_schur_optimum_is_tight_and_feasible():
+    """The P̂, t Clarabel returns: t = λ_max(P̂_zz) at the optimum, P̂ ≻ 0, Q̂ ≻ 0 and every sample's
+    Schur condition S_i ⪰ (Q⁻¹)_zz holds (to the margin's order) — checked here with numpy, not the solver."""
+    from flexcert.verify import lmi
+
+    robot, gains, region = planar_2r_setup(50)
+    S = verify.evaluate_samples(robot, gains, region, progress=False).S[:4]
+    A = sim.torque_loop_matrix(robot, gains)
+    T = lmi.scaling_matrix(A)
+    A_s = T @ A @ np.linalg.inv(T)
+    status, P, t, iters, _ = lmi._solve_sdp(A_s, list(S), lmi.MARGIN, None, form="schur")
+    assert status == "optimal" and iters > 0
+    n = A.shape[0] // 2
+    assert t == pytest.approx(np.linalg.eigvalsh(P[:n, :n]).max(), rel=1e-6)
+    Q = -(A_s.T @ P + P @ A_s)
+    assert np.linalg.eigvalsh(P).min() > 0 and np.linalg.eigvalsh(Q).min() > 0
+    R = np.linalg.inv(Q)[:n, :n]
+    for Si in S:
+        assert np.linalg.eigvalsh(Si - R).min() >= -1e-6 * np.linalg.norm(Si, 2)
+    # the same optimum as the cvxpy-built blocks (an independent construction of the problem)
+    _, _, t_blocks, _, _ = lmi._solve_sdp(A_s, list(S), lmi.MARGIN, None, form="blocks")
+    assert t == pytest.approx(t_blocks, rel=1e-4)
+
+
+def test_the_schur_solve_reports_the_iteration_limit():
+    from flexcert.verify import lmi
+
+    robot, gains, region = planar_2r_setup(20)
+    S = verify.evaluate_samples(robot, gains, region, progress=False).S[:3]
+    A = sim.torque_loop_matrix(robot, gains)
+    status, *_ = lmi._solve_sdp(A, list(S), lmi.MARGIN, 1, form="schur")
+    assert status == "user_limit"
+
+
+class _FakeSolution:
+    def __init__(self, status, x):
+        self.status, self.x, self.iterations = status, x, 7
+
+
+@pytest.mark.parametrize("clarabel_status, canonical", [("NumericalError", "solver_error"),
+                                                         ("InsufficientProgress", "solver_error"),
+                                                         ("AlmostSolved", "optimal_inaccurate"),
+                                                         ("PrimalInfeasible", "infeasible"),
+                                                         ("MaxTime", "user_limit")])
+def test_a_schur_round_the_solver_did_not_solve_falls_back_to_the_blocks(monkeypatch, clarabel_status, canonical):
+    """Clarabel's statuses map as cvxpy maps them; a numerical failure of the Schur form is a status (the
+    round is solved again with the blocks), not a crash."""
+    import clarabel
+
+    from flexcert.verify import lmi
+
+    robot, gains, region = planar_2r_setup(30)
+    S = verify.evaluate_samples(robot, gains, region, progress=False).S
+    A = sim.torque_loop_matrix(robot, gains)
+
+    class Fake:
+        def __init__(self, P, q, *args):
+            self.n = len(q)
+
+        def solve(self):
+            return _FakeSolution(clarabel_status, [])
+
+    monkeypatch.setattr(clarabel, "DefaultSolver", Fake)
+    status, P, t, iters, msg = lmi._solve_schur(A, list(S[:2]), lmi.MARGIN, None, False, 1.0, 1.0)
+    assert (status, P, t, iters) == (canonical, None, None, 7)
+    assert msg.startswith(f"solver status {canonical} (Schur form")
+    monkeypatch.undo()
+    forms = []
+    monkeypatch.setattr(lmi, "_solve_schur", lambda *a: forms.append("schur") or (canonical, None, None, 7, "x"))
+    res = verify.solve_lmi(A, S, gains.Kd)
+    assert res.status == "optimal" and res.formulation == "blocks" and forms
+
+
+def test_a_clarabel_crash_is_a_solver_error(monkeypatch):
+    import clarabel
+
+    from flexcert.verify import lmi
+
+    def crash(*args):
+        raise RuntimeError("KKT matrix not quasidefinite\nmore")
+
+    monkeypatch.setattr(clarabel, "DefaultSolver", crash)
+    with pytest.raises(sim.SolverError, match="Clarabel failed: KKT matrix not quasidefinite$"):
+        lmi._solve_schur(np.diag([-1.0, -2.0]), [np.eye(1)], lmi.MARGIN, None, False, 1.0, 1.0)
+
+
+def test_a_solution_with_non_finite_entries_gives_no_P(monkeypatch):
+    import clarabel
+
+    from flexcert.verify import lmi
+
+    class Fake:
+        def __init__(self, P, q, *args):
+            self.n = len(q)
+
+        def solve(self):
+            x = np.ones(self.n)
+            x[0] = np.nan
+            return _FakeSolution("Solved", x)
+
+    monkeypatch.setattr(clarabel, "DefaultSolver", Fake)
+    status, P, t, _, _ = lmi._solve_schur(np.diag([-1.0, -2.0]), [np.eye(1)], lmi.MARGIN, None, False, 1.0, 1.0)
+    assert status == "optimal" and P is None and t is None

@@ -1,0 +1,175 @@
+"""verify.spectra: extreme eigenvalues of batches of small symmetric matrices, against LAPACK (numpy)."""
+
+import numpy as np
+import pytest
+
+from flexcert.verify import spectra
+
+RNG = np.random.default_rng(20261217)
+
+
+def _orthogonal(n, rng=RNG):
+    return np.linalg.qr(rng.standard_normal((n, n)))[0]
+
+
+def _with_spectrum(values, rng=RNG):
+    Q = _orthogonal(len(values), rng)
+    return Q @ np.diag(values) @ Q.T
+
+
+def _reference(A):
+    ev = np.linalg.eigvalsh(A)
+    return ev[:, 0], ev[:, -1]
+
+
+def _scale(A):
+    return np.abs(np.linalg.eigvalsh(A)).max(axis=1)
+
+
+#: LAPACK's own bound is O(nε‖A‖); both computations carry it, so their difference is a few of those
+TOL = 64 * np.finfo(float).eps
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 6, 7, 12])
+def test_random_symmetric_batches_match_lapack(n):
+    B = RNG.standard_normal((500, n, n))
+    A = B + np.swapaxes(B, 1, 2)
+    lo, hi = _reference(A)
+    scale = _scale(A)
+    np.testing.assert_array_less(np.abs(spectra.smallest_eigenvalues(A) - lo), TOL * n * scale)
+    np.testing.assert_array_less(np.abs(spectra.largest_eigenvalues(A) - hi), TOL * n * scale)
+    both = spectra.eigenvalue_range(A)
+    np.testing.assert_array_equal(both[:, 0], spectra.smallest_eigenvalues(A))
+    np.testing.assert_array_equal(both[:, 1], spectra.largest_eigenvalues(A))
+
+
+HARD = {
+    "zero": np.zeros((6, 6)),
+    "identity": np.eye(6),
+    "isotropic damping 2D_d": 2.0 * 37.5 * np.eye(6),
+    "negative definite": -3.0 * np.eye(6) + _with_spectrum([0, -1, -2, -3, -4, -5.0]),
+    "rank one": np.outer(np.arange(1.0, 7.0), np.arange(1.0, 7.0)),
+    "triple pairs": _with_spectrum([1, 1, 1, 2, 2, 2.0]),
+    "cluster at the bottom": _with_spectrum([1, 1 + 1e-9, 1 + 2e-9, 5, 5 + 1e-12, 7.0]),
+    "graded 1e-16..1e8": _with_spectrum([1e-16, 1, 1e8, 2, 2, -3.0]),
+    "near singular S": _with_spectrum([1e-12, 0.5, 1, 2, 3, 4.0]),
+    "tiny entries": 1e-200 * _with_spectrum([1, 2, 3, 4, 5, 6.0]),
+    "huge entries": 1e200 * _with_spectrum([-1, 2, 3, 4, 5, 6.0]),
+    "diagonal with a denormal": np.diag([1e-310, 1, 2, 3, 4, 5.0]),
+    "decoupled (tridiagonal split)": np.diag(np.arange(6.0)) + np.diag(np.full(5, 1e-20), 1) + np.diag(np.full(5, 1e-20), -1),
+    "Wilkinson W7+": np.diag(np.abs(np.arange(-3.0, 4.0))) + np.diag(np.ones(6), 1) + np.diag(np.ones(6), -1),
+    "all ones": np.ones((6, 6)),
+}
+
+
+@pytest.mark.parametrize("name", list(HARD))
+def test_hard_matrices_match_lapack_and_need_no_bisection(name):
+    A = HARD[name][None]
+    lo, hi = _reference(A)
+    scale = max(float(_scale(A)[0]), np.finfo(float).tiny)
+    got = spectra.eigenvalue_range(A)[0]
+    assert abs(got[0] - lo[0]) <= TOL * scale
+    assert abs(got[1] - hi[0]) <= TOL * scale
+    # Laguerre's iteration (not the bisection fallback) found both ends
+    assert _kernel()(np.ascontiguousarray(A), np.empty((1, 2)), True, True, spectra.LAGUERRE_ITERATIONS) == 0
+
+
+def _kernel():
+    spectra.smallest_eigenvalues(np.eye(2)[None])      # compile
+    return spectra._kernel
+
+
+def test_a_multiple_eigenvalue_is_exact():
+    """Laguerre's step is exact for a polynomial with one multiple root: c·I gives c to the last bit."""
+    for c in (0.3, 75.0, -2.5e6):
+        np.testing.assert_array_equal(spectra.eigenvalue_range(c * np.eye(6)[None]), [[c, c]])
+
+
+def test_only_the_lower_triangle_is_read():
+    B = RNG.standard_normal((200, 6, 6))                  # not symmetric: LAPACK's UPLO='L' reads the lower half
+    lo, hi = _reference(B)
+    got = spectra.eigenvalue_range(B)
+    np.testing.assert_allclose(got[:, 0], lo, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(got[:, 1], hi, rtol=0, atol=1e-13)
+    upper = np.triu(B, 1)
+    np.testing.assert_array_equal(spectra.eigenvalue_range(B - upper), got)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_a_non_finite_matrix_gets_nan_and_the_others_are_unaffected(bad):
+    A = np.stack([np.eye(6), 2 * np.eye(6), 3 * np.eye(6)])
+    A[1, 4, 2] = bad
+    got = spectra.eigenvalue_range(A)
+    assert np.isnan(got[1]).all()
+    np.testing.assert_array_equal(got[[0, 2]], [[1, 1], [3, 3]])
+    assert not spectra.smallest_eigenvalues(A)[1] > 0          # every comparison on it fails
+
+
+def test_the_upper_triangle_may_hold_anything():
+    A = np.eye(6)[None].copy()
+    A[0, 1, 4] = np.nan                                     # above the diagonal: never read, as in eigvalsh
+    np.testing.assert_array_equal(spectra.eigenvalue_range(A), [[1.0, 1.0]])
+
+
+@pytest.mark.parametrize("n", [2, 3, 6, 9])
+def test_the_bisection_fallback_encloses_the_same_values(n):
+    """With no Laguerre step the start (the Gershgorin bound) fails its Sturm enclosure; the bisection then gives
+    the eigenvalues to the enclosure width, and the kernel counts each fallback."""
+    B = RNG.standard_normal((50, n, n))
+    A = np.ascontiguousarray(B + np.swapaxes(B, 1, 2))
+    out = np.empty((50, 2))
+    fallbacks = _kernel()(A, out, True, True, 0)
+    lo, hi = _reference(A)
+    scale = _scale(A)
+    assert fallbacks == 100
+    np.testing.assert_array_less(np.abs(out[:, 0] - lo), 32 * n * np.finfo(float).eps * 4 * scale)
+    np.testing.assert_array_less(np.abs(out[:, 1] - hi), 32 * n * np.finfo(float).eps * 4 * scale)
+
+
+def test_the_sturm_count_counts_eigenvalues_below():
+    """The count at x of the tridiagonal form equals the number of eigenvalues of the matrix below x."""
+    A = _with_spectrum([-2.0, -0.5, 0.25, 1.0, 3.0, 8.0])
+    n = 6
+    a = A / np.abs(A).max()
+    d, e2 = np.empty(n), np.zeros(n)
+    _kernel()
+    tri = spectra._tridiagonalise
+    tri(a.copy(), n, np.empty(n), np.empty(n), d, e2)
+    ev = np.linalg.eigvalsh(A) / np.abs(A).max()
+    for x in np.linspace(-1.5, 1.5, 61):
+        if np.min(np.abs(ev - x)) > 1e-9:
+            assert spectra._count_below(d, e2, n, 1.0, x) == int(np.sum(ev < x))
+            assert spectra._count_below(d, e2, n, -1.0, x) == int(np.sum(-ev < x))
+    # the reduction is a similarity: same spectrum from (d, e)
+    T = np.diag(d) + np.diag(np.sqrt(e2[:n - 1]), 1) + np.diag(np.sqrt(e2[:n - 1]), -1)
+    np.testing.assert_allclose(np.linalg.eigvalsh(T), ev, rtol=0, atol=1e-14)
+
+
+def test_the_uncompiled_kernel_agrees_with_the_compiled_one():
+    """The kernel is plain Python that numba compiles: run as Python, it gives the same numbers."""
+    B = RNG.standard_normal((20, 6, 6))
+    A = np.ascontiguousarray(B @ np.swapaxes(B, 1, 2))
+    _kernel()
+    python = {name: getattr(getattr(spectra, name), "py_func", getattr(spectra, name))
+              for name in ("_tridiagonalise", "_count_below", "_smallest")}
+    out_py = np.empty((20, 2))
+    saved = {name: getattr(spectra, name) for name in python}
+    try:
+        for name, fn in python.items():
+            setattr(spectra, name, fn)
+        spectra._extremes_kernel(A, out_py, True, True, spectra.LAGUERRE_ITERATIONS)
+    finally:
+        for name, fn in saved.items():
+            setattr(spectra, name, fn)
+    np.testing.assert_allclose(out_py, spectra.eigenvalue_range(A), rtol=1e-15, atol=0)
+
+
+@pytest.mark.parametrize("shape", [(6, 6), (3, 6, 5), (2, 2, 6, 6)])
+def test_the_shape_is_checked(shape):
+    with pytest.raises(ValueError, match="batch of square matrices"):
+        spectra.smallest_eigenvalues(np.zeros(shape))
+
+
+def test_empty_batches():
+    assert spectra.smallest_eigenvalues(np.zeros((0, 6, 6))).shape == (0,)
+    assert spectra.eigenvalue_range(np.zeros((0, 6, 6))).shape == (0, 2)
