@@ -11,7 +11,7 @@ from scipy.stats import qmc
 
 from flexcert.sim import GainSet, InputError, RobotModel
 
-from .spectra import eigenvalue_range
+from .spectra import sample_pass
 
 __all__ = ["Region", "RegionSamples", "sample_region", "evaluate_chunk", "evaluate_samples", "lmi_blocks",
            "rest_rates", "CHUNK_FIELDS"]
@@ -140,20 +140,14 @@ def evaluate_chunk(robot: RobotModel, gains: GainSet, qs: np.ndarray, rest_rate:
     qs = np.asarray(qs, dtype=float)
     N, n = qs.shape
     xs, Js, Ms = robot.kinematics_mass_batch(qs)
-    Ds = gains.damping_batch(qs)
-    Jt = np.swapaxes(Js, 1, 2)
-    ev_J = eigenvalue_range(Jt @ Js)
-    Ms_inv = np.linalg.inv(Ms)                              # one inverse for G and X
+    S, ev_J, ev, X = sample_pass(Js, Ms, gains.damping_batch(qs), rest_rate)
     with np.errstate(divide="ignore", invalid="ignore"):   # eig(Λ) = 1 / eig(J M⁻¹ Jᵀ)
-        G = (Js @ Ms_inv) @ Jt
-        ev = eigenvalue_range(0.5 * (G + np.swapaxes(G, 1, 2)))
         lam_min = np.where(ev[:, 1] > 0, 1.0 / ev[:, 1], np.inf)
         lam_max = np.where(ev[:, 0] > 0, 1.0 / ev[:, 0], np.inf)
-    S = lmi_blocks(Js, Ds)
     out = {"q": qs, "S": S, "sigma_min": np.sqrt(np.maximum(ev_J[:, 0], 0.0)), "J_norm": np.sqrt(ev_J[:, 1]),
            "lam_min": lam_min, "lam_max": lam_max, "chart": robot.task_map.chart_margin(xs)}
     if rest_rate:
-        out["X"] = _rest_rate(S, Ms_inv)
+        out["X"] = X
     return out
 
 
@@ -162,15 +156,10 @@ def lmi_blocks(Js: np.ndarray, Ds: np.ndarray) -> np.ndarray:
     return 2.0 * (np.swapaxes(Js, 1, 2) @ (Ds @ Js))
 
 
-def _rest_rate(S: np.ndarray, Ms_inv: np.ndarray) -> np.ndarray:
-    """``X = JᵀD_dJ M⁻¹ = ½S M⁻¹`` per sample, from the inverses ``Ms_inv`` of M."""
-    return (0.5 * S) @ Ms_inv
-
-
 def rest_rates(robot: RobotModel, gains: GainSet, qs: np.ndarray) -> np.ndarray:
     """``X = JᵀD_dJM⁻¹`` at the configurations ``qs`` (N, n) (evaluated again where the samples do not keep it)."""
     _, Js, Ms = robot.kinematics_mass_batch(np.asarray(qs, dtype=float))
-    return _rest_rate(lmi_blocks(Js, gains.damping_batch(qs)), np.linalg.inv(Ms))
+    return sample_pass(Js, Ms, gains.damping_batch(qs), rest_rate=True)[3]
 
 
 def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: int = 4096,

@@ -26,9 +26,9 @@ import os
 
 import numpy as np
 
-__all__ = ["smallest_eigenvalues", "largest_eigenvalues", "eigenvalue_range"]
+__all__ = ["smallest_eigenvalues", "largest_eigenvalues", "eigenvalue_range", "sample_pass"]
 
-_kernel = None          # the compiled kernel, or False when numba is not importable
+_compiled_kernels: dict = {}
 
 
 def smallest_eigenvalues(A: np.ndarray) -> np.ndarray:
@@ -46,6 +46,44 @@ def eigenvalue_range(A: np.ndarray) -> np.ndarray:
     return _extremes(A, True, True)
 
 
+def sample_pass(Js: np.ndarray, Ms: np.ndarray, Ds: np.ndarray, rest_rate: bool = False):
+    """The per-sample matrices of certify's region pass in one compiled loop, no batch temporaries.
+
+    Parameters
+    ----------
+    Js : ndarray (N, m, n)
+        Task Jacobians J(q_i).
+    Ms : ndarray (N, n, n)
+        Joint inertia matrices M(q_i) (symmetric positive definite; read by a Cholesky factor).
+    Ds : ndarray (m, m) or (N, m, m)
+        Cartesian damping D_d (constant or per sample).
+    rest_rate : bool
+        Also return ``X = JᵀD_dJM⁻¹``.
+
+    Returns
+    -------
+    S : ndarray (N, n, n)
+        ``2JᵀD_dJ`` (the LMI's data, exactly symmetric).
+    J_range, G_range : ndarray (N, 2)
+        ``[λ_min, λ_max]`` of JᵀJ and of ``G = J M⁻¹ Jᵀ`` (= ``BᵀB``, ``B = L⁻¹Jᵀ``, ``M = LLᵀ``). NaN where
+        M is not positive definite to working precision (its Cholesky factor fails) or an entry is not finite.
+    X : ndarray (N, n, n) or None
+        ``(½M⁻¹S)ᵀ`` by the same factor, with ``rest_rate``.
+    """
+    Js, Ms = np.ascontiguousarray(Js, dtype=float), np.ascontiguousarray(Ms, dtype=float)
+    N, m, n = Js.shape
+    if Ms.shape != (N, n, n):
+        raise ValueError(f"expected M of shape {(N, n, n)}, got {Ms.shape}")
+    Ds = np.ascontiguousarray(Ds, dtype=float)
+    Ds = Ds[None] if Ds.shape == (m, m) else Ds            # one D_d for all samples: (1, m, m)
+    if Ds.shape not in ((1, m, m), (N, m, m)):
+        raise ValueError(f"expected D_d of shape {(m, m)} or {(N, m, m)}, got {Ds.shape}")
+    S, X = np.empty((N, n, n)), np.empty((N, n, n) if rest_rate else (0, n, n))
+    J_range, G_range = np.empty((N, 2)), np.empty((N, 2))
+    _jit("_sample_pass_kernel")(Js, Ms, Ds, S, J_range, G_range, X, rest_rate, LAGUERRE_ITERATIONS)
+    return S, J_range, G_range, (X if rest_rate else None)
+
+
 def _extremes(A: np.ndarray, low: bool, high: bool) -> np.ndarray:
     A = np.asarray(A, dtype=float)
     if A.ndim != 3 or A.shape[1] != A.shape[2]:
@@ -53,34 +91,29 @@ def _extremes(A: np.ndarray, low: bool, high: bool) -> np.ndarray:
     out = np.empty((A.shape[0], 2))
     if A.shape[0] == 0 or A.shape[1] == 0:
         return np.full((A.shape[0], 2), np.nan) if A.shape[1] == 0 else out
-    kernel = _compiled()
-    if kernel is False:          # pragma: no cover - numba is a dependency
-        finite = np.isfinite(A).all(axis=(1, 2))
-        ev = np.linalg.eigvalsh(np.where(finite[:, None, None], A, 0.0))
-        out[:, 0], out[:, 1] = ev[:, 0], ev[:, -1]
-        out[~finite] = np.nan
-        return out
-    kernel(np.ascontiguousarray(A), out, low, high, LAGUERRE_ITERATIONS)
+    _jit("_extremes_kernel")(np.ascontiguousarray(A), out, low, high, LAGUERRE_ITERATIONS)
     return out
 
 
-def _compiled():
-    global _kernel
-    if _kernel is None:
+#: the kernel's functions, callees first (numba compiles each once, cached on disk; the cache of a function
+#: is invalidated by a change of this file, which holds all of them)
+_KERNEL_FUNCTIONS = ("_tridiagonalise", "_count_below", "_smallest", "_symmetric_extremes", "_cholesky",
+                     "_extremes_kernel", "_sample_pass_kernel")
+
+
+def _jit(name: str):
+    """The compiled kernel function ``name``; compiles the module's kernel functions on the first call."""
+    if not _compiled_kernels:
         # numba's coloured error messages start colorama, whose exit handler writes an escape sequence to a
         # terminal even under NO_COLOR; flexcert never shows numba's messages
         os.environ.setdefault("NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING", "1")
-        try:
-            import numba
-        except ImportError:      # pragma: no cover - numba is a dependency
-            _kernel = False
-        else:
-            jit = numba.njit(cache=True, nogil=True)
-            module = globals()
-            for name in ("_tridiagonalise", "_count_below", "_smallest"):   # the kernel's callees first
-                module[name] = jit(module[name])
-            _kernel = jit(_extremes_kernel)
-    return _kernel
+        import numba
+
+        jit = numba.njit(cache=True, nogil=True)
+        module = globals()
+        for fn in _KERNEL_FUNCTIONS:
+            module[fn] = _compiled_kernels[fn] = jit(module[fn])
+    return _compiled_kernels[name]
 
 
 # --- the kernel (plain Python that numba compiles; it also runs uncompiled, slowly, for the tests) ---
@@ -94,41 +127,146 @@ _PIVMIN = 1e-290
 def _extremes_kernel(A, out, low, high, iterations):
     N, n, _ = A.shape
     a = np.empty((n, n))
-    v = np.empty(n)
-    p = np.empty(n)
-    d = np.empty(n)
-    e2 = np.zeros(n)
+    work = np.empty((4, n))
     bisected = 0
     for s in range(N):
-        big = 0.0
         for i in range(n):
             for j in range(i + 1):
-                x = abs(A[s, i, j])
-                if x > big or x != x:
-                    big = x
-        if not np.isfinite(big):
-            out[s, 0] = np.nan
-            out[s, 1] = np.nan
-            continue
-        if big == 0.0:
-            out[s, 0] = 0.0
-            out[s, 1] = 0.0
-            continue
-        inv = 1.0 / big
-        for i in range(n):
-            for j in range(i + 1):
-                a[i, j] = A[s, i, j] * inv
-                a[j, i] = a[i, j]
-        _tridiagonalise(a, n, v, p, d, e2)
-        if low:
-            x, ok = _smallest(d, e2, n, 1.0, iterations)
-            bisected += 0 if ok else 1
-            out[s, 0] = x * big
-        if high:
-            x, ok = _smallest(d, e2, n, -1.0, iterations)
-            bisected += 0 if ok else 1
-            out[s, 1] = -x * big
+                a[i, j] = A[s, i, j]
+                a[j, i] = A[s, i, j]
+        lo, hi, fallbacks = _symmetric_extremes(a, n, work, low, high, iterations)
+        out[s, 0] = lo
+        out[s, 1] = hi
+        bisected += fallbacks
     return bisected
+
+
+def _symmetric_extremes(a, n, work, low, high, iterations):
+    """(λ_min, λ_max, bisections) of the symmetric ``a`` (both triangles filled; overwritten); NaN for an end
+    not asked for or a matrix with a non-finite entry. ``work`` is scratch (4, n)."""
+    big = 0.0
+    for i in range(n):
+        for j in range(i + 1):
+            x = abs(a[i, j])
+            if x > big or x != x:
+                big = x
+    if not np.isfinite(big):
+        return np.nan, np.nan, 0
+    if big == 0.0:
+        return (0.0 if low else np.nan), (0.0 if high else np.nan), 0
+    inv = 1.0 / big
+    for i in range(n):
+        for j in range(n):
+            a[i, j] *= inv
+    v, p, d, e2 = work[0], work[1], work[2], work[3]
+    e2[n - 1] = 0.0
+    _tridiagonalise(a, n, v, p, d, e2)
+    lo, hi, bisected = np.nan, np.nan, 0
+    if low:
+        x, ok = _smallest(d, e2, n, 1.0, iterations)
+        bisected += 0 if ok else 1
+        lo = x * big
+    if high:
+        x, ok = _smallest(d, e2, n, -1.0, iterations)
+        bisected += 0 if ok else 1
+        hi = -x * big
+    return lo, hi, bisected
+
+
+def _cholesky(M, s, L, n):
+    """Lower Cholesky factor of ``M[s]`` into ``L``; False when a pivot is not positive."""
+    for j in range(n):
+        acc = M[s, j, j]
+        for k in range(j):
+            acc -= L[j, k] * L[j, k]
+        if not acc > 0.0:
+            return False
+        L[j, j] = np.sqrt(acc)
+        for i in range(j + 1, n):
+            acc = M[s, i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / L[j, j]
+    return True
+
+
+def _sample_pass_kernel(Js, Ms, Ds, S, J_range, G_range, X, rest_rate, iterations):
+    N, m, n = Js.shape
+    J = np.empty((m, n))
+    D = Ds[0].copy()
+    DJ = np.empty((m, n))
+    L = np.zeros((n, n))
+    B = np.empty((n, m))
+    W = np.empty((n, n))
+    a, work_n = np.empty((n, n)), np.empty((4, n))
+    g, work_m = np.empty((m, m)), np.empty((4, m))
+    for s in range(N):
+        J[:, :] = Js[s]
+        if Ds.shape[0] > 1:
+            D[:, :] = Ds[s]
+        # S = 2Jᵀ(D_dJ), filled symmetric from the lower triangle
+        for i in range(m):
+            for j in range(n):
+                acc = 0.0
+                for k in range(m):
+                    acc += D[i, k] * J[k, j]
+                DJ[i, j] = acc
+        for i in range(n):
+            for j in range(i + 1):
+                acc = 0.0
+                for k in range(m):
+                    acc += J[k, i] * DJ[k, j]
+                S[s, i, j] = 2.0 * acc
+                S[s, j, i] = 2.0 * acc
+        # JᵀJ
+        for i in range(n):
+            for j in range(i + 1):
+                acc = 0.0
+                for k in range(m):
+                    acc += J[k, i] * J[k, j]
+                a[i, j] = acc
+                a[j, i] = acc
+        lo, hi, _ = _symmetric_extremes(a, n, work_n, True, True, iterations)
+        J_range[s, 0] = lo
+        J_range[s, 1] = hi
+        if not _cholesky(Ms, s, L, n):
+            G_range[s, 0] = np.nan
+            G_range[s, 1] = np.nan
+            if rest_rate:
+                X[s] = np.nan
+            continue
+        # B = L⁻¹Jᵀ (forward substitution), G = BᵀB
+        for c in range(m):
+            for i in range(n):
+                acc = J[c, i]
+                for k in range(i):
+                    acc -= L[i, k] * B[k, c]
+                B[i, c] = acc / L[i, i]
+        for i in range(m):
+            for j in range(i + 1):
+                acc = 0.0
+                for k in range(n):
+                    acc += B[k, i] * B[k, j]
+                g[i, j] = acc
+                g[j, i] = acc
+        lo, hi, _ = _symmetric_extremes(g, m, work_m, True, True, iterations)
+        G_range[s, 0] = lo
+        G_range[s, 1] = hi
+        if rest_rate:
+            # X = (½M⁻¹S)ᵀ: W = L⁻¹S, then Lᵀ V = W (back substitution), X = ½Vᵀ
+            for c in range(n):
+                for i in range(n):
+                    acc = S[s, i, c]
+                    for k in range(i):
+                        acc -= L[i, k] * W[k, c]
+                    W[i, c] = acc / L[i, i]
+                for i in range(n - 1, -1, -1):
+                    acc = W[i, c]
+                    for k in range(i + 1, n):
+                        acc -= L[k, i] * W[k, c]
+                    W[i, c] = acc / L[i, i]
+                for i in range(n):
+                    X[s, c, i] = 0.5 * W[i, c]
 
 
 def _tridiagonalise(a, n, v, p, d, e2):

@@ -1,5 +1,7 @@
 """verify.spectra: extreme eigenvalues of batches of small symmetric matrices, against LAPACK (numpy)."""
 
+import contextlib
+
 import numpy as np
 import pytest
 
@@ -75,8 +77,7 @@ def test_hard_matrices_match_lapack_and_need_no_bisection(name):
 
 
 def _kernel():
-    spectra.smallest_eigenvalues(np.eye(2)[None])      # compile
-    return spectra._kernel
+    return spectra._jit("_extremes_kernel")
 
 
 def test_a_multiple_eigenvalue_is_exact():
@@ -133,8 +134,7 @@ def test_the_sturm_count_counts_eigenvalues_below():
     a = A / np.abs(A).max()
     d, e2 = np.empty(n), np.zeros(n)
     _kernel()
-    tri = spectra._tridiagonalise
-    tri(a.copy(), n, np.empty(n), np.empty(n), d, e2)
+    spectra._tridiagonalise(a.copy(), n, np.empty(n), np.empty(n), d, e2)
     ev = np.linalg.eigvalsh(A) / np.abs(A).max()
     for x in np.linspace(-1.5, 1.5, 61):
         if np.min(np.abs(ev - x)) > 1e-9:
@@ -149,19 +149,24 @@ def test_the_uncompiled_kernel_agrees_with_the_compiled_one():
     """The kernel is plain Python that numba compiles: run as Python, it gives the same numbers."""
     B = RNG.standard_normal((20, 6, 6))
     A = np.ascontiguousarray(B @ np.swapaxes(B, 1, 2))
-    _kernel()
-    python = {name: getattr(getattr(spectra, name), "py_func", getattr(spectra, name))
-              for name in ("_tridiagonalise", "_count_below", "_smallest")}
-    out_py = np.empty((20, 2))
-    saved = {name: getattr(spectra, name) for name in python}
-    try:
-        for name, fn in python.items():
-            setattr(spectra, name, fn)
+    with _uncompiled():
+        out_py = np.empty((20, 2))
         spectra._extremes_kernel(A, out_py, True, True, spectra.LAGUERRE_ITERATIONS)
+    np.testing.assert_allclose(out_py, spectra.eigenvalue_range(A), rtol=1e-15, atol=0)
+
+
+@contextlib.contextmanager
+def _uncompiled():
+    """The kernel functions as plain Python (numba keeps them as ``py_func``)."""
+    _kernel()
+    saved = {name: getattr(spectra, name) for name in spectra._KERNEL_FUNCTIONS}
+    try:
+        for name, fn in saved.items():
+            setattr(spectra, name, getattr(fn, "py_func", fn))
+        yield
     finally:
         for name, fn in saved.items():
             setattr(spectra, name, fn)
-    np.testing.assert_allclose(out_py, spectra.eigenvalue_range(A), rtol=1e-15, atol=0)
 
 
 @pytest.mark.parametrize("shape", [(6, 6), (3, 6, 5), (2, 2, 6, 6)])
@@ -173,3 +178,64 @@ def test_the_shape_is_checked(shape):
 def test_empty_batches():
     assert spectra.smallest_eigenvalues(np.zeros((0, 6, 6))).shape == (0,)
     assert spectra.eigenvalue_range(np.zeros((0, 6, 6))).shape == (0, 2)
+
+
+# -- the fused per-sample pass ----------------------------------------------------------------------------------------
+
+def _pass_inputs(N=300, m=6, n=6, per_sample_D=False, rng=RNG):
+    Js = rng.standard_normal((N, m, n))
+    B = rng.standard_normal((N, n, n))
+    Ms = B @ np.swapaxes(B, 1, 2) + 0.5 * np.eye(n)
+    C = rng.standard_normal((N, m, m)) if per_sample_D else rng.standard_normal((m, m))
+    Ds = C @ np.swapaxes(C, -1, -2) + np.eye(m)
+    return Js, Ms, Ds
+
+
+@pytest.mark.parametrize("m, n, per_sample_D", [(6, 6, False), (6, 6, True), (2, 2, False), (3, 7, True), (7, 7, False)])
+def test_the_sample_pass_matches_numpy(m, n, per_sample_D):
+    """S = 2JᵀD_dJ, the extremes of JᵀJ and of J M⁻¹ Jᵀ, and X = JᵀD_dJM⁻¹, each against numpy's own
+    product, inverse and LAPACK eigenvalues."""
+    Js, Ms, Ds = _pass_inputs(200, m, n, per_sample_D)
+    S, J_range, G_range, X = spectra.sample_pass(Js, Ms, Ds, rest_rate=True)
+    Jt = np.swapaxes(Js, 1, 2)
+    S_ref = 2.0 * Jt @ (Ds @ Js)
+    np.testing.assert_allclose(S, S_ref, rtol=0, atol=1e-12 * np.abs(S_ref).max())
+    np.testing.assert_array_equal(S, np.swapaxes(S, 1, 2))                 # exactly symmetric
+    ev_J = np.linalg.eigvalsh(Jt @ Js)
+    np.testing.assert_allclose(J_range, ev_J[:, [0, -1]], rtol=0, atol=1e-12 * ev_J[:, -1:].max())
+    G = Js @ np.linalg.solve(Ms, Jt)
+    ev_G = np.linalg.eigvalsh(0.5 * (G + np.swapaxes(G, 1, 2)))
+    np.testing.assert_allclose(G_range, ev_G[:, [0, -1]], rtol=1e-9, atol=1e-12 * np.abs(ev_G).max())
+    X_ref = np.swapaxes(np.linalg.solve(Ms, 0.5 * S_ref), 1, 2)
+    np.testing.assert_allclose(X, X_ref, rtol=1e-9, atol=1e-12 * np.abs(X_ref).max())
+    S2, J2, G2, none = spectra.sample_pass(Js, Ms, Ds)
+    assert none is None
+    np.testing.assert_array_equal(S2, S)
+    np.testing.assert_array_equal(J2, J_range)
+    np.testing.assert_array_equal(G2, G_range)
+
+
+def test_a_mass_matrix_that_is_not_positive_definite_gives_nan():
+    Js, Ms, Ds = _pass_inputs(3)
+    Ms[1] = np.diag([1.0, 2.0, -1e-3, 1.0, 1.0, 1.0])
+    S, J_range, G_range, X = spectra.sample_pass(Js, Ms, Ds, rest_rate=True)
+    assert np.isnan(G_range[1]).all() and np.isnan(X[1]).all()
+    assert np.isfinite(G_range[[0, 2]]).all() and np.isfinite(X[[0, 2]]).all()
+    assert np.isfinite(J_range).all() and np.isfinite(S).all()      # S and σ(J) do not need M
+
+
+def test_the_uncompiled_sample_pass_agrees():
+    Js, Ms, Ds = _pass_inputs(10, per_sample_D=True)
+    S, J_range, G_range, X = spectra.sample_pass(Js, Ms, Ds, rest_rate=True)
+    out = [np.empty((10, 6, 6)), np.empty((10, 2)), np.empty((10, 2)), np.empty((10, 6, 6))]
+    with _uncompiled():
+        spectra._sample_pass_kernel(Js, Ms, Ds, out[0], out[1], out[2], out[3], True, spectra.LAGUERRE_ITERATIONS)
+    for got, ref in zip(out, (S, J_range, G_range, X)):
+        np.testing.assert_allclose(got, ref, rtol=1e-14, atol=1e-14 * np.abs(ref).max())
+
+
+@pytest.mark.parametrize("M_shape, D_shape, match", [((5, 6, 6), (6, 6), r"expected M of shape \(4, 6, 6\)"),
+                                                     ((4, 6, 6), (4, 5, 5), r"expected D_d of shape \(6, 6\) or \(4, 6, 6\)")])
+def test_the_sample_pass_checks_its_shapes(M_shape, D_shape, match):
+    with pytest.raises(ValueError, match=match):
+        spectra.sample_pass(np.zeros((4, 6, 6)), np.zeros(M_shape), np.zeros(D_shape))
