@@ -5,7 +5,8 @@
 Prints the median wall time of each command and its ratio to ``python -c pass``
 (the floor no Python program beats). ``import flexcert.reports.cli`` loads only
 ``os`` and ``sys``; the heavy libraries (numpy, cvxpy, Pinocchio) load when a
-command needs them, and the last row shows what that costs.
+command needs them, and the last two rows show what that costs (the last one with numba and the
+cached eigenvalue kernels certify's per-sample pass runs).
 """
 
 from __future__ import annotations
@@ -39,7 +40,11 @@ def main() -> None:
              ("flexcert --version", [flexcert, "--version"]),
              ("flexcert --help", [flexcert, "--help"]),
              ("python -m flexcert --help", [py, "-m", "flexcert", "--help"]),
-             ("import numpy, cvxpy, pinocchio (what a command loads)", [py, "-c", "import numpy, cvxpy, pinocchio"])]
+             ("import numpy, cvxpy, pinocchio (what a command loads)", [py, "-c", "import numpy, cvxpy, pinocchio"]),
+             ("... and certify's numba kernels (import, cached code)",
+              [py, "-c", "import numpy, cvxpy, pinocchio; from flexcert.verify import spectra; "
+                         "spectra.sample_pass(numpy.ones((1, 6, 6)), numpy.eye(6)[None], numpy.eye(6)); "
+                         "spectra.smallest_eigenvalues(numpy.eye(2)[None])"])]
     base = None
     print(f"{'command':56} {'median [ms]':>12} {'ratio':>7}")
     for name, cmd in cases:

@@ -109,10 +109,13 @@ def _jit(name: str):
         os.environ.setdefault("NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING", "1")
         import numba
 
-        jit = numba.njit(cache=True, nogil=True)
         module = globals()
-        for fn in _KERNEL_FUNCTIONS:
-            module[fn] = _compiled_kernels[fn] = jit(module[fn])
+        try:
+            compiled = {fn: numba.njit(cache=True, nogil=True)(module[fn]) for fn in _KERNEL_FUNCTIONS}
+        except RuntimeError:     # no writable cache location (numba's own message): compile in memory
+            compiled = {fn: numba.njit(nogil=True)(module[fn]) for fn in _KERNEL_FUNCTIONS}
+        module.update(compiled)
+        _compiled_kernels.update(compiled)
     return _compiled_kernels[name]
 
 
@@ -159,7 +162,6 @@ def _symmetric_extremes(a, n, work, low, high, iterations):
         for j in range(n):
             a[i, j] *= inv
     v, p, d, e2 = work[0], work[1], work[2], work[3]
-    e2[n - 1] = 0.0
     _tridiagonalise(a, n, v, p, d, e2)
     lo, hi, bisected = np.nan, np.nan, 0
     if low:
@@ -338,9 +340,7 @@ def _smallest(d, e2, n, sign, iterations):
             r += np.sqrt(e2[k])
         lo = min(lo, sign * d[k] - r)
         hi = max(hi, sign * d[k] + r)
-    scale = max(abs(lo), abs(hi))
-    if scale == 0.0:
-        return 0.0, True
+    scale = max(abs(lo), abs(hi))          # > 0: the matrix was scaled to a largest entry of 1
     tau = 8.0 * n * _EPS * scale
     x = lo
     for _ in range(iterations):

@@ -43,6 +43,8 @@ def test_random_symmetric_batches_match_lapack(n):
     both = spectra.eigenvalue_range(A)
     np.testing.assert_array_equal(both[:, 0], spectra.smallest_eigenvalues(A))
     np.testing.assert_array_equal(both[:, 1], spectra.largest_eigenvalues(A))
+    # Laguerre's iteration found every end: no bisection fallback
+    assert _kernel()(np.ascontiguousarray(A), np.empty((500, 2)), True, True, spectra.LAGUERRE_ITERATIONS) == 0
 
 
 HARD = {
@@ -61,6 +63,14 @@ HARD = {
     "decoupled (tridiagonal split)": np.diag(np.arange(6.0)) + np.diag(np.full(5, 1e-20), 1) + np.diag(np.full(5, 1e-20), -1),
     "Wilkinson W7+": np.diag(np.abs(np.arange(-3.0, 4.0))) + np.diag(np.ones(6), 1) + np.diag(np.ones(6), -1),
     "all ones": np.ones((6, 6)),
+    # columns almost along ±e₁ below the diagonal: the Householder vector's stable branch (x₀ ∓ ‖x‖ without
+    # cancellation) matters, the other branch divides by ~0
+    "aligned column, positive": np.diag([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]) + 0.5 * (np.eye(6, k=1) + np.eye(6, k=-1))
+    + 1e-12 * (np.eye(6, k=2) + np.eye(6, k=-2)),
+    "aligned column, negative": np.diag([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]) - 0.5 * (np.eye(6, k=1) + np.eye(6, k=-1))
+    + 1e-12 * (np.eye(6, k=2) + np.eye(6, k=-2)),
+    "aligned column, small positive": np.diag([0.1, 0.2, 0.3, 0.4, 0.5, 1.0]) + 0.05 * (np.eye(6, k=1) + np.eye(6, k=-1))
+    + 1e-13 * (np.eye(6, k=2) + np.eye(6, k=-2)),
 }
 
 
@@ -102,6 +112,7 @@ def test_a_non_finite_matrix_gets_nan_and_the_others_are_unaffected(bad):
     A[1, 4, 2] = bad
     got = spectra.eigenvalue_range(A)
     assert np.isnan(got[1]).all()
+    assert _kernel()(A, np.empty((3, 2)), True, True, spectra.LAGUERRE_ITERATIONS) == 0     # no search made
     np.testing.assert_array_equal(got[[0, 2]], [[1, 1], [3, 3]])
     assert not spectra.smallest_eigenvalues(A)[1] > 0          # every comparison on it fails
 
@@ -115,9 +126,13 @@ def test_the_upper_triangle_may_hold_anything():
 @pytest.mark.parametrize("n", [2, 3, 6, 9])
 def test_the_bisection_fallback_encloses_the_same_values(n):
     """With no Laguerre step the start (the Gershgorin bound) fails its Sturm enclosure; the bisection then gives
-    the eigenvalues to the enclosure width, and the kernel counts each fallback."""
+    the eigenvalues to the enclosure width, and the kernel counts each fallback. Half the batch is positive
+    semidefinite of rank one (no row diagonally dominant: max(dₖ − rₖ) is below λ_min there)."""
     B = RNG.standard_normal((50, n, n))
-    A = np.ascontiguousarray(B + np.swapaxes(B, 1, 2))
+    A = B + np.swapaxes(B, 1, 2)
+    u = RNG.standard_normal((25, n, 1))
+    A[25:] = u @ np.swapaxes(u, 1, 2) + 0.25
+    A = np.ascontiguousarray(A)
     out = np.empty((50, 2))
     fallbacks = _kernel()(A, out, True, True, 0)
     lo, hi = _reference(A)
@@ -178,6 +193,22 @@ def test_the_shape_is_checked(shape):
 def test_empty_batches():
     assert spectra.smallest_eigenvalues(np.zeros((0, 6, 6))).shape == (0,)
     assert spectra.eigenvalue_range(np.zeros((0, 6, 6))).shape == (0, 2)
+    # a 0×0 matrix has no eigenvalue: NaN, one per matrix of the batch
+    empty = spectra.eigenvalue_range(np.zeros((3, 0, 0)))
+    assert empty.shape == (3, 2) and np.isnan(empty).all()
+    assert np.isnan(spectra.largest_eigenvalues(np.zeros((2, 0, 0)))).all()
+
+
+def test_a_pivot_exactly_zero_counts_as_below():
+    """dstebz's convention: a Sturm pivot exactly 0 is replaced by −pivmin, so an eigenvalue equal to x counts
+    as below x (and the recurrence goes on without dividing by zero)."""
+    _kernel()
+    d = np.array([1.0, 2.0, 3.0])
+    e2 = np.array([0.0, 0.0, 0.0])
+    assert [spectra._count_below(d, e2, 3, 1.0, x) for x in (1.0, 2.0, 3.0, 0.5, 3.5)] == [1, 2, 3, 0, 3]
+    e2 = np.array([0.25, 0.0, 0.0])                        # the next pivot divides by the replaced zero
+    ev = np.linalg.eigvalsh(np.array([[1.0, 0.5, 0.0], [0.5, 2.0, 0.0], [0.0, 0.0, 3.0]]))
+    assert spectra._count_below(d, e2, 3, 1.0, 1.0) == int(np.sum(ev < 1.0)) == 1
 
 
 # -- the fused per-sample pass ----------------------------------------------------------------------------------------
@@ -191,11 +222,12 @@ def _pass_inputs(N=300, m=6, n=6, per_sample_D=False, rng=RNG):
     return Js, Ms, Ds
 
 
-@pytest.mark.parametrize("m, n, per_sample_D", [(6, 6, False), (6, 6, True), (2, 2, False), (3, 7, True), (7, 7, False)])
-def test_the_sample_pass_matches_numpy(m, n, per_sample_D):
+@pytest.mark.parametrize("N, m, n, per_sample_D", [(200, 6, 6, False), (200, 6, 6, True), (2, 6, 6, True),
+                                                   (200, 2, 2, False), (200, 3, 7, True), (200, 7, 7, False)])
+def test_the_sample_pass_matches_numpy(N, m, n, per_sample_D):
     """S = 2JᵀD_dJ, the extremes of JᵀJ and of J M⁻¹ Jᵀ, and X = JᵀD_dJM⁻¹, each against numpy's own
     product, inverse and LAPACK eigenvalues."""
-    Js, Ms, Ds = _pass_inputs(200, m, n, per_sample_D)
+    Js, Ms, Ds = _pass_inputs(N, m, n, per_sample_D)
     S, J_range, G_range, X = spectra.sample_pass(Js, Ms, Ds, rest_rate=True)
     Jt = np.swapaxes(Js, 1, 2)
     S_ref = 2.0 * Jt @ (Ds @ Js)
@@ -215,13 +247,17 @@ def test_the_sample_pass_matches_numpy(m, n, per_sample_D):
     np.testing.assert_array_equal(G2, G_range)
 
 
-def test_a_mass_matrix_that_is_not_positive_definite_gives_nan():
-    Js, Ms, Ds = _pass_inputs(3)
-    Ms[1] = np.diag([1.0, 2.0, -1e-3, 1.0, 1.0, 1.0])
+@pytest.mark.parametrize("bad_M", [np.diag([1.0, 2.0, -1e-3, 1.0, 1.0, 1.0]), np.diag([1.0, 2.0, 0.0, 1.0, 1.0, 1.0])])
+def test_a_mass_matrix_that_is_not_positive_definite_gives_nan(bad_M):
+    Js, Ms, Ds = _pass_inputs(4)
+    good = spectra.sample_pass(Js, Ms, Ds, rest_rate=True)
+    Ms[1] = bad_M
     S, J_range, G_range, X = spectra.sample_pass(Js, Ms, Ds, rest_rate=True)
     assert np.isnan(G_range[1]).all() and np.isnan(X[1]).all()
-    assert np.isfinite(G_range[[0, 2]]).all() and np.isfinite(X[[0, 2]]).all()
-    assert np.isfinite(J_range).all() and np.isfinite(S).all()      # S and σ(J) do not need M
+    for got, ref in zip((S, J_range, G_range, X), good):       # the other samples are evaluated as before
+        np.testing.assert_array_equal(got[[0, 2, 3]], ref[[0, 2, 3]])
+    np.testing.assert_array_equal(S[1], good[0][1])              # S and σ(J) do not need M
+    np.testing.assert_array_equal(J_range[1], good[1][1])
 
 
 def test_the_uncompiled_sample_pass_agrees():
@@ -239,3 +275,34 @@ def test_the_uncompiled_sample_pass_agrees():
 def test_the_sample_pass_checks_its_shapes(M_shape, D_shape, match):
     with pytest.raises(ValueError, match=match):
         spectra.sample_pass(np.zeros((4, 6, 6)), np.zeros(M_shape), np.zeros(D_shape))
+
+
+def test_without_a_writable_cache_the_kernel_compiles_in_memory(monkeypatch):
+    """numba refuses ``cache=True`` where it finds no writable cache directory (a read-only install without a
+    home); the kernel then compiles without one instead of failing certify."""
+    import numba
+
+    _kernel()
+    saved = {name: getattr(spectra, name) for name in spectra._KERNEL_FUNCTIONS}
+    saved_compiled = dict(spectra._compiled_kernels)
+    real, asked = numba.njit, []
+
+    def njit(*args, **kw):
+        asked.append(kw.get("cache", False))
+        if kw.get("cache"):
+            raise RuntimeError("cannot cache function: no locator available")
+        return real(*args, **kw)
+
+    monkeypatch.setattr(numba, "njit", njit)
+    try:
+        for name, fn in saved.items():
+            setattr(spectra, name, getattr(fn, "py_func", fn))
+        spectra._compiled_kernels.clear()
+        assert spectra.eigenvalue_range(np.diag([3.0, -1.0, 2.0])[None]).tolist() == [[-1.0, 3.0]]
+        assert asked[0] is True and asked[1:] == [False] * len(spectra._KERNEL_FUNCTIONS)
+        assert set(spectra._compiled_kernels) == set(spectra._KERNEL_FUNCTIONS)
+    finally:
+        for name, fn in saved.items():
+            setattr(spectra, name, fn)
+        spectra._compiled_kernels.clear()
+        spectra._compiled_kernels.update(saved_compiled)
