@@ -66,3 +66,20 @@ def test_gamma_at_rest_formula_on_one_joint_by_hand():
     d, m, kd = 4.0, 2.0, 8.0
     value, _ = verify.gamma_at_rest(P, np.array([[[d / m]]]), np.array([[kd]]))
     assert value == pytest.approx(np.sqrt((2.0 + 2 * 0.3 * 2.0 + 0.5 * 4.0) / kd), rel=1e-14)
+
+
+@pytest.mark.parametrize("n", [1, 2, 6])
+def test_gamma_at_rest_is_the_largest_congruence_over_the_batch(n):
+    """γ_rest = sqrt(max_i λ_max(T_iᵀPT_i) / λ_min(K_d)), T_i = [I; X_i], against the stacked product formed
+    directly (X_i not symmetric, P with a full off-diagonal block), and the index of the worst X_i."""
+    rng = np.random.default_rng(11 + n)
+    B = rng.standard_normal((2 * n, 2 * n))
+    P = B @ B.T + 0.1 * np.eye(2 * n)
+    X = rng.standard_normal((40, n, n))
+    C = rng.standard_normal((n, n))
+    Kd = C @ C.T + np.eye(n)
+    T = np.concatenate([np.broadcast_to(np.eye(n), X.shape), X], axis=1)      # (40, 2n, n)
+    top = np.linalg.eigvalsh(np.swapaxes(T, 1, 2) @ P @ T)[:, -1]
+    value, worst = verify.gamma_at_rest(P, X, Kd)
+    assert worst == int(np.argmax(top))
+    assert value == pytest.approx(np.sqrt(top.max() / np.linalg.eigvalsh(Kd).min()), rel=1e-12)

@@ -443,3 +443,16 @@ def test_a_solution_with_non_finite_entries_gives_no_P(monkeypatch):
     monkeypatch.setattr(clarabel, "DefaultSolver", Fake)
     status, P, t, _, _ = lmi._solve_schur(np.diag([-1.0, -2.0]), [np.eye(1)], lmi.MARGIN, None, False, 1.0, 1.0)
     assert status == "optimal" and P is None and t is None
+
+
+def test_a_clarabel_crash_without_a_message_says_so(monkeypatch):
+    import clarabel
+
+    from flexcert.verify import lmi
+
+    def crash(*args):
+        raise RuntimeError("")
+
+    monkeypatch.setattr(clarabel, "DefaultSolver", crash)
+    with pytest.raises(sim.SolverError, match="^Clarabel failed: no message$"):
+        lmi._solve_schur(np.diag([-1.0, -2.0]), [np.eye(1)], lmi.MARGIN, None, False, 1.0, 1.0)

@@ -355,3 +355,25 @@ def test_gamma_at_rest_counts_the_first_sample():
     assert certificate.rest_gain_stage(robot, gains, res, worst_first, False)["value"] == pytest.approx(each.max(),
                                                                                                        rel=1e-13)
     assert len(others) > s.count // 2
+
+
+def test_the_task_inertia_bounds_from_the_extremes_of_G(monkeypatch):
+    """Λ = (J M⁻¹ Jᵀ)⁻¹: λ_min(Λ) = 1/λ_max(G), λ_max(Λ) = 1/λ_min(G), and inf where that extreme of G is not
+    positive (a singular J, whose λ_min(G) may round to a tiny negative)."""
+    from flexcert.verify import region
+
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], [45.24, 45.24], [-7209.0, -3876.0])
+    qs = np.array([[0.3, 0.9], [0.1, 1.2], [0.2, 0.4], [0.0, 0.0]])
+    real = region.sample_pass
+    ranges = np.array([[0.25, 4.0], [-1e-18, 2.0], [0.0, 0.5], [-3e-17, 0.0]])
+
+    def crafted(Js, Ms, Ds, rest_rate):
+        S, J_range, _, X = real(Js, Ms, Ds, rest_rate)
+        return S, J_range, ranges, X
+
+    monkeypatch.setattr(region, "sample_pass", crafted)
+    out = verify.evaluate_chunk(robot, gains, qs, rest_rate=False)
+    np.testing.assert_array_equal(out["lam_min"], [0.25, 0.5, 2.0, np.inf])
+    np.testing.assert_array_equal(out["lam_max"], [4.0, np.inf, np.inf, np.inf])
+    assert out["lam_min"].dtype == float and out["lam_max"].dtype == float
