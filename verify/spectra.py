@@ -97,7 +97,7 @@ def _extremes(A: np.ndarray, low: bool, high: bool) -> np.ndarray:
 
 #: the kernel's functions, callees first (numba compiles each once, cached on disk; the cache of a function
 #: is invalidated by a change of this file, which holds all of them)
-_KERNEL_FUNCTIONS = ("_tridiagonalise", "_count_below", "_smallest", "_symmetric_extremes", "_cholesky",
+_KERNEL_FUNCTIONS = ("_tridiagonalise", "_count_below", "_smallest", "_symmetric_extremes", "_cholesky", "_gram",
                      "_extremes_kernel", "_sample_pass_kernel")
 
 
@@ -192,6 +192,17 @@ def _cholesky(M, s, L, n):
     return True
 
 
+def _gram(A, rows, cols, out):
+    """``out = AᵀA`` for the ``rows × cols`` matrix A (both triangles filled)."""
+    for i in range(cols):
+        for j in range(i + 1):
+            acc = 0.0
+            for k in range(rows):
+                acc += A[k, i] * A[k, j]
+            out[i, j] = acc
+            out[j, i] = acc
+
+
 def _sample_pass_kernel(Js, Ms, Ds, S, J_range, G_range, X, rest_rate, iterations):
     N, m, n = Js.shape
     J = np.empty((m, n))
@@ -220,14 +231,7 @@ def _sample_pass_kernel(Js, Ms, Ds, S, J_range, G_range, X, rest_rate, iteration
                     acc += J[k, i] * DJ[k, j]
                 S[s, i, j] = 2.0 * acc
                 S[s, j, i] = 2.0 * acc
-        # JᵀJ
-        for i in range(n):
-            for j in range(i + 1):
-                acc = 0.0
-                for k in range(m):
-                    acc += J[k, i] * J[k, j]
-                a[i, j] = acc
-                a[j, i] = acc
+        _gram(J, m, n, a)                                  # JᵀJ
         lo, hi, _ = _symmetric_extremes(a, n, work_n, True, True, iterations)
         J_range[s, 0] = lo
         J_range[s, 1] = hi
@@ -244,13 +248,7 @@ def _sample_pass_kernel(Js, Ms, Ds, S, J_range, G_range, X, rest_rate, iteration
                 for k in range(i):
                     acc -= L[i, k] * B[k, c]
                 B[i, c] = acc / L[i, i]
-        for i in range(m):
-            for j in range(i + 1):
-                acc = 0.0
-                for k in range(n):
-                    acc += B[k, i] * B[k, j]
-                g[i, j] = acc
-                g[j, i] = acc
+        _gram(B, n, m, g)
         lo, hi, _ = _symmetric_extremes(g, m, work_m, True, True, iterations)
         G_range[s, 0] = lo
         G_range[s, 1] = hi

@@ -413,16 +413,18 @@ def test_a_schur_round_the_solver_did_not_solve_falls_back_to_the_blocks(monkeyp
     assert res.status == "optimal" and res.formulation == "blocks" and forms
 
 
-def test_a_clarabel_crash_is_a_solver_error(monkeypatch):
+@pytest.mark.parametrize("text, match", [("KKT matrix not quasidefinite\nmore", "^Clarabel failed: KKT matrix not quasidefinite$"),
+                                         ("", "^Clarabel failed: no message$")])
+def test_a_clarabel_crash_is_a_solver_error(monkeypatch, text, match):
     import clarabel
 
     from flexcert.verify import lmi
 
     def crash(*args):
-        raise RuntimeError("KKT matrix not quasidefinite\nmore")
+        raise RuntimeError(text)
 
     monkeypatch.setattr(clarabel, "DefaultSolver", crash)
-    with pytest.raises(sim.SolverError, match="Clarabel failed: KKT matrix not quasidefinite$"):
+    with pytest.raises(sim.SolverError, match=match):
         lmi._solve_schur(np.diag([-1.0, -2.0]), [np.eye(1)], lmi.MARGIN, None, False, 1.0, 1.0)
 
 
@@ -443,16 +445,3 @@ def test_a_solution_with_non_finite_entries_gives_no_P(monkeypatch):
     monkeypatch.setattr(clarabel, "DefaultSolver", Fake)
     status, P, t, _, _ = lmi._solve_schur(np.diag([-1.0, -2.0]), [np.eye(1)], lmi.MARGIN, None, False, 1.0, 1.0)
     assert status == "optimal" and P is None and t is None
-
-
-def test_a_clarabel_crash_without_a_message_says_so(monkeypatch):
-    import clarabel
-
-    from flexcert.verify import lmi
-
-    def crash(*args):
-        raise RuntimeError("")
-
-    monkeypatch.setattr(clarabel, "DefaultSolver", crash)
-    with pytest.raises(sim.SolverError, match="^Clarabel failed: no message$"):
-        lmi._solve_schur(np.diag([-1.0, -2.0]), [np.eye(1)], lmi.MARGIN, None, False, 1.0, 1.0)
