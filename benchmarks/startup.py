@@ -5,8 +5,8 @@
 Prints the median wall time of each command and its ratio to ``python -c pass``
 (the floor no Python program beats). ``import flexcert.reports.cli`` loads only
 ``os`` and ``sys``; the heavy libraries (numpy, cvxpy, Pinocchio) load when a
-command needs them, and the last two rows show what that costs (the last one with numba and the
-cached eigenvalue kernels certify's per-sample pass runs).
+command needs them, and the last rows show what that costs (the last one adds numba and the
+cached kernels of certify's per-sample pass, ``verify.spectra``).
 """
 
 from __future__ import annotations
@@ -41,8 +41,9 @@ def main() -> None:
              ("flexcert --help", [flexcert, "--help"]),
              ("python -m flexcert --help", [py, "-m", "flexcert", "--help"]),
              ("import numpy, cvxpy, pinocchio (what a command loads)", [py, "-c", "import numpy, cvxpy, pinocchio"]),
-             ("... and certify's numba kernels (import, cached code)",
-              [py, "-c", "import numpy, cvxpy, pinocchio; from flexcert.verify import spectra; "
+             ("import flexcert.verify (what certify loads)", [py, "-c", "import flexcert.verify"]),
+             ("... and the first calls of its numba kernels (cached code)",
+              [py, "-c", "import numpy; from flexcert.verify import spectra; "
                          "spectra.sample_pass(numpy.ones((1, 6, 6)), numpy.eye(6)[None], numpy.eye(6)); "
                          "spectra.smallest_eigenvalues(numpy.eye(2)[None])"])]
     base = None
