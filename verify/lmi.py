@@ -5,7 +5,7 @@ Find P ≻ 0 with ``Q = −(AᵀP + PA) ≻ 0`` and, at every sample ``q_i``,
     [[2 J_iᵀ D_d J_i, E₁ᵀ], [E₁, Q]] ≻ 0     (⇔ N(q_i) ≻ 0, docs/theory.md §2-4),
 
 minimising ``λ_max(P_zz)``, i.e. the torque-error gain
-``γ = sqrt(λ_max(P_zz) / λ_min(K_d))``. Solved with cvxpy + Clarabel by
+``γ = sqrt(λ_max(P_zz) / λ_min(K_d))``. Solved with Clarabel by
 constraint generation: the SDP holds the blocks of a few critical samples;
 all samples are tested with a vectorised check (``S_i ≻ (Q⁻¹)_zz``, the
 Schur complement), violators are added, and the loop repeats.
@@ -15,7 +15,8 @@ Two equivalent forms of the sample constraints (``formulation``):
 - ``blocks``: the 3n×3n block above per sample;
 - ``schur`` (the default): by the Schur complement the block is ``Q ≻ E₁S_i⁻¹E₁ᵀ``, and with
   one n×n epigraph variable Y this is ``Q ⪰ E₁YE₁ᵀ + margin``, ``Y ⪰ S_i⁻¹ + margin`` — one n×n
-  cone per sample instead of a 3n×3n block (equivalent: take ``Y = ((Q⁻¹)_zz)⁻¹``). When the
+  cone per sample instead of a 3n×3n block (equivalent: take ``Y = ((Q⁻¹)_zz)⁻¹``), built in
+  Clarabel's conic form directly (the blocks go through cvxpy: an independent construction). When the
   solver does not end ``optimal`` on it (many near-duplicate cones can end ``AlmostSolved``),
   or an ``S_i`` is too ill-conditioned to invert accurately, the round is solved again with the
   blocks. Either way the verdict re-checks P and Q itself (float and exact), never the status.
