@@ -1,4 +1,4 @@
-"""Extreme eigenvalues of many small symmetric matrices: the per-sample pass's eigenvalue kernel.
+"""Extreme eigenvalues of many small symmetric matrices: the kernels of certify's per-sample pass.
 
 Every per-sample quantity certify prints or decides on is an extreme eigenvalue of a small symmetric
 matrix: σ_min(J) and ‖J‖ (of JᵀJ), the bounds of Λ (of J M⁻¹ Jᵀ), the float re-check's margin
@@ -14,9 +14,10 @@ A matrix whose enclosure fails is bisected on Sturm counts instead (LAPACK ``dst
 result carries LAPACK's backward error, O(nε‖A‖), and never rests on an iteration's convergence
 unchecked.
 
-The kernel is compiled by numba (cached on disk); without numba the functions fall back to
-``numpy.linalg.eigvalsh`` and give the same numbers to rounding. Like ``eigvalsh`` they read the lower
-triangle only. A matrix with a non-finite entry gets NaN (``eigvalsh`` returns arbitrary numbers for it),
+The kernels are compiled by numba (a dependency; cached on disk, in memory where no cache directory is
+writable) and agree with ``numpy.linalg.eigvalsh`` to rounding (tests/verify/test_spectra.py). Like
+``eigvalsh`` they read the lower triangle only. :func:`sample_pass` forms the per-sample matrices
+themselves (S, JᵀJ, J M⁻¹Jᵀ, X) in the same compiled loop. A matrix with a non-finite entry gets NaN (``eigvalsh`` returns arbitrary numbers for it),
 so every comparison made on it fails.
 """
 
