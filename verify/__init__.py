@@ -6,7 +6,7 @@ from .region import Region, RegionSamples, sample_region, evaluate_chunk, evalua
 from .lmi import (SolverStatus, LMIResult, N_matrix, sample_margins, sample_pivots, solve_lmi, joint_space_lyapunov_bound,
                   scaling_matrix, lyapunov_solution, strict_backoff, lemma2_lmi, GAMMA_SLACK,
                   gamma_at_rest)
-from .spectra import smallest_eigenvalues, largest_eigenvalues, eigenvalue_range
+from .spectra import smallest_eigenvalues, largest_eigenvalues, eigenvalue_range, sample_pass
 from .coverage import CoverageResult, cover_box, coverage_weights, FLOAT_ERROR, WEIGHT_SLACK
 from .exact import to_rational, exact_positive_definite, exact_ldl_pivots
 from .certificate import CERTIFICATE_FORMAT, Certificate, certify
@@ -17,7 +17,7 @@ __all__ = [
     "Region", "RegionSamples", "sample_region", "evaluate_chunk", "evaluate_samples", "lmi_blocks", "rest_rates", "CHUNK_FIELDS",
     "SolverStatus", "LMIResult", "N_matrix", "sample_margins", "sample_pivots", "solve_lmi", "joint_space_lyapunov_bound",
     "scaling_matrix", "lyapunov_solution", "strict_backoff", "lemma2_lmi", "GAMMA_SLACK", "gamma_at_rest",
-    "smallest_eigenvalues", "largest_eigenvalues", "eigenvalue_range",
+    "smallest_eigenvalues", "largest_eigenvalues", "eigenvalue_range", "sample_pass",
     "CoverageResult", "cover_box", "coverage_weights", "FLOAT_ERROR", "WEIGHT_SLACK",
     "to_rational", "exact_positive_definite", "exact_ldl_pivots",
     "CERTIFICATE_FORMAT", "Certificate", "certify",

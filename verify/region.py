@@ -138,7 +138,6 @@ def evaluate_chunk(robot: RobotModel, gains: GainSet, qs: np.ndarray, rest_rate:
     ``rest_rate``) ``X = JᵀD_dJM⁻¹``. J and M come in one pass (:meth:`~flexcert.sim.FlexiblePlant.kinematics_mass_batch`).
     """
     qs = np.asarray(qs, dtype=float)
-    N, n = qs.shape
     xs, Js, Ms = robot.kinematics_mass_batch(qs)
     S, ev_J, ev, X = sample_pass(Js, Ms, gains.damping_batch(qs), rest_rate)
     with np.errstate(divide="ignore", invalid="ignore"):   # eig(Λ) = 1 / eig(J M⁻¹ Jᵀ)

@@ -89,9 +89,9 @@ def _extremes(A: np.ndarray, low: bool, high: bool) -> np.ndarray:
     A = np.asarray(A, dtype=float)
     if A.ndim != 3 or A.shape[1] != A.shape[2]:
         raise ValueError(f"expected a batch of square matrices (N, n, n), got shape {A.shape}")
+    if A.shape[1] == 0:                                    # a 0×0 matrix has no eigenvalue
+        return np.full((A.shape[0], 2), np.nan)
     out = np.empty((A.shape[0], 2))
-    if A.shape[0] == 0 or A.shape[1] == 0:
-        return np.full((A.shape[0], 2), np.nan) if A.shape[1] == 0 else out
     _jit("_extremes_kernel")(np.ascontiguousarray(A), out, low, high, LAGUERRE_ITERATIONS)
     return out
 
