@@ -12,6 +12,8 @@
     Schur (epigraph) form of the sample LMIs (the default) against the 3n×3n blocks;
 (d) peak resident memory of the same certify at 10^6 samples (in a subprocess).
 (e) for reference: certify as `flexcert certify examples/ur5_cartesian.toml` runs it (box coverage).
+(f) the per-sample eigenvalue kernel (verify.spectra) against numpy's batched eigvalsh (LAPACK) on the
+    JᵀJ of 32 768 samples of the same region: µs per matrix, one extreme and both.
 
 Targets: (a)/(b) <= 5 (3 the goal), per sample too; (c) constraint generation >= 20x faster; (d) < 1 GB.
 Usage: python benchmarks/certify_scale.py [--samples 100000] [--memory-samples 1000000] [--no-full]
@@ -26,6 +28,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pinocchio as pin
 
 from flexcert import sim
@@ -82,6 +85,23 @@ def compiled_floor(robot, region):
     for chunk in qs:
         batch(chunk)
     return time.perf_counter() - t0
+
+
+def eigenvalue_kernel(robot, region):
+    """(f): µs per 6×6 matrix for eigvalsh, the kernel's λ_min and its [λ_min, λ_max]; the largest difference."""
+    region.samples = 32768
+    qs = np.concatenate(list(verify.sample_region(region)))
+    _, Js, _ = robot.kinematics_mass_batch(qs)
+    G = np.swapaxes(Js, 1, 2) @ Js
+    out = {}
+    for name, fn in [("eigvalsh", np.linalg.eigvalsh), ("smallest", verify.smallest_eigenvalues),
+                     ("range", verify.eigenvalue_range)]:
+        fn(G[:10])
+        t0 = time.perf_counter()
+        out[name] = (fn(G), (time.perf_counter() - t0) / len(G) * 1e6)
+    ref = out["eigvalsh"][0]
+    diff = max(float(np.max(np.abs(out["smallest"][0] - ref[:, 0]))), float(np.max(np.abs(out["range"][0] - ref[:, [0, -1]]))))
+    return {k: v[1] for k, v in out.items()}, diff / float(np.max(ref))
 
 
 def memory_child(samples: int) -> None:
@@ -146,6 +166,10 @@ def main():
         mb = float(lines[-1])
         print(f"(d) peak resident memory of certify at {args.memory_samples} samples: {mb:.0f} MB (target < 1024 MB); "
               f"{float(lines[-2].split()[0]):.1f} s")
+    times, rel = eigenvalue_kernel(robot, region)
+    print(f"(f) 6×6 JᵀJ: eigvalsh {times['eigvalsh']:.2f} µs, kernel λ_min {times['smallest']:.2f} µs "
+          f"({times['eigvalsh'] / times['smallest']:.1f}x), both ends {times['range']:.2f} µs; largest difference "
+          f"{rel:.1e} of the largest eigenvalue")
     if not args.no_full:
         cfg = cfgmod.load_config(ROOT / "examples/ur5_cartesian.toml")
         t0 = time.perf_counter()
