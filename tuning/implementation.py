@@ -31,8 +31,50 @@ import numpy as np
 
 from flexcert.sim import GainSet, InputError, RobotModel, Timing, true_plant, zero_order_hold
 
-__all__ = ["PlantError", "LoopStability", "controller_feedback", "implemented_loop", "loop_stability",
+__all__ = ["Interval", "PlantError", "LoopStability", "controller_feedback", "feedback_matrix", "plant_matrices",
+           "implemented_loop", "loop_stability",
            "stable_bands", "bandwidth_limit", "tolerated_plant_error", "PLANT_SCALES", "stability_maps"]
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A closed interval ``[lo, hi]`` of a ``[plant]`` quantity: every value in it is a possible true plant
+    (DESIGN §13; ``{ interval = [lo, hi] }`` in a config)."""
+
+    lo: float
+    hi: float
+
+    def __post_init__(self):
+        for name in ("lo", "hi"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v):
+                raise InputError("interval", f"expected finite numbers [lo, hi], got {self.lo!r}, {self.hi!r}")
+        if not self.lo <= self.hi:
+            raise InputError("interval", f"expected lo <= hi, got [{self.lo:g}, {self.hi:g}]")
+        object.__setattr__(self, "lo", float(self.lo))
+        object.__setattr__(self, "hi", float(self.hi))
+
+    @property
+    def mid(self) -> float:
+        return 0.5 * (self.lo + self.hi)
+
+    def __repr__(self) -> str:
+        return f"[{self.lo:g}, {self.hi:g}]"
+
+
+#: the per-joint scales and the scalar quantities of a :class:`PlantError`, with the model's own value
+_PER_JOINT, _SCALAR = ("stiffness_scale", "motor_inertia_scale"), ("link_mass_scale", "payload_mass")
+_NOMINAL = {"stiffness_scale": 1.0, "motor_inertia_scale": 1.0, "link_mass_scale": 1.0, "payload_mass": 0.0}
+
+
+def _ends(value) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) ends of a number, an :class:`Interval` or a list of them, as flat float arrays."""
+    items = value if isinstance(value, (list, tuple)) else [value]
+    if isinstance(value, np.ndarray):
+        items = list(value.reshape(-1))
+    lo = np.array([x.lo if isinstance(x, Interval) else float(x) for x in items], dtype=float)
+    hi = np.array([x.hi if isinstance(x, Interval) else float(x) for x in items], dtype=float)
+    return lo, hi
 
 
 @dataclass(frozen=True)
@@ -40,69 +82,160 @@ class PlantError:
     """How the true plant differs from the model: ``true = model × scale`` (DESIGN §7 ``[plant]``).
 
     ``link_mass_scale`` scales every link mass and inertia, hence M, C and g together;
-    ``payload_mass`` (kg) is a point mass at the task frame.
+    ``payload_mass`` (kg) is a point mass at the task frame. Each quantity is a number, or an
+    :class:`Interval` of possible true values (DESIGN §13); the per-joint scales may also be a list
+    with one number or interval per joint. An interval given once for all joints lets each joint's
+    value lie anywhere in it independently of the others.
     """
 
     stiffness_scale: object = 1.0
     motor_inertia_scale: object = 1.0
-    link_mass_scale: float = 1.0
-    payload_mass: float = 0.0
+    link_mass_scale: object = 1.0
+    payload_mass: object = 0.0
 
     def __post_init__(self):
-        for name in ("stiffness_scale", "motor_inertia_scale", "link_mass_scale"):
-            v = np.asarray(getattr(self, name), dtype=float)
-            if not np.all(np.isfinite(v)) or np.any(v <= 0):
-                raise InputError(name, f"expected positive finite scale factors, got {getattr(self, name)!r}")
+        for name in _PER_JOINT + _SCALAR:
+            value = getattr(self, name)
+            if name in _SCALAR and isinstance(value, (list, tuple, np.ndarray)) and np.size(value) != 1:
+                raise InputError(name, f"expected one number or interval, got {value!r}")
+            try:
+                lo, hi = _ends(value)
+            except (TypeError, ValueError):
+                raise InputError(name, f"expected numbers or intervals, got {value!r}") from None
+            bad = lo < 0 if name == "payload_mass" else lo <= 0
+            if lo.size == 0 or not np.all(np.isfinite(lo) & np.isfinite(hi)) or np.any(bad):
+                what = "finite masses >= 0" if name == "payload_mass" else "positive finite scale factors"
+                raise InputError(name, f"expected {what}, got {value!r}")
+
+    @property
+    def is_point(self) -> bool:
+        """True when no quantity is an interval of positive width (one true plant)."""
+        return all(np.array_equal(*_ends(getattr(self, name))) for name in _PER_JOINT + _SCALAR)
+
+    def ranges(self, n: int) -> dict:
+        """``{name: (lower, upper)}``: per-joint arrays (n,) for the scales of K and B, one-element arrays for
+        the link mass scale and the payload."""
+        out = {}
+        for name in _PER_JOINT + _SCALAR:
+            lo, hi = _ends(getattr(self, name))
+            size = n if name in _PER_JOINT else 1
+            if lo.size not in (1, size):
+                raise InputError(name, f"expected 1 or {size} numbers or intervals, got {lo.size}")
+            out[name] = (np.broadcast_to(lo, (size,)).copy(), np.broadcast_to(hi, (size,)).copy())
+        return out
+
+    def at(self, values: dict) -> "PlantError":
+        """The point plant error with ``values`` (name → number or per-joint array)."""
+        return PlantError(**{name: (np.asarray(v, float).tolist() if name in _PER_JOINT else float(np.ravel(v)[0]))
+                             for name, v in values.items()})
+
+    def centre(self, n: int) -> "PlantError":
+        """The plant at the centre of every interval (a number stays that number)."""
+        return self.at({name: 0.5 * (lo + hi) for name, (lo, hi) in self.ranges(n).items()})
+
+    def scaled(self, factor: float, n: int) -> "PlantError":
+        """Every interval scaled by ``factor`` about the model's value (1, or 0 kg), clipped into it, so that the
+        sets are nested and ``factor = 1`` is this set: ``ref + factor·([lo, hi] − ref)``."""
+        out = {}
+        for name, (lo, hi) in self.ranges(n).items():
+            ref = np.clip(_NOMINAL[name], lo, hi)
+            a, b = ref + factor * (lo - ref), ref + factor * (hi - ref)
+            out[name] = [Interval(x, y) if x < y else float(x) for x, y in zip(a, b)]
+            if name in _SCALAR:
+                out[name] = out[name][0]
+        return PlantError(**out)
+
+    def describe(self) -> str:
+        """The set in words: ``stiffness × [0.8, 1.2], motor inertia × 1, …``."""
+        labels = {"stiffness_scale": "stiffness ×", "motor_inertia_scale": "motor inertia ×",
+                  "link_mass_scale": "link masses ×", "payload_mass": "payload (kg)"}
+        parts = []
+        for name in _PER_JOINT + _SCALAR:
+            lo, hi = _ends(getattr(self, name))
+            if name == "payload_mass" and not np.any(hi):
+                continue
+            vals = [f"[{a:g}, {b:g}]" if a < b else f"{a:g}" for a, b in zip(lo, hi)]
+            parts.append(f"{labels[name]} {vals[0] if len(vals) == 1 else '(' + ', '.join(vals) + ')'}")
+        text = ", ".join(parts)
+        if any(isinstance(getattr(self, name), Interval) for name in _PER_JOINT):
+            text += " (an interval given for all joints: each joint's value anywhere in it, independently)"
+        return text
+
+    def to_dict(self) -> dict:
+        conv = lambda v: ({"interval": [v.lo, v.hi]} if isinstance(v, Interval)  # noqa: E731
+                          else [conv(x) for x in v] if isinstance(v, (list, tuple, np.ndarray)) else float(v))
+        return {name: conv(getattr(self, name)) for name in _PER_JOINT + _SCALAR}
 
     def plant(self, model: RobotModel) -> RobotModel:
-        """The true plant: :func:`flexcert.sim.true_plant` of the model with these scales."""
-        return true_plant(model, self.stiffness_scale, self.motor_inertia_scale, self.link_mass_scale,
-                          payload_mass=self.payload_mass)
+        """The true plant: :func:`flexcert.sim.true_plant` of the model with these scales (a point error only)."""
+        if not self.is_point:
+            raise InputError("plant", "an interval of plants has no single true plant: take its centre() or vertices")
+        v = self.ranges(model.n)
+        return true_plant(model, v["stiffness_scale"][0], v["motor_inertia_scale"][0], float(v["link_mass_scale"][0][0]),
+                          payload_mass=float(v["payload_mass"][0][0]))
 
 
-def _link_terms(model: RobotModel, gains: GainSet, q: np.ndarray):
-    M = model.mass_matrix(q)
-    G = np.asarray(model.dynamics.gravity_jacobian(q), dtype=float)
-    J = model.task_jacobian(q)
-    return M, G, J, G - J.T @ gains.Kd @ J, -J.T @ gains.damping(q) @ J
+class _NumpyOps:
+    """The array operations :func:`feedback_matrix` and :func:`plant_matrices` need, for float arrays; the proof
+    of :mod:`flexcert.verify.implemented` passes its own for matrices of balls with derivatives."""
+
+    inverse = staticmethod(np.linalg.inv)
+    hstack = staticmethod(np.hstack)
+    vstack = staticmethod(np.vstack)
+
+
+def feedback_matrix(M, G, J, K, B, Kd, Dd, Ks, Kt, controller: str, ops=_NumpyOps):
+    """``F`` (n × 4n) with ``δτ_m = F x`` from the model's M, G = ∂g/∂q, J at the set point (module docstring).
+
+    Written once for every number type: float arrays, or (``ops`` given) the ball matrices with derivatives of
+    :mod:`flexcert.verify.implemented`. K, B are the model's joint stiffness and motor inertia (n,), floats.
+    """
+    n = len(K)
+    Minv = ops.inverse(M)
+    Hq, Hv = G - J.T @ Kd @ J, -(J.T @ Dd @ J)
+    I, Z = np.eye(n), np.zeros((n, n))
+    MG = Minv @ G
+    qdd = ops.hstack([-MG, Z, Minv, Z])                     # the model's δq̈
+    qddd = ops.hstack([Z, -MG, Z, Minv])                    # the model's δq⃛
+    tau, tau_dot = np.hstack([Z, Z, I, Z]), np.hstack([Z, Z, Z, I])
+    tau_d = ops.hstack([Hq, Hv, Z, Z])
+    tau_d_dot = ops.hstack([Z, Hq, Z, Z]) + Hv @ qdd
+    tau_d_ddot = Hq @ qdd + Hv @ qddd
+    BKinv = np.diag(np.asarray(B, dtype=float) / np.asarray(K, dtype=float))
+    if controller == "decoupling":
+        u = tau_d + BKinv @ (tau_d_ddot - Ks @ (tau_dot - tau_d_dot) - Kt @ (tau - tau_d))
+    elif controller == "singular-perturbation":
+        u = tau_d + BKinv @ (-(Ks @ tau_dot) - Kt @ (tau - tau_d))
+    else:
+        raise InputError("controller", f"expected decoupling or singular-perturbation, got {controller!r}")
+    return u + np.diag(np.asarray(B, dtype=float)) @ qdd    # + the compensation (6), linearized
+
+
+def plant_matrices(M, G, K_over_B, K, ops=_NumpyOps):
+    """``(A_p, B_p)`` of the true plant in (δq, δq̇, δτ, δτ̇) with input δτ_m, from its M, G (n × n) and the
+    diagonal matrices ``diag(K/B)`` and ``diag(K)`` of its joint stiffness K and motor inertia B (as
+    :func:`feedback_matrix`, for every number type)."""
+    n = M.shape[0]
+    Minv = ops.inverse(M)
+    I, Z = np.eye(n), np.zeros((n, n))
+    qdd = ops.hstack([-(Minv @ G), Z, Minv, Z])
+    tau = np.hstack([Z, Z, I, Z])
+    A = ops.vstack([np.hstack([Z, I, Z, Z]), qdd, np.hstack([Z, Z, Z, I]), -(K_over_B @ tau) - K @ qdd])
+    return A, ops.vstack([Z, Z, Z, K_over_B])
 
 
 def controller_feedback(model: RobotModel, gains: GainSet, controller: str, q_eq) -> np.ndarray:
     """``F`` (n × 4n) with ``δτ_m = F x``, the model-based law linearized at q_eq (module docstring)."""
     q = np.asarray(q_eq, dtype=float)
-    n = model.n
-    M, G, J, Hq, Hv = _link_terms(model, gains, q)
-    Minv = np.linalg.inv(M)
-    I, Z = np.eye(n), np.zeros((n, n))
-    qdd = np.hstack([-Minv @ G, Z, Minv, Z])                 # the model's δq̈
-    qddd = np.hstack([Z, -Minv @ G, Z, Minv])                # the model's δq⃛
-    tau, tau_dot = np.hstack([Z, Z, I, Z]), np.hstack([Z, Z, Z, I])
-    tau_d = np.hstack([Hq, Hv, Z, Z])
-    tau_d_dot = np.hstack([Z, Hq, Z, Z]) + Hv @ qdd
-    tau_d_ddot = Hq @ qdd + Hv @ qddd
-    BKinv = np.diag(model.B / model.K)
-    if controller == "decoupling":
-        u = tau_d + BKinv @ (tau_d_ddot - gains.Ks @ (tau_dot - tau_d_dot) - gains.Kt @ (tau - tau_d))
-    elif controller == "singular-perturbation":
-        u = tau_d + BKinv @ (-gains.Ks @ tau_dot - gains.Kt @ (tau - tau_d))
-    else:
-        raise InputError("controller", f"expected decoupling or singular-perturbation, got {controller!r}")
-    return u + np.diag(model.B) @ qdd                       # + the compensation (6), linearized
+    M, G, J = model.mass_matrix(q), np.asarray(model.dynamics.gravity_jacobian(q), dtype=float), model.task_jacobian(q)
+    return feedback_matrix(M, G, J, model.K, model.B, gains.Kd, gains.damping(q), gains.Ks, gains.Kt, controller)
 
 
 def _true_plant(model: RobotModel, q: np.ndarray, error: PlantError):
     """``(A_p, B_p)`` of the true plant in (δq, δq̇, δτ, δτ̇) with input δτ_m."""
-    n = model.n
     plant = error.plant(model)
     M, G = plant.mass_matrix(q), np.asarray(plant.dynamics.gravity_jacobian(q), dtype=float)
-    K, B = plant.K, plant.B
-    Minv = np.linalg.inv(M)
-    I, Z = np.eye(n), np.zeros((n, n))
-    qdd = np.hstack([-Minv @ G, Z, Minv, Z])
-    tau = np.hstack([Z, Z, I, Z])
-    A = np.vstack([np.hstack([Z, I, Z, Z]), qdd, np.hstack([Z, Z, Z, I]),
-                   -np.diag(K / B) @ tau - np.diag(K) @ qdd])
-    return A, np.vstack([Z, Z, Z, np.diag(K / B)])
+    return plant_matrices(M, G, np.diag(plant.K / plant.B), np.diag(plant.K))
 
 
 def implemented_loop(model: RobotModel, gains: GainSet, controller: str, q_eq, timing: Timing | None = None,
