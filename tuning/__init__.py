@@ -5,7 +5,8 @@ from .impedance import double_diagonalization, impedance_from_bandwidth, damping
 from .linearization import (gravity_jacobian, linearized_closed_loop, SPLimit, sp_stability_limit, sp_scan,
                             max_real_part, scaled_impedance)
 from .spec import tune, achieved_modes, ConfigurationDependentDamping
-from .implementation import (Interval, PlantError, LoopStability, controller_feedback, feedback_matrix, plant_matrices,
+from .implementation import (Interval, PlantError, LoopStability, controller_feedback, impedance_terms,
+                             feedback_matrix, plant_matrices,
                              implemented_loop, loop_stability,
                              stable_bands, bandwidth_limit, tolerated_plant_error, PLANT_SCALES,
                              stability_maps)
@@ -15,7 +16,8 @@ __all__ = [
     "double_diagonalization", "impedance_from_bandwidth", "damping_for_stiffness", "inertia_at",
     "gravity_jacobian", "linearized_closed_loop", "SPLimit", "sp_stability_limit", "sp_scan", "max_real_part", "scaled_impedance",
     "tune", "achieved_modes", "ConfigurationDependentDamping",
-    "Interval", "PlantError", "LoopStability", "controller_feedback", "feedback_matrix", "plant_matrices",
+    "Interval", "PlantError", "LoopStability", "controller_feedback", "impedance_terms", "feedback_matrix",
+    "plant_matrices",
     "implemented_loop", "loop_stability", "stable_bands",
     "bandwidth_limit", "tolerated_plant_error", "PLANT_SCALES", "stability_maps",
 ]

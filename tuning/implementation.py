@@ -31,7 +31,8 @@ import numpy as np
 
 from flexcert.sim import GainSet, InputError, RobotModel, Timing, true_plant, zero_order_hold
 
-__all__ = ["Interval", "PlantError", "LoopStability", "controller_feedback", "feedback_matrix", "plant_matrices",
+__all__ = ["Interval", "PlantError", "LoopStability", "controller_feedback", "impedance_terms", "feedback_matrix",
+           "plant_matrices",
            "implemented_loop", "loop_stability",
            "stable_bands", "bandwidth_limit", "tolerated_plant_error", "PLANT_SCALES", "stability_maps"]
 
@@ -184,15 +185,20 @@ class _NumpyOps:
     vstack = staticmethod(np.vstack)
 
 
-def feedback_matrix(M, G, J, K, B, Kd, Dd, Ks, Kt, controller: str, ops=_NumpyOps):
-    """``F`` (n × 4n) with ``δτ_m = F x`` from the model's M, G = ∂g/∂q, J at the set point (module docstring).
+def impedance_terms(G, J, Kd, Dd):
+    """``(H_q, H_v) = (G − JᵀK_dJ, −JᵀD_dJ)``: the derivatives of the impedance law (21) at a set point."""
+    return G - J.T @ Kd @ J, -(J.T @ Dd @ J)
+
+
+def feedback_matrix(M, G, Hq, Hv, K, B, Ks, Kt, controller: str, ops=_NumpyOps):
+    """``F`` (n × 4n) with ``δτ_m = F x`` from the model's M, G = ∂g/∂q and the impedance terms
+    (:func:`impedance_terms`) at the set point (module docstring).
 
     Written once for every number type: float arrays, or (``ops`` given) the ball matrices with derivatives of
     :mod:`flexcert.verify.implemented`. K, B are the model's joint stiffness and motor inertia (n,), floats.
     """
     n = len(K)
     Minv = ops.inverse(M)
-    Hq, Hv = G - J.T @ Kd @ J, -(J.T @ Dd @ J)
     I, Z = np.eye(n), np.zeros((n, n))
     MG = Minv @ G
     qdd = ops.hstack([-MG, Z, Minv, Z])                     # the model's δq̈
@@ -228,7 +234,8 @@ def controller_feedback(model: RobotModel, gains: GainSet, controller: str, q_eq
     """``F`` (n × 4n) with ``δτ_m = F x``, the model-based law linearized at q_eq (module docstring)."""
     q = np.asarray(q_eq, dtype=float)
     M, G, J = model.mass_matrix(q), np.asarray(model.dynamics.gravity_jacobian(q), dtype=float), model.task_jacobian(q)
-    return feedback_matrix(M, G, J, model.K, model.B, gains.Kd, gains.damping(q), gains.Ks, gains.Kt, controller)
+    Hq, Hv = impedance_terms(G, J, gains.Kd, gains.damping(q))
+    return feedback_matrix(M, G, Hq, Hv, model.K, model.B, gains.Ks, gains.Kt, controller)
 
 
 def _true_plant(model: RobotModel, q: np.ndarray, error: PlantError):

@@ -150,9 +150,9 @@ def from_arb_mat(A: arb_mat) -> np.ndarray:
 
 
 def ball_inverse(A) -> np.ndarray:
-    """An enclosure of the inverse of every matrix in the ball A (``arb_mat.inv``); raises ZeroDivisionError
-    when the ball may contain a singular matrix."""
-    return from_arb_mat(to_arb_mat(A).inv())
+    """An enclosure of the inverse of every matrix in the ball A (ball LU: ``arb_mat.solve``); raises
+    ZeroDivisionError when the ball may contain a singular matrix."""
+    return from_arb_mat(to_arb_mat(A).solve(arb_mat(_identity(len(A))), algorithm="lu"))
 
 
 def midpoints(A) -> np.ndarray:
@@ -247,6 +247,10 @@ def _grid(blocks: list[list[arb_mat]]) -> arb_mat:
         for i in range(brow[0].nrows()):
             rows.append([b[i, j] for b in brow for j in range(b.ncols())])
     return arb_mat(rows)
+
+
+def _identity(n: int) -> list:
+    return [[1 if i == j else 0 for j in range(n)] for i in range(n)]
 
 
 def _zeros(r: int, c: int) -> arb_mat:
@@ -381,7 +385,7 @@ class JetOps:
     @staticmethod
     def inverse(A: BallJet) -> BallJet:
         """``V⁻¹`` and ``−V⁻¹D_kV⁻¹``; ZeroDivisionError when the ball may hold a singular matrix."""
-        Vi = A.value.inv()
+        Vi = A.value.solve(arb_mat(_identity(A.shape[0])), algorithm="lu")
         return BallJet(Vi, [None if d is None else -(Vi * d * Vi) for d in A.derivs])
 
     @staticmethod

@@ -177,50 +177,29 @@ def implemented_samples(model, gains, controller: str, timing: Timing, error, q_
 
 # -- the enclosure of the loop over a cell ---------------------------------------------------------------------
 
-class _CasadiOps:
-    """The array operations of :func:`flexcert.tuning.feedback_matrix` on CasADi SX matrices (inverse by a
-    symbolic solve), so the law and the plant become expressions of the set point and the parameters."""
-
-    @staticmethod
-    def inverse(A):
-        import casadi as ca
-
-        return ca.solve(A, ca.SX.eye(A.shape[0]))
-
-    @staticmethod
-    def hstack(parts):
-        import casadi as ca
-
-        return ca.horzcat(*[ca.SX(p) if isinstance(p, np.ndarray) else p for p in parts])
-
-    @staticmethod
-    def vstack(parts):
-        import casadi as ca
-
-        return ca.vertcat(*[ca.SX(p) if isinstance(p, np.ndarray) else p for p in parts])
-
-
 #: above this many instructions the derivatives over a cell are evaluated directly on the cell's balls instead of
-#: in the mean-value form from the second derivatives (whose expressions grow with the square of the dimensions)
+#: in the mean-value form from the second derivatives (whose expressions grow with the square of the joints)
 SECOND_DERIVATIVE_INSTRUCTIONS = 400000
 
 
 class LoopEnclosure:
     """The implemented loop over cells: ball matrices containing the linearization at every (q, θ) of a cell,
-    with enclosures over the cell of its derivatives along the cell's dimensions.
+    with enclosures over the cell of its derivatives along the cell's dimensions (forward mode on balls).
 
-    The law (:func:`flexcert.tuning.feedback_matrix`) and the true plant (:func:`flexcert.tuning.plant_matrices`)
-    are built once as CasADi expressions of x = (q, the parameters that are intervals) from the model's own
-    expressions, by the same code as the float linearization; over a cell their values and first derivatives
-    are enclosed in the mean-value form (:func:`flexcert.verify.balls.enclose`), so that dependencies between
-    entries (an impedance invariant under a joint's rotation, say) cost second order only. Sampled, the
-    zero-order hold and its derivatives follow in ball arithmetic
-    (:func:`flexcert.verify.balls.zero_order_hold_jet`).
+    The model's M(q), G(q) = ∂g/∂q and the impedance terms ``H_q = G − JᵀK_dJ``, ``H_v = −JᵀD_dJ``
+    (:func:`flexcert.tuning.impedance_terms`; the payload's share of the true M and G, per kg) are CasADi
+    expressions of q from the model's own (:func:`flexcert.sim.autodiff.symbolic_model`), enclosed over a cell
+    with their derivatives in the mean-value form (:func:`flexcert.verify.balls.enclose`; the derivatives from
+    the second derivatives), so that dependencies between entries (an impedance invariant under a joint's
+    rotation) cost second order only. The law (:func:`flexcert.tuning.feedback_matrix`) and the true plant
+    (:func:`flexcert.tuning.plant_matrices`) follow on ball matrices with derivatives — the same code as the
+    float linearization — with the parameters as further coordinates, the inverses by ball LU; sampled, the
+    zero-order hold and its derivatives (:func:`flexcert.verify.balls.zero_order_hold_jet`).
 
     Parameters
     ----------
     model : RobotModel
-        The model the controller uses (its CasADi expressions: :func:`flexcert.sim.autodiff.symbolic_model`).
+        The model the controller uses.
     gains, controller, timing, error
         As :func:`flexcert.tuning.implemented_loop`; ``error`` may hold intervals.
 
@@ -235,85 +214,84 @@ class LoopEnclosure:
         import casadi as ca
 
         from flexcert.sim.autodiff import symbolic_model
-        from flexcert.tuning import feedback_matrix, plant_matrices
+        from flexcert.tuning import impedance_terms
 
         if gains.damping_of_q is not None:
             raise NotImplementedError("configuration-dependent D_d has no expression for the enclosure")
         self.model, self.gains, self.controller, self.timing, self.error = model, gains, controller, timing, error
         n = model.n
         self.n = n
-        t_lo, t_hi = _theta_ranges(error, n)
-        self.free_theta = [int(k) for k in np.flatnonzero(t_hi > t_lo)]
         sym = symbolic_model(model)
         q = ca.SX.sym("q", n)
-        p = ca.SX.sym("p", len(self.free_theta))
-        theta = [ca.SX(float(v)) for v in t_lo]
-        for i, k in enumerate(self.free_theta):
-            theta[k] = p[i]
         M, G = sym.mass(q), ca.jacobian(sym.gravity(q), q)
-        F = feedback_matrix(M, G, sym.task_jacobian(q), model.K, model.B, gains.Kd, gains.Dd, gains.Ks, gains.Kt,
-                            controller, ops=_CasadiOps)
-        lm, pm = theta[2 * n], theta[2 * n + 1]
-        M_t, G_t = lm * M, lm * G
-        if t_hi[-1] > 0:
+        Hq, Hv = impedance_terms(G, sym.task_jacobian(q), ca.DM(gains.Kd), ca.DM(gains.Dd))
+        parts = [("M", M), ("G", G), ("Hq", Hq), ("Hv", Hv)]
+        self.payload = bool(_theta_ranges(error, n)[1][-1] > 0)
+        if self.payload:
             from flexcert.sim import true_plant
 
             carrying = symbolic_model(true_plant(model, payload_mass=1.0))
-            M_t = M_t + pm * (carrying.mass(q) - M)
-            G_t = G_t + pm * (ca.jacobian(carrying.gravity(q), q) - G)
-        K_t = ca.vertcat(*[float(model.K[j]) * theta[j] for j in range(n)])
-        B_t = ca.vertcat(*[float(model.B[j]) * theta[n + j] for j in range(n)])
-        Ap, Bp = plant_matrices(M_t, G_t, ca.diag(K_t / B_t), ca.diag(K_t), ops=_CasadiOps)
-        x = ca.vertcat(q, p)
-        parts = [Ap + Bp @ F] if timing.continuous else [Ap, Bp, F]
-        self.shapes = [(int(P.shape[0]), int(P.shape[1])) for P in parts]
-        expr = ca.densify(ca.vertcat(*[ca.vec(P) for P in parts]))
-        jac = ca.densify(ca.jacobian(expr, x))
-        self._value = balls.BallProgram(ca.Function("loop", [x], [expr]))
-        self._derivative = balls.BallProgram(ca.Function("dloop", [x], [jac]))
-        second = ca.Function("d2loop", [x], [ca.densify(ca.jacobian(ca.vec(jac), x))])
+            parts += [("M_p", carrying.mass(q) - M), ("G_p", ca.jacobian(carrying.gravity(q), q) - G)]
+        self.names = [name for name, _ in parts]
+        expr = ca.densify(ca.vertcat(*[ca.vec(P) for _, P in parts]))
+        jac = ca.densify(ca.jacobian(expr, q))
+        self._value = balls.BallProgram(ca.Function("terms", [q], [expr]))
+        self._derivative = balls.BallProgram(ca.Function("dterms", [q], [jac]))
+        second = ca.Function("d2terms", [q], [ca.densify(ca.jacobian(ca.vec(jac), q))])
         self._second = balls.BallProgram(second) if second.n_instructions() <= SECOND_DERIVATIVE_INSTRUCTIONS else None
         self.period = None if timing.continuous else arb(1) / arb(float(timing.rate_hz))
 
-    def _coordinates(self, lo: np.ndarray, hi: np.ndarray):
-        """The cell in x = (q, free parameters): (x_lo, x_hi), and the position in x of each cell dimension."""
-        n = self.n
-        idx = list(range(n)) + [n + k for k in self.free_theta]
-        return lo[idx], hi[idx], {dim: i for i, dim in enumerate(idx)}
-
-    def _jets(self, lo: np.ndarray, hi: np.ndarray, derivatives: bool) -> list:
-        x_lo, x_hi, where = self._coordinates(lo, hi)
-        point = bool(np.all(x_lo == x_hi)) or not derivatives
-        free = [] if point else [int(k) for k in np.flatnonzero(hi > lo)]
-        if point:
-            c = 0.5 * (x_lo + x_hi)
-            vals, D = self._value([arb(float(v)) for v in c]), None
+    def _terms(self, q_lo, q_hi, slots: dict) -> dict:
+        """BallJets of the model terms over the set points [q_lo, q_hi], with the derivatives along the q
+        dimensions in ``slots`` (dimension → slot)."""
+        n, K = self.n, len(slots)
+        q_slots = [(k, s) for k, s in slots.items() if k < n]
+        if np.all(q_lo == q_hi):
+            vals, D = self._value([arb(float(v)) for v in q_lo]), None
         else:
-            D = balls.enclose(self._derivative, self._second, x_lo, x_hi) if self._second is not None else \
-                self._derivative([balls.interval_ball(a, b) for a, b in zip(x_lo, x_hi)])
-            vals = balls.enclose(self._value, self._derivative, x_lo, x_hi, D)
+            D = balls.enclose(self._derivative, self._second, q_lo, q_hi) if self._second is not None else \
+                self._derivative([balls.interval_ball(a, b) for a, b in zip(q_lo, q_hi)])
+            vals = balls.enclose(self._value, self._derivative, q_lo, q_hi, D)
         rows = self._derivative.shape[0]
-        jets, start = [], 0
-        for shape in self.shapes:
-            size = shape[0] * shape[1]
-            derivs = [balls.to_arb_mat(balls.ball_matrix(D[where[k] * rows + start:where[k] * rows + start + size],
-                                                         shape)) for k in free]
-            jets.append(balls.BallJet(balls.to_arb_mat(balls.ball_matrix(vals[start:start + size], shape)), derivs))
+        out, start = {}, 0
+        for name in self.names:
+            size = n * n
+            derivs = [None] * K
+            for k, slot in q_slots:
+                derivs[slot] = balls.to_arb_mat(balls.ball_matrix(D[k * rows + start:k * rows + start + size], (n, n)))
+            out[name] = balls.BallJet(balls.to_arb_mat(balls.ball_matrix(vals[start:start + size], (n, n))), derivs)
             start += size
-        return jets
+        return out
 
     def loop(self, lo: np.ndarray, hi: np.ndarray, derivatives: bool = True) -> balls.BallJet:
         """The implemented loop over the cell [lo, hi] of (q, θ) (continuous 4n, sampled 4n or 5n with delay), with
         derivative enclosures along the cell's dimensions of positive width (``derivatives``; their slots follow
         the order of those dimensions). A point cell (lo = hi) gives the loop there."""
-        jets = self._jets(np.asarray(lo, float), np.asarray(hi, float), derivatives)
+        from flexcert.tuning import feedback_matrix, plant_matrices
+
+        n = self.n
+        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+        free = [int(k) for k in np.flatnonzero(hi > lo)] if derivatives else []
+        slots = {k: i for i, k in enumerate(free)}
+        K = len(free)
+        T = self._terms(lo[:n], hi[:n], slots)
+        theta = [balls.ScalarJet.variable(lo[n + i], hi[n + i], slots.get(n + i), K) for i in range(2 * n + 2)]
+        ks, bs, lm, pm = theta[:n], theta[n:2 * n], theta[2 * n], theta[2 * n + 1]
+        g = self.gains
+        F = feedback_matrix(T["M"], T["G"], T["Hq"], T["Hv"], self.model.K, self.model.B, g.Ks, g.Kt,
+                            self.controller, ops=balls.JetOps)
+        M_t, G_t = T["M"].scale(lm), T["G"].scale(lm)
+        if self.payload:
+            M_t, G_t = M_t + T["M_p"].scale(pm), G_t + T["G_p"].scale(pm)
+        K_t = [float(k) * s for k, s in zip(self.model.K, ks)]
+        B_t = [float(b) * s for b, s in zip(self.model.B, bs)]
+        Ap, Bp = plant_matrices(M_t, G_t, balls.diagonal_jet([k / b for k, b in zip(K_t, B_t)]),
+                                balls.diagonal_jet(K_t), ops=balls.JetOps)
         if self.timing.continuous:
-            return jets[0]
-        Ap, Bp, F = jets
+            return Ap + Bp @ F
         Phi, Gamma = balls.zero_order_hold_jet(Ap, Bp, self.period)
         if self.timing.delay_samples == 0:
             return Phi + Gamma @ F
-        n = self.n
         return balls.JetOps.vstack([balls.JetOps.hstack([Phi, Gamma]), balls.JetOps.hstack([F, np.zeros((n, n))])])
 
 
@@ -429,14 +407,14 @@ def cover_implemented(model: RobotModel, gains: GainSet, controller: str, timing
             return result("samples", f"cell budget of {max_cells} reached with {len(heap)} cells of the set points × "
                                      f"parameters not proven ({proven_cells} proven)")
         evaluated += 1
-        ok, bound = _prove_cell(enclosure, cell, n, timing)
+        ok, bound, shares = _prove_cell(enclosure, cell, n, timing)
         if progress:
             progress("implemented", evaluated, max_cells)
         if ok:
             proven_cells += 1
             weakest = min(weakest, bound)
             continue
-        for child in _split(cell, width0, centre_margin):
+        for child in _split(cell, shares, width0, centre_margin):
             push(child)
     where = "joint space (a whole period of every joint)" if periodic else "box"
     return result("global" if periodic else "box",
@@ -504,9 +482,11 @@ def _lyapunov_form(A, P, bound: float, timing: Timing, linear: bool = False):
     return balls._grid([[top, A.transpose() * P], [P * A, arb_mat(k, k) if linear else P]])
 
 
-def _proof_bound(A_c, D: list, h: list, P: np.ndarray, d: np.ndarray, bound: float, timing: Timing) -> bool:
+def _proof_bound(A_c, D: list, h: list, P: np.ndarray, d: np.ndarray, bound: float,
+                 timing: Timing) -> tuple[bool, list]:
     """Whether every matrix ``A_c + Σ_k δ_k D_k`` (|δ_k| ≤ h_k, each D_k anywhere in its ball) has the margin
-    ``bound``, proven with the Lyapunov matrix P (module docstring, step 3).
+    ``bound``, proven with the Lyapunov matrix P (module docstring, step 3); and each direction's share
+    ``h_k‖Z_k‖`` of the change of the form over the cell (empty when the check stopped before).
 
     In the coordinates balanced by the similarity d, the form S(A) of :func:`_lyapunov_form` is affine in A, so
     ``S = S_c + Σ_k δ_k Y_k``; with W = L⁻¹ for the Cholesky factor L of the midpoint of S_c, write
@@ -517,25 +497,27 @@ def _proof_bound(A_c, D: list, h: list, P: np.ndarray, d: np.ndarray, bound: flo
     """
     P = 0.5 * (P + P.T)
     if not np.all(np.isfinite(P)) or not balls.certainly_positive_definite(np.array(P, dtype=object))[0]:
-        return False
+        return False, []
     Pm = balls.to_arb_mat(P)
     S_c = _lyapunov_form(balls.similarity(A_c, d), Pm, bound, timing)
     mid = balls.midpoints(balls.from_arb_mat(S_c))
     try:
         W = np.linalg.inv(np.linalg.cholesky(0.5 * (mid + mid.T)))
     except np.linalg.LinAlgError:
-        return False
+        return False, []
     if not np.all(np.isfinite(W)):
-        return False
+        return False, []
     Wm = balls.to_arb_mat(W)
     Wt = Wm.transpose()
     Zc = Wm * S_c * Wt
     Z = [Wm * _lyapunov_form(balls.similarity(Dk, d), Pm, bound, timing, linear=True) * Wt for Dk in D]
+    shares = [hk * balls.symmetric_norm_upper(Zk) for Zk, hk in zip(Z, h)]
+    floats = [float(x.mid()) if x.is_finite() else float("inf") for x in shares]
     if len(Z) > VERTEX_DIMENSIONS:
         slack = balls.gershgorin_lower(Zc)
-        for Zk, hk in zip(Z, h):
-            slack = slack - hk * balls.symmetric_norm_upper(Zk)
-        return bool(slack > 0)
+        for share in shares:
+            slack = slack - share
+        return bool(slack > 0), floats
     mids = [balls.to_arb_mat(balls.midpoints(balls.from_arb_mat(Zk))) for Zk in Z]
     spread = arb(0)
     for Zk, hk in zip(Z, h):
@@ -546,38 +528,38 @@ def _proof_bound(A_c, D: list, h: list, P: np.ndarray, d: np.ndarray, bound: flo
         for s, Zk, hk in zip(signs, mids, h):
             V = V + Zk * (hk * arb(s))
         if not balls.certainly_positive_definite(balls.from_arb_mat(V))[0]:
-            return False
-    return True
+            return False, floats
+    return True, floats
 
 
-def _prove_cell(enclosure: LoopEnclosure, cell: _Cell, n: int, timing: Timing) -> tuple[bool, float]:
-    """Whether the cell is proven, and the margin it proves (module docstring, step 3): P from the centre first,
-    then P common to the vertices of the zonotope ``A_c + Σ_k ±h_k D_k`` (their midpoints; the axis points
+def _prove_cell(enclosure: LoopEnclosure, cell: _Cell, n: int, timing: Timing) -> tuple[bool, float, dict]:
+    """Whether the cell is proven, the margin it proves (module docstring, step 3), and each dimension's share of
+    the change over the cell (for the split). P from the centre first; for a cell with parameter intervals, then
+    P common to the vertices of the zonotope ``A_c + Σ_k ±h_k D_k`` (their midpoints; the axis points
     c ± h_k e_k when there are more than :data:`VERTEX_DIMENSIONS` dimensions)."""
     c = 0.5 * (cell.lo + cell.hi)
     try:
         centre = enclosure.loop(c, c, derivatives=False).value
         jet = enclosure.loop(cell.lo, cell.hi)
     except ZeroDivisionError:          # a ball that may hold a singular M: split
-        return False, float("nan")
+        return False, float("nan"), {}
     model, gains, controller, error = enclosure.model, enclosure.gains, enclosure.controller, enclosure.error
     A_c = _float_loop(model, gains, controller, timing, error, c[:n], c[n:])
     if not balls.contains(balls.from_arb_mat(centre), A_c, CONTAINMENT_SLACK):
         raise AssertionError("the float loop at a cell centre lies outside its ball enclosure: the two "
                              "implementations of the linearization disagree (a bug)")
     free = np.flatnonzero(cell.hi > cell.lo)
-    pairs = [(Dk, (balls.interval_ball(cell.lo[k], cell.hi[k]) - arb(float(c[k]))).abs_upper(), k)
+    pairs = [(Dk, (balls.interval_ball(cell.lo[k], cell.hi[k]) - arb(float(c[k]))).abs_upper(), int(k))
              for Dk, k in zip(jet.derivs, free) if Dk is not None]
     if not balls.is_finite(centre) or not all(balls.is_finite(p[0]) for p in pairs):
-        return False, float("nan")
-    D, h = [p[0] for p in pairs], [p[1] for p in pairs]
+        return False, float("nan"), {}
+    D, h, dims = [p[0] for p in pairs], [p[1] for p in pairs], [p[2] for p in pairs]
     d = balls._balance(A_c)
     balanced = lambda A: A * (d[None, :] / d[:, None])        # noqa: E731
     bound = 0.25 * cell.margin
-    if _proof_bound(centre, D, h, _centre_lyapunov(balanced(A_c), cell.margin, timing), d, bound, timing):
-        return True, bound
-    if not pairs:
-        return False, bound
+    ok, shares = _proof_bound(centre, D, h, _centre_lyapunov(balanced(A_c), cell.margin, timing), d, bound, timing)
+    if ok or not any(k >= n for k in dims):
+        return ok, bound, dict(zip(dims, shares))
     if len(pairs) <= VERTEX_DIMENSIONS:
         Dm = [balls.midpoints(balls.from_arb_mat(Dk)) for Dk in D]
         hf = [float(hk) for hk in h]
@@ -585,37 +567,39 @@ def _prove_cell(enclosure: LoopEnclosure, cell: _Cell, n: int, timing: Timing) -
                   for signs in itertools.product((1.0, -1.0), repeat=len(pairs))]
     else:
         points = [balanced(A_c)]
-        for _, _, k in pairs:
+        for k in dims:
             for end in (cell.lo[k], cell.hi[k]):
                 x = c.copy()
                 x[k] = end
                 points.append(balanced(_float_loop(model, gains, controller, timing, error, x[:n], x[n:])))
     margins = [_margin_of(A, timing) for A in points]
     if min(margins) <= 0:
-        return False, bound
+        return False, bound, dict(zip(dims, shares))
     bound = min(bound, 0.25 * min(margins))
     P = _robust_lyapunov(points, bound, timing)
-    return (P is not None and _proof_bound(centre, D, h, P, d, bound, timing)), bound
+    if P is None:
+        return False, bound, dict(zip(dims, shares))
+    ok, robust_shares = _proof_bound(centre, D, h, P, d, bound, timing)
+    return ok, bound, dict(zip(dims, robust_shares or shares))
 
 
-def _split(cell: _Cell, width0: np.ndarray, centre_margin) -> list[_Cell]:
-    """The two halves along the dimension whose half-step moves the centre's margin most (relative width as a
-    tie-break), with their centres' margins."""
-    free = np.flatnonzero(cell.hi > cell.lo)
-    best = None
-    for k in free:
-        mid = 0.5 * (cell.lo[k] + cell.hi[k])
-        halves = []
-        for a, b in ((cell.lo[k], mid), (mid, cell.hi[k])):
-            lo, hi = cell.lo.copy(), cell.hi.copy()
-            lo[k], hi[k] = a, b
-            halves.append(_Cell(lo, hi, centre_margin(lo, hi)))
-        change = max(abs(h.margin - cell.margin) for h in halves) if all(math.isfinite(h.margin) for h in halves) \
-            else float("inf")
-        score = change + 0.05 * abs(cell.margin) * (cell.hi[k] - cell.lo[k]) / width0[k]
-        if best is None or score > best[0]:
-            best = (score, halves)
-    return best[1]
+def _split(cell: _Cell, shares: dict, width0: np.ndarray, centre_margin) -> list[_Cell]:
+    """The two halves along the dimension with the largest share of the change over the cell (the proof's own
+    ``h_k‖Z_k‖``; the widest relative to the root cell when there are none), with their centres' margins."""
+    free = [int(k) for k in np.flatnonzero(cell.hi > cell.lo)]
+    if shares and any(math.isfinite(v) for v in shares.values()):
+        k = max(shares, key=lambda j: (shares[j] if math.isfinite(shares[j]) else -1.0))
+        if not math.isfinite(shares[k]) or shares[k] <= 0:
+            k = max(free, key=lambda j: (cell.hi[j] - cell.lo[j]) / width0[j])
+    else:
+        k = max(free, key=lambda j: (cell.hi[j] - cell.lo[j]) / width0[j])
+    mid = 0.5 * (cell.lo[k] + cell.hi[k])
+    halves = []
+    for a, b in ((cell.lo[k], mid), (mid, cell.hi[k])):
+        lo, hi = cell.lo.copy(), cell.hi.copy()
+        lo[k], hi[k] = a, b
+        halves.append(_Cell(lo, hi, centre_margin(lo, hi)))
+    return halves
 
 
 def largest_parameter_scaling(model, gains, controller, timing, error, q_lo, q_hi, upper: float = 4.0,
