@@ -320,7 +320,7 @@ def _motor_torques(controller, scenario, res) -> np.ndarray:
 def _one_controller(name, robot, gains, run_cfg, window) -> RunOutcome:
     from . import config as cfgmod
 
-    timing, error = cfgmod.controller_timing(run_cfg), cfgmod.plant_error(run_cfg)
+    timing, error = cfgmod.controller_timing(run_cfg), cfgmod.point_plant_error(run_cfg, robot.n)
     plant = cfgmod.true_plant(run_cfg, robot)
     scenario = cfgmod.build_scenario(run_cfg, robot)
     x_final = scenario.trajectory.jet(scenario.duration)[0]

@@ -233,7 +233,9 @@ def _verdict_line(d: dict) -> str:
 
     text = _colour(verdict_text(d), _VERDICT_COLOUR[d["verdict"]])
     gamma = f", γ = {d['gamma']:.4g}" if d["verdict"] == "certified" and d.get("gamma") is not None else ""
-    return f"{text} (coverage: {d['coverage']}{gamma})"
+    imp = d.get("implemented")
+    loop = "" if not imp else f"; implemented loop ({imp['controller']}, {imp['time']}): {imp['coverage']}"
+    return f"{text} (coverage: {d['coverage']}{loop}{gamma})"
 
 
 def _cmd_certify(args) -> int:
@@ -424,7 +426,7 @@ def _cmd_tune(args) -> int:
         np.asarray(bw, dtype=float), (robot.task_dim,)))
     if args.output:
         atomic_write(args.output, _gains_toml(cfg, gains, robot, str(Path(args.spec).resolve()), args.command_line))
-    timing, error = cfgmod.controller_timing(cfg), cfgmod.plant_error(cfg)
+    timing, error = cfgmod.controller_timing(cfg), cfgmod.point_plant_error(cfg, robot.n)
     implemented = _implemented_limits(robot, cfg, kwargs, gains, q_nom, timing, error)
     data = {"format": TUNING_FORMAT, "toolkit_version": toolkit_version(), "input_sha256": cfg.sha256,
             "Ks": gains.Ks.tolist(), "Kt": gains.Kt.tolist(), "Kd": gains.Kd.tolist(), "Dd": gains.Dd.tolist(),

@@ -290,7 +290,9 @@ def certify_config(cfg: Config, robot: sim.RobotModel, gains: sim.GainSet, progr
     with _fields("verify", max_cells="region.max_cells", sigma_floor="region.sigma_floor", q_min="region.q_min",
                  q_max="region.q_max", region="region", rate_hz="controller.rate_hz",
                  delay_samples="controller.delay_samples", stiffness_scale="plant.stiffness_scale",
-                 motor_inertia_scale="plant.motor_inertia_scale", link_mass_scale="plant.link_mass_scale"):
+                 motor_inertia_scale="plant.motor_inertia_scale", link_mass_scale="plant.link_mass_scale",
+                 payload_mass="plant.payload_mass", controller="verify.controller",
+                 implemented_cells="verify.implemented_cells", parameter_scaling="verify.parameter_scaling"):
         return verify.certify(robot, gains, region, input_sha256=cfg.sha256, progress=progress,
                               **certify_options(cfg))
 
@@ -303,23 +305,45 @@ def controller_timing(cfg: Config) -> sim.Timing:
         return sim.Timing(rate, int(ctl.get("delay_samples", 0)))
 
 
+def _scale(value):
+    """A config ``scale`` value: a number, ``{ interval = [lo, hi] }`` or a list of them."""
+    from flexcert import tuning
+
+    if isinstance(value, list):
+        return [_scale(v) for v in value]
+    if isinstance(value, dict):
+        lo, hi = value["interval"]
+        return tuning.Interval(float(lo), float(hi))
+    return float(value)
+
+
 def plant_error(cfg: Config):
-    """``[plant]`` as a :class:`flexcert.tuning.PlantError`, or None when the table is absent."""
+    """``[plant]`` as a :class:`flexcert.tuning.PlantError` (intervals kept), or None when the table is absent."""
     from flexcert import tuning
 
     sec = cfg.section("plant", required=False)
     if not sec:
         return None
     with _fields("plant"):
-        return tuning.PlantError(sec.get("stiffness_scale", 1.0), sec.get("motor_inertia_scale", 1.0),
-                                 sec.get("link_mass_scale", 1.0), float(sec.get("payload_mass", 0.0)))
+        return tuning.PlantError(_scale(sec.get("stiffness_scale", 1.0)), _scale(sec.get("motor_inertia_scale", 1.0)),
+                                 _scale(sec.get("link_mass_scale", 1.0)), _scale(sec.get("payload_mass", 0.0)))
+
+
+def point_plant_error(cfg: Config, n: int):
+    """The one true plant where one is needed (simulate, tune, campaign): ``[plant]`` with each interval replaced
+    by its centre (None without the table)."""
+    error = plant_error(cfg)
+    if error is None or error.is_point:
+        return error
+    with _fields("plant"):
+        return error.centre(n)
 
 
 def true_plant(cfg: Config, robot: sim.RobotModel) -> sim.RobotModel:
     """The robot the simulation integrates: the model × ``[plant]`` (the model itself without the table)."""
     from flexcert import tuning
 
-    error = plant_error(cfg)
+    error = point_plant_error(cfg, robot.n)
     sec = cfg.section("plant", required=False)
     if error is None:
         return robot
@@ -338,8 +362,9 @@ def true_plant(cfg: Config, robot: sim.RobotModel) -> sim.RobotModel:
         sensor = sim.TorqueSensor(**{v: sec[k] for k, v in sensing.items() if k in sec}) \
             if any(k in sec for k in sensing if k != "noise_seed") else None
     with _fields("plant", **{v: f"plant.{k}" for k, v in keys.items()}):
-        return sim.true_plant(robot, error.stiffness_scale, error.motor_inertia_scale, error.link_mass_scale, act,
-                              sensor, error.payload_mass)
+        v = error.ranges(n)
+        return sim.true_plant(robot, v["stiffness_scale"][0], v["motor_inertia_scale"][0],
+                              float(v["link_mass_scale"][0][0]), act, sensor, float(v["payload_mass"][0][0]))
 
 
 def certify_options(cfg: Config) -> dict:
@@ -347,7 +372,8 @@ def certify_options(cfg: Config) -> dict:
     reg = cfg.section("region", required=False)
     ver = cfg.section("verify", required=False)
     opts = {key: reg[key] for key in ("max_cells", "sigma_floor") if key in reg}
-    opts.update({key: ver[key] for key in ("margin", "region_backoff", "accept_samples", "gamma_slack") if key in ver})
+    opts.update({key: ver[key] for key in ("margin", "region_backoff", "accept_samples", "gamma_slack", "controller",
+                                           "implemented_cells", "parameter_scaling") if key in ver})
     timing, error = controller_timing(cfg), plant_error(cfg)
     if timing.rate_hz is not None:
         opts["rate_hz"], opts["delay_samples"] = timing.rate_hz, timing.delay_samples

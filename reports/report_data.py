@@ -177,7 +177,7 @@ def report_data(cert, cfg=None, robot=None, gains=None, *, simulate: bool = True
             P = None if cert.P is None else np.asarray(cert.P)
             d["simulation"] = simulation_data(robot, gains, scenario, P, progress=progress,
                                               timing=cfgmod.controller_timing(cfg), plant=cfgmod.true_plant(cfg, robot),
-                                              error=cfgmod.plant_error(cfg))
+                                              error=cfgmod.point_plant_error(cfg, robot.n))
     from .output import plain_json
 
     return plain_json(d)

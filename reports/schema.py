@@ -34,8 +34,10 @@ class Key:
 
     Parameters
     ----------
-    kind : {"string", "number", "integer", "bool", "numbers", "gain", "distribution"}
-        ``numbers`` is a number or a list of numbers; ``gain`` a list (a
+    kind : {"string", "number", "integer", "bool", "numbers", "gain", "distribution", "scale", "scales"}
+        ``numbers`` is a number or a list of numbers; ``scale`` a number or an interval of possible true
+        values ``{ interval = [lo, hi] }``; ``scales`` a ``scale`` or a list of them (one per joint);
+        ``gain`` a list (a
         diagonal) or a list of lists (a matrix); ``distribution`` a number (fixed)
         or an inline table ``{ uniform = [low, high] }``, ``{ normal = [mean, sd] }`` or
         ``{ lognormal = [mu, sigma] }`` (of the logarithm), with ``per_joint = true`` for an
@@ -288,10 +290,14 @@ SCHEMA: dict = {t.name: t for t in [
                              default=0, minimum=0),
     }, rules=(_controller_rules,)),
     Table("plant", "How the true robot differs from the model the controller uses: true = model × scale.", {
-        "stiffness_scale": Key("numbers", "joint stiffness K", "", "1 or n", **_POS),
-        "motor_inertia_scale": Key("numbers", "motor inertia B", "", "1 or n", **_POS),
-        "link_mass_scale": Key("number", "every link mass and inertia (M, C and g)", **_POS),
-        "payload_mass": Key("number", "a point mass at the task frame (planar and URDF models)", "kg", **_NONNEG),
+        "stiffness_scale": Key("scales", "joint stiffness K; an interval { interval = [lo, hi] } is every value in it "
+                                         "(for all joints: each joint independently), proven by certify; simulate, "
+                                         "tune and campaign take its centre", "", "1 or n", **_POS),
+        "motor_inertia_scale": Key("scales", "motor inertia B (numbers or intervals, as stiffness_scale)", "", "1 or n",
+                                   **_POS),
+        "link_mass_scale": Key("scale", "every link mass and inertia (M, C and g); a number or an interval", **_POS),
+        "payload_mass": Key("scale", "a point mass at the task frame (planar and URDF models); a number or an interval",
+                            "kg", **_NONNEG),
         "motor_torque_limit": Key("numbers", "|τ_m| ≤ limit (simulation only)", "N m", "1 or n", **_POS),
         "motor_viscous_friction": Key("numbers", "motor-side viscous friction (simulation only)", "N m s/rad",
                                       "1 or n", **_NONNEG),
@@ -314,6 +320,14 @@ SCHEMA: dict = {t.name: t for t in [
                                      "more slack tolerates larger parameter changes", default=0.01, **_POS),
         "target_q": Key("numbers", "set-point configuration q_d of the region of attraction (inside the box; "
                                    "default its centre)", "rad", "n"),
+        "controller": Key("string", "the torque controller certified; singular-perturbation has no UGAS certificate, "
+                                    "only the implemented loop's (local exponential stability at every set point)",
+                          default="decoupling", choices=("decoupling", "singular-perturbation")),
+        "implemented_cells": Key("integer", "cell budget of the implemented loop's proof over the box × [plant] set",
+                                 default=5000, minimum=1),
+        "parameter_scaling": Key("bool", "after a proof over [plant] intervals, bisect for the largest factor by "
+                                         "which they can be widened about the model and still be proven (costs "
+                                         "several more proofs)", default=False),
     }),
     Table("simulation", "The scenario of flexcert simulate (and of the report's simulations).", {
         "controller": Key("string", "torque controller(s) to simulate", default="both", choices=CONTROLLERS),
@@ -404,8 +418,39 @@ def _check_value(field_name: str, key: Key, val) -> None:
             raise InputError(field_name, "expected finite numbers")
     elif kind == "distribution":
         _check_distribution(field_name, key, val)
+    elif kind in ("scale", "scales"):
+        items = val if kind == "scales" and isinstance(val, list) else [val]
+        if not items:
+            raise InputError(field_name, "expected a number, an interval or a list of them, got []")
+        for i, item in enumerate(items):
+            _check_scale(field_name if len(items) == 1 and not isinstance(val, list) else f"{field_name}[{i}]", key,
+                         item, kind)
     else:  # pragma: no cover - a schema error, not an input error
         raise AssertionError(f"unknown kind {kind!r}")
+
+
+def _check_scale(field_name: str, key: Key, val, kind: str) -> None:
+    """A finite number inside the key's bounds, or ``{ interval = [lo, hi] }`` with lo ≤ hi inside them."""
+    if _is_number(val):
+        if not math.isfinite(val):
+            raise InputError(field_name, "expected a finite number")
+        _check_bound(field_name, key, [val])
+        return
+    expected = "a number or an inline table { interval = [lo, hi] }" + (" (or a list of them)" if kind == "scales" else "")
+    if not isinstance(val, dict):
+        raise InputError(field_name, f"expected {expected}, got {_describe(val)}")
+    unknown = [k for k in val if k != "interval"]
+    if unknown:
+        raise InputError(f"{field_name}.{unknown[0]}", "unknown key" + _suggestion(unknown[0], ["interval"]))
+    if "interval" not in val:
+        raise InputError(field_name, f"expected {expected}, got an empty table")
+    ab = val["interval"]
+    fname = f"{field_name}.interval"
+    if not (isinstance(ab, list) and len(ab) == 2 and all(_is_number(x) and math.isfinite(x) for x in ab)):
+        raise InputError(fname, f"expected two finite numbers [lo, hi], got {_describe(ab)}")
+    if not ab[0] <= ab[1]:
+        raise InputError(fname, f"expected lo <= hi, got [{ab[0]:g}, {ab[1]:g}]")
+    _check_bound(fname, key, ab)
 
 
 #: the distributions of a ``distribution`` key and what their two parameters are

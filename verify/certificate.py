@@ -59,6 +59,10 @@ class Certificate:
     attraction : dict or None
         The region of attraction of a box certificate (:class:`~flexcert.verify.attraction.AttractionResult`):
         ``c_star``, the target, the admitted position and torque errors.
+    implemented : dict or None
+        The loop as implemented (DESIGN §13): ``coverage`` (``box``, ``global``, ``samples`` or ``none``), the
+        proven ``margin`` and its unit, ``cells``, ``controller``, ``time``, ``parameters``, the evidence and,
+        for a parameter set with intervals, ``scaling`` (the largest widening still proven).
     A, P, Q : ndarray
     region : dict
         Samples, worst configurations, σ̲, λ₁, λ₂.
@@ -89,6 +93,7 @@ class Certificate:
     gamma_at_rest: float | None = None
     margins: dict = field(default_factory=dict)
     attraction: dict | None = None
+    implemented: dict | None = None
 
     @property
     def failed(self) -> list:
@@ -107,6 +112,7 @@ class Certificate:
         return plain_data({"format": CERTIFICATE_FORMAT, "toolkit_version": tv, "input_sha256": self.input_sha256,
                 "verdict": self.verdict, "certified": self.certified, "coverage": self.coverage, "gamma": self.gamma,
                 "gamma_at_rest": self.gamma_at_rest, "margins": self.margins, "attraction": self.attraction,
+                "implemented": self.implemented,
                 "conditions": [c.to_dict() for c in self.conditions],
                 "failed": [c.name for c in self.failed],
                 "matrices": {"A": mat(self.A), "P": mat(self.P), "Q": mat(self.Q)},
@@ -202,6 +208,23 @@ def _exact_violation(exact: dict) -> str:
     return "exact LDLᵀ found a pivot ≤ 0 in " + ", ".join(bad) if bad else ""
 
 
+def _proven(implemented: dict) -> bool:
+    """Whether the implemented loop's claim is proven for every set point and plant (not evidence only)."""
+    return implemented.get("coverage") in ("box", "global")
+
+
+def _implemented_claim(imp: dict) -> str:
+    """What the implemented-loop proof established, in words (or that it is evidence only)."""
+    if not _proven(imp):
+        return (f"its linearization was evaluated at {imp['configurations']} evidence points only (smallest margin "
+                f"{imp['margin_min']:.4g}, {imp['margin_unit']}): evidence, not a proof ({imp['reason']})")
+    bound = (f"every eigenvalue has real part ≤ −{imp['margin']:.4g} 1/s" if imp["time"] == "continuous" else
+             f"spectral radius ≤ 1 − {imp['margin']:.4g}")
+    return (f"its linearization at {imp['set_points']} is exponentially stable for every true plant with "
+            f"{imp['plant_text']}: {bound}, proven in ball arithmetic over {imp['cells']} cells (a local statement "
+            f"about the linearization at each set point, not UGAS)")
+
+
 def _scope(coverage: str, rate_hz, samples: int, n: int, implemented: dict | None = None) -> dict:
     """What the verdict is about: controller, time model, plant model and configurations."""
     configurations = {
@@ -216,11 +239,46 @@ def _scope(coverage: str, rate_hz, samples: int, n: int, implemented: dict | Non
     model = "perfect model: the plant is the model the controller uses (no model error, no delay)"
     if implemented is not None:
         time_model = (f"UGAS, passivity and the bounds: continuous time, perfect model; the loop as implemented "
-                      f"({implemented['time']}) only locally: its linearization at {implemented['configurations']} "
-                      f"configurations is exponentially stable (not UGAS)")
-        model = f"the guarantees: perfect model; the local check: true plant with {implemented['plant_text']}"
+                      f"({implemented['time']}) only locally (not UGAS): {_implemented_claim(implemented)}")
+        model = f"the guarantees: perfect model; the implemented loop: true plant with {implemented['plant_text']}"
     return {"controller": "decoupling torque controller (11) with the impedance law (21) after the compensation (6)",
             "time": time_model, "model": model, "configurations": configurations}
+
+
+def _singular_perturbation_certificate(robot, gains, region, samples, sigma_floor, global_case, A, opts,
+                                       input_sha256, start, progress) -> Certificate:
+    """The certificate that exists for the singular-perturbation controller (10) (DESIGN §13): no LMI and no UGAS,
+    only the implemented loop — its linearization at every set point of the box is exponentially stable for
+    every plant of the set (continuous or sampled, with the delay), proven cell by cell."""
+    conds = _input_conditions(robot, gains, samples) + torque_loop_conditions(robot, gains, opts.rate_hz)
+    implemented, imp_conds = implementation_stage(robot, gains, samples, region, global_case, opts, progress,
+                                                  prove=_holds(conds))
+    conds += imp_conds
+    verdict = ("certified" if _proven(implemented) else "samples-only") if _holds(conds) else "not-certified"
+    coverage = implemented["coverage"] if implemented["coverage"] != "none" else "none"
+    lmi = {"status": SolverStatus.NOT_RUN, "solver": None, "message": "not run: the singular-perturbation controller "
+           "has no UGAS certificate (no Lyapunov function V_c of (28)); its certificate is the implemented loop's"}
+    lam1, lam2 = float(np.min(samples.lam_min)), float(np.max(samples.lam_max))
+    region_summary = {"box": region.to_dict(), "samples": int(samples.count), "sigma_floor": sigma_floor,
+                      "samples_data": _figure_samples(robot, gains, samples, None),
+                      "sigma_lower": float(np.min(samples.sigma_min)), "lambda_1": lam1, "lambda_2": lam2,
+                      "worst": _worst_configurations(samples, None), "coverage": {"coverage": coverage}}
+    guarantees = [f"Implemented loop (local, linearized): the singular-perturbation (10) loop as implemented "
+                  f"({implemented['time']}): {_implemented_claim(implemented)}. No UGAS, passivity or error bound is "
+                  f"claimed for this controller."] if verdict == "certified" else \
+        [f"Evidence only: the implemented loop passed at {implemented['configurations']} points; this is not a "
+         f"proof for the set points and plants between them, and no stability guarantee is given."] \
+        if verdict == "samples-only" else []
+    scope = {"controller": "singular-perturbation torque controller (10) with the impedance law (21) after the "
+                           "compensation (6)",
+             "time": f"the loop as implemented ({implemented['time']}), locally: {_implemented_claim(implemented)}",
+             "model": f"true plant with {implemented['plant_text']} (the controller uses the model)",
+             "configurations": implemented["set_points"] if _proven(implemented) else
+             f"{implemented['configurations']} evidence points only: not a proof between them"}
+    margins = {"gamma_at_rest": None, "implemented_loop": implemented, "gamma_to_infimum": None}
+    return Certificate(verdict == "certified", coverage, conds, None, A, None, None, region_summary, lmi,
+                       {"float": None, "exact": None}, guarantees, robot.describe(), gains.to_dict(), input_sha256,
+                       time.perf_counter() - start, scope, verdict, None, margins, None, implemented)
 
 
 def _guarantees(gamma, lam1, lam2, coverage, joint_space, rest: dict, attraction=None) -> list[str]:
@@ -252,11 +310,8 @@ def _implemented_text(rest) -> list[str]:
     imp = rest.get("implemented")
     if not imp:
         return []
-    return [f"Implemented loop (local, linearized): the decoupling loop as implemented ({imp['time']}; true plant "
-            f"with {imp['plant_text']}) linearized at each of {imp['configurations']} configurations of the region is "
-            f"exponentially stable, smallest margin {imp['margin_min']:.4g} ({imp['margin_unit']}). This is a local "
-            f"statement about the linearization at those configurations, not UGAS; the guarantees above are for the "
-            f"continuous loop with the perfect model."]
+    return [f"Implemented loop (local, linearized): the {_LAW[imp['controller']]} loop as implemented ({imp['time']}): "
+            f"{_implemented_claim(imp)}. The guarantees above are for the continuous loop with the perfect model."]
 
 
 def _attraction_text(att) -> str:
@@ -305,9 +360,20 @@ class CertifyOptions:
     delay_samples : {0, 1}
         With ``rate_hz``: the controller's delay (DESIGN §7).
     plant : flexcert.tuning.PlantError, optional
-        How the true robot differs from the model. With a rate or a plant error, certify adds
-        the local exponential stability of the implemented loop, linearized at the region's
-        samples (condition ``implemented_loop_stable``; local, not UGAS).
+        How the true robot differs from the model: numbers, or intervals of possible true values
+        (DESIGN §13). With a rate or a plant error, certify adds the loop as implemented: its
+        linearization at every set point of the box is exponentially stable for every plant of the
+        set, proven by :func:`flexcert.verify.implemented.cover_implemented` (conditions
+        ``implemented_loop_stable`` and ``implemented_loop_coverage``; local, not UGAS).
+    controller : {"decoupling", "singular-perturbation"}
+        The torque controller certified. The singular-perturbation controller (10) has no UGAS
+        certificate: its certificate is the implemented loop's alone (local exponential stability
+        at every set point of the box, for every plant of the set).
+    implemented_cells : int
+        Cell budget of the implemented loop's proof.
+    parameter_scaling : bool
+        After a proof over a parameter set with intervals, search for the largest factor by which the
+        intervals can be widened about the model's values and still be proven (``implemented.scaling``).
     gamma_slack : float
         The certified P is backed off from the γ-optimal boundary by up to this relative
         increase of γ (default 1 %): more slack, more tolerance to parameter changes
@@ -335,17 +401,25 @@ class CertifyOptions:
     gamma_slack: float = 0.01
     delay_samples: int = 0
     plant: object = None
+    controller: str = "decoupling"
+    implemented_cells: int = 5000
+    parameter_scaling: bool = True
 
     def __post_init__(self):
         for name, low, strict in (("rate_hz", 0.0, True), ("sigma_floor", 0.0, True), ("chart_floor", 0.0, False),
                                   ("margin", 0.0, True), ("max_cells", 1, False), ("max_iters", 1, False),
-                                  ("region_backoff", 0.0, False), ("gamma_slack", 0.0, True)):
+                                  ("region_backoff", 0.0, False), ("gamma_slack", 0.0, True),
+                                  ("implemented_cells", 1, False)):
             val = getattr(self, name)
             if val is None and name in ("rate_hz", "sigma_floor", "max_iters"):
                 continue
             if isinstance(val, bool) or not isinstance(val, (int, float, np.integer, np.floating)) or \
                     not math.isfinite(val) or (val <= low if strict else val < low):
                 raise InputError(name, f"expected a finite number {'>' if strict else '>='} {low:g}, got {val!r}")
+        if self.controller not in _LAW:
+            raise InputError("controller", f"expected one of {', '.join(_LAW)}, got {self.controller!r}")
+        if not isinstance(self.parameter_scaling, bool):
+            raise InputError("parameter_scaling", f"expected True or False, got {self.parameter_scaling!r}")
         if self.delay_samples not in (0, 1) or isinstance(self.delay_samples, bool):
             raise InputError("delay_samples", f"expected 0 or 1, got {self.delay_samples!r}")
         if self.delay_samples and self.rate_hz is None:
@@ -382,6 +456,9 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
     _check_target(opts.target_q, region, robot.n)
     samples, sigma_floor = region_stage(robot, gains, region, global_case, opts, progress)
     A = torque_loop_matrix(robot, gains)
+    if opts.controller == "singular-perturbation":
+        return _singular_perturbation_certificate(robot, gains, region, samples, sigma_floor, global_case, A, opts,
+                                                  input_sha256, start, progress)
     conds = (_input_conditions(robot, gains, samples) + torque_loop_conditions(robot, gains, opts.rate_hz)
              + _region_conditions(robot, samples, sigma_floor, opts.chart_floor))
     lmi, gamma_inf = lmi_stage(A, samples, gains, conds, global_case, opts, progress)
@@ -392,7 +469,8 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
     coverage = coverage_stage(robot, gains, region, lmi, sigma_floor, global_case, opts, progress) if floats.ran else \
         CoverageResult("none", reason="not checked: the LMI was not solved")
     conds += _coverage_conditions(coverage, sigma_floor, global_case, opts)
-    implemented, implemented_conds = implementation_stage(robot, gains, samples, region, global_case, opts)
+    implemented, implemented_conds = implementation_stage(robot, gains, samples, region, global_case, opts, progress,
+                                                          prove=_holds(conds))
     conds += implemented_conds
     exact, exact_condition = exact_stage(A, lmi, samples, floats.worst, opts, gains.Dd, coverage) \
         if floats.ran and _holds(conds) \
@@ -456,50 +534,97 @@ REST_RATE_BYTES = 64 * 2 ** 20
 REST_SAMPLES = 4096
 
 
-#: configurations at which the implemented loop is linearized (the samples, evenly thinned to this many)
+#: configurations of the region's samples at which the implemented loop is evaluated as evidence (evenly thinned;
+#: the box's corners × the parameter set's vertices and a local search come in addition)
 IMPLEMENTED_SAMPLES = 400
 
 
-def implementation_stage(robot, gains, samples: RegionSamples, region: Region, global_case: bool,
-                         opts: CertifyOptions):
-    """The loop as implemented (rate, delay, plant error), linearized at the region's samples: (data, conditions).
+def _implemented_box(robot, region: Region, global_case: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The set points of the implemented-loop claim: the region's box, or (joint space without a box) a whole
+    period of every joint."""
+    from .implemented import periodic_box
 
-    Local exponential stability of each linearization (Hurwitz, or spectral radius < 1 sampled), the
-    smallest margin and where. None, [] for the continuous perfect model (nothing to add).
+    if global_case and not np.any(region.q_max > region.q_min):
+        return periodic_box(robot.n)
+    return region.q_min, region.q_max
+
+
+def implementation_stage(robot, gains, samples: RegionSamples, region: Region, global_case: bool,
+                         opts: CertifyOptions, progress=None, prove: bool = True):
+    """The loop as implemented (rate, delay, plant error or parameter set; DESIGN §13): (data, conditions).
+
+    Evidence first (:func:`flexcert.verify.implemented.implemented_samples`: corners × vertices, the region's
+    samples, a local search), then the proof over the box × the parameter set
+    (:func:`flexcert.verify.implemented.cover_implemented`), which alone decides: condition
+    ``implemented_loop_stable`` fails where any point is unstable, ``implemented_loop_coverage`` unless the
+    proof covers every set point and plant (with ``accept_samples`` it is noted instead, and the verdict is
+    samples-only). Without ``prove`` (an earlier condition failed) only the evidence is evaluated. None, [] for
+    the decoupling controller in continuous time with the perfect model (the certificate of the paper covers
+    that loop).
     """
     from flexcert.sim import Timing
-    from flexcert.tuning import PlantError, loop_stability
+    from flexcert.tuning import PlantError
 
-    if opts.rate_hz is None and opts.plant is None:
+    from .implemented import ImplementedCoverage, cover_implemented, implemented_samples, largest_parameter_scaling
+
+    controller = opts.controller
+    if opts.rate_hz is None and opts.plant is None and controller == "decoupling":
         return None, []
     timing = Timing(opts.rate_hz, opts.delay_samples) if opts.rate_hz is not None else Timing()
     error = opts.plant or PlantError()
-    qs = samples.q
-    if global_case:        # one LMI block, but the linearization depends on q: the box, or the whole torus
-        box = region if np.any(region.q_max > region.q_min) else \
-            Region(np.full(robot.n, -np.pi), np.full(robot.n, np.pi), samples=IMPLEMENTED_SAMPLES)
-        qs = evaluate_samples(robot, gains, box).q
+    q_lo, q_hi = _implemented_box(robot, region, global_case)
+    qs = samples.q if not global_case else evaluate_samples(robot, gains, Region(q_lo, q_hi, samples=IMPLEMENTED_SAMPLES)).q
     if qs.shape[0] > IMPLEMENTED_SAMPLES:
         qs = qs[np.linspace(0, qs.shape[0] - 1, IMPLEMENTED_SAMPLES).astype(int)]
-    margins = np.array([loop_stability(robot, gains, "decoupling", q, timing, error).margin for q in qs])
-    i = int(np.argmin(margins))
+    evidence = implemented_samples(robot, gains, controller, timing, error, q_lo, q_hi, qs)
+    if evidence.margin > 0 and prove:
+        cov = cover_implemented(robot, gains, controller, timing, error, q_lo, q_hi, opts.implemented_cells, progress)
+    else:
+        cov = ImplementedCoverage("none", controller, "", {}, "", reason="not run: " + (
+            "the loop is unstable at an evidence point" if evidence.margin <= 0 else "an earlier condition failed"))
     unit = "1/s, −max Re λ" if timing.continuous else "1 − spectral radius"
-    scales = {"stiffness_scale": np.asarray(error.stiffness_scale, float).tolist(),
-              "motor_inertia_scale": np.asarray(error.motor_inertia_scale, float).tolist(),
-              "link_mass_scale": float(error.link_mass_scale), "payload_mass": float(error.payload_mass)}
-    data = {"time": "continuous" if timing.continuous else f"{timing.rate_hz:g} Hz, delay {timing.delay_samples}",
-            "plant": scales, "plant_text": (f"stiffness × {scales['stiffness_scale']}, motor inertia × "
-                                            f"{scales['motor_inertia_scale']}, link masses × {scales['link_mass_scale']:g}"
-                                            + (f", payload {scales['payload_mass']:g} kg" if scales["payload_mass"] else "")),
-            "configurations": int(qs.shape[0]), "margin_min": float(margins[i]), "worst_q": qs[i].tolist(),
-            "margin_unit": unit}
-    cond = Condition("implemented_loop_stable", float(margins[i]), 0.0,
-                     f"local exponential stability of the loop as implemented ({data['time']}; true plant: "
-                     f"{data['plant_text']}), "
-                     f"linearized at {qs.shape[0]} configurations: smallest margin {margins[i]:.4g} ({unit})",
-                     violation=f"the implemented loop's linearization is unstable at q = {np.round(qs[i], 6).tolist()} "
-                               f"(margin {margins[i]:.4g}, {unit})")
-    return data, [cond]
+    time_text = "continuous" if timing.continuous else f"{timing.rate_hz:g} Hz, delay {timing.delay_samples}"
+    worst_q, worst_margin, worst_plant = evidence.worst_q, evidence.margin, None
+    if cov.violation is not None and cov.violation["margin"] < worst_margin:
+        worst_q, worst_margin = cov.violation["q"], cov.violation["margin"]
+        worst_plant = cov.violation["plant"]
+    from .implemented import _theta_error
+    if worst_plant is None:
+        worst_plant = _theta_error(error, np.asarray(evidence.worst_theta), robot.n).describe()
+    data = {"coverage": cov.coverage, "controller": controller, "time": time_text, "parameters": error.to_dict(),
+            "plant_text": error.describe(), "margin": cov.margin if cov.proven else None, "margin_unit": unit,
+            "cells": cov.cells, "evaluated_cells": cov.evaluated, "open_cells": cov.open_cells,
+            "elapsed": cov.elapsed, "reason": cov.reason, "violation": cov.violation,
+            "set_points": _set_point_text(robot, q_lo, q_hi, cov.coverage),
+            "configurations": int(evidence.points), "margin_min": float(worst_margin), "worst_q": list(worst_q),
+            "worst_plant": worst_plant, "scaling": None}
+    if cov.proven and not error.is_point and opts.parameter_scaling:
+        data["scaling"] = largest_parameter_scaling(robot, gains, controller, timing, error, q_lo, q_hi,
+                                                    max_cells=max(1, opts.implemented_cells // 4))
+    law = _LAW[controller]
+    stable = Condition("implemented_loop_stable", float(worst_margin), 0.0,
+                       f"the {law} loop as implemented ({time_text}; true plant: {data['plant_text']}), linearized: "
+                       f"exponentially stable at every point tried ({evidence.points} evidence points: the box's "
+                       f"corners × the parameter set's vertices, region samples, a local search; and the proof's cell "
+                       f"centres): smallest margin {worst_margin:.4g} ({unit})",
+                       violation=f"the implemented loop's linearization is unstable at the set point q = "
+                                 f"{np.round(worst_q, 6).tolist()} with {worst_plant} (margin {worst_margin:.4g}, "
+                                 f"{unit})")
+    proof = check("implemented_loop_coverage", cov.proven,
+                  f"proven for every set point and every plant of the set ({cov.reason})",
+                  violation=f"not proven for every set point and plant: {cov.reason}",
+                  in_verdict=not opts.accept_samples)
+    return data, [stable, proof]
+
+
+_LAW = {"decoupling": "decoupling (11)", "singular-perturbation": "singular-perturbation (10)"}
+
+
+def _set_point_text(robot, q_lo, q_hi, coverage: str) -> str:
+    if coverage == "global":
+        return "every set point (the box spans a whole period of every joint)"
+    return (f"every set point q of the joint-space box q_min ≤ q ≤ q_max ({robot.n} joints)"
+            if np.any(np.asarray(q_hi) > np.asarray(q_lo)) else f"the set point q = {np.asarray(q_lo).tolist()}")
 
 
 def _check_finite(robot, gains: GainSet) -> None:
@@ -714,7 +839,9 @@ def _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, con
               input_sha256, elapsed, rest=None, attraction=None) -> Certificate:
     """The verdict from the conditions and the coverage, and the certificate built once."""
     passed = _holds(conds) and lmi.status == SolverStatus.OPTIMAL and exact is not None
-    verdict = ("certified" if coverage.coverage in ("global", "box") else "samples-only") if passed else "not-certified"
+    implemented = rest.get("implemented")
+    proven = coverage.coverage in ("global", "box") and (implemented is None or _proven(implemented))
+    verdict = ("certified" if proven else "samples-only") if passed else "not-certified"
     lam1, lam2 = float(np.min(samples.lam_min)), float(np.max(samples.lam_max))
     region_summary = {"box": region.to_dict(), "samples": int(samples.count), "sigma_floor": sigma_floor,
                       "samples_data": _figure_samples(robot, gains, samples, lmi.Q if floats.ran else None),
@@ -725,7 +852,9 @@ def _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, con
     solver["gamma_samples_infimum"] = gamma_inf
     guarantees = (_guarantees(lmi.gamma, lam1, lam2, coverage.coverage, robot.task == "joint", rest, attraction)
                   if verdict == "certified" else
-                  [f"Evidence only: every condition passed at the {samples.count} sampled configurations; this is not a "
+                  [f"Evidence only: every condition passed at the {samples.count} sampled configurations"
+                   + ("" if implemented is None or _proven(implemented) else
+                      " (and the implemented loop at its evidence points only)") + "; this is not a "
                    f"proof for the configurations between them, and no stability guarantee is given."]
                   if verdict == "samples-only" else [])
     return Certificate(verdict == "certified", coverage.coverage, conds, lmi.gamma, A, lmi.P, lmi.Q, region_summary,
@@ -734,7 +863,7 @@ def _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, con
                                                      rest.get("implemented")),
                        verdict, rest.get("value"),
                        _margins(robot, gains, samples, lmi, coverage, rest, verdict),
-                       None if attraction is None else attraction.to_dict())
+                       None if attraction is None else attraction.to_dict(), implemented)
 
 
 def _proven_ratio(samples: RegionSamples, lmi: LMIResult, coverage: CoverageResult) -> tuple[float, str]:
@@ -758,6 +887,14 @@ def _margins(robot, gains, samples, lmi, coverage, rest, verdict) -> dict:
            "implemented_loop": rest.get("implemented"),
            "gamma_to_infimum": None if not lmi.gamma or not lmi.gamma_infimum else lmi.gamma / lmi.gamma_infimum}
     if verdict == "not-certified" or lmi.Q is None:
+        return out
+    if coverage.coverage == "box":
+        # the box coverage's lower bound of σ_min(G) − 1 is where its bisection stopped (≈ 1e-5 on the UR5), not a
+        # margin: changes derived from it (±0.0008 % for K) would be true but meaningless (DESIGN §13)
+        out["tolerated_relative_change"] = out["tolerated_jacobian_change"] = None
+        out["tolerated_changes_note"] = ("not reported for a box coverage: its lower bound of σ_min(G) − 1 is the "
+                                         "bisection's stopping value, not a margin; a model error that is proven is "
+                                         "the implemented loop's parameter set ([plant] intervals, implemented.scaling)")
         return out
     c, where = _proven_ratio(samples, lmi, coverage)
     out["tolerated_relative_change"] = tolerated_changes(robot.K, robot.B, gains.Ks, gains.Kt, lmi.P, lmi.Q, c,

@@ -536,7 +536,8 @@ def _prove_cell(enclosure: LoopEnclosure, cell: _Cell, n: int, timing: Timing) -
     """Whether the cell is proven, the margin it proves (module docstring, step 3), and each dimension's share of
     the change over the cell (for the split). P from the centre first; for a cell with parameter intervals, then
     P common to the vertices of the zonotope ``A_c + Σ_k ±h_k D_k`` (their midpoints; the axis points
-    c ± h_k e_k when there are more than :data:`VERTEX_DIMENSIONS` dimensions)."""
+    c ± h_k e_k when there are more than :data:`VERTEX_DIMENSIONS` dimensions) when a parameter's direction has the
+    largest share."""
     c = 0.5 * (cell.lo + cell.hi)
     try:
         centre = enclosure.loop(c, c, derivatives=False).value
@@ -558,7 +559,9 @@ def _prove_cell(enclosure: LoopEnclosure, cell: _Cell, n: int, timing: Timing) -
     balanced = lambda A: A * (d[None, :] / d[:, None])        # noqa: E731
     bound = 0.25 * cell.margin
     ok, shares = _proof_bound(centre, D, h, _centre_lyapunov(balanced(A_c), cell.margin, timing), d, bound, timing)
-    if ok or not any(k >= n for k in dims):
+    if ok or not shares or dims[int(np.argmax(shares))] < n:
+        # a common P for the cell's plants helps where a parameter interval dominates the change; where a set
+        # point's direction does, halving the cell is cheaper than the SDP
         return ok, bound, dict(zip(dims, shares))
     if len(pairs) <= VERTEX_DIMENSIONS:
         Dm = [balls.midpoints(balls.from_arb_mat(Dk)) for Dk in D]
