@@ -602,7 +602,8 @@ def _default_text(key: Key) -> str:
 def _type_text(key: Key) -> str:
     base = {"string": "string", "number": "number", "integer": "integer", "bool": "bool",
             "numbers": "number or list", "gain": "list or matrix",
-            "distribution": "number or {uniform\\|normal\\|lognormal = [a, b]}"}[key.kind]
+            "distribution": "number or {uniform\\|normal\\|lognormal = [a, b]}",
+            "scale": "number or {interval = [lo, hi]}", "scales": "number, {interval = [lo, hi]} or a list of them"}[key.kind]
     if key.choices:
         base += ": " + " \\| ".join(f"`{c}`" for c in key.choices)
     if key.minimum is not None:

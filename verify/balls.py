@@ -19,6 +19,8 @@ estimate, so a test built on these functions can only pass for a true statement.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from flint import arb, arb_mat
 
@@ -28,17 +30,36 @@ __all__ = ["BallProgram", "enclose", "interval_ball", "ball_matrix", "to_arb_mat
 
 
 def interval_ball(lo: float, hi: float) -> arb:
-    """A ball that contains the closed interval [lo, hi] (float ends, exact)."""
+    """A ball that contains the closed interval [lo, hi] (float ends): centred at the float midpoint, with the
+    radius rounded up (``arb.union`` would give a ball up to twice as wide)."""
     lo, hi = float(lo), float(hi)
-    return arb(lo) if lo == hi else arb(lo).union(arb(hi))
+    if lo == hi:
+        return arb(lo)
+    mid = 0.5 * (lo + hi)
+    reach = max((arb(hi) - arb(mid)).upper(), (arb(mid) - arb(lo)).upper())
+    rad = math.nextafter(float(reach.mid()), math.inf)
+    ball = arb(mid, rad)
+    if not (ball.contains(arb(lo)) and ball.contains(arb(hi))):        # guard: never narrower than [lo, hi]
+        ball = arb(lo).union(arb(hi))
+    return ball
 
 
 def _sq(a: arb) -> arb:
-    """a² with the sign known (arb's ``a * a`` would let a ball around 0 go negative; ``**`` is looser still)."""
+    """a²: for a ball around 0 the ball over [0, max a²] (arb's ``a * a`` would reach down to −max a²; ``**`` is
+    looser still)."""
     if a > 0 or a < 0:
         return a * a
     u = a.abs_upper()
-    return arb(0).union(u * u)
+    return _nonnegative_ball(u * u)
+
+
+def _nonnegative_ball(top: arb) -> arb:
+    """A ball containing [0, top], centre and radius the same number h ≥ top/2 (its lower end is 0 up to arb's
+    rounding of the radius, about 2⁻²⁹h below)."""
+    x = math.nextafter(float(top.upper().mid()), math.inf) / 2
+    m, e = math.frexp(x)
+    h = math.ldexp(math.ceil(m * 2 ** 30) / 2 ** 30, e)
+    return arb(h, h)
 
 
 def _fabs(a: arb) -> arb:
@@ -46,7 +67,7 @@ def _fabs(a: arb) -> arb:
         return a
     if a <= 0:
         return -a
-    return arb(0).union(a.abs_upper())
+    return _nonnegative_ball(a.abs_upper())
 
 
 def _program_source(fn, ca) -> tuple[str, list]:
@@ -56,7 +77,7 @@ def _program_source(fn, ca) -> tuple[str, list]:
              ca.OP_EXP: "{0}.exp()", ca.OP_LOG: "{0}.log()", ca.OP_FABS: "_fabs({0})", ca.OP_ASIN: "{0}.asin()",
              ca.OP_ACOS: "{0}.acos()", ca.OP_ATAN: "{0}.atan()", ca.OP_ASSIGN: "{0}"}
     binary = {ca.OP_ADD: "{0} + {1}", ca.OP_SUB: "{0} - {1}", ca.OP_MUL: "{0} * {1}", ca.OP_DIV: "{0} / {1}",
-              ca.OP_ATAN2: "{0}.atan2({1})"}
+              ca.OP_ATAN2: "_atan2({0}, {1})"}
     lines, consts = ["def f(x, out, consts):"], []
     for k in range(fn.n_instructions()):
         op, i, o = fn.instruction_id(k), fn.instruction_input(k), fn.instruction_output(k)
@@ -95,7 +116,7 @@ class BallProgram:
         import casadi as ca
 
         source, self._consts = _program_source(fn, ca)
-        scope = {"_sq": _sq, "_fabs": _fabs}
+        scope = {"_sq": _sq, "_fabs": _fabs, "_atan2": arb.atan2}
         exec(compile(source, f"<ball program {fn.name()}>", "exec"), scope)   # noqa: S102 - our own translation
         self._f = scope["f"]
         rows, cols = fn.sparsity_out(0).get_triplet()
@@ -332,6 +353,13 @@ class BallJet:
 
     def __neg__(self):
         return BallJet(-self.value, [None if a is None else -a for a in self.derivs])
+
+    def __mul__(self, c: float):
+        """Times a number (exact in ball arithmetic)."""
+        k = arb(float(c))
+        return BallJet(self.value * k, [None if a is None else a * k for a in self.derivs])
+
+    __rmul__ = __mul__
 
     def __sub__(self, other):
         return self + (-self._lift(other))

@@ -438,6 +438,17 @@ def _centre_lyapunov(Ac: np.ndarray, margin: float, timing: Timing) -> np.ndarra
     return solve_discrete_lyapunov((Ac / (1.0 - 0.5 * margin)).T, np.eye(k))
 
 
+def _eigenbasis_lyapunov(Ac: np.ndarray) -> np.ndarray | None:
+    """``P = Re(V⁻ᴴV⁻¹)`` for the eigenvectors V of the (balanced) centre loop: in its eigenbasis the decrease of
+    every mode is its own distance to the stability boundary, which a Lyapunov equation's P spreads unevenly
+    (25-50 times smaller changes over a cell on a lightly damped loop). None when V is numerically singular."""
+    _, V = np.linalg.eig(Ac)
+    if np.linalg.cond(V) > 1e10:
+        return None
+    Vi = np.linalg.inv(V)
+    return np.real(Vi.conj().T @ Vi)
+
+
 def _robust_lyapunov(points: list, bound: float, timing: Timing) -> np.ndarray | None:
     """P common to the (balanced) loops ``points`` with the decay ``bound`` and the smallest condition number:
     minimise κ with ``I ⪯ P ⪯ κI`` and ``ρ²P − AᵀP A ⪰ I`` (sampled, ρ = 1 − bound; as a Schur complement) or
@@ -534,7 +545,8 @@ def _proof_bound(A_c, D: list, h: list, P: np.ndarray, d: np.ndarray, bound: flo
 
 def _prove_cell(enclosure: LoopEnclosure, cell: _Cell, n: int, timing: Timing) -> tuple[bool, float, dict]:
     """Whether the cell is proven, the margin it proves (module docstring, step 3), and each dimension's share of
-    the change over the cell (for the split). P from the centre first; for a cell with parameter intervals, then
+    the change over the cell (for the split). P from the centre first (its eigenbasis, then its Lyapunov
+    equation); for a cell with parameter intervals, then
     P common to the vertices of the zonotope ``A_c + Σ_k ±h_k D_k`` (their midpoints; the axis points
     c ± h_k e_k when there are more than :data:`VERTEX_DIMENSIONS` dimensions) when a parameter's direction has the
     largest share."""
@@ -558,8 +570,16 @@ def _prove_cell(enclosure: LoopEnclosure, cell: _Cell, n: int, timing: Timing) -
     d = balls._balance(A_c)
     balanced = lambda A: A * (d[None, :] / d[:, None])        # noqa: E731
     bound = 0.25 * cell.margin
-    ok, shares = _proof_bound(centre, D, h, _centre_lyapunov(balanced(A_c), cell.margin, timing), d, bound, timing)
-    if ok or not shares or dims[int(np.argmax(shares))] < n:
+    ok, shares = False, []
+    for P in (_eigenbasis_lyapunov(balanced(A_c)), _centre_lyapunov(balanced(A_c), cell.margin, timing)):
+        if P is None:
+            continue
+        ok, these = _proof_bound(centre, D, h, P, d, bound, timing)
+        if ok:
+            return True, bound, dict(zip(dims, these))
+        if these and (not shares or max(these) < max(shares)):
+            shares = these
+    if not shares or dims[int(np.argmax(shares))] < n:
         # a common P for the cell's plants helps where a parameter interval dominates the change; where a set
         # point's direction does, halving the cell is cheaper than the SDP
         return ok, bound, dict(zip(dims, shares))

@@ -143,7 +143,8 @@ def test_every_key_has_a_doc_and_a_known_kind():
         assert table.doc
         for keys in [table.keys, *table.variants.values()]:
             for name, key in keys.items():
-                assert key.doc and key.kind in ("string", "number", "integer", "bool", "numbers", "gain", "distribution"), name
+                assert key.doc and key.kind in ("string", "number", "integer", "bool", "numbers", "gain", "distribution",
+                                                  "scale", "scales"), name
                 if key.default is not None:
                     schema._check_value(name, key, key.default)   # a default passes its own check
 
@@ -190,7 +191,7 @@ def test_the_verify_rate_moved_to_the_controller_table(tmp_path, capsys):
     assert "controller.delay_samples: a delay needs a sampled controller" in capsys.readouterr().err
     cfg.write_text(SINGLE + "\n[plant]\nstiffness_scale = [1.2, 1.0]\n")
     assert main(["certify", str(cfg), "--quiet"]) == 2
-    assert "plant.stiffness_scale: expected 1 or 1 numbers, got 2" in capsys.readouterr().err
+    assert "plant.stiffness_scale: expected 1 or 1 numbers or intervals, got 2" in capsys.readouterr().err
 
 
 def test_controller_and_plant_tables_reach_certify_and_simulate(tmp_path, capsys):
@@ -204,7 +205,7 @@ def test_controller_and_plant_tables_reach_certify_and_simulate(tmp_path, capsys
     assert main(["certify", str(cfg), "--quiet", "--json", str(out)]) == 0
     d = json.loads(out.read_text())
     imp = d["margins"]["implemented_loop"]
-    assert imp["time"] == "1000 Hz, delay 1" and imp["plant"]["stiffness_scale"] == 1.2
+    assert imp["time"] == "1000 Hz, delay 1" and imp["parameters"]["stiffness_scale"] == 1.2
     assert "not UGAS" in d["scope"]["time"]
     sim_json = tmp_path / "s.json"
     assert main(["simulate", str(cfg), "--quiet", "--json", str(sim_json), "--controller", "decoupling"]) == 0

@@ -15,7 +15,7 @@ def test_repr_is_a_short_summary(single_joint):
     assert text == f"Certificate(certified, coverage='global', gamma={cert.gamma:.4g}, failed=[])"
     refused = verify.certify(single_joint, table1_gains(), rate_hz=60.0)
     assert repr(refused).startswith("Certificate(not-certified, coverage=")
-    assert "failed=['sampled_torque_loop_schur', 'lmi_solver_status', 'implemented_loop_stable']" in repr(refused)
+    assert "failed=['sampled_torque_loop_schur', 'lmi_solver_status', 'implemented_loop_stable', 'implemented_loop_coverage']" in repr(refused)
     assert len(repr(refused)) < 200
 
 

@@ -1,5 +1,7 @@
 """certify with the loop as implemented: a local, linearized condition that can fail, labelled as such."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -17,7 +19,8 @@ def test_a_gain_set_too_fast_for_the_sampled_loop_is_not_certified(joint):
     ok = verify.certify(joint, table1_gains(wq_hz=60.0), rate_hz=1000.0, delay_samples=1)
     bad = verify.certify(joint, table1_gains(wq_hz=90.0), rate_hz=1000.0, delay_samples=1)
     assert ok.verdict == "certified" and bad.verdict == "not-certified"
-    assert [c.name for c in bad.failed] == ["implemented_loop_stable"]
+    assert [c.name for c in bad.failed] == ["implemented_loop_stable", "implemented_loop_coverage"]
+    assert ok.implemented["coverage"] == "global" and ok.implemented["margin"] > 0
     imp = ok.margins["implemented_loop"]
     assert imp["configurations"] > 100 and 0 < imp["margin_min"] < 0.05
     # the worst configuration's margin is the linear analysis there
@@ -54,3 +57,236 @@ def test_the_scope_names_the_implementation_even_when_the_lmi_is_not_solved(join
     assert cert.verdict == "not-certified" and cert.P is None
     assert "not UGAS" in cert.scope["time"] and cert.margins["implemented_loop"]["margin_min"] < 0
     assert cert.gamma_at_rest is None and cert.margins["gamma_at_rest"] is None
+
+
+# -- the implemented loop proven over the box and the parameter set (DESIGN §13) ---------------------------------
+
+M, MGL, K, B = 2.5, 49.05, 12000.0, 0.5
+TIMING = sim.Timing(1000.0, 1)
+STIFFNESS_20 = tuning.PlantError(stiffness_scale=tuning.Interval(0.8, 1.2))
+
+
+def _single_joint_loop_by_hand(f_hz, law, s, q, rate=1000.0):
+    """The linearized single joint at 1 kHz with one sample of delay, written out by hand in scalars (Table I torque
+    loop, ξ_q = 0.7, true stiffness s·k) and held by scipy's expm: independent of flexcert.tuning."""
+    from scipy.linalg import expm
+
+    w, wz = 2 * math.pi * f_hz, 2 * math.pi * 18.0
+    kd, dd, ks, kt = M * w * w, 2 * M * 0.7 * w, 2 * 0.2 * wz, wz ** 2 - K / B
+    G, k_true = MGL * math.cos(q), s * K
+    dq, dv, dtau, dtaud = np.eye(4)
+    qdd, qddd = (dtau - G * dq) / M, (dtaud - G * dv) / M
+    taud = (G - kd) * dq - dd * dv
+    taud_dot = (G - kd) * dv - dd * qdd
+    taud_ddot = (G - kd) * qdd - dd * qddd
+    if law == "decoupling":
+        u = taud + (B / K) * (taud_ddot - ks * (dtaud - taud_dot) - kt * (dtau - taud))
+    else:
+        u = taud + (B / K) * (-ks * dtaud - kt * (dtau - taud))
+    aug = np.zeros((5, 5))
+    aug[:4, :4] = np.array([dv, qdd, dtaud, -(k_true / B) * dtau - k_true * qdd])
+    aug[3, 4] = k_true / B
+    E = expm(aug / rate)
+    out = np.zeros((5, 5))
+    out[:4, :] = E[:4, :]
+    out[4, :4] = u + B * qdd
+    return out
+
+
+def _bandwidth_limit_by_hand(law, scales):
+    """Largest impedance bandwidth stable for every stiffness scale and every set point (grid of q; the worst are
+    q = 0 and ±π, both on it), by bisection."""
+    qs = np.linspace(-math.pi, math.pi, 25)
+
+    def stable(f):
+        return all(max(abs(np.linalg.eigvals(_single_joint_loop_by_hand(f, law, s, q)))) < 1 for s in scales for q in qs)
+
+    lo, hi = 0.5, 200.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo
+
+
+@pytest.fixture(scope="module")
+def table1_limits():
+    """(nominal, robust) impedance bandwidth limits per controller, 1 kHz + one sample of delay, stiffness ±20 %."""
+    out = {law: (_bandwidth_limit_by_hand(law, [1.0]), _bandwidth_limit_by_hand(law, np.linspace(0.8, 1.2, 9)))
+           for law in ("singular-perturbation", "decoupling")}
+    assert out["decoupling"][0] == pytest.approx(74.98, abs=0.01)          # DESIGN §7's nominal limits
+    assert out["singular-perturbation"][0] == pytest.approx(6.715, abs=0.005)
+    return out
+
+
+def test_the_hand_linearization_is_the_toolkits_at_random_points():
+    rng = np.random.default_rng(3)
+    joint = sim.SingleJoint(M, MGL, K, B)
+    for law in ("singular-perturbation", "decoupling"):
+        for _ in range(5):
+            f, s, q = rng.uniform(2, 80), rng.uniform(0.8, 1.2), rng.uniform(-3, 3)
+            ours = tuning.implemented_loop(joint, table1_gains(wq_hz=f), law, [q], TIMING,
+                                           tuning.PlantError(stiffness_scale=s))
+            assert np.allclose(ours, _single_joint_loop_by_hand(f, law, s, q), rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.heavy
+@pytest.mark.parametrize("law", ["singular-perturbation", "decoupling"])
+def test_table1_a_little_below_the_robust_limit_is_certified_and_between_the_limits_is_not(joint, table1_limits, law):
+    nominal, robust = table1_limits[law]
+    assert robust < 0.95 * nominal                                   # the interval matters
+    ok = verify.certify(joint, table1_gains(wq_hz=0.97 * robust), rate_hz=1000.0, delay_samples=1, controller=law,
+                        plant=STIFFNESS_20, parameter_scaling=False)
+    assert ok.verdict == "certified" and ok.implemented["coverage"] == "global", ok.failed
+    assert ok.implemented["margin"] > 0 and ok.implemented["cells"] >= 1
+    between = 0.5 * (robust + nominal)
+    assert verify.certify(joint, table1_gains(wq_hz=between), rate_hz=1000.0, delay_samples=1, controller=law).verdict \
+        == "certified"                                               # the nominal plant alone would pass
+    bad = verify.certify(joint, table1_gains(wq_hz=between), rate_hz=1000.0, delay_samples=1, controller=law,
+                         plant=STIFFNESS_20, parameter_scaling=False)
+    assert bad.verdict == "not-certified" and "implemented_loop_stable" in [c.name for c in bad.failed]
+    worst = bad.implemented["worst_q"]
+    s_worst = 0.8 if law == "singular-perturbation" else 1.2       # softer joints break SP, stiffer ones decoupling
+    assert max(abs(np.linalg.eigvals(_single_joint_loop_by_hand(between, law, s_worst, worst[0])))) > 1
+
+
+def test_an_interval_whose_lower_vertex_fails_is_not_certified_though_the_nominal_and_upper_pass(joint):
+    f = 6.0                                                          # SP: between its robust (5.55) and nominal (6.71) limit
+    gains = table1_gains(wq_hz=f)
+    law = "singular-perturbation"
+    for s, stable in ((1.0, True), (1.2, True), (0.8, False)):
+        assert bool(max(abs(np.linalg.eigvals(_single_joint_loop_by_hand(f, law, s, 0.0)))) < 1) is stable
+    for point in (1.0, 1.2):
+        cert = verify.certify(joint, gains, rate_hz=1000.0, delay_samples=1, controller=law,
+                              plant=tuning.PlantError(stiffness_scale=point))
+        assert cert.verdict == "certified", point
+    cert = verify.certify(joint, gains, rate_hz=1000.0, delay_samples=1, controller=law, plant=STIFFNESS_20)
+    assert cert.verdict == "not-certified" and cert.implemented["worst_plant"].startswith("stiffness × 0.8")
+
+
+@pytest.fixture(scope="module")
+def stiff_2r():
+    """A Cartesian 2R whose loop at 1 kHz with one sample of delay is unstable at one corner of its box, (0.9, 0.6),
+    and stable at the 400 region samples the thinned check used to look at."""
+    robot = sim.planar_2r(task="cartesian")
+    s = 10.775
+    gains = sim.GainSet(np.diag([900.0 * s * s] * 2), np.diag([60.0 * s] * 2), [45.24, 45.24], [-7209.0, -3876.0])
+    return robot, gains, verify.Region([-0.6, 0.6], [0.9, 2.2], samples=2000)
+
+
+def test_a_box_stable_at_the_thinned_samples_but_unstable_at_a_corner_is_not_certified(stiff_2r):
+    robot, gains, region = stiff_2r
+    from flexcert.verify.region import evaluate_samples
+
+    qs = evaluate_samples(robot, gains, region).q
+    thinned = qs[np.linspace(0, qs.shape[0] - 1, 400).astype(int)]
+    assert not any(np.allclose(q, [0.9, 0.6]) for q in thinned)
+    assert min(tuning.loop_stability(robot, gains, "decoupling", q, TIMING).margin for q in thinned) > 0
+    assert tuning.loop_stability(robot, gains, "decoupling", [0.9, 0.6], TIMING).margin < 0
+    cert = verify.certify(robot, gains, region, rate_hz=1000.0, delay_samples=1, max_cells=20000)
+    assert cert.verdict == "not-certified"
+    assert "implemented_loop_stable" in [c.name for c in cert.failed]
+    assert np.allclose(cert.implemented["worst_q"], [0.9, 0.6])
+
+
+def test_the_proof_finds_an_instability_strictly_inside_the_box_and_away_from_its_corners_and_centre(joint):
+    """Half the link mass the model assumes: the controller over-compensates gravity, and with K_d = 15 the loop is
+    unstable near the bottom, |q| < 0.277; the box's corners and centre are stable, so only the search finds it."""
+    gains = sim.GainSet([15.0], [2 * 0.7 * math.sqrt(15.0 * M)], [2 * 0.2 * 2 * math.pi * 18.0],
+                        [(2 * math.pi * 18.0) ** 2 - K / B])
+    error = tuning.PlantError(link_mass_scale=0.5)
+    from flexcert.verify.implemented import cover_implemented, loop_margin
+
+    def margin(q):
+        return loop_margin(joint, gains, "decoupling", sim.Timing(), error, [q], [1, 1, 0.5, 0])
+
+    assert margin(0.0) < 0 and margin(0.27) < 0 < margin(0.29)
+    assert all(margin(q) > 0 for q in (-0.4, 1.1, 2.6))
+    cov = cover_implemented(joint, gains, "decoupling", sim.Timing(), error, [-0.4], [2.6], max_cells=200)
+    assert cov.coverage == "samples" and cov.violation is not None and not cov.proven
+    assert abs(cov.violation["q"][0]) < 0.277 and cov.violation["margin"] < 0
+    assert margin(cov.violation["q"][0]) == pytest.approx(cov.violation["margin"], rel=1e-12)
+    fine = cover_implemented(joint, gains, "decoupling", sim.Timing(), error, [0.35], [2.6], max_cells=2000)
+    assert fine.coverage == "box" and 0 < fine.margin <= margin(0.35)    # never more than the truth at the edge
+
+
+@pytest.mark.parametrize("law", ["singular-perturbation", "decoupling"])
+def test_the_loop_enclosure_contains_the_linearization_at_random_points_of_random_cells(joint, law):
+    from flexcert.verify import balls
+    from flexcert.verify.implemented import LoopEnclosure
+
+    rng = np.random.default_rng(11)
+    error = tuning.PlantError(stiffness_scale=tuning.Interval(0.8, 1.2), motor_inertia_scale=tuning.Interval(0.9, 1.1),
+                              link_mass_scale=tuning.Interval(0.7, 1.3))
+    gains = table1_gains(wq_hz=4.0 if law == "singular-perturbation" else 40.0)
+    enclosure = LoopEnclosure(joint, gains, law, TIMING, error)
+    for _ in range(4):
+        c = np.array([rng.uniform(-3, 3), rng.uniform(0.85, 1.15), rng.uniform(0.92, 1.08), rng.uniform(0.8, 1.2), 0.0])
+        h = np.array([0.05, 0.02, 0.01, 0.05, 0.0]) * rng.uniform(0.2, 1.0)
+        lo, hi = c - h, c + h
+        jet = enclosure.loop(lo, hi)
+        for _ in range(10):
+            x = rng.uniform(lo, hi)
+            x[-1] = 0.0
+            A = _single_joint_general(gains, law, x)
+            assert balls.contains(balls.from_arb_mat(jet.value), A, 1e-9)
+            eps = 1e-6
+            for slot, k in enumerate(np.flatnonzero(hi > lo)):
+                e = np.zeros(5)
+                e[k] = eps
+                diff = (_single_joint_general(gains, law, x + e) - _single_joint_general(gains, law, x - e)) / (2 * eps)
+                assert balls.contains(balls.from_arb_mat(jet.derivs[slot]), diff, 1e-5)
+
+
+def _single_joint_general(gains, law, x):
+    """The toolkit's float loop with stiffness, motor inertia and link mass scales (x = q, θ)."""
+    return tuning.implemented_loop(sim.SingleJoint(M, MGL, K, B), gains, law, [x[0]], TIMING,
+                                   tuning.PlantError(stiffness_scale=x[1], motor_inertia_scale=x[2],
+                                                     link_mass_scale=x[3]))
+
+
+def test_a_samples_only_implemented_loop_never_certifies(joint):
+    gains = table1_gains(wq_hz=5.3)
+    kwargs = dict(rate_hz=1000.0, delay_samples=1, controller="singular-perturbation", plant=STIFFNESS_20,
+                  implemented_cells=2)
+    cert = verify.certify(joint, gains, **kwargs)
+    assert cert.verdict == "not-certified" and [c.name for c in cert.failed] == ["implemented_loop_coverage"]
+    assert cert.implemented["coverage"] == "samples" and "cell budget" in cert.implemented["reason"]
+    lenient = verify.certify(joint, gains, accept_samples=True, **kwargs)
+    assert lenient.verdict == "samples-only" and not lenient.certified and lenient.guarantees[0].startswith("Evidence")
+
+
+def test_the_singular_perturbation_certificate_says_local_and_claims_no_ugas(joint):
+    cert = verify.certify(joint, table1_gains(wq_hz=4.0), rate_hz=1000.0, delay_samples=1,
+                          controller="singular-perturbation", plant=STIFFNESS_20, parameter_scaling=False)
+    assert cert.verdict == "certified" and cert.P is None and cert.gamma is None
+    text = " ".join(cert.guarantees)
+    assert "No UGAS, passivity or error bound is claimed" in text and "UGAS:" not in text
+    assert "stiffness × [0.8, 1.2]" in text and "1000 Hz, delay 1" in text and "every set point" in text
+    assert cert.scope["controller"].startswith("singular-perturbation torque controller (10)")
+    d = cert.to_dict()
+    assert d["implemented"]["controller"] == "singular-perturbation" and d["coverage"] == "global"
+
+
+def test_the_parameter_scaling_is_proven_at_its_lower_end_and_never_beyond_the_true_limit(joint):
+    gains = table1_gains(wq_hz=60.0)
+    error = tuning.PlantError(stiffness_scale=tuning.Interval(0.9, 1.1))
+    from flexcert.verify.implemented import cover_implemented, largest_parameter_scaling
+
+    qs = np.linspace(-0.5, 0.7, 7)
+
+    def stable(s):
+        return all(max(abs(np.linalg.eigvals(_single_joint_loop_by_hand(60.0, "decoupling", s, q)))) < 1 for q in qs)
+
+    a, b = 1.0, 3.0                                                   # the stiffness at which 60 Hz breaks, by hand
+    assert stable(a) and not stable(b) and stable(0.5)
+    for _ in range(40):
+        a, b = ((a + b) / 2, b) if stable((a + b) / 2) else (a, (a + b) / 2)
+    true_factor = (a - 1.0) / 0.1                                     # [1 − 0.1f, 1 + 0.1f]: the upper end decides
+    box = ([-0.5], [0.7])
+    scaling = largest_parameter_scaling(joint, gains, "decoupling", TIMING, error, *box, upper=8.0, steps=5,
+                                        max_cells=400)
+    low, high = scaling["proven_factor"], scaling["refuted_or_open_factor"]
+    assert 1.0 <= low < high <= 8.0
+    assert low <= true_factor < 8.0 and low > 0.5 * true_factor       # sound, and not useless
+    assert cover_implemented(joint, gains, "decoupling", TIMING, error.scaled(low, 1), *box, max_cells=400).proven
+    assert error.scaled(2.0, 1).describe().startswith("stiffness × [0.8, 1.2]")
