@@ -423,7 +423,7 @@ def _check_value(field_name: str, key: Key, val) -> None:
         if not items:
             raise InputError(field_name, "expected a number, an interval or a list of them, got []")
         for i, item in enumerate(items):
-            _check_scale(field_name if len(items) == 1 and not isinstance(val, list) else f"{field_name}[{i}]", key,
+            _check_scale(f"{field_name}[{i}]" if kind == "scales" and isinstance(val, list) else field_name, key,
                          item, kind)
     else:  # pragma: no cover - a schema error, not an input error
         raise AssertionError(f"unknown kind {kind!r}")

@@ -142,8 +142,8 @@ class PlantError:
             ref = np.clip(_NOMINAL[name], lo, hi)
             a, b = ref + factor * (lo - ref), ref + factor * (hi - ref)
             out[name] = [Interval(x, y) if x < y else float(x) for x, y in zip(a, b)]
-            if name in _SCALAR:
-                out[name] = out[name][0]
+            if name in _SCALAR or not isinstance(getattr(self, name), (list, tuple, np.ndarray)):
+                out[name] = out[name][0]            # one value for all joints stays one value
         return PlantError(**out)
 
     def describe(self) -> str:

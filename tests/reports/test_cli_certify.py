@@ -57,3 +57,65 @@ def test_certify_prints_gamma_against_both_infima(tmp_path, capsys):
     assert d["solver"]["region_backoff"] == 1.0 and free < d["gamma"]
     assert (f"γ/γ* = {d['margins']['gamma_to_infimum']:.4f} (γ* with the back-off κ = 1; without it γ* = {free:.4g}, "
             f"γ/γ* = {d['gamma'] / free:.3g})") in text
+
+
+SP_CONFIG = """
+[robot]
+model = "single-joint"
+link_inertia = 2.5
+gravity_moment = 49.05
+[joints]
+stiffness = [12000.0]
+motor_inertia = [0.5]
+[task]
+space = "joint"
+[impedance]
+stiffness = [{kd}]
+damping = [{dd}]
+[torque]
+Ks = [45.2389]
+Kt = [-11208.9]
+[region]
+q_min = [-0.5]
+q_max = [0.7]
+samples = 200
+[controller]
+rate_hz = 1000.0
+delay_samples = 1
+[plant]
+stiffness_scale = {{ interval = [0.8, 1.2] }}
+[verify]
+controller = "singular-perturbation"
+"""
+
+
+def _sp_config(tmp_path, hz):
+    import math
+
+    w = 2 * math.pi * hz
+    cfg = tmp_path / f"sp_{hz}.toml"
+    cfg.write_text(SP_CONFIG.format(kd=2.5 * w * w, dd=2 * 2.5 * 0.7 * w))
+    return cfg
+
+
+def test_a_singular_perturbation_certificate_through_the_cli_and_its_reports(tmp_path, capsys):
+    cfg, out = _sp_config(tmp_path, 4.0), tmp_path / "sp.json"
+    html, pdf = tmp_path / "sp.html", tmp_path / "sp.pdf"
+    assert main(["certify", str(cfg), "--json", str(out), "--quiet"]) == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert line.startswith("CERTIFIED (coverage: box; implemented loop (singular-perturbation, 1000 Hz, delay 1): box")
+    d = json.loads(out.read_text())
+    assert d["implemented"]["coverage"] == "box" and d["implemented"]["parameters"]["stiffness_scale"] == \
+        {"interval": [0.8, 1.2]}
+    assert d["matrices"]["P"] is None and d["gamma"] is None
+    assert not any(g.startswith("UGAS") for g in d["guarantees"]) and "No UGAS" in d["guarantees"][0]
+    assert main(["report", str(out), "--html", str(html), "--pdf", str(pdf)]) == 0
+    text = html.read_text()
+    assert "singular-perturbation torque controller (10)" in text and "No UGAS" in text
+    assert pdf.read_bytes().startswith(b"%PDF")
+
+
+def test_a_singular_perturbation_gain_set_beyond_the_robust_limit_exits_1(tmp_path, capsys):
+    assert main(["certify", str(_sp_config(tmp_path, 6.0)), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("flexcert: not certified: implemented_loop_stable") and "stiffness × 0.8" in err

@@ -105,6 +105,18 @@ MISSING_OR_WRONG = [
     (_with(SINGLE, "stiffness = [1209.0]", 'stiffness = ["a"]'), r"^impedance.stiffness: expected a list of numbers"),
     ("task = 1\n" + _with(SINGLE, '[task]\nspace = "joint"', ""), r"^task: expected a table \[task\], got 1"),
     (_with(SINGLE, "[task]", "[tusk]"), r"^tusk: unknown table \(did you mean task\?\)"),
+    (SINGLE + "\n[plant]\nstiffness_scale = { interval = [1.2, 0.8] }\n",
+     r"^plant.stiffness_scale.interval: expected lo <= hi, got \[1.2, 0.8\]"),
+    (SINGLE + "\n[plant]\nstiffness_scale = { intervall = [0.8, 1.2] }\n",
+     r"^plant.stiffness_scale.intervall: unknown key \(did you mean interval\?\)"),
+    (SINGLE + "\n[plant]\nstiffness_scale = [1.0, { interval = [0.0, 1.2] }]\n",
+     r"^plant.stiffness_scale\[1\].interval: expected numbers > 0, got 0.0"),
+    (SINGLE + "\n[plant]\nlink_mass_scale = { interval = [0.9] }\n",
+     r"^plant.link_mass_scale.interval: expected two finite numbers \[lo, hi\]"),
+    (SINGLE + "\n[plant]\npayload_mass = [{ interval = [0.0, 1.0] }]\n",
+     r"^plant.payload_mass: expected a number or an inline table \{ interval = \[lo, hi\] \}, got"),
+    (SINGLE + '\n[verify]\ncontroller = "pid"\n', r"^verify.controller: expected one of"),
+    (SINGLE + "\n[verify]\nimplemented_cells = 0\n", r"^verify.implemented_cells: expected a number >= 1, got 0"),
 ]
 
 

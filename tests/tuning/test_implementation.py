@@ -78,3 +78,43 @@ def test_plant_error_is_validated():
         tuning.PlantError(stiffness_scale=[1.0, -0.2])
     with pytest.raises(InputError, match="link_mass_scale"):
         tuning.PlantError(link_mass_scale=float("nan"))
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(stiffness_scale=tuning.Interval(0.8, 1.2)), None),
+    (dict(stiffness_scale=[1.0, tuning.Interval(0.5, 2.0)], link_mass_scale=tuning.Interval(0.9, 1.0)), None),
+    (dict(stiffness_scale=tuning.Interval(-0.1, 1.2)), "stiffness_scale: expected positive finite"),
+    (dict(payload_mass=tuning.Interval(-1.0, 2.0)), "payload_mass: expected finite masses >= 0"),
+    (dict(link_mass_scale=[tuning.Interval(0.9, 1.1), 1.0]), "link_mass_scale: expected one number or interval"),
+    (dict(motor_inertia_scale="x"), "motor_inertia_scale: expected numbers or intervals"),
+])
+def test_plant_intervals_are_validated(kwargs, match):
+    if match is None:
+        assert not tuning.PlantError(**kwargs).is_point
+    else:
+        with pytest.raises(InputError, match=match):
+            tuning.PlantError(**kwargs)
+
+
+@pytest.mark.parametrize("lo,hi,match", [(1.2, 0.8, "interval: expected lo <= hi"),
+                                         (float("nan"), 1.0, "interval: expected finite numbers"),
+                                         (True, 1.0, "interval: expected finite numbers")])
+def test_an_interval_is_validated(lo, hi, match):
+    with pytest.raises(InputError, match=match):
+        tuning.Interval(lo, hi)
+
+
+def test_an_interval_of_plants_has_a_centre_vertices_a_scaling_and_no_single_plant(joint):
+    error = tuning.PlantError(stiffness_scale=tuning.Interval(0.8, 1.4), payload_mass=tuning.Interval(0.0, 2.0))
+    r = error.ranges(1)
+    assert r["stiffness_scale"][0].tolist() == [0.8] and r["stiffness_scale"][1].tolist() == [1.4]
+    assert error.centre(1).ranges(1)["stiffness_scale"][0].tolist() == [1.1] and error.centre(1).is_point
+    wide = error.scaled(2.0, 1).ranges(1)                  # about the model's value 1 (and 0 kg), nested
+    assert wide["stiffness_scale"][0][0] == pytest.approx(0.6) and wide["stiffness_scale"][1][0] == pytest.approx(1.8)
+    assert wide["payload_mass"][1][0] == pytest.approx(4.0) and wide["payload_mass"][0][0] == 0.0
+    assert error.scaled(1.0, 1).to_dict() == error.to_dict()
+    assert error.to_dict()["stiffness_scale"] == {"interval": [0.8, 1.4]}
+    with pytest.raises(InputError, match="plant: an interval of plants has no single true plant"):
+        error.plant(joint)
+    shifted = tuning.PlantError(stiffness_scale=tuning.Interval(1.1, 1.3)).scaled(0.5, 1).ranges(1)
+    assert shifted["stiffness_scale"][0][0] == pytest.approx(1.1) and shifted["stiffness_scale"][1][0] == pytest.approx(1.2)
