@@ -403,7 +403,7 @@ class CertifyOptions:
     plant: object = None
     controller: str = "decoupling"
     implemented_cells: int = 5000
-    parameter_scaling: bool = True
+    parameter_scaling: bool = False
 
     def __post_init__(self):
         for name, low, strict in (("rate_hz", 0.0, True), ("sigma_floor", 0.0, True), ("chart_floor", 0.0, False),

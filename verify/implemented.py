@@ -449,6 +449,30 @@ def _eigenbasis_lyapunov(Ac: np.ndarray) -> np.ndarray | None:
     return np.real(Vi.conj().T @ Vi)
 
 
+_SDP_CACHE: dict = {}
+
+
+def _robust_lyapunov_problem(k: int, count: int, continuous: bool):
+    """The SDP of :func:`_robust_lyapunov` with the loops and the decay as cvxpy parameters, built once per shape
+    (DPP: cvxpy canonicalizes it once and re-solves with new numbers)."""
+    import cvxpy as cp
+
+    key = (k, count, continuous)
+    if key not in _SDP_CACHE:
+        P, kappa = cp.Variable((k, k), symmetric=True), cp.Variable()
+        A = [cp.Parameter((k, k)) for _ in range(count)]
+        scale = cp.Parameter(nonneg=True)             # 2·bound (continuous) or ρ² (sampled)
+        eye = np.eye(k)
+        cons = [P >> eye, kappa * eye - P >> 0]
+        for Ai in A:
+            if continuous:
+                cons.append(-(Ai.T @ P + P @ Ai) - scale * P - eye >> 0)
+            else:
+                cons.append(cp.bmat([[scale * P - eye, Ai.T @ P], [P @ Ai, P]]) >> 0)
+        _SDP_CACHE[key] = (cp.Problem(cp.Minimize(kappa), cons), P, A, scale)
+    return _SDP_CACHE[key]
+
+
 def _robust_lyapunov(points: list, bound: float, timing: Timing) -> np.ndarray | None:
     """P common to the (balanced) loops ``points`` with the decay ``bound`` and the smallest condition number:
     minimise κ with ``I ⪯ P ⪯ κI`` and ``ρ²P − AᵀP A ⪰ I`` (sampled, ρ = 1 − bound; as a Schur complement) or
@@ -458,17 +482,10 @@ def _robust_lyapunov(points: list, bound: float, timing: Timing) -> np.ndarray |
 
     import cvxpy as cp
 
-    k = points[0].shape[0]
-    P, kappa = cp.Variable((k, k), symmetric=True), cp.Variable()
-    eye = np.eye(k)
-    cons = [P >> eye, kappa * eye - P >> 0]
-    rho = 1.0 - bound
-    for A in points:
-        if timing.continuous:
-            cons.append(-(A.T @ P + P @ A) - 2.0 * bound * P - eye >> 0)
-        else:
-            cons.append(cp.bmat([[rho * rho * P - eye, A.T @ P], [P @ A, P]]) >> 0)
-    prob = cp.Problem(cp.Minimize(kappa), cons)
+    prob, P, A, scale = _robust_lyapunov_problem(points[0].shape[0], len(points), timing.continuous)
+    for Ai, value in zip(A, points):
+        Ai.value = value
+    scale.value = 2.0 * bound if timing.continuous else (1.0 - bound) ** 2
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")            # an inaccurate P is only a worse choice: the proof checks it
         try:
