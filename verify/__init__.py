@@ -9,6 +9,8 @@ from .lmi import (SolverStatus, LMIResult, N_matrix, sample_margins, sample_pivo
 from .spectra import smallest_eigenvalues, largest_eigenvalues, eigenvalue_range, sample_pass
 from .coverage import CoverageResult, cover_box, coverage_weights, FLOAT_ERROR, WEIGHT_SLACK
 from .exact import to_rational, exact_positive_definite, exact_ldl_pivots
+from .implemented import (ImplementedCoverage, ImplementedSamples, LoopEnclosure, cover_implemented, implemented_samples,
+                          largest_parameter_scaling, loop_margin)
 from .certificate import CERTIFICATE_FORMAT, Certificate, certify
 
 __all__ = [
@@ -20,5 +22,7 @@ __all__ = [
     "smallest_eigenvalues", "largest_eigenvalues", "eigenvalue_range", "sample_pass",
     "CoverageResult", "cover_box", "coverage_weights", "FLOAT_ERROR", "WEIGHT_SLACK",
     "to_rational", "exact_positive_definite", "exact_ldl_pivots",
+    "ImplementedCoverage", "ImplementedSamples", "LoopEnclosure", "cover_implemented", "implemented_samples",
+    "largest_parameter_scaling", "loop_margin",
     "CERTIFICATE_FORMAT", "Certificate", "certify",
 ]

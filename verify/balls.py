@@ -9,9 +9,11 @@ estimate, so a test built on these functions can only pass for a true statement.
   (the model's own expressions: M(q), ∂g/∂q, J(q) of :func:`flexcert.sim.autodiff.symbolic_model`).
 - :func:`enclose`: the intersection of the direct evaluation over a box and the mean-value form
   ``f(c) + Df(X)(X − c)``.
-- :func:`zero_order_hold_enclosure`: ``(Φ, Γ)`` of ``ẋ = Ax + Bu`` held over T from the exponential of the
+- :class:`BallJet`, :class:`JetOps`: ball matrices with first derivatives in the directions of a cell (forward
+  mode), enough of a 2-D array for the linearization's code (``flexcert.tuning.feedback_matrix``).
+- :func:`zero_order_hold_jet`: ``(Φ, Γ)`` of ``ẋ = Ax + Bu`` held over T from the exponential of the
   augmented matrix ``[[A, B], [0, 0]]T`` (``arb_mat.exp``: a rigorous enclosure for every matrix in the ball),
-  after an exact similarity by powers of two that balances the matrix.
+  after an exact similarity by powers of two that balances the matrix, with its Fréchet derivatives.
 - :func:`certainly_positive_definite`: the congruence ``Y = L⁻¹SL⁻ᵀ`` with a float Cholesky factor L of the
   midpoint (any invertible matrix: the congruence is exact in ball arithmetic) and Gershgorin discs of Y:
   ``Y_ii − Σ_{j≠i} |Y_ij| > 0`` for every i certainly ⇒ every symmetric matrix in S is positive definite.
@@ -24,9 +26,10 @@ import math
 import numpy as np
 from flint import arb, arb_mat
 
-__all__ = ["BallProgram", "enclose", "interval_ball", "ball_matrix", "to_arb_mat", "from_arb_mat", "ball_inverse",
-           "zero_order_hold_enclosure", "certainly_positive_definite", "similarity", "contains", "midpoints",
-           "radii"]
+__all__ = ["BallProgram", "enclose", "interval_ball", "ball_matrix", "to_arb_mat", "from_arb_mat", "BallJet", "ScalarJet",
+           "JetOps", "diagonal_jet", "zero_order_hold_enclosure", "zero_order_hold_jet", "certainly_positive_definite",
+           "gershgorin_lower", "norm_upper", "symmetric_norm_upper", "similarity", "balancing_scales", "contains",
+           "midpoints", "radii", "is_finite"]
 
 
 def interval_ball(lo: float, hi: float) -> arb:
@@ -170,12 +173,6 @@ def from_arb_mat(A: arb_mat) -> np.ndarray:
     return np.array([[A[i, j] for j in range(A.ncols())] for i in range(A.nrows())], dtype=object)
 
 
-def ball_inverse(A) -> np.ndarray:
-    """An enclosure of the inverse of every matrix in the ball A (ball LU: ``arb_mat.solve``); raises
-    ZeroDivisionError when the ball may contain a singular matrix."""
-    return from_arb_mat(to_arb_mat(A).solve(arb_mat(_identity(len(A))), algorithm="lu"))
-
-
 def midpoints(A) -> np.ndarray:
     return np.array([[float(x.mid()) if isinstance(x, arb) else float(x) for x in row] for row in np.asarray(A)],
                     dtype=float)
@@ -200,7 +197,7 @@ def similarity(A: arb_mat, d: np.ndarray) -> arb_mat:
     return arb_mat([[A[i, j] * arb(float(d[j] / d[i])) for j in range(n)] for i in range(n)])
 
 
-def _balance(A: np.ndarray) -> np.ndarray:
+def balancing_scales(A: np.ndarray) -> np.ndarray:
     """Powers of two d with ``D⁻¹AD`` balanced (LAPACK's gebal through scipy; no permutation)."""
     from scipy.linalg import matrix_balance
 
@@ -211,18 +208,9 @@ def _balance(A: np.ndarray) -> np.ndarray:
 
 def zero_order_hold_enclosure(A, B, period: arb) -> tuple[np.ndarray, np.ndarray]:
     """``(Φ, Γ)`` with ``Φ = e^{AT}``, ``Γ = ∫₀ᵀ e^{As}ds B`` for every (A, B) in the balls and T in ``period``:
-    the top blocks of ``exp([[A, B], [0, 0]]T)``, computed as ``D exp(D⁻¹[[A, B], [0, 0]]D T) D⁻¹``."""
-    A, B = np.asarray(A, dtype=object), np.asarray(B, dtype=object)
-    n, m = A.shape[0], B.shape[1]
-    aug = np.zeros((n + m, n + m), dtype=object)
-    aug[:n, :n], aug[:n, n:] = A, B
-    aug[n:, :] = 0
-    d = _balance(midpoints(aug) * float(period.mid()))
-    E = similarity(to_arb_mat(aug), d)
-    E = arb_mat([[E[i, j] * period for j in range(n + m)] for i in range(n + m)]).exp()
-    E = similarity(E, 1.0 / d)
-    out = from_arb_mat(E)
-    return out[:n, :n], out[:n, n:]
+    the top blocks of ``exp([[A, B], [0, 0]]T)`` (:func:`zero_order_hold_jet` without derivatives)."""
+    Phi, Gamma = zero_order_hold_jet(BallJet.constant(to_arb_mat(A), 0), BallJet.constant(to_arb_mat(B), 0), period)
+    return from_arb_mat(Phi.value), from_arb_mat(Gamma.value)
 
 
 def certainly_positive_definite(S) -> tuple[bool, float]:
@@ -441,11 +429,13 @@ class JetOps:
 
 
 def zero_order_hold_jet(Ap: BallJet, Bp: BallJet, period: arb) -> tuple[BallJet, BallJet]:
-    """:func:`zero_order_hold_enclosure` with derivatives: the derivative of ``e^X`` along E is the top-right block
-    of ``exp([[X, E], [0, X]])`` (the Fréchet derivative), in the same balanced coordinates."""
+    """``(Φ, Γ)`` of ``ẋ = Ax + Bu`` held over T (the top blocks of ``exp([[A, B], [0, 0]]T)``, ``arb_mat.exp``: an
+    enclosure for every matrix in the balls), computed as ``D exp(D⁻¹[[A, B], [0, 0]]D T) D⁻¹`` with D balancing
+    powers of two, and their derivatives: the derivative of ``e^X`` along E is the top-right block of
+    ``exp([[X, E], [0, X]])`` (the Fréchet derivative), in the same balanced coordinates."""
     n, m = Ap.shape[0], Bp.shape[1]
     aug = JetOps.vstack([JetOps.hstack([Ap, Bp]), np.zeros((m, n + m))])
-    d = _balance(midpoints(from_arb_mat(aug.value)) * float(period.mid()))
+    d = balancing_scales(midpoints(from_arb_mat(aug.value)) * float(period.mid()))
     N = n + m
 
     def scaled(M):

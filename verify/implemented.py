@@ -1,4 +1,4 @@
-r"""The loop as implemented, proven over the box and the parameter set (DESIGN §13; docs/theory.md §7).
+r"""The loop as implemented, proven over the box and the parameter set (DESIGN §13; docs/theory.md §4).
 
 Claim: for every set point q in the box and every true plant in the parameter set (an interval per
 ``[plant]`` quantity; :class:`flexcert.tuning.PlantError`), the linearization at q of the loop as
@@ -6,25 +6,26 @@ implemented (:func:`flexcert.tuning.implemented_loop`: the controller's law with
 plant, the rate and the delay) is exponentially stable — Hurwitz in continuous time, spectral radius
 < 1 sampled. The proof is cell by cell, a cell being a box of set points times a box of parameters:
 
-1. the model's M(q), G(q) = ∂g/∂q and J(q) (and the payload's share of the true plant's M and G) are
-   enclosed over the cell from the model's own CasADi expressions in ball arithmetic
-   (:func:`flexcert.verify.balls.enclose`);
-2. the closed loop is built from these balls by the same code as the float linearization
-   (:func:`flexcert.tuning.feedback_matrix`, :func:`flexcert.tuning.plant_matrices`), the inverses by
-   ``arb_mat.inv``; sampled, ``(Φ, Γ)`` is the ball exponential of the augmented matrix
-   (:func:`flexcert.verify.balls.zero_order_hold_enclosure`), T = 1/f_s a ball, and the delay adds the
-   held command to the state: ``[[Φ, Γ], [F, 0]]``;
-3. one Lyapunov matrix P from the cell's centre, where the float loop has margin m (1 − spectral radius,
-   or −max Re λ), proves every matrix of the enclosure: sampled ``r²P − ΦᵀPΦ ≻ 0`` with ``r = 1 − m/4``
-   (then ρ(Φ) < r), continuous ``−(AᵀP + PA) − 2αP ≻ 0`` with ``α = m/4`` (then max Re λ < −α), and
-   P ≻ 0, each by :func:`flexcert.verify.balls.certainly_positive_definite`. Both sides are balanced by
-   the same exact similarity (powers of two) first; the similarity does not change the eigenvalues.
+1. the model's M(q), G(q) = ∂g/∂q, ``H_q = G − JᵀK_dJ``, ``H_v = −JᵀD_dJ`` (and the payload's share of the
+   true M and G) are enclosed over the cell with their derivatives, from the model's own CasADi
+   expressions in ball arithmetic (:class:`LoopEnclosure`, :func:`flexcert.verify.balls.enclose`);
+2. the law and the plant follow by the same code as the float linearization
+   (:func:`flexcert.tuning.feedback_matrix`, :func:`flexcert.tuning.plant_matrices`) on ball matrices with
+   derivatives; sampled, ``(Φ, Γ)`` and their derivatives come from the ball exponential of the augmented
+   matrix (:func:`flexcert.verify.balls.zero_order_hold_jet`), T = 1/f_s a ball, and the delay adds the held
+   command to the state: ``[[Φ, Γ], [F, 0]]``. By the mean-value theorem every loop matrix of the cell is
+   ``A(c) + Σ_k δ_k D̄_k`` with |δ_k| ≤ h_k and D̄_k in the ball of ∂_kA over the cell;
+3. one Lyapunov matrix P (from the centre, where the float loop has margin m: its eigenbasis, its Lyapunov
+   equation, or an SDP over the cell's vertices) proves the margin ``m/4`` for all of them
+   (:func:`_proof_bound`): the form ``[[r²P, AᵀP], [PA, P]]`` (sampled, r = 1 − m/4, so ρ(A) < r) or
+   ``−(AᵀP + PA) − (m/2)P`` (continuous, so max Re λ < −m/4) is affine in A and checked positive definite at
+   the vertices of the δ-box (:func:`flexcert.verify.balls.certainly_positive_definite`), P ≻ 0 likewise.
 
-A cell that is not proven is split in half along the dimension whose half-step moves the centre's
-margin most (its relative width breaks ties); cells are taken weakest centre first, so a set point and
-plant at which the loop is unstable (the centre's margin ≤ 0) is found and reported as a counterexample.
-The weakest proven margin is the smallest ``m/4`` over the proven cells: a proven lower bound of
-``1 − ρ`` (sampled) or of the decay rate ``−max Re λ`` in 1/s (continuous).
+A cell that is not proven is halved along the dimension with the largest share of the change over it;
+cells are taken weakest centre first, so a set point and plant at which the loop is unstable (the
+centre's margin ≤ 0) is found and reported as a counterexample. The weakest proven margin is the
+smallest ``m/4`` over the proven cells: a proven lower bound of ``1 − ρ`` (sampled) or of the decay rate
+``−max Re λ`` in 1/s (continuous).
 
 Before the proof, the margin is evaluated at the box's corners × the parameter set's vertices, at the
 region's samples and by a local search from the weakest of them (:func:`implemented_samples`): evidence,
@@ -47,7 +48,7 @@ from flexcert.sim import GainSet, RobotModel, Timing
 from . import balls
 
 __all__ = ["ImplementedCoverage", "ImplementedSamples", "LoopEnclosure", "loop_margin", "implemented_samples",
-           "cover_implemented", "largest_parameter_scaling", "periodic_box", "PARAMETER_NAMES"]
+           "cover_implemented", "largest_parameter_scaling", "periodic_box", "PARAMETER_NAMES", "VERTEX_DIMENSIONS"]
 
 #: the true-plant parameters, in the order of a parameter vector θ: K scales (n), B scales (n), link mass scale, payload
 PARAMETER_NAMES = ("stiffness_scale", "motor_inertia_scale", "link_mass_scale", "payload_mass")
@@ -584,7 +585,7 @@ def _prove_cell(enclosure: LoopEnclosure, cell: _Cell, n: int, timing: Timing) -
     if not balls.is_finite(centre) or not all(balls.is_finite(p[0]) for p in pairs):
         return False, float("nan"), {}
     D, h, dims = [p[0] for p in pairs], [p[1] for p in pairs], [p[2] for p in pairs]
-    d = balls._balance(A_c)
+    d = balls.balancing_scales(A_c)
     balanced = lambda A: A * (d[None, :] / d[:, None])        # noqa: E731
     bound = 0.25 * cell.margin
     ok, shares = False, []

@@ -133,8 +133,9 @@ def test_the_norm_bounds_hold_for_every_matrix_in_the_ball(rng):
 
 
 def test_a_ball_containing_a_singular_matrix_has_no_inverse():
+    singular = balls.BallJet(arb_mat([[arb(0, 1), arb(1)], [arb(1), arb(1)]]), [])
     with pytest.raises(ZeroDivisionError):
-        balls.ball_inverse(np.array([[arb(0, 1), arb(1)], [arb(1), arb(1)]], dtype=object))
+        balls.JetOps.inverse(singular)
 
 
 def test_jets_differentiate_products_and_inverses(rng):
