@@ -1,6 +1,8 @@
 import json
 from pathlib import Path
 
+import pytest
+
 from flexcert.reports.cli import main
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
@@ -59,45 +61,25 @@ def test_certify_prints_gamma_against_both_infima(tmp_path, capsys):
             f"γ/γ* = {d['gamma'] / free:.3g})") in text
 
 
-SP_CONFIG = """
-[robot]
-model = "single-joint"
-link_inertia = 2.5
-gravity_moment = 49.05
-[joints]
-stiffness = [12000.0]
-motor_inertia = [0.5]
-[task]
-space = "joint"
-[impedance]
-stiffness = [{kd}]
-damping = [{dd}]
-[torque]
-Ks = [45.2389]
-Kt = [-11208.9]
-[region]
-q_min = [-0.5]
-q_max = [0.7]
-samples = 200
-[controller]
-rate_hz = 1000.0
-delay_samples = 1
-[plant]
-stiffness_scale = {{ interval = [0.8, 1.2] }}
-[verify]
-controller = "singular-perturbation"
-"""
-
-
 def _sp_config(tmp_path, hz):
+    """examples/single_joint_robust.toml with the singular-perturbation controller at ``hz`` on a small box."""
     import math
 
     w = 2 * math.pi * hz
+    text = (EXAMPLES / "single_joint_robust.toml").read_text()
+    for old, new in (("stiffness = [355305.8]", f"stiffness = [{2.5 * w * w}]"),
+                     ("damping = [1319.47]", f"damping = [{2 * 2.5 * 0.7 * w}]"),
+                     ("q_min = [-3.1416]", "q_min = [-0.5]"), ("q_max = [3.1416]", "q_max = [0.7]"),
+                     ("samples = 2000", "samples = 200"),
+                     ('[verify]\ncontroller = "decoupling"', '[verify]\ncontroller = "singular-perturbation"')):
+        assert old in text, old
+        text = text.replace(old, new)
     cfg = tmp_path / f"sp_{hz}.toml"
-    cfg.write_text(SP_CONFIG.format(kd=2.5 * w * w, dd=2 * 2.5 * 0.7 * w))
+    cfg.write_text(text)
     return cfg
 
 
+@pytest.mark.heavy
 def test_a_singular_perturbation_certificate_through_the_cli_and_its_reports(tmp_path, capsys):
     cfg, out = _sp_config(tmp_path, 4.0), tmp_path / "sp.json"
     html, pdf = tmp_path / "sp.html", tmp_path / "sp.pdf"
@@ -115,6 +97,7 @@ def test_a_singular_perturbation_certificate_through_the_cli_and_its_reports(tmp
     assert pdf.read_bytes().startswith(b"%PDF")
 
 
+@pytest.mark.heavy
 def test_a_singular_perturbation_gain_set_beyond_the_robust_limit_exits_1(tmp_path, capsys):
     assert main(["certify", str(_sp_config(tmp_path, 6.0)), "--quiet"]) == 1
     err = capsys.readouterr().err

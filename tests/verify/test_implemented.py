@@ -255,6 +255,7 @@ def test_a_samples_only_implemented_loop_never_certifies(joint):
     assert lenient.verdict == "samples-only" and not lenient.certified and lenient.guarantees[0].startswith("Evidence")
 
 
+@pytest.mark.heavy
 def test_the_singular_perturbation_certificate_says_local_and_claims_no_ugas(joint):
     cert = verify.certify(joint, table1_gains(wq_hz=4.0), rate_hz=1000.0, delay_samples=1,
                           controller="singular-perturbation", plant=STIFFNESS_20, parameter_scaling=False)
@@ -267,6 +268,7 @@ def test_the_singular_perturbation_certificate_says_local_and_claims_no_ugas(joi
     assert d["implemented"]["controller"] == "singular-perturbation" and d["coverage"] == "global"
 
 
+@pytest.mark.heavy
 def test_the_parameter_scaling_is_proven_at_its_lower_end_and_never_beyond_the_true_limit(joint):
     gains = table1_gains(wq_hz=60.0)
     error = tuning.PlantError(stiffness_scale=tuning.Interval(0.9, 1.1))
