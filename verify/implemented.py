@@ -56,6 +56,10 @@ PARAMETER_NAMES = ("stiffness_scale", "motor_inertia_scale", "link_mass_scale", 
 #: relative slack of the float centre loop inside its own enclosure (a self-check of the two implementations)
 CONTAINMENT_SLACK = 1e-7
 
+#: a float margin in [−this, 0] is reported as "at the stability boundary within rounding", not as unstable (the
+#: verdict is the same: not proven)
+ROUNDING_MARGIN = 1e-12
+
 
 def _theta_ranges(error, n: int) -> tuple[np.ndarray, np.ndarray]:
     """(lo, hi) of the parameter vector θ = (K scales, B scales, link mass scale, payload)."""
@@ -400,7 +404,8 @@ def cover_implemented(model: RobotModel, gains: GainSet, controller: str, timing
             violation = {"q": c[:n].tolist(), "theta": c[n:].tolist(), "margin": cell.margin,
                          "plant": _theta_error(error, c[n:], n).describe()}
             push(cell)
-            return result("samples", f"the implemented loop is unstable at the set point q = "
+            what = "unstable" if cell.margin < -ROUNDING_MARGIN else "at the stability boundary (within rounding)"
+            return result("samples", f"the implemented loop is {what} at the set point q = "
                                      f"{np.round(c[:n], 6).tolist()} with {violation['plant']} (margin "
                                      f"{cell.margin:.4g}, {_unit(timing)})", violation)
         if evaluated >= max_cells:
@@ -415,6 +420,11 @@ def cover_implemented(model: RobotModel, gains: GainSet, controller: str, timing
             proven_cells += 1
             weakest = min(weakest, bound)
             continue
+        if not np.any(cell.hi > cell.lo):           # a point that is not proven cannot be split further
+            push(cell)
+            return result("samples", f"the set point q = {np.round(c[:n], 6).tolist()} with "
+                                     f"{_theta_error(error, c[n:], n).describe()} is not proven (margin "
+                                     f"{cell.margin:.3g}, {_unit(timing)}, too close to the stability boundary)")
         for child in _split(cell, shares, width0, centre_margin):
             push(child)
     where = "joint space (a whole period of every joint)" if periodic else "box"

@@ -163,3 +163,18 @@ def test_scalar_jets_follow_the_quotient_rule(signs):
     assert q.value.contains(2.0 * signs[0] / (3.0 * signs[1]))
     assert q.derivs[0].contains(1 / (3.0 * signs[1]))
     assert q.derivs[1].contains(-2.0 * signs[0] / (3.0 * signs[1]) ** 2)
+
+
+def test_a_ball_with_a_positive_definite_midpoint_but_an_indefinite_member_is_not_positive_definite():
+    """The midpoint I is positive definite, but the ball holds [[1, 1.5], [1.5, 1]] (eigenvalue −0.5): the radii count."""
+    assert np.linalg.eigvalsh(np.array([[1.0, 1.5], [1.5, 1.0]]))[0] < 0
+    wide = np.array([[arb(1), arb(0, 1.5)], [arb(0, 1.5), arb(1)]], dtype=object)
+    assert not balls.certainly_positive_definite(wide)[0]
+    narrow = np.array([[arb(1), arb(0, 0.5)], [arb(0, 0.5), arb(1)]], dtype=object)     # every member ≥ 0.5 I
+    assert balls.certainly_positive_definite(narrow)[0]
+
+
+def test_the_norm_bound_holds_for_a_matrix_whose_two_norm_exceeds_its_row_sums():
+    """[[1, 0], [1, 0]] has ‖X‖₂ = √2 but row sums 1 (and [[1, 1], [0, 0]] column sums 1)."""
+    for X in (np.array([[1.0, 0.0], [1.0, 0.0]]), np.array([[1.0, 1.0], [0.0, 0.0]])):
+        assert float(balls.norm_upper(balls.to_arb_mat(X))) >= np.linalg.norm(X, 2)

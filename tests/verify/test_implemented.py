@@ -4,9 +4,12 @@ import math
 
 import numpy as np
 import pytest
+from flint import arb, arb_mat
 
 from flexcert import sim, tuning, verify
 from flexcert.sim import InputError
+from flexcert.verify import balls
+from flexcert.verify import implemented as imp
 from helpers import table1_gains
 
 
@@ -292,3 +295,192 @@ def test_the_parameter_scaling_is_proven_at_its_lower_end_and_never_beyond_the_t
     assert low <= true_factor < 8.0 and low > 0.5 * true_factor       # sound, and not useless
     assert cover_implemented(joint, gains, "decoupling", TIMING, error.scaled(low, 1), *box, max_cells=400).proven
     assert error.scaled(2.0, 1).describe().startswith("stiffness × [0.8, 1.2]")
+
+
+# -- the proof's own steps, on loops whose answer is known (from the review of the bounds) -----------------
+
+SAMPLED, CONTINUOUS = sim.Timing(1000.0, 1), sim.Timing()
+
+
+def _bound(a, directions, h, bound, timing, p=1.0):
+    """_proof_bound on the 1 × 1 loop a + Σ δ_k D_k, |δ_k| ≤ h_k, with P = [[p]]."""
+    return imp._proof_bound(arb_mat([[a]]), [arb_mat([[x]]) for x in directions], [arb(float(x)) for x in h],
+                            np.array([[p]]), np.ones(1), bound, timing)[0]
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_the_lyapunov_check_is_exact_on_a_scalar_sampled_loop(sign):
+    """ρ = |0.5 + δ·(±1)| over |δ| ≤ h; the check asks ρ < 1 − bound = 0.9 for every δ."""
+    assert _bound(0.5, [sign], [0.35], 0.1, SAMPLED)                       # worst 0.85 < 0.9
+    assert not _bound(0.5, [sign], [0.42], 0.1, SAMPLED)                   # worst 0.92: r² = 0.81 < 0.8464 < r
+    assert not _bound(0.5, [sign], [0.45], 0.1, SAMPLED)                   # worst 0.95 < 1 + bound
+    assert not _bound(-0.5, [sign], [0.42], 0.1, SAMPLED)                  # the other vertex
+    # the direction's own radius counts: D ∈ [0.8, 1.2] reaches 0.5 + 0.35·1.2 = 0.92
+    assert not _bound(0.5, [arb(sign, 0.2)], [0.35], 0.1, SAMPLED)
+    assert _bound(0.5, [arb(sign, 0.02)], [0.35], 0.1, SAMPLED)            # 0.857 < 0.9
+
+
+def test_the_lyapunov_check_is_exact_on_a_scalar_continuous_loop():
+    """max Re λ = −1 + h over |δ| ≤ h; the check asks it < −bound."""
+    assert _bound(-1.0, [1.0], [0.5], 0.4, CONTINUOUS)
+    assert not _bound(-1.0, [1.0], [0.5], 0.6, CONTINUOUS)                 # decays at 0.5 only
+    assert not _bound(-1.0, [-1.0], [1.1], 0.0, CONTINUOUS)                # unstable at δ = −1.1
+    # an unstable loop with an indefinite P satisfies −(AᵀP + PA) − 2αP ≻ 0: only P ≻ 0 refuses it
+    assert not _bound(1.0, [], [], 0.1, CONTINUOUS, p=-1.0)
+    assert not _bound(1.0, [1.0], [0.1], 0.1, CONTINUOUS, p=-1.0)
+
+
+def test_the_lyapunov_check_over_many_directions_uses_every_direction():
+    """More than VERTEX_DIMENSIONS directions: the Gershgorin form of the check."""
+    k = imp.VERTEX_DIMENSIONS + 1
+    assert _bound(0.5, [1.0] * k, [0.02] * k, 0.1, SAMPLED)                # worst 0.64
+    assert not _bound(0.5, [1.0] * k, [0.06] * k, 0.1, SAMPLED)            # worst 0.92
+    assert not _bound(0.5, [1.0] + [0.0] * (k - 1), [0.45] + [0.01] * (k - 1), 0.1, SAMPLED)
+    assert _bound(-1.0, [1.0] * k, [0.01] * k, 0.2, CONTINUOUS)               # −1 + 0.07 < −0.2
+    assert not _bound(-1.0, [1.0] * k, [0.13] * k, 0.2, CONTINUOUS)         # −1 + 0.91 > −0.2
+
+
+def _finite_difference(f, x, k, eps):
+    e = np.zeros_like(x)
+    e[k] = eps
+    return (f(x + e) - f(x - e)) / (2 * eps)
+
+
+@pytest.mark.parametrize("timing", [sim.Timing(1000.0), sim.Timing(500.0, 1), sim.Timing()],
+                         ids=["no-delay", "delay", "continuous"])
+def test_the_2r_loop_enclosure_with_a_payload_contains_the_loop_and_its_derivatives(timing):
+    """The Cartesian 2R with every parameter an interval (payload too): the enclosure over a cell holds the float loop
+    and its central differences at random points of the cell."""
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet(np.diag([300.0, 300.0]), np.diag([30.0, 30.0]), [45.24, 45.24], [-7209.0, -3876.0])
+    error = tuning.PlantError(stiffness_scale=tuning.Interval(0.9, 1.1), motor_inertia_scale=tuning.Interval(0.9, 1.1),
+                              link_mass_scale=tuning.Interval(0.8, 1.2), payload_mass=tuning.Interval(0.0, 0.5))
+    law = "decoupling"
+    enclosure = imp.LoopEnclosure(robot, gains, law, timing, error)
+    assert enclosure.payload
+    rng = np.random.default_rng(5)
+    c = np.array([0.3, 1.2, 1.0, 0.95, 1.05, 1.0, 1.1, 0.25])
+    h = np.array([0.02, 0.03, 0.02, 0.01, 0.02, 0.01, 0.02, 0.05])
+    lo, hi = c - h, c + h
+    jet = enclosure.loop(lo, hi)
+    assert len(jet.derivs) == 8 and all(D is not None for D in jet.derivs)
+
+    def loop(x):
+        return imp._float_loop(robot, gains, law, timing, error, x[:2], x[2:])
+
+    for _ in range(6):
+        x = rng.uniform(lo, hi)
+        A = loop(x)
+        assert balls.contains(balls.from_arb_mat(jet.value), A, 1e-9)
+        for k in range(8):
+            diff = _finite_difference(loop, x, k, 1e-6)
+            assert balls.contains(balls.from_arb_mat(jet.derivs[k]), diff, 1e-5), k
+    centre = enclosure.loop(c, c, derivatives=False).value
+    assert balls.contains(balls.from_arb_mat(centre), loop(c), imp.CONTAINMENT_SLACK)
+
+
+def _recording(monkeypatch):
+    """Record every cell _prove_cell proves (lo, hi, bound) and every (cell, h) _proof_bound is given."""
+    proven, given = [], []
+    prove_cell, proof_bound = imp._prove_cell, imp._proof_bound
+    current = {}
+
+    def prove(enclosure, cell, n, timing):
+        current["cell"] = cell
+        out = prove_cell(enclosure, cell, n, timing)
+        if out[0]:
+            proven.append((cell.lo.copy(), cell.hi.copy(), out[1]))
+        return out
+
+    def bound(A_c, D, h, P, d, b, timing):
+        given.append((current["cell"], list(h)))
+        return proof_bound(A_c, D, h, P, d, b, timing)
+
+    monkeypatch.setattr(imp, "_prove_cell", prove)
+    monkeypatch.setattr(imp, "_proof_bound", bound)
+    return proven, given
+
+
+def _edge_case_joint():
+    """The single joint of test_the_proof_finds_an_instability…: continuous, half the link mass, K_d = 15."""
+    M, K, B = 2.5, 12000.0, 0.5
+    gains = sim.GainSet([15.0], [2 * 0.7 * math.sqrt(15.0 * M)], [2 * 0.2 * 2 * math.pi * 18.0],
+                        [(2 * math.pi * 18.0) ** 2 - K / B])
+    return sim.SingleJoint(M, 49.05, K, B), gains
+
+
+@pytest.mark.parametrize("case", ["continuous", "sampled"])
+def test_the_proven_cells_tile_the_box_and_carry_the_reported_margin(monkeypatch, case):
+    if case == "continuous":
+        joint, gains = _edge_case_joint()
+        law, timing = "decoupling", CONTINUOUS
+        error = tuning.PlantError(link_mass_scale=tuning.Interval(0.48, 0.52))
+        q_lo, q_hi = [0.4], [2.6]
+    else:
+        joint, gains = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5), table1_gains(wq_hz=70.0)
+        law, timing = "decoupling", SAMPLED
+        error = tuning.PlantError(stiffness_scale=tuning.Interval(0.95, 1.05))
+        q_lo, q_hi = [-0.5], [0.7]
+    proven, given = _recording(monkeypatch)
+    cov = imp.cover_implemented(joint, gains, law, timing, error, q_lo, q_hi, max_cells=400)
+    assert cov.coverage == "box" and cov.cells == len(proven) >= 2
+    # the proven cells lie in the box and their volumes add up to the box's: nothing left out, nothing counted twice
+    lo0, hi0 = np.concatenate([q_lo, imp._theta_ranges(error, 1)[0]]), np.concatenate([q_hi, imp._theta_ranges(error, 1)[1]])
+    free = hi0 > lo0
+    assert all(np.all(lo >= lo0) and np.all(hi <= hi0) for lo, hi, _ in proven)
+    volume = sum(float(np.prod((hi - lo)[free])) for lo, hi, _ in proven)
+    assert volume == pytest.approx(float(np.prod((hi0 - lo0)[free])), rel=1e-12)
+    # the reported margin is the weakest cell's, and each cell's claim holds at its corners and centre
+    assert cov.margin == min(b for _, _, b in proven)
+    for lo, hi, b in proven:
+        for x in (lo, hi, 0.5 * (lo + hi)):
+            assert imp.loop_margin(joint, gains, law, timing, error, x[:1], x[1:]) >= b
+    # every half-width the Lyapunov check is given reaches the cell's faces
+    assert given
+    for cell, h in given:
+        widths = [0.5 * (cell.hi[k] - cell.lo[k]) for k in np.flatnonzero(cell.hi > cell.lo)]
+        assert len(h) <= len(widths) and all(float(x.upper()) >= w for x, w in zip(h, widths))
+
+
+def test_a_box_spanning_a_period_in_one_joint_only_is_a_box_not_global(monkeypatch):
+    """global means every set point: only when every joint spans a whole period."""
+    from helpers import joint_space_2r
+
+    robot, gains = joint_space_2r()
+    top = float(np.nextafter(np.pi, 4.0))
+    monkeypatch.setattr(imp, "_prove_cell", lambda enclosure, cell, n, timing: (True, 0.25 * cell.margin, {}))
+    cov = imp.cover_implemented(robot, gains, "decoupling", CONTINUOUS, tuning.PlantError(), [-top, 0.5], [top, 0.6],
+                                max_cells=4)
+    assert cov.coverage == "box" and "box" in cov.reason
+    cov = imp.cover_implemented(robot, gains, "decoupling", CONTINUOUS, tuning.PlantError(), [-top, -top], [top, top],
+                                max_cells=4)
+    assert cov.coverage == "global"
+
+
+def test_the_half_widths_of_a_cell_bound_the_distance_to_its_float_centre_exactly(monkeypatch):
+    """c = fl((lo + hi)/2) need not be the real midpoint: for [0.1, 0.3] it lies 1.4e-17 above it, so the float
+    half-width fl((hi − lo)/2) is short of c − lo; the h given to the Lyapunov check must cover both sides exactly."""
+    from fractions import Fraction
+
+    joint, gains = _edge_case_joint()
+    error = tuning.PlantError(link_mass_scale=0.5)
+    enclosure = imp.LoopEnclosure(joint, gains, "decoupling", CONTINUOUS, error)
+    lo, hi = np.array([0.1, 1.0, 1.0, 0.5, 0.0]), np.array([0.3, 1.0, 1.0, 0.5, 0.0])
+    c = 0.5 * (lo + hi)
+    assert Fraction(c[0]) - Fraction(lo[0]) > Fraction(0.5 * (hi[0] - lo[0]))
+    given = []
+    monkeypatch.setattr(imp, "_proof_bound", lambda A_c, D, h, *rest: (given.append(h), (False, []))[1])
+    imp._prove_cell(enclosure, imp._Cell(lo, hi, 1.0), 1, CONTINUOUS)
+    assert given and all(len(h) == 1 for h in given)
+    for (x,) in given:
+        m, e = x.upper().man_exp()
+        assert Fraction(int(m)) * Fraction(2) ** int(e) >= max(Fraction(c[0]) - Fraction(lo[0]),
+                                                               Fraction(hi[0]) - Fraction(c[0]))
+
+
+def test_a_point_cell_that_is_not_proven_leaves_the_box_open_instead_of_raising(monkeypatch):
+    joint = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5)
+    monkeypatch.setattr(imp, "_proof_bound", lambda *args: (False, []))      # as for a margin of ~1e-15
+    cov = imp.cover_implemented(joint, table1_gains(wq_hz=60.0), "decoupling", sim.Timing(1000.0, 1),
+                                tuning.PlantError(), [0.0], [0.0], max_cells=5)
+    assert cov.coverage == "samples" and not cov.proven and np.isnan(cov.margin)
