@@ -484,3 +484,15 @@ def test_a_point_cell_that_is_not_proven_leaves_the_box_open_instead_of_raising(
     cov = imp.cover_implemented(joint, table1_gains(wq_hz=60.0), "decoupling", sim.Timing(1000.0, 1),
                                 tuning.PlantError(), [0.0], [0.0], max_cells=5)
     assert cov.coverage == "samples" and not cov.proven and np.isnan(cov.margin)
+
+
+def test_the_evidence_includes_every_corner_of_the_box_times_every_vertex_of_the_parameter_set(stiff_2r):
+    robot, gains, region = stiff_2r
+    error = tuning.PlantError(stiffness_scale=tuning.Interval(0.99, 1.01))
+    ev = imp.implemented_samples(robot, gains, "decoupling", TIMING, error, region.q_min, region.q_max, qs=None,
+                                 starts=0)
+    assert ev.points == 5 * 5                      # (centre + 4 corners) × (centre + 4 vertices of the K scales)
+    assert ev.margin < 0 and np.allclose(ev.worst_q, [0.9, 0.6]) and ev.worst_theta[:2] in ([0.99, 0.99],
+                                                                                             [1.01, 1.01],
+                                                                                             [0.99, 1.01],
+                                                                                             [1.01, 0.99])
