@@ -584,13 +584,9 @@ def implementation_stage(robot, gains, samples: RegionSamples, region: Region, g
             "the loop is unstable at an evidence point" if evidence.margin <= 0 else "an earlier condition failed"))
     unit = "1/s, −max Re λ" if timing.continuous else "1 − spectral radius"
     time_text = "continuous" if timing.continuous else f"{timing.rate_hz:g} Hz, delay {timing.delay_samples}"
-    worst_q, worst_margin, worst_plant = evidence.worst_q, evidence.margin, None
+    worst_q, worst_margin, worst_plant = evidence.worst_q, evidence.margin, evidence.worst_plant
     if cov.violation is not None and cov.violation["margin"] < worst_margin:
-        worst_q, worst_margin = cov.violation["q"], cov.violation["margin"]
-        worst_plant = cov.violation["plant"]
-    from .implemented import _theta_error
-    if worst_plant is None:
-        worst_plant = _theta_error(error, np.asarray(evidence.worst_theta), robot.n).describe()
+        worst_q, worst_margin, worst_plant = cov.violation["q"], cov.violation["margin"], cov.violation["plant"]
     data = {"coverage": cov.coverage, "controller": controller, "time": time_text, "parameters": error.to_dict(),
             "plant_text": error.describe(), "margin": cov.margin if cov.proven else None, "margin_unit": unit,
             "cells": cov.cells, "evaluated_cells": cov.evaluated, "open_cells": cov.open_cells,

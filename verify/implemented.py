@@ -109,12 +109,15 @@ class ImplementedSamples:
     margin : float
         The smallest margin found.
     worst_q, worst_theta : list of float
+    worst_plant : str
+        The plant at the worst point, in words.
     """
 
     points: int
     margin: float
     worst_q: list
     worst_theta: list
+    worst_plant: str = ""
 
 
 def _vertices(lo: np.ndarray, hi: np.ndarray, limit: int) -> np.ndarray:
@@ -177,7 +180,7 @@ def implemented_samples(model, gains, controller: str, timing: Timing, error, q_
         used += k
         if fx < best:
             best, arg = fx, x
-    return ImplementedSamples(used, best, arg[:n].tolist(), arg[n:].tolist())
+    return ImplementedSamples(used, best, arg[:n].tolist(), arg[n:].tolist(), _theta_error(error, arg[n:], n).describe())
 
 
 # -- the enclosure of the loop over a cell ---------------------------------------------------------------------
