@@ -222,7 +222,8 @@ def _implemented_claim(imp: dict) -> str:
              f"spectral radius ≤ 1 − {imp['margin']:.4g}")
     return (f"its linearization at {imp['set_points']} is exponentially stable for every true plant with "
             f"{imp['plant_text']}: {bound}, proven in ball arithmetic over {imp['cells']} cells (a local statement "
-            f"about the linearization at each set point, not UGAS)")
+            f"about the linearization at each set point: it holds for initial states close enough to that equilibrium, "
+            f"no region of attraction is claimed; not UGAS)")
 
 
 def _scope(coverage: str, rate_hz, samples: int, n: int, implemented: dict | None = None) -> dict:
