@@ -231,16 +231,8 @@ def certainly_positive_definite(S) -> tuple[bool, float]:
     if not np.all(np.isfinite(Linv)):
         return False, float("-inf")
     Lm = to_arb_mat(Linv)
-    Y = Lm * to_arb_mat(Sl) * Lm.transpose()
-    worst, proven = float("inf"), True
-    for i in range(n):
-        g = Y[i, i]
-        for j in range(n):
-            if j != i:
-                g = g - _fabs(Y[i, j])
-        proven = proven and bool(g > 0)
-        worst = min(worst, float(g.lower()) if g.is_finite() else float("-inf"))
-    return proven, worst
+    low = gershgorin_lower(Lm * to_arb_mat(Sl) * Lm.transpose())     # an exact point: ``> 0`` is decided exactly
+    return bool(low > 0), float(low.mid()) if low.is_finite() else float("-inf")
 
 
 # -- first-order jets of ball matrices (forward mode) -----------------------------------------------------------
