@@ -50,6 +50,7 @@ import numpy as np
 from flexcert import sim
 from flexcert.sim import InputError
 
+from .config import input_files
 from .schema import toml_dumps
 
 __all__ = ["CAMPAIGN_FORMAT", "STORE_FORMAT", "SETTLED_SPEED", "Distribution", "CampaignSpec", "RunOutcome",
@@ -480,6 +481,9 @@ def _campaign_sha(cfg) -> str:
 
     data = copy.deepcopy(cfg.data)
     data.get("campaign", {}).pop("runs", None)
+    urdf = input_files(cfg).get("urdf")        # a changed URDF is a different campaign (DESIGN §15)
+    if urdf:
+        data["urdf_sha256"] = urdf["sha256"]
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
 
@@ -533,7 +537,8 @@ def run_campaign(cfg, *, runs: int | None = None, seed: int | None = None, worke
     payload = _payload(cfg)
     _base(*payload)                        # input errors of the base config: here, once, not in every run
     manifest = {"format": STORE_FORMAT, "campaign_sha256": _campaign_sha(cfg), "seed": spec.seed,
-                "controllers": list(spec.controllers), "input_sha256": cfg.sha256}
+                "controllers": list(spec.controllers), "input_sha256": cfg.sha256,
+                "inputs": input_files(cfg)}
     st = CampaignStore(store) if store is not None else None
     done = st.open(manifest, resume) if st is not None else {}
     done = {i: r for i, r in done.items() if i < spec.runs}

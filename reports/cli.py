@@ -17,9 +17,9 @@ import sys
 
 __all__ = ["main", "console_main", "EXIT_CODES"]
 
-EXIT_CODES = {0: "certified / every simulation bounded / done",
-              1: "not certified (the failed conditions on stderr), a simulation diverged, or a campaign run was "
-                 "unstable or failed",
+EXIT_CODES = {0: "certified / every simulation bounded / done / check: the certificate is valid",
+              1: "not certified (the failed conditions on stderr), a simulation diverged, a campaign run was "
+                 "unstable or failed, or check/report: the certificate is invalid (the failed check on stderr)",
               3: "samples-only: every condition passed at the samples, but that is evidence, not a proof "
                  "([verify] accept_samples = true)",
               2: "bad input: one line on stderr naming the field; nothing is written",
@@ -28,6 +28,7 @@ EXIT_CODES = {0: "certified / every simulation bounded / done",
 
 SIMULATION_FORMAT = "flexcert-simulation/1"
 TUNING_FORMAT = "flexcert-tuning/1"
+CHECK_FORMAT = "flexcert-check/1"
 
 
 _EPILOG = "exit codes:\n" + "\n".join(f"  {code:<4} {text}" for code, text in EXIT_CODES.items()) + \
@@ -70,11 +71,23 @@ def _parser():
     c.add_argument("--simulate", action="store_true", help="embed the simulations of [simulation] in the JSON")
     _quiet(c)
     r = _sub(sub, "report", "render the HTML/PDF report of a saved certificate JSON",
-             "Render the report of a certificate JSON written by `flexcert certify --json` (or Certificate.to_dict()).")
+             "Render the report of a certificate JSON written by `flexcert certify --json`, after `flexcert check` "
+             "passes it (a certificate that fails the check is refused, exit 1).")
     r.add_argument("certificate", help="certificate JSON")
     r.add_argument("--html", metavar="F", help="write the HTML report")
     r.add_argument("--pdf", metavar="F", help="write the PDF report")
+    r.add_argument("--config", metavar="C.toml", help="the config it was made from (default: the path it records)")
     _quiet(r)
+    k = _sub(sub, "check", "re-check a saved certificate against its inputs, without trusting the prover",
+             "Re-derive and re-check a certificate JSON: the inputs' SHA-256, the gains against the config, P ≻ 0, "
+             "Q ≻ 0 and the LMI blocks at the critical samples in exact rationals, γ, the verdict; with --full every "
+             "cell of the box coverage again by ball arithmetic. Exit 0 valid, 1 invalid (the failed check named), "
+             "2 bad input.")
+    k.add_argument("certificate", help="certificate JSON (flexcert certify --json)")
+    k.add_argument("--config", metavar="C.toml", help="the config it was made from (default: the path it records)")
+    k.add_argument("--full", action="store_true", help="also prove every cell of the box coverage again")
+    k.add_argument("--json", metavar="F", help="write the check's result as JSON")
+    _quiet(k)
     d = _sub(sub, "demo", "the paper's single-joint experiment end to end",
              "Tune the paper's Table I, certify, simulate both torque controllers and write the reports into DIR.")
     d.add_argument("dir", nargs="?", default="flexcert-demo", help="output folder (default: flexcert-demo)")
@@ -250,6 +263,7 @@ def _cmd_certify(args) -> int:
     data = report_data(cert, cfg, robot, gains, simulate=simulate, command=args.command_line, progress=progress)
     progress.finish()
     if args.json:
+        data["inputs"]["config"]["path"] = _relative_to(args.config, args.json)
         write_json(args.json, data)
     _write_reports(data, args.html, args.pdf)
     print(_verdict_line(data))
@@ -264,6 +278,13 @@ def _cmd_certify(args) -> int:
         names = ", ".join(f"{c.name} ({c.finding})" for c in cert.failed) or "see the conditions"
         print(f"flexcert: not certified: {names}", file=sys.stderr)
     return _VERDICT_EXIT[cert.verdict]
+
+
+def _relative_to(path: str, output: str) -> str:
+    """``path`` as seen from the folder of ``output`` (how a certificate names its config)."""
+    from pathlib import Path
+
+    return Path(os.path.relpath(os.path.abspath(path), os.path.dirname(os.path.abspath(output)))).as_posix()
 
 
 def _summary_lines(cert) -> list[str]:
@@ -308,6 +329,53 @@ def _write_reports(data: dict, html: str | None, pdf: str | None, figure_dir=Non
         atomic_write(pdf, render_pdf(data, figure_dir=figure_dir))
 
 
+def _check_saved(data: dict, certificate: str, config: str | None, full: bool = False, progress=None):
+    """:func:`flexcert.verify.checker.check_certificate` on a loaded certificate JSON and its inputs: the config
+    given, or the one it records (relative to the certificate's folder, then to the working folder)."""
+    from pathlib import Path
+
+    from flexcert.sim import InputError
+    from flexcert.verify.checker import check_certificate
+
+    from . import config as cfgmod
+
+    if config is None:
+        recorded = ((data.get("inputs") or {}).get("config") or {}).get("path")
+        if not recorded:
+            raise InputError("--config", "the certificate records no config file: give --config C.toml")
+        here = Path(certificate).parent / recorded
+        config = str(here if here.is_file() or Path(recorded).is_absolute() else Path(recorded))
+        if not Path(config).is_file():
+            raise InputError("--config", f"the certificate's config {recorded} is not found (next to the "
+                                         "certificate or here): give --config C.toml")
+    cfg = cfgmod.load_config(config)
+    robot = cfgmod.build_robot(cfg)
+    return check_certificate(data, robot, cfgmod.build_gains(cfg, robot), cfgmod.input_files(cfg), full=full,
+                             progress=progress)
+
+
+def _cmd_check(args) -> int:
+    from .output import check_outputs, write_json
+    from .render import load_certificate
+
+    check_outputs({"--json": args.json}, [args.certificate] + ([args.config] if args.config else []))
+    data = load_certificate(args.certificate)
+    progress = _Progress(args.quiet)
+    result = _check_saved(data, args.certificate, args.config, args.full, progress)
+    progress.finish()
+    if args.json:
+        write_json(args.json, {"format": CHECK_FORMAT, "certificate": args.certificate, **result.to_dict()})
+    if not args.quiet:
+        for item in result.checks:
+            print(f"  {'ok  ' if item.passed else 'FAIL'} {item.name:20} {item.detail}")
+    if result.valid:
+        print(f"{_colour('VALID', '32')}: {data['verdict']} certificate re-checked ({result.scope})")
+        return 0
+    print(f"flexcert: invalid certificate: {result.message}", file=sys.stderr)
+    print(_colour("INVALID", "31") + f": {result.message}")
+    return 1
+
+
 def _cmd_report(args) -> int:
     from flexcert.sim import InputError
 
@@ -318,6 +386,10 @@ def _cmd_report(args) -> int:
         raise InputError("report", "nothing to write: give --html F and/or --pdf F")
     check_outputs({"--html": args.html, "--pdf": args.pdf}, [args.certificate])
     data = load_certificate(args.certificate)
+    result = _check_saved(data, args.certificate, args.config)
+    if not result.valid:                      # a forged or stale certificate is never rendered
+        print(f"flexcert: refusing to render an invalid certificate: {result.message}", file=sys.stderr)
+        return 1
     _write_reports(data, args.html, args.pdf)
     print(f"{_verdict_line(data)}: wrote {', '.join(p for p in (args.html, args.pdf) if p)}")
     return _VERDICT_EXIT[data["verdict"]]
@@ -325,6 +397,7 @@ def _cmd_report(args) -> int:
 
 def _cmd_demo(args) -> int:
     """Table I → gains → certificate → both controllers simulated → reports, all in DIR."""
+    import dataclasses
     from importlib import resources
     from pathlib import Path
 
@@ -347,7 +420,9 @@ def _cmd_demo(args) -> int:
     gains = cfgmod.build_gains(cfg, robot)
     progress = _Progress(args.quiet)
     cert = verify.certify(robot, gains, cfgmod.build_region(cfg, robot), input_sha256=cfg.sha256, progress=progress)
+    cert = dataclasses.replace(cert, inputs=cfgmod.input_files(cfg))
     data = report_data(cert, cfg, robot, gains, simulate=True, command=args.command_line, progress=progress)
+    data["inputs"]["config"]["path"] = paths["spec"].name          # next to the certificate
     progress.finish()
     atomic_write(paths["spec"], spec_text)
     write_json(paths["certificate"], data)
@@ -362,15 +437,16 @@ def _cmd_demo(args) -> int:
     return _VERDICT_EXIT[cert.verdict]
 
 
-def _gains_toml(cfg, gains, robot, source: str, command: str) -> str:
-    """The config with explicit gains, compact, with a header naming its source."""
+def _gains_toml(cfg, gains, robot, source: str, command: str, output: str) -> str:
+    """The config with explicit gains, compact, with a header naming its source; a URDF file is
+    referred to relative to the folder of ``output`` (no absolute, symlink-resolved paths)."""
     import copy
+    from pathlib import Path
 
     import numpy as np
 
     from flexcert import __version__
 
-    from . import config as cfgmod
     from .schema import toml_dumps, toml_value
 
     def compact(M):
@@ -391,7 +467,8 @@ def _gains_toml(cfg, gains, robot, source: str, command: str) -> str:
     if rate is not None:  # the spec's controller rate stays the rate the certificate checks
         out.setdefault("verify", {})["rate_hz"] = rate
     if out["robot"].get("model") == "urdf" and not out["robot"]["urdf"].startswith("builtin:"):
-        out["robot"]["urdf"] = cfgmod.urdf_path(cfg)
+        urdf = os.path.abspath(os.path.join(str(cfg.base_dir), out["robot"]["urdf"]))
+        out["robot"]["urdf"] = Path(os.path.relpath(urdf, os.path.dirname(os.path.abspath(output)))).as_posix()
     spec = {k: cfg.section(k) for k in ("impedance", "torque")}
     header = [f"# Explicit gains written by `{command}` (flexcert {__version__})",
               f"# from {source} (sha256 {cfg.sha256[:16]}…), tuned from:"]
@@ -425,7 +502,8 @@ def _cmd_tune(args) -> int:
     sp = None if bw is None else tuning.sp_scan(robot, gains, q_nom, bandwidth_hz=np.broadcast_to(
         np.asarray(bw, dtype=float), (robot.task_dim,)))
     if args.output:
-        atomic_write(args.output, _gains_toml(cfg, gains, robot, str(Path(args.spec).resolve()), args.command_line))
+        atomic_write(args.output, _gains_toml(cfg, gains, robot, Path(args.spec).as_posix(), args.command_line,
+                                              args.output))
     timing, error = cfgmod.controller_timing(cfg), cfgmod.point_plant_error(cfg, robot.n)
     implemented = _implemented_limits(robot, cfg, kwargs, gains, q_nom, timing, error)
     data = {"format": TUNING_FORMAT, "toolkit_version": toolkit_version(), "input_sha256": cfg.sha256,
@@ -597,7 +675,7 @@ def _cmd_campaign(args) -> int:
     return 1 if bad else 0
 
 
-_COMMANDS = {"campaign": _cmd_campaign, "simulate": _cmd_simulate, "certify": _cmd_certify, "tune": _cmd_tune, "report": _cmd_report,
+_COMMANDS = {"campaign": _cmd_campaign, "simulate": _cmd_simulate, "certify": _cmd_certify, "tune": _cmd_tune, "report": _cmd_report, "check": _cmd_check,
              "demo": _cmd_demo, "init": _cmd_init}
 
 

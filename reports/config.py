@@ -10,6 +10,7 @@ so every problem is one :class:`~flexcert.sim.InputError` naming the field.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import tomllib
 from contextlib import contextmanager
@@ -24,7 +25,7 @@ from flexcert.sim import InputError
 from .schema import SCHEMA, impedance_mode, torque_mode, validate
 
 __all__ = ["Config", "load_config", "parse_config", "build_robot", "build_gains", "build_scenario", "build_region",
-           "certify_options", "simulation_controllers", "has_gain_spec", "gain_spec", "urdf_path"]
+           "certify_options", "simulation_controllers", "input_files", "has_gain_spec", "gain_spec", "urdf_path"]
 
 
 @dataclass
@@ -119,6 +120,32 @@ def gain_matrix(sec: dict, key: str, field: str, n: int) -> np.ndarray:
     else:
         val = vector(sec, key, field, n)
     return sim.as_matrix(val, n, field)
+
+
+def input_files(cfg: Config) -> dict:
+    """The files a certificate (or a campaign) is about, each with the SHA-256 of its content (DESIGN §15).
+
+    ``config``: the path as given and the hash of its bytes; ``urdf`` (URDF models): the path as the
+    config writes it (relative to the config's folder, or ``builtin:NAME``) and the hash of the file's
+    content, so a changed link mass is a different input; ``sha256``: one hash of them all.
+    """
+    out = {"config": {"path": None if cfg.path is None else str(cfg.path), "sha256": cfg.sha256}}
+    rob = cfg.data.get("robot", {})
+    if rob.get("model") == "urdf":
+        out["urdf"] = {"path": rob["urdf"], "sha256": hashlib.sha256(_urdf_file(cfg).read_bytes()).hexdigest()}
+    out["sha256"] = hashlib.sha256(" ".join(out[k]["sha256"] for k in ("config", "urdf") if k in out)
+                                   .encode()).hexdigest()
+    return out
+
+
+def _urdf_file(cfg: Config) -> Path:
+    urdf = cfg.section("robot")["urdf"]
+    if urdf.startswith("builtin:"):
+        return sim.builtin_urdf(urdf.split(":", 1)[1])
+    path = cfg.base_dir / urdf
+    if not path.is_file():
+        raise InputError("robot.urdf", f"file not found: {path}")
+    return path
 
 
 def urdf_path(cfg: Config) -> str:
@@ -293,8 +320,9 @@ def certify_config(cfg: Config, robot: sim.RobotModel, gains: sim.GainSet, progr
                  motor_inertia_scale="plant.motor_inertia_scale", link_mass_scale="plant.link_mass_scale",
                  payload_mass="plant.payload_mass", controller="verify.controller",
                  implemented_cells="verify.implemented_cells", parameter_scaling="verify.parameter_scaling"):
-        return verify.certify(robot, gains, region, input_sha256=cfg.sha256, progress=progress,
+        cert = verify.certify(robot, gains, region, input_sha256=cfg.sha256, progress=progress,
                               **certify_options(cfg))
+    return dataclasses.replace(cert, inputs=input_files(cfg))
 
 
 def controller_timing(cfg: Config) -> sim.Timing:

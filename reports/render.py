@@ -16,7 +16,7 @@ from .figures import report_figures
 
 __all__ = ["REPORT_FORMATS", "load_certificate", "render_html", "render_pdf", "verdict_text", "ASSUMPTIONS"]
 
-REPORT_FORMATS = ("flexcert-certificate/1", "flexcert-certificate/2")
+REPORT_FORMATS = ("flexcert-certificate/1", "flexcert-certificate/2", "flexcert-certificate/3")
 
 ASSUMPTIONS = [
     "Model (1)-(3): rigid links, joint elasticity K(θ − q) with K, B diagonal and positive; τ, τ̇ and τ_ext measured.",
@@ -49,7 +49,31 @@ def load_certificate(path) -> dict:
         if key not in d:
             raise InputError(f"certificate.{key}", "missing")
     d.setdefault("verdict", "certified" if d["certified"] else "not-certified")   # format 1 had no verdict
+    _check_structure(d)
     return d
+
+
+_VERDICTS = ("certified", "not-certified", "samples-only")
+
+
+def _check_structure(d: dict) -> None:
+    """A JSON that is not a certificate at all is bad input (exit 2), before any check or rendering."""
+    if d["verdict"] not in _VERDICTS:
+        raise InputError("certificate.verdict", f"expected one of {', '.join(_VERDICTS)}, got {d['verdict']!r}")
+    if not isinstance(d["certified"], bool):
+        raise InputError("certificate.certified", f"expected true or false, got {d['certified']!r}")
+    if not isinstance(d["coverage"], str):
+        raise InputError("certificate.coverage", f"expected a string, got {d['coverage']!r}")
+    if not isinstance(d["conditions"], list) or not all(isinstance(c, dict) and "name" in c and "passed" in c
+                                                        for c in d["conditions"]):
+        raise InputError("certificate.conditions", "expected a list of conditions with a name and passed")
+    for key in ("matrices", "region", "solver", "robot", "gains"):
+        if not isinstance(d[key], dict):
+            raise InputError(f"certificate.{key}", f"expected a table, got {type(d[key]).__name__}")
+    for name, M in d["matrices"].items():
+        if M is not None and not (isinstance(M, list) and all(isinstance(r, list) and all(
+                x is None or (isinstance(x, (int, float)) and not isinstance(x, bool)) for x in r) for r in M)):
+            raise InputError(f"certificate.matrices.{name}", "expected a matrix of numbers (null for NaN)")
 
 
 def _num(x, fmt: str = "%.6g"):

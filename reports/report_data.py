@@ -155,16 +155,20 @@ def report_data(cert, cfg=None, robot=None, gains=None, *, simulate: bool = True
                 progress=None,
                 timestamp: str | None = None) -> dict:
     """The certificate JSON with the report's extra data (SP scan, simulations, provenance)."""
+    import casadi
     import control
     import cvxpy
+    import flint
     import pinocchio
+    import scipy
 
     d = cert.to_dict()
     d["generated"] = timestamp or datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
     d["command"] = command
     d["versions"] = {"flexcert": d["toolkit_version"], "numpy": np.__version__, "cvxpy": cvxpy.__version__,
                      "clarabel": d["solver"].get("solver_version", ""), "control": control.__version__,
-                     "pinocchio": pinocchio.__version__}
+                     "pinocchio": pinocchio.__version__, "python-flint": flint.__version__, "casadi": casadi.__version__,
+                     "scipy": scipy.__version__}
     if robot is not None and gains is not None:
         q_nom = nominal_pose(cfg, robot)
         d["sp_scan"] = sp_scan(robot, gains, q_nom)

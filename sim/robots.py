@@ -13,6 +13,7 @@ Pinocchio.
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -41,6 +42,8 @@ __all__ = [
 ]
 
 STANDARD_GRAVITY = 9.81
+#: relative tolerance of the URDF inertia checks (rounding of published values), times the sum of the moments
+TRIANGLE_TOLERANCE = 1e-6
 
 
 def _task_for(space: str, n: int, cartesian):
@@ -157,14 +160,138 @@ def load_urdf(urdf) -> UrdfModel:
     path = builtin_urdf(str(urdf).split(":", 1)[1]) if str(urdf).startswith("builtin:") else Path(urdf)
     if not path.is_file():
         raise InputError("urdf", f"file not found: {path}")
+    _validate_urdf(path)
     try:
-        model = pin.buildModelFromUrdf(str(path))
+        with _captured_stderr() as warnings:
+            model = pin.buildModelFromUrdf(str(path))
     except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError on bad XML
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InputError("urdf", f"cannot parse {path.name}: {first}") from None
+    if warnings.text.strip():
+        raise InputError("urdf", f"{path.name}: the URDF parser warned: {warnings.text.strip().splitlines()[0]}")
     if model.nq != model.nv or model.nv == 0:
         raise InputError("urdf", "expected a serial chain of 1-DoF revolute or prismatic joints")
     return UrdfModel(model, path)
+
+
+class _Captured:
+    text = ""
+
+
+@contextmanager
+def _captured_stderr():
+    """Collect what C++ code (the URDF parser) writes to file descriptor 2 while the block runs."""
+    import os
+    import sys
+    import tempfile
+
+    out = _Captured()
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield out
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            out.text = tmp.read().decode("utf-8", "replace")
+
+
+_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def _numbers(element, attribute: str, where: str, path: Path) -> list[float]:
+    try:
+        values = [float(x) for x in element.get(attribute, "0").split()]
+    except ValueError:
+        raise InputError("urdf", f"{path.name}: {where}: {attribute}={element.get(attribute)!r} is not a "
+                                 "number") from None
+    if not all(math.isfinite(v) for v in values):
+        raise InputError("urdf", f"{path.name}: {where}: {attribute}={element.get(attribute)!r} is not finite")
+    return values
+
+
+def _validate_urdf(path: Path) -> None:
+    """Refuse a URDF whose numbers cannot describe a rigid body (DESIGN §15).
+
+    Every ``origin``/``axis``/``limit``/``mass``/``inertia`` number must be finite. On each link
+    moved by a non-fixed joint, the mass must be > 0 with a positive semidefinite inertia whose
+    principal moments satisfy the triangle inequality ``I₁ ≤ I₂ + I₃`` (both up to
+    :data:`TRIANGLE_TOLERANCE` times the sum of the moments), or the link is a massless frame (mass 0
+    and inertia 0). Semidefinite, not definite: shipped arms (TIAGo, SO-101, TALOS) model tool links as
+    point masses, a rigid body's limit that keeps M(q) ≻ 0. A link no joint moves (the root and
+    what is welded to it) is not part of the dynamics and only needs finite numbers.
+
+    Raises
+    ------
+    InputError
+        ``urdf``: the file is not XML, or a number of a link or joint is invalid (named).
+    """
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError) as exc:
+        raise InputError("urdf", f"cannot parse {path.name}: {exc}") from None
+    for joint in root.iter("joint"):
+        for tag in ("origin", "axis", "limit"):
+            for el in joint.findall(tag):
+                for attribute in el.attrib:
+                    if attribute in ("xyz", "rpy", "lower", "upper", "effort", "velocity"):
+                        _numbers(el, attribute, f"joint {joint.get('name')!r} <{tag}>", path)
+    moved = _moved_links(root)
+    for link in root.iter("link"):
+        name = link.get("name")
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        where = f"link {name!r}"
+        for el in inertial.findall("origin"):
+            for attribute in ("xyz", "rpy"):
+                _numbers(el, attribute, where + " <inertial><origin>", path)
+        mass_el, inertia_el = inertial.find("mass"), inertial.find("inertia")
+        mass = _numbers(mass_el, "value", where + " <mass>", path)[0] if mass_el is not None else 0.0
+        I = [(_numbers(inertia_el, k, where + " <inertia>", path) or [0.0])[0] if inertia_el is not None else 0.0
+             for k in _INERTIA_KEYS]
+        if name not in moved:
+            continue
+        _check_rigid_body(mass, np.array([[I[0], I[1], I[2]], [I[1], I[3], I[4]], [I[2], I[4], I[5]]]), where, path)
+
+
+def _moved_links(root) -> set:
+    """Names of the links below a non-fixed joint."""
+    children: dict = {}
+    for joint in root.iter("joint"):
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is not None and child is not None:
+            children.setdefault(parent.get("link"), []).append((child.get("link"), joint.get("type") != "fixed"))
+    moved, stack = set(), [(link.get("name"), False) for link in root.iter("link")]
+    while stack:
+        name, below = stack.pop()
+        for child, moving in children.get(name, []):
+            if (below or moving) and child not in moved:
+                moved.add(child)
+                stack.append((child, True))
+    return moved
+
+
+def _check_rigid_body(mass: float, I: np.ndarray, where: str, path: Path) -> None:
+    if mass == 0.0 and not np.any(I):
+        return                                          # a massless frame
+    if not mass > 0.0:
+        raise InputError("urdf", f"{path.name}: {where}: mass {mass:g} must be > 0 (or 0 with a zero inertia)")
+    moments = np.linalg.eigvalsh(I)
+    text = ", ".join(f"{m:.6g}" for m in moments)
+    tol = TRIANGLE_TOLERANCE * float(np.sum(np.abs(moments))) + 1e-15
+    if moments[0] < -tol:
+        raise InputError("urdf", f"{path.name}: {where}: the inertia is not positive semidefinite (principal moments "
+                                 f"{text})")
+    if moments[2] > moments[0] + moments[1] + tol:
+        raise InputError("urdf", f"{path.name}: {where}: the principal moments {text} violate the triangle "
+                                 "inequality I₁ ≤ I₂ + I₃ (no rigid body has them)")
 
 
 class UrdfRobot(FlexiblePlant):

@@ -29,7 +29,7 @@ __all__ = ["CERTIFICATE_FORMAT", "Certificate", "CertifyOptions", "FloatRecheck"
            "region_stage", "lmi_stage", "float_recheck_stage", "coverage_stage", "exact_stage"]
 
 #: version 2 added ``verdict`` (certified | samples-only | not-certified) and ``scope``
-CERTIFICATE_FORMAT = "flexcert-certificate/2"
+CERTIFICATE_FORMAT = "flexcert-certificate/3"   # 3: inputs bound by hash, the cell tree
 
 #: number of worst-margin samples re-checked exactly in addition to the critical ones
 EXACT_WORST = 8
@@ -71,6 +71,9 @@ class Certificate:
     rechecks : dict
         Float and exact re-check results.
     guarantees : list of str
+    inputs : dict or None
+        The files it is about with their SHA-256 (``flexcert.reports.config.input_files``), set by the
+        config layer; ``flexcert check`` compares them with the files.
     """
 
     certified: bool
@@ -94,6 +97,7 @@ class Certificate:
     margins: dict = field(default_factory=dict)
     attraction: dict | None = None
     implemented: dict | None = None
+    inputs: dict | None = None
 
     @property
     def failed(self) -> list:
@@ -110,7 +114,8 @@ class Certificate:
 
         mat = lambda M: None if M is None else np.asarray(M).tolist()  # noqa: E731
         return plain_data({"format": CERTIFICATE_FORMAT, "toolkit_version": tv, "input_sha256": self.input_sha256,
-                "verdict": self.verdict, "certified": self.certified, "coverage": self.coverage, "gamma": self.gamma,
+                "inputs": self.inputs, "verdict": self.verdict, "certified": self.certified, "coverage": self.coverage,
+                "gamma": self.gamma,
                 "gamma_at_rest": self.gamma_at_rest, "margins": self.margins, "attraction": self.attraction,
                 "implemented": self.implemented,
                 "conditions": [c.to_dict() for c in self.conditions],

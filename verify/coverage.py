@@ -82,6 +82,10 @@ class CoverageResult:
     weights : dict or None
         ``W_L``, ``W_R`` and η, for the exact confirmation of the weights.
     reason : str
+    cells : str or None
+        For a ``box`` coverage, the bisection tree of the covered cells in preorder (``_cell_tree``):
+        the split joint (``0``–``9``, then ``a``…) of each inner node, ``.`` for a covered leaf. A checker
+        rebuilds the cells from the box and this string (``flexcert check --full``).
     """
 
     coverage: str
@@ -96,9 +100,11 @@ class CoverageResult:
     chart_lower: float = float("nan")
     elapsed: float = 0.0
     weights: dict | None = None
+    cells: str | None = None
 
     def to_dict(self):
         return {"coverage": self.coverage, "covered_cells": self.covered_cells, "open_cells": self.open_cells,
+                "cells": self.cells,
                 "evaluated_cells": self.evaluated_cells, "violation": self.violation,
                 "sigma_lower": self.sigma_lower, "margin_lower": self.margin_lower, "chart_lower": self.chart_lower,
                 "elapsed": self.elapsed, "reason": self.reason, "open_examples": self.open_examples}
@@ -218,6 +224,24 @@ def _vertex_norm(D: np.ndarray, h: np.ndarray) -> np.ndarray:
     return _spectral_norm(X).max(axis=1)
 
 
+_TREE_DIGITS = "0123456789abcdefghijklmnopqrstuvwxyz"
+
+
+def _cell_tree(children: dict, root: int = 0) -> str:
+    """The bisection tree in preorder: the split joint of each inner node (one character, ``0``–``9``,
+    ``a``–``z``), ``.`` for a leaf; ``children`` maps a node to ``(joint, lower child, upper child)``."""
+    out, stack = [], [root]
+    while stack:
+        node = stack.pop()
+        if node in children:
+            joint, lower, upper = children[node]
+            out.append(_TREE_DIGITS[joint])
+            stack += [upper, lower]
+        else:
+            out.append(".")
+    return "".join(out)
+
+
 _FAILURES = {1: "σ_min(J) below the floor", 2: "N not positive definite", 3: "the Euler chart below its floor"}
 
 
@@ -240,7 +264,7 @@ def cover_box(robot: RobotModel, Dd: np.ndarray, Q: np.ndarray, q_min, q_max, si
     if ev is None:
         return CoverageResult("samples", reason=f"no rigorous bound on J over a cell is implemented for {robot.name} "
                                                 f"({robot.task} task): only the samples are checked")
-    heap, store, counter = [], {}, 0
+    heap, store, counter, children = [], {}, 0, {}
     evaluated = 1
     low = {"J": np.inf, "G": np.inf, "C": np.inf}
     covered = 0
@@ -255,7 +279,8 @@ def cover_box(robot: RobotModel, Dd: np.ndarray, Q: np.ndarray, q_min, q_max, si
     def result(kind, violation=None, reason="", examples=()):
         return CoverageResult(kind, covered, len(heap), violation, float(low["J"]), float(low["G"] - 1.0), reason,
                               list(examples), evaluated, float(low["C"]), time.perf_counter() - start,
-                              {"W_L": weights[0], "W_R": weights[1], "eta": WEIGHT_SLACK})
+                              {"W_L": weights[0], "W_R": weights[1], "eta": WEIGHT_SLACK},
+                              _cell_tree(children) if kind == "box" else None)
 
     push(c0, h0, ev)
     while heap:
@@ -295,6 +320,8 @@ def cover_box(robot: RobotModel, Dd: np.ndarray, Q: np.ndarray, q_min, q_max, si
         kids_h = np.concatenate([Hw, Hw])
         kids_c[np.arange(m), r] -= Hw[np.arange(m), r]
         kids_c[m + np.arange(m), r] += Hw[np.arange(m), r]
+        for i, it in enumerate(split):
+            children[it[1]] = (int(r[i]), counter + i, counter + m + i)
         ev = cells.evaluate(kids_c, kids_h)
         evaluated += kids_c.shape[0]
         push(kids_c, kids_h, ev)

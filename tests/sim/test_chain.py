@@ -190,3 +190,83 @@ def test_a_block_remainder_that_is_not_a_number_is_infinite():
     rem = np.array([[[1e-3, np.nan]], [[3e-4, 4e-4]]])
     out = _block_remainder(rem)
     assert out[0] == np.inf and out[1] == pytest.approx(5e-4)
+
+
+# --- the bound code against independent computations (issue: unsound one-line edits must fail a test) ---------
+
+def _tm_value(tm, b, delta):
+    """c0 + c1·δ + δᵀc2δ of cell b at the offset δ (a second evaluation, by loops)."""
+    n = delta.size
+    v = tm.c0[b].copy()
+    for i in range(n):
+        v = v + tm.c1[b, i] * delta[i]
+        for j in range(n):
+            v = v + tm.c2[b, i, j] * delta[i] * delta[j]
+    return v
+
+
+def test_the_taylor_model_product_remainder_is_attained_with_every_term():
+    from flexcert.sim.chain import _TaylorModel
+
+    rng = np.random.default_rng(3)
+    N, n = 4, 3
+    h = rng.uniform(0.05, 0.3, (N, n))
+
+    def model():
+        c2 = rng.uniform(0, 1, (N, n, n))
+        return _TaylorModel(rng.uniform(0.5, 2, N), rng.uniform(0, 1, (N, n)), 0.5 * (c2 + c2.transpose(0, 2, 1)),
+                            rng.uniform(0.01, 0.2, N), h)
+
+    a, b = model(), model()
+    prod = a * b
+    for cell in range(N):
+        # every coefficient positive, δ = +h and both remainders at +rem: the product's error is the bound
+        fa = _tm_value(a, cell, h[cell]) + a.rem[cell]
+        fb = _tm_value(b, cell, h[cell]) + b.rem[cell]
+        error = fa * fb - _tm_value(prod, cell, h[cell])
+        assert error == pytest.approx(prod.rem[cell], rel=1e-12)
+        for _ in range(200):                                    # and the bound holds everywhere in the cell
+            d = rng.uniform(-1, 1, n) * h[cell]
+            ra, rb = rng.uniform(-1, 1, 2) * (a.rem[cell], b.rem[cell])
+            err = (_tm_value(a, cell, d) + ra) * (_tm_value(b, cell, d) + rb) - _tm_value(prod, cell, d)
+            assert abs(err) <= prod.rem[cell] * (1 + 1e-12)
+
+
+def test_the_deviation_bound_is_the_stated_triangle_sum_and_holds():
+    from flexcert.sim.chain import taylor_deviation_bound
+
+    rng = np.random.default_rng(4)
+    N, n, m = 3, 3, 2
+    dJ = rng.normal(size=(N, n, m, n))
+    d2J = rng.normal(size=(N, n, n, m, n))
+    d2J = 0.5 * (d2J + d2J.transpose(0, 2, 1, 3, 4))
+    rem = rng.uniform(0, 0.1, N)
+    h = rng.uniform(0.01, 0.2, (N, n))
+    got = taylor_deviation_bound(dJ, d2J, rem, h)
+    for c in range(N):                       # the docstring's formula, by loops: spectral norms, Frobenius for ∂²
+        lin = sum(h[c, k] * np.linalg.svd(dJ[c, k], compute_uv=False)[0] for k in range(n))
+        quad = 0.5 * sum(h[c, i] * h[c, j] * np.sqrt(np.sum(d2J[c, i, j] ** 2)) for i in range(n) for j in range(n))
+        assert got[c] == pytest.approx(lin + quad + rem[c], rel=1e-12)
+        for _ in range(300):                 # ≥ ‖J(c+δ) − J(c)‖₂ for J quadratic in δ plus a remainder of norm rem
+            d = rng.uniform(-1, 1, n) * h[c]
+            dev = np.einsum("k,kab->ab", d, dJ[c]) + 0.5 * np.einsum("i,j,ijab->ab", d, d, d2J[c])
+            R = rng.normal(size=(m, n))
+            dev = dev + rem[c] * R / np.linalg.norm(R, 2)
+            assert np.linalg.norm(dev, 2) <= got[c] * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("lo, hi", [(0.3, 0.9), (0.05, 0.2), (0.7, 0.71), (1.0, 3.0), (2.5, 4.0)])
+def test_third_derivative_bounds_against_sympy_on_the_interval(lo, hi):
+    import sympy as sp
+
+    from flexcert.sim.chain import _inverse_third, _rsqrt_third
+
+    u = sp.symbols("u", positive=True)
+    for f, bound in ((1 / u, _inverse_third), (u ** sp.Rational(-1, 2), _rsqrt_third)):
+        third = sp.lambdify(u, sp.diff(f, u, 3))
+        grid = np.linspace(lo, hi, 2001)
+        true_sup = float(np.max(np.abs(third(grid))))
+        got = float(bound(np.array([lo]), np.array([hi]))[0])
+        assert true_sup <= got <= true_sup * (1 + 1e-12)       # attained at lo: sound and not loose
+    assert np.isinf(_inverse_third(np.array([0.0]), np.array([1.0]))[0])
+    assert np.isinf(_rsqrt_third(np.array([-0.1]), np.array([1.0]))[0])

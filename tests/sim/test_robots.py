@@ -1,8 +1,12 @@
+import re
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
 import pytest
 
 from flexcert import sim
+from flexcert.sim import InputError
 from helpers import UR5_Q0
 
 
@@ -162,3 +166,62 @@ def test_batched_dynamics_terms_equal_the_single_ones(full):
         one = robot.dynamics_terms(qs[i], vs[i], full)
         for name in ("g", "x", "J") + (("M", "C", "Jdot") if full else ()):
             np.testing.assert_allclose(getattr(batch, name)[i], getattr(one, name), rtol=1e-12, atol=1e-12)
+
+
+# --- URDF inputs validated (DESIGN §15): the numbers must describe rigid bodies -------------------------------
+
+_UR5_URDF = Path(__file__).resolve().parents[2] / "sim" / "data" / "ur5.urdf"
+_SHOULDER = '<inertia ixx="0.0102675" ixy="0" ixz="0" iyy="0.0102675" iyz="0" izz="0.00666"/>'
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ('<mass value="3.7"/>', '<mass value="nan"/>', "link 'shoulder_link' <mass>: value='nan' is not finite"),
+    ('<mass value="3.7"/>', '<mass value="inf"/>', "link 'shoulder_link' <mass>: value='inf' is not finite"),
+    ('<mass value="3.7"/>', '<mass value="-3.7"/>', "link 'shoulder_link': mass -3.7 must be > 0"),
+    ('<mass value="3.7"/>', '<mass value="0"/>', "link 'shoulder_link': mass 0 must be > 0 (or 0 with a zero inertia)"),
+    ('<mass value="3.7"/>', '<mass value="heavy"/>', "link 'shoulder_link' <mass>: value='heavy' is not a number"),
+    (_SHOULDER, _SHOULDER.replace('ixy="0"', 'ixy="0.05"'), "link 'shoulder_link': the inertia is not positive "
+                                                             "semidefinite"),
+    (_SHOULDER, _SHOULDER.replace('izz="0.00666"', 'izz="0.03"'), "link 'shoulder_link': the principal moments "
+                                                                 "0.0102675, 0.0102675, 0.03 violate the triangle"),
+    ('<origin xyz="0 0 0.089159" rpy="0 0 0"/>', '<origin xyz="0 0 nan" rpy="0 0 0"/>',
+     "joint 'shoulder_pan_joint' <origin>: xyz='0 0 nan' is not finite"),
+])
+def test_a_urdf_that_is_no_rigid_body_is_bad_input_naming_the_link(tmp_path, old, new, message):
+    text = _UR5_URDF.read_text()
+    assert old in text
+    path = tmp_path / "arm.urdf"
+    path.write_text(text.replace(old, new, 1))
+    with pytest.raises(InputError, match=re.escape(f"arm.urdf: {message}")) as info:
+        sim.load_urdf(path)
+    assert info.value.field == "urdf"
+
+
+def test_a_point_mass_a_massless_frame_and_an_unmoved_root_are_accepted(tmp_path):
+    text = _UR5_URDF.read_text()
+    text = text.replace(_SHOULDER, _SHOULDER.replace("0.0102675", "0").replace("0.00666", "0"))   # a point mass
+    text = text.replace('<mass value="4.0"/>', '<mass value="0.0"/>', 1)              # the root: not dynamics
+    path = tmp_path / "arm.urdf"
+    path.write_text(text)
+    assert sim.load_urdf(path).n == 6
+    rigid = sim.UrdfRobot(path, [1e4] * 6, [0.5] * 6)
+    assert np.linalg.eigvalsh(rigid.mass_matrix(np.full(6, 0.3))).min() > 0
+
+
+def test_the_inertia_tolerance_is_relative_to_the_moments():
+    from flexcert.sim.robots import TRIANGLE_TOLERANCE, _check_rigid_body
+
+    I = np.diag([1.0, 1.0, 2.0 * (1 + 0.5 * TRIANGLE_TOLERANCE)])                  # a flat disc, rounded: accepted
+    _check_rigid_body(1.0, I, "link 'x'", Path("a.urdf"))
+    with pytest.raises(InputError, match="triangle"):
+        _check_rigid_body(1.0, np.diag([1.0, 1.0, 2.0 * (1 + 10 * TRIANGLE_TOLERANCE)]), "link 'x'", Path("a.urdf"))
+
+
+def test_what_the_urdf_parser_writes_to_stderr_is_captured():
+    import os
+
+    from flexcert.sim.robots import _captured_stderr
+
+    with _captured_stderr() as out:
+        os.write(2, b"Warning: something odd\n")
+    assert out.text == "Warning: something odd\n"

@@ -280,3 +280,39 @@ def test_relative_bound_holds_on_random_affine_cells():
         d = pts * h[b]
         Mq = M[b] + np.einsum("pk,kij->pij", d, dM[b]) + 0.5 * np.einsum("pk,pl,klij->pij", d, d, d2M[b])
         assert np.linalg.svd(Mq, compute_uv=False)[:, -1].min() >= low[b] - 1e-12
+
+
+@pytest.mark.parametrize("key, expected", [(0.0, "box"), (-1e-12, "samples"), (-1e-300, "samples")])
+def test_a_cell_is_covered_only_when_its_key_is_not_negative(monkeypatch, key, expected):
+    """The acceptance rule itself: a key a hair below 0 (a bound a hair short) never covers a cell."""
+    from flexcert.verify import coverage as cov
+
+    def evaluate(self, c, h):
+        N = c.shape[0]
+        full = lambda v: np.full(N, v, dtype=float)          # noqa: E731
+        return {"key": full(key), "split": np.zeros(N, dtype=int), "fail": np.zeros(N, dtype=int),
+                "s_J": full(1.0), "s_G": full(2.0), "chart": full(1.0), "low_J": full(1.0), "low_G": full(2.0),
+                "low_C": full(1.0)}
+
+    monkeypatch.setattr(cov._Cells, "evaluate", evaluate)
+    robot = sim.planar_2r()
+    res = cov.cover_box(robot, np.eye(2), np.eye(4), [0.1, 0.5], [0.2, 0.6], 1e-3, max_cells=64)
+    assert res.coverage == expected
+    assert res.covered_cells == (1 if expected == "box" else 0)
+    assert (res.cells == ".") if expected == "box" else res.cells is None
+
+
+@pytest.mark.parametrize("factor, covered", [(1 + 0.9 * 1e-8, False), (1 + 3e-8, True)])
+def test_the_cell_key_asks_for_the_weights_slack(factor, covered):
+    """σ_min(G) must exceed 1 + η, not 1 (the float weights are confirmed exactly only up to 1 + η): a point
+    cell with G(c) = factor·I, factor between 1 and 1 + η, is not covered; a little above 1 + η it is."""
+    from flexcert.verify import coverage as cov
+
+    assert cov.WEIGHT_SLACK == 1e-8
+    robot = sim.planar_2r(task="cartesian")
+    c = np.array([[0.3, 1.1]])
+    W_R = factor * np.linalg.inv(robot.task_jacobian(c[0]))
+    cells = cov._Cells(robot, np.eye(2), W_R, 1e-6, 0.0)
+    ev = cells.evaluate(c, np.zeros((1, 2)))
+    assert ev["s_G"][0] == pytest.approx(factor, rel=1e-12)
+    assert (ev["key"][0] >= 0) == covered

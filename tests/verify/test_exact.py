@@ -42,3 +42,14 @@ def test_positive_definite_must_be_symmetric_and_strict():
     assert ok is False and piv == 0
     ok, _ = ex.exact_positive_definite(ex.to_rational(np.array([[1.0, 2.0], [2.0, 1.0]])))       # indefinite
     assert ok is False
+
+
+def test_ldl_stops_at_a_zero_pivot_and_calls_it_not_positive_definite():
+    from flint import fmpq_mat
+
+    M = fmpq_mat([[0, 1], [1, 0]])                         # indefinite, first pivot exactly 0
+    assert ex.exact_ldl_pivots(M) == [0]
+    ok, smallest = ex.exact_positive_definite(M)
+    assert not ok and smallest == 0
+    ok, smallest = ex.exact_positive_definite(fmpq_mat([[1, 0], [0, 0]]))   # semidefinite: not definite
+    assert not ok and smallest == 0

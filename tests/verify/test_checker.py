@@ -1,0 +1,185 @@
+"""The certificate checker (verify/checker.py): honest certificates pass, each forgery fails on the check named.
+
+Expected values come from a second method: the knife edge of a scaled P is found by bisection on the float
+eigenvalues of the LMI block (numpy), not by the checker's exact minors.
+"""
+
+import ast
+import copy
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from flint import fmpq, fmpq_mat
+
+from flexcert.reports import config as cfgmod
+from flexcert.verify import checker
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def planar(tmp_path_factory):
+    """The certified 2R example (box coverage) as JSON, with its robot, gains and input hashes."""
+    cfg = cfgmod.load_config(ROOT / "examples" / "planar_2r.toml")
+    robot = cfgmod.build_robot(cfg)
+    gains = cfgmod.build_gains(cfg, robot)
+    cert = cfgmod.certify_config(cfg, robot, gains)
+    assert cert.verdict == "certified" and cert.coverage == "box"
+    data = json.loads(json.dumps(cert.to_dict(), allow_nan=False))
+    return data, robot, gains, cfgmod.input_files(cfg)
+
+
+def run(data, planar, full=False):
+    _, robot, gains, inputs = planar
+    return checker.check_certificate(data, robot, gains, inputs, full=full)
+
+
+def test_an_honest_certificate_is_valid_with_every_cell_reproven(planar):
+    res = run(planar[0], planar, full=True)
+    assert res.valid, res.message
+    names = [c.name for c in res.checks]
+    assert names == ["inputs", "gains", "verdict", "P_positive_definite", "Q_positive_definite", "lmi_blocks", "gamma",
+                     "coverage"]
+    assert f"every one of the {planar[0]['region']['coverage']['covered_cells']} cells" in res.checks[-1].detail
+
+
+def _block_min_eig(data, robot, gains, c):
+    """Second method: the smallest float eigenvalue of the LMI blocks at the certificate's critical samples,
+    with P scaled by c (Q = −(AᵀP + PA) from numpy)."""
+    from flexcert import sim
+
+    P = c * np.asarray(data["matrices"]["P"])
+    A = sim.torque_loop_matrix(robot, gains)
+    Q = -(A.T @ P + P @ A)
+    n = robot.n
+    worst = np.inf
+    for b in data["rechecks"]["exact"]["blocks"]:
+        q = np.asarray(b["q"])
+        J = robot.task_jacobian(q)
+        S = 2 * J.T @ gains.Dd @ J
+        E = np.vstack([np.eye(n), np.zeros((n, n))])
+        worst = min(worst, np.linalg.eigvalsh(np.block([[S, E.T], [E, Q]])).min())
+    return worst
+
+
+def _scaled(data, c):
+    d = copy.deepcopy(data)
+    d["matrices"]["P"] = (c * np.asarray(data["matrices"]["P"])).tolist()
+    d["gamma"] = data["gamma"] * np.sqrt(c)          # γ kept consistent: only the LMI can catch it
+    return d
+
+
+def test_P_scaled_below_the_knife_edge_fails_the_blocks_and_just_above_passes(planar):
+    data, robot, gains, _ = planar
+    lo, hi = 1e-3, 1.0
+    assert _block_min_eig(data, robot, gains, lo) < 0 < _block_min_eig(data, robot, gains, hi)
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if _block_min_eig(data, robot, gains, mid) < 0 else (lo, mid)
+    edge = 0.5 * (lo + hi)
+    below = run(_scaled(data, edge * (1 - 1e-6)), planar)
+    assert not below.valid and below.failed[0].name == "lmi_blocks"
+    assert run(_scaled(data, edge * (1 + 1e-6)), planar).valid
+
+
+@pytest.mark.parametrize("forge, failed", [
+    (lambda d: d["matrices"].update(P=(-np.asarray(d["matrices"]["P"])).tolist()), "P_positive_definite"),
+    (lambda d: d["gains"].update(Kd=(np.asarray(d["gains"]["Kd"]) * 1.001).tolist()), "gains"),
+    (lambda d: d["gains"].update(Ks=(np.asarray(d["gains"]["Ks"]) + 1e-6).tolist()), "gains"),
+    (lambda d: d.update(gamma=d["gamma"] * 0.999), "gamma"),
+    (lambda d: d["inputs"]["config"].update(sha256="0" * 64), "inputs"),
+    (lambda d: d.pop("inputs"), "inputs"),
+    (lambda d: d.update(coverage="samples"), "verdict"),
+    (lambda d: d["conditions"][0].update(passed=False), "verdict"),
+    (lambda d: d["rechecks"]["exact"]["blocks"][0].update(q=[9.0, 9.0]), "lmi_blocks"),
+    (lambda d: d["rechecks"]["exact"].update(blocks=[]), "lmi_blocks"),
+])
+def test_each_forgery_fails_on_its_check(planar, forge, failed):
+    d = copy.deepcopy(planar[0])
+    forge(d)
+    res = run(d, planar)
+    assert not res.valid
+    assert res.failed[0].name == failed, res.message
+    assert res.message.startswith(failed + ": ")
+
+
+def test_Q_not_positive_definite_when_the_torque_loop_is_not_stable(planar):
+    # P = I is positive definite, but −(AᵀP + PA) is not (A has a zero block): caught by Q, not by P
+    d = copy.deepcopy(planar[0])
+    d["matrices"]["P"] = np.eye(4).tolist()
+    d["gamma"] = float(np.sqrt(1.0 / np.linalg.eigvalsh(planar[2].Kd).min()))
+    res = run(d, planar)
+    assert [c.name for c in res.failed][:1] == ["Q_positive_definite"]
+
+
+@pytest.mark.parametrize("tree, why", [
+    ("", "no cell tree"),
+    ("0..", "cells, the certificate says"),
+    ("0.", "ends early"),
+    ("9..", "splits joint"),
+])
+def test_a_forged_cell_tree_is_refused(planar, tree, why):
+    d = copy.deepcopy(planar[0])
+    d["region"]["coverage"]["cells"] = tree
+    res = run(d, planar, full=True)
+    assert not res.valid and res.failed[0].name == "coverage" and why in res.message
+
+
+def test_a_box_claimed_beyond_what_holds_is_not_reproven(planar):
+    # the same cells stretched over a box reaching the singular arm (q₂ = 0): σ_min(J) → 0 there
+    d = copy.deepcopy(planar[0])
+    d["region"]["box"]["q_max"] = [d["region"]["box"]["q_max"][0], 2.0]
+    d["region"]["box"]["q_min"] = [d["region"]["box"]["q_min"][0], -0.2]
+    res = run(d, planar, full=True)
+    assert not res.valid and res.failed[0].name == "coverage"
+
+
+def test_the_cell_prover_refuses_a_cell_around_a_singular_configuration(planar):
+    _, robot, gains, _ = planar
+    R = fmpq_mat([[fmpq(1, 10**6), 0], [0, fmpq(1, 10**6)]])
+    prover = checker._CellProver(robot, gains.Dd, R, 1e-3)
+    ok, _ = prover.prove([fmpq(1, 2), fmpq(-1, 100)], [fmpq(3, 5), fmpq(1, 100)])     # contains q₂ = 0
+    assert not ok
+    ok, _ = prover.prove([fmpq(1, 2), fmpq(1, 2)], [fmpq(51, 100), fmpq(51, 100)])   # far from it, a weak R
+    assert ok
+
+
+def test_the_tree_rebuilds_an_exact_tiling():
+    cells = list(checker._tree_cells("0.1..", [0.0, 0.0], [1.0, 1.0]))
+    assert [(list(map(float, a)), list(map(float, b))) for a, b in cells] == [
+        ([0.0, 0.0], [0.5, 1.0]), ([0.5, 0.0], [1.0, 0.5]), ([0.5, 0.5], [1.0, 1.0])]
+    assert sum(float((b[0] - a[0]) * (b[1] - a[1])) for a, b in cells) == 1.0
+
+
+def test_sylvester_criterion_is_exact_at_the_boundary():
+    ok, _ = checker._symmetric_positive_definite(fmpq_mat([[1, 1], [1, 1]]))          # singular: not PD
+    assert not ok
+    eps = fmpq(1, 10**30)
+    ok, _ = checker._symmetric_positive_definite(fmpq_mat([[1, 1], [1, 1 + eps]]))
+    assert ok
+    ok, why = checker._symmetric_positive_definite(fmpq_mat([[1, 2], [3, 5]]))
+    assert not ok and why == "not symmetric"
+
+
+def test_the_exact_torque_loop_matrix_is_the_models():
+    from flexcert import sim
+
+    robot = sim.planar_2r()
+    gains = sim.GainSet(np.eye(2), np.eye(2), np.diag([30.0, 40.0]), np.diag([-2.0, 5.0]))
+    A = checker._torque_loop_exact(robot.K, robot.B, gains.Ks, gains.Kt)
+    assert np.array_equal(np.array([[float(A[i, j]) for j in range(4)] for i in range(4)]),
+                          sim.torque_loop_matrix(robot, gains))
+
+
+def test_the_checker_imports_none_of_the_provers_bound_code():
+    tree = ast.parse((ROOT / "verify" / "checker.py").read_text())
+    imported = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            imported |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            imported.add(("." * node.level) + (node.module or ""))
+    allowed = {"__future__", "math", "dataclasses", "numpy", "flint", "casadi", "flexcert.sim.autodiff", ".balls"}
+    assert imported <= allowed, imported - allowed
