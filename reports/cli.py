@@ -343,15 +343,15 @@ def _check_saved(data: dict, certificate: str, config: str | None, full: bool = 
         recorded = ((data.get("inputs") or {}).get("config") or {}).get("path")
         if not recorded:
             raise InputError("--config", "the certificate records no config file: give --config C.toml")
-        here = Path(certificate).parent / recorded
+        here = Path(os.path.normpath(Path(certificate).parent / recorded))
         config = str(here if here.is_file() or Path(recorded).is_absolute() else Path(recorded))
         if not Path(config).is_file():
             raise InputError("--config", f"the certificate's config {recorded} is not found (next to the "
                                          "certificate or here): give --config C.toml")
     cfg = cfgmod.load_config(config)
     robot = cfgmod.build_robot(cfg)
-    return check_certificate(data, robot, cfgmod.build_gains(cfg, robot), cfgmod.input_files(cfg), full=full,
-                             progress=progress)
+    return check_certificate(data, robot, cfgmod.build_gains(cfg, robot), cfgmod.input_files(cfg),
+                             cfgmod.certificate_claims(cfg, robot), full=full, progress=progress)
 
 
 def _cmd_check(args) -> int:

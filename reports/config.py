@@ -25,7 +25,7 @@ from flexcert.sim import InputError
 from .schema import SCHEMA, impedance_mode, torque_mode, validate
 
 __all__ = ["Config", "load_config", "parse_config", "build_robot", "build_gains", "build_scenario", "build_region",
-           "certify_options", "simulation_controllers", "input_files", "has_gain_spec", "gain_spec", "urdf_path"]
+           "certify_options", "simulation_controllers", "input_files", "certificate_claims", "has_gain_spec", "gain_spec", "urdf_path"]
 
 
 @dataclass
@@ -136,6 +136,20 @@ def input_files(cfg: Config) -> dict:
     out["sha256"] = hashlib.sha256(" ".join(out[k]["sha256"] for k in ("config", "urdf") if k in out)
                                    .encode()).hexdigest()
     return out
+
+
+def certificate_claims(cfg: Config, robot: sim.RobotModel):
+    """What a certificate of this config must be about (``flexcert check``): the controller, whether the loop as
+    implemented is part of the verdict (as :func:`certify_config` decides it), and the region's box."""
+    from flexcert.verify.checker import Claims
+
+    opts = certify_options(cfg)
+    controller = opts.get("controller", "decoupling")
+    timing, error = controller_timing(cfg), opts.get("plant")
+    region = build_region(cfg, robot)
+    return Claims(controller, timing.rate_hz is not None or error is not None or controller != "decoupling",
+                  timing, error, None if region is None else region.q_min.tolist(),
+                  None if region is None else region.q_max.tolist())
 
 
 def _urdf_file(cfg: Config) -> Path:

@@ -70,6 +70,10 @@ def _check_structure(d: dict) -> None:
     for key in ("matrices", "region", "solver", "robot", "gains"):
         if not isinstance(d[key], dict):
             raise InputError(f"certificate.{key}", f"expected a table, got {type(d[key]).__name__}")
+    imp = d.get("implemented")
+    if imp is not None and not (isinstance(imp, dict) and all(isinstance(imp.get(k), str)
+                                                              for k in ("controller", "time", "coverage"))):
+        raise InputError("certificate.implemented", "expected a table with controller, time and coverage (or null)")
     for name, M in d["matrices"].items():
         if M is not None and not (isinstance(M, list) and all(isinstance(r, list) and all(
                 x is None or (isinstance(x, (int, float)) and not isinstance(x, bool)) for x in r) for r in M)):

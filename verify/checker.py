@@ -23,9 +23,22 @@ What it checks, each a named :class:`CheckItem`:
     ``[[2J(q)ᵀD_dJ(q), E₁ᵀ], [E₁, Q]] ≻ 0`` exactly, J from the model at q;
 ``gamma``
     the printed γ equals ``sqrt(λ_max(P_zz)/λ_min(K_d))`` (relative 1e-9);
+``claims``
+    what the config asks for: the controller (an SP certificate has no P; a decoupling one must), the
+    implemented loop when ``[controller]``/``[plant]`` make it part of the verdict, the region's box;
 ``verdict``
     "certified" only with every condition of the verdict passed, a box or global coverage and, when the
     implemented loop is part of it, its proof;
+``printed``
+    what a report prints beside P is what was checked: A and Q (from the config and P), the robot, the γ in
+    the guarantees;
+``cell_centres``
+    a box coverage's cell tree tiles the box with as many cells as claimed, and N ≻ 0 and σ_min(J) ≥ σ̲ hold at
+    every cell centre (floats: this refutes, ``coverage`` proves); a global coverage is a joint-space task
+    with constant D_d;
+``implemented_evidence``
+    the implemented loop's float margin at the box's corners × the parameter set's vertices is positive (a
+    refutation test; the proof's cells are not re-checked);
 ``coverage`` (``full``)
     every cell of the box coverage rebuilt from the box and the bisection tree, with exact dyadic
     ends, and ``2J(q)ᵀD_dJ(q) − (Q⁻¹)_zz ≻ 0`` and ``J(q)ᵀJ(q) ⪰ σ̲²I`` proven on each by ball
@@ -45,7 +58,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from flint import arb, arb_mat, fmpq, fmpq_mat
 
-__all__ = ["CheckItem", "CheckResult", "check_certificate", "VERDICTS", "GAMMA_TOLERANCE", "GAINS_TOLERANCE"]
+__all__ = ["CheckItem", "CheckResult", "Claims", "check_certificate", "VERDICTS", "GAMMA_TOLERANCE", "GAINS_TOLERANCE"]
 
 #: the verdicts a certificate can state
 VERDICTS = ("certified", "not-certified", "samples-only")
@@ -205,6 +218,156 @@ def _verdict_item(cert: dict) -> CheckItem:
     return CheckItem("verdict", True, f"{verdict} is consistent with its conditions")
 
 
+@dataclass
+class Claims:
+    """What the config says the certificate must be about (built by ``flexcert.reports.config.certificate_claims``).
+
+    Attributes
+    ----------
+    controller : {"decoupling", "singular-perturbation"}
+    implemented : bool
+        The loop as implemented is part of the verdict (a rate, a plant error or the SP controller).
+    timing, error
+        The implemented loop's :class:`~flexcert.sim.Timing` and :class:`~flexcert.tuning.PlantError` (or None).
+    q_min, q_max : list or None
+        The config's region box (None: no ``[region]``, the claimed set is the certifier's).
+    """
+
+    controller: str = "decoupling"
+    implemented: bool = False
+    timing: object = None
+    error: object = None
+    q_min: list | None = None
+    q_max: list | None = None
+
+
+def _claims_item(cert: dict, claims: Claims | None) -> CheckItem:
+    if claims is None:
+        return CheckItem("claims", False, "no config claims to compare with (what controller, loop and box it is for)")
+    imp = cert.get("implemented")
+    if claims.implemented:
+        if not isinstance(imp, dict) or imp.get("controller") != claims.controller:
+            return CheckItem("claims", False, f"the config asks for the implemented loop of the {claims.controller} "
+                                              f"controller; the certificate has "
+                                              f"{'none' if not isinstance(imp, dict) else imp.get('controller')}")
+    elif imp is not None:
+        return CheckItem("claims", False, "the certificate has an implemented-loop part the config does not ask for")
+    if claims.controller == "decoupling" and cert["verdict"] != "not-certified" \
+            and (cert.get("matrices") or {}).get("P") is None:
+        return CheckItem("claims", False, "a decoupling certificate without P")
+    box = (cert.get("region") or {}).get("box") or {}
+    if claims.q_min is not None:
+        mine = (np.asarray(claims.q_min, float).tolist(), np.asarray(claims.q_max, float).tolist())
+        theirs = (box.get("q_min"), box.get("q_max"))
+        if [np.asarray(x, float).tolist() if x is not None else None for x in theirs] != list(mine):
+            return CheckItem("claims", False, f"region.box is {theirs[0]} … {theirs[1]}, the config's region is "
+                                              f"{mine[0]} … {mine[1]}")
+    return CheckItem("claims", True, f"{claims.controller} controller, "
+                                     f"{'with' if claims.implemented else 'without'} the implemented loop, the "
+                                     f"config's box")
+
+
+def _implemented_evidence_item(cert: dict, robot, gains, claims: Claims) -> CheckItem:
+    """The implemented loop's float margin at the box's corners × the parameter set's vertices: a stable
+    claim refuted at a corner is invalid (evidence can refute, never prove)."""
+    import itertools
+
+    from flexcert.tuning import loop_stability
+
+    box = cert["region"]["box"]
+    lo, hi = np.asarray(box["q_min"], float), np.asarray(box["q_max"], float)
+    corners = [np.where(np.array(c, bool), hi, lo) for c in itertools.product((0, 1), repeat=robot.n)] \
+        if robot.n <= 8 else [0.5 * (lo + hi)]
+    error = claims.error
+    if error is None:
+        plants = [None]
+    else:
+        ranges = error.ranges(robot.n)
+        names = [(name, k) for name, (a, b) in ranges.items() for k in range(a.size) if a[k] != b[k]][:6]
+        plants = []
+        for pick in itertools.product((0, 1), repeat=len(names)):
+            values = {name: a.copy() for name, (a, b) in ranges.items()}
+            for (name, k), side in zip(names, pick):
+                values[name][k] = ranges[name][side][k]
+            plants.append(error.at(values))
+    worst = None
+    for q in corners:
+        for plant in plants:
+            margin = loop_stability(robot, gains, claims.controller, q, claims.timing, plant).margin
+            if worst is None or margin < worst[0]:
+                worst = (margin, q)
+    if worst[0] <= 0:
+        return CheckItem("implemented_evidence", False, f"the implemented loop is not stable at the corner q = "
+                                                        f"{np.round(worst[1], 6).tolist()} (margin {worst[0]:.3g})")
+    return CheckItem("implemented_evidence", True, f"stable at the {len(corners)} corners × {len(plants)} plants "
+                                                   f"(smallest margin {worst[0]:.3g}; evidence, the proof's cells are "
+                                                   "not re-checked)")
+
+
+def _printed_items(cert: dict, robot, gains, P: np.ndarray) -> CheckItem:
+    """What a report prints beside P: A, Q, the robot, the γ of the guarantees, must be what was checked."""
+    import json
+    import re
+
+    from flexcert.sim import plain_data, torque_loop_matrix
+
+    A = np.asarray(torque_loop_matrix(robot, gains), dtype=float)
+    for name, mine in (("A", A), ("Q", -(A.T @ P + P @ A))):
+        theirs = _matrix(cert, name)
+        if theirs is None or isinstance(theirs, str) or theirs.shape != mine.shape or \
+                not np.linalg.norm(theirs - mine) <= 1e-9 * max(np.linalg.norm(mine), 1e-300):
+            return CheckItem("printed", False, f"matrices.{name} is not the one the config and P give")
+    if json.loads(json.dumps(plain_data(robot.describe()))) != cert.get("robot"):
+        return CheckItem("printed", False, "robot (the model, K, B printed in the report) is not the config's robot")
+    gamma = cert.get("gamma")
+    for text in cert.get("guarantees") or []:
+        for printed in re.findall(r"γ = ([-+0-9.eE]+)", str(text)):
+            if gamma is None or float(printed.rstrip(".")) != float(f"{gamma:.6g}"):
+                return CheckItem("printed", False, f"a guarantee prints γ = {printed}, the certificate's γ is {gamma}")
+    return CheckItem("printed", True, "A, Q, the robot and the γ of the guarantees are the ones checked")
+
+
+def _cell_centres_item(cert: dict, robot, gains, Q: fmpq_mat) -> CheckItem:
+    """Fast refutation of a box coverage: N ≻ 0 and σ_min(J) ≥ σ̲ at every cell centre of the tree (floats;
+    this can refute, not prove: ``--full`` proves each cell)."""
+    kind = cert.get("coverage")
+    if kind == "global":
+        if robot.task != "joint" or gains.damping_of_q is not None:
+            return CheckItem("cell_centres", False, "a global coverage needs a joint-space task with constant D_d")
+        return CheckItem("cell_centres", True, "global: a joint-space task with constant D_d")
+    if kind != "box":
+        return CheckItem("cell_centres", True, f"coverage {kind!r}: no cells")
+    cov = cert["region"].get("coverage") or {}
+    tree, box = cov.get("cells"), cert["region"]["box"]
+    if not isinstance(tree, str) or not tree:
+        return CheckItem("cell_centres", False, "the certificate holds no cell tree for its box coverage")
+    try:
+        centres = _float_centres(tree, box["q_min"], box["q_max"])
+    except ValueError as exc:
+        return CheckItem("cell_centres", False, str(exc))
+    if len(centres) != int(cov.get("covered_cells", -1)):
+        return CheckItem("cell_centres", False, f"the tree has {len(centres)} cells, the certificate says "
+                                                f"{cov.get('covered_cells')} covered")
+    n = robot.n
+    Qf = np.array([[float(Q[i, j]) for j in range(2 * n)] for i in range(2 * n)])
+    R = np.linalg.inv(Qf)[:n, :n]
+    floor = float(cert["region"]["sigma_floor"])
+    D = 0.5 * (gains.Dd + gains.Dd.T)
+    for q in centres:
+        J = np.asarray(robot.task_jacobian(q), dtype=float)
+        if np.linalg.svd(J, compute_uv=False)[-1] < floor or np.linalg.eigvalsh(2 * J.T @ D @ J - R).min() <= 0:
+            return CheckItem("cell_centres", False, f"N ≻ 0 or σ_min(J) ≥ σ̲ fails at the cell centre q = "
+                                                    f"{np.round(q, 6).tolist()}")
+    return CheckItem("cell_centres", True, f"N ≻ 0 and σ_min(J) ≥ σ̲ at the {len(centres)} cell centres (floats)")
+
+
+def _float_centres(tree: str, lo: list, hi: list) -> list:
+    out = []
+    for a, b in _tree_cells(tree, lo, hi, exact=False):
+        out.append(0.5 * (np.asarray(a, float) + np.asarray(b, float)))
+    return out
+
+
 def _matrix(cert: dict, name: str):
     M = (cert.get("matrices") or {}).get(name)
     if M is None:
@@ -230,8 +393,10 @@ def _lyapunov_items(cert: dict, robot, gains) -> tuple[list, fmpq_mat | None]:
         return [CheckItem("P_positive_definite", False, "the certificate holds no P")], None
     if isinstance(P, str) or P.shape != (2 * n, 2 * n):
         return [CheckItem("P_positive_definite", False, f"matrices.P is not a finite {2 * n}×{2 * n} matrix")], None
+    if not np.array_equal(P, P.T):
+        return [CheckItem("P_positive_definite", False, "matrices.P is not symmetric")], None
     items = []
-    Pr = _rational(0.5 * (P + P.T))
+    Pr = _rational(P)
     ok, why = _symmetric_positive_definite(Pr)
     items.append(CheckItem("P_positive_definite", ok, ("P ≻ 0: " if ok else "P is not positive definite: ") + why))
     A = _torque_loop_exact(robot.K, robot.B, gains.Ks, gains.Kt)
@@ -274,11 +439,12 @@ def _gamma_item(cert: dict, P: np.ndarray, gains) -> CheckItem:
 
 # --- the box coverage, cell by cell ----------------------------------------------------------------------------------
 
-def _tree_cells(tree: str, lo: list, hi: list):
-    """The leaves of the bisection tree in preorder, as exact (lo, hi) lists of fmpq."""
+def _tree_cells(tree: str, lo: list, hi: list, exact: bool = True):
+    """The leaves of the bisection tree in preorder, as exact (lo, hi) lists of fmpq (floats with
+    ``exact=False``, for the fast refutation only)."""
     n = len(lo)
-    stack, pos = [([fmpq(*float(x).as_integer_ratio()) for x in lo], [fmpq(*float(x).as_integer_ratio())
-                                                                       for x in hi])], 0
+    number = (lambda x: fmpq(*float(x).as_integer_ratio())) if exact else float
+    stack, pos = [([number(x) for x in lo], [number(x) for x in hi])], 0
     while stack:
         if pos >= len(tree):
             raise ValueError("the cell tree ends early")
@@ -427,8 +593,8 @@ def _coverage_item(cert: dict, robot, gains, Q: fmpq_mat | None, progress=None) 
                                        f"({extra} extra bisections): N ≻ 0 and σ_min(J) ≥ σ̲ on the whole box")
 
 
-def check_certificate(certificate: dict, robot, gains, inputs: dict | None, *, full: bool = False,
-                      progress=None) -> CheckResult:
+def check_certificate(certificate: dict, robot, gains, inputs: dict | None, claims: Claims | None, *,
+                      full: bool = False, progress=None) -> CheckResult:
     """Re-check a certificate (module docstring).
 
     Parameters
@@ -439,6 +605,8 @@ def check_certificate(certificate: dict, robot, gains, inputs: dict | None, *, f
         Built from the config the certificate names (``flexcert.reports.config``).
     inputs : dict or None
         The input files' fresh hashes (``flexcert.reports.config.input_files``).
+    claims : Claims or None
+        What the config asks to be certified (controller, implemented loop, box).
     full : bool
         Also prove every cell of a box coverage again.
     progress : callable, optional
@@ -448,17 +616,23 @@ def check_certificate(certificate: dict, robot, gains, inputs: dict | None, *, f
     -------
     CheckResult
     """
-    checks = [_inputs_item(certificate, inputs), _gains_item(certificate, gains), _verdict_item(certificate)]
+    checks = [_inputs_item(certificate, inputs), _gains_item(certificate, gains), _claims_item(certificate, claims),
+              _verdict_item(certificate)]
     Q = None
-    sp_only = (certificate.get("implemented") or {}).get("controller") == "singular-perturbation" \
-        and (certificate.get("matrices") or {}).get("P") is None
-    if certificate["verdict"] != "not-certified" and not sp_only:   # a refusal claims nothing about its P; an SP
-        items, Q = _lyapunov_items(certificate, robot, gains)         # certificate has none (the loop's proof only)
+    claimed = certificate["verdict"] != "not-certified"            # a refusal claims nothing
+    if claimed and claims is not None and claims.controller == "decoupling":
+        items, Q = _lyapunov_items(certificate, robot, gains)       # an SP certificate has no P: its loop's proof only
         checks += items
+        if Q is not None and all(c.passed for c in items):
+            checks.append(_printed_items(certificate, robot, gains, np.asarray(certificate["matrices"]["P"], float)))
+            checks.append(_cell_centres_item(certificate, robot, gains, Q))
+    if claimed and claims is not None and claims.implemented and certificate.get("implemented"):
+        checks.append(_implemented_evidence_item(certificate, robot, gains, claims))
     if full:
         checks.append(_coverage_item(certificate, robot, gains, Q, progress))
-    scope = ("inputs, gains, verdict, P, Q, the LMI blocks at the critical samples and γ"
-             + (", and every cell of the box coverage" if full else
+    scope = ("inputs, gains, the config's claims, verdict, P, Q, the LMI blocks at the critical samples, γ, the "
+             "printed matrices, the cell centres, the implemented loop at the corners"
+             + (", and the coverage again (every cell of a box; the premise of a global one)" if full else
                 "; the box coverage's cells only with full=True (--full)")
              + "; not re-checked: the implemented loop's cells and the region of attraction")
     return CheckResult(all(c.passed for c in checks), checks, scope)

@@ -138,6 +138,10 @@ def test_report_renders_an_honest_certificate_and_check_writes_json(planar_certi
     ('{"format": "flexcert-certificate/3", "verdict": "certified", "certified": true, "coverage": "box", '
      '"conditions": [], "matrices": {"P": [["a"]]}, "region": {}, "solver": {}, "robot": {}, "gains": {}}',
      "certificate.matrices.P: expected a matrix of numbers"),
+    ('{"format": "flexcert-certificate/3", "verdict": "certified", "certified": true, "coverage": "box", '
+     '"conditions": [], "matrices": {}, "region": {}, "solver": {}, "robot": {}, "gains": {}, '
+     '"implemented": {"controller": "decoupling"}}',
+     "certificate.implemented: expected a table with controller, time and coverage"),
 ])
 @pytest.mark.parametrize("command", ["check", "report"])
 def test_a_json_that_is_not_a_certificate_is_bad_input(tmp_path, capsys, content, message, command):

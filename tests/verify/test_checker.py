@@ -28,20 +28,20 @@ def planar(tmp_path_factory):
     cert = cfgmod.certify_config(cfg, robot, gains)
     assert cert.verdict == "certified" and cert.coverage == "box"
     data = json.loads(json.dumps(cert.to_dict(), allow_nan=False))
-    return data, robot, gains, cfgmod.input_files(cfg)
+    return data, robot, gains, cfgmod.input_files(cfg), cfgmod.certificate_claims(cfg, robot)
 
 
 def run(data, planar, full=False):
-    _, robot, gains, inputs = planar
-    return checker.check_certificate(data, robot, gains, inputs, full=full)
+    _, robot, gains, inputs, claims = planar
+    return checker.check_certificate(data, robot, gains, inputs, claims, full=full)
 
 
 def test_an_honest_certificate_is_valid_with_every_cell_reproven(planar):
     res = run(planar[0], planar, full=True)
     assert res.valid, res.message
     names = [c.name for c in res.checks]
-    assert names == ["inputs", "gains", "verdict", "P_positive_definite", "Q_positive_definite", "lmi_blocks", "gamma",
-                     "coverage"]
+    assert names == ["inputs", "gains", "claims", "verdict", "P_positive_definite", "Q_positive_definite",
+                     "lmi_blocks", "gamma", "printed", "cell_centres", "coverage"]
     assert f"every one of the {planar[0]['region']['coverage']['covered_cells']} cells" in res.checks[-1].detail
 
 
@@ -67,12 +67,14 @@ def _block_min_eig(data, robot, gains, c):
 def _scaled(data, c):
     d = copy.deepcopy(data)
     d["matrices"]["P"] = (c * np.asarray(data["matrices"]["P"])).tolist()
+    d["matrices"]["Q"] = (c * np.asarray(data["matrices"]["Q"])).tolist()
     d["gamma"] = data["gamma"] * np.sqrt(c)          # γ kept consistent: only the LMI can catch it
+    d["guarantees"] = []
     return d
 
 
 def test_P_scaled_below_the_knife_edge_fails_the_blocks_and_just_above_passes(planar):
-    data, robot, gains, _ = planar
+    data, robot, gains = planar[:3]
     lo, hi = 1e-3, 1.0
     assert _block_min_eig(data, robot, gains, lo) < 0 < _block_min_eig(data, robot, gains, hi)
     for _ in range(60):
@@ -81,7 +83,8 @@ def test_P_scaled_below_the_knife_edge_fails_the_blocks_and_just_above_passes(pl
     edge = 0.5 * (lo + hi)
     below = run(_scaled(data, edge * (1 - 1e-6)), planar)
     assert not below.valid and below.failed[0].name == "lmi_blocks"
-    assert run(_scaled(data, edge * (1 + 1e-6)), planar).valid
+    above = run(_scaled(data, edge * (1 + 1e-6)), planar)
+    assert "lmi_blocks" not in [c.name for c in above.failed]     # the samples hold; the box may not
 
 
 @pytest.mark.parametrize("forge, failed", [
@@ -124,7 +127,8 @@ def test_a_forged_cell_tree_is_refused(planar, tree, why):
     d = copy.deepcopy(planar[0])
     d["region"]["coverage"]["cells"] = tree
     res = run(d, planar, full=True)
-    assert not res.valid and res.failed[0].name == "coverage" and why in res.message
+    assert not res.valid and [c.name for c in res.failed] == ["cell_centres", "coverage"]
+    assert why in res.message and why in res.failed[1].detail
 
 
 def test_a_box_claimed_beyond_what_holds_is_not_reproven(planar):
@@ -133,11 +137,11 @@ def test_a_box_claimed_beyond_what_holds_is_not_reproven(planar):
     d["region"]["box"]["q_max"] = [d["region"]["box"]["q_max"][0], 2.0]
     d["region"]["box"]["q_min"] = [d["region"]["box"]["q_min"][0], -0.2]
     res = run(d, planar, full=True)
-    assert not res.valid and res.failed[0].name == "coverage"
+    assert not res.valid and {"claims", "cell_centres", "coverage"} <= {c.name for c in res.failed}
 
 
 def test_the_cell_prover_refuses_a_cell_around_a_singular_configuration(planar):
-    _, robot, gains, _ = planar
+    robot, gains = planar[1:3]
     R = fmpq_mat([[fmpq(1, 10**6), 0], [0, fmpq(1, 10**6)]])
     prover = checker._CellProver(robot, gains.Dd, R, 1e-3)
     ok, _ = prover.prove([fmpq(1, 2), fmpq(-1, 100)], [fmpq(3, 5), fmpq(1, 100)])     # contains q₂ = 0
@@ -181,5 +185,7 @@ def test_the_checker_imports_none_of_the_provers_bound_code():
             imported |= {a.name for a in node.names}
         elif isinstance(node, ast.ImportFrom):
             imported.add(("." * node.level) + (node.module or ""))
-    allowed = {"__future__", "math", "dataclasses", "numpy", "flint", "casadi", "flexcert.sim.autodiff", ".balls"}
+    allowed = {"__future__", "math", "dataclasses", "itertools", "json", "re", "numpy", "flint", "casadi",
+               "flexcert.sim", "flexcert.sim.autodiff", "flexcert.tuning", ".balls"}
+    imported = {name for name in imported if not name.startswith("mutmut")}   # mutmut's trampolines, when mutated
     assert imported <= allowed, imported - allowed
