@@ -869,11 +869,10 @@ def _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, con
 
 
 def _proven_ratio(samples: RegionSamples, lmi: LMIResult, coverage: CoverageResult) -> tuple[float, str]:
-    """c with ``S(q) ⪰ c (Q⁻¹)_zz`` on the claimed set, and where it comes from."""
-    from .coverage import WEIGHT_SLACK, coverage_weights
+    """c with ``S(q) ⪰ c (Q⁻¹)_zz`` on the claimed set (global: the one block; otherwise the samples), and where
+    it comes from (a box coverage reports no tolerated changes, :func:`_margins`)."""
+    from .coverage import coverage_weights
 
-    if coverage.coverage == "box":
-        return ((1.0 + coverage.margin_lower) / (1.0 + WEIGHT_SLACK)) ** 2, "box coverage lower bound"
     _, W_R = coverage_weights(np.eye(samples.S.shape[1]), lmi.Q)
     c = float(per_sample(lambda Sb: smallest_eigenvalues(W_R.T @ Sb @ W_R), samples.S).min())
     return c, ("every configuration (one block)" if coverage.coverage == "global" else "at the samples only")

@@ -533,7 +533,7 @@ def _certainly_positive(M: arb_mat, strict: bool = True) -> bool:
     Xb = arb_mat([[arb(float(x)) for x in row] for row in X.tolist()])
     Y = Xb * M * Xb.transpose()                       # X is triangular with a nonzero diagonal: invertible
     for i in range(n):
-        low = Y[i, i] - sum((abs(Y[i, j]) for j in range(n) if j != i), arb(0))
+        low = Y[i, i] - sum((arb(Y[i, j].abs_upper()) for j in range(n) if j != i), arb(0))
         if not (low > 0 if strict else low >= 0):
             return False
     return True

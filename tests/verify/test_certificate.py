@@ -140,3 +140,12 @@ def test_solver_says_optimal_but_Q_is_indefinite(monkeypatch):
     samples = verify.evaluate_samples(robot, gains, region)
     data, condition = certificate.exact_stage(A, lmi, samples, np.arange(3), certificate.CertifyOptions())
     assert not condition.passed and data["Q_positive_definite"] is False and data["P_positive_definite"] is True
+
+
+@pytest.mark.parametrize("coverage, proven", [("box", True), ("global", True), ("samples", False), ("none", False),
+                                              (None, False)])
+def test_only_a_box_or_global_implemented_coverage_is_a_proof(coverage, proven):
+    from flexcert.verify.certificate import _proven
+
+    assert _proven({"coverage": coverage}) is proven
+    assert _proven({}) is False

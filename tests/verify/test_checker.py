@@ -122,6 +122,7 @@ def test_Q_not_positive_definite_when_the_torque_loop_is_not_stable(planar):
     ("0..", "cells, the certificate says"),
     ("0.", "ends early"),
     ("9..", "splits joint"),
+    ("2..", "splits joint"),                 # joints are 0 and 1 of the 2R: "2" is one past the last
 ])
 def test_a_forged_cell_tree_is_refused(planar, tree, why):
     d = copy.deepcopy(planar[0])
@@ -189,3 +190,33 @@ def test_the_checker_imports_none_of_the_provers_bound_code():
                "flexcert.sim", "flexcert.sim.autodiff", "flexcert.tuning", ".balls"}
     imported = {name for name in imported if not name.startswith("mutmut")}   # mutmut's trampolines, when mutated
     assert imported <= allowed, imported - allowed
+
+
+def test_a_ball_matrix_reaching_below_zero_is_not_certainly_positive():
+    """A ball whose lower end is a hair below 0 (arb rounds the radius up by at most 2⁻³⁰ relative) holds a
+    singular member: refused by the strict test and by the semidefinite one; the same mid with half the
+    radius is definite."""
+    from flint import arb, arb_mat
+
+    M = arb_mat([[arb(1), arb(0)], [arb(0), arb(2.0 ** -40, 2.0 ** -40)]])
+    assert -2.0 ** -68 <= M[1, 1].lower() < 0                       # holds diag(1, 0): not definite
+    assert not checker._certainly_positive(M)
+    assert not checker._certainly_positive(M, strict=False)
+    assert checker._certainly_positive(arb_mat([[arb(1), arb(0)], [arb(0), arb(2.0 ** -40, 2.0 ** -41)]]))
+
+
+def test_a_ball_matrix_with_an_unbounded_entry_is_not_certainly_positive():
+    from flint import arb, arb_mat
+
+    unbounded = arb(1) / arb(0)
+    assert not unbounded.is_finite()
+    assert not checker._certainly_positive(arb_mat([[arb(1), arb(0)], [arb(0), unbounded]]))
+    assert not checker._certainly_positive(arb_mat([[arb(2), unbounded], [unbounded, arb(2)]]), strict=False)
+
+
+def test_gershgorin_subtracts_the_off_diagonal_discs():
+    """[[1, ±2], [±2, 1]] (a ball) holds the indefinite [[1, 2], [2, 1]]; [[1, ±0.5], [±0.5, 1]] only definite ones."""
+    from flint import arb, arb_mat
+
+    assert not checker._certainly_positive(arb_mat([[arb(1), arb(0, 2)], [arb(0, 2), arb(1)]]))
+    assert checker._certainly_positive(arb_mat([[arb(1), arb(0, 0.5)], [arb(0, 0.5), arb(1)]]))

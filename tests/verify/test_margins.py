@@ -95,3 +95,18 @@ def test_more_gamma_slack_buys_more_tolerance(single_joint):
     assert tolerances[0] < tolerances[1] < tolerances[2] and tolerances[2] > 0.05
     with pytest.raises(sim.InputError, match="gamma_slack"):
         verify.certify(single_joint, gains, gamma_slack=0.0)
+
+
+def test_the_condition_ratio_of_a_global_certificate_is_the_generalized_eigenvalue(joint_cert):
+    """c = λ_min of the pencil (2D_d, (Q⁻¹)_zz) for J = I, by scipy (a second method), named as holding for every
+    configuration."""
+    import scipy.linalg
+
+    robot, gains, cert = joint_cert
+    assert cert.coverage == "global"
+    n = robot.n
+    R = np.linalg.inv(cert.Q)[:n, :n]
+    expected = scipy.linalg.eigh(2 * gains.Dd, 0.5 * (R + R.T), eigvals_only=True).min()
+    dJ = cert.margins["tolerated_jacobian_change"]
+    assert dJ["condition_ratio"] == pytest.approx(expected, rel=1e-9)
+    assert dJ["ratio_from"] == "every configuration (one block)"
