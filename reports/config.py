@@ -97,15 +97,17 @@ def _fields(table: str, **mapping):
         raise InputError(field_name, exc.reason) from None
 
 
-def vector(sec: dict, key: str, field: str, n: int | None = None, required: bool = True):
-    """A validated number or list of numbers as an array (of length n when given)."""
+def vector(sec: dict, key: str, field: str, n: int | None = None, required: bool = True, names=None):
+    """A validated number or list of numbers as an array (of length n when given; ``names``: the joints
+    counted, listed in a length error)."""
+    counted = f" (joints {', '.join(names)})" if names else ""
     if key not in sec:
         if required:
-            raise InputError(field, "missing" + (f" (expected {n} numbers)" if n else ""))
+            raise InputError(field, "missing" + (f" (expected {n} numbers{counted})" if n else ""))
         return None
     arr = np.atleast_1d(np.asarray(sec[key], dtype=float))
     if n is not None and arr.size != n:
-        raise InputError(field, f"expected {n} numbers, got {arr.size}")
+        raise InputError(field, f"expected {n} numbers{counted}, got {arr.size}")
     return arr
 
 
@@ -181,15 +183,15 @@ def build_robot(cfg: Config) -> sim.RobotModel:
     task = task_sec.get("space", "joint")
     if "extra_joint" in task_sec and model != "urdf":
         raise InputError("task.extra_joint", "only for a Cartesian task on a 7-joint URDF arm")
-    urdf = None
+    urdf, names = None, None
     if model == "urdf":
         with _fields("robot"):
-            urdf = sim.load_urdf(urdf_path(cfg))   # parsed once, for the joint count and the model
-        n = urdf.n
+            urdf = sim.load_urdf(urdf_path(cfg), rob.get("locked_joints"))   # parsed once: joint count and model
+        n, names = urdf.n, urdf.joint_names
     else:
         n = {"single-joint": 1, "planar-2r": 2, "planar-3r": 3}[model]
-    K = vector(joints, "stiffness", "joints.stiffness", n)
-    B = vector(joints, "motor_inertia", "joints.motor_inertia", n)
+    K = vector(joints, "stiffness", "joints.stiffness", n, names=names)
+    B = vector(joints, "motor_inertia", "joints.motor_inertia", n, names=names)
     with _fields("robot", **_ROBOT_FIELDS):
         if model == "single-joint":
             return sim.SingleJoint(rob["link_inertia"], rob["gravity_moment"], K, B, task)

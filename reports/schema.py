@@ -34,7 +34,7 @@ class Key:
 
     Parameters
     ----------
-    kind : {"string", "number", "integer", "bool", "numbers", "gain", "distribution", "scale", "scales"}
+    kind : {"string", "number", "integer", "bool", "numbers", "gain", "distribution", "scale", "scales", "joint_values"}
         ``numbers`` is a number or a list of numbers; ``scale`` a number or an interval of possible true
         values ``{ interval = [lo, hi] }``; ``scales`` a ``scale`` or a list of them (one per joint);
         ``gain`` a list (a
@@ -242,6 +242,9 @@ SCHEMA: dict = {t.name: t for t in [
         "urdf": Key("string", "URDF file (relative to the config file), builtin:ur5 or builtin:panda", required=True,
                     models=("urdf",)),
         "tip": Key("string", "task frame of a Cartesian task", models=("urdf",)),
+        "locked_joints": Key("joint_values", "joints held at a value, not part of the arm (a gripper's fingers; "
+                                             "mimic joints must be locked): { joint_name = value, ... }",
+                             "rad or m", models=("urdf",)),
     }, required=True),
     Table("joints", "Joint elasticity (2)-(3): τ = K(θ − q), B θ̈ + τ = τ_m.", {
         "stiffness": Key("numbers", "joint stiffness K (diagonal)", "N m/rad", "n", required=True, **_POS),
@@ -416,6 +419,12 @@ def _check_value(field_name: str, key: Key, val) -> None:
                                          f"got {_describe(val)}")
         if not all(math.isfinite(x) for x in flat):
             raise InputError(field_name, "expected finite numbers")
+    elif kind == "joint_values":
+        if not isinstance(val, dict):
+            raise InputError(field_name, f"expected an inline table {{ joint_name = value, ... }}, got {_describe(val)}")
+        for name, x in val.items():
+            if not _is_number(x) or not math.isfinite(x):
+                raise InputError(f"{field_name}.{name}", f"expected a finite number, got {_describe(x)}")
     elif kind == "distribution":
         _check_distribution(field_name, key, val)
     elif kind in ("scale", "scales"):
@@ -603,7 +612,8 @@ def _type_text(key: Key) -> str:
     base = {"string": "string", "number": "number", "integer": "integer", "bool": "bool",
             "numbers": "number or list", "gain": "list or matrix",
             "distribution": "number or {uniform\\|normal\\|lognormal = [a, b]}",
-            "scale": "number or {interval = [lo, hi]}", "scales": "number, {interval = [lo, hi]} or a list of them"}[key.kind]
+            "scale": "number or {interval = [lo, hi]}", "scales": "number, {interval = [lo, hi]} or a list of them",
+            "joint_values": "{name = number, ...}"}[key.kind]
     if key.choices:
         base += ": " + " \\| ".join(f"`{c}`" for c in key.choices)
     if key.minimum is not None:

@@ -42,6 +42,8 @@ __all__ = [
 ]
 
 STANDARD_GRAVITY = 9.81
+#: the position range given to a continuous joint (rad): no limit in practice
+CONTINUOUS_RANGE = 1e4
 #: relative tolerance of the URDF inertia checks (rounding of published values), times the sum of the moments
 TRIANGLE_TOLERANCE = 1e-6
 
@@ -137,41 +139,83 @@ def builtin_urdf(name: str = "ur5") -> Path:
 
 @dataclass(frozen=True)
 class UrdfModel:
-    """A parsed URDF: the Pinocchio model and its file (see :func:`load_urdf`)."""
+    """A parsed URDF: the Pinocchio model (locked joints removed) and its file (see :func:`load_urdf`)."""
 
     model: object
     path: Path
+    locked: dict = None
 
     @property
     def n(self) -> int:
         return int(self.model.nv)
 
+    @property
+    def joint_names(self) -> list:
+        """The arm's joints, in the order of q."""
+        return [name for name in list(self.model.names)[1:]]
 
-def load_urdf(urdf) -> UrdfModel:
-    """Parse a URDF file (or ``"builtin:NAME"``) with Pinocchio, once.
+
+def load_urdf(urdf, locked_joints: dict | None = None) -> UrdfModel:
+    """Parse a URDF file (or ``"builtin:NAME"``) with Pinocchio, once (DESIGN §16).
+
+    Continuous joints become revolute joints without position limits (q is their angle; Pinocchio would
+    give them the pair (cos q, sin q)). Joints named in ``locked_joints`` are held at their value
+    (Pinocchio's reduced model: a gripper's fingers, a tool changer); a ``<mimic>`` joint must be locked.
 
     Raises
     ------
     InputError
-        ``urdf``: the file is missing, does not parse, or is not a serial chain of 1-DoF joints.
+        ``urdf``: the file is missing, does not parse, holds a number that describes no rigid body, or is not a
+        serial chain of 1-DoF joints (the joints are named); ``locked_joints``: a name that is no joint, or a
+        mimic joint left free.
     """
+    import xml.etree.ElementTree as ET
+
     import pinocchio as pin
 
     path = builtin_urdf(str(urdf).split(":", 1)[1]) if str(urdf).startswith("builtin:") else Path(urdf)
     if not path.is_file():
         raise InputError("urdf", f"file not found: {path}")
     _validate_urdf(path)
+    root = ET.parse(path).getroot()
+    locked = dict(locked_joints or {})
+    joints = {j.get("name"): j for j in root.findall("joint")}      # not the <transmission>s' joint names
+    unknown = [name for name in locked if name not in joints or joints[name].get("type") == "fixed"]
+    if unknown:
+        movable = [n for n, j in joints.items() if j.get("type") != "fixed"]
+        raise InputError("locked_joints", f"no movable joint {unknown[0]!r} in {path.name} (joints: "
+                                          f"{', '.join(movable)})")
+    mimic = [name for name, j in joints.items() if j.find("mimic") is not None and name not in locked]
+    if mimic:
+        raise InputError("locked_joints", f"{path.name}: {', '.join(mimic)} mimic another joint; lock "
+                                          f"{'it' if len(mimic) == 1 else 'them'} ([robot] locked_joints = "
+                                          f"{{ {mimic[0]} = 0.0 }})")
+    for j in joints.values():                        # a continuous joint is a revolute joint without limits
+        if j.get("type") == "continuous":
+            j.set("type", "revolute")
+            limit = j.find("limit")
+            if limit is None:
+                limit = ET.SubElement(j, "limit", {"effort": "0", "velocity": "0"})
+            limit.set("lower", f"{-CONTINUOUS_RANGE:g}")
+            limit.set("upper", f"{CONTINUOUS_RANGE:g}")
     try:
         with _captured_stderr() as warnings:
-            model = pin.buildModelFromUrdf(str(path))
+            model = pin.buildModelFromXML(ET.tostring(root, encoding="unicode"))
     except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError on bad XML
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InputError("urdf", f"cannot parse {path.name}: {first}") from None
     if warnings.text.strip():
         raise InputError("urdf", f"{path.name}: the URDF parser warned: {warnings.text.strip().splitlines()[0]}")
-    if model.nq != model.nv or model.nv == 0:
-        raise InputError("urdf", "expected a serial chain of 1-DoF revolute or prismatic joints")
-    return UrdfModel(model, path)
+    if locked:
+        q_ref = pin.neutral(model)
+        for name, value in locked.items():
+            q_ref[model.joints[model.getJointId(name)].idx_q] = float(value)
+        model = pin.buildReducedModel(model, [model.getJointId(name) for name in locked], q_ref)
+    bad = [model.names[j] for j in range(1, model.njoints) if model.joints[j].nq != 1 or model.joints[j].nv != 1]
+    if bad or model.nv == 0:
+        raise InputError("urdf", f"{path.name}: expected a serial chain of 1-DoF revolute or prismatic joints"
+                                 + (f"; not 1-DoF: {', '.join(bad)}" if bad else "; it has no movable joint"))
+    return UrdfModel(model, path, locked)
 
 
 class _Captured:

@@ -1,5 +1,6 @@
 """The config schema: unknown and conflicting keys are input errors, the reference page and the starters follow it."""
 
+import re
 import tomllib
 from pathlib import Path
 
@@ -156,7 +157,7 @@ def test_every_key_has_a_doc_and_a_known_kind():
         for keys in [table.keys, *table.variants.values()]:
             for name, key in keys.items():
                 assert key.doc and key.kind in ("string", "number", "integer", "bool", "numbers", "gain", "distribution",
-                                                  "scale", "scales"), name
+                                                  "scale", "scales", "joint_values"), name
                 if key.default is not None:
                     schema._check_value(name, key, key.default)   # a default passes its own check
 
@@ -249,3 +250,15 @@ def test_torque_sensor_keys_need_a_sampled_controller(tmp_path, capsys):
     assert "plant.sensor: torque-sensor noise and quantization need a sampled controller" in capsys.readouterr().err
     cfg.write_text(SINGLE + "\n[controller]\nrate_hz = 1000.0\n\n[plant]\ntorque_noise = 0.2\ntorque_resolution = 0.05\n")
     assert main(["simulate", str(cfg), "--quiet", "--controller", "decoupling"]) == 0
+
+
+@pytest.mark.parametrize("value, message", [
+    ('"finger"', "robot.locked_joints: expected an inline table { joint_name = value, ... }, got 'finger'"),
+    ("{ finger = nan }", "robot.locked_joints.finger: expected a finite number"),
+    ('{ finger = "open" }', "robot.locked_joints.finger: expected a finite number"),
+])
+def test_locked_joints_are_names_with_finite_values(value, message):
+    text = f'[robot]\nmodel = "urdf"\nurdf = "builtin:ur5"\nlocked_joints = {value}\n[joints]\nstiffness = [1.0]\n' \
+           'motor_inertia = [1.0]\n[impedance]\nstiffness = [1.0]\ndamping = [1.0]\n[torque]\nKs = [1.0]\nKt = [1.0]\n'
+    with pytest.raises(InputError, match=re.escape(message)):
+        cfgmod.parse_config(text)

@@ -225,3 +225,88 @@ def test_what_the_urdf_parser_writes_to_stderr_is_captured():
     with _captured_stderr() as out:
         os.write(2, b"Warning: something odd\n")
     assert out.text == "Warning: something odd\n"
+
+
+# --- robots as users bring them (DESIGN §16): continuous joints, locked and mimic joints -------------------------
+
+_GRIPPER_ARM = """<?xml version="1.0"?>
+<robot name="two_link_gripper">
+  <link name="base"/>
+  <link name="upper"><inertial><origin xyz="0 0 0.2"/><mass value="2.0"/>
+    <inertia ixx="0.03" ixy="0" ixz="0" iyy="0.03" iyz="0" izz="0.004"/></inertial></link>
+  <link name="fore"><inertial><origin xyz="0 0 0.15"/><mass value="1.2"/>
+    <inertia ixx="0.012" ixy="0" ixz="0" iyy="0.012" iyz="0" izz="0.002"/></inertial></link>
+  <link name="finger_a"><inertial><mass value="0.05"/>
+    <inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial></link>
+  <link name="finger_b"><inertial><mass value="0.05"/>
+    <inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial></link>
+  <joint name="shoulder" type="continuous"><parent link="base"/><child link="upper"/>
+    <origin xyz="0 0 0.1"/><axis xyz="0 1 0"/><limit effort="50" velocity="2"/></joint>
+  <joint name="elbow" type="revolute"><parent link="upper"/><child link="fore"/>
+    <origin xyz="0 0 0.4"/><axis xyz="0 1 0"/><limit lower="-2.5" upper="2.5" effort="30" velocity="2"/></joint>
+  <joint name="finger_joint_a" type="prismatic"><parent link="fore"/><child link="finger_a"/>
+    <origin xyz="0.02 0 0.3"/><axis xyz="1 0 0"/><limit lower="0" upper="0.04" effort="20" velocity="0.2"/></joint>
+  <joint name="finger_joint_b" type="prismatic"><parent link="fore"/><child link="finger_b"/>
+    <origin xyz="-0.02 0 0.3"/><axis xyz="-1 0 0"/><limit lower="0" upper="0.04" effort="20" velocity="0.2"/>
+    <mimic joint="finger_joint_a"/></joint>
+</robot>
+"""
+
+
+def _gripper_arm(tmp_path, text=_GRIPPER_ARM):
+    path = tmp_path / "arm.urdf"
+    path.write_text(text)
+    return path
+
+
+def test_a_mimic_joint_left_free_is_refused_naming_it(tmp_path):
+    with pytest.raises(InputError, match=r"arm.urdf: finger_joint_b mimic another joint; lock it") as info:
+        sim.load_urdf(_gripper_arm(tmp_path))
+    assert info.value.field == "locked_joints"
+    with pytest.raises(InputError, match=r"no movable joint 'thumb' in arm.urdf \(joints: shoulder, elbow, "
+                                         r"finger_joint_a, finger_joint_b\)"):
+        sim.load_urdf(_gripper_arm(tmp_path), {"thumb": 0.0, "finger_joint_b": 0.0})
+
+
+def test_locked_fingers_leave_the_arm_with_the_fingers_mass_where_they_are_held(tmp_path):
+    import pinocchio as pin
+
+    arm = sim.load_urdf(_gripper_arm(tmp_path), {"finger_joint_a": 0.03, "finger_joint_b": 0.03})
+    assert arm.n == 2 and arm.joint_names == ["shoulder", "elbow"]
+    # second method: the full model (fingers free, the mimic as an independent joint) at the same finger values,
+    # its arm block of M(q) and its gravity torques on the arm joints
+    full = pin.buildModelFromUrdf(str(_gripper_arm(tmp_path, _GRIPPER_ARM.replace("continuous", "revolute").replace(
+        '<limit effort="50" velocity="2"/>', '<limit lower="-10" upper="10" effort="50" velocity="2"/>'))))
+    data_full, data = full.createData(), arm.model.createData()
+    for q in ([0.3, -0.7], [1.2, 0.4]):
+        qf = np.array(q + [0.03, 0.03])
+        M_full = pin.crba(full, data_full, qf)
+        M = pin.crba(arm.model, data, np.array(q))
+        assert np.allclose(np.triu(M), np.triu(M_full[:2, :2]), rtol=1e-12, atol=1e-14)
+        g_full = pin.computeGeneralizedGravity(full, data_full, qf)
+        assert np.allclose(pin.computeGeneralizedGravity(arm.model, data, np.array(q)), g_full[:2], rtol=1e-12)
+
+
+def test_a_continuous_joint_is_a_revolute_angle(tmp_path):
+    arm = sim.load_urdf(_gripper_arm(tmp_path), {"finger_joint_a": 0.0, "finger_joint_b": 0.0})
+    assert arm.model.nq == arm.model.nv == 2
+    robot = sim.UrdfRobot(arm, [1e4, 1e4], [0.5, 0.5])
+    # q₁ = 0.3 and q₁ = 0.3 + 2π are the same posture of a continuous joint
+    q = np.array([0.3, -0.7])
+    assert np.allclose(robot.mass_matrix(q), robot.mass_matrix(q + [2 * np.pi, 0.0]), atol=1e-12)
+    # by hand, about the elbow axis: the forearm I₂ + m₂c₂², and the two fingers held at (±0.02, 0, 0.3)
+    fingers = 2 * (0.05 * (0.3 ** 2 + 0.02 ** 2) + 1e-5)
+    assert robot.mass_matrix(q)[1, 1] == pytest.approx(0.012 + 1.2 * 0.15 ** 2 + fingers, rel=1e-12)
+
+
+def test_a_joint_count_error_lists_the_joints_counted(tmp_path):
+    from flexcert.reports import config as cfgmod
+
+    _gripper_arm(tmp_path)
+    (tmp_path / "arm.toml").write_text(
+        '[robot]\nmodel = "urdf"\nurdf = "arm.urdf"\nlocked_joints = { finger_joint_b = 0.0 }\n\n'
+        '[joints]\nstiffness = [1e4, 1e4]\nmotor_inertia = [0.5, 0.5]\n\n'
+        '[impedance]\nstiffness = [10.0]\ndamping = [1.0]\n\n[torque]\nKs = [75.0]\nKt = [10.0]\n')
+    with pytest.raises(InputError, match=re.escape("joints.stiffness: expected 3 numbers (joints shoulder, elbow, "
+                                                   "finger_joint_a), got 2")):
+        cfgmod.build_robot(cfgmod.load_config(tmp_path / "arm.toml"))

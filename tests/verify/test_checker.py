@@ -220,3 +220,92 @@ def test_gershgorin_subtracts_the_off_diagonal_discs():
 
     assert not checker._certainly_positive(arb_mat([[arb(1), arb(0, 2)], [arb(0, 2), arb(1)]]))
     assert checker._certainly_positive(arb_mat([[arb(1), arb(0, 0.5)], [arb(0, 0.5), arb(1)]]))
+
+
+# --- the fast refutation of a box coverage, on certificates built by hand (expected values by numpy) ------------
+
+def _one_cell(robot, q_lo, q_hi, sigma_floor, covered=1):
+    cov = {"cells": "."} if covered is None else {"cells": ".", "covered_cells": covered}
+    return {"coverage": "box", "region": {"box": {"q_min": list(q_lo), "q_max": list(q_hi)},
+                                          "sigma_floor": sigma_floor, "coverage": cov}}
+
+
+def _Q_with_R(R: np.ndarray) -> fmpq_mat:
+    """Q = diag(R⁻¹, I), so that (Q⁻¹)_zz = R."""
+    n = R.shape[0]
+    Q = np.block([[np.linalg.inv(R), np.zeros((n, n))], [np.zeros((n, n)), np.eye(n)]])
+    return fmpq_mat([[fmpq(*float(x).as_integer_ratio()) for x in row] for row in Q])
+
+
+@pytest.mark.parametrize("factor, passes", [(0.8, True), (1.2, False)])
+def test_the_cell_centre_test_is_2JtDJ_against_R(factor, passes):
+    from flexcert import sim
+
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet(np.eye(2), np.diag([30.0, 20.0]), np.eye(2), np.eye(2))
+    lo, hi = np.array([0.2, 1.0]), np.array([0.4, 1.2])
+    J = robot.task_jacobian(0.5 * (lo + hi))
+    edge = np.linalg.eigvalsh(2 * J.T @ gains.Dd @ J).min()          # R = t·I fails at the centre iff t ≥ edge
+    item = checker._cell_centres_item(_one_cell(robot, lo, hi, 1e-6), robot, gains, _Q_with_R(factor * edge * np.eye(2)))
+    assert item.passed is passes
+
+
+@pytest.mark.parametrize("between, passes", [(0.0, True), (0.5, False)])
+def test_the_cell_centre_test_uses_the_smallest_singular_value(between, passes):
+    from flexcert import sim
+
+    robot = sim.planar_3r()                                          # joint space would be J = I: use the 3R's task
+    robot = sim.planar_3r(task="cartesian") if robot.task == "joint" else robot
+    gains = sim.GainSet(np.eye(3), np.eye(3), np.eye(3), np.eye(3))
+    lo, hi = np.array([0.1, 0.9, -0.8]), np.array([0.2, 1.0, -0.7])
+    s = np.linalg.svd(robot.task_jacobian(0.5 * (lo + hi)), compute_uv=False)
+    assert s[-1] < s[-2]
+    floor = 0.5 * s[-1] if between == 0.0 else s[-1] + between * (s[-2] - s[-1])   # below σ_min, or between σ₃ and σ₂
+    item = checker._cell_centres_item(_one_cell(robot, lo, hi, floor), robot, gains, _Q_with_R(1e-9 * np.eye(3)))
+    assert item.passed is passes
+
+
+def test_a_tree_without_its_cell_count_is_refused():
+    from flexcert import sim
+
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet(np.eye(2), np.eye(2), np.eye(2), np.eye(2))
+    item = checker._cell_centres_item(_one_cell(robot, [0.2, 1.0], [0.4, 1.2], 1e-6, covered=None), robot, gains,
+                                      _Q_with_R(1e-9 * np.eye(2)))
+    assert not item.passed and "the certificate says None covered" in item.detail
+
+
+@pytest.fixture(scope="module")
+def single():
+    cfg = cfgmod.load_config(ROOT / "examples" / "single_joint.toml")
+    robot = cfgmod.build_robot(cfg)
+    gains = cfgmod.build_gains(cfg, robot)
+    cert = cfgmod.certify_config(cfg, robot, gains)
+    assert cert.verdict == "certified" and cert.coverage == "global"
+    return (json.loads(json.dumps(cert.to_dict(), allow_nan=False)), robot, gains, cfgmod.input_files(cfg),
+            cfgmod.certificate_claims(cfg, robot))
+
+
+def test_an_honest_global_certificate_is_valid(single):
+    res = run(single[0], single, full=True)
+    assert res.valid, res.message
+    assert [c.detail for c in res.checks if c.name == "cell_centres"] == ["global: a joint-space task with constant D_d"]
+
+
+def test_an_honest_samples_only_certificate_is_valid(tmp_path):
+    text = (ROOT / "examples" / "planar_2r.toml").read_text()
+    import re
+
+    assert not re.search(r"^\[verify\]", text, flags=re.M) and "max_cells" not in text
+    text = re.sub(r"^\[region\].*$", lambda m: m.group(0) + "\nmax_cells = 3", text, count=1, flags=re.M)
+    (tmp_path / "p.toml").write_text(text + "\n[verify]\naccept_samples = true\n")
+    cfg = cfgmod.load_config(tmp_path / "p.toml")
+    robot = cfgmod.build_robot(cfg)
+    gains = cfgmod.build_gains(cfg, robot)
+    cert = cfgmod.certify_config(cfg, robot, gains)
+    assert cert.verdict == "samples-only" and cert.coverage == "samples"
+    data = json.loads(json.dumps(cert.to_dict(), allow_nan=False))
+    res = checker.check_certificate(data, robot, gains, cfgmod.input_files(cfg), cfgmod.certificate_claims(cfg, robot),
+                                    full=True)
+    assert res.valid, res.message
+    assert [c.detail for c in res.checks if c.name == "cell_centres"] == ["coverage 'samples': no cells"]
