@@ -191,7 +191,7 @@ def _gains_item(cert: dict, gains) -> CheckItem:
         if theirs.shape != mine.shape or not np.all(np.isfinite(theirs)):
             return CheckItem("gains", False, f"gains.{key} has shape {theirs.shape}, the config gives {mine.shape}")
         gap = float(np.linalg.norm(theirs - mine)) / max(float(np.linalg.norm(mine)), 1e-300)
-        if gap > GAINS_TOLERANCE:
+        if not gap <= GAINS_TOLERANCE:                    # NaN-safe
             return CheckItem("gains", False, f"gains.{key} differs from the config's by {gap:.3g} (relative, "
                                              f"tolerance {GAINS_TOLERANCE:g})")
     if bool(cert["gains"].get("configuration_dependent_damping")) != (gains.damping_of_q is not None):

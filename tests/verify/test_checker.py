@@ -309,3 +309,44 @@ def test_an_honest_samples_only_certificate_is_valid(tmp_path):
                                     full=True)
     assert res.valid, res.message
     assert [c.detail for c in res.checks if c.name == "cell_centres"] == ["coverage 'samples': no cells"]
+
+
+def test_an_implemented_loop_the_config_does_not_ask_for_is_refused(planar):
+    """A proof of the loop at 1 kHz pasted into a certificate whose config has no [controller]: it would be printed
+    as proven, and nothing re-derives it."""
+    assert planar[4].implemented is False
+    d = copy.deepcopy(planar[0])
+    d["implemented"] = {"controller": "decoupling", "coverage": "global", "time": "1000 Hz, delay 1"}
+    res = run(d, planar)
+    assert not res.valid and res.failed[0].name == "claims" and "does not ask for" in res.message
+
+
+def test_sylvester_needs_the_first_minor_too():
+    ok, why = checker._symmetric_positive_definite(fmpq_mat([[-1, 0], [0, -1]]))   # det = 1 > 0, a₁₁ < 0
+    assert not ok and "order 1" in why
+
+
+@pytest.mark.parametrize("edit", [
+    lambda K: np.where(np.eye(K.shape[0]) > 0, np.nan, K),            # NaN where the config has numbers
+    lambda K: K * (1 + 1e-7),                                         # relative 1e-7 of a tiny gain
+])
+def test_gains_are_compared_relative_to_their_own_size_and_never_as_nan(edit):
+    from flexcert import sim
+
+    gains = sim.GainSet(1e-6 * np.eye(2), 1e-6 * np.eye(2), np.eye(2), np.eye(2))
+    cert = {"gains": {"Kd": edit(gains.Kd).tolist(), "Dd": gains.Dd.tolist(), "Ks": gains.Ks.tolist(),
+                      "Kt": gains.Kt.tolist(), "configuration_dependent_damping": False}}
+    assert np.linalg.norm(edit(gains.Kd) - gains.Kd) < 1e-12 or np.isnan(edit(gains.Kd)).any()   # tiny in absolute
+    item = checker._gains_item(cert, gains)
+    assert not item.passed and item.name == "gains"
+    cert["gains"]["Kd"] = gains.Kd.tolist()
+    assert checker._gains_item(cert, gains).passed
+
+
+def test_a_failed_condition_without_its_in_verdict_flag_counts(planar):
+    d = copy.deepcopy(planar[0])
+    cond = d["conditions"][0]
+    cond["passed"] = False
+    del cond["in_verdict"]
+    res = run(d, planar)
+    assert not res.valid and "verdict" in [c.name for c in res.failed] and cond["name"] in res.message

@@ -354,3 +354,35 @@ def test_a_non_symmetric_P_is_refused(planar):
     assert np.abs((P + skew) - (P + skew).T).max() == 2.0
     d["matrices"]["P"] = (P + skew).tolist()
     assert not run(d, planar).valid
+
+
+def test_a_refused_implemented_loop_relabelled_proven_is_refuted_at_a_corner(tmp_path):
+    """80 Hz impedance on Table I at 1 kHz with one sample of delay: the implemented loop is unstable, certify says
+    not-certified; the same JSON relabelled certified (implemented coverage global, every condition passed) is
+    refuted by the checker's corner evidence. The instability by numpy: a pole of the sampled loop outside the
+    unit circle."""
+    from flexcert import tuning
+
+    text = (ROOT / "examples" / "single_joint_robust.toml").read_text()
+    text = text.replace("stiffness = [355305.8]", "stiffness = [631654.7]").replace("damping = [1319.47]",
+                                                                                      "damping = [1759.29]")
+    (tmp_path / "rob.toml").write_text(text)
+    cfg = cfgmod.load_config(tmp_path / "rob.toml")
+    robot = cfgmod.build_robot(cfg)
+    gains = cfgmod.build_gains(cfg, robot)
+    claims = cfgmod.certificate_claims(cfg, robot)
+    cert = cfgmod.certify_config(cfg, robot, gains)
+    assert cert.verdict == "not-certified" and claims.implemented
+    d = json.loads(json.dumps(cert.to_dict(), allow_nan=False))
+    worst = max(np.abs(np.linalg.eigvals(tuning.implemented_loop(robot, gains, "decoupling", np.asarray(q, float),
+                                                                  claims.timing, claims.error.at(
+                                                                      {k: v[s] for k, v in claims.error.ranges(1).items()}))
+                                          )).max()
+                for q in (d["region"]["box"]["q_min"], d["region"]["box"]["q_max"]) for s in (0, 1))
+    assert worst > 1.0
+    d.update(verdict="certified", certified=True, failed=[])
+    d["implemented"]["coverage"] = "global"
+    for c in d["conditions"]:
+        c["passed"] = True
+    res = checker.check_certificate(d, robot, gains, cfgmod.input_files(cfg), claims)
+    assert not res.valid and "implemented_evidence" in [c.name for c in res.failed]

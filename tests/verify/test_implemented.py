@@ -258,6 +258,18 @@ def test_a_samples_only_implemented_loop_never_certifies(joint):
     assert lenient.verdict == "samples-only" and not lenient.certified and lenient.guarantees[0].startswith("Evidence")
 
 
+def test_a_decoupling_certificate_with_its_implemented_loop_at_samples_only_is_samples_only(joint):
+    """The continuous certificate is global, the implemented loop (near its robust limit, 2 cells of budget) only at
+    its evidence points: with accept_samples the verdict is samples-only, never certified."""
+    gains = table1_gains(wq_hz=60.0)
+    kwargs = dict(rate_hz=1000.0, delay_samples=1, plant=STIFFNESS_20, implemented_cells=2)
+    cert = verify.certify(joint, gains, accept_samples=True, **kwargs)
+    assert cert.coverage == "global" and cert.implemented["coverage"] == "samples"
+    assert cert.verdict == "samples-only" and not cert.certified
+    assert cert.guarantees[0].startswith("Evidence only") and "implemented loop at its evidence points" in \
+        cert.guarantees[0]
+
+
 @pytest.mark.heavy
 def test_the_singular_perturbation_certificate_says_local_and_claims_no_ugas(joint):
     cert = verify.certify(joint, table1_gains(wq_hz=4.0), rate_hz=1000.0, delay_samples=1,
