@@ -90,6 +90,7 @@ def tune(robot: RobotModel, *, torque_bandwidth_hz=None, torque_damping_ratio=No
             raise InputError("impedance_gains", "conflicts with an impedance spec: give one or the other")
         Kd, Dd = (as_matrix(impedance_gains[0], m, "Kd"), as_matrix(impedance_gains[1], m, "Dd"))
     else:
+        _check_nominal_pose(robot, q_nom)
         Kd, Dd = _impedance_from_spec(robot, q_nom, impedance_bandwidth_hz, impedance_stiffness, impedance_damping_ratio)
         spec["impedance"] = {"bandwidth_hz": None if impedance_bandwidth_hz is None else
                              np.atleast_1d(impedance_bandwidth_hz).tolist(),
@@ -143,3 +144,16 @@ def achieved_modes(robot: RobotModel, gains: GainSet, q_nom) -> list[dict]:
         modes.append({"pole": [float(p.real), float(p.imag)], "omega_hz": float(w / (2 * math.pi)),
                       "damping_ratio": float(-p.real / w) if w > 0 else 1.0})
     return modes
+
+
+#: a nominal pose with σ_min(J) below this fraction of σ_max(J) is singular (no task inertia to tune against)
+SINGULAR_POSE = 1e-6
+
+
+def _check_nominal_pose(robot, q: np.ndarray) -> None:
+    """The double diagonalization needs Λ(q) = (J M⁻¹ Jᵀ)⁻¹: refuse a singular nominal pose, naming it."""
+    s = np.linalg.svd(np.asarray(robot.task_jacobian(q), dtype=float), compute_uv=False)
+    if not s[-1] > SINGULAR_POSE * max(float(s[0]), 1e-300):
+        raise InputError("nominal_q", f"the pose q = {np.round(q, 6).tolist()} is singular (σ_min(J) = {s[-1]:.3g}, "
+                                      f"σ_max(J) = {s[0]:.3g}): the task inertia is not defined there; give a pose "
+                                      "away from singularities")

@@ -149,3 +149,18 @@ def test_rate_limit_refuses_an_unrealisable_torque_bandwidth(single_joint):
 def test_bad_specs_name_the_field(single_joint, kwargs, field):
     with pytest.raises(sim.InputError, match=f"^{field}: "):
         tune_quiet(single_joint, **{**TABLE1, **kwargs})
+
+
+@pytest.mark.parametrize("q, singular", [([0.4, 0.0], True), ([0.4, 1e-9], True), ([0.4, 0.8], False)])
+def test_a_singular_nominal_pose_is_refused_naming_it(q, singular):
+    """The 2R's Jacobian is singular with the elbow straight (σ_min = l₁l₂|sin q₂| / σ_max, by hand)."""
+    robot = sim.planar_2r(task="cartesian")
+    J = robot.task_jacobian(np.array(q))
+    assert abs(abs(np.linalg.det(J)) - 0.5 * 0.4 * abs(math.sin(q[1]))) < 1e-15
+    kwargs = dict(impedance_bandwidth_hz=2.0, impedance_damping_ratio=0.7, torque_bandwidth_hz=20.0,
+                  torque_damping_ratio=0.3, nominal_q=q)
+    if singular:
+        with pytest.raises(sim.InputError, match=r"nominal_q: the pose q = \[0\.4, .*\] is singular \(σ_min\(J\) = "):
+            tuning.tune(robot, **kwargs)
+    else:
+        assert np.all(np.linalg.eigvalsh(tuning.tune(robot, **kwargs).Kd) > 0)
