@@ -327,14 +327,21 @@ def _printed_items(cert: dict, robot, gains, P: np.ndarray) -> CheckItem:
     return CheckItem("printed", True, "A, Q, the robot and the γ of the guarantees are the ones checked")
 
 
+_GLOBAL_TEXT = {True: "global: a joint-space task with constant D_d",
+                False: "a global coverage needs a joint-space task with constant D_d"}
+
+
+def _global_premise(robot, gains) -> bool:
+    """A global coverage's premise: J = I (joint space) and a constant D_d, so one block holds for every q."""
+    return robot.task == "joint" and gains.damping_of_q is None
+
+
 def _cell_centres_item(cert: dict, robot, gains, Q: fmpq_mat) -> CheckItem:
     """Fast refutation of a box coverage: N ≻ 0 and σ_min(J) ≥ σ̲ at every cell centre of the tree (floats;
     this can refute, not prove: ``--full`` proves each cell)."""
     kind = cert.get("coverage")
     if kind == "global":
-        if robot.task != "joint" or gains.damping_of_q is not None:
-            return CheckItem("cell_centres", False, "a global coverage needs a joint-space task with constant D_d")
-        return CheckItem("cell_centres", True, "global: a joint-space task with constant D_d")
+        return CheckItem("cell_centres", _global_premise(robot, gains), _GLOBAL_TEXT[_global_premise(robot, gains)])
     if kind != "box":
         return CheckItem("cell_centres", True, f"coverage {kind!r}: no cells")
     cov = cert["region"].get("coverage") or {}
@@ -543,9 +550,9 @@ def _coverage_item(cert: dict, robot, gains, Q: fmpq_mat | None, progress=None) 
     cov = (cert.get("region") or {}).get("coverage") or {}
     kind = cert.get("coverage")
     if kind == "global":
-        if robot.task != "joint" or gains.damping_of_q is not None:
-            return CheckItem("coverage", False, "a global coverage needs a joint-space task with constant D_d")
-        return CheckItem("coverage", True, "global: J = I and D_d constant, so the blocks hold for every q")
+        ok = _global_premise(robot, gains)
+        return CheckItem("coverage", ok, "global: J = I and D_d constant, so the blocks hold for every q" if ok else
+                         _GLOBAL_TEXT[False])
     if kind != "box":
         return CheckItem("coverage", True, f"coverage {kind!r}: no cells to re-check")
     if Q is None:
