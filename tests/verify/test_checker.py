@@ -350,3 +350,14 @@ def test_a_failed_condition_without_its_in_verdict_flag_counts(planar):
     del cond["in_verdict"]
     res = run(d, planar)
     assert not res.valid and "verdict" in [c.name for c in res.failed] and cond["name"] in res.message
+
+
+def test_the_cells_of_a_configuration_dependent_damping_are_not_claimed_reproven():
+    """--full proves N ≻ 0 with a constant D_d; with D_d(q) it must say so, not prove the wrong matrix."""
+    from flexcert import sim
+
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet(np.eye(2), np.eye(2), np.eye(2), np.eye(2), damping_of_q=lambda q: (1 + q[1] ** 2) * np.eye(2))
+    cert = _one_cell(robot, [0.2, 1.0], [0.4, 1.2], 1e-6)
+    item = checker._coverage_item(cert, robot, gains, _Q_with_R(1e-9 * np.eye(2)))
+    assert not item.passed and "configuration-dependent D_d(q)" in item.detail
