@@ -270,3 +270,5 @@ def test_third_derivative_bounds_against_sympy_on_the_interval(lo, hi):
         assert true_sup <= got <= true_sup * (1 + 1e-12)       # attained at lo: sound and not loose
     assert np.isinf(_inverse_third(np.array([0.0]), np.array([1.0]))[0])
     assert np.isinf(_rsqrt_third(np.array([-0.1]), np.array([1.0]))[0])
+    assert np.isinf(_inverse_third(np.array([0.0]), np.array([1.0]))[0])     # the sup is unbounded at u = 0
+    assert np.isinf(_rsqrt_third(np.array([0.0]), np.array([1.0]))[0])

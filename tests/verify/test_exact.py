@@ -53,3 +53,14 @@ def test_ldl_stops_at_a_zero_pivot_and_calls_it_not_positive_definite():
     assert not ok and smallest == 0
     ok, smallest = ex.exact_positive_definite(fmpq_mat([[1, 0], [0, 0]]))   # semidefinite: not definite
     assert not ok and smallest == 0
+
+
+def test_ldl_eliminates_every_row_below_a_zero_entry():
+    """[[1, 0, 2], [0, 1, 0], [2, 0, 1]] has eigenvalues 1 ± 2 and 1 (numpy): not definite. The elimination must go
+    on past the zero in row 2 to reach row 3 (pivots 1, 1, −3)."""
+    from flint import fmpq_mat
+
+    M = [[1, 0, 2], [0, 1, 0], [2, 0, 1]]
+    assert np.linalg.eigvalsh(np.array(M, float)).min() < 0
+    assert ex.exact_ldl_pivots(fmpq_mat(M)) == [1, 1, -3]
+    assert not ex.exact_positive_definite(fmpq_mat(M))[0]
