@@ -316,3 +316,32 @@ def test_the_cell_key_asks_for_the_weights_slack(factor, covered):
     ev = cells.evaluate(c, np.zeros((1, 2)))
     assert ev["s_G"][0] == pytest.approx(factor, rel=1e-12)
     assert (ev["key"][0] >= 0) == covered
+
+
+def test_the_cell_tree_is_the_preorder_of_the_bisections():
+    from flexcert.verify.coverage import _cell_tree
+
+    # root 0 split along joint 1 into 1 (lower) and 2 (upper); 2 split along joint 0 into 3 and 4
+    assert _cell_tree({0: (1, 1, 2), 2: (0, 3, 4)}) == "1.0.."
+    assert _cell_tree({}) == "."
+    assert _cell_tree({0: (11, 1, 2)}) == "b.."
+
+
+def test_a_box_coverage_carries_a_tree_that_tiles_its_box():
+    """The tree of a real coverage, rebuilt with exact ends (the checker's reader): as many leaves as covered cells,
+    and their volumes add up to the box's exactly."""
+    from flint import fmpq
+
+    from flexcert.verify import checker
+
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet(np.diag([900.0, 900.0]), np.diag([60.0, 60.0]), np.eye(2), np.eye(2))
+    Q = np.diag([1e3, 1e3, 1.0, 1.0])
+    lo, hi = [0.1, 0.8], [0.6, 1.6]
+    res = verify.cover_box(robot, gains.Dd, Q, lo, hi, 1e-3, max_cells=4000)
+    assert res.coverage == "box" and res.covered_cells > 1
+    leaves = list(checker._tree_cells(res.cells, lo, hi))
+    assert len(leaves) == res.covered_cells == res.cells.count(".")
+    volume = sum(((b[0] - a[0]) * (b[1] - a[1]) for a, b in leaves), fmpq(0))
+    assert volume == (fmpq(*hi[0].as_integer_ratio()) - fmpq(*lo[0].as_integer_ratio())) * \
+        (fmpq(*hi[1].as_integer_ratio()) - fmpq(*lo[1].as_integer_ratio()))
