@@ -149,3 +149,26 @@ def test_only_a_box_or_global_implemented_coverage_is_a_proof(coverage, proven):
 
     assert _proven({"coverage": coverage}) is proven
     assert _proven({}) is False
+
+
+def test_a_failed_exact_recheck_is_not_certified_though_the_lmi_and_every_float_check_pass(monkeypatch):
+    """The exact stage runs last, after every float condition held; when it finds a pivot ≤ 0 (forced here: its
+    LDLᵀ of Q is made to fail) the verdict is not-certified, naming exact_recheck."""
+    from flexcert.verify import certificate as cmod
+    from flexcert.verify import exact as ex
+
+    real = ex.exact_positive_definite
+    calls = []
+
+    def failing_on_Q(M):
+        calls.append(M.nrows())
+        ok, piv = real(M)
+        return (False, -abs(piv)) if len(calls) == 2 else (ok, piv)     # the 2nd call is Q (P first)
+
+    monkeypatch.setattr(cmod.ex, "exact_positive_definite", failing_on_Q)
+    robot, gains = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5), table1_gains()
+    cert = verify.certify(robot, gains)
+    assert cert.rechecks["exact"] is not None and not cert.rechecks["exact"]["Q_positive_definite"]
+    assert cert.lmi["status"] == "optimal"
+    assert [c.name for c in cert.failed] == ["exact_recheck"]
+    assert cert.verdict == "not-certified" and not cert.certified
