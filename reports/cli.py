@@ -397,11 +397,8 @@ def _cmd_report(args) -> int:
 
 def _cmd_demo(args) -> int:
     """Table I → gains → certificate → both controllers simulated → reports, all in DIR."""
-    import dataclasses
     from importlib import resources
     from pathlib import Path
-
-    from flexcert import verify
 
     from . import config as cfgmod
     from .output import atomic_write, check_outputs, write_json
@@ -419,8 +416,7 @@ def _cmd_demo(args) -> int:
     robot = cfgmod.build_robot(cfg)
     gains = cfgmod.build_gains(cfg, robot)
     progress = _Progress(args.quiet)
-    cert = verify.certify(robot, gains, cfgmod.build_region(cfg, robot), input_sha256=cfg.sha256, progress=progress)
-    cert = dataclasses.replace(cert, inputs=cfgmod.input_files(cfg))
+    cert = cfgmod.certify_config(cfg, robot, gains, progress)       # region and options from the spec, inputs bound
     data = report_data(cert, cfg, robot, gains, simulate=True, command=args.command_line, progress=progress)
     data["inputs"]["config"]["path"] = paths["spec"].name          # next to the certificate
     progress.finish()

@@ -152,7 +152,7 @@ class UrdfModel:
     @property
     def joint_names(self) -> list:
         """The arm's joints, in the order of q."""
-        return [name for name in list(self.model.names)[1:]]
+        return list(self.model.names)[1:]
 
 
 def load_urdf(urdf, locked_joints: dict | None = None) -> UrdfModel:
@@ -176,8 +176,8 @@ def load_urdf(urdf, locked_joints: dict | None = None) -> UrdfModel:
     path = builtin_urdf(str(urdf).split(":", 1)[1]) if str(urdf).startswith("builtin:") else Path(urdf)
     if not path.is_file():
         raise InputError("urdf", f"file not found: {path}")
-    _validate_urdf(path)
-    root = ET.parse(path).getroot()
+    root = _parse_urdf_xml(path)
+    _validate_urdf(path, root)
     locked = dict(locked_joints or {})
     joints = {j.get("name"): j for j in root.findall("joint")}      # not the <transmission>s' joint names
     unknown = [name for name in locked if name not in joints or joints[name].get("type") == "fixed"]
@@ -258,7 +258,17 @@ def _numbers(element, attribute: str, where: str, path: Path) -> list[float]:
     return values
 
 
-def _validate_urdf(path: Path) -> None:
+def _parse_urdf_xml(path: Path):
+    """The URDF's XML tree (parsed once: validated, then edited for Pinocchio)."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        return ET.parse(path).getroot()
+    except (ET.ParseError, OSError) as exc:
+        raise InputError("urdf", f"cannot parse {path.name}: {exc}") from None
+
+
+def _validate_urdf(path: Path, root) -> None:
     """Refuse a URDF whose numbers cannot describe a rigid body (DESIGN §15).
 
     Every ``origin``/``axis``/``limit``/``mass``/``inertia`` number must be finite. On each link
@@ -272,14 +282,8 @@ def _validate_urdf(path: Path) -> None:
     Raises
     ------
     InputError
-        ``urdf``: the file is not XML, or a number of a link or joint is invalid (named).
+        ``urdf``: a number of a link or joint is invalid (named).
     """
-    import xml.etree.ElementTree as ET
-
-    try:
-        root = ET.parse(path).getroot()
-    except (ET.ParseError, OSError) as exc:
-        raise InputError("urdf", f"cannot parse {path.name}: {exc}") from None
     for joint in root.iter("joint"):
         for tag in ("origin", "axis", "limit"):
             for el in joint.findall(tag):
