@@ -29,7 +29,6 @@ EXIT_CODES = {0: "certified / every simulation bounded / done / check: the certi
 SIMULATION_FORMAT = "flexcert-simulation/1"
 TUNING_FORMAT = "flexcert-tuning/1"
 CHECK_FORMAT = "flexcert-check/1"
-DESIGN_FORMAT = "flexcert-design/1"
 
 
 _EPILOG = "exit codes:\n" + "\n".join(f"  {code:<4} {text}" for code, text in EXIT_CODES.items()) + \
@@ -112,6 +111,9 @@ def _parser():
                    help="write the config with the designed explicit gains (flexcert certify reproduces the "
                         "certificate)")
     g.add_argument("--json", metavar="F", help="write the design (search history, gains, certificate) as JSON")
+    g.add_argument("--html", metavar="F", help="write the report: the design, its figure (the certified bandwidth "
+                                              "against the parameter set's width: the design repeated at each of "
+                                              "[design] width_factors) and the certificate")
     _quiet(g)
     s = _sub(sub, "simulate", "simulate the closed loop with one or both torque controllers",
              "Simulate the flexible-joint robot under the impedance law and the torque controller(s) of "
@@ -504,47 +506,100 @@ def _gains_toml(cfg, gains, robot, source: str, command: str, output: str) -> st
 
 
 def _cmd_design(args) -> int:
-    import copy
-    from pathlib import Path
+    import dataclasses
 
-    from flexcert import sim, verify
+    from flexcert import verify
 
     from . import config as cfgmod
     from .output import atomic_write, check_outputs, toolkit_version, write_json
+    from .render import DESIGN_FORMAT
 
     cfg = cfgmod.load_config(args.spec)
-    check_outputs({"--output": args.output, "--json": args.json}, _inputs(cfg))
+    check_outputs({"--output": args.output, "--json": args.json, "--html": args.html}, _inputs(cfg))
     robot = cfgmod.build_robot(cfg)
+    search = _design_search(cfg, robot)
+    section = cfg.section("design")
+    progress = _Progress(args.quiet)
+    with cfgmod._fields("design", bandwidth_range_hz="design.impedance_bandwidth_hz",
+                        torque_bandwidth_range_hz="design.torque_bandwidth_hz",
+                        torque_damping_range="design.torque_damping_ratio", torque_grid="design.torque_grid",
+                        factors="design.width_factors"):
+        result = verify.design(robot, progress=progress, input_sha256=cfg.sha256,
+                               torque_grid=section.get("torque_grid", verify.TORQUE_GRID), **search)
+        widths = None
+        if result.success and (args.html or "width_factors" in section):
+            search = {k: v for k, v in search.items() if not k.startswith("torque_")}
+            widths = [w.to_dict() for w in verify.design_widths(
+                robot, factors=section.get("width_factors", [0.0, 0.5, 1.0, 1.5, 2.0]), torque=result.torque,
+                reuse=result, progress=progress, **search)]
+    progress.finish()
+    data = {"format": DESIGN_FORMAT, "toolkit_version": toolkit_version(), "input_sha256": cfg.sha256,
+            "controller": search["controller"], "impedance_bandwidth_hz": list(search["bandwidth_range_hz"]),
+            **result.to_dict(), "widths": widths}
+    if result.success:
+        text, gcfg = _designed_gains(cfg, robot, result, args)
+        cert = dataclasses.replace(result.certificate, inputs=cfgmod.input_files(gcfg), input_sha256=gcfg.sha256)
+        data["certificate"] = cert.to_dict()
+        if args.json:
+            data["certificate"]["inputs"]["config"]["path"] = _relative_to(args.output, args.json)
+        atomic_write(args.output, text)
+    if args.json:
+        write_json(args.json, data)
+    if args.html and result.success:
+        from .render import design_certificate, render_html
+
+        atomic_write(args.html, render_html(design_certificate(data)))
+    for h in ([] if args.quiet else result.history):
+        print(f"  {h['stage']:6} {h['bandwidth_hz']:10.5g} Hz  {'pass' if h['passed'] else 'FAIL'}  {h['detail']}")
+    print(("DESIGNED: " if result.success else "NOT DESIGNED: ") + result.message)
+    if result.success and not args.quiet:
+        print(f"wrote {', '.join(p for p in (args.output, args.json, args.html) if p)}")
+    elif args.html and not result.success:
+        print(f"no report written to {args.html}: nothing certified")
+    return 0 if result.success else 1
+
+
+def _design_search(cfg, robot) -> dict:
+    """The keyword arguments of :func:`flexcert.verify.design` from the spec and its ``[design]`` table."""
+    from flexcert import sim
+
+    from . import config as cfgmod
+
     spec = cfgmod.gain_spec(cfg, robot)
     if "impedance_bandwidth_hz" not in spec:
         raise sim.InputError("impedance.bandwidth_hz", "flexcert design scales an impedance bandwidth spec: give "
                                                        "[impedance] bandwidth_hz (the modes' ratios) and damping_ratio")
     section = cfg.section("design")
-    make, _ = cfgmod.bandwidth_family(robot, spec)
+    free = {"torque_bandwidth_range_hz": section.get("torque_bandwidth_hz"),
+            "torque_damping_range": section.get("torque_damping_ratio")}
+    if "torque_gains" in spec:
+        for key, field in (("torque_bandwidth_range_hz", "bandwidth_hz"), ("torque_damping_range", "damping_ratio")):
+            if free[key] is not None:
+                raise sim.InputError(f"design.torque_{field}", "the torque loop is given as explicit gains (Ks, Kt): "
+                                                               "give [torque] bandwidth_hz and damping_ratio to search it")
     options = cfgmod.certify_options(cfg)
     options["controller"] = section.get("controller", "decoupling")
-    progress = _Progress(args.quiet)
-    with cfgmod._fields("design", bandwidth_range_hz="design.impedance_bandwidth_hz"):
-        result = verify.design(robot, make, section["impedance_bandwidth_hz"], cfgmod.build_region(cfg, robot),
-                               progress=progress, input_sha256=cfg.sha256, **options)
-    progress.finish()
-    data = {"format": DESIGN_FORMAT, "toolkit_version": toolkit_version(), "input_sha256": cfg.sha256,
-            **result.to_dict()}
-    if result.success:
-        out = copy.deepcopy(cfg.data)
-        out.pop("design", None)
-        out.setdefault("verify", {})["controller"] = options["controller"]
-        designed = cfgmod.Config(out, cfg.path, cfg.sha256)
-        atomic_write(args.output, _gains_toml(designed, result.gains, robot, Path(args.spec).as_posix(),
-                                              args.command_line, args.output))
-    if args.json:
-        write_json(args.json, data)
-    for h in ([] if args.quiet else result.history):
-        print(f"  {h['stage']:6} {h['bandwidth_hz']:10.5g} Hz  {'pass' if h['passed'] else 'FAIL'}  {h['detail']}")
-    print(("DESIGNED: " if result.success else "NOT DESIGNED: ") + result.message)
-    if result.success and not args.quiet:
-        print(f"wrote {args.output}")
-    return 0 if result.success else 1
+    make, _ = cfgmod.bandwidth_family(robot, spec)
+    return {"make_gains": make, "bandwidth_range_hz": section["impedance_bandwidth_hz"],
+            "region": cfgmod.build_region(cfg, robot), **free, **options}
+
+
+def _designed_gains(cfg, robot, result, args):
+    """The text of the designed config (explicit gains, the [controller]/[plant] it was proven for, no [design])
+    and that config parsed as it will be on disk."""
+    import copy
+    from pathlib import Path
+
+    from . import config as cfgmod
+
+    out = copy.deepcopy(cfg.data)
+    out.pop("design", None)
+    out.setdefault("verify", {})["controller"] = cfg.section("design").get("controller", "decoupling")
+    for key, value in (result.torque or {}).items():       # the torque loop the grid chose
+        out["torque"][key.removeprefix("torque_")] = [value]
+    text = _gains_toml(cfgmod.Config(out, cfg.path, cfg.sha256), result.gains, robot, Path(args.spec).as_posix(),
+                       args.command_line, args.output)
+    return text, cfgmod.parse_config(text, Path(args.output))
 
 
 def _cmd_tune(args) -> int:

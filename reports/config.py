@@ -249,17 +249,21 @@ _TUNE_FIELDS = {"torque_bandwidth_hz": "torque.bandwidth_hz", "torque_damping_ra
 
 
 def bandwidth_family(robot: sim.RobotModel, spec: dict):
-    """``(make, fastest)``: ``make(b)`` tunes the spec (:func:`gain_spec`) with its impedance bandwidths scaled
-    together so the fastest is ``b`` Hz (their ratios kept); ``fastest`` is the spec's own. Errors name the
-    TOML fields."""
+    """``(make, fastest)``: ``make(b, **torque)`` tunes the spec (:func:`gain_spec`) with its impedance bandwidths
+    scaled together so the fastest is ``b`` Hz (their ratios kept), and the torque loop's ``torque_bandwidth_hz``
+    / ``torque_damping_ratio`` replaced where given; ``fastest`` is the spec's own. Errors name the TOML fields."""
     from flexcert import tuning
 
     base = np.broadcast_to(np.asarray(spec["impedance_bandwidth_hz"], dtype=float), (robot.task_dim,))
     fastest = float(base.max())
 
-    def make(b):
+    def make(b, **torque):
+        if torque and "torque_gains" in spec:
+            raise InputError("design." + next(iter(torque)),
+                             "the torque loop is given as explicit gains (Ks, Kt): give [torque] bandwidth_hz and "
+                             "damping_ratio to search it")
         with _fields("impedance", **_TUNE_FIELDS):
-            return tuning.tune(robot, **dict(spec, impedance_bandwidth_hz=base * (b / fastest)))
+            return tuning.tune(robot, **dict(spec, impedance_bandwidth_hz=base * (b / fastest), **torque))
 
     return make, fastest
 
@@ -413,8 +417,6 @@ def point_plant_error(cfg: Config, n: int):
 
 def true_plant(cfg: Config, robot: sim.RobotModel) -> sim.RobotModel:
     """The robot the simulation integrates: the model × ``[plant]`` (the model itself without the table)."""
-    from flexcert import tuning
-
     error = point_plant_error(cfg, robot.n)
     sec = cfg.section("plant", required=False)
     effort = robot.joint_limits.effort if robot.joint_limits is not None else None

@@ -179,7 +179,20 @@ def _maps(d):
     return fig
 
 
-_FIGURES = [("region", _region_caption, _region),
+def _design(d):
+    design = d.get("design") or {}
+    if not design.get("widths"):
+        return None
+    from .plots import design_width_figure
+
+    return design_width_figure(design["widths"], design)
+
+
+_FIGURES = [("design", "Design: the fastest certified impedance bandwidth against the width of the parameter set "
+                       "(green: certified; red: the screen's boundary, above which the linearized loop as implemented "
+                       "is unstable at a set point and plant of the claim, found at samples; star: the design)",
+             _design),
+            ("region", _region_caption, _region),
             ("poles", "Pole map: torque loop and linearized closed loops", _poles),
             ("sp_limit", "Singular-perturbation stability limit (max real part of the closed-loop poles)", _sp_limit),
             ("simulation", "Simulation: x against x_ideal and the torque error z (the paper's Figs. 2-4)", _sim_series),

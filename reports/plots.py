@@ -10,7 +10,7 @@ import numpy as np  # noqa: E402
 
 from flexcert.sim.task import unwrap_angles  # noqa: E402
 
-__all__ = ["simulation_figure", "stability_map_figure"]
+__all__ = ["simulation_figure", "stability_map_figure", "design_width_figure"]
 
 
 def _series(res, name):
@@ -127,4 +127,60 @@ def stability_map_figure(maps: dict):
             if row == 1:
                 ax.set_xlabel("impedance bandwidth (Hz)")
     fig.suptitle("Linearized loop as implemented: stable (blue) / unstable (red)", fontsize=11)
+    return fig
+
+
+_QUANTITY = {"stiffness_scale": "joint stiffness", "motor_inertia_scale": "motor inertia",
+             "link_mass_scale": "link masses", "payload_mass": "payload"}
+
+
+def _width_axis(widths: list) -> tuple[list, str]:
+    """The x values and label of :func:`design_width_figure`: the deviation of the one quantity that varies
+    (± % of the model, kg for a payload), else the factor on the ``[plant]`` intervals."""
+    names = {name for w in widths for name in w["deviation"]}
+    if len(names) == 1:
+        name = names.pop()
+        unit = "kg" if name == "payload_mass" else "%"
+        return [w["deviation"].get(name, 0.0) for w in widths], f"{_QUANTITY[name]} known to ± ({unit})"
+    return [w["factor"] for w in widths], "[plant] intervals scaled about the model by"
+
+
+def design_width_figure(widths: list, design: dict):
+    """The fastest certified impedance bandwidth against the width of the parameter set (DESIGN §14), from the
+    ``widths`` of :func:`flexcert.verify.design_widths` (as dicts): the certified points, the screen's boundary
+    (above it the linearized loop as implemented is unstable at a point of the claim: evidence of instability,
+    found at samples) and the design point (factor 1).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    x, label = _width_axis(widths)
+    fig, ax = plt.subplots(figsize=(5.6, 3.8), constrained_layout=True)
+    refused = [(xi, w["screen_refused_hz"]) for xi, w in zip(x, widths) if w["screen_refused_hz"] is not None]
+    if refused:
+        rx, ry = zip(*refused)
+        ax.plot(rx, ry, "r--x", lw=1, label="screen boundary: unstable at a point of the claim")
+        top = max(ry) * 1.15
+        ax.fill_between(rx, ry, top, color="#f4b6b6", alpha=0.5, lw=0)
+    ok = [(xi, w["bandwidth_hz"]) for xi, w in zip(x, widths) if w["success"]]
+    if ok:
+        ox, oy = zip(*ok)
+        ax.plot(ox, oy, "g-o", ms=4, label="certified (full certificate)")
+    for xi, w in zip(x, widths):
+        if not w["success"]:
+            ax.plot([xi], [0], "kv", ms=6)
+            ax.annotate("nothing certifies", (xi, 0), textcoords="offset points", xytext=(3, 6), fontsize=7)
+    point = [(xi, w) for xi, w in zip(x, widths) if w["factor"] == 1.0 and w["success"]]
+    if point:
+        ax.plot([point[0][0]], [point[0][1]["bandwidth_hz"]], "*", color="gold", mec="k", ms=14, zorder=5,
+                label=f"design: {point[0][1]['bandwidth_hz']:.4g} Hz")
+    elif design.get("bandwidth_hz"):
+        ax.axhline(design["bandwidth_hz"], color="gold", lw=1)
+    ax.set_xlabel(label)
+    ax.set_ylabel("fastest impedance mode (Hz)")
+    ax.set_ylim(bottom=0)
+    ax.set_title(f"{design.get('controller', '')}: certified impedance bandwidth against the parameter set",
+                 fontsize=9)
+    ax.legend(fontsize=7, loc="best")
     return fig

@@ -14,9 +14,11 @@ from flexcert.sim import InputError
 
 from .figures import report_figures
 
-__all__ = ["REPORT_FORMATS", "load_certificate", "render_html", "render_pdf", "verdict_text", "ASSUMPTIONS"]
+__all__ = ["REPORT_FORMATS", "DESIGN_FORMAT", "design_certificate", "load_certificate", "render_html", "render_pdf", "verdict_text", "ASSUMPTIONS"]
 
 REPORT_FORMATS = ("flexcert-certificate/1", "flexcert-certificate/2", "flexcert-certificate/3")
+#: the JSON of ``flexcert design``: the search, and the certificate of the gains it returned
+DESIGN_FORMAT = "flexcert-design/1"
 
 ASSUMPTIONS = [
     "Model (1)-(3): rigid links, joint elasticity K(θ − q) with K, B diagonal and positive; τ, τ̇ and τ_ext measured.",
@@ -43,6 +45,8 @@ def load_certificate(path) -> dict:
         raise InputError("certificate", f"not valid JSON: {exc}") from None
     if not isinstance(d, dict) or "format" not in d:
         raise InputError("certificate.format", "missing: not a flexcert certificate")
+    if d["format"] == DESIGN_FORMAT:
+        d = design_certificate(d)
     if d["format"] not in REPORT_FORMATS:
         raise InputError("certificate.format", f"expected {' or '.join(REPORT_FORMATS)}, got {d['format']!r}")
     for key in ("certified", "coverage", "conditions", "matrices", "region", "solver", "robot", "gains"):
@@ -51,6 +55,15 @@ def load_certificate(path) -> dict:
     d.setdefault("verdict", "certified" if d["certified"] else "not-certified")   # format 1 had no verdict
     _check_structure(d)
     return d
+
+
+def design_certificate(design: dict) -> dict:
+    """The certificate of a ``flexcert design`` JSON, with the search attached as its ``design`` (what the report's
+    Design section shows)."""
+    cert = design.get("certificate")
+    if not isinstance(cert, dict):
+        raise InputError("certificate", "this design found no certified gain set, so it has no certificate")
+    return {**cert, "design": {k: v for k, v in design.items() if k != "certificate"}}
 
 
 _VERDICTS = ("certified", "not-certified", "samples-only")

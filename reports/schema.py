@@ -339,6 +339,17 @@ SCHEMA: dict = {t.name: t for t in [
         "impedance_bandwidth_hz": Key("numbers", "[lo, hi]: the range of the fastest impedance mode searched (the "
                                                  "spec's bandwidths keep their ratios)", "Hz", "2", required=True,
                                       **_POS),
+        "torque_bandwidth_hz": Key("numbers", "[lo, hi]: the torque loop's bandwidth (every joint's) free in this "
+                                              "range, on a geometric grid of torque_grid[0] points (default: the "
+                                              "spec's [torque] bandwidth_hz)", "Hz", "2", **_POS),
+        "torque_damping_ratio": Key("numbers", "[lo, hi]: the torque loop's damping ratio free in this range, on a "
+                                               "uniform grid of torque_grid[1] points (default: the spec's)", "",
+                                    "2", **_POS),
+        "torque_grid": Key("numbers", "grid points of the free torque bandwidth and damping ratio", "", "2",
+                           default=[4, 3], minimum=1),
+        "width_factors": Key("numbers", "for the figure (and --html): the [plant] intervals scaled about the model "
+                                        "by these factors (1 is the set designed for), the design repeated at each",
+                             "", "k", default=[0.0, 0.5, 1.0, 1.5, 2.0], minimum=0.0),
     }),
     Table("simulation", "The scenario of flexcert simulate (and of the report's simulations).", {
         "controller": Key("string", "torque controller(s) to simulate", default="both", choices=CONTROLLERS),

@@ -12,7 +12,7 @@ from .exact import to_rational, exact_positive_definite, exact_ldl_pivots
 from .implemented import (ImplementedCoverage, ImplementedSamples, LoopEnclosure, cover_implemented, implemented_samples,
                           largest_parameter_scaling, loop_margin)
 from .certificate import CERTIFICATE_FORMAT, Certificate, certify
-from .design import DesignResult, design, DESIGN_TOLERANCE
+from .design import DESIGN_TOLERANCE, TORQUE_GRID, DesignResult, DesignWidth, design, design_widths
 
 __all__ = [
     "Condition", "SENSES", "check", "definiteness_condition", "float_tolerance",
@@ -26,5 +26,5 @@ __all__ = [
     "ImplementedCoverage", "ImplementedSamples", "LoopEnclosure", "cover_implemented", "implemented_samples",
     "largest_parameter_scaling", "loop_margin",
     "CERTIFICATE_FORMAT", "Certificate", "certify",
-    "DesignResult", "design", "DESIGN_TOLERANCE",
+    "DesignResult", "DesignWidth", "design", "design_widths", "DESIGN_TOLERANCE", "TORQUE_GRID",
 ]

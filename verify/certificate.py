@@ -857,7 +857,7 @@ def _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, con
                   [f"Evidence only: every condition passed at the {samples.count} sampled configurations"
                    + ("" if implemented is None or _proven(implemented) else
                       " (and the implemented loop at its evidence points only)") + "; this is not a "
-                   f"proof for the configurations between them, and no stability guarantee is given."]
+                   "proof for the configurations between them, and no stability guarantee is given."]
                   if verdict == "samples-only" else [])
     return Certificate(verdict == "certified", coverage.coverage, conds, lmi.gamma, A, lmi.P, lmi.Q, region_summary,
                        solver, {"float": floats.data, "exact": exact}, guarantees, robot.describe(), gains.to_dict(),
