@@ -508,3 +508,21 @@ def test_the_evidence_includes_every_corner_of_the_box_times_every_vertex_of_the
                                                                                              [1.01, 1.01],
                                                                                              [0.99, 1.01],
                                                                                              [1.01, 0.99])
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_robust_lyapunov_matrix_decreases_at_every_sampled_vertex(seed):
+    """The SDP's P (Kronecker form of AᵀPA) satisfies ρ²P − AᵀPA ⪰ I at each of the loops it is given, for
+    non-normal loops where AᵀPA and APAᵀ differ (a transposed Kronecker factor would give the latter)."""
+    rng = np.random.default_rng(seed)
+    base = np.diag([0.9, 0.8, 0.5, 0.3]) + np.triu(rng.normal(0.0, 0.6, (4, 4)), 1)
+    points = [base + 0.02 * rng.normal(size=(4, 4)) for _ in range(4)]
+    bound = 0.25 * min(1.0 - max(abs(np.linalg.eigvals(A))) for A in points)
+    P = imp._robust_lyapunov(points, bound, TIMING)
+    assert P is not None
+    rho2 = (1.0 - bound) ** 2
+    for A in points:
+        assert np.linalg.eigvalsh(rho2 * P - A.T @ P @ A).min() >= 1.0 - 1e-6
+    assert np.linalg.eigvalsh(P).min() >= 1.0 - 1e-6
+    # the wrong product would not do: for these loops APAᵀ ≠ AᵀPA
+    assert max(np.abs(A @ P @ A.T - A.T @ P @ A).max() for A in points) > 1e-2 * np.abs(P).max()
