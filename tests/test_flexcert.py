@@ -73,3 +73,16 @@ def test_errors_form_one_tree():
     assert issubclass(InputError, FlexcertError) and issubclass(InputError, ValueError)
     err = InputError("stiffness", "expected positive numbers")
     assert str(err) == "stiffness: expected positive numbers" and err.field == "stiffness"
+
+
+def test_the_package_declares_the_python_it_needs():
+    """reports.config reads TOML with tomllib (Python 3.11): an older interpreter must be refused by pip, not
+    fail at the first config with `No module named 'tomllib'`."""
+    import tomllib
+    from pathlib import Path
+
+    from packaging.specifiers import SpecifierSet
+
+    project = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())["project"]
+    spec = SpecifierSet(project["requires-python"])
+    assert "3.10.14" not in spec and "3.11.0" in spec and "3.13.1" in spec
