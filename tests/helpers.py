@@ -109,3 +109,20 @@ samples = {samples}
 q0 = [0.3, 0.5]
 target = [0.6, 0.5]
 """
+
+
+def design_family(b, torque_bandwidth_hz=18.0, torque_damping_ratio=0.2):
+    """Table I's single joint tuned with its impedance at ``b`` Hz (ξ 0.7) and the torque loop given (default
+    18 Hz, ξ_z 0.2): the family ``verify.design`` searches in the tests."""
+    from flexcert import tuning
+
+    return tuning.tune(sim.SingleJoint(2.5, 49.05, 12000.0, 0.5), torque_bandwidth_hz=torque_bandwidth_hz,
+                       torque_damping_ratio=torque_damping_ratio, impedance_bandwidth_hz=b,
+                       impedance_damping_ratio=0.7, nominal_q=[0.0])
+
+
+def decode_design_gains(gains):
+    """``(b, (torque bandwidth, ξ_z))`` of a gain set of :func:`design_family` (b from K_d = M ω², M = 2.5)."""
+    b = math.sqrt(gains.Kd[0, 0] / 2.5) / (2 * math.pi)
+    t = gains.spec["torque"]
+    return b, (round(float(np.ravel(t["bandwidth_hz"])[0]), 6), round(float(np.ravel(t["damping_ratio"])[0]), 6))

@@ -10,6 +10,7 @@ import pytest
 
 from flexcert import sim, tuning, verify
 from flexcert.reports.cli import main
+from helpers import decode_design_gains, design_family
 
 design_module = importlib.import_module("flexcert.verify.design")   # the module (verify.design is the function)
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
@@ -19,10 +20,7 @@ STIFFNESS = tuning.Interval(0.8, 1.2)
 IMPLEMENTED = dict(rate_hz=1000.0, delay_samples=1, plant=tuning.PlantError(stiffness_scale=STIFFNESS))
 
 
-def make(b):
-    """Table I's spec with the impedance at b Hz (ξ 0.7), the torque loop 18 Hz, ξ_z 0.2."""
-    return tuning.tune(ROBOT, torque_bandwidth_hz=18.0, torque_damping_ratio=0.2, impedance_bandwidth_hz=b,
-                       impedance_damping_ratio=0.7, nominal_q=[0.0])
+make = design_family          # Table I's spec with the impedance at b Hz (ξ 0.7), the torque loop 18 Hz, ξ_z 0.2
 
 
 def _robust_limit_by_eigenvalues(controller: str, family=make, points=(73, 9), tolerance=1e-4) -> float:
@@ -146,15 +144,7 @@ SCREEN_LIMIT = {(10.0, 0.2): 60.0, (10.0, 0.8): 50.0, (40.0, 0.2): 58.0, (40.0, 
 PROOF_LIMIT = {(10.0, 0.2): 40.0, (10.0, 0.8): 50.0, (40.0, 0.2): 57.5, (40.0, 0.8): 30.0}
 
 
-def _free_make(b, torque_bandwidth_hz=18.0, torque_damping_ratio=0.2):
-    return tuning.tune(ROBOT, torque_bandwidth_hz=torque_bandwidth_hz, torque_damping_ratio=torque_damping_ratio,
-                       impedance_bandwidth_hz=b, impedance_damping_ratio=0.7, nominal_q=[0.0])
-
-
-def _decode(gains):
-    b = math.sqrt(gains.Kd[0, 0] / 2.5) / (2 * math.pi)
-    t = gains.spec["torque"]
-    return b, (round(float(np.ravel(t["bandwidth_hz"])[0]), 6), round(float(np.ravel(t["damping_ratio"])[0]), 6))
+_free_make, _decode = design_family, decode_design_gains
 
 
 @pytest.fixture

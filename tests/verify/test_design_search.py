@@ -9,10 +9,10 @@ import math
 import warnings
 from types import SimpleNamespace
 
-import numpy as np
 import pytest
 
 from flexcert import sim, tuning, verify
+from helpers import decode_design_gains, design_family
 
 design_module = importlib.import_module("flexcert.verify.design")
 ROBOT = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5)
@@ -26,14 +26,10 @@ A, B, C, D = (10.0, 0.2), (10.0, 0.8), (40.0, 0.2), (40.0, 0.8)
 def make(b, torque_bandwidth_hz=18.0, torque_damping_ratio=0.2):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", tuning.TuningWarning)
-        return tuning.tune(ROBOT, torque_bandwidth_hz=torque_bandwidth_hz, torque_damping_ratio=torque_damping_ratio,
-                           impedance_bandwidth_hz=b, impedance_damping_ratio=0.7, nominal_q=[0.0])
+        return design_family(b, torque_bandwidth_hz, torque_damping_ratio)
 
 
-def decode(gains):
-    b = math.sqrt(gains.Kd[0, 0] / 2.5) / (2 * math.pi)
-    t = gains.spec["torque"]
-    return b, (round(float(np.ravel(t["bandwidth_hz"])[0]), 6), round(float(np.ravel(t["damping_ratio"])[0]), 6))
+decode = decode_design_gains
 
 
 def width(plant):
