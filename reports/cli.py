@@ -572,11 +572,6 @@ def _design_search(cfg, robot) -> dict:
     section = cfg.section("design")
     free = {"torque_bandwidth_range_hz": section.get("torque_bandwidth_hz"),
             "torque_damping_range": section.get("torque_damping_ratio")}
-    if "torque_gains" in spec:
-        for key, field in (("torque_bandwidth_range_hz", "bandwidth_hz"), ("torque_damping_range", "damping_ratio")):
-            if free[key] is not None:
-                raise sim.InputError(f"design.torque_{field}", "the torque loop is given as explicit gains (Ks, Kt): "
-                                                               "give [torque] bandwidth_hz and damping_ratio to search it")
     options = cfgmod.certify_options(cfg)
     options["controller"] = section.get("controller", "decoupling")
     make, _ = cfgmod.bandwidth_family(robot, spec)
