@@ -444,6 +444,18 @@ class CertifyOptions:
                 raise InputError("target_q", "expected finite numbers")
             object.__setattr__(self, "target_q", tuple(q.tolist()))
 
+    @property
+    def implemented_loop(self):
+        """``(timing, plant error)`` of the loop as implemented that the verdict includes, or None when there is
+        none (the continuous decoupling loop with the perfect model: the continuous certificate alone)."""
+        from flexcert.sim import Timing
+        from flexcert.tuning import PlantError
+
+        if self.rate_hz is None and self.plant is None and self.controller == "decoupling":
+            return None
+        timing = Timing(self.rate_hz, self.delay_samples) if self.rate_hz is not None else Timing()
+        return timing, self.plant or PlantError()
+
 
 def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, progress=None,
             input_sha256: str | None = None, **options) -> Certificate:
@@ -568,16 +580,12 @@ def implementation_stage(robot, gains, samples: RegionSamples, region: Region, g
     the decoupling controller in continuous time with the perfect model (the certificate of the paper covers
     that loop).
     """
-    from flexcert.sim import Timing
-    from flexcert.tuning import PlantError
-
     from .implemented import ImplementedCoverage, cover_implemented, implemented_samples, largest_parameter_scaling
 
     controller = opts.controller
-    if opts.rate_hz is None and opts.plant is None and controller == "decoupling":
+    if opts.implemented_loop is None:
         return None, []
-    timing = Timing(opts.rate_hz, opts.delay_samples) if opts.rate_hz is not None else Timing()
-    error = opts.plant or PlantError()
+    timing, error = opts.implemented_loop
     q_lo, q_hi = _implemented_box(robot, region, global_case)
     qs = samples.q if not global_case else evaluate_samples(robot, gains, Region(q_lo, q_hi, samples=IMPLEMENTED_SAMPLES)).q
     if qs.shape[0] > IMPLEMENTED_SAMPLES:

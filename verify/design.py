@@ -398,15 +398,8 @@ class _Screen:
     points (evidence): passes where every margin is positive."""
 
     def __init__(self, robot, make_gains, region, opts: CertifyOptions, history: list, torque: dict, starts: int = 3):
-        from flexcert.sim import Timing
-        from flexcert.tuning import PlantError
-
         self.robot, self.make_gains, self.history, self.torque, self.starts = robot, make_gains, history, torque, starts
-        self.controller = opts.controller
-        self.timing = Timing(opts.rate_hz, opts.delay_samples) if opts.rate_hz is not None else Timing()
-        self.error = opts.plant or PlantError()
-        self.active = not (opts.rate_hz is None and opts.plant is None and opts.controller == "decoupling")
-        self.region = region
+        self.controller, self.loop, self.region = opts.controller, opts.implemented_loop, region
 
     def box(self, gains):
         region, global_case = claimed_set(self.robot, gains, self.region)
@@ -415,11 +408,11 @@ class _Screen:
         return lo, hi, rng.uniform(lo, hi, (_SCREEN_SAMPLES, self.robot.n))
 
     def __call__(self, b: float) -> bool:
-        if not self.active:       # the continuous loop with the perfect model: the certificate alone decides
+        if self.loop is None:     # the continuous loop with the perfect model: the certificate alone decides
             return True
         gains = self.make_gains(b)
         lo, hi, qs = self.box(gains)
-        ev = implemented_samples(self.robot, gains, self.controller, self.timing, self.error, lo, hi, qs,
+        ev = implemented_samples(self.robot, gains, self.controller, *self.loop, lo, hi, qs,
                                  starts=self.starts)
         self.history.append({"bandwidth_hz": float(b), **self.torque, "stage": "screen", "passed": ev.margin > 0,
                              "detail": f"margin {ev.margin:.3g} at q = {np.round(ev.worst_q, 4).tolist()}, "
