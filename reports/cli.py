@@ -806,7 +806,7 @@ def main(argv: list[str] | None = None) -> int:
     import signal
     import threading
 
-    from .output import INTERRUPTED, check_interrupt, interrupt_handler
+    from .output import INTERRUPTED, cancel_deferred_interrupt, check_interrupt, interrupt_handler
 
     INTERRUPTED.clear()
     previous = None
@@ -822,6 +822,7 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     finally:
         if previous is not None:
+            cancel_deferred_interrupt()
             signal.signal(signal.SIGINT, previous)
 
 

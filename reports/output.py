@@ -9,17 +9,54 @@ import threading
 from pathlib import Path
 
 __all__ = ["atomic_write", "write_json", "plain_json", "read_input", "toolkit_version", "check_outputs",
-           "interrupt_handler", "check_interrupt", "INTERRUPTED"]
+           "interrupt_handler", "cancel_deferred_interrupt", "check_interrupt", "INTERRUPTED"]
 
 #: set by :func:`interrupt_handler`: a Ctrl-C was received in this run, even if the KeyboardInterrupt it raised
 #: was swallowed (Python ignores exceptions raised inside a ctypes callback, as numba's LLVM cache uses)
 INTERRUPTED = threading.Event()
 
 
+#: how long a Ctrl-C that arrived while a module was being imported waits before it is raised (seconds)
+_IMPORT_RETRY = 0.02
+
+
+def _importing(frame) -> bool:
+    """Whether ``frame`` (the frame a signal interrupted) runs inside an import.
+
+    A KeyboardInterrupt raised there, while an extension module initialises
+    (matplotlib's ``ft2font`` runs Python code while it creates its enums), turns
+    into ``ImportError: initialization failed`` and can abort the interpreter at
+    shutdown; a pure-Python module is left half-imported.
+    """
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib._bootstrap"):
+            return True
+        frame = frame.f_back
+    return False
+
+
 def interrupt_handler(signum, frame) -> None:
-    """SIGINT: remember it, then raise KeyboardInterrupt as Python's default handler does."""
+    """SIGINT: remember it, then raise KeyboardInterrupt as Python's default handler does.
+
+    Inside an import the raise is deferred: a timer (SIGALRM) retries every
+    20 ms and raises once the import has finished.
+    """
     INTERRUPTED.set()
+    if _importing(frame):
+        import signal
+
+        signal.signal(signal.SIGALRM, interrupt_handler)
+        signal.setitimer(signal.ITIMER_REAL, _IMPORT_RETRY)
+        return
     raise KeyboardInterrupt
+
+
+def cancel_deferred_interrupt() -> None:
+    """Stop the retry timer of :func:`interrupt_handler` (at the end of a run)."""
+    import signal
+
+    signal.setitimer(signal.ITIMER_REAL, 0)
+    signal.signal(signal.SIGALRM, signal.SIG_DFL)
 
 
 def check_interrupt() -> None:

@@ -18,21 +18,85 @@ EXAMPLES = ROOT / "examples"
 SINGLE = EXAMPLES / "single_joint.toml"
 
 
-@pytest.mark.parametrize("delay", [0.3, 1.0, 2.5])
-def test_sigint_at_any_moment_exits_130_with_one_line_and_no_file(tmp_path, delay):
+def _wait_until_loaded(proc, library: str) -> bool:
+    """Poll the child's memory map until ``library`` (a shared object's name) is loaded; False if it exited.
+
+    The synchronisation of the interrupt tests: numpy's extension loads only inside :func:`main` (the CLI
+    module imports nothing but ``os`` and ``sys``), so once it appears the child is past the interpreter's
+    start-up, where CPython itself makes a KeyboardInterrupt fatal (``init_import_site``) before any code of
+    flexcert runs.
+    """
+    maps = Path(f"/proc/{proc.pid}/maps")
+    while proc.poll() is None:
+        try:
+            if library in maps.read_text():
+                return True
+        except OSError:
+            return False
+        time.sleep(0.002)
+    return False
+
+
+@pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="needs /proc to synchronise on the child")
+@pytest.mark.parametrize("library, after", [
+    ("_multiarray_umath", 0.0),      # numpy's extension is initialising: imports in progress
+    ("ft2font", 0.0),                # matplotlib's font extension initialising (it runs Python code)
+    ("clarabel", 0.0),               # the solver loaded: the region samples, the SDP
+    ("clarabel", 1.5),               # well into the computation
+])
+def test_sigint_at_any_moment_exits_130_with_one_line_and_no_file(tmp_path, library, after):
     out = tmp_path / "out"
     out.mkdir()
     proc = subprocess.Popen([sys.executable, "-m", "flexcert", "certify", str(EXAMPLES / "ur5_cartesian.toml"),
                              "--json", str(out / "c.json"), "--html", str(out / "r.html")],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(delay)   # 0.3 s: importing numpy/cvxpy/Pinocchio; later: sampling the region, the SDP
+    loaded = _wait_until_loaded(proc, library)
+    if loaded and after:
+        time.sleep(after)            # any moment after the synchronisation point is a valid moment
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=120)
     if proc.returncode == 0:   # finished before the signal: nothing to check on this machine
         pytest.skip("certify finished before the interrupt")
+    assert loaded, stderr
     assert proc.returncode == 130, stderr
     assert stderr == "flexcert: interrupted\n"
     assert list(out.iterdir()) == []   # no partial file, no temporary file
+
+
+_SELF_INTERRUPTING_IMPORT = """
+import importlib, signal, sys, time
+sys.path.insert(0, {folder!r})
+from flexcert.reports import cli
+
+def command(args):
+    importlib.import_module("selfint")     # sends SIGINT to this process half-way through its body
+    print("imported", sys.modules["selfint"].DONE, flush=True)
+    time.sleep(60)                          # the deferred interrupt arrives here
+    return 0
+
+cli._COMMANDS["certify"] = command
+code = cli.main(["certify", "x.toml", "-q"])
+print("code", code, "selfint" in sys.modules, flush=True)
+"""
+
+
+def test_a_ctrl_c_during_an_import_is_raised_after_the_import_not_inside_it(tmp_path):
+    """A KeyboardInterrupt raised while a module initialises breaks it (an extension's init fails with
+    ImportError and can abort the interpreter at exit, exit -6 not 130): the handler defers it to just after."""
+    (tmp_path / "selfint.py").write_text("import os, signal\nos.kill(os.getpid(), signal.SIGINT)\n"
+                                         "x = sum(range(100000))\nDONE = True\n")
+    proc = subprocess.run([sys.executable, "-c", _SELF_INTERRUPTING_IMPORT.format(folder=str(tmp_path))],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines() == ["imported True", "code 130 True"]
+    assert proc.stderr == "flexcert: interrupted\n"
+
+
+def test_the_import_test_sees_an_import_frame_and_nothing_else():
+    from flexcert.reports.output import _importing
+
+    assert not _importing(sys._getframe())
+    assert not _importing(None)
 
 
 def outputs(tmp_path):
