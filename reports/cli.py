@@ -191,13 +191,13 @@ class _Progress:
             self.open_line = False
 
 
-def _load(path, outputs: dict):
+def _load(path, outputs: dict, figures: tuple = ()):
     """Config, robot and gains of a config file; the outputs are checked first, before any work."""
     from . import config as cfgmod
     from .output import check_outputs
 
     cfg = cfgmod.load_config(path)
-    check_outputs(outputs, _inputs(cfg))
+    check_outputs(outputs, _inputs(cfg), figures)
     robot = cfgmod.build_robot(cfg)
     return cfg, robot, cfgmod.build_gains(cfg, robot)
 
@@ -214,10 +214,10 @@ def _inputs(cfg) -> list:
 
 def _cmd_simulate(args) -> int:
     from . import config as cfgmod
-    from .output import atomic_write, toolkit_version, write_json
+    from .output import atomic_write, figure_format, toolkit_version, write_json
     from .report_data import run_simulations
 
-    cfg, robot, gains = _load(args.config, {"--json": args.json, "--plot": args.plot})
+    cfg, robot, gains = _load(args.config, {"--json": args.json, "--plot": args.plot}, figures=("--plot",))
     scenario = cfgmod.build_scenario(cfg, robot)
     progress = _Progress(args.quiet)
     results = run_simulations(robot, gains, scenario, cfgmod.simulation_controllers(cfg, args.controller),
@@ -232,7 +232,7 @@ def _cmd_simulate(args) -> int:
         from .plots import simulation_figure
 
         fig = simulation_figure(results, angular=robot.angular)
-        fmt = args.plot.rsplit(".", 1)[-1].lower() if "." in args.plot else "png"
+        fmt = figure_format("--plot", args.plot)
         atomic_write(args.plot, b"", writer=lambda tmp: fig.savefig(tmp, format=fmt, dpi=120))
     for r in results:
         s = r.summary()
@@ -509,13 +509,17 @@ def _cmd_design(args) -> int:
     import dataclasses
 
     from flexcert import verify
+    from flexcert.sim import InputError
 
     from . import config as cfgmod
-    from .output import atomic_write, check_outputs, toolkit_version, write_json
+    from .output import atomic_write, check_outputs, toolkit_version, write_json, written_through
     from .render import DESIGN_FORMAT
 
     cfg = cfgmod.load_config(args.spec)
     check_outputs({"--output": args.output, "--json": args.json, "--html": args.html}, _inputs(cfg))
+    if args.json and written_through(args.output):
+        raise InputError("--output", f"{args.output} is not a regular file: the certificate in --json names the gains "
+                                     f"file it was proven for, so it must be one")
     robot = cfgmod.build_robot(cfg)
     search = _design_search(cfg, robot)
     section = cfg.section("design")
@@ -609,7 +613,7 @@ def _cmd_tune(args) -> int:
     from .output import atomic_write, check_outputs, toolkit_version, write_json
 
     cfg = cfgmod.load_config(args.spec)
-    check_outputs({"--output": args.output, "--json": args.json, "--maps": args.maps}, _inputs(cfg))
+    check_outputs({"--output": args.output, "--json": args.json, "--maps": args.maps}, _inputs(cfg), figures=("--maps",))
     robot = cfgmod.build_robot(cfg)
     if not cfgmod.has_gain_spec(cfg):
         raise sim.InputError("impedance.bandwidth_hz", "no spec to tune: [impedance] and [torque] hold explicit gains")
@@ -664,14 +668,12 @@ def _cmd_tune(args) -> int:
 
 def _write_maps(path: str, robot, kwargs, q_nom, timing) -> dict:
     """Compute the stability maps around the spec's bandwidth and write the figure atomically."""
-    from pathlib import Path
-
     import numpy as np
 
     from flexcert import tuning
     from flexcert.sim import InputError
 
-    from .output import atomic_write
+    from .output import atomic_write, figure_format
     from .plots import stability_map_figure
 
     bw = kwargs.get("impedance_bandwidth_hz")
@@ -684,7 +686,7 @@ def _write_maps(path: str, robot, kwargs, q_nom, timing) -> dict:
                                  np.linspace(0.5, 1.5, 21), timing,
                                  delay_samples=timing.delay_samples if not timing.continuous else 1)
     fig = stability_map_figure(maps)
-    fmt = Path(path).suffix.lstrip(".").lower() or "png"
+    fmt = figure_format("--maps", path)
     atomic_write(path, b"", writer=lambda tmp: fig.savefig(tmp, format=fmt, dpi=120))
     return maps
 
@@ -842,6 +844,30 @@ def console_main() -> None:
     sys.exit(code)
 
 
+#: the options that name an output file (``-``: standard output)
+_OUTPUT_OPTIONS = ("json", "html", "pdf", "output", "plot", "maps")
+
+
+def _human_lines_to_stderr(args):
+    """While a command writes an output to standard output (``-``), its human-readable lines go to stderr."""
+    import contextlib
+
+    from .output import DATA_STDOUT, STDOUT
+
+    if args.command == "init" or not any(getattr(args, k, None) == STDOUT for k in _OUTPUT_OPTIONS):
+        return contextlib.nullcontext()
+
+    @contextlib.contextmanager
+    def redirected():
+        DATA_STDOUT[0] = sys.stdout
+        try:
+            with contextlib.redirect_stdout(sys.stderr):
+                yield
+        finally:
+            DATA_STDOUT[0] = None
+    return redirected()
+
+
 def _run(argv) -> int:
     import shlex
     import warnings
@@ -852,7 +878,7 @@ def _run(argv) -> int:
     from flexcert.sim import FlexcertError
 
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), _human_lines_to_stderr(args):
             warnings.showwarning = _one_line_warning(warnings.showwarning, quiet=args.quiet)
             return _COMMANDS[args.command](args)
     except FlexcertError as exc:

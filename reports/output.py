@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import json
 import os
+import stat
+import sys
 import tempfile
 import threading
 from pathlib import Path
 
-__all__ = ["atomic_write", "write_json", "plain_json", "read_input", "toolkit_version", "check_outputs",
+__all__ = ["atomic_write", "write_json", "plain_json", "read_input", "toolkit_version", "check_outputs", "STDOUT",
+           "FIGURE_FORMATS", "figure_format", "written_through",
            "interrupt_handler", "cancel_deferred_interrupt", "check_interrupt", "INTERRUPTED"]
 
 #: set by :func:`interrupt_handler`: a Ctrl-C was received in this run, even if the KeyboardInterrupt it raised
@@ -65,6 +68,42 @@ def check_interrupt() -> None:
         raise KeyboardInterrupt
 
 
+#: the output name that means standard output
+STDOUT = "-"
+
+#: the figure formats an output's suffix may name (matplotlib writes each; no suffix means PNG)
+FIGURE_FORMATS = ("png", "svg", "pdf")
+
+#: where an output named ``-`` goes: the command line sets it to the real standard output while the
+#: human-readable lines go to stderr (:func:`flexcert.reports.cli.main`); None means ``sys.stdout``
+DATA_STDOUT = [None]
+
+
+def figure_format(option: str, path) -> str:
+    """The figure format named by ``path``'s suffix (no suffix: PNG); an InputError naming ``option`` otherwise."""
+    from flexcert.sim import InputError
+
+    name = str(path)
+    suffix = Path(name).suffix.lstrip(".").lower() if name != STDOUT else "png"
+    fmt = suffix or "png"
+    if fmt not in FIGURE_FORMATS:
+        raise InputError(option, f"unknown figure format {Path(name).suffix!r} (expected a name ending in "
+                                 f"{', '.join('.' + f for f in FIGURE_FORMATS)})")
+    return fmt
+
+
+def written_through(path) -> bool:
+    """Whether an output is written through rather than replaced: ``-`` (standard output), or an existing file that
+    is neither a regular file nor a folder (a device such as /dev/null, a FIFO, /dev/stdout)."""
+    if str(path) == STDOUT:
+        return True
+    try:
+        mode = os.stat(path).st_mode
+        return not stat.S_ISREG(mode) and not stat.S_ISDIR(mode)
+    except (FileNotFoundError, NotADirectoryError):
+        return False
+
+
 def toolkit_version() -> str:
     """The version of flexcert (``flexcert.__version__``)."""
     from flexcert import __version__
@@ -85,21 +124,26 @@ def _same_file(a: Path, b: Path) -> bool:
         return a.resolve() == b.resolve()
 
 
-def check_outputs(outputs: dict, inputs: list) -> None:
+def check_outputs(outputs: dict, inputs: list, figures: tuple = ()) -> None:
     """Refuse, before any work, outputs that cannot be written or would destroy an input.
 
     Parameters
     ----------
     outputs : dict
-        Option name (``"--json"``) to path (or None when not asked for).
+        Option name (``"--json"``) to path (or None when not asked for); ``-`` is
+        standard output, an existing device or FIFO is written through.
     inputs : list of path
         Files the command reads (config, certificate, URDF).
+    figures : tuple of str
+        The options in ``outputs`` that are figures: their suffix must name one of
+        :data:`FIGURE_FORMATS`.
 
     Raises
     ------
     InputError
         Naming the option: its folder does not exist or is not writable, it is a
-        folder, it is the same file as an input, or two options name one file.
+        folder, it is the same file as an input, two options name one file (or
+        both standard output), or a figure's format is unknown.
     """
     from flexcert.sim import InputError
 
@@ -107,7 +151,16 @@ def check_outputs(outputs: dict, inputs: list) -> None:
     for option, raw in outputs.items():
         if raw is None:
             continue
+        if str(raw) == STDOUT:
+            if STDOUT in seen.values():
+                other = next(k for k, v in seen.items() if v == STDOUT)
+                raise InputError(option, f"same file as {other}: standard output ('-')")
+            seen[option] = STDOUT
+            continue
         path = Path(raw)
+        if written_through(path):       # written through, never replaced: nothing to compare with the inputs
+            seen[option] = path
+            continue
         folder = path.parent if str(path.parent) else Path(".")
         if not folder.is_dir():
             raise InputError(option, f"folder does not exist: {folder}")
@@ -119,9 +172,12 @@ def check_outputs(outputs: dict, inputs: list) -> None:
             if inp is not None and _same_file(path, Path(inp)):
                 raise InputError(option, f"would overwrite the input file {inp}")
         for other, other_path in seen.items():
-            if _same_file(path, other_path):
+            if other_path != STDOUT and _same_file(path, other_path):
                 raise InputError(option, f"same file as {other}: {path}")
         seen[option] = path
+    for option in figures:                  # after the checks that protect the inputs, which matter more
+        if outputs.get(option) is not None:
+            figure_format(option, outputs[option])
 
 
 def read_input(path, field: str) -> bytes:
@@ -140,9 +196,15 @@ def atomic_write(path, data: bytes | str, writer=None) -> Path:
 
     An interrupted run leaves the old file (or none), never a half-written one.
     The file gets the mode a plain ``open`` would give it (0666 less the umask),
-    not the 0600 of the temporary file.
+    not the 0600 of the temporary file. A symbolic link stays a link (its target
+    is replaced); ``-`` (standard output) and an existing file that is not a
+    regular file (``/dev/null``, a FIFO) are written through, never replaced.
     """
+    if written_through(path):
+        return _write_through(path, data, writer)
     path = Path(path)
+    if path.is_symlink():            # the link stays; its target is replaced
+        path = path.resolve()
     directory = path.parent if str(path.parent) else Path(".")
     if not directory.is_dir():
         from flexcert.sim import InputError
@@ -166,6 +228,37 @@ def atomic_write(path, data: bytes | str, writer=None) -> Path:
             pass
         raise
     return path
+
+
+def _write_through(path, data: bytes | str, writer) -> Path:
+    """Write the output's bytes into ``-`` or a device/FIFO (opened for writing, not replaced), all at once."""
+    if writer is not None:
+        fd, tmp = tempfile.mkstemp(suffix=".tmp")
+        os.close(fd)
+        try:
+            writer(tmp)
+            data = Path(tmp).read_bytes()
+        finally:
+            os.unlink(tmp)
+    data = data.encode() if isinstance(data, str) else data
+    check_interrupt()
+    if str(path) == STDOUT:
+        stream = DATA_STDOUT[0] or sys.stdout
+        stream.flush()
+        buffer = getattr(stream, "buffer", None)
+        if buffer is not None:
+            buffer.write(data)
+            buffer.flush()
+        else:
+            stream.write(data.decode())
+            stream.flush()
+        return Path(STDOUT)
+    try:
+        with open(path, "wb") as fh:
+            fh.write(data)
+    except OSError as exc:           # /dev/full: ENOSPC from the write, which names no file
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
+    return Path(path)
 
 
 def plain_json(obj):

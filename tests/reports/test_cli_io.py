@@ -127,6 +127,9 @@ def test_outputs_follow_the_umask(tmp_path, umask, mode):
     (["tune", "{cfg}", "-o", "{cfg}"], "--output: would overwrite the input file"),
     (["simulate", "{cfg}", "--plot", "{dir}/./c.toml"], "--plot: would overwrite the input file"),
     (["report", "{dir}/c.json", "--html", "{dir}/c.json"], "--html: would overwrite the input file"),
+    (["simulate", "{cfg}", "--plot", "{dir}/p.xyz", "--json", "{dir}/p.json"], "--plot: unknown figure format '.xyz'"),
+    (["tune", "{cfg}", "-o", "{dir}/g.toml", "--maps", "{dir}/m.xyz"], "--maps: unknown figure format '.xyz'"),
+    (["certify", "{cfg}", "--json", "-", "--html", "-"], "--html: same file as --json: standard output"),
 ])
 def test_bad_outputs_are_refused_before_any_work(tmp_path, capsys, monkeypatch, args, message):
     cfg = tmp_path / "c.toml"
@@ -256,3 +259,102 @@ def test_an_interrupt_that_something_swallowed_still_stops_the_run_and_writes_no
     assert capsys.readouterr().err == "flexcert: interrupted\n"
     assert list(tmp_path.iterdir()) == []
     assert main(["certify", str(SINGLE), "--quiet"]) == 0           # the next run starts clean
+
+
+class _FifoReader:
+    """A FIFO in a test folder and a thread that reads it to the end: a stand-in for a device output (tests never
+    write to the real /dev/null or /dev/full: a regression would replace them for the whole machine)."""
+
+    def __init__(self, path):
+        import threading
+
+        self.path, self.received = path, []
+        os.mkfifo(path)
+        self.thread = threading.Thread(target=lambda: self.received.append(Path(path).read_bytes()), daemon=True)
+        self.thread.start()          # opening a FIFO for writing blocks until this reader has opened it
+
+    def close(self):
+        if self.path.exists() and self._is_fifo():
+            try:                             # unblock the reader if the run never wrote (never blocks; harmless
+                # after a write: a writer that opens and closes adds no data, and without a reader it is ENXIO)
+                os.close(os.open(self.path, os.O_WRONLY | os.O_NONBLOCK))
+            except OSError:
+                pass
+        self.thread.join(timeout=60)
+
+    def _is_fifo(self):
+        import stat
+
+        return stat.S_ISFIFO(os.stat(self.path).st_mode)
+
+
+def test_a_fifo_as_output_is_written_through_and_stays_a_fifo(tmp_path):
+    """An output that exists and is not a regular file (a FIFO here; /dev/null, a terminal) is written into, never
+    replaced by a regular file: the rename of an atomic write would replace the node itself."""
+    fifo = _FifoReader(tmp_path / "pipe")
+    try:
+        code = main(["certify", str(SINGLE), "--quiet", "--json", str(fifo.path)])
+    finally:
+        fifo.close()
+    assert code == 0
+    assert fifo._is_fifo()
+    assert json.loads(fifo.received[0])["format"].startswith("flexcert-certificate/")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pipe"]      # no temporary file left beside it
+
+
+def test_a_symlink_to_a_device_stays_and_the_device_is_written_through(tmp_path):
+    fifo = _FifoReader(tmp_path / "device")
+    link = tmp_path / "out.json"
+    link.symlink_to(fifo.path)
+    try:
+        code = main(["certify", str(SINGLE), "--quiet", "--json", str(link)])
+    finally:
+        fifo.close()
+    assert code == 0 and link.is_symlink() and fifo._is_fifo()
+    assert json.loads(fifo.received[0])["verdict"] == "certified"
+
+
+def test_a_symlink_to_a_file_stays_a_link_and_its_target_gets_the_output(tmp_path):
+    target = tmp_path / "real.json"
+    target.write_text("old")
+    link = tmp_path / "c.json"
+    link.symlink_to(target)
+    assert main(["certify", str(SINGLE), "--quiet", "--json", str(link)]) == 0
+    assert link.is_symlink() and link.resolve() == target.resolve()
+    assert json.loads(target.read_text())["format"].startswith("flexcert-certificate/")
+
+
+def test_a_device_that_refuses_the_write_is_exit_2_naming_it(tmp_path, capsys, monkeypatch):
+    """/dev/full's ENOSPC comes from the write, which names no file: the message names the output."""
+    import errno
+
+    from flexcert.reports import output
+
+    class Full:
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def write(self, data):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    fifo = tmp_path / "full"
+    os.mkfifo(fifo)                                  # nobody opens it: the stand-in open below never blocks
+    monkeypatch.setattr(output, "open", lambda path, mode: Full(), raising=False)
+    assert main(["certify", str(SINGLE), "--quiet", "--json", str(fifo)]) == 2
+    assert capsys.readouterr().err == f"flexcert: error: {fifo}: {os.strerror(errno.ENOSPC)}\n"
+
+
+def test_dash_writes_the_json_to_stdout_and_the_verdict_to_stderr(capsys):
+    assert main(["certify", str(SINGLE), "--json", "-"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["verdict"] == "certified"          # stdout holds the JSON and nothing else
+    assert "CERTIFIED" in err and "CERTIFIED" not in out
+
+
+def test_dash_for_a_figure_writes_png_bytes_to_stdout(capfdbinary, tmp_path):
+    assert main(["simulate", str(SINGLE), "--quiet", "--plot", "-"]) == 0
+    out = capfdbinary.readouterr().out
+    assert out.startswith(b"\x89PNG\r\n\x1a\n")

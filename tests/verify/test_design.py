@@ -3,6 +3,7 @@
 import dataclasses
 import importlib
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -289,3 +290,20 @@ def test_a_refinement_that_refuses_the_coarse_limit_searches_below_it(fake_grid,
     # 45 Hz beats what the others can reach (40 Hz screened, 30 Hz proven): the answer is (10, 0.2) below 45 Hz
     assert result.torque == {"torque_bandwidth_hz": 10.0, "torque_damping_ratio": 0.2}
     assert 45.0 * (1 - verify.DESIGN_TOLERANCE) <= result.bandwidth_hz < 45.0
+
+
+@pytest.mark.parametrize("gains_path", ["-", "fifo"])
+def test_a_design_certificate_needs_a_regular_gains_file(tmp_path, capsys, monkeypatch, gains_path):
+    """The certificate in --json names the gains file it was proven for: standard output or a device (a FIFO
+    here, never the real /dev/null) cannot be it (refused before any search)."""
+    from flexcert import verify
+
+    monkeypatch.setattr(verify, "design", lambda *a, **k: pytest.fail("the search ran before the refusal"))
+    if gains_path == "fifo":
+        gains_path = str(tmp_path / "fifo")
+        os.mkfifo(gains_path)
+    out = tmp_path / "d.json"
+    assert main(["design", str(EXAMPLES / "single_joint_design.toml"), "-o", gains_path, "--json", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("flexcert: error: --output: ") and "is not a regular file" in err and err.count("\n") == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == (["fifo"] if gains_path != "-" else [])
