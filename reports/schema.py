@@ -53,6 +53,8 @@ class Key:
     choices : tuple of str
     minimum : float, optional
         Lower bound (inclusive unless ``exclusive``).
+    maximum : float, optional
+        Upper bound (inclusive): for a count, the largest that fits the memory or time of a run.
     models : tuple of str
         For ``[robot]`` keys: the models that use the key (empty: every model).
     """
@@ -67,6 +69,7 @@ class Key:
     minimum: float | None = None
     exclusive: bool = False
     models: tuple = ()
+    maximum: float | None = None
 
 
 @dataclass(frozen=True)
@@ -80,6 +83,17 @@ class Table:
     variants: dict = field(default_factory=dict)
     rules: tuple = ()
 
+
+#: every number of a config that is not zero has a magnitude in this range (SI units): outside it a value is a typo
+#: or a unit slip (1e-300 kg m², 1e300 N m s/rad), and the double-precision arithmetic of the checks loses its meaning
+MAGNITUDE_RANGE = (1e-12, 1e12)
+
+#: the largest Sobol sample count of [region] samples: the per-sample pass holds S for every sample (peak memory
+#: measured 683 MB at 10⁶ samples for a 6-joint arm)
+MAX_SAMPLES = 2_000_000
+
+#: the largest cell budget of a branch and bound (each open cell is kept in memory)
+MAX_CELLS = 10_000_000
 
 _POS = dict(minimum=0.0, exclusive=True)
 _NONNEG = dict(minimum=0.0)
@@ -280,9 +294,10 @@ SCHEMA: dict = {t.name: t for t in [
         "q_min": Key("numbers", "lower corner", "rad", "n", required=True),
         "q_max": Key("numbers", "upper corner (≥ q_min)", "rad", "n", required=True),
         "samples": Key("integer", "scrambled Sobol samples (plus the centre and the 2ⁿ corners)", default=2000,
-                       minimum=1),
+                       minimum=1, maximum=MAX_SAMPLES),
         "seed": Key("integer", "seed of the Sobol sequence", default=0),
-        "max_cells": Key("integer", "cell budget of the continuous-box check (and of the region of attraction)", default=50000, minimum=1),
+        "max_cells": Key("integer", "cell budget of the continuous-box check (and of the region of attraction)", default=50000, minimum=1,
+                         maximum=MAX_CELLS),
         "sigma_floor": Key("number", "floor σ̲ of σ_min(J) (default 1e-3 × the median ‖J‖)", **_POS),
     }),
     Table("controller", "How the controller is implemented (DESIGN §7): its rate and delay.", {
@@ -328,7 +343,7 @@ SCHEMA: dict = {t.name: t for t in [
                                     "only the implemented loop's (local exponential stability at every set point)",
                           default="decoupling", choices=("decoupling", "singular-perturbation")),
         "implemented_cells": Key("integer", "cell budget of the implemented loop's proof over the box × [plant] set",
-                                 default=5000, minimum=1),
+                                 default=5000, minimum=1, maximum=MAX_CELLS),
         "parameter_scaling": Key("bool", "after a proof over [plant] intervals, bisect for the largest factor by "
                                          "which they can be widened about the model and still be proven (costs "
                                          "several more proofs)", default=False),
@@ -394,14 +409,30 @@ def _describe(val) -> str:
     return text if len(text) <= 40 else text[:37] + "..."
 
 
-def _check_bound(field_name: str, key: Key, values) -> None:
-    if key.minimum is None:
-        return
-    bad = [v for v in values if (v <= key.minimum if key.exclusive else v < key.minimum)]
+def _check_magnitude(field_name: str, values, positive: bool = False) -> None:
+    """Every magnitude at most the top of :data:`MAGNITUDE_RANGE`; a positive quantity (a key ``> 0``: a mass, an
+    inertia, a stiffness) also at least its bottom. (Gains may hold rounding noise such as 1e-17 off the diagonal.)"""
+    low, high = MAGNITUDE_RANGE
+    bad = [v for v in values if abs(v) > high or (positive and abs(v) < low)]
     if bad:
-        what = f"> {key.minimum:g}" if key.exclusive else f">= {key.minimum:g}"
-        raise InputError(field_name, f"expected {'numbers' if len(values) > 1 else 'a number'} {what}, "
-                                     f"got {_describe(bad[0])}")
+        rng = f"{low:g} … {high:g}" if positive else f"at most {high:g}"
+        raise InputError(field_name, f"{bad[0]:.6g} is outside the physical range of a config value "
+                                     f"(magnitude {rng}): a typo or a unit slip?")
+
+
+def _check_bound(field_name: str, key: Key, values) -> None:
+    if key.minimum is not None:
+        bad = [v for v in values if (v <= key.minimum if key.exclusive else v < key.minimum)]
+        if bad:
+            what = f"> {key.minimum:g}" if key.exclusive else f">= {key.minimum:g}"
+            raise InputError(field_name, f"expected {'numbers' if len(values) > 1 else 'a number'} {what}, "
+                                         f"got {_describe(bad[0])}")
+    if key.maximum is not None:
+        big = [v for v in values if v > key.maximum]
+        if big:
+            raise InputError(field_name, f"{_describe(big[0])} is above the largest supported {key.maximum:g}")
+    if key.kind != "integer":
+        _check_magnitude(field_name, values, positive=key.minimum == 0.0 and key.exclusive)
 
 
 def _check_value(field_name: str, key: Key, val) -> None:
@@ -438,6 +469,7 @@ def _check_value(field_name: str, key: Key, val) -> None:
                                          f"got {_describe(val)}")
         if not all(math.isfinite(x) for x in flat):
             raise InputError(field_name, "expected finite numbers")
+        _check_magnitude(field_name, flat)
     elif kind == "joint_values":
         if not isinstance(val, dict):
             raise InputError(field_name, f"expected an inline table {{ joint_name = value, ... }}, got {_describe(val)}")
@@ -637,6 +669,8 @@ def _type_text(key: Key) -> str:
         base += ": " + " \\| ".join(f"`{c}`" for c in key.choices)
     if key.minimum is not None:
         base += f", {'>' if key.exclusive else '≥'} {key.minimum:g}"
+    if key.maximum is not None:
+        base += f", ≤ {key.maximum:g}"
     return base
 
 
@@ -674,6 +708,9 @@ def reference_markdown() -> str:
            "key, a key of another robot model, or two keys that conflict is an input error (exit code 2) naming the "
            "field, so a typo can never skip a check. `n` is the number of joints, `m` the number of task "
            "coordinates; a gain given as a list is a diagonal, a list of lists is a matrix. "
+           f"Every number has a magnitude of at most {MAGNITUDE_RANGE[1]:g}, and a quantity that must be positive "
+           f"(type `> 0`: a mass, an inertia, a stiffness) at least {MAGNITUDE_RANGE[0]:g}; outside that range a "
+           "value is refused as a typo or a unit slip. "
            "`flexcert init --model MODEL` writes a commented starter config.", ""]
     for name, table in SCHEMA.items():
         out += [f"## `[{name}]`" + (" (required)" if table.required else ""), "", table.doc, ""]

@@ -118,6 +118,17 @@ MISSING_OR_WRONG = [
      r"^plant.payload_mass: expected a number or an inline table \{ interval = \[lo, hi\] \}, got"),
     (SINGLE + '\n[verify]\ncontroller = "pid"\n', r"^verify.controller: expected one of"),
     (SINGLE + "\n[verify]\nimplemented_cells = 0\n", r"^verify.implemented_cells: expected a number >= 1, got 0"),
+    # resource-sized counts: refused before any work (was exit 70, out of memory), the limit named
+    (_with(SINGLE, "samples = 10000", "samples = 100000000000"),
+     r"^region.samples: 100000000000 is above the largest supported 2e\+06$"),
+    (SINGLE + "\n[verify]\nimplemented_cells = 20000000\n", r"^verify.implemented_cells: 20000000 is above the largest"),
+    # magnitudes outside the physical range (1e-300 kg m² and 1e300 N m s/rad were certified)
+    (_with(SINGLE, "link_inertia = 2.5", "link_inertia = 1e-300"),
+     r"^robot.link_inertia: 1e-300 is outside the physical range of a config value \(magnitude 1e-12 … 1e\+12\)"),
+    (_with(SINGLE, "damping = [76.97]", "damping = [1e300]"),
+     r"^impedance.damping: 1e\+300 is outside the physical range of a config value \(magnitude at most 1e\+12\)"),
+    (_with(SINGLE, "gravity_moment = 49.05", "gravity_moment = 1e308"), r"^robot.gravity_moment: 1e\+308 is outside"),
+    (_with(SINGLE, "stiffness = [12000.0]", "stiffness = [1.2e13]"), r"^joints.stiffness: 1.2e\+13 is outside"),
 ]
 
 
