@@ -873,7 +873,11 @@ def _run(argv) -> int:
     import warnings
 
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    if not argv:                     # no command: the usage and the commands, not only "COMMAND is required"
+        parser.print_help(sys.stderr)
+        return 2
+    args = parser.parse_args(argv)
     args.command_line = "flexcert " + shlex.join(argv)
     from flexcert.sim import FlexcertError
 

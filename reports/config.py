@@ -103,22 +103,22 @@ def vector(sec: dict, key: str, field: str, n: int | None = None, required: bool
     counted = f" (joints {', '.join(names)})" if names else ""
     if key not in sec:
         if required:
-            raise InputError(field, "missing" + (f" (expected {n} numbers{counted})" if n else ""))
+            raise InputError(field, "missing" + (f" (expected {sim.counted(n, 'number')}{counted})" if n else ""))
         return None
     arr = np.atleast_1d(np.asarray(sec[key], dtype=float))
     if n is not None and arr.size != n:
-        raise InputError(field, f"expected {n} numbers{counted}, got {arr.size}")
+        raise InputError(field, f"expected {sim.counted(n, 'number')}{counted}, got {arr.size}")
     return arr
 
 
 def gain_matrix(sec: dict, key: str, field: str, n: int) -> np.ndarray:
     """A gain: a list is a diagonal, a list of lists a matrix."""
     if key not in sec:
-        raise InputError(field, f"missing (expected {n} numbers or an {n}x{n} matrix)")
+        raise InputError(field, f"missing (expected {sim.counted(n, 'number')} or a matrix of {n}×{n})")
     val = sec[key]
     if isinstance(val, list) and val and all(isinstance(r, list) for r in val):
         if len(val) != n or any(len(r) != n for r in val):
-            raise InputError(field, f"expected an {n}x{n} matrix")
+            raise InputError(field, f"expected a matrix of {n}×{n} (a list of {sim.counted(n, 'row')} of {n})")
     else:
         val = vector(sec, key, field, n)
     return sim.as_matrix(val, n, field)
@@ -160,7 +160,8 @@ def _urdf_file(cfg: Config) -> Path:
         return sim.builtin_urdf(urdf.split(":", 1)[1])
     path = cfg.base_dir / urdf
     if not path.is_file():
-        raise InputError("robot.urdf", f"file not found: {path}")
+        raise InputError("robot.urdf", f"is a folder, expected a URDF file: {path}" if path.is_dir() else
+                         f"file not found: {path}")
     return path
 
 

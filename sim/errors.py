@@ -8,7 +8,12 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 
-__all__ = ["FlexcertError", "InputError", "SolverError", "renamed_fields"]
+__all__ = ["FlexcertError", "InputError", "SolverError", "renamed_fields", "counted"]
+
+
+def counted(count: int, noun: str) -> str:
+    """``"1 cell"``, ``"3 cells"``: a count and its noun, singular for one (the messages' wording)."""
+    return f"{count} {noun if count == 1 else noun + 's'}"
 
 
 class FlexcertError(Exception):

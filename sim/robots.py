@@ -241,7 +241,8 @@ def load_urdf(urdf, locked_joints: dict | None = None) -> UrdfModel:
 
     path = builtin_urdf(str(urdf).split(":", 1)[1]) if str(urdf).startswith("builtin:") else Path(urdf)
     if not path.is_file():
-        raise InputError("urdf", f"file not found: {path}")
+        raise InputError("urdf", f"is a folder, expected a URDF file: {path}" if path.is_dir() else
+                         f"file not found: {path}")
     root = _parse_urdf_xml(path)
     _validate_urdf(path, root)
     locked = dict(locked_joints or {})

@@ -58,6 +58,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from flint import arb, arb_mat, fmpq, fmpq_mat
 
+from flexcert.sim import counted
+
 __all__ = ["CheckItem", "CheckResult", "Claims", "check_certificate", "VERDICTS", "GAMMA_TOLERANCE", "GAINS_TOLERANCE"]
 
 #: the verdicts a certificate can state
@@ -596,7 +598,7 @@ def _coverage_item(cert: dict, robot, gains, Q: fmpq_mat | None, progress=None) 
         count += 1
         if progress:
             progress("check", count, len(leaves))
-    return CheckItem("coverage", True, f"every one of the {count} cells of the box proven again by ball arithmetic "
+    return CheckItem("coverage", True, f"every one of the {counted(count, 'cell')} of the box proven again by ball arithmetic "
                                        f"({extra} extra bisections): N ≻ 0 and σ_min(J) ≥ σ̲ on the whole box")
 
 

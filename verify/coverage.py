@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flexcert.sim import RobotModel
+from flexcert.sim import RobotModel, counted
 from flexcert.sim.chain import taylor_deviation_bound
 
 from .spectra import largest_eigenvalues
@@ -348,7 +348,7 @@ def cover_box(robot: RobotModel, Dd: np.ndarray, Q: np.ndarray, q_min, q_max, si
         push(kids_c, kids_h, ev)
         if progress:
             progress("coverage", evaluated, max_cells)
-    return result("box", reason=f"every point of the box is covered by {covered} cells "
+    return result("box", reason=f"every point of the box is covered by {counted(covered, 'cell')} "
                                 f"({evaluated} evaluated, {time.perf_counter() - start:.2f} s; "
                                 f"σ_min(J) ≥ {low['J']:.4g}, σ_min(G) − 1 ≥ {low['G'] - 1.0:.3g}"
                                 + (f", |cos β| ≥ {low['C']:.3g}" if cells.has_chart else "") + ")")

@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from flint import arb, arb_mat
 
-from flexcert.sim import GainSet, RobotModel, Timing
+from flexcert.sim import GainSet, RobotModel, Timing, counted
 
 from . import balls
 
@@ -413,7 +413,7 @@ def cover_implemented(model: RobotModel, gains: GainSet, controller: str, timing
                                      f"{cell.margin:.4g}, {_unit(timing)})", violation)
         if evaluated >= max_cells:
             push(cell)
-            return result("samples", f"cell budget of {max_cells} reached with {len(heap)} cells of the set points × "
+            return result("samples", f"cell budget of {max_cells} reached with {counted(len(heap), 'cell')} of the set points × "
                                      f"parameters not proven ({proven_cells} proven)")
         evaluated += 1
         ok, bound, shares = _prove_cell(enclosure, cell, n, timing)
@@ -432,7 +432,7 @@ def cover_implemented(model: RobotModel, gains: GainSet, controller: str, timing
             push(child)
     where = "joint space (a whole period of every joint)" if periodic else "box"
     return result("global" if periodic else "box",
-                  f"every set point of the {where} and every plant of the set proven by {proven_cells} cells "
+                  f"every set point of the {where} and every plant of the set proven by {counted(proven_cells, 'cell')} "
                   f"({evaluated} evaluated, {time.perf_counter() - start:.2f} s); weakest proven margin "
                   f"{weakest:.4g} ({_unit(timing)})")
 

@@ -358,3 +358,29 @@ def test_dash_for_a_figure_writes_png_bytes_to_stdout(capfdbinary, tmp_path):
     assert main(["simulate", str(SINGLE), "--quiet", "--plot", "-"]) == 0
     out = capfdbinary.readouterr().out
     assert out.startswith(b"\x89PNG\r\n\x1a\n")
+
+
+def test_no_command_prints_the_usage_and_the_commands(capsys):
+    assert main([]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("usage: flexcert") and "certify" in err and "design" in err and "exit codes" in err.lower()
+
+
+def test_a_folder_given_as_the_urdf_is_named_as_a_folder(tmp_path, capsys):
+    cfg = tmp_path / "arm.toml"
+    cfg.write_text((EXAMPLES / "ur5_cartesian.toml").read_text().replace('urdf = "builtin:ur5"', 'urdf = "."'))
+    assert main(["certify", str(cfg)]) == 2
+    assert capsys.readouterr().err == f"flexcert: error: robot.urdf: is a folder, expected a URDF file: {tmp_path}\n"
+
+
+def test_counts_of_one_are_singular(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(SINGLE.read_text().replace("q_min = [-3.1416]", "q_min = [0.0, 1.0]"))
+    assert main(["certify", str(cfg), "--quiet"]) == 2
+    assert capsys.readouterr().err == "flexcert: error: region.q_min: expected 1 number, got 2\n"
+
+
+def test_the_counted_wording():
+    from flexcert.sim import counted
+
+    assert [counted(k, "cell") for k in (0, 1, 2)] == ["0 cells", "1 cell", "2 cells"]
