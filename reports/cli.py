@@ -290,6 +290,8 @@ def _cmd_certify(args) -> int:
     from .report_data import report_data
 
     cfg, robot, gains = _load(args.config, {"--json": args.json, "--html": args.html, "--pdf": args.pdf})
+    if cfg.section("simulation", required=False):    # checked even when not simulated: a bad table is an error
+        cfgmod.build_scenario(cfg, robot)
     progress = _Progress(args.quiet)
     cert = cfgmod.certify_config(cfg, robot, gains, progress)
     simulate = bool(args.simulate or args.html or args.pdf)

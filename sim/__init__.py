@@ -1,6 +1,6 @@
 """flexcert.sim — the flexible-joint plant, the controllers of the paper and the reference simulator."""
 
-from .errors import FlexcertError, InputError, SolverError, counted, renamed_fields
+from .errors import FlexcertError, InputError, SolverError, counted, renamed_fields, require_type
 from . import chain
 from . import autodiff
 from .chain import SerialChain, CellJacobian
@@ -29,7 +29,7 @@ from .checks import (CascadeCheck, LyapunovCheck, PassivityCheck, ConvergenceChe
 
 __all__ = [
     "chain", "autodiff", "closed_loop", "SerialChain", "CellJacobian",
-    "FlexcertError", "InputError", "SolverError", "renamed_fields", "counted",
+    "FlexcertError", "InputError", "SolverError", "renamed_fields", "counted", "require_type",
     "Dynamics", "FrameKinematics", "SingleJointDynamics", "PlanarChainDynamics", "PinocchioDynamics", "ScaledDynamics",
     "Task", "JointTask", "PositionTask", "PlanarPoseTask", "ZyxPoseTask", "ExtendedPoseTask", "solve_jacobian",
     "wrap_angle", "wrapped_angles", "task_difference", "unwrap_angles",

@@ -8,7 +8,20 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 
-__all__ = ["FlexcertError", "InputError", "SolverError", "renamed_fields", "counted"]
+__all__ = ["FlexcertError", "InputError", "SolverError", "renamed_fields", "counted", "require_type"]
+
+
+#: classes whose public name differs (``RobotModel`` is the documented name of ``FlexiblePlant``)
+_PUBLIC_NAMES = {"FlexiblePlant": "RobotModel"}
+
+
+def require_type(value, expected, argument: str) -> None:
+    """Raise an :class:`InputError` naming ``argument`` when ``value`` is not an instance of ``expected`` (a class or
+    a tuple of them): API misuse such as ``certify(gains, robot)`` is named, not an AttributeError deep inside."""
+    if not isinstance(value, expected):
+        names = " or ".join(_PUBLIC_NAMES.get(c.__name__, c.__name__)
+                            for c in (expected if isinstance(expected, tuple) else (expected,)))
+        raise InputError(argument, f"expected a {names}, got {type(value).__name__}")
 
 
 def counted(count: int, noun: str) -> str:

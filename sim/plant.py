@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InputError, counted
 from .task import solve_jacobian
 
 __all__ = ["FlexiblePlant", "RobotModel", "DynamicsTerms"]
@@ -44,9 +44,12 @@ class DynamicsTerms:
 
 
 def _positive_vector(value, n: int, field: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=float).reshape(-1) if np.ndim(value) <= 1 else None
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1) if np.ndim(value) <= 1 else None
+    except (TypeError, ValueError):
+        raise InputError(field, f"expected a list of {counted(n, 'number')}, got {value!r:.40}") from None
     if arr is None or arr.shape != (n,):
-        raise InputError(field, f"expected a list of {n} numbers, got {np.shape(value)}")
+        raise InputError(field, f"expected a list of {counted(n, 'number')}, got {np.shape(value)}")
     if not np.all(np.isfinite(arr)):
         raise InputError(field, "expected finite numbers")
     if np.any(arr <= 0):

@@ -74,7 +74,10 @@ class SingleJoint(FlexiblePlant):
         if task != "joint":
             raise InputError("task", "single-joint supports only 'joint'")
         m = float(_positive_vector([link_inertia], 1, "link_inertia")[0])
-        mgl = float(gravity_moment)
+        try:
+            mgl = float(gravity_moment)
+        except (TypeError, ValueError):
+            raise InputError("gravity_moment", f"expected a finite number >= 0, got {gravity_moment!r:.40}") from None
         if not math.isfinite(mgl) or mgl < 0:
             raise InputError("gravity_moment", "expected a finite number >= 0")
         super().__init__(SingleJointDynamics(m, mgl), JointTask(1), np.atleast_1d(stiffness),

@@ -16,7 +16,7 @@ from scipy.integrate import solve_ivp
 
 from .control import desired_torque, desired_torque_jet, desired_torque_jet_error, external_torque, jet_method
 from .controllers import Measurement, make_controller
-from .errors import InputError
+from .errors import InputError, require_type
 from .gains import GainSet
 from .robots import RobotModel
 from .task import solve_jacobian, task_difference, unwrap_angles, wrapped_angles
@@ -283,7 +283,15 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
         gains, controller, scenario = controller, scenario, (legacy[0] if legacy else None)
     if gains is not None:                                   # the controller's model is the plant
         plant = robot if robot is not None else plant
+        require_type(plant, RobotModel, "robot")
+        require_type(gains, GainSet, "gains")
+        require_type(controller, str, "controller")
         controller = make_controller(controller, plant, gains)
+    require_type(plant, RobotModel, "plant")
+    require_type(scenario, Scenario, "scenario")
+    if not hasattr(controller, "output") or not hasattr(controller, "model"):
+        raise InputError("controller", f"expected a Controller (or a GainSet and a controller name), got "
+                                       f"{type(controller).__name__}")
     _check_inputs(plant, controller, scenario)
     robot, gains, n = controller.model, controller.gains, plant.n
     y0 = np.concatenate([initial_state(plant, scenario), [0.0], np.zeros(plant.n)])   # + energy, limit excess

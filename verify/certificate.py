@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from flexcert.sim import GainSet, InputError, RobotModel, SolverError, plain_data, torque_loop_matrix
+from flexcert.sim import GainSet, InputError, RobotModel, SolverError, plain_data, require_type, torque_loop_matrix
 
 from . import exact as ex
 from .conditions import Condition, check, definiteness_condition, float_tolerance
@@ -469,6 +469,10 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
     ``samples-only`` or ``not-certified`` (``certified`` is True only for the first).
     """
     start = time.perf_counter()
+    require_type(robot, RobotModel, "robot")
+    require_type(gains, GainSet, "gains")
+    if region is not None:
+        require_type(region, Region, "region")
     opts = CertifyOptions(**options)
     region, global_case = claimed_set(robot, gains, region)
     _check_target(opts.target_q, region, robot.n)

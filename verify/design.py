@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flexcert.sim import GainSet, InputError, RobotModel
+from flexcert.sim import GainSet, InputError, RobotModel, require_type
 
 from .certificate import Certificate, CertifyOptions, _implemented_box, certify, claimed_set
 from .implemented import implemented_samples
@@ -136,6 +136,12 @@ def design(robot: RobotModel, make_gains, bandwidth_range_hz, region: Region | N
     DesignResult
     """
     start = time.perf_counter()
+    require_type(robot, RobotModel, "robot")
+    if not callable(make_gains):
+        raise InputError("make_gains", f"expected a function of the bandwidth returning a GainSet, got "
+                                       f"{type(make_gains).__name__}")
+    if region is not None:
+        require_type(region, Region, "region")
     lo, hi = _bandwidth_range(bandwidth_range_hz, "bandwidth_range_hz")
     if not _MIN_TOLERANCE <= tolerance < 1:      # finer than ~1e-16 the bisection cannot reach it in floats
         raise InputError("tolerance", f"expected a fraction in [{_MIN_TOLERANCE:g}, 1), got {tolerance!r}")

@@ -384,3 +384,15 @@ def test_the_counted_wording():
     from flexcert.sim import counted
 
     assert [counted(k, "cell") for k in (0, 1, 2)] == ["0 cells", "1 cell", "2 cells"]
+
+
+def test_certify_checks_the_simulation_table_even_without_simulate(tmp_path, capsys, monkeypatch):
+    """A bad [simulation] table passed certify unchecked (exit 0) and failed only at --html or simulate."""
+    from flexcert import verify
+
+    monkeypatch.setattr(verify, "certify", lambda *a, **k: pytest.fail("certified before the config was checked"))
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(SINGLE.read_text().replace("target = [0.17453]", "target = [0.17453, 0.2]"))
+    assert main(["certify", str(cfg), "--quiet", "--json", str(tmp_path / "c.json")]) == 2
+    assert capsys.readouterr().err == "flexcert: error: simulation.target: expected 1 number, got 2\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.toml"]
