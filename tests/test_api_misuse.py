@@ -1,9 +1,8 @@
 """API misuse named as an InputError on the argument (was an AttributeError or ValueError from deep inside)."""
 
-import numpy as np
 import pytest
 
-from flexcert import sim, tuning, verify
+from flexcert import sim, verify
 from flexcert.sim import InputError
 
 
