@@ -91,6 +91,7 @@ def _parser():
     d = _sub(sub, "demo", "the paper's single-joint experiment end to end",
              "Tune the paper's Table I, certify, simulate both torque controllers and write the reports into DIR.")
     d.add_argument("dir", nargs="?", default="flexcert-demo", help="output folder (default: flexcert-demo)")
+    d.add_argument("--force", action="store_true", help="replace the demo's files in an existing folder")
     _quiet(d)
     t = _sub(sub, "tune", "gains from bandwidth/damping specs; the singular-perturbation limit",
              "Turn the (ω, ξ) specs of [impedance] and/or [torque] into gains; print the achieved modes and the "
@@ -436,16 +437,21 @@ def _cmd_demo(args) -> int:
     from pathlib import Path
 
     from . import config as cfgmod
-    from .output import atomic_write, check_outputs, write_json
+    from .output import atomic_write, check_outputs, staging_folder, write_json
     from .report_data import report_data
 
     out = Path(args.dir)
     if out.exists() and not out.is_dir():
         raise cfgmod.InputError("dir", f"not a folder: {out}")
-    out.mkdir(parents=True, exist_ok=True)
-    paths = {"spec": out / "spec.toml", "certificate": out / "certificate.json", "html": out / "report.html",
-             "pdf": out / "report.pdf"}
-    check_outputs({f"{args.dir}/{p.name}": p for p in paths.values()}, [])
+    names = ("spec.toml", "certificate.json", "report.html", "report.pdf")
+    paths = dict(zip(("spec", "certificate", "html", "pdf"), (out / name for name in names)))
+    if out.is_dir():
+        check_outputs({f"{args.dir}/{p.name}": p for p in paths.values()}, [])
+        present = [n for n in names if (out / n).exists()] + sorted(p.name for p in out.glob("fig_*.svg"))
+        if present and not args.force:
+            raise cfgmod.InputError("dir", f"{out} already holds {', '.join(present)} (use --force to replace them)")
+    else:
+        check_outputs({"dir": out}, [])
     spec_text = (resources.files("flexcert.reports") / "templates" / "demo_single_joint.toml").read_bytes()
     cfg = cfgmod.parse_config(spec_text, out / "spec.toml")
     robot = cfgmod.build_robot(cfg)
@@ -455,9 +461,10 @@ def _cmd_demo(args) -> int:
     data = report_data(cert, cfg, robot, gains, simulate=True, command=args.command_line, progress=progress)
     data["inputs"]["config"]["path"] = paths["spec"].name          # next to the certificate
     progress.finish()
-    atomic_write(paths["spec"], spec_text)
-    write_json(paths["certificate"], data)
-    _write_reports(data, str(paths["html"]), str(paths["pdf"]), figure_dir=out)
+    with staging_folder(out) as staged:      # every file written beside, then moved in: no half folder
+        atomic_write(staged / names[0], spec_text)
+        write_json(staged / names[1], data)
+        _write_reports(data, str(staged / names[2]), str(staged / names[3]), figure_dir=staged)
     sims = {s["controller"]: s for s in data.get("simulation", [])}
     limit = data["sp_scan"]["limit_hz"]
     print(f"{_verdict_line(data)}: SP limit {limit[0]:.4g} Hz; decoupling cascade residual "

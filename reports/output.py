@@ -8,10 +8,11 @@ import stat
 import sys
 import tempfile
 import threading
+from contextlib import contextmanager
 from pathlib import Path
 
 __all__ = ["atomic_write", "write_json", "plain_json", "read_input", "toolkit_version", "check_outputs", "STDOUT",
-           "FIGURE_FORMATS", "figure_format", "written_through",
+           "FIGURE_FORMATS", "figure_format", "written_through", "staging_folder",
            "interrupt_handler", "cancel_deferred_interrupt", "check_interrupt", "INTERRUPTED"]
 
 #: set by :func:`interrupt_handler`: a Ctrl-C was received in this run, even if the KeyboardInterrupt it raised
@@ -259,6 +260,29 @@ def _write_through(path, data: bytes | str, writer) -> Path:
     except OSError as exc:           # /dev/full: ENOSPC from the write, which names no file
         raise OSError(exc.errno, exc.strerror, str(path)) from None
     return Path(path)
+
+
+@contextmanager
+def staging_folder(out):
+    """A hidden folder beside ``out`` to write a set of files into; on success they are moved into ``out`` (the
+    folder renamed into place, with the mode ``mkdir`` would give it, when ``out`` does not exist), on an error or an
+    interrupt the folder is removed: no half-written set of files is ever left in ``out``."""
+    import shutil
+
+    out = Path(out)
+    parent = out.parent if str(out.parent) else Path(".")
+    folder = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=parent))
+    try:
+        yield folder
+        check_interrupt()
+        if out.is_dir():
+            for f in sorted(folder.iterdir()):
+                os.replace(f, out / f.name)
+        else:
+            os.chmod(folder, 0o777 & ~_umask())
+            os.rename(folder, out)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def plain_json(obj):

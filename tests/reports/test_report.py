@@ -136,6 +136,34 @@ def test_demo_writes_everything(tmp_path, capsys):
     d = json.loads((tmp_path / "demo" / "certificate.json").read_text())
     assert d["certified"] and 3.5 < d["sp_scan"]["limit_hz"][0] < 6.0
     assert {s["controller"] for s in d["simulation"]} == {"decoupling", "singular-perturbation"}
+    assert [p.name for p in tmp_path.iterdir()] == ["demo"]              # no staging folder left beside it
+    before = {p.name: p.read_bytes() for p in (tmp_path / "demo").iterdir()}
+    # a second run into the same folder is refused (it replaced the files silently), before any work
+    assert main(["demo", str(tmp_path / "demo"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("flexcert: error: dir: ") and "already holds spec.toml, certificate.json" in err
+    assert "use --force" in err and err.count("\n") == 1
+    assert {p.name: p.read_bytes() for p in (tmp_path / "demo").iterdir()} == before
+    (tmp_path / "demo" / "report.html").write_text("old")
+    (tmp_path / "demo" / "notes.txt").write_text("the user's")
+    assert main(["demo", str(tmp_path / "demo"), "--quiet", "--force"]) == 0        # --force replaces the set
+    assert (tmp_path / "demo" / "report.html").read_text() != "old"
+    assert (tmp_path / "demo" / "notes.txt").read_text() == "the user's"          # and nothing else
+    assert [p.name for p in tmp_path.iterdir()] == ["demo"]
+
+
+def test_an_interrupted_demo_leaves_no_folder(tmp_path, capsys, monkeypatch):
+    """Ctrl-C while the demo writes its files: neither the folder nor its staging folder is left."""
+    from flexcert.reports import cli
+
+    def interrupted(data, html, pdf, figure_dir=None):
+        Path(html).write_text("half")                 # a part of the set is already written
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "_write_reports", interrupted)
+    assert main(["demo", str(tmp_path / "demo"), "--quiet"]) == 130
+    assert capsys.readouterr().err == "flexcert: interrupted\n"
+    assert list(tmp_path.iterdir()) == []
 
 
 # -- the defects of a review of the demo, UR5 and refused reports ------------------------------------------
