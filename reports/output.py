@@ -49,18 +49,25 @@ def interrupt_handler(signum, frame) -> None:
     if _importing(frame):
         import signal
 
-        signal.signal(signal.SIGALRM, interrupt_handler)
+        if not _ALARM:                    # the caller's SIGALRM handler, restored by cancel_deferred_interrupt
+            _ALARM.append(signal.signal(signal.SIGALRM, interrupt_handler))
         signal.setitimer(signal.ITIMER_REAL, _IMPORT_RETRY)
         return
     raise KeyboardInterrupt
 
 
+#: the SIGALRM handler that was in place before a deferred interrupt armed the retry timer (empty: not armed)
+_ALARM: list = []
+
+
 def cancel_deferred_interrupt() -> None:
-    """Stop the retry timer of :func:`interrupt_handler` (at the end of a run)."""
+    """Stop the retry timer of :func:`interrupt_handler` and restore the SIGALRM handler it replaced (at the end
+    of a run; nothing when no interrupt was deferred)."""
     import signal
 
-    signal.setitimer(signal.ITIMER_REAL, 0)
-    signal.signal(signal.SIGALRM, signal.SIG_DFL)
+    if _ALARM:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, _ALARM.pop())
 
 
 def check_interrupt() -> None:

@@ -92,11 +92,43 @@ def test_a_ctrl_c_during_an_import_is_raised_after_the_import_not_inside_it(tmp_
     assert proc.stderr == "flexcert: interrupted\n"
 
 
+def test_a_run_leaves_the_callers_alarm_handler_in_place():
+    """The deferred interrupt borrows SIGALRM only while it waits, and only when an interrupt was deferred."""
+    def mine(signum, frame):
+        pass
+
+    previous = signal.signal(signal.SIGALRM, mine)
+    try:
+        assert main(["certify", str(SINGLE), "--quiet"]) == 0
+        assert signal.getsignal(signal.SIGALRM) is mine
+        from flexcert.reports import output
+
+        output.interrupt_handler(signal.SIGINT, _import_frame())      # defer, as inside an import: arms the timer
+        assert signal.getsignal(signal.SIGALRM) is output.interrupt_handler
+        output.cancel_deferred_interrupt()
+        assert signal.getsignal(signal.SIGALRM) is mine and signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
+    finally:
+        signal.signal(signal.SIGALRM, previous)
+        from flexcert.reports.output import INTERRUPTED
+
+        INTERRUPTED.clear()
+
+
+def _import_frame():
+    """A frame whose caller chain holds an importlib frame (a stand-in object with the two attributes read)."""
+    class Frame:
+        def __init__(self, filename, back):
+            self.f_code = type("Code", (), {"co_filename": filename})()
+            self.f_back = back
+    return Frame("module.py", Frame("<frozen importlib._bootstrap>", None))
+
+
 def test_the_import_test_sees_an_import_frame_and_nothing_else():
     from flexcert.reports.output import _importing
 
     assert not _importing(sys._getframe())
     assert not _importing(None)
+    assert _importing(_import_frame())
 
 
 def outputs(tmp_path):
