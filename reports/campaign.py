@@ -25,7 +25,8 @@ is flagged (``force_in_window``): its runs measure the force, not the loop.
 count, the seed, the controllers) and ``runs.jsonl``: one JSON line per finished run, appended with
 one ``write`` on an ``O_APPEND`` descriptor and flushed to disk by the one process that writes
 (the client), so a killed campaign leaves whole lines (a torn last line is ignored on reading).
-``resume`` computes only the runs missing from the store.
+``resume`` computes only the runs missing from the store. A run holds an exclusive ``flock`` on the
+store's ``.lock`` (released when it ends, however it ends): a second run on the same store is refused.
 
 **Dask.** ``workers = 1`` runs in-process; otherwise a ``distributed.LocalCluster`` with that many
 single-threaded worker processes, or an existing cluster by its scheduler address. A task is
@@ -370,11 +371,42 @@ class CampaignStore:
         self.path = Path(path)
         self.manifest_path = self.path / "campaign.json"
         self.runs_path = self.path / "runs.jsonl"
+        self.lock_path = self.path / ".lock"
+        self._lock_fd = None
+
+    def _lock(self) -> None:
+        """Hold an exclusive lock on the store for this run (``flock`` on ``.lock``; the kernel releases it when
+        the process ends, however it ends): two campaigns on one store would compute the same runs twice."""
+        import fcntl
+
+        fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise InputError("--store", f"{self.path} is in use by another campaign run (it holds "
+                                        f"{self.lock_path}); wait for it or choose another folder") from None
+        self._lock_fd = fd
+
+    def close(self) -> None:
+        """Release the store's lock (at the end of the run)."""
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)
+            self._lock_fd = None
 
     def open(self, manifest: dict, resume: bool) -> dict:
-        """Create the store, or check that it belongs to this campaign; the records already in it."""
+        """Lock the store, create it or check that it belongs to this campaign; the records already in it."""
         if self.path.exists() and not self.path.is_dir():
             raise InputError("--store", f"not a folder: {self.path}")
+        if self.path.is_dir():
+            self._lock()
+        try:
+            return self._open(manifest, resume)
+        except BaseException:
+            self.close()
+            raise
+
+    def _open(self, manifest: dict, resume: bool) -> dict:
         existing = self.records()
         if self.manifest_path.exists():
             try:
@@ -395,6 +427,8 @@ class CampaignStore:
             if not self.path.parent.is_dir():
                 raise InputError("--store", f"folder does not exist: {self.path.parent}")
             self.path.mkdir(exist_ok=True)
+            if self._lock_fd is None:
+                self._lock()
             from .output import atomic_write
 
             atomic_write(self.manifest_path, json.dumps(manifest, indent=1) + "\n")
@@ -528,6 +562,15 @@ def run_campaign(cfg, *, runs: int | None = None, seed: int | None = None, worke
                 "inputs": input_files(cfg)}
     st = CampaignStore(store) if store is not None else None
     done = st.open(manifest, resume) if st is not None else {}
+    try:
+        return _run_todo(spec, done, st, task, payload, progress, workers, scheduler, client, cfg)
+    finally:
+        if st is not None:
+            st.close()
+
+
+def _run_todo(spec, done, st, task, payload, progress, workers, scheduler, client, cfg) -> "CampaignResult":
+    """The runs missing from ``done``, in-process or on a Dask cluster, recorded in the store as they finish."""
     done = {i: r for i, r in done.items() if i < spec.runs}
     todo = [i for i in range(spec.runs) if i not in done]
     records = dict(done)

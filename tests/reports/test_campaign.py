@@ -189,6 +189,30 @@ def test_store_resume_computes_only_the_missing_runs(short_config, tmp_path):
     assert more.computed == 1 and more.reused == 6
 
 
+def test_a_store_in_use_by_another_run_is_refused_and_released_after_a_run(short_config, tmp_path):
+    """Two `campaign --resume` on one store computed the same runs twice: the store is locked for a run (flock),
+    a second run is refused before any work, and the lock is released when a run ends (even by an error)."""
+    import fcntl
+
+    cfg = cfgmod.load_config(short_config)
+    store = tmp_path / "store"
+    camp.run_campaign(cfg, runs=2, store=store)
+    before = (store / "runs.jsonl").read_bytes()
+    with open(store / ".lock", "a") as holder:             # another run holds the store
+        fcntl.flock(holder, fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+        def no_run(*args):
+            raise AssertionError("a run was computed while another campaign held the store")
+        with pytest.raises(InputError, match=r"^--store: .*store is in use by another campaign run \(it holds "):
+            camp.run_campaign(cfg, runs=3, store=store, resume=True, task=no_run)
+    assert (store / "runs.jsonl").read_bytes() == before
+    with pytest.raises(InputError, match=r"^--store: .* already holds a campaign"):   # refused, and unlocked
+        camp.run_campaign(cfg, runs=3, store=store)
+    assert camp.run_campaign(cfg, runs=3, store=store, resume=True).computed == 1       # the lock was released
+    with open(store / ".lock", "a") as probe:             # and nothing holds it once the run has returned
+        fcntl.flock(probe, fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+
 @pytest.mark.parametrize("change, match", [
     ({"resume": False}, r"--store: .* already holds a campaign \(6 runs\): add --resume"),
     ({"seed": 5}, r"--resume: .* holds another campaign"),
