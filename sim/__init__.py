@@ -1,4 +1,9 @@
-"""flexcert.sim — the flexible-joint plant, the controllers of the paper and the reference simulator."""
+"""flexcert.sim — the flexible-joint plant, the controllers of the paper and the reference simulator.
+
+The claim checks (:mod:`.checks`, which load python-control: 0.8 s of the package's 1.3 s import) are imported on
+first use of one of their names, so a command that refuses its config does so sooner. (The simulator stays eager:
+its module and its function share the name ``simulate``, which a lazy import would let the submodule shadow.)
+"""
 
 from .errors import FlexcertError, InputError, SolverError, counted, renamed_fields, require_type
 from . import chain
@@ -23,9 +28,6 @@ from .controllers import (Measurement, ControlOutput, Controller, Decoupling, Si
 from .simulate import SimResult, SIGNAL_UNITS, simulate, simulate_ideal, initial_state, jet_report, torque_limit_excess
 from . import closed_loop
 from .serialization import plain_data
-from .checks import (CascadeCheck, LyapunovCheck, PassivityCheck, ConvergenceCheck, predicted_torque_error,
-                     cascade_residual, lyapunov_matrix, lyapunov_function, lyapunov_decrease, passivity_balance,
-                     convergence)
 
 __all__ = [
     "chain", "autodiff", "closed_loop", "SerialChain", "CellJacobian",
@@ -48,3 +50,23 @@ __all__ = [
     "cascade_residual", "lyapunov_matrix", "lyapunov_function", "lyapunov_decrease", "passivity_balance",
     "convergence", "plain_data",
 ]
+
+#: public names imported on first use -> their module (python-control's import)
+_LAZY = dict.fromkeys(("CascadeCheck", "LyapunovCheck", "PassivityCheck", "ConvergenceCheck", "predicted_torque_error",
+                       "cascade_residual", "lyapunov_matrix", "lyapunov_function", "lyapunov_decrease",
+                       "passivity_balance", "convergence"), "checks")
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
