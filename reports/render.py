@@ -187,9 +187,13 @@ def _lmi_sentence(solver: dict) -> str:
     if status == "not_run":
         return "The LMI was not solved: " + (solver.get("message") or "an earlier condition failed").removeprefix(
             "not run: ") + "."
-    return (f"Solver {solver.get('solver', '')} {solver.get('solver_version', '')}: status {status}, "
-            f"{solver.get('iterations')} constraint-generation round(s), {len(solver.get('critical') or [])} critical "
-            f"sample(s).")
+    from flexcert.sim import counted
+
+    name = " ".join(str(x) for x in (solver.get("solver"), solver.get("solver_version")) if x)
+    rounds = solver.get("iterations")
+    parts = [f"status {status}"] + ([counted(rounds, "constraint-generation round")] if isinstance(rounds, int) else [])
+    parts.append(counted(len(solver.get("critical") or []), "critical sample"))
+    return f"Solver {name or '(unnamed)'}: {', '.join(parts)}."
 
 
 _TONE = {"certified": "ok", "samples-only": "amber", "not-certified": "fail"}

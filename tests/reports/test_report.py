@@ -291,3 +291,18 @@ def test_pdf_has_no_half_empty_pages(certified_report, tmp_path):
     filled = inked_height(certified_report["pdf"], tmp_path)
     assert all(h > 0.8 for h in filled[:-1]), filled       # no page broken off early by a figure
     assert filled[-1] > 0.3, filled                         # nor a last page with a stray row
+
+
+@pytest.mark.parametrize("solver, sentence", [
+    ({"solver": "clarabel", "solver_version": "0.11.1", "status": "optimal", "iterations": 3, "critical": [1, 2]},
+     "Solver clarabel 0.11.1: status optimal, 3 constraint-generation rounds, 2 critical samples."),
+    ({"solver": "lemma-2 closed form", "solver_version": "", "status": "optimal", "iterations": 1, "critical": [0]},
+     "Solver lemma-2 closed form: status optimal, 1 constraint-generation round, 1 critical sample."),
+    ({"solver": "clarabel", "status": "optimal", "iterations": None, "critical": None},
+     "Solver clarabel: status optimal, 0 critical samples."),
+])
+def test_the_solver_sentence_has_no_stray_separator_and_singular_counts(solver, sentence):
+    """'clarabel ,' without its version and 'lemma-2 closed form :' with a stray space; 'round(s)', 'sample(s)'."""
+    from flexcert.reports.render import _lmi_sentence
+
+    assert _lmi_sentence(solver) == sentence
