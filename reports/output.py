@@ -91,11 +91,10 @@ def figure_format(option: str, path) -> str:
     """The figure format named by ``path``'s suffix (no suffix: PNG); an InputError naming ``option`` otherwise."""
     from flexcert.sim import InputError
 
-    name = str(path)
-    suffix = Path(name).suffix.lstrip(".").lower() if name != STDOUT else "png"
-    fmt = suffix or "png"
+    suffix = Path(str(path)).suffix          # "" for "-" (standard output) and for a name without one: PNG
+    fmt = suffix.lstrip(".").lower() or "png"
     if fmt not in FIGURE_FORMATS:
-        raise InputError(option, f"unknown figure format {Path(name).suffix!r} (expected a name ending in "
+        raise InputError(option, f"unknown figure format {suffix!r} (expected a name ending in "
                                  f"{', '.join('.' + f for f in FIGURE_FORMATS)})")
     return fmt
 
@@ -160,9 +159,9 @@ def check_outputs(outputs: dict, inputs: list, figures: tuple = ()) -> None:
         if raw is None:
             continue
         if str(raw) == STDOUT:
-            if STDOUT in seen.values():
-                other = next(k for k, v in seen.items() if v == STDOUT)
-                raise InputError(option, f"same file as {other}: standard output ('-')")
+            for other, other_path in seen.items():
+                if other_path == STDOUT:
+                    raise InputError(option, f"same file as {other}: standard output ('-')")
             seen[option] = STDOUT
             continue
         path = Path(raw)
