@@ -298,3 +298,16 @@ def test_the_urdf_starter_tunes_and_certifies_as_written(tmp_path, capsys):
     assert main(["certify", str(tmp_path / "gains.toml"), "--quiet"]) == 0
     assert capsys.readouterr().out.strip().splitlines()[-1].startswith("CERTIFIED (coverage: box")
     assert isinstance(robot, sim.UrdfRobot)
+
+
+@pytest.mark.parametrize("old, at_bound, beyond, message", [
+    ("samples = 10000", "samples = 2000000", "samples = 2000001", r"^region.samples: 2000001 is above the largest"),
+    ("damping = [76.97]", "damping = [1e12]", "damping = [1.000001e12]", r"^impedance.damping: 1e\+12 is outside"),
+    ("damping = [76.97]", "damping = [-1e12]", "damping = [-1.000001e12]", r"^impedance.damping: -1e\+12 is outside"),
+    ("link_inertia = 2.5", "link_inertia = 1e-12", "link_inertia = 0.999999e-12",
+     r"^robot.link_inertia: 9.99999e-13 is outside the physical range .*\(magnitude 1e-12 … 1e\+12\)"),
+])
+def test_the_limits_hold_at_their_bound_and_refuse_just_beyond(old, at_bound, beyond, message):
+    """The documented limits are inclusive: the bound itself is accepted, the next value refused."""
+    cfgmod.parse_config(_with(SINGLE, old, at_bound))
+    refused(_with(SINGLE, old, beyond), message)
