@@ -33,6 +33,26 @@ ASSUMPTIONS = [
     "region unless the coverage is global.",
 ]
 
+#: :data:`ASSUMPTIONS` typeset for the PDF (Typst markup with math), item by item
+ASSUMPTIONS_TYPST = [
+    "Model (1)–(3): rigid links, joint elasticity $K(theta - q)$ with $K$, $B$ diagonal and positive; $tau$, "
+    "$dot(tau)$ and $tau_\"ext\"$ measured.",
+    "Torque dynamics with the compensation (6): $B K^(-1) dot.double(tau) + tau = u$ (the paper's (5) and (8) print "
+    "$dot(tau)$).",
+    "Closed loop (22) uses the velocity error: $(mu + D_d) dot(e)_x$ with $dot(e)_x = dot(x) - dot(x)_d$ (the paper "
+    "prints $dot(x)$).",
+    "$A = mat(0, I; -(K_t + K B^(-1)), -K_s)$ in $w = (z, dot(z))$ (the paper's §V-A swaps the lower blocks).",
+    "$N = mat(D_d, -1/2 J^(-T) E_1^T; -1/2 E_1 J^(-1), 1/2 Q)$; $N succ 0 <=> J^T D_d J succ 1/2 E_1^T Q^(-1) E_1$ "
+    "(the paper prints $Q$ and $1/4 Q^(-1)$).",
+    "Sufficient for the torque loop: $K_s succ 0$ and $K_t + K B^(-1) succ 0$; $K_t$ may be negative (the paper asks "
+    "$K_t succ 0$).",
+    "The decoupling controller (11) needs $dot.double(tau)_d$, so $x_d in C^4$ and $tau_\"ext\" in C^1$ (the paper "
+    "states $x_d in C^2$).",
+    "Non-redundant task ($m = n$), $J$ nonsingular on the region; for 6-D tasks position + ZYX Euler angles with the "
+    "analytic Jacobian, Euler singularities treated as singular. Guarantees hold for trajectories that stay in the "
+    "region unless the coverage is global.",
+]
+
 
 def load_certificate(path) -> dict:
     """Read a certificate JSON, checking its format version."""
@@ -94,8 +114,8 @@ def _check_structure(d: dict) -> None:
 
 
 def _num(x, fmt: str = "%.6g"):
-    """A number as text; None (NaN or inf in the JSON) as a dash."""
-    return "—" if x is None else fmt % x
+    """A number as text; None (NaN or inf in the JSON) as a dash; a negative zero as 0."""
+    return "—" if x is None else fmt % (x + 0.0)
 
 
 def _vec(v, fmt: str = "%.6g"):
@@ -108,10 +128,52 @@ def _rows(M, fmt: str = "%.4g"):
     return [[_num(x, fmt) for x in row] for row in M]
 
 
+#: off-diagonal entries at most this fraction of the largest diagonal one make a matrix print as diag(...)
+DIAGONAL_TOLERANCE = 1e-12
+
+
+def _diagonal(M) -> dict | None:
+    """A square matrix whose off-diagonal entries are zero or rounding noise, as ``{"diag": entries, "off": largest
+    off-diagonal magnitude}``; None for any other matrix (or a 1×1 one, which prints as itself)."""
+    A = np.atleast_2d(np.asarray(M, dtype=float))
+    if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] < 2 or not np.all(np.isfinite(A)):
+        return None
+    off = float(np.abs(A - np.diag(np.diag(A))).max())
+    if off > DIAGONAL_TOLERANCE * float(np.abs(np.diag(A)).max()):
+        return None
+    return {"diag": _vec(np.diag(A), "%.4g"), "off": off}
+
+
+def _diagonal_text(M) -> str | None:
+    """``diag[1, 2]`` (with the largest off-diagonal magnitude when it is not exactly zero), or None."""
+    d = _diagonal(M)
+    if d is None:
+        return None
+    return "diag" + d["diag"] + ("" if d["off"] == 0 else f" (off-diagonal entries ≤ {d['off']:.1e})")
+
+
 def _typ_matrix(M) -> str:
-    """A Typst math matrix of text entries (``mat(delim: "[", "1.2e+03", ...; ...)``)."""
+    """A Typst math matrix of text entries (``mat(delim: "[", "1.2e+03", ...; ...)``); a diagonal one as
+    ``diag[...]``."""
+    diag = _diagonal_text(M)
+    if diag is not None:
+        return _typ(diag)
     rows = "; ".join(", ".join(f'"{x}"' for x in row) for row in _rows(M))
     return f'$display(mat(delim: "[", {rows}))$'
+
+
+#: a plain-text subscript of one letter (K_s, e_x, τ_d, q_min) in the certificate's sentences, typeset in the PDF
+_PLAIN_SUBSCRIPT = re.compile(r"(?<![\w])([A-Za-zα-ωΛΣ])_(min|max|ext|ideal|rest|[A-Za-z0-9])(?![\w])")
+
+
+def _typ_sentence(text) -> str:
+    """Escape a certificate sentence for Typst, typesetting its one-letter subscripts (``K_s`` → $K_s$)."""
+    out, last = [], 0
+    for m in _PLAIN_SUBSCRIPT.finditer(str(text)):
+        sub = m.group(2)
+        out += [_typ(str(text)[last:m.start()]), f'${m.group(1)}_{sub if len(sub) == 1 else chr(34) + sub + chr(34)}$']
+        last = m.end()
+    return "".join(out + [_typ(str(text)[last:])])
 
 
 _TYP_SPECIAL = re.compile(r"([\\#$*_`<>@\[\]~=/+-])")
@@ -127,7 +189,8 @@ def _environment() -> jinja2.Environment:
     env = jinja2.Environment(loader=jinja2.PackageLoader("flexcert.reports", "templates"),
                              autoescape=jinja2.select_autoescape(["html.j2"]), undefined=jinja2.StrictUndefined,
                              trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True)
-    env.filters.update(num=_num, vec=_vec, rows=_rows, typ=_typ, typmat=_typ_matrix)
+    env.filters.update(num=_num, vec=_vec, rows=_rows, typ=_typ, typmat=_typ_matrix, typs=_typ_sentence,
+                       diag=_diagonal_text)
     return env
 
 
@@ -164,21 +227,38 @@ def _units(robot: dict) -> dict:
     return {"Kd": kd, "Dd": dd, "Ks": "1/s", "Kt": "1/s²", "K": "N m/rad", "B": "kg m²"}
 
 
-#: typeset form of each printed guarantee, by its first word (Typst math)
-_GUARANTEE_MATH = {
+#: the formulas of the printed guarantees, by their first words: the plain text in the certificate's sentence
+#: and its typeset form (Typst math), which replaces it in the PDF so that nothing is stated twice
+_GUARANTEE_FORMULAS = {
+    "Passivity": [("V_c(t) − V_c(0) ≤ ∫ ė_xᵀF_ext dt", '$V_c (t) - V_c (0) <= integral_0^t dot(e)_x^T F_"ext" dif s$')],
+    "Error bound": [("‖e_x(t)‖ ≤ sqrt(2 V_c(0) / λ_min(K_d))",
+                     '$norm(e_x (t)) <= sqrt(2 V_c (0) \\/ lambda_"min" (K_d))$')],
+    "Torque-error gain": [("‖e_x(t)‖ ≤ γ ‖z₀‖", "$norm(e_x (t)) <= gamma norm(z_0)$")],
+    "Torque-error gain from rest": [("‖e_x(t)‖ ≤ γ_rest ‖z₀‖", '$norm(e_x (t)) <= gamma_"rest" norm(z_0)$')],
+}
+#: an equation after the sentence, where the sentence names a quantity without its formula
+_GUARANTEE_DISPLAY = {
     "UGAS": "$dot(V)_c = -xi^T N(q) xi < 0 quad (xi != 0)$",
-    "Passivity": '$V_c (t) - V_c (0) <= integral_0^t dot(e)_x^T F_"ext" dif s$',
-    "Error bound": "$norm(e_x (t)) <= sqrt(2 V_c (0) \\/ lambda_min (K_d))$",
-    "Torque-error gain": "$norm(e_x (t)) <= gamma norm(z_0), quad gamma = sqrt(lambda_max (P_(z z)) \\/ lambda_min (K_d))$",
-    "Task inertia": "$lambda_1 I prec.eq Lambda(q) prec.eq lambda_2 I$",
+    "Lyapunov decrease": "$dot(V)_c = -xi^T N(q) xi < 0 quad (xi != 0, q in R)$",
+    "Torque-error gain": '$gamma = sqrt(lambda_"max" (P_(z z)) \\/ lambda_"min" (K_d))$',
 }
 
 
 def _guarantees(d: dict) -> list[dict]:
+    """The guarantees as ``head``, ``text`` (the certificate's words, for the HTML) and ``typst`` (the same sentence
+    with its formulas typeset, for the PDF) and ``display`` (an equation after it, or None)."""
     out = []
     for g in d.get("guarantees") or []:
         head, _, rest = g.partition(":")
-        out.append({"head": head, "text": rest.strip(), "math": _GUARANTEE_MATH.get(head)})
+        rest = rest.strip()
+        pieces, tail = [], rest
+        for plain, typeset in _GUARANTEE_FORMULAS.get(head, []):
+            before, found, after = tail.partition(plain)
+            if found:
+                pieces += [_typ_sentence(before), typeset]
+                tail = after
+        out.append({"head": head, "text": rest, "typst": "".join(pieces) + _typ_sentence(tail),
+                    "display": _GUARANTEE_DISPLAY.get(head)})
     return out
 
 
@@ -215,7 +295,8 @@ def _context(d: dict, figures) -> dict:
     conds = sorted(d["conditions"], key=lambda c: c["passed"] or not c.get("in_verdict", True))  # failed first
     P, Q = d["matrices"].get("P"), d["matrices"].get("Q")
     return {"d": _wrap(d), "verdict": verdict_text(d), "tone": _TONE[_verdict(d)],
-            "conditions": _wrap(conds), "figures": figures, "assumptions": ASSUMPTIONS, "units": _units(d["robot"]),
+            "conditions": _wrap(conds), "figures": figures, "assumptions": ASSUMPTIONS,
+            "assumptions_typst": ASSUMPTIONS_TYPST, "units": _units(d["robot"]),
             "guarantees": _wrap(_guarantees(d)), "lmi_sentence": _lmi_sentence(d.get("solver") or {}),
             "eig_P": np.linalg.eigvalsh(np.asarray(P)).tolist() if P else [],
             "eig_Q": np.linalg.eigvalsh(np.asarray(Q)).tolist() if Q else [],

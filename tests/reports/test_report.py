@@ -182,11 +182,11 @@ def ur5_report(tmp_path_factory):
 
 OVERFLOW_PROBE = """<script>
 addEventListener("load", () => {
-  const bad = [...document.querySelectorAll("table.matrix, table.data")].filter(
+  const bad = [...document.querySelectorAll("table.matrix, table.data, code.diag")].filter(
       t => t.scrollWidth > t.clientWidth + 1 || t.getBoundingClientRect().right > document.documentElement.clientWidth + 1);
   const out = document.createElement("pre");
   out.id = "probe";
-  out.textContent = "matrices=" + document.querySelectorAll("table.matrix").length + " overflow=" + bad.length +
+  out.textContent = "matrices=" + document.querySelectorAll("table.matrix, code.diag").length + " overflow=" + bad.length +
       " page=" + (document.documentElement.scrollWidth <= document.documentElement.clientWidth);
   document.body.appendChild(out);
 });
@@ -213,7 +213,7 @@ def test_ur5_pdf_matrices_stay_inside_the_page(ur5_report, tmp_path):
     right = max(float(x) for x in re.findall(r'xMax="([\d.]+)"', text))
     assert right <= width - 0.5 * 51.0        # inside the right margin (1.8 cm = 51 pt), with slack
     words = re.findall(r">([^<]+)</word>", text)
-    assert "-1.754e+04" in words                # K_t entries typeset one by one, as a matrix
+    assert "-1.754e+04," in words or "-1.754e+04" in words     # K_t's entries, printed (as diag[...])
 
 
 def test_banner_says_what_the_verdict_covers(ur5_report, certified_report):
@@ -289,7 +289,9 @@ def inked_height(pdf, tmp_path):
 def test_pdf_has_no_half_empty_pages(certified_report, tmp_path):
     need("pdftoppm")
     filled = inked_height(certified_report["pdf"], tmp_path)
-    assert all(h > 0.8 for h in filled[:-1]), filled       # no page broken off early by a figure
+    # figures stay in their sections (in the flow, not floated), so one that does not fit moves to the next page
+    # and leaves a gap; not more than 30 % of a page
+    assert all(h > 0.7 for h in filled[:-1]), filled
     assert filled[-1] > 0.3, filled                         # nor a last page with a stray row
 
 
@@ -306,3 +308,88 @@ def test_the_solver_sentence_has_no_stray_separator_and_singular_counts(solver, 
     from flexcert.reports.render import _lmi_sentence
 
     assert _lmi_sentence(solver) == sentence
+
+
+#: the section each figure belongs to, by the first words of its caption (independent of the template)
+FIGURE_SECTIONS = {"Pole map": "Torque loop and the singular-perturbation limit",
+                   "Singular-perturbation stability limit": "Torque loop and the singular-perturbation limit",
+                   "The loop as implemented": "Torque loop and the singular-perturbation limit",
+                   "Simulation:": "Simulation", "Design:": "Design", "σ": "Region", "N margin": "Region"}
+
+
+def sections_of_figures(pdf) -> list[tuple[str, str]]:
+    """(caption, the section heading last seen before it) for every figure, in the PDF's reading order."""
+    text = subprocess.run(["pdftotext", str(pdf), "-"], capture_output=True, text=True, check=True).stdout
+    section, out = None, []
+    for line in text.splitlines():
+        heading = re.match(r"^\d+\.\s+(\S.*)$", line.strip())
+        if heading:
+            section = heading.group(1).replace("’", "'")
+        caption = re.match(r"^Figure \d+:\s+(.*)$", line.strip())
+        if caption:
+            out.append((caption.group(1), section))
+    return out
+
+
+def test_pdf_figures_stay_in_their_sections(certified_report):
+    """Issue 28: the pole map floated into "Region", the SP-limit plot split the errata list."""
+    need("pdftotext")
+    found = sections_of_figures(certified_report["pdf"])
+    assert len(found) >= 4
+    for caption, section in found:
+        expected = [s for prefix, s in FIGURE_SECTIONS.items() if caption.startswith(prefix)]
+        assert expected and section == expected[0], (caption, section)
+
+
+def test_pdf_states_each_guarantee_once_with_its_formula_typeset(certified_report):
+    need("pdftotext")
+    text = subprocess.run(["pdftotext", str(certified_report["pdf"]), "-"], capture_output=True, text=True).stdout
+    flat = " ".join(text.split())
+    cert = json.loads(certified_report["json"].read_text())
+    for plain in ("V_c(t) − V_c(0) ≤ ∫ ė_xᵀF_ext dt", "sqrt(2 V_c(0) / λ_min(K_d))", "‖e_x(t)‖ ≤ γ ‖z₀‖"):
+        assert any(plain in g for g in cert["guarantees"])           # the certificate's words carry the formula
+        assert plain not in flat                                     # the PDF typesets it instead, once
+    for head in ("Passivity:", "Error bound:", "Torque-error gain:"):
+        assert flat.count(head) == 1
+    assert "is passive with storage" in flat and "K_t + K B" not in flat and "[[0, I]" not in flat   # errata typeset
+
+
+def test_pdf_simulation_table_has_the_html_columns(certified_report):
+    need("pdftotext")
+    flat = " ".join(subprocess.run(["pdftotext", str(certified_report["pdf"]), "-"], capture_output=True,
+                                   text=True).stdout.split())
+    for row in ("cascade residual", "ideal deviation", "rise", "passivity violation [J]", "margin at the final pose"):
+        assert row in flat
+    html = certified_report["html"].read_text()
+    assert all(h in html for h in ("max V<sub>c</sub> rise", "passivity violation [J]", "margin at the final pose"))
+
+
+def test_negative_zero_prints_as_zero_and_diagonal_matrices_as_diag():
+    from flexcert.reports.render import _diagonal_text, _num
+
+    assert _num(-0.0) == "0" and _num(-0.0, "%.3e") == "0.000e+00" and _num(-1e-300) == "-1e-300"
+    assert _diagonal_text([[1500.0, 0.0], [0.0, 60.0]]) == "diag[1500, 60]"
+    assert _diagonal_text([[1500.0, 1e-17], [-1e-17, 60.0]]) == "diag[1500, 60] (off-diagonal entries ≤ 1.0e-17)"
+    assert _diagonal_text([[1500.0, 1e-6], [0.0, 60.0]]) is None          # a real coupling is a matrix
+    assert _diagonal_text([[3.0]]) is None and _diagonal_text([[1.0, 0.0]]) is None
+
+
+def test_reports_show_diagonal_gains_as_diag_and_passes_without_amber(ur5_report):
+    html = ur5_report["html"].read_text()
+    gains = html[html.index('id="gains"'):html.index("</table>", html.index('id="gains"'))]
+    assert "diag[" in gains and "<table class=\"matrix\">" not in gains     # K_s, K_t of the UR5 are diagonal
+    rows = re.findall(r'<tr class="([^"]*)"><td class="name">[^<]+</td><td class="(\w*)">(\w+)</td>', html)
+    assert rows and all(cls != "note" for cls, _, result in rows if result == "pass")
+    assert any(cls == "note" and result == "note" for cls, _, result in rows)     # paper_Kt_positive, not met
+
+
+def test_a_diverged_run_shows_no_lyapunov_rise_or_passivity_number(certified_report):
+    from flexcert.reports.render import render_html
+
+    d = json.loads(certified_report["json"].read_text())
+    run = d["simulation"][1]
+    run.update(diverged=True, lyapunov_max_increase=6.23e304, passivity_max_violation=1e300,
+               message="diverged at t = 0.31 s")
+    html = render_html(d)
+    table = html[html.index('id="simulations"'):html.index("</table>", html.index('id="simulations"'))]
+    assert "6.23e+304" not in table and "1.00e+300" not in table and table.count("— (diverged)") == 2
