@@ -57,7 +57,7 @@ from .schema import toml_dumps
 
 __all__ = ["CAMPAIGN_FORMAT", "STORE_FORMAT", "SETTLED_SPEED", "Distribution", "CampaignSpec", "RunOutcome",
            "CampaignResult", "campaign_spec", "run_parameters", "run_config", "campaign_run", "CampaignStore",
-           "run_campaign", "summarize", "growth_rate_observed"]
+           "run_campaign", "summarize", "campaign_verdict", "growth_rate_observed"]
 
 CAMPAIGN_FORMAT = "flexcert-campaign/1"
 STORE_FORMAT = "flexcert-campaign-store/1"
@@ -676,6 +676,33 @@ def summarize(records: list, spec: CampaignSpec, worst: int = 5) -> dict:
         ranked = sorted(rows, key=badness, reverse=True)[:worst]
         c["worst"] = [{"index": r["index"], "observed_stable": o["observed_stable"], "diverged": o["diverged"],
                        "max_error": o["max_error"], "growth_rate": o["growth_rate"],
-                       "observed_growth_rate": o["observed_growth_rate"]} for r, o in ranked]
+                       "observed_growth_rate": o["observed_growth_rate"], "settled": bool(o.get("settled"))}
+                      for r, o in ranked]
         out["controllers"][name] = c
     return out
+
+
+def campaign_verdict(summary: dict) -> dict:
+    """The campaign's headline from its summary: ``unstable`` (a run of some controller was observed unstable, or
+    a run failed with an error: the CLI's exit 1) and ``headline``, one sentence naming the counts.
+
+    A campaign is evidence at sampled plants, never a proof; the headline says what was observed.
+    """
+    from flexcert.sim import counted
+
+    bad, good = [], []
+    for name, c in summary["controllers"].items():
+        unstable = c["runs"] - c["observed_stable"]
+        if unstable:
+            missed = f"; {c['false_stable']} predicted stable" if c.get("false_stable") else ""
+            bad.append(f"{name} {unstable} of {c['runs']} ({c['growing']} growing, {c['diverged']} diverged{missed})")
+        else:
+            good.append(f"{name} {c['observed_stable']}/{c['runs']}")
+    errors = summary.get("errors") or 0
+    failed = f"{counted(errors, 'run')} failed with an error" if errors else None
+    if not bad and not failed:
+        return {"unstable": False, "headline": "EVERY RUN OBSERVED STABLE: " + ", ".join(good)}
+    parts = ["UNSTABLE RUNS: " + "; ".join(bad)] if bad else []
+    parts += [("RUNS FAILED: " if not bad else "") + failed] if failed else []
+    parts += [f"observed stable: {', '.join(good)}"] if good else []
+    return {"unstable": True, "headline": "; ".join(parts)}

@@ -56,6 +56,7 @@ def _histogram(d):
             ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_xlabel("max task error |e| (m or rad)")
         ax.set_ylabel("runs")
+        ax.yaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
         ax.set_title(name, fontsize=9)
         ax.legend(fontsize=7)
     return fig
@@ -132,4 +133,7 @@ def render_campaign_html(d: dict, replays: dict | None = None) -> str:
     env.filters["pct"] = lambda x: "—" if x is None else f"{100 * x:.1f} %"
     template = env.from_string(resources.files("flexcert.reports.templates").joinpath("campaign.html.j2")
                                .read_text(encoding="utf-8"))
-    return template.render(d=d, figures=campaign_figures(d), replays=replays or {})
+    from .campaign import SETTLED_SPEED, campaign_verdict
+
+    return template.render(d=d, figures=campaign_figures(d), replays=replays or {}, verdict=campaign_verdict(d["summary"]),
+                           settled_speed=SETTLED_SPEED)

@@ -690,10 +690,11 @@ def _write_maps(path: str, robot, kwargs, q_nom, timing) -> dict:
         raise InputError("--maps", "needs an impedance bandwidth spec ([impedance] bandwidth_hz)")
     from . import config as cfgmod
 
-    make, _ = cfgmod.bandwidth_family(robot, kwargs)
+    make, fastest = cfgmod.bandwidth_family(robot, kwargs)
     maps = tuning.stability_maps(robot, make, q_nom, np.geomspace(0.5, 150.0, 36), np.geomspace(100.0, 10000.0, 21),
                                  np.linspace(0.5, 1.5, 21), timing,
                                  delay_samples=timing.delay_samples if not timing.continuous else 1)
+    maps.update(gains_bandwidth_hz=fastest, gains_rate_hz=None if timing.continuous else timing.rate_hz)
     fig = stability_map_figure(maps)
     fmt = figure_format("--maps", path)
     atomic_write(path, b"", writer=lambda tmp: fig.savefig(tmp, format=fmt, dpi=120))
@@ -782,6 +783,7 @@ def _cmd_campaign(args) -> int:
         raise
     progress.finish()
     d = result.to_dict()
+    from .campaign import campaign_verdict
     from .campaign_report import render_campaign_html, replay_configs
 
     replays = replay_configs(d, cfg.data)
@@ -795,9 +797,7 @@ def _cmd_campaign(args) -> int:
     if args.html:
         atomic_write(args.html, render_campaign_html(d, replays))
     s = d["summary"]
-    bad = s["errors"] > 0
     for name, c in s["controllers"].items():
-        bad = bad or c["observed_stable"] < c["runs"]
         agreement = "—" if c["agreement"] is None else f"{100 * c['agreement']:.1f} %"
         print(f"{name:>22}: {c['observed_stable']}/{c['runs']} observed stable ({c['growing']} growing, "
               f"{c['diverged']} diverged); predicted stable {c['predicted_stable']}; prediction agrees in "
@@ -805,7 +805,7 @@ def _cmd_campaign(args) -> int:
     if not args.quiet:
         print(f"{len(result.records)} runs ({result.computed} computed, {result.reused} reused), {s['errors']} with an "
               f"error; {result.workers}; {result.elapsed:.1f} s")
-    return 1 if bad else 0
+    return 1 if campaign_verdict(s)["unstable"] else 0
 
 
 _COMMANDS = {"campaign": _cmd_campaign, "simulate": _cmd_simulate, "certify": _cmd_certify, "tune": _cmd_tune, "report": _cmd_report, "check": _cmd_check,

@@ -173,10 +173,7 @@ def _maps(d):
         return None
     from .plots import stability_map_figure
 
-    fig = stability_map_figure(d["stability_maps"])
-    for ax in fig.axes:
-        ax.axvline(d["stability_maps"]["gains_bandwidth_hz"], color="k", linestyle=":", linewidth=1)
-    return fig
+    return stability_map_figure(d["stability_maps"])
 
 
 def _design(d):
@@ -198,7 +195,8 @@ _FIGURES = [("design", "Design: the fastest certified impedance bandwidth agains
             ("simulation", "Simulation: x against x_ideal and the torque error z (the paper's Figs. 2-4)", _sim_series),
             ("energy", "Simulation: V_c over time and the passivity energy balance", _energy),
             ("maps", "The loop as implemented, linearized at the nominal pose: stable regions of both controllers over "
-                     "impedance bandwidth × control rate and × stiffness error (dotted: these gains)", _maps)]
+                     "impedance bandwidth × control rate and × stiffness error (dotted line and star: these gains, at "
+                     "their control rate and the model's stiffness)", _maps)]
 
 
 def report_figures(d: dict) -> list[dict]:

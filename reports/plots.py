@@ -99,9 +99,24 @@ def simulation_figure(results, labels=None, angular=None, diverged=None, wrapped
     return fig
 
 
+def _mark_gains(ax, maps: dict, key: str) -> None:
+    """The gains' own point on a map: a dotted line at their bandwidth (``maps["gains_bandwidth_hz"]``) and a star
+    at their control rate (``gains_rate_hz``, the rate map; none in continuous time) or at the model's stiffness
+    (the stiffness map)."""
+    b = maps.get("gains_bandwidth_hz")
+    if b is None:
+        return
+    ax.axvline(b, color="k", linestyle=":", linewidth=1)
+    y = maps.get("gains_rate_hz") if key == "by_rate" else 1.0
+    if y is not None:
+        ax.plot([b], [y], marker="*", markersize=11, color="#ffd400", markeredgecolor="k", linestyle="none",
+                label="these gains")
+
+
 def stability_map_figure(maps: dict):
     """Stable (blue) and unstable (red) regions of both controllers: impedance bandwidth × control rate,
-    and impedance bandwidth × stiffness error, from :func:`flexcert.tuning.stability_maps` (DESIGN §7).
+    and impedance bandwidth × stiffness error, from :func:`flexcert.tuning.stability_maps` (DESIGN §7), with the
+    gains' own point when ``maps`` names it (``gains_bandwidth_hz``, ``gains_rate_hz``: a dotted line and a star).
 
     Returns
     -------
@@ -122,6 +137,7 @@ def stability_map_figure(maps: dict):
             ax.set_xscale("log")
             if key == "by_rate":
                 ax.set_yscale("log")
+            _mark_gains(ax, maps, key)
             ax.set_title(f"{controller}: {'rate' if key == 'by_rate' else 'stiffness error'}", fontsize=10)
             ax.set_ylabel(ylab, fontsize=9)
             if row == 1:

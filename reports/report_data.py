@@ -167,6 +167,7 @@ def implemented_maps(robot, gains, q_nom, cfg) -> dict:
                                  np.linspace(0.5, 1.5, 17), timing,
                                  delay_samples=timing.delay_samples if not timing.continuous else 1)
     maps["gains_bandwidth_hz"] = b0
+    maps["gains_rate_hz"] = None if timing.continuous else timing.rate_hz
     return maps
 
 

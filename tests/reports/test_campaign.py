@@ -3,6 +3,7 @@
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -339,6 +340,12 @@ def test_cli_writes_report_json_and_replays(tmp_path, serial_result):
     page = html.read_text()
     for anchor in ('id="fig-outcomes"', 'id="fig-prediction"', 'id="worst-table"', "replays run"):
         assert anchor in page
+    headline = camp.campaign_verdict(serial.summary)["headline"]
+    assert headline.startswith("UNSTABLE RUNS: singular-perturbation ")
+    assert f'<div class="banner fail" id="verdict">{headline}</div>' in page      # the headline verdict, in red
+    table = page[page.index('id="worst-table"'):page.index("</table>", page.index('id="worst-table"'))]
+    observed = re.findall(r"<td>([^<]*)</td></tr>", table)                          # the last column of each row
+    assert observed and "—" not in observed                                         # a number, or why there is none
     worst = sorted((store / "worst").glob("run-*.toml"))
     assert worst
     bad = [w for w in serial.summary["controllers"]["singular-perturbation"]["worst"] if not w["observed_stable"]]
@@ -411,3 +418,45 @@ def test_worst_runs_rank_unstable_first_then_by_error():
     c = s["controllers"]["decoupling"]
     assert [w["index"] for w in c["worst"]] == [3, 2, 1, 0]       # a zero error is the best, not the worst
     assert c["agree"] == 2 and c["false_stable"] == 2 and c["agreement"] == 0.5
+
+
+def _summary(**counts):
+    base = {"runs": 10, "observed_stable": 10, "growing": 0, "diverged": 0, "false_stable": 0}
+    return {"errors": counts.pop("errors", 0), "controllers": {name: dict(base, **c) for name, c in counts.items()}}
+
+
+@pytest.mark.parametrize("summary, unstable, headline", [
+    (_summary(decoupling={}, **{"singular-perturbation": {}}), False,
+     "EVERY RUN OBSERVED STABLE: decoupling 10/10, singular-perturbation 10/10"),
+    (_summary(decoupling={}, **{"singular-perturbation": {"observed_stable": 2, "growing": 3, "diverged": 5,
+                                                          "false_stable": 1}}), True,
+     "UNSTABLE RUNS: singular-perturbation 8 of 10 (3 growing, 5 diverged; 1 predicted stable); observed stable: "
+     "decoupling 10/10"),
+    (_summary(decoupling={"observed_stable": 9, "diverged": 1}), True, "UNSTABLE RUNS: decoupling 1 of 10 (0 growing, 1 diverged)"),
+    (_summary(decoupling={}, errors=1), True, "RUNS FAILED: 1 run failed with an error; observed stable: decoupling 10/10"),
+])
+def test_the_campaign_headline_names_what_was_observed(summary, unstable, headline):
+    verdict = camp.campaign_verdict(summary)
+    assert verdict == {"unstable": unstable, "headline": headline}
+
+
+def test_the_outcome_histogram_counts_runs_in_whole_numbers(serial_result):
+    from flexcert.reports.campaign_report import _histogram
+
+    fig = _histogram(serial_result[1].to_dict())
+    for ax in fig.axes:
+        ticks = [t for t in ax.get_yticks() if ax.get_ylim()[0] <= t <= ax.get_ylim()[1]]
+        assert len(ticks) >= 2 and all(float(t).is_integer() for t in ticks), ticks
+
+
+def test_the_worst_runs_say_why_a_run_has_no_observed_growth_rate(serial_result):
+    from flexcert.reports.campaign_report import render_campaign_html
+
+    d = serial_result[1].to_dict()
+    worst = d["summary"]["controllers"]["singular-perturbation"]["worst"]
+    worst[0].update(diverged=True, observed_stable=False, observed_growth_rate=None, settled=False)
+    worst[1].update(diverged=False, observed_stable=True, observed_growth_rate=None, settled=True)
+    page = render_campaign_html(d)
+    table = page[page.index('id="worst-table"'):page.index("</table>", page.index('id="worst-table"'))]
+    observed = re.findall(r"<td>([^<]*)</td></tr>", table)
+    assert "— (diverged)" in observed and f"— (settled: joint speeds below {camp.SETTLED_SPEED:g} rad/s)" in observed

@@ -115,3 +115,80 @@ def test_the_report_shows_the_stability_maps_when_the_implementation_is_describe
     cfg.write_text(base)
     assert main(["certify", str(cfg), "--html", str(html), "--quiet"]) == 0
     assert 'id="fig-maps"' not in html.read_text()            # the continuous perfect model: no maps
+
+
+def _small_maps(timing):
+    from flexcert import sim, tuning
+
+    robot = sim.SingleJoint(2.5, 49.05, [12000.0], [0.5])      # Table I
+    make = lambda b: tuning.tune(robot, impedance_bandwidth_hz=[b], impedance_damping_ratio=[0.7],  # noqa: E731
+                                 torque_bandwidth_hz=[18.0], torque_damping_ratio=[0.2])
+    return tuning.stability_maps(robot, make, np.zeros(1), [2.0, 20.0, 80.0], [250.0, 1000.0, 4000.0],
+                                 [0.8, 1.0, 1.2], timing, delay_samples=1)
+
+
+@pytest.mark.parametrize("rate_hz", [1000.0, None])
+def test_the_stability_maps_mark_the_gains_at_their_rate_and_the_model_stiffness(rate_hz):
+    """Issue 28: the maps did not mark the design point."""
+    from flexcert import sim
+    from flexcert.reports.plots import stability_map_figure
+
+    maps = _small_maps(sim.Timing(rate_hz, 1 if rate_hz else 0))
+    maps.update(gains_bandwidth_hz=20.0, gains_rate_hz=rate_hz)
+    fig = stability_map_figure(maps)
+    stars = {ax.get_title(): [tuple(line.get_xydata()[0]) for line in ax.get_lines() if line.get_marker() == "*"]
+             for ax in fig.axes}
+    assert stars["decoupling: stiffness error"] == [(20.0, 1.0)]
+    assert stars["decoupling: rate"] == ([(20.0, 1000.0)] if rate_hz else [])     # continuous: no rate to mark
+    for ax in fig.axes:
+        dotted = [line for line in ax.get_lines() if line.get_linestyle() == ":"]
+        assert len(dotted) == 1 and np.allclose(dotted[0].get_xdata(), 20.0)
+    plain = stability_map_figure({k: v for k, v in maps.items() if not k.startswith("gains_")})
+    assert all(not ax.get_lines() for ax in plain.axes)          # nothing marked when the gains are not named
+
+
+def _points_under_legends(fig) -> int:
+    """How many drawn data points (lines sampled between their vertices, markers at theirs) a legend covers."""
+    fig.canvas.draw()
+    renderer, count = fig.canvas.get_renderer(), 0
+    for ax in fig.axes:
+        legend = ax.get_legend()
+        if legend is None:
+            continue
+        box = legend.get_window_extent(renderer)
+        for line in ax.get_lines():
+            xy = np.asarray(line.get_xydata(), float)
+            xy = xy[np.all(np.isfinite(xy), axis=1)]
+            if not len(xy):
+                continue
+            p = ax.transData.transform(xy)
+            if len(p) > 1 and line.get_linestyle() not in ("None", "none", ""):
+                s = np.linspace(0.0, 1.0, 12)[:, None, None]
+                p = (p[:-1][None] * (1 - s) + p[1:][None] * s).reshape(-1, 2)
+            count += int(np.sum((p[:, 0] > box.x0) & (p[:, 0] < box.x1) & (p[:, 1] > box.y0) & (p[:, 1] < box.y1)))
+    return count
+
+
+@pytest.fixture(scope="module")
+def demo_certificate(tmp_path_factory):
+    import json
+    from pathlib import Path
+
+    from flexcert.reports.cli import main
+
+    out = tmp_path_factory.mktemp("legends") / "c.json"
+    cfg = Path(__file__).resolve().parents[2] / "examples" / "single_joint.toml"
+    assert main(["certify", str(cfg), "--json", str(out), "--simulate", "--quiet"]) == 0
+    return json.loads(out.read_text())
+
+
+@pytest.mark.parametrize("make", ["_poles", "_sp_limit", "_sim_series", "_energy"])
+def test_no_legend_covers_the_data(demo_certificate, make):
+    fig = getattr(figures, make)(demo_certificate)
+    assert fig is not None and any(ax.get_legend() for ax in fig.axes)
+    assert _points_under_legends(fig) == 0
+    for ax in fig.axes:                      # the check itself: a legend moved onto the curves is caught
+        if ax.get_legend() is not None and ax.get_lines():
+            ax.legend(loc="center")
+    if make in ("_sim_series", "_energy"):
+        assert _points_under_legends(fig) > 0
