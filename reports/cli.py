@@ -627,34 +627,39 @@ def _cmd_tune(args) -> int:
     if not cfgmod.has_gain_spec(cfg):
         raise sim.InputError("impedance.bandwidth_hz", "no spec to tune: [impedance] and [torque] hold explicit gains")
     kwargs = cfgmod.gain_spec(cfg, robot)
-    with warnings.catch_warnings(record=True) as caught:
+    with warnings.catch_warnings(record=True) as caught:      # the gains are tuned again for the limits and maps
         warnings.simplefilter("always", tuning.TuningWarning)
         gains = cfgmod.build_gains(cfg, robot)
-    if "nominal_q" not in kwargs and robot.n > 1:
-        raise sim.InputError("impedance.nominal_q", f"missing: the gains are linearized at the nominal pose (expected "
-                                                    f"{robot.n} joint angles away from singularities)")
-    q_nom = np.asarray(kwargs.get("nominal_q", np.zeros(robot.n)), dtype=float)
-    modes = tuning.achieved_modes(robot, gains, q_nom)
-    bw = kwargs.get("impedance_bandwidth_hz")
-    sp = tuning.sp_scan(robot, gains, q_nom, bandwidth_hz=None if bw is None else np.broadcast_to(
-        np.asarray(bw, dtype=float), (robot.task_dim,)))
-    if args.output:
-        atomic_write(args.output, _gains_toml(cfg, gains, robot, Path(args.spec).as_posix(), args.command_line,
-                                              args.output))
-    timing, error = cfgmod.controller_timing(cfg), cfgmod.point_plant_error(cfg, robot.n)
-    implemented = _implemented_limits(robot, cfg, kwargs, gains, q_nom, timing, error)
-    advice = tuning.tuning_warnings(robot, gains, q_nom, implemented["sp_limit_hz"],
-                                    implemented["tolerated_plant_error"])
-    data = {"format": TUNING_FORMAT, "toolkit_version": toolkit_version(), "input_sha256": cfg.sha256,
-            "Ks": gains.Ks.tolist(), "Kt": gains.Kt.tolist(), "Kd": gains.Kd.tolist(), "Dd": gains.Dd.tolist(),
-            "spec": gains.spec, "achieved": modes, **implemented,
-            "sp_scan": sp.to_dict(), "warnings": [str(w.message) for w in caught] + advice}
-    if args.maps:
-        data["stability_maps"] = _write_maps(args.maps, robot, kwargs, q_nom, timing)
+        if "nominal_q" not in kwargs and robot.n > 1:
+            raise sim.InputError("impedance.nominal_q", f"missing: the gains are linearized at the nominal pose (expected "
+                                                        f"{robot.n} joint angles away from singularities)")
+        q_nom = np.asarray(kwargs.get("nominal_q", np.zeros(robot.n)), dtype=float)
+        modes = tuning.achieved_modes(robot, gains, q_nom)
+        bw = kwargs.get("impedance_bandwidth_hz")
+        sp = tuning.sp_scan(robot, gains, q_nom, bandwidth_hz=None if bw is None else np.broadcast_to(
+            np.asarray(bw, dtype=float), (robot.task_dim,)))
+        if args.output:
+            atomic_write(args.output, _gains_toml(cfg, gains, robot, Path(args.spec).as_posix(), args.command_line,
+                                                  args.output))
+        timing, error = cfgmod.controller_timing(cfg), cfgmod.point_plant_error(cfg, robot.n)
+        implemented = _implemented_limits(robot, cfg, kwargs, gains, q_nom, timing, error)
+        advice = tuning.tuning_warnings(robot, gains, q_nom, implemented["sp_limit_hz"],
+                                        implemented["tolerated_plant_error"])
+        data = {"format": TUNING_FORMAT, "toolkit_version": toolkit_version(), "input_sha256": cfg.sha256,
+                "Ks": gains.Ks.tolist(), "Kt": gains.Kt.tolist(), "Kd": gains.Kd.tolist(), "Dd": gains.Dd.tolist(),
+                "spec": gains.spec, "achieved": modes, **implemented,
+                "sp_scan": sp.to_dict(), "warnings": None}
+        if args.maps:
+            data["stability_maps"] = _write_maps(args.maps, robot, kwargs, q_nom, timing)
+    for w in caught:                         # any other warning goes where it would have gone
+        if not issubclass(w.category, tuning.TuningWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    data["warnings"] = list(dict.fromkeys([str(w.message) for w in caught if issubclass(w.category, tuning.TuningWarning)]
+                                          + advice))   # each once
     if args.json:
         write_json(args.json, data)
     if not args.quiet:
-        for text in [str(w.message) for w in caught] + advice:
+        for text in data["warnings"]:
             print(f"flexcert: warning: {text}", file=sys.stderr)
         print("achieved closed-loop modes (decoupling controller, linearized at the nominal pose):")
         for mde in modes:
@@ -749,12 +754,16 @@ def _cmd_init(args) -> int:
 
 
 def _one_line_warning(default, quiet: bool):
-    """``warnings.showwarning`` that prints a tuning warning as one line (``--quiet`` drops it)."""
+    """``warnings.showwarning`` that prints a tuning warning as one line, once per run however often the gains
+    are tuned again (``--quiet`` drops it)."""
+    shown = set()
+
     def show(message, category, filename, lineno, file=None, line=None):
         from flexcert.tuning import TuningWarning
 
         if issubclass(category, TuningWarning):
-            if not quiet:
+            if not quiet and str(message) not in shown:
+                shown.add(str(message))
                 print(f"flexcert: warning: {message}", file=sys.stderr)
         else:
             default(message, category, filename, lineno, file, line)

@@ -86,3 +86,17 @@ def test_the_package_declares_the_python_it_needs():
     project = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())["project"]
     spec = SpecifierSet(project["requires-python"])
     assert "3.10.14" not in spec and "3.11.0" in spec and "3.13.1" in spec
+
+
+def test_the_classifiers_name_only_pythons_the_package_accepts():
+    import tomllib
+    from pathlib import Path
+
+    from packaging.specifiers import SpecifierSet
+
+    project = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())["project"]
+    spec = SpecifierSet(project["requires-python"])
+    versions = [c.rsplit(" :: ", 1)[1] for c in project["classifiers"] if c.startswith("Programming Language :: Python :: 3.")]
+    assert versions and all(f"{v}.0" in spec for v in versions)
+    assert any(c.startswith("License") for c in project["classifiers"]) is False      # the SPDX license field says it
+    assert project["license"] == "BSD-3-Clause"

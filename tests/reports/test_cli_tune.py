@@ -176,3 +176,14 @@ def test_tune_warns_about_modes_above_the_torque_loop_and_fragile_gains(tmp_path
                         r"controller's limit 4\.7[56] Hz: that controller is unstable with these gains", lines[1])
     assert [w for w in json.loads(out.read_text())["warnings"] if "impedance mode" in w] == \
         [ln.removeprefix("flexcert: warning: ") for ln in lines]
+
+
+def test_tune_states_each_warning_once(tmp_path, capsys):
+    """Issue 28: the K_t < 0 note was printed twice by tune (the gains are tuned again for the limits and maps)."""
+    import json
+
+    out, png = tmp_path / "t.json", tmp_path / "m.png"
+    assert main(["tune", str(EXAMPLES / "single_joint_spec.toml"), "--json", str(out), "--maps", str(png)]) == 0
+    err = capsys.readouterr().err
+    assert err.count("flexcert: warning: K_t < 0 for joint(s) [1]") == 1
+    assert [w.startswith("K_t < 0") for w in json.loads(out.read_text())["warnings"]].count(True) == 1
