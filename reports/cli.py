@@ -160,36 +160,11 @@ def _colour(text: str, code: str) -> str:
     return f"\033[{code}m{text}\033[0m"
 
 
-class _Progress:
-    """Progress of the long stages on a terminal (the library reports through this callback, never prints)."""
+def _Progress(quiet: bool):
+    """The progress callback of a command (:class:`flexcert.reports.progress.Progress`)."""
+    from .progress import Progress
 
-    def __init__(self, quiet: bool):
-        self.active = not quiet and sys.stderr.isatty()
-        self.open_line = False
-
-    def __call__(self, stage: str, done: int, total: int) -> None:
-        from .output import check_interrupt
-
-        check_interrupt()                  # a Ctrl-C swallowed by an extension's callback stops the run here
-        if not self.active:
-            return
-        if stage == "region":
-            bar = "#" * int(30 * min(1.0, done / max(total, 1)))
-            text = f"sampling region: {done}/{total} [{bar:30}]"
-        elif stage == "campaign":
-            bar = "#" * int(30 * min(1.0, done / max(total, 1)))
-            text = f"campaign: {done}/{total} runs [{bar:30}]"
-        elif stage == "lmi":
-            text = f"LMI: constraint-generation round {done}, {total} block(s)"
-        else:
-            text = f"{stage}: {done + 1} of {total}"
-        print(f"\r{text:<60}", end="", file=sys.stderr, flush=True)
-        self.open_line = True
-
-    def finish(self) -> None:
-        if self.open_line:
-            print(file=sys.stderr)
-            self.open_line = False
+    return Progress(quiet)
 
 
 def _load(path, outputs: dict, figures: tuple = ()):

@@ -49,7 +49,7 @@ from flexcert.sim.chain import taylor_deviation_bound
 
 from .spectra import largest_eigenvalues
 
-__all__ = ["CoverageResult", "cover_box", "FLOAT_ERROR", "WEIGHT_SLACK", "coverage_weights"]
+__all__ = ["CoverageResult", "cover_box", "FLOAT_ERROR", "WEIGHT_SLACK", "coverage_weights", "share_in_parts", "PARTS"]
 
 #: relative error bound added to every float bound of a cell
 FLOAT_ERROR = 1e-9
@@ -267,13 +267,24 @@ def _budget_reason(max_cells: int, covered: int, heap: list, store: dict) -> str
             f"{float(e[field_name]) - offset:.3g} there. Try {remedy}, a larger [region] max_cells, or a smaller box")
 
 
+#: the denominator of the proven share reported to ``progress``
+PARTS = 1_000_000
+
+
+def share_in_parts(share: float) -> int:
+    """A share of a volume in parts per million, rounded down and clipped to [0, PARTS] (a share summed in float
+    may exceed 1 by rounding)."""
+    return int(min(PARTS, max(0, math.floor(share * PARTS))))
+
+
 def cover_box(robot: RobotModel, Dd: np.ndarray, Q: np.ndarray, q_min, q_max, sigma_floor: float,
               max_cells: int = 50000, chart_floor: float = 0.0, batch: int = 512, progress=None) -> CoverageResult:
     """Carry the σ_min(J), N and chart margins from cell centres to the whole box by bisection.
 
     Cells are refined weakest-first in batches of ``batch`` (a priority queue on the lowest
     margin), so a failing configuration inside the box is approached directly; ``progress(
-    "coverage", evaluated, max_cells)`` is called after each batch.
+    "coverage", evaluated, max_cells)`` and ``progress("coverage-proven", ppm, 1_000_000)`` (the covered share
+    of the box's volume, in parts per million, rounded down) are called after each batch.
     """
     start = time.perf_counter()
     weights = coverage_weights(Dd, Q)
@@ -289,7 +300,8 @@ def cover_box(robot: RobotModel, Dd: np.ndarray, Q: np.ndarray, q_min, q_max, si
     heap, store, counter, children = [], {}, 0, {}
     evaluated = 1
     low = {"J": np.inf, "G": np.inf, "C": np.inf}
-    covered = 0
+    covered, covered_volume = 0, 0.0
+    wide = h0[0] > 0
 
     def push(c, h, ev):
         nonlocal counter
@@ -319,10 +331,14 @@ def cover_box(robot: RobotModel, Dd: np.ndarray, Q: np.ndarray, q_min, q_max, si
                               f"(after {covered} cells covered)")
             if key >= 0:
                 covered += 1
+                covered_volume += float(np.prod(h[wide] / h0[0][wide]))
                 low["J"], low["G"], low["C"] = (min(low["J"], e["low_J"]), min(low["G"], e["low_G"]),
                                                 min(low["C"], e["low_C"]))
             else:
                 split.append((key, ident, c, h, int(e["split"]), e))
+        if progress:
+            progress("coverage", evaluated, max_cells)
+            progress("coverage-proven", share_in_parts(covered_volume), PARTS)
         if not split:
             continue
         if evaluated + 2 * len(split) > max_cells:
@@ -346,8 +362,6 @@ def cover_box(robot: RobotModel, Dd: np.ndarray, Q: np.ndarray, q_min, q_max, si
         ev = cells.evaluate(kids_c, kids_h)
         evaluated += kids_c.shape[0]
         push(kids_c, kids_h, ev)
-        if progress:
-            progress("coverage", evaluated, max_cells)
     return result("box", reason=f"every point of the box is covered by {counted(covered, 'cell')} "
                                 f"({evaluated} evaluated, {time.perf_counter() - start:.2f} s; "
                                 f"σ_min(J) ≥ {low['J']:.4g}, σ_min(G) − 1 ≥ {low['G'] - 1.0:.3g}"

@@ -46,6 +46,7 @@ from flint import arb, arb_mat
 from flexcert.sim import GainSet, RobotModel, Timing, counted
 
 from . import balls
+from .coverage import PARTS, share_in_parts
 
 __all__ = ["ImplementedCoverage", "ImplementedSamples", "LoopEnclosure", "loop_margin", "implemented_samples",
            "cover_implemented", "largest_parameter_scaling", "periodic_box", "PARAMETER_NAMES", "VERTEX_DIMENSIONS"]
@@ -366,7 +367,10 @@ class _Cell:
 def cover_implemented(model: RobotModel, gains: GainSet, controller: str, timing: Timing, error, q_lo, q_hi,
                       max_cells: int = 20000, progress=None) -> ImplementedCoverage:
     """Prove the implemented loop exponentially stable at every set point of [q_lo, q_hi] for every plant of
-    ``error`` by branch and bound (module docstring). ``progress("implemented", evaluated, max_cells)``."""
+    ``error`` by branch and bound (module docstring). ``progress("implemented", evaluated, max_cells)`` and
+    ``progress("implemented-proven", ppm, 1_000_000)`` (the proven share of the volume of set points ×
+    parameters, in parts per million) after each cell."""
+
     start = time.perf_counter()
     n = model.n
     q_lo, q_hi = np.asarray(q_lo, float), np.asarray(q_hi, float)
@@ -386,7 +390,8 @@ def cover_implemented(model: RobotModel, gains: GainSet, controller: str, timing
         return loop_margin(model, gains, controller, timing, error, c[:n], c[n:])
 
     heap, counter = [], itertools.count()
-    evaluated, proven_cells, weakest = 0, 0, float("inf")
+    evaluated, proven_cells, weakest, proven_volume = 0, 0, float("inf"), 0.0
+    wide = hi0 > lo0
 
     def result(coverage, reason, violation=None):
         examples = [{"lo": c.lo.tolist(), "hi": c.hi.tolist(), "margin": c.margin} for _, _, c in
@@ -417,11 +422,14 @@ def cover_implemented(model: RobotModel, gains: GainSet, controller: str, timing
                                      f"parameters not proven ({proven_cells} proven)")
         evaluated += 1
         ok, bound, shares = _prove_cell(enclosure, cell, n, timing)
-        if progress:
-            progress("implemented", evaluated, max_cells)
         if ok:
             proven_cells += 1
             weakest = min(weakest, bound)
+            proven_volume += float(np.prod((cell.hi - cell.lo)[wide] / width0[wide]))
+        if progress:
+            progress("implemented", evaluated, max_cells)
+            progress("implemented-proven", share_in_parts(proven_volume), PARTS)
+        if ok:
             continue
         if not np.any(cell.hi > cell.lo):           # a point that is not proven cannot be split further
             push(cell)

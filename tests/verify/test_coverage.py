@@ -377,3 +377,28 @@ def test_a_budget_failure_counts_the_cells_that_pass_and_names_the_failing_bound
                                                      np.array([res.open_examples[0]["half_width"]]))
     assert int(ev["binding"][0]) == 1 and ev["key"][0] < 0
     assert m.group(7) == f"{float(ev['low_G'][0]) - 1.0:.3g}"
+
+
+def test_progress_reports_the_proven_share_of_the_box_up_to_all_of_it():
+    """The progress callback's true fraction (issue 28): the covered share of the box's volume, which only grows
+    and is the whole box exactly when the box is covered (a cell budget is not a fraction of the work)."""
+    from flexcert.verify import coverage as cov
+
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet(np.diag([900.0, 900.0]), np.diag([60.0, 60.0]), np.eye(2), np.eye(2))
+    calls = []
+    res = verify.cover_box(robot, gains.Dd, np.diag([1e3, 1e3, 1.0, 1.0]), [0.1, 0.8], [0.6, 1.6], 1e-3,
+                           max_cells=4000, batch=1, progress=lambda *a: calls.append(a))
+    assert res.coverage == "box"
+    shares = [done for stage, done, total in calls if stage == "coverage-proven" and total == cov.PARTS]
+    counts = [done for stage, done, _ in calls if stage == "coverage"]
+    assert len(shares) == len(counts) >= 3 and counts[-1] == res.evaluated_cells
+    assert shares == sorted(shares) and shares[0] < cov.PARTS and shares[-1] == cov.PARTS
+
+
+@pytest.mark.parametrize("share, parts", [(0.0, 0), (0.5, 500_000), (1.0, 1_000_000), (1.0 + 1e-15, 1_000_000),
+                                          (0.9999999, 999_999), (-1e-18, 0)])
+def test_a_share_in_parts_rounds_down_and_stays_in_range(share, parts):
+    from flexcert.verify import coverage as cov
+
+    assert cov.share_in_parts(share) == parts

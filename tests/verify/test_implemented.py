@@ -526,3 +526,15 @@ def test_the_robust_lyapunov_matrix_decreases_at_every_sampled_vertex(seed):
     assert np.linalg.eigvalsh(P).min() >= 1.0 - 1e-6
     # the wrong product would not do: for these loops APAᵀ ≠ AᵀPA
     assert max(np.abs(A @ P @ A.T - A.T @ P @ A).max() for A in points) > 1e-2 * np.abs(P).max()
+
+
+def test_progress_reports_the_proven_share_of_the_set_points_and_parameters():
+    joint = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5)
+    error = tuning.PlantError(stiffness_scale=tuning.Interval(0.95, 1.05))
+    calls = []
+    cov = imp.cover_implemented(joint, table1_gains(wq_hz=70.0), "decoupling", SAMPLED, error, [-0.5], [0.7],
+                                max_cells=400, progress=lambda *a: calls.append(a))
+    assert cov.coverage == "box" and cov.evaluated >= 3
+    shares = [done for stage, done, total in calls if stage == "implemented-proven" and total == 1_000_000]
+    assert len(shares) == cov.evaluated and shares == sorted(shares) and shares[0] < 1_000_000
+    assert shares[-1] == 1_000_000                  # the proven cells are the whole of the set points × parameters
