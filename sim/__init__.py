@@ -1,8 +1,8 @@
 """flexcert.sim — the flexible-joint plant, the controllers of the paper and the reference simulator.
 
 The claim checks (:mod:`.checks`, which load python-control: 0.8 s of the package's 1.3 s import) are imported on
-first use of one of their names, so a command that refuses its config does so sooner. (The simulator stays eager:
-its module and its function share the name ``simulate``, which a lazy import would let the submodule shadow.)
+first use of one of their names, and the simulator imports scipy.integrate when it first integrates, so a command
+that refuses its config does so sooner.
 """
 
 from .errors import FlexcertError, InputError, SolverError, counted, renamed_fields, require_type

@@ -12,7 +12,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from .control import desired_torque, desired_torque_jet, desired_torque_jet_error, external_torque, jet_method
 from .controllers import Measurement, make_controller
@@ -23,6 +22,14 @@ from .task import solve_jacobian, task_difference, unwrap_angles, wrapped_angles
 from .scenarios import Scenario
 
 __all__ = ["SimResult", "SIGNAL_UNITS", "simulate", "simulate_ideal", "initial_state"]
+
+
+def _solve_ivp():
+    """scipy's ``solve_ivp``, imported on first use (scipy.integrate is most of ``flexcert.sim``'s import time:
+    a config refused before any simulation does not pay for it)."""
+    from scipy.integrate import solve_ivp
+
+    return solve_ivp
 
 #: the time series of a SimResult and their units ("task" is m or rad per task coordinate)
 SIGNAL_UNITS = {"t": "s", "q": "rad", "q_dot": "rad/s", "theta": "rad", "theta_dot": "rad/s", "tau": "N m",
@@ -351,7 +358,7 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
     with np.errstate(all="ignore"):
         try:
             if controller.timing.continuous:
-                sol = solve_ivp(rhs if loop is None else loop_rhs, (0.0, scenario.duration), y0, method=method,
+                sol = _solve_ivp()(rhs if loop is None else loop_rhs, (0.0, scenario.duration), y0, method=method,
                                 t_eval=t_eval, rtol=rtol, atol=atol, max_step=max_step, events=diverging)
             else:
                 sol = _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol)
@@ -421,7 +428,7 @@ def _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol
             return np.concatenate([plant.rhs(t, yy, applied, tau_ext), [power], excess])
 
         inside = t_eval[(t_eval >= t0) & (t_eval < t1)] if k < steps - 1 else t_eval[t_eval >= t0]
-        sol = solve_ivp(rhs, (t0, t1), y, method="DOP853", rtol=rtol, atol=atol, dense_output=bool(inside.size))
+        sol = _solve_ivp()(rhs, (t0, t1), y, method="DOP853", rtol=rtol, atol=atol, dense_output=bool(inside.size))
         nfev += int(sol.nfev)
         if sol.status == -1:
             return _SampledSolution(np.array(ts), np.array(ys).T, None, None, -1, nfev, sol.message)
@@ -533,7 +540,7 @@ def simulate_ideal(robot: RobotModel, gains: GainSet, scenario: Scenario, times:
     out = np.full((len(times), robot.task_dim), np.nan)
     with np.errstate(all="ignore"):
         try:
-            sol = solve_ivp(rhs if compiled is None else compiled, (0.0, float(times[-1])), y0, method="LSODA",
+            sol = _solve_ivp()(rhs if compiled is None else compiled, (0.0, float(times[-1])), y0, method="LSODA",
                             t_eval=times, rtol=rtol, atol=atol)
         except np.linalg.LinAlgError:
             return out

@@ -432,12 +432,14 @@ def test_certify_checks_the_simulation_table_even_without_simulate(tmp_path, cap
 
 def test_a_refused_config_is_refused_before_python_control_is_imported(tmp_path):
     """Every refusal cost the whole stack's import (2–3 s on a loaded machine): a typo'd key is refused before the
-    claim checks load python-control (0.8 s of flexcert.sim's import), and before any solver."""
+    claim checks load python-control (0.8 s of flexcert.sim's import), before the simulator loads scipy.integrate
+    (most of the rest), and before any solver."""
     cfg = tmp_path / "typo.toml"
     cfg.write_text(SINGLE.read_text().replace("samples = 10000", "sampels = 10000"))
     code = ("import sys\nfrom flexcert.reports.cli import main\n"
             f"code = main(['certify', {str(cfg)!r}])\n"
-            "print(code, sorted(m for m in ('control', 'cvxpy', 'clarabel', 'pinocchio') if m in sys.modules))\n")
+            "print(code, sorted(m for m in ('control', 'cvxpy', 'clarabel', 'pinocchio', 'scipy.integrate') "
+            "if m in sys.modules))\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.stdout.strip() == "2 []", proc.stderr
     assert proc.stderr == "flexcert: error: region.sampels: unknown key (did you mean samples?)\n"
