@@ -393,3 +393,17 @@ def test_a_diverged_run_shows_no_lyapunov_rise_or_passivity_number(certified_rep
     html = render_html(d)
     table = html[html.index('id="simulations"'):html.index("</table>", html.index('id="simulations"'))]
     assert "6.23e+304" not in table and "1.00e+300" not in table and table.count("— (diverged)") == 2
+
+
+def test_pdf_matrices_are_typeset_at_reading_size(certified_report, tmp_path):
+    """Issue 28: P and Q were printed at 8 pt in a 9.5 pt report; their entries are now 9 pt (poppler's word boxes
+    are as tall as the font size)."""
+    need("pdftotext")
+    box = tmp_path / "bbox.html"
+    subprocess.run(["pdftotext", "-bbox", str(certified_report["pdf"]), str(box)], check=True)
+    words = re.findall(r'<word xMin="[\d.]+" yMin="([\d.]+)" xMax="[\d.]+" yMax="([\d.]+)">([^<]+)</word>',
+                       box.read_text())
+    P = json.loads(certified_report["json"].read_text())["matrices"]["P"]
+    entry = "%.4g" % P[0][1]
+    heights = [float(b) - float(a) for a, b, w in words if w == entry]
+    assert heights and min(heights) >= 8.9, (entry, heights)
