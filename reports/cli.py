@@ -750,7 +750,7 @@ def _cmd_campaign(args) -> int:
 
     from . import config as cfgmod
     from .campaign import run_campaign
-    from .output import atomic_write, check_outputs, write_json
+    from .output import INTERRUPTED, atomic_write, check_outputs, write_json
 
     cfg = cfgmod.load_config(args.config)
     cfg.section("campaign")
@@ -759,12 +759,14 @@ def _cmd_campaign(args) -> int:
     try:
         result = run_campaign(cfg, runs=args.runs, seed=args.seed, workers=args.workers, scheduler=args.scheduler,
                               store=args.store, resume=args.resume, progress=progress)
-    except KeyboardInterrupt:
+    except BaseException as exc:            # a Ctrl-C, or the error a library made of one
+        if not (isinstance(exc, KeyboardInterrupt) or INTERRUPTED.is_set()):
+            raise
         progress.finish()
         if args.store:
             print(f"flexcert: interrupted; the finished runs are in {args.store}: add --resume to continue",
                   file=sys.stderr)
-        raise
+        raise KeyboardInterrupt from exc
     progress.finish()
     d = result.to_dict()
     from .campaign import campaign_verdict
@@ -874,10 +876,17 @@ def _run(argv) -> int:
     args.command_line = "flexcert " + shlex.join(argv)
     from flexcert.sim import FlexcertError
 
+    from .output import INTERRUPTED
+
     try:
-        with warnings.catch_warnings(), _human_lines_to_stderr(args):
-            warnings.showwarning = _one_line_warning(warnings.showwarning, quiet=args.quiet)
-            return _COMMANDS[args.command](args)
+        try:
+            with warnings.catch_warnings(), _human_lines_to_stderr(args):
+                warnings.showwarning = _one_line_warning(warnings.showwarning, quiet=args.quiet)
+                return _COMMANDS[args.command](args)
+        except BaseException as exc:
+            if INTERRUPTED.is_set() and not isinstance(exc, KeyboardInterrupt):
+                raise KeyboardInterrupt from exc   # an extension made an error of its own of the Ctrl-C: the interrupt
+            raise
     except FlexcertError as exc:
         print(f"flexcert: error: {exc}", file=sys.stderr)
         return 2

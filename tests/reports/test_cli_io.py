@@ -92,6 +92,32 @@ def test_a_ctrl_c_during_an_import_is_raised_after_the_import_not_inside_it(tmp_
     assert proc.stderr == "flexcert: interrupted\n"
 
 
+_INTERRUPT_TURNED_INTO_AN_ERROR = """
+import os, signal, sys
+from flexcert.reports import cli
+
+def command(args):
+    try:                                   # as an extension does with a Ctrl-C inside its own code
+        os.kill(os.getpid(), signal.SIGINT)
+        sum(range(10 ** 6))
+    except KeyboardInterrupt:
+        raise RuntimeError("Error in Function::call: interrupted") from None
+    return 0
+
+cli._COMMANDS["certify"] = command
+print("code", cli.main(["certify", "x.toml", "-q"]), flush=True)
+"""
+
+
+def test_an_error_an_extension_makes_of_a_ctrl_c_is_the_interrupt_not_a_bug():
+    """Under load (issue 28), a Ctrl-C landed inside compiled code that reported it as its own RuntimeError: the
+    run printed a traceback as a bug and then "interrupted"; an error raised after a Ctrl-C is the interrupt."""
+    proc = subprocess.run([sys.executable, "-c", _INTERRUPT_TURNED_INTO_AN_ERROR], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.stdout.splitlines() == ["code 130"], proc.stderr
+    assert proc.stderr == "flexcert: interrupted\n"
+
+
 def test_a_run_leaves_the_callers_alarm_handler_in_place():
     """The deferred interrupt borrows SIGALRM only while it waits, and only when an interrupt was deferred."""
     def mine(signum, frame):
