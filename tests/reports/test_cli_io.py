@@ -69,14 +69,17 @@ sys.path.insert(0, {folder!r})
 from flexcert.reports import cli
 
 def command(args):
-    importlib.import_module("selfint")     # sends SIGINT to this process half-way through its body
-    print("imported", sys.modules["selfint"].DONE, flush=True)
-    time.sleep(60)                          # the deferred interrupt arrives here
+    try:
+        importlib.import_module("selfint")     # sends SIGINT to this process half-way through its body
+        time.sleep(60)                          # the deferred interrupt arrives after the import: here, or just before
+    finally:
+        DONE.append(getattr(sys.modules.get("selfint"), "DONE", False))
     return 0
 
+DONE = []
 cli._COMMANDS["certify"] = command
 code = cli.main(["certify", "x.toml", "-q"])
-print("code", code, "selfint" in sys.modules, flush=True)
+print("imported", DONE, "code", code, flush=True)
 """
 
 
@@ -88,7 +91,7 @@ def test_a_ctrl_c_during_an_import_is_raised_after_the_import_not_inside_it(tmp_
     proc = subprocess.run([sys.executable, "-c", _SELF_INTERRUPTING_IMPORT.format(folder=str(tmp_path))],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.splitlines() == ["imported True", "code 130 True"]
+    assert proc.stdout.splitlines() == ["imported [True] code 130"]      # the module's body ran to its end
     assert proc.stderr == "flexcert: interrupted\n"
 
 
