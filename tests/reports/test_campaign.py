@@ -312,10 +312,16 @@ def test_interrupt_exits_130_and_resume_completes(tmp_path, workers, serial_resu
     store = tmp_path / "store"
     proc = _cli(path, "--store", store, "--workers", workers)
     runs = store / "runs.jsonl"
-    deadline = time.time() + 120
-    while time.time() < deadline and not (runs.exists() and len(runs.read_text().splitlines()) >= 2):
+
+    def two_runs_stored():
+        return runs.exists() and len(runs.read_text().splitlines()) >= 2
+
+    # synchronise on the store (two runs written), not on time; the deadline only stops a hung child (a loaded
+    # machine took minutes to start a 2-worker cluster)
+    deadline = time.time() + 900
+    while time.time() < deadline and proc.poll() is None and not two_runs_stored():
         time.sleep(0.05)
-    assert proc.poll() is None, proc.communicate()
+    assert two_runs_stored() and proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
