@@ -243,6 +243,7 @@ _GUARANTEE_DISPLAY = {
     "UGAS": "$dot(V)_c = -xi^T N(q) xi < 0 quad (xi != 0)$",
     "Lyapunov decrease": "$dot(V)_c = -xi^T N(q) xi < 0 quad (xi != 0, q in R)$",
     "Torque-error gain": '$gamma = sqrt(lambda_"max" (P_(z z)) \\/ lambda_"min" (K_d))$',
+    "Task inertia bounds used by V_c": "$lambda_1 I prec.eq Lambda(q) prec.eq lambda_2 I$",
 }
 
 
