@@ -1,6 +1,7 @@
 """Shared test data: the paper's Table I gains, the UR5 test pose, torque-loop gains."""
 
 import math
+import signal
 
 import numpy as np
 
@@ -126,3 +127,10 @@ def decode_design_gains(gains):
     b = math.sqrt(gains.Kd[0, 0] / 2.5) / (2 * math.pi)
     t = gains.spec["torque"]
     return b, (round(float(np.ravel(t["bandwidth_hz"])[0]), 6), round(float(np.ravel(t["damping_ratio"])[0]), 6))
+
+
+def default_sigint() -> None:
+    """``preexec_fn`` of a child a test interrupts: SIGINT at its default disposition. A suite started in the
+    background of a non-interactive shell (``cmd &``, as a load script or CI wrapper may) ignores SIGINT, and a child
+    inherits that: it would never see the test's Ctrl-C."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

@@ -18,6 +18,7 @@ from flexcert.reports import campaign as camp
 from flexcert.reports import config as cfgmod
 from flexcert.reports.schema import toml_dumps, validate
 from flexcert.sim import InputError
+from helpers import default_sigint
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "single_joint_campaign.toml"
 
@@ -303,7 +304,7 @@ def test_a_run_that_fails_twice_is_recorded_as_an_error(serial_result, tmp_path)
 
 def _cli(*args, **kw):
     return subprocess.Popen([sys.executable, "-m", "flexcert", "campaign", *map(str, args)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kw)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint, **kw)
 
 
 @pytest.mark.parametrize("workers", [1, 2])

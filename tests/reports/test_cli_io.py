@@ -12,6 +12,7 @@ import pytest
 
 from flexcert.reports import cli
 from flexcert.reports.cli import main
+from helpers import default_sigint
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
@@ -49,7 +50,7 @@ def test_sigint_at_any_moment_exits_130_with_one_line_and_no_file(tmp_path, libr
     out.mkdir()
     proc = subprocess.Popen([sys.executable, "-m", "flexcert", "certify", str(EXAMPLES / "ur5_cartesian.toml"),
                              "--json", str(out / "c.json"), "--html", str(out / "r.html")],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint)
     loaded = _wait_until_loaded(proc, library)
     if loaded and after:
         time.sleep(after)            # any moment after the synchronisation point is a valid moment
@@ -89,7 +90,7 @@ def test_a_ctrl_c_during_an_import_is_raised_after_the_import_not_inside_it(tmp_
     (tmp_path / "selfint.py").write_text("import os, signal\nos.kill(os.getpid(), signal.SIGINT)\n"
                                          "x = sum(range(100000))\nDONE = True\n")
     proc = subprocess.run([sys.executable, "-c", _SELF_INTERRUPTING_IMPORT.format(folder=str(tmp_path))],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=120, preexec_fn=default_sigint)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.splitlines() == ["imported [True] code 130"]      # the module's body ran to its end
     assert proc.stderr == "flexcert: interrupted\n"
@@ -116,9 +117,25 @@ def test_an_error_an_extension_makes_of_a_ctrl_c_is_the_interrupt_not_a_bug():
     """Under load (issue 28), a Ctrl-C landed inside compiled code that reported it as its own RuntimeError: the
     run printed a traceback as a bug and then "interrupted"; an error raised after a Ctrl-C is the interrupt."""
     proc = subprocess.run([sys.executable, "-c", _INTERRUPT_TURNED_INTO_AN_ERROR], capture_output=True, text=True,
-                          timeout=120)
+                          timeout=120, preexec_fn=default_sigint)
     assert proc.stdout.splitlines() == ["code 130"], proc.stderr
     assert proc.stderr == "flexcert: interrupted\n"
+
+
+def test_the_interrupt_tests_hold_in_a_suite_that_ignores_sigint():
+    """Run in the background of a non-interactive shell (``python -m pytest &``), the suite ignores SIGINT and its
+    children inherit that: the interrupt tests then ran certify to its end and timed out (issue 28, at load ~10).
+    Their children start with SIGINT at its default (``helpers.default_sigint``)."""
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        inherited = subprocess.run([sys.executable, "-c", _INTERRUPT_TURNED_INTO_AN_ERROR], capture_output=True,
+                                   text=True, timeout=120)
+        restored = subprocess.run([sys.executable, "-c", _INTERRUPT_TURNED_INTO_AN_ERROR], capture_output=True,
+                                  text=True, timeout=120, preexec_fn=default_sigint)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert inherited.stdout.splitlines() == ["code 0"]          # the child never saw its own Ctrl-C
+    assert restored.stdout.splitlines() == ["code 130"] and restored.stderr == "flexcert: interrupted\n"
 
 
 def test_a_run_leaves_the_callers_alarm_handler_in_place():
