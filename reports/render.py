@@ -41,9 +41,8 @@ ASSUMPTIONS_TYPST = [
     "$dot(tau)$).",
     "Closed loop (22) uses the velocity error: $(mu + D_d) dot(e)_x$ with $dot(e)_x = dot(x) - dot(x)_d$ (the paper "
     "prints $dot(x)$).",
-    "$A = display(mat(0, I; -(K_t + K B^(-1)), -K_s))$ in $w = (z, dot(z))$ (the paper's §V-A swaps the lower "
-    "blocks).",
-    "$N = display(mat(D_d, -1/2 J^(-T) E_1^T; -1/2 E_1 J^(-1), 1/2 Q))$; "
+    "$A = mat(0, I; -(K_t + K B^(-1)), -K_s)$ in $w = (z, dot(z))$ (the paper's §V-A swaps the lower blocks).",
+    "$N = mat(D_d, -1/2 J^(-T) E_1^T; -1/2 E_1 J^(-1), 1/2 Q)$; "
     "$N succ 0 <=> J^T D_d J succ 1/2 E_1^T Q^(-1) E_1$ "
     "(the paper prints $Q$ and $1/4 Q^(-1)$).",
     "Sufficient for the torque loop: $K_s succ 0$ and $K_t + K B^(-1) succ 0$; $K_t$ may be negative (the paper asks "
