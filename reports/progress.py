@@ -50,8 +50,8 @@ class Progress:
         self.quiet, self.clock, self.interval = quiet, clock, interval
         self.terminal = self.stream.isatty() if terminal is None else terminal
         self.open_line = False
-        self.started = self.last_line = clock()
-        self.stage, self.stage_start, self.counts, self.proven = None, self.started, None, None
+        self.last_line = clock()                 # the first log line waits a whole interval from the start
+        self.stage, self.stage_start, self.counts, self.proven = None, self.last_line, None, None
 
     def __call__(self, stage: str, done: int, total: int) -> None:
         from .output import check_interrupt
@@ -91,11 +91,10 @@ class Progress:
             return f"{name}: {done}/{total} {unit}" + _tail(done / total if total else None, elapsed)
         if stage in _PROOFS:
             name, what = _PROOFS[stage]
-            head = f"{name}: {done} cells evaluated (budget {total})"
+            cells = f"{done} cells evaluated (budget {total})"
             if self.proven is None:
-                return head + f", {elapsed:.0f} s"
-            return f"{name}: {100 * self.proven:.1f} % {what}; {done} cells evaluated (budget {total})" + \
-                _tail(self.proven, elapsed, percent=False)
+                return f"{name}: {cells}, {elapsed:.0f} s"
+            return f"{name}: {100 * self.proven:.1f} % {what}; {cells}" + _tail(self.proven, elapsed, percent=False)
         if stage == "lmi":
             return f"LMI: constraint-generation round {done}, {total} block(s), {elapsed:.0f} s"
         if stage == "design":

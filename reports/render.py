@@ -133,24 +133,17 @@ def _rows(M, fmt: str = "%.4g"):
 DIAGONAL_TOLERANCE = 1e-12
 
 
-def _diagonal(M) -> dict | None:
-    """A square matrix whose off-diagonal entries are zero or rounding noise, as ``{"diag": entries, "off": largest
-    off-diagonal magnitude}``; None for any other matrix (or a 1×1 one, which prints as itself)."""
+def _diagonal_text(M) -> str | None:
+    """``diag[1, 2]`` for a square matrix whose off-diagonal entries are zero or rounding noise (with the largest
+    off-diagonal magnitude when it is not exactly zero); None for any other matrix, or a 1×1 one, which prints as
+    itself."""
     A = np.atleast_2d(np.asarray(M, dtype=float))
     if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] < 2 or not np.all(np.isfinite(A)):
         return None
     off = float(np.abs(A - np.diag(np.diag(A))).max())
     if off > DIAGONAL_TOLERANCE * float(np.abs(np.diag(A)).max()):
         return None
-    return {"diag": _vec(np.diag(A), "%.4g"), "off": off}
-
-
-def _diagonal_text(M) -> str | None:
-    """``diag[1, 2]`` (with the largest off-diagonal magnitude when it is not exactly zero), or None."""
-    d = _diagonal(M)
-    if d is None:
-        return None
-    return "diag" + d["diag"] + ("" if d["off"] == 0 else f" (off-diagonal entries ≤ {d['off']:.1e})")
+    return "diag" + _vec(np.diag(A), "%.4g") + ("" if off == 0 else f" (off-diagonal entries ≤ {off:.1e})")
 
 
 def _typ_matrix(M) -> str:
@@ -171,8 +164,8 @@ def _typ_sentence(text) -> str:
     """Escape a certificate sentence for Typst, typesetting its one-letter subscripts (``K_s`` → $K_s$)."""
     out, last = [], 0
     for m in _PLAIN_SUBSCRIPT.finditer(str(text)):
-        sub = m.group(2)
-        out += [_typ(str(text)[last:m.start()]), f'${m.group(1)}_{sub if len(sub) == 1 else chr(34) + sub + chr(34)}$']
+        sub = m.group(2) if len(m.group(2)) == 1 else f'"{m.group(2)}"'       # a word subscript is upright text
+        out += [_typ(str(text)[last:m.start()]), f"${m.group(1)}_{sub}$"]
         last = m.end()
     return "".join(out + [_typ(str(text)[last:])])
 

@@ -23,14 +23,6 @@ from .scenarios import Scenario
 
 __all__ = ["SimResult", "SIGNAL_UNITS", "simulate", "simulate_ideal", "initial_state"]
 
-
-def _solve_ivp():
-    """scipy's ``solve_ivp``, imported on first use (scipy.integrate is most of ``flexcert.sim``'s import time:
-    a config refused before any simulation does not pay for it)."""
-    from scipy.integrate import solve_ivp
-
-    return solve_ivp
-
 #: the time series of a SimResult and their units ("task" is m or rad per task coordinate)
 SIGNAL_UNITS = {"t": "s", "q": "rad", "q_dot": "rad/s", "theta": "rad", "theta_dot": "rad/s", "tau": "N m",
                 "tau_d": "N m", "tau_d_dot": "N m/s", "z": "N m", "z_dot": "N m/s", "x": "task", "x_d": "task",
@@ -352,13 +344,14 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
 
     diverging.terminal = True
     diverging.direction = -1
+    from scipy.integrate import solve_ivp      # on first use: most of flexcert.sim's import time
     t_eval = np.linspace(0.0, scenario.duration, scenario.samples)
     start = time.perf_counter()
     failure = ""
     with np.errstate(all="ignore"):
         try:
             if controller.timing.continuous:
-                sol = _solve_ivp()(rhs if loop is None else loop_rhs, (0.0, scenario.duration), y0, method=method,
+                sol = solve_ivp(rhs if loop is None else loop_rhs, (0.0, scenario.duration), y0, method=method,
                                 t_eval=t_eval, rtol=rtol, atol=atol, max_step=max_step, events=diverging)
             else:
                 sol = _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol)
@@ -401,6 +394,8 @@ def _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol
     torques through the plant's :class:`~flexcert.sim.plant.TorqueSensor`, if any) and computes τ_m with its model; the command is held (zero-order hold) over ``[t_k, t_{k+1})``, or
     with one sample of delay over ``[t_{k+1}, t_{k+2})`` (the first interval holds the first command).
     The plant is integrated between samples (DOP853), the external force evaluated continuously."""
+    from scipy.integrate import solve_ivp
+
     n, K = plant.n, plant.K
     T = controller.timing.period
     force, traj = scenario.force, scenario.trajectory
@@ -428,7 +423,7 @@ def _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol
             return np.concatenate([plant.rhs(t, yy, applied, tau_ext), [power], excess])
 
         inside = t_eval[(t_eval >= t0) & (t_eval < t1)] if k < steps - 1 else t_eval[t_eval >= t0]
-        sol = _solve_ivp()(rhs, (t0, t1), y, method="DOP853", rtol=rtol, atol=atol, dense_output=bool(inside.size))
+        sol = solve_ivp(rhs, (t0, t1), y, method="DOP853", rtol=rtol, atol=atol, dense_output=bool(inside.size))
         nfev += int(sol.nfev)
         if sol.status == -1:
             return _SampledSolution(np.array(ts), np.array(ys).T, None, None, -1, nfev, sol.message)
@@ -537,10 +532,12 @@ def simulate_ideal(robot: RobotModel, gains: GainSet, scenario: Scenario, times:
         tau_d = desired_torque(robot, gains, q, v, traj.jet(t), constant)
         return np.concatenate([v, robot.forward_dynamics(q, v, tau_d + tau_ext)])
 
+    from scipy.integrate import solve_ivp
+
     out = np.full((len(times), robot.task_dim), np.nan)
     with np.errstate(all="ignore"):
         try:
-            sol = _solve_ivp()(rhs if compiled is None else compiled, (0.0, float(times[-1])), y0, method="LSODA",
+            sol = solve_ivp(rhs if compiled is None else compiled, (0.0, float(times[-1])), y0, method="LSODA",
                             t_eval=times, rtol=rtol, atol=atol)
         except np.linalg.LinAlgError:
             return out

@@ -397,7 +397,7 @@ def test_progress_reports_the_proven_share_of_the_box_up_to_all_of_it():
 
 
 @pytest.mark.parametrize("share, parts", [(0.0, 0), (0.5, 500_000), (1.0, 1_000_000), (1.0 + 1e-15, 1_000_000),
-                                          (0.9999999, 999_999), (-1e-18, 0)])
+                                          (1.000002, 1_000_000), (0.9999999, 999_999), (-1e-18, 0)])
 def test_a_share_in_parts_rounds_down_and_stays_in_range(share, parts):
     from flexcert.verify import coverage as cov
 
