@@ -1,10 +1,11 @@
 """Run a command on a loaded machine: busy processes keep the load average near a target while it runs.
 
-    python benchmarks/under_load.py --load 10 -- python -m pytest -q
+    python benchmarks/under_load.py --load 9 -- python -m pytest -q -n 2
 
 Issue 28 asks the README's test command to pass at load ~10 (tests synchronise on signals, never on sleeps
 racing start-up). The busy processes are pure-Python loops at normal priority, ``load - 1`` of them besides the
-command itself; the script prints the command's exit code, its wall time and the 1-minute load average sampled
+command itself (a command that runs two busy processes, as the suite with ``-n 2`` does, brings the load to
+``load + 1``); the script prints the command's exit code, its wall time and the 1-minute load average sampled
 every 5 s while it ran (from ``/proc/loadavg``), and exits with the command's code.
 """
 

@@ -100,3 +100,58 @@ def test_the_classifiers_name_only_pythons_the_package_accepts():
     assert versions and all(f"{v}.0" in spec for v in versions)
     assert any(c.startswith("License") for c in project["classifiers"]) is False      # the SPDX license field says it
     assert project["license"] == "BSD-3-Clause"
+
+
+_BLAS_THREADS = """
+    def blas_threads():
+        import ctypes
+        import numpy  # noqa: F401
+        with open("/proc/self/maps") as maps:
+            paths = sorted({line.split()[-1] for line in maps if "openblas" in line.lower() and ".so" in line})
+        for path in paths:
+            for name in ("scipy_openblas_get_num_threads64_", "openblas_get_num_threads64_", "openblas_get_num_threads"):
+                try:
+                    return getattr(ctypes.CDLL(path), name)()
+                except AttributeError:
+                    continue
+        return None
+"""
+
+
+def _blas_threads_here():
+    namespace = {}
+    exec(textwrap.dedent(_BLAS_THREADS), namespace)
+    return namespace["blas_threads"]()
+
+
+def test_the_suite_runs_blas_on_the_threads_its_environment_names():
+    # conftest sets the count before numpy loads; had numpy loaded first, OpenBLAS would run on every core
+    import os
+
+    threads = _blas_threads_here()
+    if threads is None:
+        pytest.skip("numpy is not linked to OpenBLAS here")
+    assert threads == int(os.environ["OPENBLAS_NUM_THREADS"])
+
+
+@pytest.mark.parametrize("given, expected", [(None, 1), ("2", 2)])
+def test_the_console_script_starts_blas_on_one_thread_unless_the_environment_names_a_count(tmp_path, given, expected):
+    import os
+
+    if _blas_threads_here() is None:
+        pytest.skip("numpy is not linked to OpenBLAS here")
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    if given is not None:
+        env["OPENBLAS_NUM_THREADS"] = given
+    # numpy loads after the console script has run (at exit), as it does inside a command
+    code = textwrap.dedent(_BLAS_THREADS) + textwrap.dedent("""
+        import atexit, sys
+        atexit.register(lambda: print("threads", blas_threads()))
+        sys.argv = ["flexcert", "--version"]
+        from flexcert.reports.cli import console_main
+        console_main()
+    """)
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, env=env,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines()[-1] == f"threads {expected}"
