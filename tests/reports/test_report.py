@@ -171,10 +171,12 @@ def test_an_interrupted_demo_leaves_no_folder(tmp_path, capsys, monkeypatch):
 
 @pytest.fixture(scope="module")
 def ur5_report(tmp_path_factory):
-    """The UR5 certificate (no simulation) rendered to HTML and PDF from its JSON."""
+    """A UR5 certificate (no simulation; the ±0.06 rad box of ur5_cartesian_local.toml, proven in seconds, where the
+    ±0.3 rad box of ur5_cartesian.toml takes 45 s: the same six-joint matrices, tables and banner) rendered to HTML
+    and PDF from its JSON."""
     out = tmp_path_factory.mktemp("ur5")
     cert = out / "cert.json"
-    assert main(["certify", str(EXAMPLES / "ur5_cartesian.toml"), "--json", str(cert), "--quiet"]) == 0   # the box
+    assert main(["certify", str(EXAMPLES / "ur5_cartesian_local.toml"), "--json", str(cert), "--quiet"]) == 0
     paths = {"json": cert, "html": out / "ur5.html", "pdf": out / "ur5.pdf"}
     assert main(["report", str(cert), "--html", str(paths["html"]), "--pdf", str(paths["pdf"]), "--quiet"]) == 0
     return paths

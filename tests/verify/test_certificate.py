@@ -172,3 +172,22 @@ def test_a_failed_exact_recheck_is_not_certified_though_the_lmi_and_every_float_
     assert cert.lmi["status"] == "optimal"
     assert [c.name for c in cert.failed] == ["exact_recheck"]
     assert cert.verdict == "not-certified" and not cert.certified
+
+
+@pytest.mark.slow
+def test_the_ur5_examples_prove_their_whole_boxes_in_the_cells_their_headers_state(tmp_path, exhaustive):
+    """examples/ur5_cartesian_local.toml: "in one cell"; with --exhaustive also ur5_cartesian.toml, "about 35 000
+    cells" (45 s of CPU, which the report tests no longer spend: their UR5 certificate is the local one)."""
+    from pathlib import Path
+
+    from flexcert.reports.cli import main
+
+    examples = Path(__file__).resolve().parents[2] / "examples"
+    cases = [("ur5_cartesian_local.toml", 1, 1)] + ([("ur5_cartesian.toml", 30000, 40000)] if exhaustive else [])
+    for name, fewest, most in cases:
+        js = tmp_path / f"{name}.json"
+        assert main(["certify", str(examples / name), "--quiet", "--json", str(js)]) == 0
+        d = json.loads(js.read_text())
+        cover = d["region"]["coverage"]
+        assert d["verdict"] == "certified" and d["coverage"] == "box" and cover["open_cells"] == 0
+        assert fewest <= cover["covered_cells"] <= most, (name, cover["covered_cells"])
