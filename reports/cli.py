@@ -824,16 +824,16 @@ def main(argv: list[str] | None = None) -> int:
 
 
 #: the BLAS/OpenMP thread counts a ``flexcert`` process starts with unless the caller's environment sets them
-BLAS_THREADS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+_BLAS_THREADS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
-def single_threaded_blas() -> None:
-    """Start the process's BLAS with one thread (:data:`BLAS_THREADS`), unless the environment already names a
+def _single_threaded_blas() -> None:
+    """Start the process's BLAS with one thread (:data:`_BLAS_THREADS`), unless the environment already names a
     count: flexcert's matrices are small, and the idle threads of a threaded OpenBLAS spin. Measured on this
     project's 2-core machine: ``flexcert certify examples/ur5_cartesian.toml`` 50.9 → 40.6 s of CPU, ``simulate``
     4.6 → 3.9 s. It must run before numpy is imported, so only the console script calls it (the Python API leaves
     the caller's process alone); Dask workers and other children inherit it."""
-    for variable, value in BLAS_THREADS.items():
+    for variable, value in _BLAS_THREADS.items():
         os.environ.setdefault(variable, value)
 
 
@@ -845,7 +845,7 @@ def console_main() -> None:
     escaped code that an extension module ran while being imported, even though
     :func:`main` caught it.
     """
-    single_threaded_blas()
+    _single_threaded_blas()
     code = main()
     if code == 130:
         sys.stdout.flush()
