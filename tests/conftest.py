@@ -4,12 +4,14 @@ import os
 import sys
 from pathlib import Path
 
-# One BLAS thread, set before numpy loads (here and, through the environment, in every child a test starts):
-# the suite's matrices are small, and OpenBLAS's idle threads spin. Measured on tests/verify/test_coverage.py and
-# test_implemented.py: 79 s of CPU with the default threads against 49 s with one, and on a machine at load 10,
-# 619 s of wall time against 309 s. A value the caller sets is kept.
-for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_variable, "1")
+# One BLAS thread, as the flexcert command runs, set before numpy loads (here and, through the environment, in
+# every child a test starts; the CLI module imports nothing but os and sys): the suite's matrices are small, and
+# OpenBLAS's idle threads spin. Measured on tests/verify/test_coverage.py and test_implemented.py: 79 s of CPU with
+# the default threads against 49 s with one, and on a machine at load 10, 619 s of wall time against 309 s. A
+# value the caller sets is kept.
+from flexcert.reports.cli import _single_threaded_blas  # noqa: E402
+
+_single_threaded_blas()
 
 
 def _mutated_packages_first():

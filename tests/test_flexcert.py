@@ -140,7 +140,9 @@ def test_the_console_script_starts_blas_on_one_thread_unless_the_environment_nam
 
     if _blas_threads_here() is None:
         pytest.skip("numpy is not linked to OpenBLAS here")
-    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    from flexcert.reports.cli import _BLAS_THREADS as command_defaults
+
+    env = {k: v for k, v in os.environ.items() if k not in command_defaults}
     if given is not None:
         env["OPENBLAS_NUM_THREADS"] = given
     # numpy loads after the console script has run (at exit), as it does inside a command
