@@ -121,14 +121,20 @@ def _joint_names(robot) -> list:
 def torque_limit_hits(robot, plant, controller, scenario, res, tau_m=None) -> list:
     """The joints whose commanded motor torque reached the plant's torque limit: the run's integral of
     ``max(0, |τ_m| − limit)`` (:func:`flexcert.sim.torque_limit_excess`, between the samples too) is > 0, or
-    the command at an output sample is at the limit (``tau_m``: those commands, if already evaluated)."""
+    the command at an output sample is at the limit (``tau_m``: those commands, if already evaluated).
+
+    Where the run has the integral and ``tau_m`` is not given, the commands at the samples are not evaluated
+    again (a controller call per sample, a tenth of a ``flexcert simulate``): a command above the limit at a
+    sample is above it on an interval around it (τ_m is continuous in the state), so the integral is > 0."""
     limit = getattr(getattr(plant, "actuation", None), "torque_limit", None)
     if limit is None:
         return []
-    if tau_m is None:
+    hit = np.zeros(robot.n, dtype=bool)
+    if tau_m is None and res.torque_limit_excess is None:
         tau_m = commanded_motor_torques(controller, scenario, res)
-    with np.errstate(invalid="ignore"):
-        hit = np.any(np.abs(tau_m) >= np.broadcast_to(np.asarray(limit, float), (robot.n,)) * (1 - 1e-12), axis=0)
+    if tau_m is not None:
+        with np.errstate(invalid="ignore"):
+            hit = np.any(np.abs(tau_m) >= np.broadcast_to(np.asarray(limit, float), (robot.n,)) * (1 - 1e-12), axis=0)
     if res.torque_limit_excess is not None:
         hit = hit | (np.asarray(res.torque_limit_excess, dtype=float) > 0)
     return [name for name, h in zip(_joint_names(robot), hit) if h]

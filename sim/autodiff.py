@@ -25,24 +25,20 @@ force, a backend this module does not know — is not supported (:func:`jet_supp
 and the controllers fall back to the difference stencils of
 :func:`flexcert.sim.control.desired_torque_jet`, reported as such.
 
-Compilation: with a C compiler (``cc``, or ``$CC``) the function is generated as C and compiled
-into a shared library once, cached under ``$FLEXCERT_CACHE`` (default ``~/.cache/flexcert``)
-by a hash of the generated code (which holds the model's numbers but no gains); otherwise, or
-with ``FLEXCERT_COMPILE=0``, CasADi's own evaluator runs it.
+Compilation (:mod:`flexcert.sim.codegen`): with a C compiler (``cc``, or ``$CC``) the function is generated as C
+and compiled into a shared library once, cached under ``$FLEXCERT_CACHE`` (default ``~/.cache/flexcert``) by a
+hash of the generated code (which holds the model's numbers but no gains) and found again by its definition
+without building the expressions; otherwise, or with ``FLEXCERT_COMPILE=0``, CasADi's own evaluator runs it.
 """
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import os
-import shutil
-import subprocess
-import tempfile
-from pathlib import Path
 
 import numpy as np
 
+from .codegen import _compiled, cache_dir, compiled_functions, compiler
 from .scenarios import ConstantForce, ForcePulse, NoForce, PassiveWall, SmoothRandomForce
 
 __all__ = ["casadi_available", "jet_support", "SymbolicModel", "symbolic_model", "TorqueJetFunction",
@@ -59,26 +55,6 @@ def casadi_available() -> bool:
     except ImportError:
         return False
     return True
-
-
-def compiler() -> str | None:
-    """The C compiler used for generated code (``$CC`` or ``cc``/``gcc``), or None (then no compilation).
-    ``FLEXCERT_COMPILE=0`` turns compilation off."""
-    if os.environ.get("FLEXCERT_COMPILE", "1") == "0":
-        return None
-    return _find_compiler(os.environ.get("CC"), os.environ.get("PATH", ""))
-
-
-@functools.lru_cache(maxsize=4)
-def _find_compiler(cc: str | None, path: str) -> str | None:
-    for name in (cc, "cc", "gcc"):
-        if name and shutil.which(name, path=path):
-            return shutil.which(name, path=path)
-    return None
-
-
-def cache_dir() -> Path:
-    return Path(os.environ.get("FLEXCERT_CACHE") or Path.home() / ".cache" / "flexcert") / "casadi"
 
 
 # -- the model as expressions ----------------------------------------------------------------------------------
@@ -449,15 +425,10 @@ class TorqueJetFunction:
                  model_rate: bool = False):
         """``model_rate``: the backend has exact ABA derivatives (q⃛), so ``stage_rate`` is not built."""
         n, m = sym.n, sym.m
-        functions = _jet_stages(sym, force_kind, tracking, model_rate)
         self.n, self.m, self.force_kind, self.tracking = n, m, force_kind, tracking
-        self.backend = "casadi"
-        calls = {k: _VMFunction(f) for k, f in functions.items()}
-        if compile_code and compiler() is not None:
-            compiled = {k: _compiled(f, f"{sym.key}|{force_kind}|{tracking}") for k, f in functions.items()}
-            if all(c is not None for c in compiled.values()):
-                calls, self.backend = compiled, "casadi-compiled"
-        self._calls = calls
+        definition = f"torque-jet|{sym.key}|{force_kind}|{tracking}|{model_rate}"
+        self._calls, _, self.backend = compiled_functions(
+            definition, lambda: _jet_stages(sym, force_kind, tracking, model_rate), compile_code)
 
     def __call__(self, robot, q, v, tau, tau_dot, X, F, F_dot, wall, Kd, Dd):
         """:data:`JET_OUTPUTS` at one state (numpy arrays); ``robot`` gives q̈, q⃛ (when it can) and the
@@ -524,132 +495,6 @@ def _factor(A: np.ndarray):
         raise np.linalg.LinAlgError("singular matrix in a jet solve (the task Jacobian)")
     return lambda b: dgetrs(lu, piv, b)[0]
 
-
-class _VMFunction:
-    """A CasADi function run by CasADi's evaluator; dense numpy outputs (column-major flattening)."""
-
-    def __init__(self, fn):
-        self.fn = fn
-
-    def __call__(self, *args):
-        import casadi as ca
-
-        out = self.fn.call([ca.DM(np.asarray(a, dtype=float)) for a in args])
-        return [np.asarray(o.full(), dtype=float).reshape(-1, order="F") for o in out]
-
-    def bound(self, constants: dict):
-        """A caller of the other inputs, in order, with the inputs at the positions of ``constants`` fixed."""
-        n_in = self.fn.n_in()
-        free = [i for i in range(n_in) if i not in constants]
-
-        def call(*args):
-            full = dict(constants)
-            full.update(zip(free, args))
-            return self(*[full[i] for i in range(n_in)])
-
-        return call
-
-
-class _CFunction:
-    """A generated and compiled CasADi function called through ctypes with preallocated buffers
-    (a few µs per call, against tens for a call through CasADi's Python layer)."""
-
-    def __init__(self, lib, fn):
-        import ctypes
-
-        name = fn.name()
-        self._lib, self._fn = lib, fn
-        self._f = getattr(lib, name)
-        work = getattr(lib, name + "_work")
-        c_int = ctypes.c_longlong
-        sizes = [c_int() for _ in range(4)]
-        work.argtypes = [ctypes.POINTER(c_int)] * 4
-        if work(*[ctypes.byref(x) for x in sizes]) != 0:
-            raise RuntimeError(f"{name}_work failed")
-        sz_arg, sz_res, sz_iw, sz_w = (int(x.value) for x in sizes)
-        self._iw = np.zeros(max(sz_iw, 1), dtype=np.int64)
-        self._w = np.zeros(max(sz_w, 1), dtype=np.float64)
-        self._in = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
-        self._out = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
-        ptr = ctypes.POINTER(ctypes.c_double)
-        self._arg = (ptr * max(sz_arg, 1))(*[b.ctypes.data_as(ptr) for b in self._in])
-        self._res = (ptr * max(sz_res, 1))(*[b.ctypes.data_as(ptr) for b in self._out])
-        self._f.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
-        self._f.restype = ctypes.c_int
-        self._ptrs = (ctypes.addressof(self._arg), ctypes.addressof(self._res), self._iw.ctypes.data,
-                      self._w.ctypes.data)
-
-    def __call__(self, *args):
-        for buf, a in zip(self._in, args):
-            if getattr(a, "ndim", 0) > 1:
-                a = a.ravel(order="F")
-            buf[:] = a
-        if self._f(*self._ptrs, 0) != 0:
-            raise RuntimeError("a compiled jet function failed")
-        return [o.copy() for o in self._out]
-
-    def bound(self, constants: dict):
-        """A caller of the other inputs, in order, with the inputs at the positions of ``constants`` written
-        once into buffers of its own (the per-call cost is then the varying inputs' copies and the C call)."""
-        own = _CFunction(self._lib, self._fn)
-        for i, value in constants.items():
-            value = np.asarray(value, dtype=float)
-            own._in[i][:] = value.ravel(order="F") if value.ndim > 1 else value
-        buffers = [b for i, b in enumerate(own._in) if i not in constants]
-        f, ptrs, out = own._f, own._ptrs, own._out
-
-        def call(*args, _own=own):                  # _own keeps the buffers (and the pointers to them) alive
-            for buf, a in zip(buffers, args):
-                buf[:] = a
-            if f(*ptrs, 0) != 0:
-                raise RuntimeError("a compiled function failed")
-            return [o.copy() for o in out]
-
-        return call
-
-
-def _compiled(fn, model_key: str):
-    """One function generated as C, compiled to a cached shared library and called through ctypes (None
-    without a compiler, or when compiling fails: then CasADi's evaluator runs). Large functions are
-    compiled without optimisation (``-O0``: seconds instead of minutes, about 4× slower code)."""
-    import ctypes
-
-    import casadi as ca
-
-    cc = compiler()
-    if cc is None:
-        return None
-    name = fn.name()
-    with tempfile.TemporaryDirectory() as tmp:
-        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-        cg.add(fn)
-        cg.generate(tmp + os.sep)
-        source = Path(tmp, f"{name}.c").read_text()
-    level = "-O1" if len(source) < _LARGE_SOURCE else "-O0"
-    digest = hashlib.sha256((ca.__version__ + "|" + model_key + "|" + level + "|" + source).encode()).hexdigest()[:20]
-    directory = cache_dir()
-    lib = directory / f"{name}_{digest}.so"
-    if not lib.exists():
-        try:
-            directory.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(dir=directory) as tmp:
-                src = Path(tmp, f"{name}.c")
-                src.write_text(source)
-                out = Path(tmp, lib.name)
-                subprocess.run([cc, level, "-fPIC", "-shared", str(src), "-o", str(out), "-lm"], check=True,
-                               capture_output=True, timeout=900)
-                os.replace(out, lib)                       # atomic: a concurrent process sees all or nothing
-        except (OSError, subprocess.SubprocessError):
-            return None
-    try:
-        return _CFunction(ctypes.CDLL(str(lib)), fn)
-    except (OSError, AttributeError, RuntimeError):
-        return None
-
-
-#: generated sources above this size (bytes) are compiled with -O0 (gcc's -O1 took minutes on a 1.2 MB stage; the
-#: UR5's closed loop, 0.4 MB, takes 4 s at -O1 and runs 4× faster than at -O0)
-_LARGE_SOURCE = 1_000_000
 
 _JETS: dict = {}
 _MODEL_RATE: dict = {}

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, asdict
 
-import control
 import numpy as np
+import scipy.linalg
 
 from .control import torque_loop_matrix
 from .gains import GainSet
@@ -61,25 +61,17 @@ class CascadeCheck:
 
 
 def predicted_torque_error(robot: RobotModel, gains: GainSet, t: np.ndarray, w0: np.ndarray) -> np.ndarray:
-    """``z_pred(t) = [I 0] exp(A t) w(0)``, the solution of (13), via python-control.
+    """``z_pred(t) = [I 0] exp(A t) w(0)``, the solution of (13), by the matrix exponential at each output time
+    (``scipy.linalg.expm`` on the stack of ``A t_k``: any times, no propagation error from step to step).
 
-    ``t`` must be uniformly spaced from 0 (a terminal event may append one
-    last sample, which is then propagated separately).
+    The sim package does not import python-control: its import (1 s, with matplotlib and scipy.signal) was
+    a quarter of a ``flexcert simulate`` process, for two calls that scipy.linalg makes directly.
     """
     n = robot.n
     A = torque_loop_matrix(robot, gains)
-    sys = control.ss(A, np.zeros((2 * n, 1)), np.hstack([np.eye(n), np.zeros((n, n))]), np.zeros((n, 1)))
-    t = np.asarray(t, dtype=float)
-    uniform = t.size > 2 and np.allclose(np.diff(t[:-1]), t[1] - t[0], rtol=1e-9, atol=1e-12)
-    tt = t if uniform and np.isclose(t[-1] - t[-2], t[1] - t[0]) else t[:-1]
-    resp = control.initial_response(sys, T=tt, X0=w0)
-    z = np.atleast_2d(resp.outputs).reshape(n, -1).T
-    if tt.size < t.size:
-        import scipy.linalg
-
-        last = (np.hstack([np.eye(n), np.zeros((n, n))]) @ scipy.linalg.expm(A * t[-1]) @ w0)[None, :]
-        z = np.vstack([z, last])
-    return z
+    t = np.asarray(t, dtype=float).ravel()
+    states = scipy.linalg.expm(A[None, :, :] * t[:, None, None]) @ np.asarray(w0, dtype=float)
+    return states[:, :n]
 
 
 def cascade_residual(result: SimResult, robot: RobotModel, gains: GainSet) -> CascadeCheck:
@@ -99,13 +91,13 @@ def cascade_residual(result: SimResult, robot: RobotModel, gains: GainSet) -> Ca
 
 
 def lyapunov_matrix(robot: RobotModel, gains: GainSet, Q: np.ndarray) -> np.ndarray:
-    """P with ``AᵀP + PA = −Q`` (Lemma 2), via ``control.lyap(Aᵀ, Q)``.
+    """P with ``AᵀP + PA = −Q`` (Lemma 2), symmetrized.
 
-    ``control.lyap(A, Q)`` solves ``AX + XAᵀ + Q = 0``; passing ``Aᵀ`` gives
-    the paper's form.
+    ``scipy.linalg.solve_continuous_lyapunov(a, q)`` solves ``aX + Xaᴴ = q``; ``a = Aᵀ``, ``q = −Q`` gives the
+    paper's form.
     """
     A = torque_loop_matrix(robot, gains)
-    P = control.lyap(A.T, np.asarray(Q, dtype=float))
+    P = scipy.linalg.solve_continuous_lyapunov(A.T, -np.asarray(Q, dtype=float))
     return 0.5 * (P + P.T)
 
 

@@ -29,7 +29,8 @@ from __future__ import annotations
 import numpy as np
 
 from . import autodiff
-from .autodiff import _compiled, _force_kind, _jet_stages, _VMFunction, _wall_force, symbolic_model
+from .autodiff import _force_kind, _jet_stages, _wall_force, symbolic_model
+from .codegen import compiled_functions
 from .task import wrapped_angles
 
 __all__ = ["closed_loop_support", "ClosedLoopFunction", "closed_loop_function", "rigid_loop_function"]
@@ -224,18 +225,13 @@ class ClosedLoopFunction:
         model_sym = symbolic_model(model)
         plant_sym = None if plant is model else symbolic_model(plant)
         actuated = plant.actuation is not None
-        functions = _loop_expressions(model_sym, plant_sym, law, force_kind, tracking, actuated, _angular(model),
-                                      _angular(plant))
+        angular_model, angular_plant = _angular(model), _angular(plant)
         self.n, self.m, self.law, self.force_kind, self.tracking = model.n, model.task_dim, law, force_kind, tracking
-        self.sizes = {k: int(f.n_instructions()) for k, f in functions.items()}
-        key = f"{model_sym.key}|{plant_sym.key if plant_sym else 'same'}|{law}|{force_kind}|{tracking}|{actuated}"
-        calls = {k: _VMFunction(f) for k, f in functions.items()}
-        self.backend = "casadi"
-        if autodiff.compiler() is not None:
-            compiled = {k: _compiled(f, key) for k, f in functions.items()}
-            if all(c is not None for c in compiled.values()):
-                calls, self.backend = compiled, "casadi-compiled"
-        self._calls = calls
+        definition = (f"closed-loop|{model_sym.key}|{plant_sym.key if plant_sym else 'same'}|{law}|{force_kind}|"
+                      f"{tracking}|{actuated}|{angular_model}|{angular_plant}")
+        self._calls, self.sizes, self.backend = compiled_functions(
+            definition, lambda: _loop_expressions(model_sym, plant_sym, law, force_kind, tracking, actuated,
+                                                  angular_model, angular_plant))
 
     def bind(self, plant, controller, scenario):
         """``(rhs, event, rigid)``: functions of ``(t, y)`` with the gains, the joint data and the scenario's

@@ -50,12 +50,16 @@ class ControlOutput:
         External torque and task force as the controller measured them.
     qddot : ndarray (n,)
         The model's link acceleration (used by the compensation).
+    tau_d : ndarray (n,) or None
+        The desired torque (21) of the law at the measured ``(q, q̇)``, when the law has it (the sampled-data
+        simulator's divergence check reuses it instead of evaluating (21) again).
     """
 
     tau_m: np.ndarray
     tau_ext: np.ndarray
     F_ext: np.ndarray
     qddot: np.ndarray
+    tau_d: np.ndarray | None = None
 
 
 @runtime_checkable
@@ -122,7 +126,7 @@ class Decoupling(_TorqueController):
         z, z_dot = m.tau - jet.tau_d, m.tau_dot - jet.tau_d_dot
         u = decoupling_torque_control(model, gains, jet.tau_d, jet.tau_d_ddot, z, z_dot)
         tau_m = u + compensation(model, m.q, m.v, m.tau, jet.tau_ext, qddot=jet.qddot)
-        return ControlOutput(tau_m, jet.tau_ext, jet.F_ext, jet.qddot)
+        return ControlOutput(tau_m, jet.tau_ext, jet.F_ext, jet.qddot, jet.tau_d)
 
     def _torque_row(self, rows, W2):
         return rows["tau_d_ddot"] - self.gains.Ks @ (rows["tau_dot"] - rows["tau_d_dot"]) - W2 @ (rows["tau"] -
@@ -141,7 +145,7 @@ class SingularPerturbation(_TorqueController):
         qdd = model.forward_dynamics(m.q, m.v, m.tau + tau_ext)
         tau_d = desired_torque(model, gains, m.q, m.v, traj.jet(t), bool(getattr(traj, "constant", False)))
         u = singular_perturbation_torque_control(model, gains, tau_d, m.tau_dot, m.tau - tau_d)
-        return ControlOutput(u + compensation(model, m.q, m.v, m.tau, tau_ext, qddot=qdd), tau_ext, F, qdd)
+        return ControlOutput(u + compensation(model, m.q, m.v, m.tau, tau_ext, qddot=qdd), tau_ext, F, qdd, tau_d)
 
     def _torque_row(self, rows, W2):
         return -W2 @ (rows["tau"] - rows["tau_d"]) - self.gains.Ks @ rows["tau_dot"]

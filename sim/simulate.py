@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .control import desired_torque, desired_torque_jet, desired_torque_jet_error, external_torque, jet_method
+from .control import (desired_torque, desired_torque_batch, desired_torque_jet, desired_torque_jet_error,
+                      external_torque, jet_method)
 from .controllers import Measurement, make_controller
 from .errors import InputError, require_type
 from .gains import GainSet
@@ -308,9 +309,16 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
 
     fast = jet_method() != "differences" and autodiff.jet_support(robot, gains, force) is None
     loop = closed_loop.closed_loop_function(plant, controller, scenario)
+    stepper = None
     if loop is not None:
         loop_rhs, loop_event, _ = loop.bind(plant, controller, scenario)
         rhs_backend = loop.backend
+    elif not controller.timing.continuous:
+        from .sampled_plant import plant_step_function, sampled_plant_support
+
+        stepper = plant_step_function(plant, scenario)
+        rhs_backend = (f"{stepper.backend}: the plant between samples (DOP853 steps)" if stepper is not None else
+                       "python: the plant between samples (" + str(sampled_plant_support(plant, scenario)) + ")")
     else:
         rhs_backend = "python: " + str(closed_loop.closed_loop_support(plant, controller, scenario))
 
@@ -326,8 +334,9 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
         return np.concatenate([plant.rhs(t, y, out.tau_m, tau_ext, out.qddot if same_model else None), [power],
                                excess_of(out.tau_m)])
 
-    def diverging(t, y):
-        """Positive while the state is within all bounds (a margin in units of each bound)."""
+    def diverging(t, y, tau_d=None):
+        """Positive while the state is within all bounds (a margin in units of each bound); ``tau_d``: the
+        model's τ_d at the state, if already known."""
         q, v = y[:n], y[n:2 * n]
         if not np.all(np.isfinite(y)):
             return -1.0
@@ -336,7 +345,8 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
             return min(1.0 - e / limit, 1.0 - z / z_limit, 1.0 - speed / speed_limit)
         e = float(np.linalg.norm(plant.task_error(plant.task_position(q), traj.jet(t)[0])))
         tau = K * (y[2 * n:3 * n] - q)
-        tau_d = fast_tau_d(t, q, v) if fast else None
+        if tau_d is None and fast:
+            tau_d = fast_tau_d(t, q, v)
         if tau_d is None:
             tau_d = desired_torque(robot, gains, q, v, traj.jet(t), constant)
         z = float(np.linalg.norm(tau - tau_d))
@@ -354,7 +364,8 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
                 sol = solve_ivp(rhs if loop is None else loop_rhs, (0.0, scenario.duration), y0, method=method,
                                 t_eval=t_eval, rtol=rtol, atol=atol, max_step=max_step, events=diverging)
             else:
-                sol = _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol)
+                sol = _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol,
+                                    stepper.bind(plant, scenario, rtol, atol) if stepper is not None else None)
         except np.linalg.LinAlgError as exc:
             sol = None
             failure = f"integration failed: {exc}"
@@ -389,11 +400,14 @@ class _SampledSolution:
         self.y_events = [np.array([] if y_event is None else [y_event])]
 
 
-def _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol) -> _SampledSolution:
+def _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol, period=None) -> _SampledSolution:
     """Sampled-data control (DESIGN §7): at each ``t_k = kT`` the controller reads the plant state (the
-    torques through the plant's :class:`~flexcert.sim.plant.TorqueSensor`, if any) and computes τ_m with its model; the command is held (zero-order hold) over ``[t_k, t_{k+1})``, or
-    with one sample of delay over ``[t_{k+1}, t_{k+2})`` (the first interval holds the first command).
-    The plant is integrated between samples (DOP853), the external force evaluated continuously."""
+    torques through the plant's :class:`~flexcert.sim.plant.TorqueSensor`, if any) and computes τ_m with its
+    model; the command is held (zero-order hold) over ``[t_k, t_{k+1})``, or with one sample of delay over
+    ``[t_{k+1}, t_{k+2})`` (the first interval holds the first command). The plant is integrated between samples
+    (DOP853), the external force evaluated continuously: by ``period``, the compiled steps of
+    :mod:`flexcert.sim.sampled_plant`, or else (the reference) by ``solve_ivp`` on the plant's Python
+    right-hand side."""
     from scipy.integrate import solve_ivp
 
     n, K = plant.n, plant.K
@@ -408,13 +422,24 @@ def _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol
         t0, t1 = k * T, min((k + 1) * T, scenario.duration)
         q, v, th, thd = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n]
         tau_read, tau_dot_read = read(K * (th - q), K * (thd - v))
-        tau_m = controller.output(t0, Measurement(q, v, tau_read, tau_dot_read), scenario).tau_m
+        out = controller.output(t0, Measurement(q, v, tau_read, tau_dot_read), scenario)
+        tau_m = out.tau_m
         applied = tau_m if (controller.timing.delay_samples == 0 or held is None) else held
         held = tau_m
         excess = excess_of(applied)          # the held command: constant over the interval
-        if diverging(t0, y) <= 0:
+        if diverging(t0, y, getattr(out, "tau_d", None)) <= 0:
             return _SampledSolution(np.array(ts), np.array(ys).T, t0, y, 1, nfev,
                                     "a state bound was crossed")
+
+        inside = t_eval[(t_eval >= t0) & (t_eval < t1)] if k < steps - 1 else t_eval[t_eval >= t0]
+        if period is not None:
+            y, outputs, used, failure = period(t0, t1, y, applied, excess, inside)
+            nfev += used
+            if failure is not None:
+                return _SampledSolution(np.array(ts), np.array(ys).T, None, None, -1, nfev, failure)
+            ts.extend(inside.tolist())
+            ys.extend(outputs)
+            continue
 
         def rhs(t, yy, applied=applied, excess=excess):
             qq, vv = yy[:n], yy[n:2 * n]
@@ -422,7 +447,6 @@ def _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol
             power = float(vv @ tau_ext - traj.jet(t)[1] @ F) if getattr(force, "present", False) else 0.0
             return np.concatenate([plant.rhs(t, yy, applied, tau_ext), [power], excess])
 
-        inside = t_eval[(t_eval >= t0) & (t_eval < t1)] if k < steps - 1 else t_eval[t_eval >= t0]
         sol = solve_ivp(rhs, (t0, t1), y, method="DOP853", rtol=rtol, atol=atol, dense_output=bool(inside.size))
         nfev += int(sol.nfev)
         if sol.status == -1:
@@ -461,43 +485,45 @@ def _failed_result(robot, controller, y0, message, wall):
 
 
 def _post_process(plant, controller, scenario, times, Y) -> dict:
-    """The controller's signals at the output samples, evaluated from the states alone (its model's τ_d)."""
+    """The controller's signals at the output samples, evaluated from the states alone (its model's τ_d).
+
+    By batches over the finite samples (τ_d of (21), the plant's x, J, M and the energies); per sample only the
+    jet's τ̇_d and a force's law. A sample with a non-finite state gets NaN everywhere."""
     robot, gains, n = controller.model, controller.gains, plant.n
     traj, force = scenario.trajectory, scenario.force
     constant = bool(getattr(traj, "constant", False))
     K = plant.K
+    times = np.asarray(times, dtype=float)
     q, v, th, thd = Y[:, :n], Y[:, n:2 * n], Y[:, 2 * n:3 * n], Y[:, 3 * n:4 * n]
     tau, tau_dot = K * (th - q), K * (thd - v)
     N = len(times)
     m = plant.task_dim
-    arrays = {name: np.zeros((N, n)) for name in ("tau_d", "tau_d_dot", "tau_ext")}
-    arrays.update({name: np.zeros((N, m)) for name in ("x", "x_d", "e", "e_dot", "F_ext")})
-    kin, pot, env, power = np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N)
+    arrays = {name: np.full((N, n), np.nan) for name in ("tau_d", "tau_d_dot", "tau_ext")}
+    arrays.update({name: np.full((N, m), np.nan) for name in ("x", "x_d", "e", "e_dot", "F_ext")})
+    kin, pot, env, power = (np.full(N, np.nan) for _ in range(4))
+    idx = np.flatnonzero(np.all(np.isfinite(Y), axis=1))
     with np.errstate(all="ignore"):
-        for k, t in enumerate(times):
-            if not np.all(np.isfinite(Y[k])):
-                for arr in arrays.values():
-                    arr[k] = np.nan
-                kin[k] = pot[k] = env[k] = power[k] = np.nan
-                continue
-            xd = traj.jet(t)
-            arrays["tau_d"][k] = desired_torque(robot, gains, q[k], v[k], xd, constant)
+        if idx.size:
+            X = np.array([traj.jet(t) for t in times[idx]])                      # (P, 5, m): x_d and its rates
+            qi, vi = q[idx], v[idx]
+            arrays["tau_d"][idx] = desired_torque_batch(robot, gains, qi, vi, X[:, :3], constant)
+            x, J = plant.kinematics_batch(qi)
+            e = plant.task_error(x, X[:, 0])
+            edot = np.einsum("pij,pj->pi", J, vi) - X[:, 1]
+            joint_rate = solve_jacobian(J, edot[..., None])[..., 0]     # ½ ėᵀΛė = ½ (J⁻¹ė)ᵀ M (J⁻¹ė)
+            kin[idx] = 0.5 * np.einsum("pi,pij,pj->p", joint_rate, plant.mass_matrix_batch(qi), joint_rate)
+            pot[idx] = 0.5 * np.einsum("pi,ij,pj->p", e, gains.Kd, e)
+            arrays["x"][idx], arrays["x_d"][idx], arrays["e"][idx], arrays["e_dot"][idx] = x, X[:, 0], e, edot
+        for j, k in enumerate(idx):
+            t = float(times[k])
             try:
                 jet = desired_torque_jet(robot, gains, traj, force, t, q[k], v[k], tau[k], tau_dot[k])
                 arrays["tau_d_dot"][k] = jet.tau_d_dot
             except np.linalg.LinAlgError:
                 arrays["tau_d_dot"][k] = np.nan
-            x, J, _ = plant.kinematics(q[k])
-            e = plant.task_error(x, xd[0])
-            edot = J @ v[k] - xd[1]
-            tau_ext, F = external_torque(plant, force, t, q[k], v[k])
-            joint_rate = solve_jacobian(J, edot)          # ½ ėᵀΛė = ½ (J⁻¹ė)ᵀ M (J⁻¹ė)
-            arrays["x"][k], arrays["x_d"][k], arrays["e"][k], arrays["e_dot"][k] = x, xd[0], e, edot
-            arrays["tau_ext"][k], arrays["F_ext"][k] = tau_ext, F
-            kin[k] = 0.5 * joint_rate @ plant.mass_matrix(q[k]) @ joint_rate
-            pot[k] = 0.5 * e @ gains.Kd @ e
-            env[k] = force.energy(x)
-            power[k] = edot @ F
+            arrays["tau_ext"][k], arrays["F_ext"][k] = external_torque(plant, force, t, q[k], v[k])
+            env[k] = force.energy(x[j])
+            power[k] = edot[j] @ arrays["F_ext"][k]
     x = unwrap_angles(arrays["x"], wrapped_angles(plant.task_map), reference=traj.jet(0.0)[0])
     return dict(t=np.asarray(times), q=q, q_dot=v, theta=th, theta_dot=thd, tau=tau, tau_d=arrays["tau_d"],
                 tau_d_dot=arrays["tau_d_dot"], z=tau - arrays["tau_d"], z_dot=tau_dot - arrays["tau_d_dot"],

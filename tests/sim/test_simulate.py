@@ -391,3 +391,53 @@ def test_the_ideal_deviation_takes_angle_differences_modulo_two_pi(tool_down):
     moved = dataclasses.replace(res, x_ideal=turned)
     assert moved.ideal_deviation == pytest.approx(res.ideal_deviation, rel=1e-9)
     assert dataclasses.replace(moved, wrapped_angles=()).ideal_deviation > 2 * np.pi
+
+
+def _signals_one_sample_at_a_time(plant, gains, scenario, res, k):
+    """The output signals of sample k from the single-sample functions (the post-processing's reference)."""
+    t, q, v = float(res.t[k]), res.q[k], res.q_dot[k]
+    xd = scenario.trajectory.jet(t)
+    x, J, _ = plant.kinematics(q)
+    e = plant.task_error(x, xd[0])
+    edot = J @ v - xd[1]
+    tau_ext, F = sim.external_torque(plant, scenario.force, t, q, v)
+    rate = np.linalg.solve(J, edot)
+    return {"tau_d": sim.desired_torque(plant, gains, q, v, xd, bool(getattr(scenario.trajectory, "constant", False))),
+            "e": e, "e_dot": edot, "tau_ext": tau_ext, "F_ext": F,
+            "kinetic_energy": 0.5 * rate @ plant.mass_matrix(q) @ rate,
+            "potential_energy": 0.5 * e @ gains.Kd @ e, "environment_energy": scenario.force.energy(x),
+            "power": edot @ F}
+
+
+@pytest.mark.parametrize("case", ["ur5-tracking", "planar-wall"])
+def test_the_batched_post_processing_is_the_per_sample_evaluation(case, ur5_cartesian):
+    """The output signals are computed in batches over the samples: each equals its single-sample value, and a
+    sample whose state is not finite is NaN in every signal (its neighbours unchanged)."""
+    from flexcert.sim.simulate import _post_process
+
+    if case == "ur5-tracking":
+        plant, gains = ur5_cartesian, sim.GainSet([1500.0] * 3 + [60.0] * 3, [90.0] * 3 + [3.0] * 3,
+                                                  *torque_gains(ur5_cartesian))
+        x0 = plant.task_position(UR5_Q0)
+        sc = sim.Scenario(sim.RestToRest(x0, x0 + np.array([0.05, -0.04, 0.03, 0.1, -0.05, 0.08]), 0.2, t0=0.02),
+                          UR5_Q0, 0.25, samples=41)
+        res = sim.simulate(plant, gains, "decoupling", sc, ideal=False)
+    else:
+        plant, gains, _, res = _push_into_a_wall()
+        sc = sim.Scenario(sim.ConstantTarget(plant.task_position(res.q[0]) + [0.06, 0.0]), res.q[0], 1.0,
+                          force=_push_into_a_wall()[2], samples=1001)
+    assert res.success
+    controller = sim.make_controller("decoupling", plant, gains)
+    Y = np.hstack([res.q, res.q_dot, res.theta, res.theta_dot, res.supplied_energy[:, None]])
+    Y[3, 0] = np.nan
+    out = _post_process(plant, controller, sc, res.t, Y)
+    picks = [0, 2, 4, len(res.t) // 2, len(res.t) - 1]
+    for k in picks:
+        for name, ref in _signals_one_sample_at_a_time(plant, gains, sc, res, k).items():
+            np.testing.assert_allclose(out[name][k], ref, rtol=1e-10, atol=1e-10 * max(1.0, np.max(np.abs(ref))),
+                                       err_msg=f"{name} at sample {k}")
+    np.testing.assert_allclose(out["z"][picks], res.z[picks], rtol=1e-9, atol=1e-9 * np.abs(res.z).max())
+    for name in ("tau_d", "tau_d_dot", "e", "x", "tau_ext", "kinetic_energy", "power"):
+        assert np.all(np.isnan(out[name][3])), name
+    if case == "planar-wall":
+        assert np.max(np.abs(out["F_ext"][picks])) > 1.0 and np.max(out["environment_energy"][picks]) > 0

@@ -1,0 +1,119 @@
+"""The compiled-code cache: libraries found by the definition of their functions, without building them again."""
+
+import json
+
+import numpy as np
+import pytest
+
+from flexcert import sim
+from flexcert.sim import autodiff, closed_loop, codegen
+from helpers import torque_gains
+
+pytestmark = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")
+
+
+@pytest.fixture
+def loop_case():
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], *torque_gains(robot, 18.0, 0.2))
+    q0 = np.array([0.2, 1.4])
+    scenario = sim.Scenario(sim.ConstantTarget(robot.task_position(q0) + [0.05, 0.0]), q0, 0.1)
+    return robot, gains, scenario
+
+
+def _rhs_at(fn, robot, gains, scenario):
+    controller = sim.make_controller("decoupling", robot, gains)
+    rhs, event, rigid = fn.bind(robot, controller, scenario)
+    y = np.concatenate([[0.25, 1.35], [0.1, -0.2], [0.25 + 1e-3, 1.35 - 2e-3], [0.3, -0.1], [0.0], [0.0, 0.0]])
+    return rhs(0.05, y), event(0.05, y), rigid(0.05, y[:2 * robot.n])
+
+
+def _build_refused(*args, **kwargs):
+    raise AssertionError("the expressions were built again")
+
+
+def test_a_second_process_loads_the_loop_by_its_definition_without_building_it(loop_case, tmp_path, monkeypatch):
+    monkeypatch.setenv("FLEXCERT_CACHE", str(tmp_path))
+    robot, gains, scenario = loop_case
+    first = closed_loop.ClosedLoopFunction(robot, robot, "decoupling", "none", False)
+    assert first.backend == "casadi-compiled"
+    indexes = sorted((tmp_path / "casadi").glob("definition_*.json"))
+    assert len(indexes) == 1
+    entries = json.loads(indexes[0].read_text())["functions"]
+    assert set(entries) == {"loop", "event", "rigid"}
+    assert all((tmp_path / "casadi" / e["library"]).exists() for e in entries.values())
+    monkeypatch.setattr(closed_loop, "_loop_expressions", _build_refused)
+    again = closed_loop.ClosedLoopFunction(robot, robot, "decoupling", "none", False)
+    assert again.backend == "casadi-compiled" and again.sizes == first.sizes
+    for a, b in zip(_rhs_at(again, robot, gains, scenario), _rhs_at(first, robot, gains, scenario)):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("change", ["law", "force", "tracking", "sim-source", "casadi"])
+def test_a_different_definition_builds_its_own_functions(loop_case, tmp_path, monkeypatch, change):
+    """What the expressions are made of is in the index's name: the law, the force kind, tracking, the sim
+    package's source and the CasADi version (the models' numbers: the next test)."""
+    monkeypatch.setenv("FLEXCERT_CACHE", str(tmp_path))
+    robot, _, _ = loop_case
+    closed_loop.ClosedLoopFunction(robot, robot, "decoupling", "none", False)
+    args = {"law": "decoupling", "force": "none", "tracking": False}
+    if change == "law":
+        args["law"] = "singular-perturbation"
+    elif change == "force":
+        args["force"] = "wall"
+    elif change == "tracking":
+        args["tracking"] = True
+    elif change == "sim-source":
+        monkeypatch.setattr(codegen, "_expression_source", lambda: "an edited simulator")
+    else:
+        monkeypatch.setattr(codegen, "_casadi_version", lambda: "0.0.0")
+    monkeypatch.setattr(closed_loop, "_loop_expressions", _build_refused)
+    with pytest.raises(AssertionError, match="built again"):
+        closed_loop.ClosedLoopFunction(robot, robot, args["law"], args["force"], args["tracking"])
+
+
+def test_the_models_numbers_are_in_the_definition(tmp_path, monkeypatch):
+    """A URDF arm and the same arm with a 0.5 kg payload get their own jet functions (the numbers' key)."""
+    monkeypatch.setenv("FLEXCERT_CACHE", str(tmp_path))
+    ur5 = sim.UrdfRobot("builtin:ur5", [15000.0] * 6, [0.5] * 6, "cartesian", "tool0")
+    heavier = ur5.dynamics.with_payload(0.5)
+    assert heavier is not None
+    autodiff.TorqueJetFunction(autodiff.symbolic_model(ur5), "none", False, model_rate=True)
+    monkeypatch.setattr(autodiff, "_jet_stages", _build_refused)
+    autodiff.TorqueJetFunction(autodiff.symbolic_model(ur5), "none", False, model_rate=True)      # indexed
+    payload = sim.FlexiblePlant(heavier, ur5.task_map, ur5.K, ur5.B)
+    with pytest.raises(AssertionError, match="built again"):
+        autodiff.TorqueJetFunction(autodiff.symbolic_model(payload), "none", False, model_rate=True)
+
+
+@pytest.mark.parametrize("damage", ["garbage", "missing-library", "wrong-sizes"])
+def test_a_damaged_index_is_built_again_not_trusted(loop_case, tmp_path, monkeypatch, damage):
+    monkeypatch.setenv("FLEXCERT_CACHE", str(tmp_path))
+    robot, gains, scenario = loop_case
+    reference = _rhs_at(closed_loop.ClosedLoopFunction(robot, robot, "decoupling", "none", False), robot, gains,
+                        scenario)
+    index = next((tmp_path / "casadi").glob("definition_*.json"))
+    data = json.loads(index.read_text())
+    if damage == "garbage":
+        index.write_text("{not json")
+    elif damage == "missing-library":
+        (tmp_path / "casadi" / data["functions"]["loop"]["library"]).unlink()
+    else:
+        del data["functions"]["loop"]["nnz_in"]
+        index.write_text(json.dumps(data))
+    rebuilt = closed_loop.ClosedLoopFunction(robot, robot, "decoupling", "none", False)
+    assert rebuilt.backend == "casadi-compiled"
+    for a, b in zip(_rhs_at(rebuilt, robot, gains, scenario), reference):
+        np.testing.assert_array_equal(a, b)
+    repaired = json.loads(index.read_text())["functions"]
+    assert set(repaired) == {"loop", "event", "rigid"} and "nnz_in" in repaired["loop"]
+
+
+def test_without_a_compiler_no_index_is_read_or_written(loop_case, tmp_path, monkeypatch):
+    monkeypatch.setenv("FLEXCERT_CACHE", str(tmp_path))
+    robot, _, _ = loop_case
+    closed_loop.ClosedLoopFunction(robot, robot, "decoupling", "none", False)
+    monkeypatch.setenv("FLEXCERT_COMPILE", "0")
+    fn = closed_loop.ClosedLoopFunction(robot, robot, "decoupling", "none", False)
+    assert fn.backend == "casadi"
+    assert len(list((tmp_path / "casadi").glob("definition_*.json"))) == 1

@@ -1,0 +1,171 @@
+"""The plant between control samples in generated code against the reference path (solve_ivp's DOP853 on the
+plant's Python right-hand side): the same trajectories, verdicts and integrals on every kind of plant and force."""
+
+import numpy as np
+import pytest
+
+from flexcert import sim
+from flexcert.sim import Timing, sampled_plant
+from helpers import UR5_Q0, table1_gains, torque_gains
+
+pytestmark = pytest.mark.skipif(sim.codegen.compiler() is None, reason="no C compiler")
+
+Q_EQ = 0.1745
+
+
+def _single_joint(bw=3.5):
+    robot = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5)
+    return robot, robot, table1_gains(wq_hz=bw), sim.Scenario(sim.ConstantTarget([Q_EQ]), [Q_EQ + 0.005], 0.3,
+                                                               samples=61)
+
+
+def _planar(force):
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], *torque_gains(robot, 18.0, 0.2))
+    q0 = np.array([0.2, 1.4])
+    x0 = robot.task_position(q0)
+    if force == "wall":
+        force = sim.PassiveWall([-1.0, 0.0], offset=-(x0[0] + 0.01), stiffness=5000.0, damping=200.0, onset=1e-4)
+    elif force == "pulse":
+        force = sim.ForcePulse([5.0, -3.0], start=0.05, duration=0.1)
+    else:
+        force = sim.SmoothRandomForce(2, amplitude=8.0, max_frequency_hz=5.0, seed=3)
+    traj = sim.RestToRest(x0, x0 + np.array([0.04, 0.01]), 0.2, t0=0.02)
+    return robot, robot, gains, sim.Scenario(traj, q0, 0.3, force=force, samples=76)
+
+
+def _case(name):
+    if name == "single-joint":
+        return _single_joint()
+    if name.startswith("planar-"):
+        return _planar(name.split("-", 1)[1])
+    if name == "actuated":                     # a torque limit the command reaches, viscous and Coulomb friction
+        model, _, gains, sc = _single_joint()
+        act = sim.MotorActuation(torque_limit=9.0, viscous_friction=0.3, coulomb_friction=0.8,
+                                 coulomb_smoothing=0.05)
+        return sim.true_plant(model, stiffness_scale=0.9, actuation=act), model, gains, sc
+    if name == "sensor":
+        model, _, gains, sc = _single_joint()
+        return sim.true_plant(model, sensor=sim.TorqueSensor(noise=0.05, noise_rate=2.0, resolution=0.01, seed=7)), \
+            model, gains, sc
+    if name == "ur5-mismatch":
+        model = sim.UrdfRobot("builtin:ur5", [15000.0, 15000.0, 10000.0, 4000.0, 4000.0, 4000.0],
+                              [0.6, 0.6, 0.4, 0.12, 0.12, 0.12], "cartesian", "tool0")
+        gains = sim.GainSet([1500.0] * 3 + [60.0] * 3, [90.0] * 3 + [3.0] * 3, *torque_gains(model, 5.0, 0.7))
+        x0 = model.task_position(UR5_Q0)
+        sc = sim.Scenario(sim.ConstantTarget(x0 + np.array([0.01, 0.0, -0.01, 0.02, 0.0, 0.0])), UR5_Q0, 0.01,
+                          samples=6)
+        return sim.true_plant(model, stiffness_scale=1.1, payload_mass=0.3), model, gains, sc
+    raise KeyError(name)
+
+
+def _both(name, law, timing, monkeypatch):
+    plant, model, gains, sc = _case(name)
+    controller = sim.make_controller(law, model, gains, timing)
+    compiled = sim.simulate(plant, controller, sc)
+    with monkeypatch.context() as m:
+        m.setattr(sampled_plant, "plant_step_function", lambda p, s: None)
+        reference = sim.simulate(plant, controller, sc)
+    return compiled, reference
+
+
+def _assert_same_run(a, b, rtol):
+    assert (a.success, a.diverged, a.status) == (b.success, b.diverged, b.status)
+    assert a.t.shape == b.t.shape and np.array_equal(a.t, b.t)
+    for field in ("q", "q_dot", "theta", "theta_dot", "tau", "z", "supplied_energy"):
+        x, y = getattr(a, field), getattr(b, field)
+        scale = max(float(np.abs(y).max()), 1e-6)
+        assert np.abs(x - y).max() <= rtol * scale, (field, np.abs(x - y).max(), scale)
+    if b.torque_limit_excess is not None:
+        np.testing.assert_allclose(a.torque_limit_excess, b.torque_limit_excess, rtol=1e-8, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["single-joint", "planar-wall", "planar-pulse", "planar-random", "actuated",
+                                  "sensor", "ur5-mismatch"])
+@pytest.mark.parametrize("law", sim.CONTROLLERS)
+def test_the_compiled_plant_steps_give_the_reference_trajectory(name, law, monkeypatch):
+    compiled, reference = _both(name, law, Timing(1000.0, 1), monkeypatch)
+    assert compiled.rhs.startswith("casadi-compiled: the plant between samples")
+    assert reference.rhs.startswith("python: the plant between samples")
+    assert compiled.success
+    _assert_same_run(compiled, reference, 1e-8)
+
+
+def test_the_cases_exercise_what_they_name(monkeypatch):
+    """The wall is touched, the force of time acts, the torque limit is reached, the sensor is noisy."""
+    wall, _ = _both("planar-wall", "decoupling", Timing(1000.0, 0), monkeypatch)
+    assert np.max(wall.environment_energy) > 1e-4
+    pulse, _ = _both("planar-pulse", "decoupling", Timing(1000.0, 0), monkeypatch)
+    assert np.max(np.abs(pulse.F_ext)) > 4.0 and abs(pulse.supplied_energy[-1]) > 1e-6
+    limited, _ = _both("actuated", "decoupling", Timing(1000.0, 1), monkeypatch)
+    assert limited.torque_limit_excess[0] > 0
+    noisy, _ = _both("sensor", "decoupling", Timing(1000.0, 1), monkeypatch)
+    clean, _ = _both("single-joint", "decoupling", Timing(1000.0, 1), monkeypatch)
+    assert 1e-9 < np.abs(noisy.theta - clean.theta).max() < 1e-3
+
+
+@pytest.mark.parametrize("law,bw", [("decoupling", 90.0), ("singular-perturbation", 7.5)])
+def test_a_diverging_sampled_loop_stops_at_the_same_sample(law, bw, monkeypatch):
+    """Above their sampled limits (decoupling 74.98 Hz, SP 6.715 Hz at 1 kHz + one sample) both paths leave the
+    bounds at the same control sample."""
+    robot = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5)
+    sc = sim.Scenario(sim.ConstantTarget([Q_EQ]), [Q_EQ + 0.005], 3.0, samples=301)
+    controller = sim.make_controller(law, robot, table1_gains(wq_hz=bw), Timing(1000.0, 1))
+    compiled = sim.simulate(robot, controller, sc)
+    with monkeypatch.context() as m:
+        m.setattr(sampled_plant, "plant_step_function", lambda p, s: None)
+        reference = sim.simulate(robot, controller, sc)
+    assert compiled.diverged and reference.diverged
+    assert compiled.t[-1] == reference.t[-1] and compiled.message == reference.message
+    _assert_same_run(compiled, reference, 1e-6)
+
+
+def test_a_plant_without_expressions_takes_the_reference_path():
+    class Opaque:
+        """A dynamics backend with no CasADi expressions."""
+
+    plant, _, _, sc = _single_joint()
+    fake = type("P", (), {"actuation": None, "dynamics": Opaque(), "task_map": plant.task_map, "n": 1,
+                          "task_dim": 1})()
+    reason = sampled_plant.sampled_plant_support(fake, sc)
+    assert reason is not None and reason.startswith("the plant")
+    assert sampled_plant.plant_step_function(fake, sc) is None
+
+
+def test_the_step_is_scipys_dop853_step():
+    """One compiled step from a state equals scipy's DOP853 step (rk_step with its tableau) on the plant's Python
+    right-hand side: the solution, the derivative at its end and the error norm."""
+    from scipy.integrate._ivp import rk
+
+    plant, _, _, sc = _planar("wall")
+    x0 = plant.task_position(np.array([0.2, 1.4]))
+    sc = sim.Scenario(sc.trajectory, sc.q0, 0.3, force=sim.PassiveWall([-1.0, 0.0], offset=-(x0[0] - 0.005),
+                                                                      stiffness=5000.0, damping=200.0, onset=1e-4))
+    fn = sampled_plant.plant_step_function(plant, sc)
+    n = plant.n
+    y = np.concatenate([[0.2, 1.4], [0.3, -0.2], [0.2 + 2e-3, 1.4 - 1e-3], [1.0, -2.0], [0.0], [0.0, 0.0]])
+    assert np.abs(sim.external_torque(plant, sc.force, 0.01, y[:n], y[n:2 * n])[1]).max() > 1.0    # in contact
+    tau_m, excess, h, rtol, atol = np.array([3.0, -1.0]), np.array([0.5, 0.0]), 2e-4, 1e-10, 1e-12
+    traj, force = sc.trajectory, sc.force
+
+    def python_rhs(t, yy):
+        tau_ext, F = sim.external_torque(plant, force, t, yy[:n], yy[n:2 * n])
+        power = float(yy[n:2 * n] @ tau_ext - traj.jet(t)[1] @ F)
+        return np.concatenate([plant.rhs(t, yy, tau_m, tau_ext), [power], excess])
+
+    t = 0.01
+    f0 = python_rhs(t, y)
+    solver = rk.DOP853(python_rhs, t, y, 1.0, rtol=rtol, atol=atol)
+    y_ref, f_ref = rk.rk_step(python_rhs, t, y, f0, h, solver.A, solver.B, solver.C, solver.K)
+    scale = atol + np.maximum(np.abs(y), np.abs(y_ref)) * rtol
+    err_ref = solver._estimate_error_norm(solver.K, h, scale)
+    W = np.column_stack([np.concatenate([np.zeros(2), traj.jet(t + c * h)[1]]) for c in np.append(solver.C[1:], 1.0)])
+    step = fn._calls["step"].bound({6: plant.K, 7: plant.B, 8: np.concatenate([np.full(n, np.inf), np.zeros(2 * n),
+                                                                                [1.0]]),
+                                    9: np.concatenate([force.normal, [force.offset, force.k, force.lam,
+                                                                      force.onset]]),
+                                    10: np.array([rtol, atol])})
+    y_new, f_new, err = step(y, f0, np.array([h]), tau_m, excess, W.ravel(order="F"))
+    np.testing.assert_allclose(y_new, y_ref, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(f_new, f_ref, rtol=1e-9, atol=1e-9 * np.abs(f_ref).max())
+    assert err[0] == pytest.approx(err_ref, rel=1e-3) and err_ref > 0          # a difference of stage sums: rounding
