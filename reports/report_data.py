@@ -101,9 +101,18 @@ def _torque_limited_model(plant, robot) -> bool:
 
 
 def commanded_motor_torques(controller, scenario, res) -> np.ndarray:
-    """The commanded motor torque τ_m at the output samples of ``res`` (NaN where the controller fails)."""
+    """The commanded motor torque τ_m at the output samples of ``res`` (NaN where the controller fails): the
+    law compiled where it has expressions (:func:`flexcert.sim.closed_loop.compiled_law`), else its ``output``."""
     K = controller.model.K
     out = np.zeros_like(res.q)
+    from flexcert.sim import closed_loop
+
+    law = closed_loop.compiled_law(controller, scenario)
+    if law is not None:
+        for k, t in enumerate(res.t):
+            out[k] = law(float(t), res.q[k], res.q_dot[k], res.tau[k], K * (res.theta_dot[k] - res.q_dot[k]))
+        out[~np.isfinite(out)] = np.nan
+        return out
     for k, t in enumerate(res.t):
         meas = sim.Measurement(res.q[k], res.q_dot[k], res.tau[k], K * (res.theta_dot[k] - res.q_dot[k]))
         try:
@@ -123,14 +132,16 @@ def torque_limit_hits(robot, plant, controller, scenario, res, tau_m=None) -> li
     ``max(0, |τ_m| − limit)`` (:func:`flexcert.sim.torque_limit_excess`, between the samples too) is > 0, or
     the command at an output sample is at the limit (``tau_m``: those commands, if already evaluated).
 
-    Where the run has the integral and ``tau_m`` is not given, the commands at the samples are not evaluated
-    again (a controller call per sample, a tenth of a ``flexcert simulate``): a command above the limit at a
-    sample is above it on an interval around it (τ_m is continuous in the state), so the integral is > 0."""
+    In continuous time, where the run has the integral and ``tau_m`` is not given, the commands at the samples
+    are not evaluated again (a controller call per sample, a tenth of a ``flexcert simulate``): a command above
+    the limit at a sample is above it on an interval around it (τ_m is continuous in the state), so the integral
+    is > 0. Sampled, a command is held, and the last one (with a delay, the last two) is never applied, so the
+    commands are evaluated."""
     limit = getattr(getattr(plant, "actuation", None), "torque_limit", None)
     if limit is None:
         return []
     hit = np.zeros(robot.n, dtype=bool)
-    if tau_m is None and res.torque_limit_excess is None:
+    if tau_m is None and (res.torque_limit_excess is None or not controller.timing.continuous):
         tau_m = commanded_motor_torques(controller, scenario, res)
     if tau_m is not None:
         with np.errstate(invalid="ignore"):

@@ -214,7 +214,8 @@ def _pinocchio_inverse_dynamics(model):
 def _numbers_key(*arrays) -> str:
     h = hashlib.sha256()
     for a in arrays:
-        h.update(np.ascontiguousarray(np.asarray(a, dtype=float)).tobytes())
+        a = np.ascontiguousarray(np.asarray(a, dtype=float))
+        h.update(np.int64(a.size).tobytes() + a.tobytes())          # sizes too: no two layouts hash alike
     return h.hexdigest()[:16]
 
 
@@ -250,8 +251,10 @@ def _link_side(ca, dyn, q, v):
         for j in range(1, model.njoints):
             nums += [model.jointPlacements[j].homogeneous, [model.inertias[j].mass], model.inertias[j].lever,
                      model.inertias[j].inertia, [model.parents[j]]]
+        axes = _revolute_axes(model)             # the joints' axes and kinds shape the expressions too
+        nums += [np.asarray(a, dtype=float) for a in axes[1:]]
         if dyn.frame is not None:
-            nums.append(model.frames[dyn.frame].placement.homogeneous)
+            nums += [model.frames[dyn.frame].placement.homogeneous, [model.frames[dyn.frame].parentJoint]]
         key = "pinocchio-rnea:" + _numbers_key(*[np.ravel(a) for a in nums], model.gravity.linear)
         return _pinocchio_inverse_dynamics(model), _pinocchio_frame(ca, dyn, q), key
     raise NotImplementedError(f"no expressions for the dynamics backend {type(dyn).__name__}")

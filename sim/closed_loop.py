@@ -22,6 +22,11 @@ Gains, K, B and the actuation's numbers are inputs, so the generated code depend
 numbers only. The divergence event and the rigid loop of :func:`~flexcert.sim.simulate_ideal` have their
 own (small) functions. :func:`closed_loop_support` says when this path does not apply (then the
 simulator runs its Python right-hand side, and says so).
+
+Sampled-data control compiles the same law alone (:func:`sampled_law_function`: τ_m at a sample from the
+measured ``(q, q̇, τ, τ̇)``, and the divergence check there) while :mod:`flexcert.sim.sampled_plant` integrates
+the plant between samples; :func:`compiled_law` gives the law at any measurement (the reports' commanded
+torques). All take the law from one place, :func:`_torque_law`.
 """
 
 from __future__ import annotations
@@ -33,19 +38,25 @@ from .autodiff import _force_kind, _jet_stages, _wall_force, symbolic_model
 from .codegen import compiled_functions
 from .task import wrapped_angles
 
-__all__ = ["closed_loop_support", "ClosedLoopFunction", "closed_loop_function", "rigid_loop_function"]
+__all__ = ["closed_loop_support", "ClosedLoopFunction", "closed_loop_function", "rigid_loop_function",
+           "SampledLawFunction", "sampled_law_function", "compiled_law"]
 
 
 def closed_loop_support(plant, controller, scenario) -> str | None:
     """None when :func:`closed_loop_function` handles this plant, controller and scenario, else the reason."""
+    if not controller.timing.continuous:
+        return "a sampled controller (the plant alone is integrated between samples)"
+    return _law_support(plant, controller, scenario)
+
+
+def _law_support(plant, controller, scenario) -> str | None:
+    """Whether the controller's law, its model and the plant have expressions (any timing)."""
     from .control import jet_method
     from .controllers import Decoupling, SingularPerturbation
     from .plant import MotorActuation
 
     if type(controller) not in (Decoupling, SingularPerturbation):
         return f"the controller {type(controller).__name__} is not one of the built-in torque laws"
-    if not controller.timing.continuous:
-        return "a sampled controller (the plant alone is integrated between samples)"
     if jet_method() == "differences":
         return "differences requested (FLEXCERT_JETS)"
     reason = autodiff.jet_support(controller.model, controller.gains, scenario.force)
@@ -154,6 +165,21 @@ LOOP_INPUTS = ("y", "X", "F", "F_dot", "wall", "Kd", "Dd", "Ks", "Kt", "K_model"
                "actuation")
 
 
+def _torque_law(ca, model_sym, stages, law: str, q, v, tau, tau_dot, X, F, F_dot, wall, Kd, Dd, Ks, Kt, K_model,
+                B_model, angular_model, force_kind: str, tracking: bool):
+    """The motor torque τ_m of the law at a measured ``(q, q̇, τ, τ̇)``: (11) (decoupling) or (10) (singular
+    perturbation) with the compensation (6); and ``(τ_d, q̈, τ_ext, F_ext)`` of the model on the way."""
+    jets = law == "decoupling"
+    tau_d, d1, d2, qdd, tau_ext, F_ext = _model_side(ca, model_sym, stages, q, v, tau, tau_dot, X, F, F_dot, wall,
+                                                     Kd, Dd, angular_model, force_kind, tracking, jets)
+    z = tau - tau_d
+    if jets:                                                         # (11)
+        u = tau_d + (B_model / K_model) * (d2 - ca.mtimes(Ks, tau_dot - d1) - ca.mtimes(Kt, z))
+    else:                                                            # (10)
+        u = tau_d + (B_model / K_model) * (-ca.mtimes(Ks, tau_dot) - ca.mtimes(Kt, z))
+    return u + B_model * qdd, tau_d, qdd, tau_ext, F_ext             # (6)
+
+
 def _loop_expressions(model_sym, plant_sym, law: str, force_kind: str, tracking: bool, actuated: bool,
                       angular_model: tuple, angular_plant: tuple):
     """The three CasADi functions: ``loop`` (``ẏ`` of ``(q, q̇, θ, θ̇, energy)``), ``event`` (‖e‖, ‖z‖, max|q̇|) and
@@ -170,15 +196,8 @@ def _loop_expressions(model_sym, plant_sym, law: str, force_kind: str, tracking:
     actuation = SX.sym("actuation", 3 * n + 1)
     q, v, th, thd = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:]
     tau, tau_dot = K_plant * (th - q), K_plant * (thd - v)
-    jets = law == "decoupling"
-    tau_d, d1, d2, qdd, tau_ext, F_ext = _model_side(ca, model_sym, stages, q, v, tau, tau_dot, X, F, F_dot, wall,
-                                                     Kd, Dd, angular_model, force_kind, tracking, jets)
-    z = tau - tau_d
-    if jets:                                                         # (11)
-        u = tau_d + (B_model / K_model) * (d2 - ca.mtimes(Ks, tau_dot - d1) - ca.mtimes(Kt, z))
-    else:                                                            # (10)
-        u = tau_d + (B_model / K_model) * (-ca.mtimes(Ks, tau_dot) - ca.mtimes(Kt, z))
-    tau_m = u + B_model * qdd                                        # (6)
+    tau_m, _, qdd, tau_ext, F_ext = _torque_law(ca, model_sym, stages, law, q, v, tau, tau_dot, X, F, F_dot, wall,
+                                                Kd, Dd, Ks, Kt, K_model, B_model, angular_model, force_kind, tracking)
     if plant_sym is None:
         qdd_plant, tau_ext_plant = qdd, tau_ext
     else:
@@ -314,3 +333,116 @@ def rigid_loop_function(robot, gains, scenario):
     controller = Decoupling(robot, gains)
     fn = closed_loop_function(robot, controller, scenario)
     return None if fn is None else fn.bind(robot, controller, scenario)[2]
+
+
+
+# -- the law at the samples of a sampled-data loop ---------------------------------------------------------------
+
+def _sampled_law_expressions(model_sym, plant_sym, law: str, force_kind: str, tracking: bool, angular_model: tuple,
+                             angular_plant: tuple) -> dict:
+    """``law`` (τ_m of the law at a sample, from the measured ``(q, q̇, τ, τ̇)``) and ``event`` (‖e‖ of the plant,
+    ‖τ − τ_d‖ against the model's τ_d, max|q̇|, at the true state) as CasADi functions."""
+    import casadi as ca
+
+    SX = ca.SX
+    n, m = model_sym.n, model_sym.m
+    stages = _jet_stages(model_sym, force_kind, tracking, model_rate=False)
+    q, v, tau, tau_dot = SX.sym("q", n), SX.sym("v", n), SX.sym("tau", n), SX.sym("tau_dot", n)
+    X, F, F_dot, wall = SX.sym("X", 5 * m), SX.sym("F", m), SX.sym("F_dot", m), SX.sym("wall", m + 4)
+    Kd, Dd, Ks, Kt = SX.sym("Kd", m, m), SX.sym("Dd", m, m), SX.sym("Ks", n, n), SX.sym("Kt", n, n)
+    K_model, B_model, K_plant = SX.sym("K_model", n), SX.sym("B_model", n), SX.sym("K_plant", n)
+    tau_m = _torque_law(ca, model_sym, stages, law, q, v, tau, tau_dot, X, F, F_dot, wall, Kd, Dd, Ks, Kt, K_model,
+                        B_model, angular_model, force_kind, tracking)[0]
+    law_fn = ca.Function("sampled_law", [q, v, tau, tau_dot, X, F, F_dot, wall, Kd, Dd, Ks, Kt, K_model, B_model],
+                         [ca.cse(ca.densify(tau_m))])
+    y = SX.sym("y", 4 * n)
+    qy, vy, thy = y[:n], y[n:2 * n], y[2 * n:3 * n]
+    tau_d0 = _model_side(ca, model_sym, stages, qy, vy, SX.zeros(n), SX.zeros(n), X, F, F_dot, wall, Kd, Dd,
+                         angular_model, force_kind, tracking, False)[0]
+    e = _wrapped(ca, (plant_sym or model_sym).task_map(qy) - X[:m], angular_plant)
+    event = ca.Function("sampled_event", [y, X, Kd, Dd, K_plant],
+                        [ca.cse(ca.vertcat(ca.norm_2(e), ca.norm_2(K_plant * (thy - qy) - tau_d0),
+                                           ca.mmax(ca.fabs(vy))))])
+    return {"law": law_fn, "event": event}
+
+
+class SampledLawFunction:
+    """The compiled law of a built-in controller at the samples of a sampled-data loop, and the divergence check
+    there (the Python reference: the controller's ``output`` and the simulator's bounds)."""
+
+    def __init__(self, plant, model, law: str, force_kind: str, tracking: bool):
+        model_sym = symbolic_model(model)
+        plant_sym = None if plant is model else symbolic_model(plant)
+        angular_model, angular_plant = _angular(model), _angular(plant)
+        self.n, self.m, self.law, self.force_kind = model.n, model.task_dim, law, force_kind
+        definition = (f"sampled-law|{model_sym.key}|{plant_sym.key if plant_sym else 'same'}|{law}|{force_kind}|"
+                      f"{tracking}|{angular_model}|{angular_plant}")
+        self._calls, self.sizes, self.backend = compiled_functions(
+            definition, lambda: _sampled_law_expressions(model_sym, plant_sym, law, force_kind, tracking,
+                                                         angular_model, angular_plant))
+
+    def bind(self, plant, controller, scenario):
+        """``(law, event)``: ``law(t, q, q̇, τ, τ̇) ↦ τ_m`` and ``event(t, y) ↦ (‖e‖, ‖z‖, max|q̇|)``."""
+        model, gains = controller.model, controller.gains
+        m = self.m
+        traj, force = scenario.trajectory, scenario.force
+        wall = np.zeros(m + 4)
+        if self.force_kind == "wall":
+            wall = np.concatenate([force.normal, [force.offset, force.k, force.lam, force.onset]])
+        Kd, Dd = np.asarray(gains.Kd, dtype=float), np.asarray(gains.damping(None), dtype=float)
+        timed = self.force_kind == "time"
+        zero_m = np.zeros(m)
+        constants = {7: wall, 8: Kd, 9: Dd, 10: gains.Ks, 11: gains.Kt, 12: model.K, 13: model.B}
+        if not timed:
+            constants.update({5: zero_m, 6: zero_m})
+        law_call = self._calls["law"].bound(constants)
+        event_call = self._calls["event"].bound({2: Kd, 3: Dd, 4: plant.K})
+        has_rate = hasattr(force, "derivative")
+        jet = traj.jet
+        end = 4 * self.n
+
+        if timed:
+            def law(t, q, v, tau, tau_dot):
+                F = np.asarray(force.force(t, None, None), dtype=float)
+                F_dot = np.asarray(force.derivative(t), dtype=float) if has_rate else zero_m
+                return law_call(q, v, tau, tau_dot, jet(t).ravel(), F, F_dot)[0]
+        else:
+            def law(t, q, v, tau, tau_dot):
+                return law_call(q, v, tau, tau_dot, jet(t).ravel())[0]
+
+        def event(t, y):
+            return event_call(y[:end], jet(t).ravel())[0]
+
+        return law, event
+
+
+_SAMPLED_LAWS: dict = {}
+
+
+def sampled_law_function(plant, controller, scenario) -> SampledLawFunction | None:
+    """The (cached) :class:`SampledLawFunction` for a plant, a sampled controller and a scenario, or None when
+    the law, its model or the plant has no expressions (:func:`closed_loop_support`'s reasons but the timing)."""
+    if controller.timing.continuous or _law_support(plant, controller, scenario) is not None:
+        return None
+    return _law_function(plant, controller, scenario)
+
+
+def compiled_law(controller, scenario):
+    """``law(t, q, q̇, τ, τ̇) ↦ τ_m``: the law of a built-in controller at a measurement, compiled (any timing; the
+    reports' commanded torques at the output samples), or None where :func:`sampled_law_function` would be."""
+    model = controller.model
+    if _law_support(model, controller, scenario) is not None:
+        return None
+    return _law_function(model, controller, scenario).bind(model, controller, scenario)[0]
+
+
+def _law_function(plant, controller, scenario) -> SampledLawFunction:
+    model = controller.model
+    kind = _force_kind(scenario.force)
+    tracking = not bool(getattr(scenario.trajectory, "constant", False))
+    key = (symbolic_model(model).key, "same" if plant is model else symbolic_model(plant).key, _angular(model),
+           _angular(plant), controller.name, kind, tracking)
+    fn = _SAMPLED_LAWS.get(key)
+    if fn is None:
+        fn = _SAMPLED_LAWS[key] = SampledLawFunction(plant, model, controller.name, kind, tracking)
+    return fn

@@ -115,7 +115,19 @@ def _step_expressions(sym, force_kind: str, actuated: bool) -> dict:
     norm = ca.if_else(e5 + e3 == 0, 0, ca.fabs(h) * e5 / ca.sqrt((e5 + 0.01 * e3) * size))
     step_fn = ca.Function("plant_step", [y, f0, h, tau_m, excess, W, K, Bm, act, wall, tol],
                           [ca.cse(ca.densify(y_new)), ca.cse(ca.densify(f_new)), norm])
-    return {"rhs": rhs_fn, "step": step_fn}
+    # the start of a period without inputs of time: f(t0, y) and scipy's select_initial_step (order 7)
+    interval, w0 = SX.sym("interval"), SX.zeros(2 * m)
+    f_start = rhs(y, w0)
+    start_scale = atol + ca.fabs(y) * rtol
+    rms = lambda x: ca.sqrt(ca.sumsqr(x) / size)                     # noqa: E731
+    d0, d1 = rms(y / start_scale), rms(f_start / start_scale)
+    h0 = ca.fmin(ca.if_else(ca.logic_or(d0 < 1e-5, d1 < 1e-5), 1e-6, 0.01 * d0 / d1), interval)
+    d2 = rms((rhs(y + h0 * f_start, w0) - f_start) / start_scale) / h0
+    h1 = ca.if_else(ca.logic_and(d1 <= 1e-15, d2 <= 1e-15), ca.fmax(1e-6, h0 * 1e-3),
+                    (0.01 / ca.fmax(d1, d2)) ** (1.0 / 8.0))
+    start_fn = ca.Function("plant_start", [y, tau_m, excess, K, Bm, act, wall, tol, interval],
+                           [ca.cse(ca.densify(f_start)), ca.fmin(ca.fmin(100 * h0, h1), interval)])
+    return {"rhs": rhs_fn, "step": step_fn, "start": start_fn}
 
 
 class PlantStepFunction:
@@ -133,7 +145,7 @@ class PlantStepFunction:
     def bind(self, plant, scenario, rtol: float, atol: float):
         """``period(t0, t1, y, τ_m, excess, outputs) ↦ (y at t1, [y at each output time], nfev, message)``: the
         plant from t0 to t1 under the held ``τ_m`` (``message`` None, or why the integrator stopped: a step below
-        scipy's smallest, a non-finite state)."""
+        scipy's smallest)."""
         n, m = self.n, self.m
         force, traj = scenario.force, scenario.trajectory
         wall = np.zeros(m + 4)
@@ -152,6 +164,7 @@ class PlantStepFunction:
         if not timed:
             step_constants[5] = np.zeros((2 * m, 12))
         step_call = self._calls["step"].bound(step_constants)
+        start_call = self._calls["start"].bound({3: plant.K, 4: plant.B, 5: act, 6: wall, 7: np.array([rtol, atol])})
         _, _, C, _, _ = _coefficients()
         stage_times = np.append(C[1:], 1.0)
         present = self.force_kind == "time"
@@ -170,10 +183,13 @@ class PlantStepFunction:
             return step_call(y, f, np.array([h]), tau_m, excess)
 
         def period(t0, t1, y, tau_m, excess, outputs):
-            f = rhs(t0, y, tau_m, excess)
-            nfev = 1
-            h_abs, used = _initial_step(lambda t, yy: rhs(t, yy, tau_m, excess), t0, y, t1, f, rtol, atol)
-            nfev += used
+            if timed or t1 == t0:
+                f = rhs(t0, y, tau_m, excess)
+                h_abs, used = _initial_step(lambda t, yy: rhs(t, yy, tau_m, excess), t0, y, t1, f, rtol, atol)
+            else:
+                f, h_abs = start_call(y, tau_m, excess, np.array([t1 - t0]))
+                h_abs, used = float(h_abs[0]), 1
+            nfev = 1 + used
             t, ends, out = t0, list(outputs) + [t1], []
             for end in ends:
                 while t < end:
@@ -188,12 +204,10 @@ class PlantStepFunction:
                         y_new, f_new, err = step(t, y, f, h, tau_m, excess)
                         nfev += 12
                         err = float(err[0])
-                        if err < 1:
+                        if err < 1:              # a NaN or inf norm (an overflow) is a rejected step, as in scipy
                             factor = _MAX_FACTOR if err == 0 else min(_MAX_FACTOR, _SAFETY * err ** _ERROR_EXPONENT)
                             h_abs = abs(h) * (min(1.0, factor) if rejected else factor)
                             break
-                        if not np.isfinite(err):
-                            return y, out, nfev, "a non-finite state in a step"
                         h_abs = abs(h) * max(_MIN_FACTOR, _SAFETY * err ** _ERROR_EXPONENT)
                         rejected = True
                     t, y, f = t_new, y_new, f_new

@@ -309,7 +309,7 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
 
     fast = jet_method() != "differences" and autodiff.jet_support(robot, gains, force) is None
     loop = closed_loop.closed_loop_function(plant, controller, scenario)
-    stepper = None
+    stepper = sampled_law = loop_event = None
     if loop is not None:
         loop_rhs, loop_event, _ = loop.bind(plant, controller, scenario)
         rhs_backend = loop.backend
@@ -317,7 +317,11 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
         from .sampled_plant import plant_step_function, sampled_plant_support
 
         stepper = plant_step_function(plant, scenario)
-        rhs_backend = (f"{stepper.backend}: the plant between samples (DOP853 steps)" if stepper is not None else
+        law = closed_loop.sampled_law_function(plant, controller, scenario) if stepper is not None else None
+        if law is not None:
+            sampled_law, loop_event = law.bind(plant, controller, scenario)
+        rhs_backend = (f"{stepper.backend}: the plant between samples (DOP853 steps), the law "
+                       f"{'compiled' if law is not None else 'in Python'}" if stepper is not None else
                        "python: the plant between samples (" + str(sampled_plant_support(plant, scenario)) + ")")
     else:
         rhs_backend = "python: " + str(closed_loop.closed_loop_support(plant, controller, scenario))
@@ -340,7 +344,7 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
         q, v = y[:n], y[n:2 * n]
         if not np.all(np.isfinite(y)):
             return -1.0
-        if loop is not None:
+        if loop_event is not None:
             e, z, speed = loop_event(t, y)
             return min(1.0 - e / limit, 1.0 - z / z_limit, 1.0 - speed / speed_limit)
         e = float(np.linalg.norm(plant.task_error(plant.task_position(q), traj.jet(t)[0])))
@@ -365,7 +369,8 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
                                 t_eval=t_eval, rtol=rtol, atol=atol, max_step=max_step, events=diverging)
             else:
                 sol = _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol,
-                                    stepper.bind(plant, scenario, rtol, atol) if stepper is not None else None)
+                                    stepper.bind(plant, scenario, rtol, atol) if stepper is not None else None,
+                                    sampled_law)
         except np.linalg.LinAlgError as exc:
             sol = None
             failure = f"integration failed: {exc}"
@@ -400,14 +405,16 @@ class _SampledSolution:
         self.y_events = [np.array([] if y_event is None else [y_event])]
 
 
-def _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol, period=None) -> _SampledSolution:
+def _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol, period=None,
+                  law=None) -> _SampledSolution:
     """Sampled-data control (DESIGN §7): at each ``t_k = kT`` the controller reads the plant state (the
     torques through the plant's :class:`~flexcert.sim.plant.TorqueSensor`, if any) and computes τ_m with its
     model; the command is held (zero-order hold) over ``[t_k, t_{k+1})``, or with one sample of delay over
     ``[t_{k+1}, t_{k+2})`` (the first interval holds the first command). The plant is integrated between samples
     (DOP853), the external force evaluated continuously: by ``period``, the compiled steps of
     :mod:`flexcert.sim.sampled_plant`, or else (the reference) by ``solve_ivp`` on the plant's Python
-    right-hand side."""
+    right-hand side. ``law(t, q, q̇, τ, τ̇) ↦ τ_m``: the controller's law compiled
+    (:func:`flexcert.sim.closed_loop.sampled_law_function`), else its ``output``."""
     from scipy.integrate import solve_ivp
 
     n, K = plant.n, plant.K
@@ -422,12 +429,15 @@ def _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol
         t0, t1 = k * T, min((k + 1) * T, scenario.duration)
         q, v, th, thd = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n]
         tau_read, tau_dot_read = read(K * (th - q), K * (thd - v))
-        out = controller.output(t0, Measurement(q, v, tau_read, tau_dot_read), scenario)
-        tau_m = out.tau_m
+        if law is not None:
+            tau_m, tau_d = law(t0, q, v, tau_read, tau_dot_read), None
+        else:
+            out = controller.output(t0, Measurement(q, v, tau_read, tau_dot_read), scenario)
+            tau_m, tau_d = out.tau_m, getattr(out, "tau_d", None)
         applied = tau_m if (controller.timing.delay_samples == 0 or held is None) else held
         held = tau_m
         excess = excess_of(applied)          # the held command: constant over the interval
-        if diverging(t0, y, getattr(out, "tau_d", None)) <= 0:
+        if diverging(t0, y, tau_d) <= 0:
             return _SampledSolution(np.array(ts), np.array(ys).T, t0, y, 1, nfev,
                                     "a state bound was crossed")
 

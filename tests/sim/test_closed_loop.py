@@ -237,3 +237,35 @@ def test_recursive_newton_euler_is_pinocchios(name):
         Cw = pin.computeCoriolisMatrix(model, data, q, v) @ w
         np.testing.assert_allclose(np.asarray(sym.coriolis_product(q, v, w)).ravel(), Cw, rtol=0,
                                    atol=1e-13 * np.abs(Cw).max())
+
+
+@pytest.mark.parametrize("name,law", CASES)
+def test_the_compiled_law_is_the_controllers_output(name, law):
+    """The law at a measurement, compiled (the sampled-data loop's samples, the reports' commanded torques), equals
+    the controller's Python ``output`` (the exact jets and the compensation (6))."""
+    plant, model, gains, scenario, q = _case(name)
+    controller = sim.make_controller(law, model, gains, sim.Timing(1000.0, 1))
+    compiled = closed_loop.compiled_law(controller, scenario)
+    assert compiled is not None and closed_loop.sampled_law_function(plant, controller, scenario) is not None
+    n = model.n
+    for k, y in enumerate(_states(plant, q)):
+        t = 0.1 + 0.3 * k
+        qq, v = y[:n], y[n:2 * n]
+        tau, tau_dot = plant.K * (y[2 * n:3 * n] - qq), plant.K * (y[3 * n:4 * n] - v)
+        ref = controller.output(t, Measurement(qq, v, tau, tau_dot), scenario).tau_m
+        np.testing.assert_allclose(compiled(t, qq, v, tau, tau_dot), ref, rtol=1e-9,
+                                   atol=1e-9 * max(1.0, np.abs(ref).max()))
+
+
+def test_the_law_has_no_compiled_form_for_a_controller_it_does_not_know():
+    plant, model, gains, scenario, _ = _case("single-target")
+
+    class Custom(sim.controllers.Decoupling):
+        name = "custom"
+
+    controller = Custom(model, gains, sim.Timing(1000.0, 0))
+    assert closed_loop.compiled_law(controller, scenario) is None
+    assert closed_loop.sampled_law_function(plant, controller, scenario) is None
+    continuous = sim.make_controller("decoupling", model, gains)
+    assert closed_loop.sampled_law_function(plant, continuous, scenario) is None       # the whole loop is compiled
+    assert closed_loop.compiled_law(continuous, scenario) is not None

@@ -117,3 +117,27 @@ def test_without_a_compiler_no_index_is_read_or_written(loop_case, tmp_path, mon
     fn = closed_loop.ClosedLoopFunction(robot, robot, "decoupling", "none", False)
     assert fn.backend == "casadi"
     assert len(list((tmp_path / "casadi").glob("definition_*.json"))) == 1
+
+
+def test_two_arms_that_differ_in_one_joint_axis_get_their_own_functions(tmp_path, monkeypatch):
+    """Found in review: the URDF numbers' key held the joints' placements and inertias but not their axes, so an
+    arm whose elbow turns about another axis loaded the first arm's compiled functions (from the index across
+    processes, from the in-process caches within one) and simulated the wrong robot, reporting success."""
+    monkeypatch.setenv("FLEXCERT_CACHE", str(tmp_path / "cache"))
+    text = sim.builtin_urdf("ur5").read_text()
+    elbow = text.index('<joint name="elbow_joint"')
+    turned = text[:elbow] + text[elbow:].replace('<axis xyz="0 1 0"/>', '<axis xyz="1 0 0"/>', 1)
+    assert turned != text
+    (tmp_path / "turned.urdf").write_text(turned)
+    locked = {"wrist_1_joint": -1.6, "wrist_2_joint": 1.5, "wrist_3_joint": -1.57}
+    arms = [sim.UrdfRobot(sim.load_urdf(path, locked), [15000.0, 15000.0, 10000.0], [0.6, 0.6, 0.4], "joint")
+            for path in (sim.builtin_urdf("ur5"), tmp_path / "turned.urdf")]
+    keys = [autodiff.symbolic_model(arm).key for arm in arms]
+    assert keys[0] != keys[1]
+    q, v = np.array([0.1, -1.2, 1.4]), np.array([0.3, -0.2, 0.5])
+    M = [arm.mass_matrix(q) for arm in arms]
+    assert np.abs(M[0] - M[1]).max() > 1e-3                          # the axis matters to the dynamics
+    for arm, M_backend in zip(arms, M):                                # each jet function is its own arm's
+        fn = autodiff.TorqueJetFunction(autodiff.symbolic_model(arm), "none", False, model_rate=False)
+        M_jet = fn._calls["rate"](q, v, np.zeros(3))[1].reshape(3, 3, order="F")          # (inertial rate, M)
+        np.testing.assert_allclose(M_jet, M_backend, rtol=1e-10, atol=1e-12)

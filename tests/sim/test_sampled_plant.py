@@ -169,3 +169,24 @@ def test_the_step_is_scipys_dop853_step():
     np.testing.assert_allclose(y_new, y_ref, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(f_new, f_ref, rtol=1e-9, atol=1e-9 * np.abs(f_ref).max())
     assert err[0] == pytest.approx(err_ref, rel=1e-3) and err_ref > 0          # a difference of stage sums: rounding
+
+
+def test_an_overflowing_trial_step_is_rejected_and_retried_as_scipy_does(monkeypatch):
+    """Found in review: a planar 2R hitting a wall of 1e12 N/m at 2 m/s overflows a trial step's error norm; the
+    compiled steps stopped the run there ("non-finite"), scipy shrinks the step and goes on. Both reach
+    the end now, on the same trajectory."""
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], *torque_gains(robot, 18.0, 0.2))
+    q0 = np.array([0.2, 1.4])
+    x0 = robot.task_position(q0)
+    v0 = np.linalg.solve(robot.task_jacobian(q0), [2.0, 0.0])
+    wall = sim.PassiveWall([-1.0, 0.0], offset=-(x0[0] + 1e-4), stiffness=1e12, damping=1e14)
+    sc = sim.Scenario(sim.ConstantTarget(x0), q0, 0.003, force=wall, v0=v0, theta_dot0=v0, samples=4)
+    controller = sim.make_controller("decoupling", robot, gains, Timing(1000.0, 0))
+    compiled = sim.simulate(robot, controller, sc, ideal=False)
+    with monkeypatch.context() as m:
+        m.setattr(sampled_plant, "plant_step_function", lambda p, s: None)
+        reference = sim.simulate(robot, controller, sc, ideal=False)
+    assert reference.message == "reached the end of the simulation"
+    assert compiled.message == reference.message
+    np.testing.assert_allclose(compiled.q, reference.q, rtol=0, atol=1e-6 * np.abs(reference.q).max())
