@@ -232,6 +232,25 @@ def _loop_expressions(model_sym, plant_sym, law: str, force_kind: str, tracking:
     return {"loop": loop, "event": event, "rigid": rigid}
 
 
+def _wall_inputs(force, force_kind: str, m: int) -> np.ndarray:
+    """The passive wall's numbers as the generated functions take them (normal, offset, k, λ, onset; zeros
+    without a wall)."""
+    if force_kind != "wall":
+        return np.zeros(m + 4)
+    return np.concatenate([force.normal, [force.offset, force.k, force.lam, force.onset]])
+
+
+def _actuation_inputs(plant, n: int) -> np.ndarray:
+    """The motors' limit, viscous and Coulomb friction and smoothing as the generated functions take them (no
+    limit and no friction without an actuation)."""
+    if plant.actuation is None:
+        return np.concatenate([np.full(n, np.inf), np.zeros(2 * n), [1.0]])
+    a = plant.actuation
+    limit = np.inf if a.torque_limit is None else a.torque_limit
+    return np.concatenate([np.broadcast_to(np.asarray(x, dtype=float), (n,)) for x in
+                           (limit, a.viscous_friction, a.coulomb_friction)] + [[a.coulomb_smoothing]])
+
+
 class ClosedLoopFunction:
     """The compiled closed loop of one plant, controller model, torque law and force kind (module docstring).
 
@@ -259,15 +278,7 @@ class ClosedLoopFunction:
         model, gains = controller.model, controller.gains
         n, m = self.n, self.m
         traj, force = scenario.trajectory, scenario.force
-        wall = np.zeros(m + 4)
-        if self.force_kind == "wall":
-            wall = np.concatenate([force.normal, [force.offset, force.k, force.lam, force.onset]])
-        act = np.concatenate([np.full(n, np.inf), np.zeros(2 * n), [1.0]])
-        if plant.actuation is not None:
-            a = plant.actuation
-            limit = np.inf if a.torque_limit is None else a.torque_limit
-            act = np.concatenate([np.broadcast_to(np.asarray(x, dtype=float), (n,)) for x in
-                                  (limit, a.viscous_friction, a.coulomb_friction)] + [[a.coulomb_smoothing]])
+        wall, act = _wall_inputs(force, self.force_kind, m), _actuation_inputs(plant, n)
         Kd, Dd = np.asarray(gains.Kd, dtype=float), np.asarray(gains.damping(None), dtype=float)
         constants = {4: wall, 5: Kd, 6: Dd, 7: gains.Ks, 8: gains.Kt, 9: model.K, 10: model.B, 11: plant.K,
                      12: plant.B, 13: act}
@@ -386,9 +397,7 @@ class SampledLawFunction:
         model, gains = controller.model, controller.gains
         m = self.m
         traj, force = scenario.trajectory, scenario.force
-        wall = np.zeros(m + 4)
-        if self.force_kind == "wall":
-            wall = np.concatenate([force.normal, [force.offset, force.k, force.lam, force.onset]])
+        wall = _wall_inputs(force, self.force_kind, m)
         Kd, Dd = np.asarray(gains.Kd, dtype=float), np.asarray(gains.damping(None), dtype=float)
         timed = self.force_kind == "time"
         zero_m = np.zeros(m)

@@ -24,7 +24,7 @@ import math
 import numpy as np
 
 from .autodiff import _force_kind, _wall_force, symbolic_model
-from .closed_loop import _factor
+from .closed_loop import _actuation_inputs, _factor, _wall_inputs
 from .codegen import compiled_functions, compiler
 
 __all__ = ["sampled_plant_support", "PlantStepFunction", "plant_step_function"]
@@ -148,15 +148,7 @@ class PlantStepFunction:
         scipy's smallest)."""
         n, m = self.n, self.m
         force, traj = scenario.force, scenario.trajectory
-        wall = np.zeros(m + 4)
-        if self.force_kind == "wall":
-            wall = np.concatenate([force.normal, [force.offset, force.k, force.lam, force.onset]])
-        act = np.concatenate([np.full(n, np.inf), np.zeros(2 * n), [1.0]])
-        if plant.actuation is not None:
-            a = plant.actuation
-            limit = np.inf if a.torque_limit is None else a.torque_limit
-            act = np.concatenate([np.broadcast_to(np.asarray(x, dtype=float), (n,)) for x in
-                                  (limit, a.viscous_friction, a.coulomb_friction)] + [[a.coulomb_smoothing]])
+        wall, act = _wall_inputs(force, self.force_kind, m), _actuation_inputs(plant, n)
         timed = self.force_kind != "none"
         common = {4: plant.K, 5: plant.B, 6: act, 7: wall}
         rhs_call = self._calls["rhs"].bound(common if timed else {**common, 1: np.zeros(2 * m)})
