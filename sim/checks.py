@@ -61,8 +61,9 @@ class CascadeCheck:
 
 
 def predicted_torque_error(robot: RobotModel, gains: GainSet, t: np.ndarray, w0: np.ndarray) -> np.ndarray:
-    """``z_pred(t) = [I 0] exp(A t) w(0)``, the solution of (13), by the matrix exponential at each output time
-    (``scipy.linalg.expm`` on the stack of ``A t_k``: any times, no propagation error from step to step).
+    """``z_pred(t) = [I 0] exp(A t) w(0)``, the solution of (13), at increasing times ``t``: from one output time
+    to the next by the transition matrix ``exp(A Δt)`` of each step (``scipy.linalg.expm``, once for steps equal
+    to 1e-12: a uniform grid with a terminal event's extra sample needs two).
 
     The sim package does not import python-control: its import (1 s, with matplotlib and scipy.signal) was
     a quarter of a ``flexcert simulate`` process, for two calls that scipy.linalg makes directly.
@@ -70,7 +71,18 @@ def predicted_torque_error(robot: RobotModel, gains: GainSet, t: np.ndarray, w0:
     n = robot.n
     A = torque_loop_matrix(robot, gains)
     t = np.asarray(t, dtype=float).ravel()
-    states = scipy.linalg.expm(A[None, :, :] * t[:, None, None]) @ np.asarray(w0, dtype=float)
+    w = np.asarray(w0, dtype=float)
+    if t.size and t[0] != 0.0:
+        w = scipy.linalg.expm(A * t[0]) @ w
+    states = np.empty((t.size, 2 * n))
+    step, phi = None, None
+    for k in range(t.size):
+        if k:
+            dt = float(t[k] - t[k - 1])
+            if step is None or abs(dt - step) > 1e-12 * step:       # a new step (not linspace's rounding)
+                step, phi = dt, scipy.linalg.expm(A * dt)
+            w = phi @ w
+        states[k] = w
     return states[:, :n]
 
 
