@@ -35,7 +35,7 @@ import numpy as np
 
 from . import autodiff
 from .autodiff import _force_kind, _jet_stages, _wall_force, symbolic_model
-from .codegen import compiled_functions
+from .codegen import compiled_functions, compiler
 from .task import wrapped_angles
 
 __all__ = ["closed_loop_support", "ClosedLoopFunction", "closed_loop_function", "rigid_loop_function",
@@ -438,10 +438,11 @@ def sampled_law_function(plant, controller, scenario) -> SampledLawFunction | No
 
 def compiled_law(controller, scenario):
     """``law(t, q, q̇, τ, τ̇) ↦ τ_m``: the law of a built-in controller at a measurement, compiled (any timing; the
-    reports' commanded torques at the output samples), or None where :func:`sampled_law_function` would be."""
+    reports' commanded torques at the output samples), or None without a C compiler or where
+    :func:`sampled_law_function` would be."""
     model = controller.model
-    if _law_support(model, controller, scenario) is not None:
-        return None
+    if compiler() is None or _law_support(model, controller, scenario) is not None:
+        return None           # without a compiler CasADi's evaluator is no faster than the Python law
     return _law_function(model, controller, scenario).bind(model, controller, scenario)[0]
 
 

@@ -269,3 +269,9 @@ def test_the_law_has_no_compiled_form_for_a_controller_it_does_not_know():
     continuous = sim.make_controller("decoupling", model, gains)
     assert closed_loop.sampled_law_function(plant, continuous, scenario) is None       # the whole loop is compiled
     assert closed_loop.compiled_law(continuous, scenario) is not None
+
+
+def test_without_a_compiler_the_commanded_torques_come_from_the_python_law(monkeypatch):
+    monkeypatch.setenv("FLEXCERT_COMPILE", "0")
+    _, model, gains, scenario, _ = _case("single-target")
+    assert closed_loop.compiled_law(sim.make_controller("decoupling", model, gains), scenario) is None
