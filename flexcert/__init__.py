@@ -36,7 +36,13 @@ _EXPORTS = {
 __all__ = ["__version__", *_EXPORTS]
 
 
+#: the packages, imported on first use as attributes (``import flexcert; flexcert.sim``) as well as by name
+_PACKAGES = ("sim", "tuning", "verify", "reports")
+
+
 def __getattr__(name: str):
+    if name in _PACKAGES:
+        return importlib.import_module(f"flexcert.{name}")       # the import binds it here
     module = _EXPORTS.get(name)
     if module is None:
         raise AttributeError(f"module 'flexcert' has no attribute {name!r}")
@@ -46,4 +52,4 @@ def __getattr__(name: str):
 
 
 def __dir__():
-    return sorted(set(globals()) | set(_EXPORTS) | {"sim", "tuning", "verify", "reports"})
+    return sorted(set(globals()) | set(_EXPORTS) | set(_PACKAGES))

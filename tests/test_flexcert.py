@@ -157,3 +157,18 @@ def test_the_console_script_starts_blas_on_one_thread_unless_the_environment_nam
                           timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.splitlines()[-1] == f"threads {expected}"
+
+
+def test_the_packages_are_attributes_of_the_namespace(tmp_path):
+    """``import flexcert; flexcert.sim`` (it raised AttributeError unless a subpackage had been imported by name);
+    each package loads on first use, so ``import flexcert`` alone stays light."""
+    proc = run_python("""
+        import sys, flexcert
+        print("flexcert.sim" in sys.modules, "numpy" in sys.modules)
+        print(flexcert.sim.__name__, flexcert.sim.simulate is flexcert.simulate, flexcert.tuning.__name__,
+              flexcert.verify.__name__, flexcert.reports.__name__)
+        print({"sim", "tuning", "verify", "reports"} <= set(dir(flexcert)))
+    """, tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines() == ["False False", "flexcert.sim True flexcert.tuning flexcert.verify flexcert.reports",
+                                        "True"]
