@@ -172,9 +172,14 @@ def _compiled(fn, model_key: str):
 
 
 def _signature(fn) -> dict:
-    """What calling a compiled CasADi function needs: its name and the sizes of its inputs and outputs."""
+    """What calling a compiled CasADi function needs: its name and the sizes of its inputs and outputs; and its
+    number of instructions (0 for a function that has none of its own, e.g. a ``map``)."""
+    try:
+        instructions = int(fn.n_instructions())
+    except RuntimeError:
+        instructions = 0
     return {"name": fn.name(), "nnz_in": [int(fn.nnz_in(i)) for i in range(fn.n_in())],
-            "nnz_out": [int(fn.nnz_out(i)) for i in range(fn.n_out())], "instructions": int(fn.n_instructions())}
+            "nnz_out": [int(fn.nnz_out(i)) for i in range(fn.n_out())], "instructions": instructions}
 
 
 #: generated sources above this size (bytes) are compiled with -O0 (gcc's -O1 took minutes on a 1.2 MB stage; the
@@ -262,7 +267,7 @@ def compiled_functions(definition: str, build, compile_code: bool = True) -> tup
         if cached is not None:
             return cached, {k: int(c.signature["instructions"]) for k, c in cached.items()}, "casadi-compiled"
     functions = build()
-    sizes = {k: int(f.n_instructions()) for k, f in functions.items()}
+    sizes = {k: _signature(f)["instructions"] for k, f in functions.items()}
     if index is not None:
         compiled = {k: _compiled(f, definition) for k, f in functions.items()}
         if all(c is not None for c in compiled.values()):

@@ -28,15 +28,18 @@ def _ur5():
     return robot, gains, verify.Region(UR5_Q0 - 0.05, UR5_Q0 + 0.05, samples=300)
 
 
-@pytest.mark.skipif(autodiff.batch_kinematics(sim.planar_2r(task="cartesian")) is None, reason="no C compiler")
+@pytest.mark.skipif(autodiff.compiler() is None, reason="no C compiler")
 @pytest.mark.parametrize("name", ["ur5", "planar-3r", "ur5-joint"])
 def test_the_compiled_pass_is_the_backend(name):
+    """With a compiler the batch is compiled: a failure to build it is a failure here, not a skip (a CasADi map
+    without an instruction count of its own made the pass silently fall back to the backend, and this test skip)."""
     if name == "ur5":
         robot = _ur5()[0]
     elif name == "ur5-joint":
         robot = sim.UrdfRobot("builtin:ur5", [1e4] * 6, [0.5] * 6, "joint")
     else:
         robot = sim.planar_3r(task="cartesian")
+    assert autodiff.batch_kinematics(robot) is not None
     rng = np.random.default_rng(3)
     qs = (UR5_Q0 if robot.n == 6 else np.array([0.3, 0.9, -0.4])) + rng.normal(scale=0.2, size=(700, robot.n))
     x, J, M = robot.kinematics_mass_batch(qs)                         # 700: two full blocks of 256 and a part
