@@ -38,7 +38,7 @@ import os
 
 import numpy as np
 
-from .codegen import _compiled, cache_dir, compiled_functions, compiler
+from .codegen import cache_dir, compiled_functions, compiler
 from .scenarios import ConstantForce, ForcePulse, NoForce, PassiveWall, SmoothRandomForce
 
 __all__ = ["casadi_available", "jet_support", "SymbolicModel", "symbolic_model", "TorqueJetFunction",
@@ -556,13 +556,16 @@ def batch_kinematics(robot, block: int = 256) -> BatchKinematics | None:
     key = (sym.key, block)
     hit = _BATCH.get(key)
     if hit is None:
-        import casadi as ca
+        def build():
+            import casadi as ca
 
-        q = ca.SX.sym("q", sym.n)
-        f = ca.Function("sample_terms", [q], [ca.densify(sym.task_map(q)), ca.densify(sym.task_jacobian(q)),
-                                              sym.mass(q)])
-        call = _compiled(f.map(block, "serial"), f"{sym.key}|batch{block}")
-        hit = _BATCH[key] = BatchKinematics(sym, call, block) if call is not None else False
+            q = ca.SX.sym("q", sym.n)
+            f = ca.Function("sample_terms", [q], [ca.densify(sym.task_map(q)), ca.densify(sym.task_jacobian(q)),
+                                                  sym.mass(q)])
+            return {"batch": f.map(block, "serial")}
+
+        calls, _, backend = compiled_functions(f"sample-terms|{sym.key}|{block}", build)
+        hit = _BATCH[key] = BatchKinematics(sym, calls["batch"], block) if backend == "casadi-compiled" else False
     return hit or None
 
 

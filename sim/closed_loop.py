@@ -180,6 +180,21 @@ def _torque_law(ca, model_sym, stages, law: str, q, v, tau, tau_dot, X, F, F_dot
     return u + B_model * qdd, tau_d, qdd, tau_ext, F_ext             # (6)
 
 
+def _divergence_event(ca, name: str, model_sym, plant_sym, stages, y, X, F, F_dot, wall, Kd, Dd, K_plant,
+                      angular_model, angular_plant, force_kind: str, tracking: bool):
+    """``name(y, X, K_d, D_d, K_plant) ↦ (‖e‖, ‖τ − τ_d‖, max|q̇|)`` at the true state ``y = (q, q̇, θ, θ̇)``: the
+    plant's task error (angles wrapped) and the torque error against the model's τ_d (21), for the simulator's
+    divergence bounds."""
+    n, m = model_sym.n, model_sym.m
+    q, v, th = y[:n], y[n:2 * n], y[2 * n:3 * n]
+    zero_n = ca.SX.zeros(n)
+    tau_d = _model_side(ca, model_sym, stages, q, v, zero_n, zero_n, X, F, F_dot, wall, Kd, Dd, angular_model,
+                        force_kind, tracking, False)[0]
+    e = _wrapped(ca, (plant_sym or model_sym).task_map(q) - X[:m], angular_plant)
+    return ca.Function(name, [y, X, Kd, Dd, K_plant],
+                       [ca.cse(ca.vertcat(ca.norm_2(e), ca.norm_2(K_plant * (th - q) - tau_d), ca.mmax(ca.fabs(v))))])
+
+
 def _loop_expressions(model_sym, plant_sym, law: str, force_kind: str, tracking: bool, actuated: bool,
                       angular_model: tuple, angular_plant: tuple):
     """The three CasADi functions: ``loop`` (``ẏ`` of ``(q, q̇, θ, θ̇, energy)``), ``event`` (‖e‖, ‖z‖, max|q̇|) and
@@ -213,13 +228,8 @@ def _loop_expressions(model_sym, plant_sym, law: str, force_kind: str, tracking:
     ydot = ca.vertcat(v, qdd_plant, thd, (tau_m - tau) / B_plant, power, excess)
     loop = ca.Function("closed_loop", [y, X, F, F_dot, wall, Kd, Dd, Ks, Kt, K_model, B_model, K_plant, B_plant,
                                        actuation], [ca.cse(ca.densify(ydot))])
-    # the divergence event: the plant's task error and the torque error against the model's τ_d
-    tau_d0 = _model_side(ca, model_sym, stages, q, v, tau, tau_dot, X, F, F_dot, wall, Kd, Dd, angular_model,
-                         force_kind, tracking, False)[0]
-    task = plant_sym or model_sym
-    e = _wrapped(ca, task.task_map(q) - X[:m], angular_plant)
-    event = ca.Function("loop_event", [y, X, Kd, Dd, K_plant],
-                        [ca.cse(ca.vertcat(ca.norm_2(e), ca.norm_2(tau - tau_d0), ca.mmax(ca.fabs(v))))])
+    event = _divergence_event(ca, "loop_event", model_sym, plant_sym, stages, y, X, F, F_dot, wall, Kd, Dd, K_plant,
+                              angular_model, angular_plant, force_kind, tracking)
     # the rigid loop M q̈ + C q̇ + g = τ_d + τ_ext on the model (the desired impedance (20))
     yr = SX.sym("y_rigid", 2 * n)
     qr_, vr = yr[:n], yr[n:]
@@ -324,15 +334,20 @@ def closed_loop_function(plant, controller, scenario) -> ClosedLoopFunction | No
     or None when :func:`closed_loop_support` refuses."""
     if closed_loop_support(plant, controller, scenario) is not None:
         return None
+    return _cached(_LOOPS, ClosedLoopFunction, plant, controller, scenario, plant.actuation is not None)
+
+
+def _cached(cache: dict, cls, plant, controller, scenario, *extra):
+    """``cls(plant, model, law, force kind, tracking)``, built once per process for what its expressions are made
+    of (the models' numbers, so a robot built again reuses it; ``extra``: further choices that shape them)."""
     model = controller.model
     kind = _force_kind(scenario.force)
     tracking = not bool(getattr(scenario.trajectory, "constant", False))
-    # by what the expressions are made of (the models' numbers), so a robot built again reuses them
     key = (symbolic_model(model).key, "same" if plant is model else symbolic_model(plant).key, _angular(model),
-           _angular(plant), controller.name, kind, tracking, plant.actuation is not None)
-    fn = _LOOPS.get(key)
+           _angular(plant), controller.name, kind, tracking, *extra)
+    fn = cache.get(key)
     if fn is None:
-        fn = _LOOPS[key] = ClosedLoopFunction(plant, model, controller.name, kind, tracking)
+        fn = cache[key] = cls(plant, model, controller.name, kind, tracking)
     return fn
 
 
@@ -366,14 +381,8 @@ def _sampled_law_expressions(model_sym, plant_sym, law: str, force_kind: str, tr
                         B_model, angular_model, force_kind, tracking)[0]
     law_fn = ca.Function("sampled_law", [q, v, tau, tau_dot, X, F, F_dot, wall, Kd, Dd, Ks, Kt, K_model, B_model],
                          [ca.cse(ca.densify(tau_m))])
-    y = SX.sym("y", 4 * n)
-    qy, vy, thy = y[:n], y[n:2 * n], y[2 * n:3 * n]
-    tau_d0 = _model_side(ca, model_sym, stages, qy, vy, SX.zeros(n), SX.zeros(n), X, F, F_dot, wall, Kd, Dd,
-                         angular_model, force_kind, tracking, False)[0]
-    e = _wrapped(ca, (plant_sym or model_sym).task_map(qy) - X[:m], angular_plant)
-    event = ca.Function("sampled_event", [y, X, Kd, Dd, K_plant],
-                        [ca.cse(ca.vertcat(ca.norm_2(e), ca.norm_2(K_plant * (thy - qy) - tau_d0),
-                                           ca.mmax(ca.fabs(vy))))])
+    event = _divergence_event(ca, "sampled_event", model_sym, plant_sym, stages, SX.sym("y", 4 * n), X, F, F_dot,
+                              wall, Kd, Dd, K_plant, angular_model, angular_plant, force_kind, tracking)
     return {"law": law_fn, "event": event}
 
 
@@ -447,12 +456,4 @@ def compiled_law(controller, scenario):
 
 
 def _law_function(plant, controller, scenario) -> SampledLawFunction:
-    model = controller.model
-    kind = _force_kind(scenario.force)
-    tracking = not bool(getattr(scenario.trajectory, "constant", False))
-    key = (symbolic_model(model).key, "same" if plant is model else symbolic_model(plant).key, _angular(model),
-           _angular(plant), controller.name, kind, tracking)
-    fn = _SAMPLED_LAWS.get(key)
-    if fn is None:
-        fn = _SAMPLED_LAWS[key] = SampledLawFunction(plant, model, controller.name, kind, tracking)
-    return fn
+    return _cached(_SAMPLED_LAWS, SampledLawFunction, plant, controller, scenario)

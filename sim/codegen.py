@@ -197,14 +197,12 @@ def _expression_source() -> str:
     return h.hexdigest()
 
 
-@functools.lru_cache(maxsize=1)
 def _casadi_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
+    """The CasADi that builds and generates the functions (already imported by the callers' expressions; the
+    package metadata cost 24 ms a process)."""
+    import casadi
 
-    try:
-        return version("casadi")
-    except PackageNotFoundError:
-        return "none"
+    return casadi.__version__
 
 
 def _index_path(definition: str) -> Path:
