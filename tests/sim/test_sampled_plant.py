@@ -1,6 +1,8 @@
 """The plant between control samples in generated code against the reference path (solve_ivp's DOP853 on the
 plant's Python right-hand side): the same trajectories, verdicts and integrals on every kind of plant and force."""
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -190,3 +192,28 @@ def test_an_overflowing_trial_step_is_rejected_and_retried_as_scipy_does(monkeyp
     assert reference.message == "reached the end of the simulation"
     assert compiled.message == reference.message
     np.testing.assert_allclose(compiled.q, reference.q, rtol=0, atol=1e-6 * np.abs(reference.q).max())
+
+
+def test_the_period_start_is_scipys_initial_step():
+    """The compiled start of a period (f at t0 and scipy's select_initial_step, order 7) and the Python one used with
+    forces of time both equal scipy's own, at states of different scales (both branches of its h0)."""
+    from scipy.integrate._ivp.common import select_initial_step
+
+    plant, _, _, sc = _single_joint()
+    fn = sampled_plant.plant_step_function(plant, sc)
+    n, rtol, atol, T = plant.n, 1e-10, 1e-12, 1e-3
+    act = np.concatenate([np.full(n, np.inf), np.zeros(2 * n), [1.0]])
+    start = fn._calls["start"].bound({3: plant.K, 4: plant.B, 5: act, 6: np.zeros(5), 7: np.array([rtol, atol])})
+    rhs = fn._calls["rhs"].bound({1: np.zeros(2), 4: plant.K, 5: plant.B, 6: act, 7: np.zeros(5)})
+    tau_m, excess = np.array([9.0]), np.array([0.0])
+    cases = [np.array([0.18, 0.0, 0.18 + 1e-4, 0.0, 0.0, 0.0]), np.array([0.18, 2.0, 0.19, -40.0, 1.0, 0.0]),
+             np.zeros(6)]
+    fun = lambda t, yy: rhs(yy, tau_m, excess)[0]              # noqa: E731
+    for y, T in itertools.product(cases, (1e-3, 0.1)):           # a 1 kHz and a 10 Hz controller's period
+        f0 = fun(0.0, y)
+        ref = select_initial_step(fun, 0.0, y, T, np.inf, f0, 1, 7, rtol, atol)
+        f_c, h_c = start(y, tau_m, excess, np.array([T]))
+        np.testing.assert_allclose(f_c, f0, rtol=1e-14, atol=1e-14)
+        assert h_c[0] == pytest.approx(ref, rel=1e-12)
+        assert sampled_plant._initial_step(fun, 0.0, y, T, f0, rtol, atol) == (pytest.approx(ref, rel=1e-14), 1)
+    assert len({round(float(start(y, tau_m, excess, np.array([T]))[1][0]), 12) for y in cases}) == 3
