@@ -114,7 +114,7 @@ def _step_expressions(sym, force_kind: str, actuated: bool) -> dict:
     e5, e3 = ca.sumsqr(err5), ca.sumsqr(err3)
     norm = ca.if_else(e5 + e3 == 0, 0, ca.fabs(h) * e5 / ca.sqrt((e5 + 0.01 * e3) * size))
     step_fn = ca.Function("plant_step", [y, f0, h, tau_m, excess, W, K, Bm, act, wall, tol],
-                          [ca.cse(ca.densify(y_new)), ca.cse(ca.densify(f_new)), norm])
+                          ca.cse([ca.densify(y_new), ca.densify(f_new), norm]))     # one graph: shared stages
     # the start of a period without inputs of time: f(t0, y) and scipy's select_initial_step (order 7)
     interval, w0 = SX.sym("interval"), SX.zeros(2 * m)
     f_start = rhs(y, w0)
@@ -126,7 +126,7 @@ def _step_expressions(sym, force_kind: str, actuated: bool) -> dict:
     h1 = ca.if_else(ca.logic_and(d1 <= 1e-15, d2 <= 1e-15), ca.fmax(1e-6, h0 * 1e-3),
                     (0.01 / ca.fmax(d1, d2)) ** (1.0 / 8.0))
     start_fn = ca.Function("plant_start", [y, tau_m, excess, K, Bm, act, wall, tol, interval],
-                           [ca.cse(ca.densify(f_start)), ca.fmin(ca.fmin(100 * h0, h1), interval)])
+                           ca.cse([ca.densify(f_start), ca.fmin(ca.fmin(100 * h0, h1), interval)]))
     return {"rhs": rhs_fn, "step": step_fn, "start": start_fn}
 
 

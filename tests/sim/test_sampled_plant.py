@@ -217,3 +217,20 @@ def test_the_period_start_is_scipys_initial_step():
         assert h_c[0] == pytest.approx(ref, rel=1e-12)
         assert sampled_plant._initial_step(fun, 0.0, y, T, f0, rtol, atol) == (pytest.approx(ref, rel=1e-14), 1)
     assert len({round(float(start(y, tau_m, excess, np.array([T]))[1][0]), 12) for y in cases}) == 3
+
+
+@pytest.mark.parametrize("force", ["none", "wall"])
+def test_the_step_evaluates_each_stage_once(force):
+    """The step's outputs (solution, derivative at its end, error norm) share one graph: its instruction count is
+    about twelve right-hand sides and the stage sums. Found in review: with each output's common subexpressions
+    eliminated apart, the end derivative and the norm carried every stage again (59 205 instructions for the UR5,
+    2.7× this bound, and as many times the CPU)."""
+    model = sim.UrdfRobot("builtin:ur5", [15000.0, 15000.0, 10000.0, 4000.0, 4000.0, 4000.0],
+                          [0.6, 0.6, 0.4, 0.12, 0.12, 0.12], "cartesian", "tool0")
+    sym = sim.autodiff.symbolic_model(model)
+    fns = sampled_plant._step_expressions(sym, force, False)
+    rhs, step = fns["rhs"].n_instructions(), fns["step"].n_instructions()
+    size = 5 * model.n + 1
+    stage_sums = size * 2 * (78 + 12 + 24)            # A's, B's and the two error estimates' coefficients
+    assert 11 * rhs < step <= 13 * rhs + stage_sums
+    assert fns["start"].n_instructions() <= 3 * rhs + 20 * size      # f(y) and f(y + h0 f): two right-hand sides
