@@ -42,7 +42,8 @@ from .codegen import cache_dir, compiled_functions, compiler
 from .scenarios import ConstantForce, ForcePulse, NoForce, PassiveWall, SmoothRandomForce
 
 __all__ = ["casadi_available", "jet_support", "SymbolicModel", "symbolic_model", "TorqueJetFunction",
-           "torque_jet_function", "exact_torque_jet", "exact_desired_torque", "compiler", "cache_dir", "JET_OUTPUTS",
+           "torque_jet_function", "exact_torque_jet", "exact_torque_rates", "exact_desired_torque", "compiler",
+           "cache_dir", "JET_OUTPUTS",
            "BatchKinematics", "batch_kinematics"]
 
 #: outputs of the jet function, in order
@@ -473,6 +474,45 @@ class TorqueJetFunction:
         tau_d, d1, d2 = calls["torque"](q, v, qdd, qddd, X.reshape(-1), r, a, ad, add, shift, Kd, Dd)
         return [tau_d, d1, d2, qdd, qddd, tau_ext, F_ext]
 
+    def torque_rates(self, robot, qs, vs, taus, Xs, Fs, wall, Kd, Dd) -> np.ndarray:
+        """``τ̇_d`` of (21) at many states (``(P, n)``; ``Xs`` (P, 5, m), ``Fs`` (P, m) a force of time's values):
+        the jet's second output without what only ``τ̈_d`` needs. ``τ̇_d`` is the first derivative along the arcs,
+        so ``q⃛`` and ``ä`` enter with weight zero (the torque stage's ``τ̇_d`` does not depend on them, a test
+        pins it) and the Jacobian solves run for all states at once. Raises ``LinAlgError`` when a Jacobian is
+        singular."""
+        n, m = self.n, self.m
+        calls = self._calls
+        P = qs.shape[0]
+        zeros_n = np.zeros(n)
+        x, J = np.empty((P, m)), np.empty((P, m, n))
+        tau_ext, qdd = np.zeros((P, n)), np.empty((P, n))
+        for k in range(P):
+            xk, Jk, _ = calls["task"](qs[k], vs[k], Fs[k])
+            x[k], J[k] = xk, Jk.reshape(m, n, order="F")
+            if self.force_kind == "wall":
+                tau_ext[k] = calls["force"](qs[k], vs[k], wall)[1]
+            elif self.force_kind == "time":
+                tau_ext[k] = J[k].T @ Fs[k]
+            qdd[k] = robot.forward_dynamics(qs[k], vs[k], taus[k] + tau_ext[k])
+        shift = robot.task_error(x, Xs[:, 0]) - (x - Xs[:, 0])
+        r = a = ad = np.zeros((P, n))
+        if self.tracking:
+            track = calls["track"]
+
+            def solve(b):
+                return np.linalg.solve(J, b[..., None])[..., 0]
+
+            def rates(w):
+                return np.array([track(qs[k], vs[k], qdd[k], zeros_n, w[k])[:2] for k in range(P)])
+
+            r = solve(Xs[:, 1])
+            d_r = rates(r)
+            a = solve(Xs[:, 2] - d_r[:, 0])
+            ad = solve(Xs[:, 3] - 2 * rates(a)[:, 0] - d_r[:, 1])
+        torque = calls["torque"]
+        return np.array([torque(qs[k], vs[k], qdd[k], zeros_n, Xs[k].reshape(-1), r[k], a[k], ad[k], zeros_n,
+                                shift[k], Kd, Dd)[1] for k in range(P)])
+
 
 def _desired_torque_only(fn, robot, q, v, X, Kd, Dd):
     """τ_d of (21) alone at one state (the s = 0 output of the torque stage; no q̈, q⃛ needed)."""
@@ -577,6 +617,26 @@ def exact_desired_torque(robot, gains, trajectory, force, t: float, q, v):
     fn = torque_jet_function(robot, _force_kind(force), not bool(getattr(trajectory, "constant", False)))
     return _desired_torque_only(fn, robot, np.asarray(q, dtype=float), np.asarray(v, dtype=float),
                                 np.asarray(trajectory.jet(t), dtype=float), gains.Kd, gains.damping(q))
+
+
+def exact_torque_rates(robot, gains, trajectory, force, times, qs, vs, taus, Xs):
+    """``τ̇_d`` of (21) at many states ``(P, n)`` at once (:meth:`TorqueJetFunction.torque_rates`; ``Xs`` (P, 5, m)
+    the trajectory's jets at ``times``), or None when :func:`jet_support` refuses. Raises ``LinAlgError`` at a
+    singular Jacobian."""
+    if jet_support(robot, gains, force) is not None:
+        return None
+    kind = _force_kind(force)
+    fn = torque_jet_function(robot, kind, not bool(getattr(trajectory, "constant", False)))
+    m = fn.m
+    Fs = np.zeros((len(times), m))
+    wall = np.zeros(m + 4)
+    if kind == "time":
+        Fs = np.array([np.asarray(force.force(float(t), None, None), dtype=float) for t in times]).reshape(-1, m)
+    elif kind == "wall":
+        wall = np.concatenate([force.normal, [force.offset, force.k, force.lam, force.onset]])
+    qs, vs = np.asarray(qs, dtype=float), np.asarray(vs, dtype=float)
+    return fn.torque_rates(robot, qs, vs, np.asarray(taus, dtype=float), np.asarray(Xs, dtype=float), Fs, wall,
+                           gains.Kd, gains.damping(qs[0]))
 
 
 def exact_torque_jet(robot, gains, trajectory, force, t: float, q, v, tau, tau_dot):

@@ -416,20 +416,25 @@ class SampledLawFunction:
         law_call = self._calls["law"].bound(constants)
         event_call = self._calls["event"].bound({2: Kd, 3: Dd, 4: plant.K})
         has_rate = hasattr(force, "derivative")
-        jet = traj.jet
         end = 4 * self.n
+        last = [None, None]
+
+        def jet(t):                          # the law and the event read the same sample's x_d jet: once
+            if last[0] != t:
+                last[0], last[1] = t, traj.jet(t).ravel()
+            return last[1]
 
         if timed:
             def law(t, q, v, tau, tau_dot):
                 F = np.asarray(force.force(t, None, None), dtype=float)
                 F_dot = np.asarray(force.derivative(t), dtype=float) if has_rate else zero_m
-                return law_call(q, v, tau, tau_dot, jet(t).ravel(), F, F_dot)[0]
+                return law_call(q, v, tau, tau_dot, jet(t), F, F_dot)[0]
         else:
             def law(t, q, v, tau, tau_dot):
-                return law_call(q, v, tau, tau_dot, jet(t).ravel())[0]
+                return law_call(q, v, tau, tau_dot, jet(t))[0]
 
         def event(t, y):
-            return event_call(y[:end], jet(t).ravel())[0]
+            return event_call(y[:end], jet(t))[0]
 
         return law, event
 

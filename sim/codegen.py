@@ -83,6 +83,7 @@ class _CFunction:
 
         name = signature["name"]
         self._lib, self.signature, self.path = lib, signature, path
+        self.library = lib                  # the loaded library: the function's symbols and any appended driver's
         self._f = getattr(lib, name)
         work = getattr(lib, name + "_work")
         c_int = ctypes.c_longlong
@@ -132,10 +133,11 @@ class _CFunction:
         return call
 
 
-def _compiled(fn, model_key: str):
+def _compiled(fn, model_key: str, appended: str = ""):
     """One function generated as C, compiled to a cached shared library and called through ctypes (None
     without a compiler, or when compiling fails: then CasADi's evaluator runs). Large functions are
-    compiled without optimisation (``-O0``: seconds instead of minutes, about 4× slower code)."""
+    compiled without optimisation (``-O0``: seconds instead of minutes, about 4× slower code). ``appended``:
+    C source compiled into the same library after the generated code (a driver that calls the function)."""
     import ctypes
 
     import casadi as ca
@@ -148,7 +150,7 @@ def _compiled(fn, model_key: str):
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
         cg.add(fn)
         cg.generate(tmp + os.sep)
-        source = Path(tmp, f"{name}.c").read_text()
+        source = Path(tmp, f"{name}.c").read_text() + appended
     level = "-O1" if len(source) < _LARGE_SOURCE else "-O0"
     digest = hashlib.sha256((ca.__version__ + "|" + model_key + "|" + level + "|" + source).encode()).hexdigest()[:20]
     directory = cache_dir()
@@ -236,7 +238,8 @@ def _write_index(path: Path, compiled: dict) -> None:
             Path(tmp).unlink(missing_ok=True)
 
 
-def compiled_functions(definition: str, build, compile_code: bool = True) -> tuple[dict, dict, str]:
+def compiled_functions(definition: str, build, compile_code: bool = True,
+                       appended: dict | None = None) -> tuple[dict, dict, str]:
     """The functions ``build()`` returns (``{key: casadi.Function}``), compiled, as callers.
 
     Parameters
@@ -249,6 +252,9 @@ def compiled_functions(definition: str, build, compile_code: bool = True) -> tup
         Builds the CasADi functions; called only when no index names compiled libraries for them.
     compile_code : bool
         False runs CasADi's evaluator (as without a compiler).
+    appended : dict, optional
+        ``{key: C source}`` compiled into that function's library after its generated code (its symbols are
+        then in the caller's ``library``); part of the definition, so it must come from the sim package.
 
     Returns
     -------
@@ -267,7 +273,7 @@ def compiled_functions(definition: str, build, compile_code: bool = True) -> tup
     functions = build()
     sizes = {k: _signature(f)["instructions"] for k, f in functions.items()}
     if index is not None:
-        compiled = {k: _compiled(f, definition) for k, f in functions.items()}
+        compiled = {k: _compiled(f, definition, (appended or {}).get(k, "")) for k, f in functions.items()}
         if all(c is not None for c in compiled.values()):
             _write_index(index, compiled)
             return compiled, sizes, "casadi-compiled"

@@ -130,6 +130,58 @@ def _step_expressions(sym, force_kind: str, actuated: bool) -> dict:
     return {"rhs": rhs_fn, "step": step_fn, "start": start_fn}
 
 
+#: One control period's steps in C, for a plant without inputs of time (no force): the loop of
+#: :meth:`PlantStepFunction.bind` line for line (scipy's step-size control, its min/max argument order so that a NaN
+#: norm is rejected as there), appended to the compiled step. Returns 0, 1 (a step below scipy's smallest) or 2.
+_PERIOD_C = r"""
+#include <math.h>
+#include <string.h>
+
+int plant_period(double t, const double* ends, int n_ends, double* y, double* f, double h_abs,
+                 const casadi_real** constants, double* outputs, casadi_int* iw, casadi_real* w, int size,
+                 long long* nfev) {
+  double y_new[size], f_new[size], err, h;
+  const casadi_real* arg[11];
+  casadi_real* res[3];
+  int i, k, rejected;
+  arg[0] = y; arg[1] = f; arg[2] = &h;
+  for (i = 0; i < 8; i++) arg[3 + i] = constants[i];
+  res[0] = y_new; res[1] = f_new; res[2] = &err;
+  for (k = 0; k < n_ends; k++) {
+    double end = ends[k];
+    while (t < end) {
+      double min_step = 10 * fabs(nextafter(t, INFINITY) - t), t_new, trial;
+      if (min_step > h_abs) h_abs = min_step;                           /* max(h_abs, min_step) */
+      rejected = 0;
+      for (;;) {
+        if (h_abs < min_step) return 1;
+        trial = t + h_abs;
+        t_new = end < trial ? end : trial;                              /* min(t + h_abs, end) */
+        h = t_new - t;
+        if (plant_step(arg, res, iw, w, 0)) return 2;
+        *nfev += 12;
+        if (err < 1) {
+          double factor = 10.0, x;
+          if (err != 0) { x = 0.9 * pow(err, -0.125); factor = x < 10.0 ? x : 10.0; }
+          if (rejected && factor > 1.0) factor = 1.0;                   /* min(1, factor) */
+          h_abs = fabs(h) * factor;
+          break;
+        }
+        trial = 0.9 * pow(err, -0.125);
+        h_abs = fabs(h) * (trial > 0.2 ? trial : 0.2);                  /* max(0.2, ...): 0.2 for a NaN */
+        rejected = 1;
+      }
+      t = t_new;
+      memcpy(y, y_new, size * sizeof(double));
+      memcpy(f, f_new, size * sizeof(double));
+    }
+    if (k < n_ends - 1) memcpy(outputs + (long)k * size, y, size * sizeof(double));
+  }
+  return 0;
+}
+"""
+
+
 class PlantStepFunction:
     """The compiled DOP853 step of one plant and force kind (module docstring); :meth:`bind` gives the
     integrator of one control period."""
@@ -140,7 +192,8 @@ class PlantStepFunction:
         self.n, self.m, self.force_kind = plant.n, plant.task_dim, force_kind
         definition = f"plant-step|dop853|{sym.key}|{force_kind}|{actuated}"
         self._calls, self.sizes, self.backend = compiled_functions(
-            definition, lambda: _step_expressions(sym, force_kind, actuated))
+            definition, lambda: _step_expressions(sym, force_kind, actuated),
+            appended={"step": _PERIOD_C} if force_kind == "none" else None)
 
     def bind(self, plant, scenario, rtol: float, atol: float):
         """``period(t0, t1, y, τ_m, excess, outputs) ↦ (y at t1, [y at each output time], nfev, message)``: the
@@ -174,7 +227,12 @@ class PlantStepFunction:
                 return step_call(y, f, np.array([h]), tau_m, excess, W.ravel(order="F"))
             return step_call(y, f, np.array([h]), tau_m, excess)
 
+        driver = None if timed else _period_driver(self._calls["step"], step_constants, n)
+
         def period(t0, t1, y, tau_m, excess, outputs):
+            if driver is not None and t1 > t0:
+                f, h_abs = start_call(y, tau_m, excess, np.array([t1 - t0]))
+                return driver(t0, t1, y, f, float(h_abs[0]), tau_m, excess, outputs)
             if timed or t1 == t0:
                 f = rhs(t0, y, tau_m, excess)
                 h_abs, used = _initial_step(lambda t, yy: rhs(t, yy, tau_m, excess), t0, y, t1, f, rtol, atol)
@@ -207,6 +265,49 @@ class PlantStepFunction:
             return y, out[:-1], nfev, None
 
         return period
+
+
+def _period_driver(step, constants: dict, n: int):
+    """``period(t0, t1, y, f, h_abs, τ_m, excess, outputs)`` by :data:`_PERIOD_C` in the step's library (one C
+    call a period), or None when the step is not compiled with it."""
+    import ctypes
+
+    lib = getattr(step, "library", None)
+    if lib is None or not hasattr(lib, "plant_period"):
+        return None
+    size = 5 * n + 1
+    c_int, ptr = ctypes.c_longlong, ctypes.POINTER(ctypes.c_double)
+    sizes = [c_int() for _ in range(4)]
+    lib.plant_step_work.argtypes = [ctypes.POINTER(c_int)] * 4
+    lib.plant_step_work(*[ctypes.byref(x) for x in sizes])
+    iw, w = np.zeros(max(int(sizes[2].value), 1), dtype=np.int64), np.zeros(max(int(sizes[3].value), 1))
+    tau_m, excess = np.zeros(n), np.zeros(n)
+    fixed = [np.ascontiguousarray(np.ravel(np.asarray(constants[i], dtype=float), order="F")) for i in range(5, 11)]
+    inputs = [tau_m, excess] + fixed                        # the step's inputs 3..10
+    table = (ptr * 8)(*[a.ctypes.data_as(ptr) for a in inputs])
+    run = lib.plant_period
+    run.restype = ctypes.c_int
+    run.argtypes = [ctypes.c_double, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p,
+                    ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                    ctypes.c_int, ctypes.c_void_p]
+    nfev = ctypes.c_longlong()
+    fixed_ptrs = (ctypes.addressof(table), iw.ctypes.data, w.ctypes.data)
+
+    def period(t0, t1, y, f, h_abs, tau, exc, outputs, _keep=(inputs, table, iw, w)):
+        tau_m[:], excess[:] = tau, exc
+        ends = np.append(np.asarray(outputs, dtype=float), t1)
+        state, rate = np.array(y, dtype=float), np.array(f, dtype=float)
+        out = np.empty((len(ends) - 1, size))
+        nfev.value = 2
+        status = run(t0, ends.ctypes.data, len(ends), state.ctypes.data, rate.ctypes.data, h_abs, fixed_ptrs[0],
+                     out.ctypes.data, fixed_ptrs[1], fixed_ptrs[2], size, ctypes.byref(nfev))
+        if status == 1:
+            return state, [], int(nfev.value), "the step size fell below scipy's smallest (TOO_SMALL_STEP)"
+        if status != 0:
+            raise RuntimeError("the compiled plant step failed")
+        return state, list(out), int(nfev.value), None
+
+    return period
 
 
 def _initial_step(fun, t0, y0, t_bound, f0, rtol, atol) -> tuple[float, int]:

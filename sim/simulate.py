@@ -441,7 +441,8 @@ def _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol
             return _SampledSolution(np.array(ts), np.array(ys).T, t0, y, 1, nfev,
                                     "a state bound was crossed")
 
-        inside = t_eval[(t_eval >= t0) & (t_eval < t1)] if k < steps - 1 else t_eval[t_eval >= t0]
+        first = int(np.searchsorted(t_eval, t0, side="left"))          # t_eval is increasing
+        inside = t_eval[first:int(np.searchsorted(t_eval, t1, side="left"))] if k < steps - 1 else t_eval[first:]
         if period is not None:
             y, outputs, used, failure = period(t0, t1, y, applied, excess, inside)
             nfev += used
@@ -512,6 +513,7 @@ def _post_process(plant, controller, scenario, times, Y) -> dict:
     arrays.update({name: np.full((N, m), np.nan) for name in ("x", "x_d", "e", "e_dot", "F_ext")})
     kin, pot, env, power = (np.full(N, np.nan) for _ in range(4))
     idx = np.flatnonzero(np.all(np.isfinite(Y), axis=1))
+    rates = None
     with np.errstate(all="ignore"):
         if idx.size:
             X = np.array([traj.jet(t) for t in times[idx]])                      # (P, 5, m): x_d and its rates
@@ -524,13 +526,17 @@ def _post_process(plant, controller, scenario, times, Y) -> dict:
             kin[idx] = 0.5 * np.einsum("pi,pij,pj->p", joint_rate, plant.mass_matrix_batch(qi), joint_rate)
             pot[idx] = 0.5 * np.einsum("pi,ij,pj->p", e, gains.Kd, e)
             arrays["x"][idx], arrays["x_d"][idx], arrays["e"][idx], arrays["e_dot"][idx] = x, X[:, 0], e, edot
+            rates = _torque_rates(robot, gains, traj, force, times[idx], qi, vi, tau[idx], tau_dot[idx], X)
+            if rates is not None:
+                arrays["tau_d_dot"][idx] = rates
         for j, k in enumerate(idx):
             t = float(times[k])
-            try:
-                jet = desired_torque_jet(robot, gains, traj, force, t, q[k], v[k], tau[k], tau_dot[k])
-                arrays["tau_d_dot"][k] = jet.tau_d_dot
-            except np.linalg.LinAlgError:
-                arrays["tau_d_dot"][k] = np.nan
+            if rates is None:
+                try:
+                    jet = desired_torque_jet(robot, gains, traj, force, t, q[k], v[k], tau[k], tau_dot[k])
+                    arrays["tau_d_dot"][k] = jet.tau_d_dot
+                except np.linalg.LinAlgError:
+                    arrays["tau_d_dot"][k] = np.nan
             arrays["tau_ext"][k], arrays["F_ext"][k] = external_torque(plant, force, t, q[k], v[k])
             env[k] = force.energy(x[j])
             power[k] = edot[j] @ arrays["F_ext"][k]
@@ -541,6 +547,22 @@ def _post_process(plant, controller, scenario, times, Y) -> dict:
                 F_ext=arrays["F_ext"], power=power, supplied_energy=Y[:, 4 * n], kinetic_energy=kin,
                 potential_energy=pot, environment_energy=env,
                 torque_limit_excess=Y[-1, 4 * n + 1:4 * n + 1 + n].copy() if Y.shape[1] > 4 * n + 1 else None)
+
+
+def _torque_rates(robot, gains, traj, force, times, qs, vs, taus, tau_dots, X):
+    """τ̇_d at the samples in one batch (:func:`flexcert.sim.autodiff.exact_torque_rates`) where the jets would be
+    the exact ones of the expressions; None where the per-sample jet decides (the differences, a backend's own
+    jets, a singular Jacobian: that sample's NaN)."""
+    if jet_method() == "differences" or len(times) == 0:
+        return None
+    if robot.dynamics.torque_jet(gains, traj, force, float(times[0]), qs[0], vs[0], taus[0], tau_dots[0]) is not None:
+        return None
+    from . import autodiff
+
+    try:
+        return autodiff.exact_torque_rates(robot, gains, traj, force, times, qs, vs, taus, X)
+    except np.linalg.LinAlgError:
+        return None
 
 
 def simulate_ideal(robot: RobotModel, gains: GainSet, scenario: Scenario, times: np.ndarray, *,

@@ -196,3 +196,39 @@ def test_compiled_desired_torque_equals_21(name, traj):
     tau_d = autodiff.exact_desired_torque(robot, gains, trajectory, sim.NoForce(), 0.2, q, v)
     np.testing.assert_allclose(tau_d, sim.desired_torque(robot, gains, q, v, trajectory.jet(0.2)), rtol=1e-12,
                                atol=1e-11)
+
+
+def _rate_cases():
+    ur5, planar = _robots()["ur5"], _robots()["planar-2r"]
+    g6 = sim.GainSet(np.diag([1500.0] * 3 + [60.0] * 3), np.diag([90.0] * 3 + [3.0] * 3), [75.0] * 6, [0.0] * 6)
+    g2 = sim.GainSet([900.0, 900.0], [60.0, 60.0], [45.0, 45.0], [-7000.0, -3000.0])
+    x6, q2 = ur5.task_position(UR5_Q), np.array([0.2, 1.4])
+    x2 = planar.task_position(q2)
+    wall = sim.PassiveWall([-1.0, 0.0], offset=-(x2[0] - 0.003), stiffness=5000.0, damping=200.0)
+    return {"ur5-tracking": (ur5, g6, sim.RestToRest(x6, x6 + 0.05, 0.5, 0.0), sim.NoForce(), UR5_Q),
+            "ur5-set-point": (ur5, g6, sim.ConstantTarget(x6 + 0.02), sim.NoForce(), UR5_Q),
+            "planar-wall-tracking": (planar, g2, sim.RestToRest(x2, x2 + 0.01, 0.4, 0.0), wall, q2),
+            "planar-pulse": (planar, g2, sim.RestToRest(x2, x2 + 0.01, 0.4, 0.0),
+                             sim.ForcePulse([3.0, -2.0], 0.1, 0.3, 0.05), q2),
+            "single-joint": (_robots()["single-joint"], sim.GainSet([300.0], [20.0], [45.0], [-7000.0]),
+                             sim.RestToRest([0.2], [0.3], 0.4, 0.0), sim.NoForce(), np.array([0.2]))}
+
+
+@pytest.mark.parametrize("name", list(_rate_cases()))
+def test_the_batch_torque_rates_equal_the_jets(name):
+    """τ̇_d at many states in one batch (the simulator's post-processing) equals the per-state jet's τ̇_d, which uses
+    the true q⃛ and ä: so τ̇_d does not depend on them, as the batch assumes (a wrong weight on either fails here)."""
+    robot, gains, traj, force, q0 = _rate_cases()[name]
+    rng = np.random.default_rng(11)
+    n, P = robot.n, 7
+    times = np.linspace(0.05, 0.35, P)
+    qs = q0 + rng.normal(scale=0.03, size=(P, n))
+    vs, tau_dots = rng.normal(size=(P, n)), rng.normal(scale=200, size=(P, n))
+    taus = np.array([robot.gravity(q) for q in qs]) + rng.normal(scale=5, size=(P, n))
+    Xs = np.array([traj.jet(t) for t in times])
+    rates = autodiff.exact_torque_rates(robot, gains, traj, force, times, qs, vs, taus, Xs)
+    for k in range(P):
+        jet = sim.desired_torque_jet(robot, gains, traj, force, times[k], qs[k], vs[k], taus[k], tau_dots[k],
+                                     method="exact")
+        assert np.abs(jet.qdddot).max() > 1.0 and np.abs(jet.tau_d_dot).max() > 1e-3
+        np.testing.assert_allclose(rates[k], jet.tau_d_dot, rtol=1e-12, atol=1e-12 * np.abs(jet.tau_d_dot).max())

@@ -234,3 +234,37 @@ def test_the_step_evaluates_each_stage_once(force):
     stage_sums = size * 2 * (78 + 12 + 24)            # A's, B's and the two error estimates' coefficients
     assert 11 * rhs < step <= 13 * rhs + stage_sums
     assert fns["start"].n_instructions() <= 3 * rhs + 20 * size      # f(y) and f(y + h0 f): two right-hand sides
+
+
+@pytest.mark.parametrize("name", ["single-joint", "actuated", "sensor", "ur5-mismatch"])
+def test_the_period_in_c_takes_the_steps_of_the_python_loop(name, monkeypatch):
+    """Without inputs of time a whole control period runs in C (sampled_plant._PERIOD_C); it is the Python step loop
+    line for line, so the two give the same trajectory to the last bit and the same number of evaluations."""
+    plant, model, gains, sc = _case(name)
+    controller = sim.make_controller("decoupling", model, gains, Timing(1000.0, 1))
+    fn = sampled_plant.plant_step_function(plant, sc)
+    assert hasattr(fn._calls["step"].library, "plant_period")
+    in_c = sim.simulate(plant, controller, sc, ideal=False)
+    with monkeypatch.context() as m:
+        m.setattr(sampled_plant, "_period_driver", lambda *a: None)
+        in_python = sim.simulate(plant, controller, sc, ideal=False)
+    assert in_c.nfev == in_python.nfev and in_c.message == in_python.message
+    for field in ("q", "q_dot", "theta", "theta_dot", "supplied_energy"):
+        np.testing.assert_array_equal(getattr(in_c, field), getattr(in_python, field))
+
+
+def test_the_period_in_c_stops_where_the_python_loop_does(monkeypatch):
+    """A state whose every trial step overflows (θ − q of 1e200 rad): both loops shrink the step to scipy's smallest
+    and stop with the same message after the same evaluations."""
+    plant, _, _, sc = _single_joint()
+    fn = sampled_plant.plant_step_function(plant, sc)
+    y = np.array([0.18, 0.0, 1e200, 0.0, 0.0, 0.0])
+    results = []
+    for driver in (sampled_plant._period_driver, lambda *a: None):
+        with monkeypatch.context() as m:
+            m.setattr(sampled_plant, "_period_driver", driver)
+            period = fn.bind(plant, sc, 1e-10, 1e-12)
+            results.append(period(0.0, 1e-3, y, np.array([1.0]), np.array([0.0]), np.array([5e-4])))
+    (_, _, nfev_c, message_c), (_, _, nfev_py, message_py) = results
+    assert message_c == message_py == "the step size fell below scipy's smallest (TOO_SMALL_STEP)"
+    assert nfev_c == nfev_py >= 14                     # at least one step tried
