@@ -12,7 +12,13 @@ sim/closed_loop.py, with the exact jets) and the Python right-hand side with the
 stencils (FLEXCERT_JETS=differences, the old path). "incl. setup" adds building the expressions
 (cached .so files), the post-processing at the output samples and the jet report.
 
-Target: (2) at least 3x real time on a 2-core machine, 10x the goal.
+  (4) the same arm under sampled-data control at 1 kHz without delay (with one sample of delay its wrist mode,
+      581 Hz, makes this example's loop unstable: it diverges at 0.03 s; the plant between
+      samples in generated code, a period a C call; sim/sampled_plant.py), in CPU seconds: the integration,
+      the whole simulate (with the post-processing at the 601 output samples) and with the ideal twin too;
+      beside it the reference path (solve_ivp per period on the Python right-hand side).
+
+Target: (2) at least 3x real time on a 2-core machine, 10x the goal; (4) at least 5x (issue 29).
 Usage: python benchmarks/sim_speed.py [--rtol 1e-10] [--method LSODA]
 """
 
@@ -45,6 +51,33 @@ def flexible(path: Path, duration: float, method: str, rtol: float, atol: float,
     total = time.perf_counter() - t0
     os.environ.pop("FLEXCERT_JETS")
     return res.wall_time, total, res.nfev, res.success
+
+
+def sampled(path: Path, delay: int, reference: bool = False):
+    """(integration wall s, simulate CPU s, simulate with the ideal twin CPU s, nfev, simulated s) of the UR5
+    example at 1 kHz."""
+    from flexcert.sim import sampled_plant
+
+    cfg = cfgmod.load_config(path)
+    robot = cfgmod.build_robot(cfg)
+    gains = cfgmod.build_gains(cfg, robot)
+    sc = cfgmod.build_scenario(cfg, robot)
+    controller = sim.make_controller("decoupling", robot, gains, sim.Timing(1000.0, delay))
+    saved = sampled_plant.plant_step_function
+    if reference:
+        sampled_plant.plant_step_function = lambda p, s: None
+    try:
+        sim.simulate(robot, controller, sc, ideal=False)                          # build, compile, warm
+        t0 = time.process_time()
+        res = sim.simulate(robot, controller, sc, ideal=False)
+        cpu = time.process_time() - t0
+        t0 = time.process_time()
+        sim.simulate(robot, controller, sc, ideal=True)
+        cpu_ideal = time.process_time() - t0
+    finally:
+        sampled_plant.plant_step_function = saved
+    assert res.success, res.message
+    return res.wall_time, cpu, cpu_ideal, res.nfev, sc.duration
 
 
 def rigid_aba(duration: float, method: str, rtol: float, atol: float):
@@ -92,6 +125,15 @@ def main():
         print(f"{name:56} {ratio:13.2f} {ratio_total:12.2f} {nfev:8d} {str(ok):>4}")
     print(f"UR5 flexible decoupling vs real time: {arm:.2f}x (required >= 3, goal 10); vs rigid ABA baseline: "
           f"{arm / base:.3f}x")
+    print()
+    print("UR5 example, sampled-data decoupling at 1 kHz (simulated s per CPU s; integration per wall s)")
+    print(f"{'case':56} {'integration':>12} {'simulate':>9} {'+ ideal':>8} {'nfev':>8}")
+    for delay in (0,):
+        for reference in (False, True):
+            wall, cpu, cpu_ideal, nfev, T_s = sampled(ROOT / "examples/ur5_cartesian.toml", delay, reference)
+            label = "reference: solve_ivp per period" if reference else "compiled: a period a C call"
+            print(f"{f'delay {delay}, {label}':56} {T_s / wall:12.2f} {T_s / cpu:9.2f} {T_s / cpu_ideal:8.2f} "
+                  f"{nfev:8d}")
 
 
 if __name__ == "__main__":

@@ -66,9 +66,12 @@ def _parser():
              "Certify a gain set: the torque loop, the region, the LMIs (cvxpy + Clarabel), float and exact re-checks.")
     c.add_argument("config", help="config file (TOML); see docs/configuration.md")
     c.add_argument("--json", metavar="F", help="write the certificate JSON (the source of truth of the reports)")
-    c.add_argument("--html", metavar="F", help="write the HTML report (implies --simulate)")
-    c.add_argument("--pdf", metavar="F", help="write the PDF report (implies --simulate)")
+    c.add_argument("--html", metavar="F", help="write the HTML report (implies --simulate and --analyses)")
+    c.add_argument("--pdf", metavar="F", help="write the PDF report (implies --simulate and --analyses)")
     c.add_argument("--simulate", action="store_true", help="embed the simulations of [simulation] in the JSON")
+    c.add_argument("--analyses", action="store_true",
+                   help="embed the report's analyses in the JSON: the singular-perturbation scan and, with "
+                        "[controller] or [plant], the stability maps (not part of the certificate)")
     _quiet(c)
     r = _sub(sub, "report", "render the HTML/PDF report of a saved certificate JSON",
              "Render the report of a certificate JSON written by `flexcert certify --json`, after `flexcert check` "
@@ -270,8 +273,9 @@ def _cmd_certify(args) -> int:
         cfgmod.build_scenario(cfg, robot)
     progress = _Progress(args.quiet)
     cert = cfgmod.certify_config(cfg, robot, gains, progress)
-    simulate = bool(args.simulate or args.html or args.pdf)
-    data = report_data(cert, cfg, robot, gains, simulate=simulate, command=args.command_line, progress=progress)
+    reports = bool(args.html or args.pdf)
+    data = report_data(cert, cfg, robot, gains, simulate=bool(args.simulate or reports),
+                       analyses=bool(args.analyses or reports), command=args.command_line, progress=progress)
     progress.finish()
     if args.json:
         data["inputs"]["config"]["path"] = _relative_to(args.config, args.json)

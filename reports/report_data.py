@@ -229,10 +229,11 @@ def simulation_data(robot, gains, scenario, P, progress=None, timing=None, plant
     return out
 
 
-def report_data(cert, cfg=None, robot=None, gains=None, *, simulate: bool = True, command: str | None = None,
-                progress=None,
-                timestamp: str | None = None) -> dict:
-    """The certificate JSON with the report's extra data (SP scan, simulations, provenance)."""
+def report_data(cert, cfg=None, robot=None, gains=None, *, simulate: bool = True, analyses: bool = True,
+                command: str | None = None, progress=None, timestamp: str | None = None) -> dict:
+    """The certificate JSON with the report's extra data (provenance; with ``analyses`` the SP scan and, for a config
+    with ``[controller]`` or ``[plant]``, the stability maps; with ``simulate`` the simulations of ``[simulation]``).
+    Neither is part of the certificate: its verdict, guarantees and checks are the same without them."""
     import casadi
     import control
     import cvxpy
@@ -249,8 +250,9 @@ def report_data(cert, cfg=None, robot=None, gains=None, *, simulate: bool = True
                      "scipy": scipy.__version__}
     if robot is not None and gains is not None:
         q_nom = nominal_pose(cfg, robot)
-        d["sp_scan"] = sp_scan(robot, gains, q_nom)
-        if cfg is not None and ("controller" in cfg.data or "plant" in cfg.data):
+        if analyses:
+            d["sp_scan"] = sp_scan(robot, gains, q_nom)
+        if analyses and cfg is not None and ("controller" in cfg.data or "plant" in cfg.data):
             d["stability_maps"] = implemented_maps(robot, gains, q_nom, cfg)
         if simulate and cfg is not None and "simulation" in cfg.data:
             from . import config as cfgmod

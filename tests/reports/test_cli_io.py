@@ -314,6 +314,42 @@ def test_certify_json_without_simulate_renders_a_report(tmp_path, capsys):
     assert "No simulation is embedded in this certificate" in html.read_text()
 
 
+def test_the_report_analyses_run_only_when_asked_for(tmp_path, capsys, monkeypatch):
+    """certify computes what the certificate needs: the SP scan and the stability maps (report-only, 30 % of the CPU
+    of a certify with [controller]) run with --analyses, --html or --pdf, and the certificate is the same without
+    them."""
+    from flexcert.reports import report_data
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(SINGLE.read_text() + "\n[controller]\nrate_hz = 1000.0\ndelay_samples = 1\n")
+    calls = []
+    real_maps, real_scan = report_data.implemented_maps, report_data.sp_scan
+    monkeypatch.setattr(report_data, "implemented_maps", lambda *a: calls.append("maps") or real_maps(*a))
+    monkeypatch.setattr(report_data, "sp_scan", lambda *a: calls.append("scan") or real_scan(*a))
+    plain, full = tmp_path / "plain.json", tmp_path / "full.json"
+    assert main(["certify", str(cfg), "--json", str(plain), "-q"]) == 0
+    assert calls == []
+    assert main(["certify", str(cfg), "--json", str(full), "--analyses", "-q"]) == 0
+    assert calls == ["scan", "maps"]
+    a, b = json.loads(plain.read_text()), json.loads(full.read_text())
+    assert "sp_scan" not in a and "stability_maps" not in a and b["sp_scan"]["limit_hz"] and b["stability_maps"]
+    def untimed(x):                                        # the details and margins state each run's CPU time
+        if isinstance(x, dict):
+            return {k: untimed(v) for k, v in x.items() if k not in ("seconds", "elapsed") and "time" not in k}
+        return [untimed(v) for v in x] if isinstance(x, list) else x
+
+    for key in ("verdict", "guarantees", "margins"):
+        assert untimed(a[key]) == untimed(b[key]), key
+    numbers = lambda d: [(c["name"], c["value"], c["threshold"], c["in_verdict"]) for c in d["conditions"]]  # noqa
+    assert numbers(a) == numbers(b)
+    html = tmp_path / "r.html"
+    assert main(["report", str(plain), "--html", str(html)]) == 0
+    assert "certify with <code>--analyses</code>" in html.read_text()
+    calls.clear()
+    assert main(["certify", str(cfg), "--html", str(html), "-q"]) == 0
+    assert calls == ["scan", "maps"] and 'id="fig-maps"' in html.read_text()
+
+
 def test_an_interrupt_that_something_swallowed_still_stops_the_run_and_writes_nothing(tmp_path, capsys,
                                                                                         monkeypatch):
     """numba's LLVM object cache runs Python inside a ctypes callback, where a KeyboardInterrupt is printed and

@@ -178,7 +178,7 @@ def demo_certificate(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("legends") / "c.json"
     cfg = Path(__file__).resolve().parents[2] / "examples" / "single_joint.toml"
-    assert main(["certify", str(cfg), "--json", str(out), "--simulate", "--quiet"]) == 0
+    assert main(["certify", str(cfg), "--json", str(out), "--simulate", "--analyses", "--quiet"]) == 0
     return json.loads(out.read_text())
 
 

@@ -52,7 +52,7 @@ def test_the_simulation_start_plays_no_part_in_certify(tmp_path):
     cfg = tmp_path / "c.toml"
     cfg.write_text(text)
     out = tmp_path / "c.json"
-    assert main(["certify", str(cfg), "--json", str(out), "--quiet"]) == 0
+    assert main(["certify", str(cfg), "--json", str(out), "--analyses", "--quiet"]) == 0
     import json
 
     nominal = json.loads(out.read_text())["sp_scan"]["nominal_q"]
