@@ -55,11 +55,15 @@ class Timing:
 def zero_order_hold(A: np.ndarray, B: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
     """``(Φ, Γ)`` of ``ẋ = Ax + Bu`` with ``u`` held over ``period``: ``Φ = e^{AT}``, ``Γ = ∫₀ᵀ e^{As} ds B``.
 
-    By python-control (``control.c2d(..., method="zoh")``).
+    Both blocks of one matrix exponential, ``exp([[A, B], [0, 0]] T) = [[Φ, Γ], [0, I]]`` (scipy.linalg.expm), as
+    python-control's ``c2d(..., method="zoh")`` computes them, without importing python-control (1.5 s, with
+    matplotlib, in every campaign worker); a test compares the two and a quadrature of the integral.
     """
-    import control
+    from scipy.linalg import expm
 
     A, B = np.atleast_2d(np.asarray(A, dtype=float)), np.atleast_2d(np.asarray(B, dtype=float))
     n, m = A.shape[0], B.shape[1]
-    sysd = control.c2d(control.ss(A, B, np.eye(n), np.zeros((n, m))), float(period), method="zoh")
-    return np.asarray(sysd.A), np.asarray(sysd.B)
+    augmented = np.zeros((n + m, n + m))
+    augmented[:n, :n], augmented[:n, n:] = A, B
+    E = expm(augmented * float(period))
+    return E[:n, :n], E[:n, n:]

@@ -174,13 +174,21 @@ def test_timing_is_validated(single_joint):
     assert res.success and res.t[-1] == pytest.approx(0.01)            # sampled data: tests/sim/test_sampled.py
 
 
-def test_zero_order_hold_matches_the_augmented_exponential():
+@pytest.mark.parametrize("T", [0.013, 1e-3, 0.5])
+def test_zero_order_hold_matches_python_control_and_the_integral(T):
+    """Φ = e^{AT} and Γ = ∫₀ᵀ e^{As} ds B against python-control's c2d (zoh) and a quadrature of the integral."""
+    import control
+    from scipy.integrate import quad_vec
+
     rng = np.random.default_rng(3)
-    A, B, T = rng.normal(size=(4, 4)), rng.normal(size=(4, 2)), 0.013
+    A, B = rng.normal(size=(4, 4)), rng.normal(size=(4, 2))
     Phi, Gamma = sim.zero_order_hold(A, B, T)
-    aug = scipy.linalg.expm(np.block([[A, B], [np.zeros((2, 6))]]) * T)
-    np.testing.assert_allclose(Phi, aug[:4, :4], rtol=1e-10, atol=1e-12)
-    np.testing.assert_allclose(Gamma, aug[:4, 4:], rtol=1e-10, atol=1e-12)
+    ref = control.c2d(control.ss(A, B, np.eye(4), np.zeros((4, 2))), T, method="zoh")
+    np.testing.assert_allclose(Phi, ref.A, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(Gamma, ref.B, rtol=1e-12, atol=1e-14)
+    integral = quad_vec(lambda s: scipy.linalg.expm(A * s) @ B, 0.0, T, epsabs=1e-14, epsrel=1e-12)[0]
+    np.testing.assert_allclose(Gamma, integral, rtol=1e-9, atol=1e-13)
+    np.testing.assert_allclose(Phi, scipy.linalg.expm(A * T), rtol=1e-12, atol=1e-14)
 
 
 def test_plants_are_immutable(single_joint):
