@@ -452,7 +452,7 @@ def certify_options(cfg: Config) -> dict:
     ver = cfg.section("verify", required=False)
     opts = {key: reg[key] for key in ("max_cells", "sigma_floor") if key in reg}
     opts.update({key: ver[key] for key in ("margin", "region_backoff", "accept_samples", "gamma_slack", "controller",
-                                           "implemented_cells", "parameter_scaling") if key in ver})
+                                           "implemented_cells", "parameter_scaling", "solver") if key in ver})
     timing, error = controller_timing(cfg), plant_error(cfg)
     if timing.rate_hz is not None:
         opts["rate_hz"], opts["delay_samples"] = timing.rate_hz, timing.delay_samples

@@ -26,6 +26,9 @@ __all__ = ["Key", "Table", "SCHEMA", "MODELS", "validate", "reference_markdown",
 
 MODELS = ("single-joint", "planar-2r", "planar-3r", "urdf")
 CONTROLLERS = ("decoupling", "singular-perturbation", "both")
+#: the keys of flexcert.verify.sdp.SDP_SOLVERS (the schema is read before verify, and its cvxpy, is imported; a
+#: test keeps the two equal)
+SDP_SOLVER_NAMES = ("clarabel", "scs")
 
 
 @dataclass(frozen=True)
@@ -347,6 +350,9 @@ SCHEMA: dict = {t.name: t for t in [
         "parameter_scaling": Key("bool", "after a proof over [plant] intervals, bisect for the largest factor by "
                                          "which they can be widened about the model and still be proven (costs "
                                          "several more proofs)", default=False),
+        "solver": Key("string", "the SDP solver that proposes P and the implemented proof's Lyapunov matrices (its "
+                                "answer is re-checked either way; an inaccurate end refuses)", default="clarabel",
+                      choices=SDP_SOLVER_NAMES),
     }),
     Table("design", "The search of flexcert design: the fastest certified impedance bandwidth (DESIGN §14).", {
         "controller": Key("string", "the torque controller the gains are designed and certified for",

@@ -3,7 +3,8 @@
 from .conditions import Condition, SENSES, check, definiteness_condition, float_tolerance
 from .torque_loop import torque_loop_conditions, discrete_torque_loop_radius
 from .region import Region, RegionSamples, sample_region, evaluate_chunk, evaluate_samples, lmi_blocks, rest_rates, CHUNK_FIELDS
-from .lmi import (SolverStatus, LMIResult, N_matrix, sample_margins, sample_pivots, solve_lmi, joint_space_lyapunov_bound,
+from .sdp import SDP_SOLVERS, SdpSolver, SolverStatus, canonical_status, sdp_solver, solve_problem
+from .lmi import (LMIResult, N_matrix, sample_margins, sample_pivots, solve_lmi, joint_space_lyapunov_bound,
                   scaling_matrix, lyapunov_solution, strict_backoff, lemma2_lmi, GAMMA_SLACK,
                   gamma_at_rest)
 from .spectra import smallest_eigenvalues, largest_eigenvalues, eigenvalue_range, sample_pass
@@ -18,7 +19,8 @@ __all__ = [
     "Condition", "SENSES", "check", "definiteness_condition", "float_tolerance",
     "torque_loop_conditions", "discrete_torque_loop_radius",
     "Region", "RegionSamples", "sample_region", "evaluate_chunk", "evaluate_samples", "lmi_blocks", "rest_rates", "CHUNK_FIELDS",
-    "SolverStatus", "LMIResult", "N_matrix", "sample_margins", "sample_pivots", "solve_lmi", "joint_space_lyapunov_bound",
+    "SDP_SOLVERS", "SdpSolver", "SolverStatus", "canonical_status", "sdp_solver", "solve_problem",
+    "LMIResult", "N_matrix", "sample_margins", "sample_pivots", "solve_lmi", "joint_space_lyapunov_bound",
     "scaling_matrix", "lyapunov_solution", "strict_backoff", "lemma2_lmi", "GAMMA_SLACK", "gamma_at_rest",
     "smallest_eigenvalues", "largest_eigenvalues", "eigenvalue_range", "sample_pass",
     "CoverageResult", "cover_box", "coverage_weights", "FLOAT_ERROR", "WEIGHT_SLACK",

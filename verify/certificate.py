@@ -19,9 +19,9 @@ from flexcert.sim import GainSet, InputError, RobotModel, SolverError, plain_dat
 from . import exact as ex
 from .conditions import Condition, check, definiteness_condition, float_tolerance
 from .coverage import CoverageResult, cover_box
-from .lmi import (BLOCK, MARGIN, LMIResult, SolverStatus, gamma_at_rest, lemma2_lmi, per_sample, sample_margins,
-                  solve_lmi)
+from .lmi import BLOCK, MARGIN, LMIResult, gamma_at_rest, lemma2_lmi, per_sample, sample_margins, solve_lmi
 from .region import Region, RegionSamples, evaluate_samples, lmi_blocks, rest_rates
+from .sdp import SolverStatus, sdp_solver
 from .spectra import smallest_eigenvalues
 from .torque_loop import torque_loop_conditions
 
@@ -354,7 +354,11 @@ class CertifyOptions:
     exact : bool
         Run the exact rational re-check (needed for a certified verdict).
     max_iters : int, optional
-        Clarabel iteration limit (for tests of the inaccurate path).
+        The SDP solver's iteration limit (for tests of the inaccurate path).
+    solver : str
+        The SDP solver that proposes P (the LMI) and the implemented proof's Lyapunov matrices: a key of
+        :data:`flexcert.verify.sdp.SDP_SOLVERS` (``clarabel``, the default, or ``scs``). Whatever it returns is
+        re-checked; an inaccurate end refuses.
     region_backoff : float
         κ: outside the global case the certified P satisfies ``2JᵀD_dJ ⪰ (1 + κ)(Q⁻¹)_zz``
         at the samples, a margin the continuous-region check carries to the whole box
@@ -410,6 +414,7 @@ class CertifyOptions:
     controller: str = "decoupling"
     implemented_cells: int = 5000
     parameter_scaling: bool = False
+    solver: str = "clarabel"
 
     def __post_init__(self):
         for name, low, strict in (("rate_hz", 0.0, True), ("sigma_floor", 0.0, True), ("chart_floor", 0.0, False),
@@ -422,6 +427,7 @@ class CertifyOptions:
             if isinstance(val, bool) or not isinstance(val, (int, float, np.integer, np.floating)) or \
                     not math.isfinite(val) or (val <= low if strict else val < low):
                 raise InputError(name, f"expected a finite number {'>' if strict else '>='} {low:g}, got {val!r}")
+        sdp_solver(self.solver)                       # InputError("solver", ...) naming the choices
         if self.controller not in _LAW:
             raise InputError("controller", f"expected one of {', '.join(_LAW)}, got {self.controller!r}")
         if not isinstance(self.parameter_scaling, bool):
@@ -596,7 +602,8 @@ def implementation_stage(robot, gains, samples: RegionSamples, region: Region, g
         qs = qs[np.linspace(0, qs.shape[0] - 1, IMPLEMENTED_SAMPLES).astype(int)]
     evidence = implemented_samples(robot, gains, controller, timing, error, q_lo, q_hi, qs)
     if evidence.margin > 0 and prove:
-        cov = cover_implemented(robot, gains, controller, timing, error, q_lo, q_hi, opts.implemented_cells, progress)
+        cov = cover_implemented(robot, gains, controller, timing, error, q_lo, q_hi, opts.implemented_cells, progress,
+                                solver=opts.solver)
     else:
         cov = ImplementedCoverage("none", controller, "", {}, "", reason="not run: " + (
             "the loop is unstable at an evidence point" if evidence.margin <= 0 else "an earlier condition failed"))
@@ -614,7 +621,7 @@ def implementation_stage(robot, gains, samples: RegionSamples, region: Region, g
             "worst_plant": worst_plant, "scaling": None}
     if cov.proven and not error.is_point and opts.parameter_scaling:
         data["scaling"] = largest_parameter_scaling(robot, gains, controller, timing, error, q_lo, q_hi,
-                                                    max_cells=max(1, opts.implemented_cells // 4))
+                                                    max_cells=max(1, opts.implemented_cells // 4), solver=opts.solver)
     law = _LAW[controller]
     stable = Condition("implemented_loop_stable", float(worst_margin), 0.0,
                        f"the {law} loop as implemented ({time_text}; true plant: {data['plant_text']}), linearized: "
@@ -707,7 +714,7 @@ def lmi_stage(A, samples: RegionSamples, gains: GainSet, conds, global_case: boo
             progress("lmi", rounds, blocks)
 
     lmi = solve_lmi(A, samples.S, gains.Kd, margin=opts.margin, max_iters=opts.max_iters, backoff=backoff,
-                    progress=report_round, slack=opts.gamma_slack)
+                    solver=opts.solver, progress=report_round, slack=opts.gamma_slack)
     lmi = replace(lmi, backoff=backoff)
     if backoff > 0 and lmi.status == SolverStatus.OPTIMAL and lmi.gamma_infimum is not None:
         # no second SDP: the problem is homogeneous in P (P ⪰ 0, Q = −(AᵀP + PA) ⪰ c·E₁S_i⁻¹E₁ᵀ, minimise
@@ -724,7 +731,8 @@ def _lemma2_stage(A, samples: RegionSamples, gains: GainSet, opts: CertifyOption
     """
     lmi = lemma2_lmi(A, samples.S[0], gains.Kd, opts.gamma_slack)
     try:
-        sdp = solve_lmi(A, samples.S, gains.Kd, margin=opts.margin, max_iters=opts.max_iters, slack=0.0)
+        sdp = solve_lmi(A, samples.S, gains.Kd, margin=opts.margin, max_iters=opts.max_iters, slack=0.0,
+                        solver=opts.solver)
         check_sdp = {"status": sdp.status, "gamma": sdp.gamma,
                      "ratio_to_infimum": None if sdp.gamma is None else sdp.gamma / lmi.gamma_infimum}
     except SolverError as exc:

@@ -47,6 +47,7 @@ from flexcert.sim import GainSet, RobotModel, Timing, counted
 
 from . import balls
 from .coverage import PARTS, share_in_parts
+from .sdp import SDP_SOLVERS, SdpSolver, sdp_solver, solve_problem
 
 __all__ = ["ImplementedCoverage", "ImplementedSamples", "LoopEnclosure", "loop_margin", "implemented_samples",
            "cover_implemented", "largest_parameter_scaling", "periodic_box", "PARAMETER_NAMES", "VERTEX_DIMENSIONS"]
@@ -365,11 +366,13 @@ class _Cell:
 
 
 def cover_implemented(model: RobotModel, gains: GainSet, controller: str, timing: Timing, error, q_lo, q_hi,
-                      max_cells: int = 20000, progress=None) -> ImplementedCoverage:
+                      max_cells: int = 20000, progress=None, solver: str = "clarabel") -> ImplementedCoverage:
     """Prove the implemented loop exponentially stable at every set point of [q_lo, q_hi] for every plant of
     ``error`` by branch and bound (module docstring). ``progress("implemented", evaluated, max_cells)`` and
     ``progress("implemented-proven", ppm, 1_000_000)`` (the proven share of the volume of set points ×
-    parameters, in parts per million) after each cell."""
+    parameters, in parts per million) after each cell. ``solver``: the SDP solver that proposes a cell's common
+    Lyapunov matrix (:data:`flexcert.verify.sdp.SDP_SOLVERS`; the proof checks it in ball arithmetic)."""
+    sdp = sdp_solver(solver)
 
     start = time.perf_counter()
     n = model.n
@@ -421,7 +424,7 @@ def cover_implemented(model: RobotModel, gains: GainSet, controller: str, timing
             return result("samples", f"cell budget of {max_cells} reached with {counted(len(heap), 'cell')} of the set points × "
                                      f"parameters not proven ({proven_cells} proven)")
         evaluated += 1
-        ok, bound, shares = _prove_cell(enclosure, cell, n, timing)
+        ok, bound, shares = _prove_cell(enclosure, cell, n, timing, sdp)
         if ok:
             proven_cells += 1
             weakest = min(weakest, bound)
@@ -498,26 +501,23 @@ def _robust_lyapunov_problem(k: int, count: int, continuous: bool):
     return _SDP_CACHE[key]
 
 
-def _robust_lyapunov(points: list, bound: float, timing: Timing) -> np.ndarray | None:
+def _robust_lyapunov(points: list, bound: float, timing: Timing, solver: SdpSolver = SDP_SOLVERS["clarabel"]
+                     ) -> np.ndarray | None:
     """P common to the (balanced) loops ``points`` with the decay ``bound`` and the smallest condition number:
     minimise κ with ``I ⪯ P ⪯ κI`` and ``ρ²P − AᵀP A ⪰ I`` (sampled, ρ = 1 − bound; AᵀPA through the Kronecker
     product, linear in P) or
-    ``−(AᵀP + PA) − 2·bound·P ⪰ I`` (continuous) at each point (Clarabel). Only a choice of P: the proof
-    checks it. None when the SDP is not solved."""
-    import warnings
-
-    import cvxpy as cp
+    ``−(AᵀP + PA) − 2·bound·P ⪰ I`` (continuous) at each point (by ``solver``). Only a choice of P: the proof
+    checks it. None when the SDP is not solved (an inaccurate P is only a worse choice: it is checked too)."""
+    from flexcert.sim import SolverError
 
     prob, P, A, scale = _robust_lyapunov_problem(points[0].shape[0], len(points), timing.continuous)
     for Ai, value in zip(A, points):
         Ai.value = value if timing.continuous else np.kron(value.T, value.T)
     scale.value = 2.0 * bound if timing.continuous else (1.0 - bound) ** 2
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")            # an inaccurate P is only a worse choice: the proof checks it
-        try:
-            prob.solve(solver="CLARABEL")
-        except cp.error.SolverError:
-            return None
+    try:
+        solve_problem(prob, solver, proposal=True)
+    except SolverError:
+        return None
     if P.value is None or not np.all(np.isfinite(P.value)):
         return None
     return np.asarray(P.value, dtype=float)
@@ -586,7 +586,8 @@ def _proof_bound(A_c, D: list, h: list, P: np.ndarray, d: np.ndarray, bound: flo
     return True, floats
 
 
-def _prove_cell(enclosure: LoopEnclosure, cell: _Cell, n: int, timing: Timing) -> tuple[bool, float, dict]:
+def _prove_cell(enclosure: LoopEnclosure, cell: _Cell, n: int, timing: Timing,
+                solver: SdpSolver = SDP_SOLVERS["clarabel"]) -> tuple[bool, float, dict]:
     """Whether the cell is proven, the margin it proves (module docstring, step 3), and each dimension's share of
     the change over the cell (for the split). P from the centre first (its eigenbasis, then its Lyapunov
     equation); for a cell with parameter intervals, then
@@ -642,7 +643,7 @@ def _prove_cell(enclosure: LoopEnclosure, cell: _Cell, n: int, timing: Timing) -
     if min(margins) <= 0:
         return False, bound, dict(zip(dims, shares))
     bound = min(bound, 0.25 * min(margins))
-    P = _robust_lyapunov(points, bound, timing)
+    P = _robust_lyapunov(points, bound, timing, solver)
     if P is None:
         return False, bound, dict(zip(dims, shares))
     ok, robust_shares = _proof_bound(centre, D, h, P, d, bound, timing)
@@ -669,12 +670,13 @@ def _split(cell: _Cell, shares: dict, width0: np.ndarray, centre_margin) -> list
 
 
 def largest_parameter_scaling(model, gains, controller, timing, error, q_lo, q_hi, upper: float = 4.0,
-                              steps: int = 6, max_cells: int = 5000) -> dict:
+                              steps: int = 6, max_cells: int = 5000, solver: str = "clarabel") -> dict:
     """The largest factor s in [1, upper] (bisection, ``steps`` halvings) such that the parameter set scaled by s
     about the model's values (:meth:`flexcert.tuning.PlantError.scaled`) is still proven; a proven lower end
     and an upper end that was not proven (None when ``upper`` itself is proven)."""
     lo, hi = 1.0, upper
-    top = cover_implemented(model, gains, controller, timing, error.scaled(upper, model.n), q_lo, q_hi, max_cells)
+    top = cover_implemented(model, gains, controller, timing, error.scaled(upper, model.n), q_lo, q_hi, max_cells,
+                            solver=solver)
     if top.proven:
         return {"proven_factor": upper, "refuted_or_open_factor": None, "steps": 0,
                 "meaning": f"the parameter set scaled by {upper:g} about the model's values is proven (the search "
@@ -682,7 +684,8 @@ def largest_parameter_scaling(model, gains, controller, timing, error, q_lo, q_h
     used = 0
     for used in range(1, steps + 1):
         mid = 0.5 * (lo + hi)
-        res = cover_implemented(model, gains, controller, timing, error.scaled(mid, model.n), q_lo, q_hi, max_cells)
+        res = cover_implemented(model, gains, controller, timing, error.scaled(mid, model.n), q_lo, q_hi, max_cells,
+                                solver=solver)
         lo, hi = (mid, hi) if res.proven else (lo, mid)
     return {"proven_factor": lo, "refuted_or_open_factor": hi, "steps": used,
             "meaning": f"the parameter set scaled by {lo:.4g} about the model's values (1, 0 kg) is proven; at "

@@ -25,7 +25,6 @@ Two equivalent forms of the sample constraints (``formulation``):
 from __future__ import annotations
 
 import time
-import warnings
 from dataclasses import dataclass, field
 
 import cvxpy as cp
@@ -33,29 +32,11 @@ import numpy as np
 
 from flexcert.sim import SolverError
 
+from .sdp import SDP_SOLVERS, SolverStatus, sdp_solver, solve_problem
 from .spectra import largest_eigenvalues, smallest_eigenvalues
 
-__all__ = ["SolverStatus", "LMIResult", "N_matrix", "sample_margins", "sample_pivots", "solve_lmi", "joint_space_lyapunov_bound", "scaling_matrix",
+__all__ = ["LMIResult", "N_matrix", "sample_margins", "sample_pivots", "solve_lmi", "joint_space_lyapunov_bound", "scaling_matrix",
            "lyapunov_solution", "strict_backoff", "lemma2_lmi", "GAMMA_SLACK", "gamma_at_rest"]
-
-class SolverStatus:
-    """Canonical solver statuses, as in cvxpy: only ``OPTIMAL`` can certify (and is re-checked);
-    ``*_INACCURATE`` and ``USER_LIMIT`` are results that refuse; a solver crash raises :class:`SolverError`."""
-
-    OPTIMAL = "optimal"
-    OPTIMAL_INACCURATE = "optimal_inaccurate"
-    INFEASIBLE = "infeasible"
-    INFEASIBLE_INACCURATE = "infeasible_inaccurate"
-    UNBOUNDED = "unbounded"
-    UNBOUNDED_INACCURATE = "unbounded_inaccurate"
-    USER_LIMIT = "user_limit"
-    NOT_RUN = "not_run"
-
-
-_STATUS = {cp.OPTIMAL: SolverStatus.OPTIMAL, cp.OPTIMAL_INACCURATE: SolverStatus.OPTIMAL_INACCURATE,
-           cp.INFEASIBLE: SolverStatus.INFEASIBLE, cp.INFEASIBLE_INACCURATE: SolverStatus.INFEASIBLE_INACCURATE,
-           cp.UNBOUNDED: SolverStatus.UNBOUNDED, cp.UNBOUNDED_INACCURATE: SolverStatus.UNBOUNDED_INACCURATE,
-           cp.USER_LIMIT: SolverStatus.USER_LIMIT}
 
 #: relative margin added to the strict inequalities
 MARGIN = 1e-6
@@ -94,7 +75,7 @@ class LMIResult:
     solver_iterations: int = 0
     solve_time: float = 0.0
     message: str = ""
-    solver: str = "CLARABEL"
+    solver: str = "clarabel"
     solver_version: str = ""
     backoff: float = 0.0
     gamma_infimum: float | None = None
@@ -267,9 +248,10 @@ def lemma2_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, slack: float = GAMM
 SCHUR_CONDITION_LIMIT = 1e10
 
 
-def _solve_sdp(A_s, S_list, margin, max_iters, verbose=False, form="blocks"):
+def _solve_sdp(A_s, S_list, margin, max_iters, verbose=False, form="blocks", solver=SDP_SOLVERS["clarabel"]):
     """One SDP in scaled coordinates on the given samples (module docstring: ``form`` is ``blocks`` or
-    ``schur``). Returns (status, P̃, t, iters, message)."""
+    ``schur``, the latter Clarabel's own conic form), by ``solver`` (:mod:`flexcert.verify.sdp`). Returns
+    (status, P̃, t, iters, message)."""
     m = A_s.shape[0]
     n = m // 2
     E1 = np.vstack([np.eye(n), np.zeros((n, n))])
@@ -290,15 +272,7 @@ def _solve_sdp(A_s, S_list, margin, max_iters, verbose=False, form="blocks"):
         blk = cp.bmat([[S / a, E1.T], [E1, (a * p0) * Qh]])
         cons.append(0.5 * (blk + blk.T) >> margin * np.eye(3 * n))
     prob = cp.Problem(cp.Minimize(t), cons)
-    opts = {} if max_iters is None else {"max_iter": int(max_iters)}
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            prob.solve(solver=cp.CLARABEL, verbose=verbose, **opts)
-    except cp.error.SolverError as exc:  # a crash is an exception, not a status
-        raise SolverError(f"Clarabel failed: {str(exc).splitlines()[0] if str(exc) else 'no message'}") from None
-    status = _STATUS.get(prob.status, str(prob.status))
-    iters = int(getattr(prob.solver_stats, "num_iters", 0) or 0)
+    status, iters = solve_problem(prob, solver, max_iters, verbose)
     if Ph.value is None:
         return status, None, None, iters, f"solver status {status} ({built})"
     return status, p0 * np.array(Ph.value), p0 * float(t.value), iters, f"solver status {status} ({built})"
@@ -429,7 +403,7 @@ def _gamma(P, kd_min):
 def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int] | None = None,
               all_samples: bool = False, max_rounds: int = 50, add_per_round: int = 8, margin: float = MARGIN,
               max_iters: int | None = None, backoff: float = 0.0, progress=None,
-              slack: float = GAMMA_SLACK, formulation: str = "schur") -> LMIResult:
+              slack: float = GAMMA_SLACK, formulation: str = "schur", solver: str = "clarabel") -> LMIResult:
     """Minimise γ subject to the LMIs at every sample, by constraint generation.
 
     Parameters
@@ -448,7 +422,7 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
     margin : float
         Relative margin of the strict inequalities.
     max_iters : int, optional
-        Interior-point iteration limit of Clarabel.
+        Iteration limit of the solver.
     backoff : float
         κ ≥ 0: require ``S_i ⪰ (1 + κ)(Q⁻¹)_zz`` instead of ``≻``, a margin
         the continuous-region check can carry from samples to cells.
@@ -457,13 +431,18 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
         margin; γ is then at most ``1 + slack`` times the optimum (0: the optimum itself).
     formulation : {"schur", "blocks"}
         Form of the sample constraints (module docstring); ``schur`` falls back to ``blocks`` for a
-        round where it does not end ``optimal``. ``LMIResult.formulation`` says what was used.
+        round where it does not end ``optimal``. ``LMIResult.formulation`` says what was used. The Schur
+        form is Clarabel's own conic form: with another solver the blocks are used.
+    solver : str
+        The SDP solver, a key of :data:`flexcert.verify.sdp.SDP_SOLVERS` (``clarabel``, ``scs``).
     """
     if formulation not in ("schur", "blocks"):
         from flexcert.sim import InputError
 
         raise InputError("formulation", f"expected schur or blocks, got {formulation!r}")
-    import clarabel
+    sdp = sdp_solver(solver)
+    if not sdp.native_schur:
+        formulation = "blocks"
 
     start = time.perf_counter()
     T = scaling_matrix(A)
@@ -479,7 +458,7 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
         # corners come first, then Sobol points. The start only sets how many rounds the generation needs.
         active = list(initial) if initial else [int(np.argmin(smallest_eigenvalues(S[:START_SAMPLES])))]
     total_iters, rounds = 0, 0
-    version = getattr(clarabel, "__version__", "")
+    version = sdp.version()
     used = set()
     while True:
         rounds += 1
@@ -487,11 +466,11 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
         form = formulation
         if form == "schur" and max(np.linalg.cond(b) for b in blocks) > SCHUR_CONDITION_LIMIT:
             form = "blocks"
-        status, Ps, t, iters, msg = _solve_sdp(A_s, blocks, margin, max_iters, form=form)
+        status, Ps, t, iters, msg = _solve_sdp(A_s, blocks, margin, max_iters, form=form, solver=sdp)
         total_iters += iters
         if form == "schur" and (status != SolverStatus.OPTIMAL or Ps is None):
             form = "blocks"
-            status, Ps, t, iters, msg = _solve_sdp(A_s, blocks, margin, max_iters, form=form)
+            status, Ps, t, iters, msg = _solve_sdp(A_s, blocks, margin, max_iters, form=form, solver=sdp)
             total_iters += iters
         used.add(form)
         if progress:
@@ -501,7 +480,7 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
             P = None if Ps is None else T.T @ (0.5 * (Ps + Ps.T)) @ T
             Q = None if P is None else -(A.T @ P + P @ A)
             return LMIResult(status, P, Q, None if P is None else _gamma(P, kd_min), active, rounds, total_iters,
-                             time.perf_counter() - start, msg, solver_version=version,
+                             time.perf_counter() - start, msg, solver=sdp.name, solver_version=version,
                              formulation="+".join(sorted(used)))
         P = T.T @ (0.5 * (Ps + Ps.T)) @ T
         Q = -(A.T @ P + P @ A)
@@ -514,7 +493,7 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
         if rounds >= max_rounds:
             return LMIResult(SolverStatus.USER_LIMIT, P, Q, None, active, rounds, total_iters, time.perf_counter() - start,
                              f"constraint generation did not converge in {max_rounds} rounds "
-                             f"({len(violated)} samples still violated)", solver_version=version,
+                             f"({len(violated)} samples still violated)", solver=sdp.name, solver_version=version,
                              formulation="+".join(sorted(used)))
         active += violated[:add_per_round]
     gamma_opt = _gamma(P, kd_min)
@@ -523,6 +502,7 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
         Q = -(A.T @ P + P @ A)
         Q = 0.5 * (Q + Q.T)
     res = LMIResult(SolverStatus.OPTIMAL, P, Q, _gamma(P, kd_min), active, rounds, total_iters,
-                    time.perf_counter() - start, msg, solver_version=version, formulation="+".join(sorted(used)))
+                    time.perf_counter() - start, msg, solver=sdp.name, solver_version=version,
+                    formulation="+".join(sorted(used)))
     res.gamma_infimum = gamma_opt
     return res

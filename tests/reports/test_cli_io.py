@@ -333,9 +333,13 @@ def test_the_report_analyses_run_only_when_asked_for(tmp_path, capsys, monkeypat
     assert calls == ["scan", "maps"]
     a, b = json.loads(plain.read_text()), json.loads(full.read_text())
     assert "sp_scan" not in a and "stability_maps" not in a and b["sp_scan"]["limit_hz"] and b["stability_maps"]
-    def untimed(x):                                        # the details and margins state each run's CPU time
+    def untimed(x):                               # the details and margins state each run's CPU time ("0.12 s")
+        import re
+
         if isinstance(x, dict):
             return {k: untimed(v) for k, v in x.items() if k not in ("seconds", "elapsed") and "time" not in k}
+        if isinstance(x, str):
+            return re.sub(r"\d+(\.\d+)? s\b", "_ s", x)
         return [untimed(v) for v in x] if isinstance(x, list) else x
 
     for key in ("verdict", "guarantees", "margins"):

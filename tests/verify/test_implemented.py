@@ -397,9 +397,9 @@ def _recording(monkeypatch):
     prove_cell, proof_bound = imp._prove_cell, imp._proof_bound
     current = {}
 
-    def prove(enclosure, cell, n, timing):
+    def prove(enclosure, cell, n, timing, solver):
         current["cell"] = cell
-        out = prove_cell(enclosure, cell, n, timing)
+        out = prove_cell(enclosure, cell, n, timing, solver)
         if out[0]:
             proven.append((cell.lo.copy(), cell.hi.copy(), out[1]))
         return out
@@ -460,7 +460,7 @@ def test_a_box_spanning_a_period_in_one_joint_only_is_a_box_not_global(monkeypat
 
     robot, gains = joint_space_2r()
     top = float(np.nextafter(np.pi, 4.0))
-    monkeypatch.setattr(imp, "_prove_cell", lambda enclosure, cell, n, timing: (True, 0.25 * cell.margin, {}))
+    monkeypatch.setattr(imp, "_prove_cell", lambda enclosure, cell, n, timing, solver: (True, 0.25 * cell.margin, {}))
     cov = imp.cover_implemented(robot, gains, "decoupling", CONTINUOUS, tuning.PlantError(), [-top, 0.5], [top, 0.6],
                                 max_cells=4)
     assert cov.coverage == "box" and "box" in cov.reason
