@@ -198,7 +198,7 @@ class PlantStepFunction:
     def bind(self, plant, scenario, rtol: float, atol: float):
         """``period(t0, t1, y, τ_m, excess, outputs) ↦ (y at t1, [y at each output time], nfev, message)``: the
         plant from t0 to t1 under the held ``τ_m`` (``message`` None, or why the integrator stopped: a step below
-        scipy's smallest)."""
+        scipy's smallest; then no outputs and y where it stopped). The model's numbers are read once, here."""
         n, m = self.n, self.m
         force, traj = scenario.force, scenario.trajectory
         wall, act = _wall_inputs(force, self.force_kind, m), _actuation_inputs(plant, n)
@@ -247,8 +247,8 @@ class PlantStepFunction:
                     h_abs = max(h_abs, min_step)
                     rejected = False
                     while True:
-                        if h_abs < min_step:
-                            return y, out, nfev, "the step size fell below scipy's smallest (TOO_SMALL_STEP)"
+                        if h_abs < min_step:      # a failed period gives no outputs (the caller stops)
+                            return y, [], nfev, "the step size fell below scipy's smallest (TOO_SMALL_STEP)"
                         t_new = min(t + h_abs, end)
                         h = t_new - t
                         y_new, f_new, err = step(t, y, f, h, tau_m, excess)
@@ -280,9 +280,11 @@ def _period_driver(step, constants: dict, n: int):
     sizes = [c_int() for _ in range(4)]
     lib.plant_step_work.argtypes = [ctypes.POINTER(c_int)] * 4
     lib.plant_step_work(*[ctypes.byref(x) for x in sizes])
+    if sizes[0].value > 11 or sizes[1].value > 3:          # the C driver's arg[11] and res[3]
+        return None
     iw, w = np.zeros(max(int(sizes[2].value), 1), dtype=np.int64), np.zeros(max(int(sizes[3].value), 1))
     tau_m, excess = np.zeros(n), np.zeros(n)
-    fixed = [np.ascontiguousarray(np.ravel(np.asarray(constants[i], dtype=float), order="F")) for i in range(5, 11)]
+    fixed = [np.array(constants[i], dtype=float).ravel(order="F").copy() for i in range(5, 11)]   # read once, as bound
     inputs = [tau_m, excess] + fixed                        # the step's inputs 3..10
     table = (ptr * 8)(*[a.ctypes.data_as(ptr) for a in inputs])
     run = lib.plant_period

@@ -498,8 +498,9 @@ def _failed_result(robot, controller, y0, message, wall):
 def _post_process(plant, controller, scenario, times, Y) -> dict:
     """The controller's signals at the output samples, evaluated from the states alone (its model's τ_d).
 
-    By batches over the finite samples (τ_d of (21), the plant's x, J, M and the energies); per sample only the
-    jet's τ̇_d and a force's law. A sample with a non-finite state gets NaN everywhere."""
+    By batches over the finite samples (τ_d of (21) and τ̇_d, the plant's x, J, M and the energies); per sample only
+    a force's law. A sample with a non-finite state, or where the task Jacobian is exactly singular (the
+    energies and a tracking τ_d need J⁻¹), gets NaN everywhere."""
     robot, gains, n = controller.model, controller.gains, plant.n
     traj, force = scenario.trajectory, scenario.force
     constant = bool(getattr(traj, "constant", False))
@@ -516,10 +517,13 @@ def _post_process(plant, controller, scenario, times, Y) -> dict:
     rates = None
     with np.errstate(all="ignore"):
         if idx.size:
+            x, J = plant.kinematics_batch(q[idx])
+            keep = _invertible(J) & (_invertible(robot.kinematics_batch(q[idx])[1]) if robot is not plant else True)
+            idx, x, J = idx[keep], x[keep], J[keep]
+        if idx.size:
             X = np.array([traj.jet(t) for t in times[idx]])                      # (P, 5, m): x_d and its rates
             qi, vi = q[idx], v[idx]
             arrays["tau_d"][idx] = desired_torque_batch(robot, gains, qi, vi, X[:, :3], constant)
-            x, J = plant.kinematics_batch(qi)
             e = plant.task_error(x, X[:, 0])
             edot = np.einsum("pij,pj->pi", J, vi) - X[:, 1]
             joint_rate = solve_jacobian(J, edot[..., None])[..., 0]     # ½ ėᵀΛė = ½ (J⁻¹ė)ᵀ M (J⁻¹ė)
@@ -549,13 +553,30 @@ def _post_process(plant, controller, scenario, times, Y) -> dict:
                 torque_limit_excess=Y[-1, 4 * n + 1:4 * n + 1 + n].copy() if Y.shape[1] > 4 * n + 1 else None)
 
 
+def _invertible(J: np.ndarray) -> np.ndarray:
+    """Which of the square matrices J (P, m, m) LAPACK's LU inverts: a batch solve fails as a whole on one exactly
+    singular matrix. ``det`` comes from the same LU, so only its zeros (a zero pivot, or an underflowed product)
+    are tried one by one."""
+    ok = np.ones(len(J), dtype=bool)
+    if J.ndim != 3 or J.shape[-1] != J.shape[-2]:
+        return ok
+    for k in np.flatnonzero(np.linalg.det(J) == 0):
+        try:
+            np.linalg.solve(J[k], np.ones(J.shape[-1]))
+        except np.linalg.LinAlgError:
+            ok[k] = False
+    return ok
+
+
 def _torque_rates(robot, gains, traj, force, times, qs, vs, taus, tau_dots, X):
-    """τ̇_d at the samples in one batch (:func:`flexcert.sim.autodiff.exact_torque_rates`) where the jets would be
-    the exact ones of the expressions; None where the per-sample jet decides (the differences, a backend's own
-    jets, a singular Jacobian: that sample's NaN)."""
+    """τ̇_d at the samples in one batch (:func:`flexcert.sim.autodiff.exact_torque_rates`) where the per-sample jet
+    would be the exact one of the expressions; None where the per-sample jet decides (the differences, a backend
+    with its own jets at any sample, a singular Jacobian)."""
     if jet_method() == "differences" or len(times) == 0:
         return None
-    if robot.dynamics.torque_jet(gains, traj, force, float(times[0]), qs[0], vs[0], taus[0], tau_dots[0]) is not None:
+    own = robot.dynamics.torque_jet
+    if any(own(gains, traj, force, float(t), q, v, tau, tau_dot) is not None
+           for t, q, v, tau, tau_dot in zip(times, qs, vs, taus, tau_dots)):
         return None
     from . import autodiff
 

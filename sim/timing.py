@@ -61,7 +61,9 @@ def zero_order_hold(A: np.ndarray, B: np.ndarray, period: float) -> tuple[np.nda
     """
     from scipy.linalg import expm
 
-    A, B = np.atleast_2d(np.asarray(A, dtype=float)), np.atleast_2d(np.asarray(B, dtype=float))
+    A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+    if A.ndim != 2 or A.shape[0] != A.shape[1] or B.ndim != 2 or B.shape[0] != A.shape[0]:
+        raise InputError("zero_order_hold", f"expected A (n, n) and B (n, m), got {A.shape} and {B.shape}")
     n, m = A.shape[0], B.shape[1]
     augmented = np.zeros((n + m, n + m))
     augmented[:n, :n], augmented[:n, n:] = A, B

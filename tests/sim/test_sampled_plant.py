@@ -268,3 +268,71 @@ def test_the_period_in_c_stops_where_the_python_loop_does(monkeypatch):
     (_, _, nfev_c, message_c), (_, _, nfev_py, message_py) = results
     assert message_c == message_py == "the step size fell below scipy's smallest (TOO_SMALL_STEP)"
     assert nfev_c == nfev_py >= 14                     # at least one step tried
+
+
+def _c_and_python(plant, sc, rtol, atol, monkeypatch):
+    fn = sampled_plant.plant_step_function(plant, sc)
+    in_c = fn.bind(plant, sc, rtol, atol)
+    with monkeypatch.context() as m:
+        m.setattr(sampled_plant, "_period_driver", lambda *a: None)
+        in_python = fn.bind(plant, sc, rtol, atol)
+    return in_c, in_python
+
+
+def _same_period(a, b):
+    assert (a[2], a[3]) == (b[2], b[3]) and len(a[1]) == len(b[1])
+    np.testing.assert_array_equal(a[0], b[0])
+    for x, y in zip(a[1], b[1]):
+        np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize("name", ["single-joint", "actuated", "planar"])
+def test_the_period_in_c_equals_the_python_loop_on_long_periods_and_loose_tolerances(name, monkeypatch):
+    """From review: at 1 kHz a period takes one or two steps and its last step size is discarded, so a changed
+    growth cap (10) survived the run comparisons. Random states, periods up to 0.1 s, loose and tight tolerances
+    and output lists (none, at t0, random, repeated) reach it."""
+    plant = _case(name)[0] if name != "planar" else sim.planar_2r(task="cartesian")
+    q0 = np.full(plant.n, 0.2)
+    sc = sim.Scenario(sim.ConstantTarget(plant.task_position(q0)), q0, 1.0)
+    n = plant.n
+    rng = np.random.default_rng(5)
+    for rtol, atol in ((1e-10, 1e-12), (1e-3, 1e-6)):
+        in_c, in_python = _c_and_python(plant, sc, rtol, atol, monkeypatch)
+        for trial in range(6):
+            q, v = 0.2 + rng.normal(scale=0.3, size=n), rng.normal(scale=2.0, size=n)
+            y = np.concatenate([q, v, q + rng.normal(scale=1e-2, size=n), v + rng.normal(scale=5.0, size=n),
+                                [rng.normal()], rng.normal(size=n)])
+            t0, T = float(rng.choice([0.0, 0.123, 7.0])), float(10 ** rng.uniform(-4, -1))
+            outputs = [np.array([]), np.array([t0]), np.sort(t0 + T * rng.uniform(size=3)),
+                       np.array([t0, t0 + T / 3, t0 + T / 3, np.nextafter(t0 + T, -np.inf)])][trial % 4]
+            args = (t0, t0 + T, y, rng.normal(scale=20, size=n), np.abs(rng.normal(size=n)), outputs)
+            _same_period(in_c(*args), in_python(*args))
+
+
+@pytest.mark.parametrize("t0", [0.0, 0.7, 3e4])
+def test_a_nan_state_is_rejected_down_to_scipys_smallest_step_in_both_loops(t0, monkeypatch):
+    """From review: every trial step of a NaN velocity is rejected (×0.2) until the step is below 10 ulp(t); the
+    number of evaluations pins that smallest step (1 ulp survived the overflow case, which tries one step)."""
+    plant, _, _, sc = _single_joint()
+    in_c, in_python = _c_and_python(plant, sc, 1e-10, 1e-12, monkeypatch)
+    args = (t0, t0 + 1e-3, np.array([0.18, np.nan, 0.18, 0.0, 0.0, 0.0]), np.array([1.0]), np.array([0.0]),
+            np.array([t0]))
+    a, b = in_c(*args), in_python(*args)
+    assert a[3] == "the step size fell below scipy's smallest (TOO_SMALL_STEP)" and a[1] == [] and a[2] > 100
+    _same_period(a, b)
+
+
+def test_the_period_in_c_reads_the_plants_numbers_once_at_bind(monkeypatch):
+    """From review: the driver pointed at plant.K itself, where the Python loop copies it at bind; a K changed in
+    place afterwards moved the C path only."""
+    plant = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5)
+    sc = _single_joint()[3]
+    in_c, in_python = _c_and_python(plant, sc, 1e-10, 1e-12, monkeypatch)
+    args = (0.0, 1e-3, np.array([0.18, 0.3, 0.19, -4.0, 0.0, 0.0]), np.array([3.0]), np.array([0.0]), [])
+    reference = in_python(*args)
+    saved = plant.K.copy()
+    try:
+        plant.K[:] = 2 * saved
+        _same_period(in_c(*args), reference)
+    finally:
+        plant.K[:] = saved

@@ -441,3 +441,75 @@ def test_the_batched_post_processing_is_the_per_sample_evaluation(case, ur5_cart
         assert np.all(np.isnan(out[name][3])), name
     if case == "planar-wall":
         assert np.max(np.abs(out["F_ext"][picks])) > 1.0 and np.max(out["environment_energy"][picks]) > 0
+
+
+def _post_process_case():
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], [45.0, 45.0], [-7000.0, -3000.0])
+    q0 = np.array([0.2, 1.4])
+    x0 = robot.task_position(q0)
+    sc = sim.Scenario(sim.RestToRest(x0, x0 + 0.01, 0.3, 0.0), q0, 0.3, samples=7)
+    rng = np.random.default_rng(4)
+    q = q0 + rng.normal(scale=0.05, size=(7, 2))
+    Y = np.hstack([q, rng.normal(size=(7, 2)), q + 1e-3, rng.normal(size=(7, 2)), np.zeros((7, 1))])
+    return robot, gains, sc, sim.make_controller("decoupling", robot, gains), np.linspace(0, 0.3, 7), Y
+
+
+def _per_sample_rates(robot, gains, sc, times, Y, method):
+    K, n = robot.K, robot.n
+    return np.array([sim.desired_torque_jet(robot, gains, sc.trajectory, sc.force, t, y[:n], y[n:2 * n],
+                                            K * (y[2 * n:3 * n] - y[:n]), K * (y[3 * n:4 * n] - y[n:2 * n]),
+                                            method=method).tau_d_dot for t, y in zip(times, Y)])
+
+
+def test_the_post_processing_keeps_the_jet_method_asked_for(monkeypatch):
+    """From review: with FLEXCERT_JETS=differences the batch of exact rates must not replace the differences."""
+    from flexcert.sim.simulate import _post_process
+
+    robot, gains, sc, controller, times, Y = _post_process_case()
+    monkeypatch.setenv("FLEXCERT_JETS", "differences")
+    out = _post_process(robot, controller, sc, times, Y)
+    differences = _per_sample_rates(robot, gains, sc, times, Y, "differences")
+    np.testing.assert_array_equal(out["tau_d_dot"], differences)
+    assert np.abs(differences - _per_sample_rates(robot, gains, sc, times, Y, "exact")).max() > 0
+
+
+@pytest.mark.parametrize("where", [0, 4])
+def test_the_post_processing_asks_a_backend_with_its_own_jets_at_every_sample(monkeypatch, where):
+    """From review: a backend's own jets win over the batch, asked at each sample (not only at the first)."""
+    from flexcert.sim.simulate import _post_process
+
+    robot, gains, sc, controller, times, Y = _post_process_case()
+    marker = np.array([123.0, -456.0])
+    own = sim.TorqueJet(np.zeros(2), marker, np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), 0.0,
+                        "own")
+    monkeypatch.setattr(type(robot.dynamics), "torque_jet",
+                        lambda self, gains, traj, force, t, *a: own if t == times[where] else None)
+    out = _post_process(robot, controller, sc, times, Y)
+    np.testing.assert_array_equal(out["tau_d_dot"][where], marker)
+    exact = _per_sample_rates(robot, gains, sc, times, Y, "exact")
+    others = [k for k in range(len(times)) if k != where]
+    np.testing.assert_allclose(out["tau_d_dot"][others], exact[others], rtol=1e-12)
+
+
+def test_an_exactly_singular_sample_is_nan_and_the_others_are_computed():
+    """From review: one exactly singular Jacobian (the stretched planar 2R, q2 = 0) made the whole post-processing
+    raise LinAlgError (simulate too); now that sample is NaN and the others equal a run without it."""
+    from flexcert.sim.simulate import _post_process
+
+    robot, gains, sc, controller, times, Y = _post_process_case()
+    Y_singular = Y.copy()
+    Y_singular[3, :2] = [0.3, 0.0]
+    a, b = _post_process(robot, controller, sc, times, Y_singular), _post_process(robot, controller, sc, times, Y)
+    assert np.linalg.det(robot.task_jacobian(Y_singular[3, :2])) == 0
+    others = [0, 1, 2, 4, 5, 6]
+    for name in ("tau_d", "tau_d_dot", "x", "e", "kinetic_energy"):
+        assert np.all(np.isnan(a[name][3])), name
+        np.testing.assert_array_equal(a[name][others], b[name][others])
+
+
+@pytest.mark.parametrize("B", [[0.0, 1.0], [[0.0, 1.0]], [[0.0], [1.0], [2.0]]])
+def test_zero_order_hold_refuses_a_b_of_the_wrong_shape(B):
+    """From review: a 1-D B broadcast into a wrong Γ (python-control raised)."""
+    with pytest.raises(sim.InputError, match=r"^zero_order_hold: expected A \(n, n\) and B \(n, m\)"):
+        sim.zero_order_hold([[0.0, 1.0], [-4.0, -0.1]], B, 0.01)
