@@ -324,7 +324,8 @@ def _one_controller(name, robot, gains, run_cfg, window) -> RunOutcome:
     tau_m = commanded_motor_torques(controller, scenario, res)
     hit = bool(torque_limit_hits(robot, plant, controller, scenario, res, tau_m))
     force = scenario.force
-    in_window = bool(isinstance(force, sim.ForcePulse) and force.start + force.duration > scenario.duration - 2 * W)
+    end = getattr(force, "start", None), getattr(force, "duration", None)       # a pulse's end, if the force has one
+    in_window = bool(None not in end and end[0] + end[1] > scenario.duration - 2 * W)
     with np.errstate(all="ignore"):
         return RunOutcome(name, bool(ls.stable), float(ls.margin), rate, bool(res.diverged), obs_rate, bool(settled),
                           bool(observed_stable), bool(ls.stable) == bool(observed_stable), float(res.final_error),

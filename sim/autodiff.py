@@ -33,13 +33,12 @@ without building the expressions; otherwise, or with ``FLEXCERT_COMPILE=0``, Cas
 
 from __future__ import annotations
 
-import hashlib
 import os
 
 import numpy as np
 
 from .codegen import cache_dir, compiled_functions, compiler
-from .scenarios import ConstantForce, ForcePulse, NoForce, PassiveWall, SmoothRandomForce
+from .scenarios import PassiveWall
 
 __all__ = ["casadi_available", "jet_support", "SymbolicModel", "symbolic_model", "TorqueJetFunction",
            "torque_jet_function", "exact_torque_jet", "exact_torque_rates", "exact_desired_torque", "compiler",
@@ -104,181 +103,19 @@ class SymbolicModel:
         self.task_jacobian = ca.Function("J", [q], [ca.jacobian(x, q)])
 
 
-def _energy_inverse_dynamics(ca, T, U, q, v):
-    """ID from the kinetic and potential energy (the symbols q, v of T and U): a builder for :class:`SymbolicModel`."""
-    p = ca.gradient(T, v)                                               # M(q) v
-    c = ca.jtimes(p, q, v) - ca.gradient(T, q)                          # C(q, v) v
-    g = ca.gradient(U, q) if not isinstance(U, (int, float)) else ca.SX.zeros(q.numel())
-    inertial = ca.Function("inertial", [q, v], [p, c])
-    grav = ca.Function("grav", [q], [ca.densify(g)])
-
-    def build(qq, vv, aa, gravity):
-        Ma = inertial(qq, aa)[0]
-        out = Ma + inertial(qq, vv)[1]
-        return out + grav(qq) if gravity else out
-
-    return build
-
-
-def _rot(ca, axis, angle):
-    """Rotation matrix about a unit axis (Rodrigues), as an SX expression of the angle."""
-    x, y, z = (float(a) for a in axis)
-    c, s = ca.cos(angle), ca.sin(angle)
-    C = 1 - c
-    return ca.vertcat(ca.horzcat(c + x * x * C, x * y * C - z * s, x * z * C + y * s),
-                      ca.horzcat(y * x * C + z * s, c + y * y * C, y * z * C - x * s),
-                      ca.horzcat(z * x * C - y * s, z * y * C + x * s, c + z * z * C))
-
-
-def _zyx_angles(ca, R):
-    """ZYX Euler angles of R (as :func:`flexcert.sim.task.euler_zyx_from_rotation`)."""
-    return ca.vertcat(ca.atan2(R[1, 0], R[0, 0]), -ca.asin(R[2, 0]), ca.atan2(R[2, 1], R[2, 2]))
-
-
-_AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
-
-
-def _revolute_axes(model) -> list:
-    """The unit axis of each joint of a Pinocchio model (revolute joints only), index 0 for the universe."""
-    axes = [None]
-    for j in range(1, model.njoints):
-        jm = model.joints[j]
-        kind = jm.shortname()
-        if kind == "JointModelRevoluteUnaligned":
-            axes.append(np.asarray(jm.axis, dtype=float).reshape(3))
-        elif kind in _AXES:
-            axes.append(np.array(_AXES[kind]))
-        else:
-            raise NotImplementedError(f"joint {model.names[j]} is {kind} (revolute joints only)")
-    return axes
-
-
-def _pinocchio_frame(ca, dyn, q):
-    """The task frame's (position, rotation) in the world, or None without a task frame."""
-    model = dyn.model
-    if dyn.frame is None:
-        return None
-    axes = _revolute_axes(model)
-    R, p = [ca.SX.eye(3)], [ca.SX.zeros(3)]
-    for j in range(1, model.njoints):
-        parent, place = model.parents[j], model.jointPlacements[j]
-        p.append(p[parent] + ca.mtimes(R[parent], ca.DM(place.translation)))
-        R.append(ca.mtimes([R[parent], ca.DM(place.rotation), _rot(ca, axes[j], q[model.joints[j].idx_q])]))
-    f = model.frames[dyn.frame]
-    j = f.parentJoint
-    return p[j] + ca.mtimes(R[j], ca.DM(f.placement.translation)), ca.mtimes(R[j], ca.DM(f.placement.rotation))
-
-
-def _pinocchio_inverse_dynamics(model):
-    """ID of a Pinocchio model (a tree of revolute joints) by the recursive Newton-Euler algorithm, in each
-    joint's frame: velocities and accelerations outward from the base (gravity as the base's acceleration
-    ``−g``), each body's force ``f = m a_c`` and moment ``I_c α + ω × I_c ω + c × f`` about its joint, summed
-    inward; ``τ_j = a_jᵀ n_j``. A builder ``(q, v, a, gravity) ↦ SX`` for :class:`SymbolicModel`."""
-    import casadi as ca
-
-    axes = _revolute_axes(model)
-    nj = model.njoints
-    children = [[] for _ in range(nj)]
-    for j in range(1, nj):
-        children[model.parents[j]].append(j)
-    grav = -np.asarray(model.gravity.linear, dtype=float)
-
-    def build(q, v, a, gravity):
-        zero = ca.SX.zeros(3)
-        R, w, alpha, acc = [None] * nj, [zero] * nj, [zero] * nj, [ca.SX(grav) if gravity else zero] + [None] * (nj - 1)
-        force, moment = [None] * nj, [None] * nj
-        for j in range(1, nj):
-            jm, parent, place = model.joints[j], model.parents[j], model.jointPlacements[j]
-            S, pj = ca.DM(axes[j]), ca.DM(place.translation)
-            R[j] = ca.mtimes(ca.DM(place.rotation), _rot(ca, axes[j], q[jm.idx_q]))
-            wp = w[parent]
-            w_in = ca.mtimes(R[j].T, wp)
-            w[j] = w_in + S * v[jm.idx_v]
-            alpha[j] = ca.mtimes(R[j].T, alpha[parent]) + ca.cross(w_in, S * v[jm.idx_v]) + S * a[jm.idx_v]
-            acc[j] = ca.mtimes(R[j].T, acc[parent] + ca.cross(alpha[parent], pj) + ca.cross(wp, ca.cross(wp, pj)))
-            inertia = model.inertias[j]
-            c, Ic = ca.DM(np.asarray(inertia.lever, dtype=float)), ca.DM(np.asarray(inertia.inertia, dtype=float))
-            force[j] = float(inertia.mass) * (acc[j] + ca.cross(alpha[j], c) + ca.cross(w[j], ca.cross(w[j], c)))
-            moment[j] = ca.mtimes(Ic, alpha[j]) + ca.cross(w[j], ca.mtimes(Ic, w[j])) + ca.cross(c, force[j])
-        tau = [None] * model.nv
-        for j in range(nj - 1, 0, -1):
-            for k in children[j]:
-                fk = ca.mtimes(R[k], force[k])
-                force[j] = force[j] + fk
-                moment[j] = moment[j] + ca.mtimes(R[k], moment[k]) + ca.cross(ca.DM(model.jointPlacements[k].translation), fk)
-            tau[model.joints[j].idx_v] = ca.dot(ca.DM(axes[j]), moment[j])
-        return ca.vertcat(*tau)
-
-    return build
-
-
-def _numbers_key(*arrays) -> str:
-    h = hashlib.sha256()
-    for a in arrays:
-        a = np.ascontiguousarray(np.asarray(a, dtype=float))
-        h.update(np.int64(a.size).tobytes() + a.tobytes())          # sizes too: no two layouts hash alike
-    return h.hexdigest()[:16]
-
-
-def _link_side(ca, dyn, q, v):
-    """``(inverse_dynamics, frame, key)``: the builder of ID for :class:`SymbolicModel`, the task frame
-    (position, rotation or planar angle) or None, and the numbers' key."""
-    from .dynamics import PinocchioDynamics, PlanarChainDynamics, ScaledDynamics, SingleJointDynamics
-
-    if isinstance(dyn, ScaledDynamics):
-        base, frame, key = _link_side(ca, dyn.base, q, v)
-        return (lambda qq, vv, aa, gravity: dyn.scale * base(qq, vv, aa, gravity)), frame, f"{key}*{dyn.scale!r}"
-    if isinstance(dyn, SingleJointDynamics):
-        builder = _energy_inverse_dynamics(ca, 0.5 * dyn.m * v[0] ** 2, -dyn.mgl * ca.cos(q[0]), q, v)
-        return builder, None, f"single:{dyn.m!r}:{dyn.mgl!r}"
-    if isinstance(dyn, PlanarChainDynamics):
-        phi = ca.cumsum(q)
-        pos = []
-        x = y = 0
-        for i in range(dyn.n):
-            x = x + dyn.lengths[i] * ca.cos(phi[i])
-            y = y + dyn.lengths[i] * ca.sin(phi[i])
-            pos.append(ca.vertcat(x, y))
-        T = U = 0
-        for i in range(dyn.n):
-            vel = ca.jtimes(pos[i], q, v)
-            T = T + 0.5 * dyn.masses[i] * ca.dot(vel, vel)
-            U = U + dyn.masses[i] * dyn.g0 * pos[i][1]
-        key = "planar:" + _numbers_key(dyn.lengths, dyn.masses, [dyn.g0])
-        return _energy_inverse_dynamics(ca, T, U, q, v), (pos[-1], phi[dyn.n - 1]), key
-    if isinstance(dyn, PinocchioDynamics):
-        model = dyn.model
-        nums = []
-        for j in range(1, model.njoints):
-            nums += [model.jointPlacements[j].homogeneous, [model.inertias[j].mass], model.inertias[j].lever,
-                     model.inertias[j].inertia, [model.parents[j]]]
-        axes = _revolute_axes(model)             # the joints' axes and kinds shape the expressions too
-        nums += [np.asarray(a, dtype=float) for a in axes[1:]]
-        if dyn.frame is not None:
-            nums += [model.frames[dyn.frame].placement.homogeneous, [model.frames[dyn.frame].parentJoint]]
-        key = "pinocchio-rnea:" + _numbers_key(*[np.ravel(a) for a in nums], model.gravity.linear)
-        return _pinocchio_inverse_dynamics(model), _pinocchio_frame(ca, dyn, q), key
-    raise NotImplementedError(f"no expressions for the dynamics backend {type(dyn).__name__}")
-
-
-def _task_expression(ca, robot, q, frame):
-    from .task import ExtendedPoseTask, JointTask, PlanarPoseTask, PositionTask, ZyxPoseTask
-
-    task = robot.task_map
-    if isinstance(task, JointTask):
-        return q, "joint"
-    if frame is None:
-        raise NotImplementedError("a Cartesian task without a task frame")
-    pos, rot = frame
-    if isinstance(task, PositionTask):
-        return pos[:task.m], f"position{task.m}"
-    if isinstance(task, PlanarPoseTask):
-        return ca.vertcat(pos, rot), "planar-pose"
-    if isinstance(task, ExtendedPoseTask):
-        return ca.vertcat(pos, _zyx_angles(ca, rot), q[task.index]), f"zyx+q{task.extra_joint}"
-    if isinstance(task, ZyxPoseTask):
-        return ca.vertcat(pos, _zyx_angles(ca, rot)), "zyx"
-    raise NotImplementedError(f"no expressions for the task {type(task).__name__}")
+def _model_expressions(ca, robot, q, v):
+    """``(inverse_dynamics, x, key)`` from the robot's dynamics backend and task, each its own symbolic twin
+    (``expressions``, ``expression``); NotImplementedError naming the one without."""
+    dyn, task = robot.dynamics, robot.task_map
+    expressions = getattr(dyn, "expressions", None)
+    if expressions is None:
+        raise NotImplementedError(f"no expressions for the dynamics backend {type(dyn).__name__}")
+    inverse_dynamics, frame, key = expressions(ca, q, v)
+    expression = getattr(task, "expression", None)
+    if expression is None:
+        raise NotImplementedError(f"no expressions for the task {type(task).__name__}")
+    x, task_key = expression(ca, q, frame)
+    return inverse_dynamics, x, f"{key}|{task_key}"
 
 
 _SYMBOLIC: dict = {}
@@ -294,9 +131,8 @@ def symbolic_model(robot) -> SymbolicModel:
         return hit[2]
     n = robot.n
     q, v = ca.SX.sym("q", n), ca.SX.sym("v", n)
-    inverse_dynamics, frame, key = _link_side(ca, robot.dynamics, q, v)
-    x, tkey = _task_expression(ca, robot, q, frame)
-    model = SymbolicModel(n, int(robot.task_dim), q, v, inverse_dynamics, x, f"{key}|{tkey}")
+    inverse_dynamics, x, key = _model_expressions(ca, robot, q, v)
+    model = SymbolicModel(n, int(robot.task_dim), q, v, inverse_dynamics, x, key)
     _SYMBOLIC[cache_key] = (robot.dynamics, robot.task_map, model)
     return model
 
@@ -304,13 +140,11 @@ def symbolic_model(robot) -> SymbolicModel:
 # -- the jet function ----------------------------------------------------------------------------------------
 
 def _force_kind(force) -> str | None:
-    if force is None or isinstance(force, NoForce) or not getattr(force, "present", False):
+    """The force's declared symbolic twin (``expression_kind``): ``none``, ``time`` (F given at each time) or
+    ``wall`` (:meth:`~flexcert.sim.PassiveWall.force_expression` of the state); None for a force without one."""
+    if force is None or not getattr(force, "present", False):
         return "none"
-    if isinstance(force, (ConstantForce, ForcePulse, SmoothRandomForce)):
-        return "time"
-    if isinstance(force, PassiveWall):
-        return "wall"
-    return None
+    return getattr(force, "expression_kind", None)
 
 
 def jet_support(robot, gains, force) -> str | None:
@@ -326,15 +160,6 @@ def jet_support(robot, gains, force) -> str | None:
     except NotImplementedError as exc:
         return str(exc)
     return None
-
-
-def _wall_force(ca, x, xdot, normal, offset, k, lam, onset):
-    """The passive wall's force (:class:`flexcert.sim.PassiveWall`), piecewise with ``if_else``."""
-    delta = offset - ca.dot(normal, x)
-    ddelta = -ca.dot(normal, xdot)
-    smooth = ca.if_else(delta < onset, delta ** 2 / (2 * ca.fmax(onset, 1e-300)), delta - 0.5 * onset)
-    smooth = ca.if_else(delta > 0, smooth, 0)
-    return normal * ca.fmax(0, smooth * (k + lam * ddelta))
 
 
 def _jet_stages(sym: SymbolicModel, force_kind: str, tracking: bool, model_rate: bool) -> dict:
@@ -355,7 +180,7 @@ def _jet_stages(sym: SymbolicModel, force_kind: str, tracking: bool, model_rate:
 
     def wall_force(qq, vv):
         xx, JJ = sym.task_map(qq), sym.task_jacobian(qq)
-        return _wall_force(ca, xx, ca.mtimes(JJ, vv), wall[:m], wall[m], wall[m + 1], wall[m + 2], wall[m + 3])
+        return PassiveWall.force_expression(ca, xx, ca.mtimes(JJ, vv), wall)
 
     F_in = SX.sym("F", m)
     q1 = q + v * s
@@ -633,7 +458,7 @@ def exact_torque_rates(robot, gains, trajectory, force, times, qs, vs, taus, Xs)
     if kind == "time":
         Fs = np.array([np.asarray(force.force(float(t), None, None), dtype=float) for t in times]).reshape(-1, m)
     elif kind == "wall":
-        wall = np.concatenate([force.normal, [force.offset, force.k, force.lam, force.onset]])
+        wall = force.expression_parameters()
     qs, vs = np.asarray(qs, dtype=float), np.asarray(vs, dtype=float)
     return fn.torque_rates(robot, qs, vs, np.asarray(taus, dtype=float), np.asarray(Xs, dtype=float), Fs, wall,
                            gains.Kd, gains.damping(qs[0]))
@@ -655,7 +480,7 @@ def exact_torque_jet(robot, gains, trajectory, force, t: float, q, v, tau, tau_d
         F = np.asarray(force.force(t, None, None), dtype=float)
         Fdot = np.asarray(force.derivative(t), dtype=float) if hasattr(force, "derivative") else np.zeros(m)
     elif kind == "wall":
-        wall = np.concatenate([force.normal, [force.offset, force.k, force.lam, force.onset]])
+        wall = force.expression_parameters()
     out = fn(robot, np.asarray(q, dtype=float), np.asarray(v, dtype=float), np.asarray(tau, dtype=float),
              np.asarray(tau_dot, dtype=float), np.asarray(trajectory.jet(t), dtype=float), F, Fdot, wall, gains.Kd,
              gains.damping(q))

@@ -34,8 +34,9 @@ from __future__ import annotations
 import numpy as np
 
 from . import autodiff
-from .autodiff import _force_kind, _jet_stages, _wall_force, symbolic_model
+from .autodiff import _force_kind, _jet_stages, symbolic_model
 from .codegen import compiled_functions, compiler
+from .scenarios import PassiveWall
 from .task import wrapped_angles
 
 __all__ = ["closed_loop_support", "ClosedLoopFunction", "closed_loop_function", "rigid_loop_function",
@@ -145,12 +146,11 @@ def _model_side(ca, sym, stages, q, v, tau, tau_dot, X, F, F_dot, wall, Kd, Dd, 
 
 def _plant_side(ca, sym, q, v, tau, F, wall, force_kind):
     """The plant's own ``(q̈, τ_ext)`` given the joint torque (its M, C, g and kinematics)."""
-    n, m = sym.n, sym.m
+    n = sym.n
     zero_n = ca.SX.zeros(n)
     J = sym.task_jacobian(q)
     if force_kind == "wall":
-        F_ext = _wall_force(ca, sym.task_map(q), ca.mtimes(J, v), wall[:m], wall[m], wall[m + 1], wall[m + 2],
-                            wall[m + 3])
+        F_ext = PassiveWall.force_expression(ca, sym.task_map(q), ca.mtimes(J, v), wall)
         tau_ext = ca.mtimes(J.T, F_ext)
     elif force_kind == "time":
         tau_ext = ca.mtimes(J.T, F)
@@ -247,7 +247,7 @@ def _wall_inputs(force, force_kind: str, m: int) -> np.ndarray:
     without a wall)."""
     if force_kind != "wall":
         return np.zeros(m + 4)
-    return np.concatenate([force.normal, [force.offset, force.k, force.lam, force.onset]])
+    return force.expression_parameters()
 
 
 def _actuation_inputs(plant, n: int) -> np.ndarray:

@@ -20,6 +20,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from .chain import SerialChain
+from .expressions import energy_inverse_dynamics, numbers_key, pinocchio_frame, revolute_axes, rnea_inverse_dynamics
 
 __all__ = ["Dynamics", "FrameKinematics", "SingleJointDynamics", "PlanarChainDynamics", "PinocchioDynamics",
            "ScaledDynamics"]
@@ -56,8 +57,11 @@ class Dynamics(Protocol):
 
     n: int
     name: str
-    # optional capability, read with getattr: ``mass_matrix_is_constant = True`` when M does not
-    # depend on q (then γ at rest is proven for every configuration)
+    # optional capabilities, read with getattr: ``mass_matrix_is_constant = True`` when M does not
+    # depend on q (then γ at rest is proven for every configuration); ``expressions(ca, q, v)``, the backend's
+    # symbolic twin (``(inverse_dynamics, frame, key)``: a builder ``(q, q̇, q̈, gravity) ↦ SX`` of ID, the task
+    # frame's (position, rotation or planar angle) or None, and a key of the numbers it is made of), which gives
+    # it the compiled closed loop and the exact jets (flexcert.sim.autodiff); without it the Python paths run
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray: ...
     def coriolis_matrix(self, q: np.ndarray, v: np.ndarray) -> np.ndarray: ...
@@ -136,6 +140,11 @@ class SingleJointDynamics:
     def with_payload(self, mass: float):
         """Not defined: the single joint has no task frame to carry a payload (give its inertia and moment)."""
         return None
+
+    def expressions(self, ca, q, v):
+        """ID from ``T = ½ m q̇²`` and ``U = −mgl cos q`` (no task frame)."""
+        builder = energy_inverse_dynamics(ca, 0.5 * self.m * v[0] ** 2, -self.mgl * ca.cos(q[0]), q, v)
+        return builder, None, f"single:{self.m!r}:{self.mgl!r}"
 
     def torque_jet(self, gains, trajectory, force, t, q, v, tau, tau_dot):
         return None
@@ -230,6 +239,23 @@ class PlanarChainDynamics:
         """All axes along z; joint k's origin is ``Σ_{j<k} l_j`` along the chain, so ``ρ_k = Σ_{j≥k} l_j``."""
         return SerialChain(np.array([float(np.sum(np.abs(self.lengths[k:]))) for k in range(self.n)]),
                            parallel_axes=True)
+
+    def expressions(self, ca, q, v):
+        """ID from the kinetic and potential energy of the point masses; the frame is the tip and ``φ = Σq``."""
+        phi = ca.cumsum(q)
+        pos = []
+        x = y = 0
+        for i in range(self.n):
+            x = x + self.lengths[i] * ca.cos(phi[i])
+            y = y + self.lengths[i] * ca.sin(phi[i])
+            pos.append(ca.vertcat(x, y))
+        T = U = 0
+        for i in range(self.n):
+            vel = ca.jtimes(pos[i], q, v)
+            T = T + 0.5 * self.masses[i] * ca.dot(vel, vel)
+            U = U + self.masses[i] * self.g0 * pos[i][1]
+        key = "planar:" + numbers_key(self.lengths, self.masses, [self.g0])
+        return energy_inverse_dynamics(ca, T, U, q, v), (pos[-1], phi[self.n - 1]), key
 
     def torque_jet(self, gains, trajectory, force, t, q, v, tau, tau_dot):
         return None
@@ -352,6 +378,20 @@ class PinocchioDynamics:
         reach = np.array([sum(offsets[k + 1:]) + tip for k in range(self.n)])
         return SerialChain(reach * (1.0 + 1e-12))       # rounding of the sums, outward
 
+    def expressions(self, ca, q, v):
+        """ID by the recursive Newton-Euler algorithm on the model's data; the frame by its forward kinematics."""
+        model = self.model
+        nums = []
+        for j in range(1, model.njoints):
+            nums += [model.jointPlacements[j].homogeneous, [model.inertias[j].mass], model.inertias[j].lever,
+                     model.inertias[j].inertia, [model.parents[j]]]
+        axes = revolute_axes(model)              # the joints' axes and kinds shape the expressions too
+        nums += [np.asarray(a, dtype=float) for a in axes[1:]]
+        if self.frame is not None:
+            nums += [model.frames[self.frame].placement.homogeneous, [model.frames[self.frame].parentJoint]]
+        key = "pinocchio-rnea:" + numbers_key(*[np.ravel(a) for a in nums], model.gravity.linear)
+        return rnea_inverse_dynamics(model), pinocchio_frame(ca, model, self.frame, q), key
+
     def torque_jet(self, gains, trajectory, force, t, q, v, tau, tau_dot):
         return None
 
@@ -402,6 +442,15 @@ class ScaledDynamics:
     def with_payload(self, mass: float):
         base = getattr(self.base, "with_payload", lambda m: None)(mass / self.scale)
         return None if base is None else ScaledDynamics(base, self.scale)
+
+    def expressions(self, ca, q, v):
+        """The base's, with ID scaled by s (a base without expressions has none: NotImplementedError)."""
+        expressions = getattr(self.base, "expressions", None)
+        if expressions is None:
+            raise NotImplementedError(f"no expressions for the dynamics backend {type(self.base).__name__}")
+        base, frame, key = expressions(ca, q, v)
+        scale = self.scale
+        return (lambda qq, vv, aa, gravity: scale * base(qq, vv, aa, gravity)), frame, f"{key}*{scale!r}"
 
     def torque_jet(self, gains, trajectory, force, t, q, v, tau, tau_dot):
         return None

@@ -542,6 +542,7 @@ class UrdfRobot(FlexiblePlant):
     def describe(self):
         d = super().describe()
         d.update(urdf=str(self.urdf_path.name), tip=self.tip)
-        if isinstance(self.task_map, ExtendedPoseTask):
-            d["extra_joint"] = self.task_map.extra_joint
+        extra = getattr(self.task_map, "extra_joint", None)           # the 7-joint pose task's redundancy joint
+        if extra is not None:
+            d["extra_joint"] = extra
         return d

@@ -23,9 +23,10 @@ import math
 
 import numpy as np
 
-from .autodiff import _force_kind, _wall_force, symbolic_model
+from .autodiff import _force_kind, symbolic_model
 from .closed_loop import _actuation_inputs, _factor, _wall_inputs
 from .codegen import compiled_functions, compiler
+from .scenarios import PassiveWall
 
 __all__ = ["sampled_plant_support", "PlantStepFunction", "plant_step_function"]
 
@@ -82,8 +83,7 @@ def _step_expressions(sym, force_kind: str, actuated: bool) -> dict:
         tau = K * (th - q)
         J = sym.task_jacobian(q)
         if force_kind == "wall":
-            F_ext = _wall_force(ca, sym.task_map(q), ca.mtimes(J, v), wall[:m], wall[m], wall[m + 1], wall[m + 2],
-                                wall[m + 3])
+            F_ext = PassiveWall.force_expression(ca, sym.task_map(q), ca.mtimes(J, v), wall)
         elif force_kind == "time":
             F_ext = w[:m]
         else:

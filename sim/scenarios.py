@@ -109,6 +109,7 @@ class NoForce:
     """``F_ext = 0``."""
 
     present = False
+    expression_kind = "none"
     rate = 0.0
 
     def force(self, t, x, xdot):
@@ -122,6 +123,7 @@ class ConstantForce:
     """A constant task-space force (for example a payload)."""
 
     present = True
+    expression_kind = "time"           # its symbolic twin: F given at each time (DESIGN §17)
     rate = 0.0
 
     def __init__(self, value):
@@ -151,6 +153,7 @@ class SmoothRandomForce:
     """
 
     present = True
+    expression_kind = "time"
 
     def __init__(self, dim: int, amplitude: float = 5.0, max_frequency_hz: float = 2.0, seed: int = 0, components: int = 3):
         rng = np.random.default_rng(seed)
@@ -197,6 +200,7 @@ class PassiveWall:
     """
 
     present = True
+    expression_kind = "wall"           # a force of the state: its expression below
     rate = 0.0
 
     def __init__(self, normal, offset: float, stiffness: float, damping: float = 0.0, onset: float = 1e-4):
@@ -218,6 +222,23 @@ class PassiveWall:
 
     def penetration(self, x):
         return self.offset - float(self.normal @ x)
+
+    def expression_parameters(self) -> np.ndarray:
+        """The numbers :meth:`force_expression` takes: ``(normal, offset, k, λ, δ₀)``."""
+        return np.concatenate([self.normal, [self.offset, self.k, self.lam, self.onset]])
+
+    @staticmethod
+    def force_expression(ca, x, xdot, parameters):
+        """:meth:`force` as a CasADi expression of x, ẋ and :meth:`expression_parameters` (piecewise by
+        ``if_else``): the wall's symbolic twin, in the compiled loops and the exact jets."""
+        m = parameters.numel() - 4
+        normal, offset, k, lam, onset = (parameters[:m], parameters[m], parameters[m + 1], parameters[m + 2],
+                                         parameters[m + 3])
+        delta = offset - ca.dot(normal, x)
+        ddelta = -ca.dot(normal, xdot)
+        smooth = ca.if_else(delta < onset, delta ** 2 / (2 * ca.fmax(onset, 1e-300)), delta - 0.5 * onset)
+        smooth = ca.if_else(delta > 0, smooth, 0)
+        return normal * ca.fmax(0, smooth * (k + lam * ddelta))
 
     def force(self, t, x, xdot):
         delta = self.penetration(x)
@@ -254,6 +275,7 @@ class ForcePulse:
     """
 
     present = True
+    expression_kind = "time"
 
     def __init__(self, value, start: float, duration: float, ramp: float = 0.02):
         self.value = np.asarray(value, dtype=float).reshape(-1)

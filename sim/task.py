@@ -20,6 +20,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from .chain import CellJacobian, geometric_cell_jacobian, zyx_cell_jacobian
+from .expressions import zyx_angles
 
 __all__ = ["Task", "JointTask", "PositionTask", "PlanarPoseTask", "ZyxPoseTask", "ExtendedPoseTask", "solve_jacobian",
            "euler_zyx_rate_matrix", "euler_zyx_from_rotation", "wrap_angle", "wrapped_angles", "task_difference",
@@ -48,6 +49,9 @@ class Task(Protocol):
         """:class:`~flexcert.sim.chain.CellJacobian` for cells with centres ``qs`` and half-widths ``h``
         (N, n), or None when no rigorous bound is known (``chain`` is the backend's
         :class:`~flexcert.sim.chain.SerialChain`, or None)."""
+
+    # optional: ``expression(ca, q, frame) ↦ (x, key)``, the task's symbolic twin (an SX expression of x(q) from
+    # the backend's symbolic frame, and a key of its kind), which gives it the compiled paths (flexcert.sim.autodiff)
 
 
 def _chain_cell_bounds(frame, chain, h, rows):
@@ -164,6 +168,12 @@ class _TaskBase:
     chart = None
     angular: tuple = ()
 
+    @staticmethod
+    def _frame(frame):
+        if frame is None:
+            raise NotImplementedError("a Cartesian task without a task frame")
+        return frame
+
     def task_error(self, x, xd):
         return task_difference(x, xd, wrapped_angles(self))
 
@@ -189,6 +199,9 @@ class JointTask(_TaskBase):
         J = np.broadcast_to(np.eye(self.n), (N, self.n, self.n)).copy()
         return qs.copy(), J, (np.zeros((N, self.n, self.n)) if need_dot else None)
 
+    def expression(self, ca, q, frame):
+        return q, "joint"
+
     def jacobian_cell_bounds(self, qs, frame, chain, h):
         N, n = np.shape(qs)
         ones = np.ones(N)
@@ -209,6 +222,9 @@ class PositionTask(_TaskBase):
         return (frame.position[:, :d].copy(), frame.jacobian[:, :d].copy(),
                 None if not need_dot else frame.jacobian_dot[:, :d].copy())
 
+    def expression(self, ca, q, frame):
+        return self._frame(frame)[0][:self.m], f"position{self.m}"
+
     def jacobian_cell_bounds(self, qs, frame, chain, h):
         return _chain_cell_bounds(frame, chain, h, list(range(self.m)))
 
@@ -223,6 +239,10 @@ class PlanarPoseTask(_TaskBase):
     def map(self, qs, vs, frame, need_dot=False):
         x = np.concatenate([frame.position, frame.angle[:, None]], axis=1)
         return x, frame.jacobian.copy(), (None if not need_dot else frame.jacobian_dot.copy())
+
+    def expression(self, ca, q, frame):
+        pos, angle = self._frame(frame)
+        return ca.vertcat(pos, angle), "planar-pose"
 
     def jacobian_cell_bounds(self, qs, frame, chain, h):
         return _chain_cell_bounds(frame, chain, h, [0, 1, 5])     # x, y and the angle (the z axis row)
@@ -283,6 +303,10 @@ class ZyxPoseTask(_TaskBase):
     def chart_margin(self, x):
         return np.abs(np.cos(np.asarray(x)[..., 4]))
 
+    def expression(self, ca, q, frame):
+        pos, rot = self._frame(frame)
+        return ca.vertcat(pos, zyx_angles(ca, rot)), "zyx"
+
     def jacobian_cell_bounds(self, qs, frame, chain, h):
         if chain is None or frame is None:
             return None
@@ -335,6 +359,10 @@ class ExtendedPoseTask(ZyxPoseTask):
         if Jdot is not None:
             Jdot = np.concatenate([Jdot, np.zeros((N, 1, self.n))], axis=1)
         return x, J, Jdot
+
+    def expression(self, ca, q, frame):
+        pos, rot = self._frame(frame)
+        return ca.vertcat(pos, zyx_angles(ca, rot), q[self.index]), f"zyx+q{self.extra_joint}"
 
     def jacobian_cell_bounds(self, qs, frame, chain, h):
         cell = super().jacobian_cell_bounds(qs, frame, chain, h)

@@ -206,6 +206,31 @@ def test_the_library_asks_capabilities_and_never_inverts_a_jacobian():
     assert offenders == []
 
 
+#: the variants whose twins (symbolic, compiled) live with them, and the module each lives in
+_VARIANTS = {"dynamics.py": ("SingleJointDynamics", "PlanarChainDynamics", "PinocchioDynamics", "ScaledDynamics"),
+             "task.py": ("JointTask", "PositionTask", "PlanarPoseTask", "ZyxPoseTask", "ExtendedPoseTask"),
+             "scenarios.py": ("NoForce", "ConstantForce", "SmoothRandomForce", "PassiveWall", "ForcePulse")}
+
+
+def test_no_module_switches_on_a_backends_a_tasks_or_a_forces_type():
+    """Each backend, task and force declares its symbolic twin (``expressions``, ``expression``,
+    ``expression_kind``): outside its own module nothing asks which class it is (issue 26; the switches in
+    autodiff, robots and the campaign are gone). A type test anywhere else fails here."""
+    names = "|".join(n for group in _VARIANTS.values() for n in group)
+    switch = re.compile(rf"(isinstance\([^)]*\b({names})\b|type\([^)]*\)\s*(is|in|==)[^#]*\b({names})\b)")
+    offenders = []
+    for folder in ("sim", "tuning", "verify", "reports"):
+        for path in (ROOT / folder).glob("*.py"):
+            own = _VARIANTS.get(path.name, ()) if folder == "sim" else ()
+            for k, line in enumerate(path.read_text().splitlines(), 1):
+                hit = switch.search(line)
+                if hit and not any(name in own for name in hit.groups() if name):
+                    offenders.append(f"{folder}/{path.name}:{k}: {line.strip()}")
+    assert offenders == []
+    assert switch.search("if isinstance(dyn, PinocchioDynamics):")          # the pattern itself catches a switch
+    assert switch.search("if type(task) is ZyxPoseTask:")
+
+
 def test_a_backend_with_exact_jets_is_used_and_agrees_with_the_differences(toy):
     plant, gains = toy
     traj, force = sim.ConstantTarget([0.05, 0.02]), sim.NoForce()
@@ -218,3 +243,41 @@ def test_a_backend_with_exact_jets_is_used_and_agrees_with_the_differences(toy):
     np.testing.assert_allclose(stencil.tau_d, exact.tau_d, rtol=1e-12)
     np.testing.assert_allclose(stencil.tau_d_dot, exact.tau_d_dot, rtol=1e-8)
     np.testing.assert_allclose(stencil.tau_d_ddot, exact.tau_d_ddot, rtol=1e-7)
+
+
+class ToyDynamicsWithTwin(ToyDynamics):
+    """The toy rail with its symbolic twin: ID = M q̈ + G q from its energies (T = ½q̇ᵀMq̇, U = ½qᵀGq)."""
+
+    def expressions(self, ca, q, v):
+        from flexcert.sim.expressions import energy_inverse_dynamics, numbers_key
+
+        T = 0.5 * ca.dot(v, ca.mtimes(ca.DM(self.M), v))
+        U = 0.5 * ca.dot(q, ca.mtimes(ca.DM(self.G), q))
+        return energy_inverse_dynamics(ca, T, U, q, v), None, "toy-rail:" + numbers_key(self.M, self.G)
+
+
+class ToyTaskWithTwin(ToyTask):
+    def expression(self, ca, q, frame):
+        return ca.mtimes(ca.DM(self.A), q), "toy-linear"
+
+
+@pytest.mark.skipif(sim.codegen.compiler() is None, reason="no C compiler")
+def test_a_new_backend_and_task_with_their_twins_get_the_compiled_loop():
+    """Two classes defined here, nothing registered: with ``expressions``/``expression`` the plant runs in the
+    compiled closed loop (and the sampled plant in C), on the trajectory of the Python path without them."""
+    gains = sim.GainSet(np.diag([400.0, 300.0]), np.diag([40.0, 30.0]), [60.0, 60.0], [-18000.0, -28000.0])
+    scenario = sim.Scenario(sim.ConstantTarget([0.05, 0.02]), [0.0, 0.0], 0.5, samples=51, theta0=[0.01, -0.01])
+    results = {}
+    for twin in (True, False):
+        dyn, task = (ToyDynamicsWithTwin(), ToyTaskWithTwin()) if twin else (ToyDynamics(), ToyTask())
+        plant = sim.FlexiblePlant(dyn, task, [4000.0, 3000.0], [0.2, 0.1])
+        for timing in (sim.Timing(), sim.Timing(1000.0, 1)):
+            results[twin, timing.continuous] = sim.simulate(plant, sim.make_controller("decoupling", plant, gains,
+                                                                                         timing), scenario)
+    assert results[True, True].rhs.startswith("casadi-compiled")
+    assert results[True, False].rhs.startswith("casadi-compiled: the plant between samples")
+    assert results[False, True].rhs.startswith("python") and results[False, False].rhs.startswith("python")
+    for continuous in (True, False):
+        a, b = results[True, continuous], results[False, continuous]
+        assert a.success and b.success
+        np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-8 * np.abs(b.q).max())
