@@ -53,11 +53,12 @@ def closed_loop_support(plant, controller, scenario) -> str | None:
 def _law_support(plant, controller, scenario) -> str | None:
     """Whether the controller's law, its model and the plant have expressions (any timing)."""
     from .control import jet_method
-    from .controllers import Decoupling, SingularPerturbation
+    from .controllers import CONTROLLERS
     from .plant import MotorActuation
 
-    if type(controller) not in (Decoupling, SingularPerturbation):
-        return f"the controller {type(controller).__name__} is not one of the built-in torque laws"
+    if CONTROLLERS.get(getattr(controller, "name", None)) is not type(controller):
+        return (f"the controller {type(controller).__name__} is not a registered torque law (its law has no "
+                f"expression)")
     if jet_method() == "differences":
         return "differences requested (FLEXCERT_JETS)"
     reason = autodiff.jet_support(controller.model, controller.gains, scenario.force)
@@ -167,16 +168,16 @@ LOOP_INPUTS = ("y", "X", "F", "F_dot", "wall", "Kd", "Dd", "Ks", "Kt", "K_model"
 
 def _torque_law(ca, model_sym, stages, law: str, q, v, tau, tau_dot, X, F, F_dot, wall, Kd, Dd, Ks, Kt, K_model,
                 B_model, angular_model, force_kind: str, tracking: bool):
-    """The motor torque τ_m of the law at a measured ``(q, q̇, τ, τ̇)``: (11) (decoupling) or (10) (singular
-    perturbation) with the compensation (6); and ``(τ_d, q̈, τ_ext, F_ext)`` of the model on the way."""
-    jets = law == "decoupling"
+    """The motor torque τ_m of the registered controller ``law`` at a measured ``(q, q̇, τ, τ̇)``: its
+    :meth:`~flexcert.sim.controllers.Decoupling.law` ((11), (10), ...) on SX, with the compensation (6); and
+    ``(τ_d, q̈, τ_ext, F_ext)`` of the model on the way."""
+    from .controllers import CONTROLLERS
+
+    controller = CONTROLLERS[law]
     tau_d, d1, d2, qdd, tau_ext, F_ext = _model_side(ca, model_sym, stages, q, v, tau, tau_dot, X, F, F_dot, wall,
-                                                     Kd, Dd, angular_model, force_kind, tracking, jets)
-    z = tau - tau_d
-    if jets:                                                         # (11)
-        u = tau_d + (B_model / K_model) * (d2 - ca.mtimes(Ks, tau_dot - d1) - ca.mtimes(Kt, z))
-    else:                                                            # (10)
-        u = tau_d + (B_model / K_model) * (-ca.mtimes(Ks, tau_dot) - ca.mtimes(Kt, z))
+                                                     Kd, Dd, angular_model, force_kind, tracking,
+                                                     controller.needs_jets)
+    u = controller.law(tau_d, d1, d2, tau, tau_dot, Ks, Kt, lambda x: (B_model / K_model) * x, ca.mtimes)
     return u + B_model * qdd, tau_d, qdd, tau_ext, F_ext             # (6)
 
 

@@ -111,18 +111,26 @@ def singular_perturbation_torque_control(robot: RobotModel, gains: GainSet, tau_
     """New input ``u`` of the singular-perturbation torque controller (10).
 
     ``u = τ_d + B K⁻¹(−K_s τ̇ − K_t z)``; the torque error then obeys
-    ``z̈ + K_s ż + (K_t + K B⁻¹) z = −(τ̈_d + K_s τ̇_d)``, coupled to the link motion.
+    ``z̈ + K_s ż + (K_t + K B⁻¹) z = −(τ̈_d + K_s τ̇_d)``, coupled to the link motion. The law is
+    :meth:`flexcert.sim.SingularPerturbation.law` (written once there).
     """
-    return tau_d + (robot.B / robot.K) * (-gains.Ks @ tau_dot - gains.Kt @ z)
+    from .controllers import SingularPerturbation
+
+    return SingularPerturbation.law(tau_d, None, None, z + tau_d, tau_dot, gains.Ks, gains.Kt,
+                                    lambda x: (robot.B / robot.K) * x, np.matmul)
 
 
 def decoupling_torque_control(robot: RobotModel, gains: GainSet, tau_d, tau_d_ddot, z, z_dot) -> np.ndarray:
     """New input ``u`` of the decoupling torque controller (11).
 
     ``u = τ_d + B K⁻¹(τ̈_d − K_s ż − K_t z)``, which with (8) gives (13),
-    ``z̈ + K_s ż + (K_t + K B⁻¹) z = 0``.
+    ``z̈ + K_s ż + (K_t + K B⁻¹) z = 0``. The law is :meth:`flexcert.sim.Decoupling.law` (written once there).
     """
-    return tau_d + (robot.B / robot.K) * (tau_d_ddot - gains.Ks @ z_dot - gains.Kt @ z)
+    from .controllers import Decoupling
+
+    zero = np.zeros_like(np.asarray(z, dtype=float))       # the law reads ż = τ̇ − τ̇_d: pass τ̇ = ż, τ̇_d = 0
+    return Decoupling.law(tau_d, zero, tau_d_ddot, z + tau_d, z_dot, gains.Ks, gains.Kt,
+                          lambda x: (robot.B / robot.K) * x, np.matmul)
 
 
 def torque_loop_matrix(robot: RobotModel, gains: GainSet) -> np.ndarray:

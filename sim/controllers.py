@@ -8,7 +8,10 @@ that differs from the model is simulated as it is. ``linearize(q_eq)`` gives
 the loop linearized at a rest pose (docs/theory.md §5).
 
 A new torque law is a class with a ``name`` registered in :data:`CONTROLLERS`;
-:func:`make_controller` builds one by name.
+:func:`make_controller` builds one by name. Each law is written once, in its class's :meth:`law`, for every
+number type: the numeric output here, the compiled closed loop (:mod:`flexcert.sim.closed_loop`, CasADi SX), the
+linearized rows of :meth:`linearize` and the feedback of the implemented loop
+(:func:`flexcert.tuning.feedback_matrix`, float and ball matrices) all call it.
 """
 
 from __future__ import annotations
@@ -18,8 +21,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from .control import (compensation, decoupling_torque_control, desired_torque, desired_torque_jet, external_torque,
-                      singular_perturbation_torque_control)
+from .control import compensation, desired_torque, desired_torque_jet, external_torque
 from .errors import InputError
 from .gains import GainSet
 from .timing import Timing
@@ -77,9 +79,19 @@ class Controller(Protocol):
 
 
 class _TorqueController:
-    """Shared part of (10) and (11): the model, the gains, the timing and the linearized link side."""
+    """Shared part of (10) and (11): the model, the gains, the timing and the linearized link side.
+
+    A subclass gives its ``name``, ``needs_jets`` (whether its law reads τ̇_d and τ̈_d) and :meth:`law`."""
 
     name = "controller"
+    needs_jets = False
+
+    @staticmethod
+    def law(tau_d, tau_d_dot, tau_d_ddot, tau, tau_dot, Ks, Kt, scale, mul):  # pragma: no cover - abstract
+        """The new input ``u`` of the law, for any number type: ``scale(x)`` applies ``BK⁻¹`` (the model's motor
+        inertia over its stiffness) and ``mul(G, x)`` a gain matrix; ``tau_d_dot``, ``tau_d_ddot`` are read only
+        when ``needs_jets``."""
+        raise NotImplementedError
 
     def __init__(self, model, gains: GainSet, timing: Timing | None = None):
         gains.check_dimensions(model.n, model.task_dim)
@@ -108,29 +120,31 @@ class _TorqueController:
                 "tau": np.hstack([Z, Z, I, Z]), "tau_dot": np.hstack([Z, Z, Z, I])}
         rows["tau_d_dot"] = np.hstack([Z, Hq, Z, Z]) + Hv @ rows["qdd"]
         rows["tau_d_ddot"] = Hq @ rows["qdd"] + Hv @ np.hstack([Z, -Minv @ G, Z, Minv])
-        W2 = gains.Kt + np.diag(model.K / model.B)
-        return np.vstack([np.hstack([Z, I, Z, Z]), rows["qdd"], rows["tau_dot"], self._torque_row(rows, W2)])
-
-    def _torque_row(self, rows: dict, W2: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
-        raise NotImplementedError
+        u = self.law(rows["tau_d"], rows["tau_d_dot"], rows["tau_d_ddot"], rows["tau"], rows["tau_dot"], gains.Ks,
+                     gains.Kt, lambda x: np.diag(model.B / model.K) @ x, np.matmul)
+        # the perfect model's compensation cancels the link coupling: τ̈ = KB⁻¹(u − τ)
+        torque_row = np.diag(model.K / model.B) @ (u - rows["tau"])
+        return np.vstack([np.hstack([Z, I, Z, Z]), rows["qdd"], rows["tau_dot"], torque_row])
 
 
 class Decoupling(_TorqueController):
     """The decoupling torque controller (11): ``u = τ_d + BK⁻¹(τ̈_d − K_s ż − K_t z)``, which gives (13) exactly."""
 
     name = "decoupling"
+    needs_jets = True
+
+    @staticmethod
+    def law(tau_d, tau_d_dot, tau_d_ddot, tau, tau_dot, Ks, Kt, scale, mul):
+        """(11): ``u = τ_d + BK⁻¹(τ̈_d − K_s ż − K_t z)`` with ``z = τ − τ_d``, ``ż = τ̇ − τ̇_d``."""
+        return tau_d + scale(tau_d_ddot - mul(Ks, tau_dot - tau_d_dot) - mul(Kt, tau - tau_d))
 
     def output(self, t, measurement: Measurement, scenario) -> ControlOutput:
         m, model, gains = measurement, self.model, self.gains
         jet = desired_torque_jet(model, gains, scenario.trajectory, scenario.force, t, m.q, m.v, m.tau, m.tau_dot)
-        z, z_dot = m.tau - jet.tau_d, m.tau_dot - jet.tau_d_dot
-        u = decoupling_torque_control(model, gains, jet.tau_d, jet.tau_d_ddot, z, z_dot)
+        u = self.law(jet.tau_d, jet.tau_d_dot, jet.tau_d_ddot, m.tau, m.tau_dot, gains.Ks, gains.Kt,
+                     lambda x: (model.B / model.K) * x, np.matmul)
         tau_m = u + compensation(model, m.q, m.v, m.tau, jet.tau_ext, qddot=jet.qddot)
         return ControlOutput(tau_m, jet.tau_ext, jet.F_ext, jet.qddot, jet.tau_d)
-
-    def _torque_row(self, rows, W2):
-        return rows["tau_d_ddot"] - self.gains.Ks @ (rows["tau_dot"] - rows["tau_d_dot"]) - W2 @ (rows["tau"] -
-                                                                                                rows["tau_d"])
 
 
 class SingularPerturbation(_TorqueController):
@@ -138,17 +152,20 @@ class SingularPerturbation(_TorqueController):
 
     name = "singular-perturbation"
 
+    @staticmethod
+    def law(tau_d, tau_d_dot, tau_d_ddot, tau, tau_dot, Ks, Kt, scale, mul):
+        """(10): ``u = τ_d + BK⁻¹(−K_s τ̇ − K_t z)`` (no τ̇_d, τ̈_d: the torque loop stays coupled to the links)."""
+        return tau_d + scale(-mul(Ks, tau_dot) - mul(Kt, tau - tau_d))
+
     def output(self, t, measurement: Measurement, scenario) -> ControlOutput:
         m, model, gains = measurement, self.model, self.gains
         traj = scenario.trajectory
         tau_ext, F = external_torque(model, scenario.force, t, m.q, m.v)
         qdd = model.forward_dynamics(m.q, m.v, m.tau + tau_ext)
         tau_d = desired_torque(model, gains, m.q, m.v, traj.jet(t), bool(getattr(traj, "constant", False)))
-        u = singular_perturbation_torque_control(model, gains, tau_d, m.tau_dot, m.tau - tau_d)
+        u = self.law(tau_d, None, None, m.tau, m.tau_dot, gains.Ks, gains.Kt, lambda x: (model.B / model.K) * x,
+                     np.matmul)
         return ControlOutput(u + compensation(model, m.q, m.v, m.tau, tau_ext, qddot=qdd), tau_ext, F, qdd, tau_d)
-
-    def _torque_row(self, rows, W2):
-        return -W2 @ (rows["tau"] - rows["tau_d"]) - self.gains.Ks @ rows["tau_dot"]
 
 
 #: torque laws by name; register a new one by adding its class

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexcert.sim import GainSet, InputError, RobotModel, Timing, true_plant, zero_order_hold
+from flexcert.sim import CONTROLLERS, GainSet, InputError, RobotModel, Timing, true_plant, zero_order_hold
 
 __all__ = ["Interval", "PlantError", "LoopStability", "controller_feedback", "impedance_terms", "feedback_matrix",
            "plant_matrices",
@@ -207,13 +207,11 @@ def feedback_matrix(M, G, Hq, Hv, K, B, Ks, Kt, controller: str, ops=_NumpyOps):
     tau_d = ops.hstack([Hq, Hv, Z, Z])
     tau_d_dot = ops.hstack([Z, Hq, Z, Z]) + Hv @ qdd
     tau_d_ddot = Hq @ qdd + Hv @ qddd
+    law = CONTROLLERS.get(controller)
+    if law is None:
+        raise InputError("controller", f"expected one of {', '.join(CONTROLLERS)}, got {controller!r}")
     BKinv = np.diag(np.asarray(B, dtype=float) / np.asarray(K, dtype=float))
-    if controller == "decoupling":
-        u = tau_d + BKinv @ (tau_d_ddot - Ks @ (tau_dot - tau_d_dot) - Kt @ (tau - tau_d))
-    elif controller == "singular-perturbation":
-        u = tau_d + BKinv @ (-(Ks @ tau_dot) - Kt @ (tau - tau_d))
-    else:
-        raise InputError("controller", f"expected decoupling or singular-perturbation, got {controller!r}")
+    u = law.law(tau_d, tau_d_dot, tau_d_ddot, tau, tau_dot, Ks, Kt, lambda x: BKinv @ x, lambda G, x: G @ x)
     return u + np.diag(np.asarray(B, dtype=float)) @ qdd    # + the compensation (6), linearized
 
 

@@ -139,8 +139,8 @@ def test_a_controller_registered_by_a_user_is_usable_by_name(single_joint, monke
     mine = sim.simulate(single_joint, gains, "quiet-decoupling", scenario)
     ref = sim.simulate(single_joint, gains, "decoupling", scenario)
     assert mine.controller == "quiet-decoupling"
-    # a user's subclass runs the Python right-hand side, the built-in law the compiled closed loop: the same motion
-    assert mine.rhs.startswith("python: the controller QuietDecoupling") and ref.rhs.startswith("casadi")
+    # a registered subclass inherits the law, and with it the compiled closed loop: the same motion
+    assert mine.rhs.startswith("casadi") and ref.rhs.startswith("casadi")
     np.testing.assert_allclose(mine.q, ref.q, rtol=0, atol=1e-9)
     np.testing.assert_array_equal(tuning.linearized_closed_loop(single_joint, gains, "quiet-decoupling", [0.1]),
                                   tuning.linearized_closed_loop(single_joint, gains, "decoupling", [0.1]))
@@ -281,3 +281,53 @@ def test_a_new_backend_and_task_with_their_twins_get_the_compiled_loop():
         a, b = results[True, continuous], results[False, continuous]
         assert a.success and b.success
         np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-8 * np.abs(b.q).max())
+
+
+class NoFeedforward(sim.Decoupling):
+    """A law of its own: the decoupling controller (11) without the τ̈_d feedforward (written once, here)."""
+
+    name = "no-feedforward"
+
+    @staticmethod
+    def law(tau_d, tau_d_dot, tau_d_ddot, tau, tau_dot, Ks, Kt, scale, mul):
+        return tau_d + scale(-mul(Ks, tau_dot - tau_d_dot) - mul(Kt, tau - tau_d))
+
+
+def test_a_new_law_written_once_gets_the_compiled_loop_and_the_linearizations(single_joint, monkeypatch):
+    """One class with a ``law``, registered: the simulator compiles it (the same trajectory as its Python output),
+    and its linearization, the controller's own and the implemented loop's (tuning.feedback_matrix), agree with
+    a finite-difference Jacobian of the nonlinear loop, and differ from the decoupling law's."""
+    from flexcert.sim import closed_loop
+
+    monkeypatch.setitem(sim.CONTROLLERS, NoFeedforward.name, NoFeedforward)
+    gains = table1_gains()
+    scenario = sim.Scenario(sim.ConstantTarget([0.17453]), [0.15708], 0.2, samples=41, theta0=[0.1575])
+    compiled = sim.simulate(single_joint, gains, "no-feedforward", scenario)
+    with monkeypatch.context() as m:
+        m.setattr(closed_loop, "closed_loop_function", lambda *a: None)
+        python = sim.simulate(single_joint, gains, "no-feedforward", scenario)
+    assert compiled.rhs.startswith("casadi") and python.rhs.startswith("python")
+    np.testing.assert_allclose(compiled.q, python.q, rtol=0, atol=1e-9)
+    q_eq = np.array([0.2])
+    own = tuning.linearized_closed_loop(single_joint, gains, "no-feedforward", q_eq)
+    implemented = tuning.implemented_loop(single_joint, gains, "no-feedforward", q_eq)
+    # the nonlinear loop's Jacobian at its rest state, by central differences of the controller's output
+    ctl = sim.make_controller("no-feedforward", single_joint, gains)
+    rest = sim.Scenario(sim.ConstantTarget(single_joint.task_position(q_eq)), q_eq, 1.0)
+    K, B = single_joint.K, single_joint.B
+
+    def rate(x):
+        q, v, tau, tau_dot = x[:1], x[1:2], x[2:3], x[3:4]
+        tau_m = ctl.output(0.0, sim.Measurement(q, v, tau, tau_dot), rest).tau_m
+        qdd = single_joint.forward_dynamics(q, v, tau)
+        theta_dd = (tau_m - tau) / B
+        return np.concatenate([v, qdd, tau_dot, K * (theta_dd - qdd)])
+
+    x0 = np.concatenate([q_eq, [0.0], single_joint.gravity(q_eq), [0.0]])
+    h = 1e-6 * np.maximum(1.0, np.abs(x0))
+    numeric = np.column_stack([(rate(x0 + h[k] * e) - rate(x0 - h[k] * e)) / (2 * h[k]) for k, e in
+                               enumerate(np.eye(4))])
+    np.testing.assert_allclose(own, numeric, rtol=1e-5, atol=1e-5 * np.abs(numeric).max())
+    np.testing.assert_allclose(implemented, own, rtol=1e-12, atol=1e-12 * np.abs(own).max())
+    decoupling = tuning.linearized_closed_loop(single_joint, gains, "decoupling", q_eq)
+    assert np.abs(own - decoupling).max() > 1e-3 * np.abs(decoupling).max()
