@@ -19,13 +19,16 @@ import difflib
 import math
 from dataclasses import dataclass, field
 
+from flexcert.sim import CONTROLLERS as _LAWS
 from flexcert.sim.errors import InputError
 
 __all__ = ["Key", "Table", "SCHEMA", "MODELS", "validate", "reference_markdown", "starter_config",
            "impedance_mode", "torque_mode", "toml_value", "toml_dumps", "DISTRIBUTIONS"]
 
 MODELS = ("single-joint", "planar-2r", "planar-3r", "urdf")
-CONTROLLERS = ("decoupling", "singular-perturbation", "both")
+#: the registered torque laws (flexcert.sim.CONTROLLERS, as imported), and "both" of the built-in two to simulate
+LAWS = tuple(_LAWS)
+CONTROLLERS = LAWS + ("both",)
 #: the keys of flexcert.verify.sdp.SDP_SOLVERS (the schema is read before verify, and its cvxpy, is imported; a
 #: test keeps the two equal)
 SDP_SOLVER_NAMES = ("clarabel", "scs")
@@ -344,7 +347,7 @@ SCHEMA: dict = {t.name: t for t in [
                                    "default its centre)", "rad", "n"),
         "controller": Key("string", "the torque controller certified; singular-perturbation has no UGAS certificate, "
                                     "only the implemented loop's (local exponential stability at every set point)",
-                          default="decoupling", choices=("decoupling", "singular-perturbation")),
+                          default="decoupling", choices=LAWS),
         "implemented_cells": Key("integer", "cell budget of the implemented loop's proof over the box × [plant] set",
                                  default=5000, minimum=1, maximum=MAX_CELLS),
         "parameter_scaling": Key("bool", "after a proof over [plant] intervals, bisect for the largest factor by "
@@ -356,7 +359,7 @@ SCHEMA: dict = {t.name: t for t in [
     }),
     Table("design", "The search of flexcert design: the fastest certified impedance bandwidth (DESIGN §14).", {
         "controller": Key("string", "the torque controller the gains are designed and certified for",
-                          default="decoupling", choices=("decoupling", "singular-perturbation")),
+                          default="decoupling", choices=LAWS),
         "impedance_bandwidth_hz": Key("numbers", "[lo, hi]: the range of the fastest impedance mode searched (the "
                                                  "spec's bandwidths keep their ratios)", "Hz", "2", required=True,
                                       **_POS),

@@ -84,6 +84,8 @@ class _TorqueController:
     A subclass gives its ``name``, ``needs_jets`` (whether its law reads τ̇_d and τ̈_d) and :meth:`law`."""
 
     name = "controller"
+    #: the law's equation in the paper, for the certificate's and the report's wording
+    equation = ""
     needs_jets = False
 
     @staticmethod
@@ -131,6 +133,7 @@ class Decoupling(_TorqueController):
     """The decoupling torque controller (11): ``u = τ_d + BK⁻¹(τ̈_d − K_s ż − K_t z)``, which gives (13) exactly."""
 
     name = "decoupling"
+    equation = "(11)"
     needs_jets = True
 
     @staticmethod
@@ -151,6 +154,7 @@ class SingularPerturbation(_TorqueController):
     """The singular-perturbation torque controller (10): ``u = τ_d + BK⁻¹(−K_s τ̇ − K_t z)`` (coupled to the links)."""
 
     name = "singular-perturbation"
+    equation = "(10)"
 
     @staticmethod
     def law(tau_d, tau_d_dot, tau_d_ddot, tau, tau_dot, Ks, Kt, scale, mul):

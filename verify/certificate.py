@@ -316,7 +316,7 @@ def _implemented_text(rest) -> list[str]:
     imp = rest.get("implemented")
     if not imp:
         return []
-    return [f"Implemented loop (local, linearized): the {_LAW[imp['controller']]} loop as implemented ({imp['time']}): "
+    return [f"Implemented loop (local, linearized): the {_law_text(imp['controller'])} loop as implemented ({imp['time']}): "
             f"{_implemented_claim(imp)}. The guarantees above are for the continuous loop with the perfect model."]
 
 
@@ -428,8 +428,10 @@ class CertifyOptions:
                     not math.isfinite(val) or (val <= low if strict else val < low):
                 raise InputError(name, f"expected a finite number {'>' if strict else '>='} {low:g}, got {val!r}")
         sdp_solver(self.solver)                       # InputError("solver", ...) naming the choices
-        if self.controller not in _LAW:
-            raise InputError("controller", f"expected one of {', '.join(_LAW)}, got {self.controller!r}")
+        from flexcert.sim import CONTROLLERS
+
+        if self.controller not in CONTROLLERS:
+            raise InputError("controller", f"expected one of {', '.join(CONTROLLERS)}, got {self.controller!r}")
         if not isinstance(self.parameter_scaling, bool):
             raise InputError("parameter_scaling", f"expected True or False, got {self.parameter_scaling!r}")
         if self.delay_samples not in (0, 1) or isinstance(self.delay_samples, bool):
@@ -622,7 +624,7 @@ def implementation_stage(robot, gains, samples: RegionSamples, region: Region, g
     if cov.proven and not error.is_point and opts.parameter_scaling:
         data["scaling"] = largest_parameter_scaling(robot, gains, controller, timing, error, q_lo, q_hi,
                                                     max_cells=max(1, opts.implemented_cells // 4), solver=opts.solver)
-    law = _LAW[controller]
+    law = _law_text(controller)
     stable = Condition("implemented_loop_stable", float(worst_margin), 0.0,
                        f"the {law} loop as implemented ({time_text}; true plant: {data['plant_text']}), linearized: "
                        f"exponentially stable at every point tried ({evidence.points} evidence points: the box's "
@@ -638,7 +640,11 @@ def implementation_stage(robot, gains, samples: RegionSamples, region: Region, g
     return data, [stable, proof]
 
 
-_LAW = {"decoupling": "decoupling (11)", "singular-perturbation": "singular-perturbation (10)"}
+def _law_text(name: str) -> str:
+    """A registered torque law as the certificate names it: ``decoupling (11)``."""
+    from flexcert.sim import CONTROLLERS
+
+    return f"{name} {CONTROLLERS[name].equation}".strip()
 
 
 def _set_point_text(robot, q_lo, q_hi, coverage: str) -> str:

@@ -311,3 +311,14 @@ def test_the_limits_hold_at_their_bound_and_refuse_just_beyond(old, at_bound, be
     """The documented limits are inclusive: the bound itself is accepted, the next value refused."""
     cfgmod.parse_config(_with(SINGLE, old, at_bound))
     refused(_with(SINGLE, old, beyond), message)
+
+
+def test_the_controller_choices_are_the_registrys():
+    """The schema's and the CLI's controller choices are the registered torque laws (the CLI's are written out so
+    that `flexcert --help` imports nothing: this test keeps them equal)."""
+    from flexcert import sim
+    from flexcert.reports import cli
+
+    assert schema.LAWS == tuple(sim.CONTROLLERS) and schema.CONTROLLERS == schema.LAWS + ("both",)
+    sub = next(a for a in cli._parser()._actions if a.dest == "command").choices["simulate"]
+    assert tuple(next(a for a in sub._actions if a.dest == "controller").choices) == schema.CONTROLLERS
