@@ -384,25 +384,21 @@ def controller_timing(cfg: Config) -> sim.Timing:
 
 def _scale(value):
     """A config ``scale`` value: a number, ``{ interval = [lo, hi] }`` or a list of them."""
-    from flexcert import tuning
-
     if isinstance(value, list):
         return [_scale(v) for v in value]
     if isinstance(value, dict):
         lo, hi = value["interval"]
-        return tuning.Interval(float(lo), float(hi))
+        return sim.Interval(float(lo), float(hi))
     return float(value)
 
 
 def plant_error(cfg: Config):
-    """``[plant]`` as a :class:`flexcert.tuning.PlantError` (intervals kept), or None when the table is absent."""
-    from flexcert import tuning
-
+    """``[plant]`` as a :class:`flexcert.sim.PlantError` (intervals kept), or None when the table is absent."""
     sec = cfg.section("plant", required=False)
     if not sec:
         return None
     with _fields("plant"):
-        return tuning.PlantError(_scale(sec.get("stiffness_scale", 1.0)), _scale(sec.get("motor_inertia_scale", 1.0)),
+        return sim.PlantError(_scale(sec.get("stiffness_scale", 1.0)), _scale(sec.get("motor_inertia_scale", 1.0)),
                                  _scale(sec.get("link_mass_scale", 1.0)), _scale(sec.get("payload_mass", 0.0)))
 
 

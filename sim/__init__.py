@@ -13,7 +13,7 @@ from .dynamics import (Dynamics, FrameKinematics, SingleJointDynamics, PlanarCha
                        ScaledDynamics)
 from .task import (Task, JointTask, PositionTask, PlanarPoseTask, ZyxPoseTask, ExtendedPoseTask, solve_jacobian,
                    wrap_angle, wrapped_angles, task_difference, unwrap_angles)
-from .plant import FlexiblePlant, RobotModel, DynamicsTerms, true_plant, MotorActuation, TorqueSensor
+from .plant import FlexiblePlant, RobotModel, DynamicsTerms, true_plant, MotorActuation, TorqueSensor, Interval, PlantError
 from .robots import (SingleJoint, PlanarChain, UrdfRobot, planar_2r, planar_3r,
                      builtin_urdf, load_urdf, UrdfModel, euler_zyx_rate_matrix)
 from .gains import GainSet, as_matrix
@@ -35,7 +35,7 @@ __all__ = [
     "Dynamics", "FrameKinematics", "SingleJointDynamics", "PlanarChainDynamics", "PinocchioDynamics", "ScaledDynamics",
     "Task", "JointTask", "PositionTask", "PlanarPoseTask", "ZyxPoseTask", "ExtendedPoseTask", "solve_jacobian",
     "wrap_angle", "wrapped_angles", "task_difference", "unwrap_angles",
-    "FlexiblePlant", "RobotModel", "DynamicsTerms", "true_plant", "MotorActuation", "TorqueSensor", "SingleJoint", "PlanarChain", "UrdfRobot", "planar_2r", "planar_3r",
+    "FlexiblePlant", "RobotModel", "DynamicsTerms", "true_plant", "Interval", "PlantError", "MotorActuation", "TorqueSensor", "SingleJoint", "PlanarChain", "UrdfRobot", "planar_2r", "planar_3r",
     "builtin_urdf", "load_urdf", "UrdfModel", "euler_zyx_rate_matrix",
     "GainSet", "as_matrix",
     "ConstantTarget", "RestToRest", "Sinusoid", "NoForce", "ConstantForce", "SmoothRandomForce", "PassiveWall",

@@ -16,7 +16,7 @@ import numpy as np
 from .errors import InputError, counted
 from .task import solve_jacobian
 
-__all__ = ["FlexiblePlant", "RobotModel", "DynamicsTerms"]
+__all__ = ["FlexiblePlant", "RobotModel", "DynamicsTerms", "Interval", "PlantError"]
 
 
 @dataclass
@@ -350,3 +350,145 @@ def true_plant(model: "FlexiblePlant", stiffness_scale=1.0, motor_inertia_scale=
         dyn = carrying
     return FlexiblePlant(dyn, model.task_map, model.K * ks, model.B * bs, name=f"{model.name} (true plant)",
                          actuation=actuation, sensor=sensor)
+
+
+# -- model error: how the true plant differs from the model (DESIGN §7, §13) ------------------------------------
+
+@dataclass(frozen=True)
+class Interval:
+    """A closed interval ``[lo, hi]`` of a ``[plant]`` quantity: every value in it is a possible true plant
+    (DESIGN §13; ``{ interval = [lo, hi] }`` in a config)."""
+
+    lo: float
+    hi: float
+
+    def __post_init__(self):
+        for name in ("lo", "hi"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v):
+                raise InputError("interval", f"expected finite numbers [lo, hi], got {self.lo!r}, {self.hi!r}")
+        if not self.lo <= self.hi:
+            raise InputError("interval", f"expected lo <= hi, got [{self.lo:g}, {self.hi:g}]")
+        object.__setattr__(self, "lo", float(self.lo))
+        object.__setattr__(self, "hi", float(self.hi))
+
+    @property
+    def mid(self) -> float:
+        return 0.5 * (self.lo + self.hi)
+
+    def __repr__(self) -> str:
+        return f"[{self.lo:g}, {self.hi:g}]"
+
+
+#: the per-joint scales and the scalar quantities of a :class:`PlantError`, with the model's own value
+_PER_JOINT, _SCALAR = ("stiffness_scale", "motor_inertia_scale"), ("link_mass_scale", "payload_mass")
+_NOMINAL = {"stiffness_scale": 1.0, "motor_inertia_scale": 1.0, "link_mass_scale": 1.0, "payload_mass": 0.0}
+
+
+def _ends(value) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) ends of a number, an :class:`Interval` or a list of them, as flat float arrays."""
+    items = value if isinstance(value, (list, tuple)) else [value]
+    if isinstance(value, np.ndarray):
+        items = list(value.reshape(-1))
+    lo = np.array([x.lo if isinstance(x, Interval) else float(x) for x in items], dtype=float)
+    hi = np.array([x.hi if isinstance(x, Interval) else float(x) for x in items], dtype=float)
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class PlantError:
+    """How the true plant differs from the model: ``true = model × scale`` (DESIGN §7 ``[plant]``); its one home,
+    beside :func:`true_plant`, which builds a point of it (``flexcert.tuning.PlantError`` is this class).
+
+    ``link_mass_scale`` scales every link mass and inertia, hence M, C and g together;
+    ``payload_mass`` (kg) is a point mass at the task frame. Each quantity is a number, or an
+    :class:`Interval` of possible true values (DESIGN §13); the per-joint scales may also be a list
+    with one number or interval per joint. An interval given once for all joints lets each joint's
+    value lie anywhere in it independently of the others.
+    """
+
+    stiffness_scale: object = 1.0
+    motor_inertia_scale: object = 1.0
+    link_mass_scale: object = 1.0
+    payload_mass: object = 0.0
+
+    def __post_init__(self):
+        for name in _PER_JOINT + _SCALAR:
+            value = getattr(self, name)
+            if name in _SCALAR and isinstance(value, (list, tuple, np.ndarray)) and np.size(value) != 1:
+                raise InputError(name, f"expected one number or interval, got {value!r}")
+            try:
+                lo, hi = _ends(value)
+            except (TypeError, ValueError):
+                raise InputError(name, f"expected numbers or intervals, got {value!r}") from None
+            bad = lo < 0 if name == "payload_mass" else lo <= 0
+            if lo.size == 0 or not np.all(np.isfinite(lo) & np.isfinite(hi)) or np.any(bad):
+                what = "finite masses >= 0" if name == "payload_mass" else "positive finite scale factors"
+                raise InputError(name, f"expected {what}, got {value!r}")
+
+    @property
+    def is_point(self) -> bool:
+        """True when no quantity is an interval of positive width (one true plant)."""
+        return all(np.array_equal(*_ends(getattr(self, name))) for name in _PER_JOINT + _SCALAR)
+
+    def ranges(self, n: int) -> dict:
+        """``{name: (lower, upper)}``: per-joint arrays (n,) for the scales of K and B, one-element arrays for
+        the link mass scale and the payload."""
+        out = {}
+        for name in _PER_JOINT + _SCALAR:
+            lo, hi = _ends(getattr(self, name))
+            size = n if name in _PER_JOINT else 1
+            if lo.size not in (1, size):
+                raise InputError(name, f"expected 1 or {size} numbers or intervals, got {lo.size}")
+            out[name] = (np.broadcast_to(lo, (size,)).copy(), np.broadcast_to(hi, (size,)).copy())
+        return out
+
+    def at(self, values: dict) -> "PlantError":
+        """The point plant error with ``values`` (name → number or per-joint array)."""
+        return PlantError(**{name: (np.asarray(v, float).tolist() if name in _PER_JOINT else float(np.ravel(v)[0]))
+                             for name, v in values.items()})
+
+    def centre(self, n: int) -> "PlantError":
+        """The plant at the centre of every interval (a number stays that number)."""
+        return self.at({name: 0.5 * (lo + hi) for name, (lo, hi) in self.ranges(n).items()})
+
+    def scaled(self, factor: float, n: int) -> "PlantError":
+        """Every interval scaled by ``factor`` about the model's value (1, or 0 kg), clipped into it, so that the
+        sets are nested and ``factor = 1`` is this set: ``ref + factor·([lo, hi] − ref)``."""
+        out = {}
+        for name, (lo, hi) in self.ranges(n).items():
+            ref = np.clip(_NOMINAL[name], lo, hi)
+            a, b = ref + factor * (lo - ref), ref + factor * (hi - ref)
+            out[name] = [Interval(x, y) if x < y else float(x) for x, y in zip(a, b)]
+            if name in _SCALAR or not isinstance(getattr(self, name), (list, tuple, np.ndarray)):
+                out[name] = out[name][0]            # one value for all joints stays one value
+        return PlantError(**out)
+
+    def describe(self) -> str:
+        """The set in words: ``stiffness × [0.8, 1.2], motor inertia × 1, …``."""
+        labels = {"stiffness_scale": "stiffness ×", "motor_inertia_scale": "motor inertia ×",
+                  "link_mass_scale": "link masses ×", "payload_mass": "payload (kg)"}
+        parts = []
+        for name in _PER_JOINT + _SCALAR:
+            lo, hi = _ends(getattr(self, name))
+            if name == "payload_mass" and not np.any(hi):
+                continue
+            vals = [f"[{a:g}, {b:g}]" if a < b else f"{a:g}" for a, b in zip(lo, hi)]
+            parts.append(f"{labels[name]} {vals[0] if len(vals) == 1 else '(' + ', '.join(vals) + ')'}")
+        text = ", ".join(parts)
+        if any(isinstance(getattr(self, name), Interval) for name in _PER_JOINT):
+            text += " (an interval given for all joints: each joint's value anywhere in it, independently)"
+        return text
+
+    def to_dict(self) -> dict:
+        conv = lambda v: ({"interval": [v.lo, v.hi]} if isinstance(v, Interval)  # noqa: E731
+                          else [conv(x) for x in v] if isinstance(v, (list, tuple, np.ndarray)) else float(v))
+        return {name: conv(getattr(self, name)) for name in _PER_JOINT + _SCALAR}
+
+    def plant(self, model: "FlexiblePlant") -> "FlexiblePlant":
+        """The true plant: :func:`flexcert.sim.true_plant` of the model with these scales (a point error only)."""
+        if not self.is_point:
+            raise InputError("plant", "an interval of plants has no single true plant: take its centre() or vertices")
+        v = self.ranges(model.n)
+        return true_plant(model, v["stiffness_scale"][0], v["motor_inertia_scale"][0], float(v["link_mass_scale"][0][0]),
+                          payload_mass=float(v["payload_mass"][0][0]))

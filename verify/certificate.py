@@ -369,7 +369,7 @@ class CertifyOptions:
         ``region_coverage``); with True it is "samples-only": evidence, no guarantee.
     delay_samples : {0, 1}
         With ``rate_hz``: the controller's delay (DESIGN §7).
-    plant : flexcert.tuning.PlantError, optional
+    plant : flexcert.sim.PlantError, optional
         How the true robot differs from the model: numbers, or intervals of possible true values
         (DESIGN §13). With a rate or a plant error, certify adds the loop as implemented: its
         linearization at every set point of the box is exponentially stable for every plant of the
@@ -439,10 +439,10 @@ class CertifyOptions:
         if self.delay_samples and self.rate_hz is None:
             raise InputError("delay_samples", "a delay needs a controller rate (rate_hz)")
         if self.plant is not None:
-            from flexcert.tuning import PlantError
+            from flexcert.sim import PlantError
 
             if not isinstance(self.plant, PlantError):
-                raise InputError("plant", f"expected a flexcert.tuning.PlantError, got {type(self.plant).__name__}")
+                raise InputError("plant", f"expected a flexcert.sim.PlantError, got {type(self.plant).__name__}")
         if self.target_q is not None:
             try:
                 q = np.asarray(self.target_q, dtype=float).reshape(-1)
@@ -457,7 +457,7 @@ class CertifyOptions:
         """``(timing, plant error)`` of the loop as implemented that the verdict includes, or None when there is
         none (the continuous decoupling loop with the perfect model: the continuous certificate alone)."""
         from flexcert.sim import Timing
-        from flexcert.tuning import PlantError
+        from flexcert.sim import PlantError
 
         if self.rate_hz is None and self.plant is None and self.controller == "decoupling":
             return None

@@ -230,7 +230,7 @@ class Claims:
     implemented : bool
         The loop as implemented is part of the verdict (a rate, a plant error or the SP controller).
     timing, error
-        The implemented loop's :class:`~flexcert.sim.Timing` and :class:`~flexcert.tuning.PlantError` (or None).
+        The implemented loop's :class:`~flexcert.sim.Timing` and :class:`~flexcert.sim.PlantError` (or None).
     q_min, q_max : list or None
         The config's region box (None: no ``[region]``, the claimed set is the certifier's).
     """

@@ -336,12 +336,12 @@ def design_widths(robot: RobotModel, make_gains, bandwidth_range_hz, region: Reg
                   factors=(0.0, 0.5, 1.0, 1.5, 2.0), *, torque: dict | None = None, reuse: DesignResult | None = None,
                   progress=None, tolerance: float = DESIGN_TOLERANCE, **certify_options) -> list[DesignWidth]:
     """The fastest certified bandwidth against the width of the parameter set (DESIGN §14): :func:`design`
-    with ``plant`` scaled about the model by each factor (:meth:`~flexcert.tuning.PlantError.scaled`), the
+    with ``plant`` scaled about the model by each factor (:meth:`~flexcert.sim.PlantError.scaled`), the
     torque loop fixed (``torque``: the free parameters :func:`design` chose).
 
     ``reuse`` is the design at factor 1 (not repeated).
     """
-    from flexcert.tuning import PlantError
+    from flexcert.sim import PlantError
 
     plant = certify_options.pop("plant", None) or PlantError()
     family = _family(make_gains, torque or {})

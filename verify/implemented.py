@@ -1,7 +1,7 @@
 r"""The loop as implemented, proven over the box and the parameter set (DESIGN §13; docs/theory.md §4).
 
 Claim: for every set point q in the box and every true plant in the parameter set (an interval per
-``[plant]`` quantity; :class:`flexcert.tuning.PlantError`), the linearization at q of the loop as
+``[plant]`` quantity; :class:`flexcert.sim.PlantError`), the linearization at q of the loop as
 implemented (:func:`flexcert.tuning.implemented_loop`: the controller's law with the model, the true
 plant, the rate and the delay) is exponentially stable — Hurwitz in continuous time, spectral radius
 < 1 sampled. The proof is cell by cell, a cell being a box of set points times a box of parameters:
@@ -672,7 +672,7 @@ def _split(cell: _Cell, shares: dict, width0: np.ndarray, centre_margin) -> list
 def largest_parameter_scaling(model, gains, controller, timing, error, q_lo, q_hi, upper: float = 4.0,
                               steps: int = 6, max_cells: int = 5000, solver: str = "clarabel") -> dict:
     """The largest factor s in [1, upper] (bisection, ``steps`` halvings) such that the parameter set scaled by s
-    about the model's values (:meth:`flexcert.tuning.PlantError.scaled`) is still proven; a proven lower end
+    about the model's values (:meth:`flexcert.sim.PlantError.scaled`) is still proven; a proven lower end
     and an upper end that was not proven (None when ``upper`` itself is proven)."""
     lo, hi = 1.0, upper
     top = cover_implemented(model, gains, controller, timing, error.scaled(upper, model.n), q_lo, q_hi, max_cells,

@@ -331,3 +331,15 @@ def test_a_new_law_written_once_gets_the_compiled_loop_and_the_linearizations(si
     np.testing.assert_allclose(implemented, own, rtol=1e-12, atol=1e-12 * np.abs(own).max())
     decoupling = tuning.linearized_closed_loop(single_joint, gains, "decoupling", q_eq)
     assert np.abs(own - decoupling).max() > 1e-3 * np.abs(decoupling).max()
+
+
+def test_model_error_has_one_home():
+    """PlantError and Interval live in sim (beside true_plant, which builds a point of them); tuning's names are the
+    same classes, and the certificate accepts them from either."""
+    assert tuning.PlantError is sim.PlantError and tuning.Interval is sim.Interval
+    assert sim.PlantError.__module__ == "flexcert.sim.plant"
+    error = sim.PlantError(stiffness_scale=0.9, link_mass_scale=1.2)
+    model = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5)
+    plant, ref = error.plant(model), sim.true_plant(model, 0.9, link_mass_scale=1.2)
+    np.testing.assert_array_equal(plant.K, ref.K)
+    np.testing.assert_array_equal(plant.mass_matrix([0.3]), ref.mass_matrix([0.3]))

@@ -49,7 +49,7 @@ def test_the_continuous_perfect_model_adds_no_implemented_condition(joint):
 
 @pytest.mark.parametrize("kwargs,match", [(dict(delay_samples=1), "delay_samples: a delay needs a controller rate"),
                                           (dict(rate_hz=1e3, delay_samples=2), "delay_samples: expected 0 or 1"),
-                                          (dict(plant={"stiffness_scale": 1.2}), "plant: expected a flexcert.tuning")])
+                                          (dict(plant={"stiffness_scale": 1.2}), "plant: expected a flexcert.sim.PlantError")])
 def test_implementation_options_are_validated(joint, kwargs, match):
     with pytest.raises(InputError, match=match):
         verify.certify(joint, table1_gains(), **kwargs)
