@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import importlib
 
-__version__ = "0.2.0"
+from ._version import __version__
 
 #: public name -> the package that defines it
 _EXPORTS = {

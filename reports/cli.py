@@ -51,7 +51,7 @@ def _parser():
     """The argument parser (``argparse`` is imported here, inside :func:`main`'s interrupt handler)."""
     import argparse
 
-    from flexcert import __version__
+    from flexcert._version import __version__
 
     class _Parser(argparse.ArgumentParser):
         def error(self, message):  # one line, exit 2
@@ -462,7 +462,7 @@ def _gains_toml(cfg, gains, robot, source: str, command: str, output: str) -> st
 
     import numpy as np
 
-    from flexcert import __version__
+    from flexcert._version import __version__
 
     from .schema import toml_dumps, toml_value
 

@@ -113,7 +113,7 @@ def written_through(path) -> bool:
 
 def toolkit_version() -> str:
     """The version of flexcert (``flexcert.__version__``)."""
-    from flexcert import __version__
+    from flexcert._version import __version__
 
     return __version__
 

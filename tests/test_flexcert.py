@@ -37,6 +37,17 @@ def test_python_dash_m_flexcert_and_version(tmp_path):
     assert cli.stdout == proc.stdout
 
 
+def test_the_version_has_one_home():
+    """flexcert._version is read by the facade, the packages (certificates, gains files) and the build."""
+    import importlib.metadata
+
+    from flexcert import _version
+    from flexcert.reports import output
+
+    assert flexcert.__version__ == _version.__version__ == output.toolkit_version()
+    assert importlib.metadata.version("flexcert") == _version.__version__
+
+
 def test_import_flexcert_loads_no_heavy_library(tmp_path):
     proc = run_python("""
         import sys, flexcert

@@ -110,7 +110,7 @@ class Certificate:
 
     def to_dict(self) -> dict:
         """The versioned JSON certificate (README)."""
-        from flexcert import __version__ as tv
+        from flexcert._version import __version__ as tv
 
         mat = lambda M: None if M is None else np.asarray(M).tolist()  # noqa: E731
         return plain_data({"format": CERTIFICATE_FORMAT, "toolkit_version": tv, "input_sha256": self.input_sha256,
