@@ -29,3 +29,15 @@ def test_a_broken_example_would_fail(tmp_path):
     script = tmp_path / "example.py"
     script.write_text(BLOCKS[0].replace('result.rhs.startswith("casadi-compiled")', 'result.rhs.startswith("python")'))
     assert subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True).returncode != 0
+
+
+def test_every_design_section_the_code_cites_is_in_the_repository():
+    """The code cites "DESIGN §N": docs/design.md (in the repository) has each of those sections."""
+    root = PAGE.parents[1]
+    design = (root / "docs" / "design.md").read_text()
+    headings = set(re.findall(r"^## (\d+)\. ", design, flags=re.M))
+    cited = set()
+    for folder in ("sim", "tuning", "verify", "reports", "flexcert", "benchmarks"):
+        for path in (root / folder).rglob("*.py"):
+            cited |= set(re.findall(r"DESIGN §(\d+)", path.read_text()))
+    assert cited and cited <= headings, sorted(cited - headings)
