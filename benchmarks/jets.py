@@ -6,13 +6,12 @@ the difference stencils (the baseline), measured in the same run.
 For each model and target it prints the time of one jet, its ratio to the differences, and the
 relative difference of τ̈_d to the differences beside the differences' own Richardson error
 estimate (the exact jets agree with them to that estimate). The first row of a model includes no
-compilation: compiled libraries are built beforehand (and cached in $FLEXCERT_CACHE).
+compilation: compiled libraries are built beforehand (and cached in the cache of flexcert.sim.current_settings()).
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import time
 
 import numpy as np
@@ -65,10 +64,9 @@ def main() -> None:
         t_diff = _time(lambda: sim.desired_torque_jet(*a, method="differences"), args.repeat)
         exact = sim.desired_torque_jet(*a, method="exact")         # builds (and compiles) once
         t_comp = _time(lambda: sim.desired_torque_jet(*a, method="exact"), args.repeat)
-        os.environ["FLEXCERT_COMPILE"] = "0"
-        sim.desired_torque_jet(*a, method="exact")
-        t_vm = _time(lambda: sim.desired_torque_jet(*a, method="exact"), max(10, args.repeat // 10))
-        os.environ.pop("FLEXCERT_COMPILE")
+        with sim.configured(compile=False):
+            sim.desired_torque_jet(*a, method="exact")
+            t_vm = _time(lambda: sim.desired_torque_jet(*a, method="exact"), max(10, args.repeat // 10))
         diff = sim.desired_torque_jet(*a, method="differences")
         rel = float(np.abs(exact.tau_d_ddot - diff.tau_d_ddot).max() / np.abs(exact.tau_d_ddot).max())
         est = sim.desired_torque_jet_error(*a)["relative_tau_d_ddot"]

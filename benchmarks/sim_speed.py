@@ -9,7 +9,7 @@ Side by side, in one run:
 
 Cases (1) and (2) run twice: the default (the closed loop compiled as one C function,
 sim/closed_loop.py, with the exact jets) and the Python right-hand side with the difference
-stencils (FLEXCERT_JETS=differences, the old path). "incl. setup" adds building the expressions
+stencils (jets = "differences", the old path). "incl. setup" adds building the expressions
 (cached .so files), the post-processing at the output samples and the jet report.
 
   (4) the same arm under sampled-data control at 1 kHz without delay (with one sample of delay its wrist mode,
@@ -25,7 +25,6 @@ Usage: python benchmarks/sim_speed.py [--rtol 1e-10] [--method LSODA]
 from __future__ import annotations
 
 import argparse
-import os
 import time
 from pathlib import Path
 
@@ -40,16 +39,15 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def flexible(path: Path, duration: float, method: str, rtol: float, atol: float, jets: str = "auto"):
-    os.environ["FLEXCERT_JETS"] = jets
     cfg = cfgmod.load_config(path)
     robot = cfgmod.build_robot(cfg)
     gains = cfgmod.build_gains(cfg, robot)
     sc = cfgmod.build_scenario(cfg, robot)
     sc.duration, sc.samples = duration, 11
-    t0 = time.perf_counter()
-    res = sim.simulate(robot, gains, "decoupling", sc, method=method, rtol=rtol, atol=atol, ideal=False)
-    total = time.perf_counter() - t0
-    os.environ.pop("FLEXCERT_JETS")
+    with sim.configured(jets=jets):
+        t0 = time.perf_counter()
+        res = sim.simulate(robot, gains, "decoupling", sc, method=method, rtol=rtol, atol=atol, ideal=False)
+        total = time.perf_counter() - t0
     return res.wall_time, total, res.nfev, res.success
 
 

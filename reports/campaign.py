@@ -346,21 +346,27 @@ def campaign_run(config_json: str, config_path: str, sha256: str, index: int, ru
     start = time.perf_counter()
     record = {"index": int(index), "parameters": None, "results": [], "wall_time": None, "error": None}
     try:
-        cfg, robot, gains = _base(config_json, config_path, sha256)
-        spec = campaign_spec(cfg, runs, seed)
-        params = run_parameters(spec, robot.n, robot.task_dim, index)
-        record["parameters"] = params
-        data = run_config(cfg, params)
-        from .schema import validate
-
-        validate(data)
-        run_cfg = cfgmod.Config(data, cfg.path, hashlib.sha256(toml_dumps(data).encode()).hexdigest())
-        for name in spec.controllers:
-            record["results"].append(_one_controller(name, robot, gains, run_cfg, spec.settle_window).to_dict())
+        with sim.configured(**sim.from_environment()):        # a worker's entry: FLEXCERT_* as the command's
+            _campaign_run(record, config_json, config_path, sha256, index, runs, seed, cfgmod)
     except (sim.FlexcertError, ValueError, np.linalg.LinAlgError, ArithmeticError) as exc:
         record["error"] = f"{type(exc).__name__}: {exc}"
     record["wall_time"] = time.perf_counter() - start
     return sim.plain_data(record)
+
+
+def _campaign_run(record: dict, config_json, config_path, sha256, index, runs, seed, cfgmod) -> None:
+    """The body of :func:`campaign_run`: fills ``record``'s parameters and results (an error propagates)."""
+    from .schema import validate
+
+    cfg, robot, gains = _base(config_json, config_path, sha256)
+    spec = campaign_spec(cfg, runs, seed)
+    params = run_parameters(spec, robot.n, robot.task_dim, index)
+    record["parameters"] = params
+    data = run_config(cfg, params)
+    validate(data)
+    run_cfg = cfgmod.Config(data, cfg.path, hashlib.sha256(toml_dumps(data).encode()).hexdigest())
+    for name in spec.controllers:
+        record["results"].append(_one_controller(name, robot, gains, run_cfg, spec.settle_window).to_dict())
 
 
 # -- the store ------------------------------------------------------------------------------------------------

@@ -893,13 +893,13 @@ def _run(argv) -> int:
         return 2
     args = parser.parse_args(argv)
     args.command_line = "flexcert " + shlex.join(argv)
-    from flexcert.sim import FlexcertError
+    from flexcert.sim import FlexcertError, configured, from_environment
 
     from .output import INTERRUPTED
 
     try:
-        try:
-            with warnings.catch_warnings(), _human_lines_to_stderr(args):
+        try:                    # the environment's FLEXCERT_* settings are read here, at the boundary, and only here
+            with warnings.catch_warnings(), _human_lines_to_stderr(args), configured(**from_environment()):
                 warnings.showwarning = _one_line_warning(warnings.showwarning, quiet=args.quiet)
                 return _COMMANDS[args.command](args)
         except BaseException as exc:

@@ -23,6 +23,7 @@ from .control import (desired_torque, desired_torque_batch, external_torque, com
                       decoupling_torque_control, torque_loop_matrix, TorqueJet, desired_torque_jet,
                       desired_torque_jet_error, JET_METHODS, jet_method)
 from .timing import Timing, zero_order_hold
+from .settings import Settings, current_settings, configure, configured, from_environment
 from .controllers import (Measurement, ControlOutput, Controller, Decoupling, SingularPerturbation, CONTROLLERS,
                           make_controller)
 from .simulate import SimResult, SIGNAL_UNITS, simulate, simulate_ideal, initial_state, jet_report, torque_limit_excess
@@ -43,7 +44,7 @@ __all__ = [
     "desired_torque", "desired_torque_batch", "external_torque", "compensation", "singular_perturbation_torque_control",
     "decoupling_torque_control", "torque_loop_matrix", "TorqueJet", "desired_torque_jet", "desired_torque_jet_error",
     "JET_METHODS", "jet_method",
-    "Timing", "zero_order_hold",
+    "Timing", "zero_order_hold", "Settings", "current_settings", "configure", "configured", "from_environment",
     "Measurement", "ControlOutput", "Controller", "Decoupling", "SingularPerturbation", "CONTROLLERS", "make_controller",
     "SimResult", "torque_limit_excess", "SIGNAL_UNITS", "simulate", "simulate_ideal", "initial_state", "jet_report",
     "CascadeCheck", "LyapunovCheck", "PassivityCheck", "ConvergenceCheck", "predicted_torque_error",

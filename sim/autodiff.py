@@ -33,7 +33,6 @@ without building the expressions; otherwise, or with ``FLEXCERT_COMPILE=0``, Cas
 
 from __future__ import annotations
 
-import os
 
 import numpy as np
 
@@ -375,7 +374,7 @@ def torque_jet_function(robot, force_kind: str, tracking: bool) -> TorqueJetFunc
     if model_rate is None:       # does the backend give q⃛ itself (once per model: a probe at rest)
         zero = np.zeros(robot.n)
         model_rate = _MODEL_RATE[sym.key] = robot.forward_dynamics_rate(zero, zero, zero, zero, zero) is not None
-    key = (sym.key, force_kind, bool(tracking), model_rate, os.environ.get("FLEXCERT_COMPILE", "1"))
+    key = (sym.key, force_kind, bool(tracking), model_rate, compiler() is not None)
     fn = _JETS.get(key)
     if fn is None:
         fn = _JETS[key] = TorqueJetFunction(sym, force_kind, bool(tracking), model_rate=model_rate)

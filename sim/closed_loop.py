@@ -60,7 +60,7 @@ def _law_support(plant, controller, scenario) -> str | None:
         return (f"the controller {type(controller).__name__} is not a registered torque law (its law has no "
                 f"expression)")
     if jet_method() == "differences":
-        return "differences requested (FLEXCERT_JETS)"
+        return "differences requested (the jets setting; FLEXCERT_JETS at the command line)"
     reason = autodiff.jet_support(controller.model, controller.gains, scenario.force)
     if reason is not None:
         return reason

@@ -28,9 +28,11 @@ __all__ = ["compiler", "cache_dir", "compiled_functions"]
 
 
 def compiler() -> str | None:
-    """The C compiler used for generated code (``$CC`` or ``cc``/``gcc``), or None (then no compilation).
-    ``FLEXCERT_COMPILE=0`` turns compilation off."""
-    if os.environ.get("FLEXCERT_COMPILE", "1") == "0":
+    """The C compiler used for generated code (``$CC`` or ``cc``/``gcc``), or None (then no compilation), also
+    when :func:`flexcert.sim.settings` turns compilation off (``compile=False``)."""
+    from .settings import current_settings
+
+    if not current_settings().compile:
         return None
     return _find_compiler(os.environ.get("CC"), os.environ.get("PATH", ""))
 
@@ -44,7 +46,10 @@ def _find_compiler(cc: str | None, path: str) -> str | None:
 
 
 def cache_dir() -> Path:
-    return Path(os.environ.get("FLEXCERT_CACHE") or Path.home() / ".cache" / "flexcert") / "casadi"
+    """Where compiled functions are kept: the settings' ``cache`` (default ``~/.cache/flexcert``), ``/casadi``."""
+    from .settings import current_settings
+
+    return Path(current_settings().cache or Path.home() / ".cache" / "flexcert") / "casadi"
 
 
 class _VMFunction:

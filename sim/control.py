@@ -27,6 +27,7 @@ import numpy as np
 
 from .gains import GainSet
 from .robots import RobotModel
+from .settings import JET_METHODS
 from .task import solve_jacobian
 
 __all__ = [
@@ -176,22 +177,12 @@ class TorqueJet:
     backend: str = "differences"
 
 
-#: how :func:`desired_torque_jet` computes the jets by default: ``auto`` (exact where
-#: :func:`flexcert.sim.autodiff.jet_support` allows, else differences), ``exact`` or ``differences``;
-#: the environment variable ``FLEXCERT_JETS`` overrides it
-JET_METHODS = ("auto", "exact", "differences")
-
-
 def jet_method() -> str:
-    """The jet method in force: ``$FLEXCERT_JETS`` if set, else ``auto``."""
-    import os
+    """The jet method in force (:func:`flexcert.sim.settings`; ``auto`` unless configured): ``auto`` (exact where
+    :func:`flexcert.sim.autodiff.jet_support` allows, else differences), ``exact`` or ``differences``."""
+    from .settings import current_settings
 
-    method = os.environ.get("FLEXCERT_JETS", "auto")
-    if method not in JET_METHODS:
-        from .errors import InputError
-
-        raise InputError("FLEXCERT_JETS", f"expected one of {', '.join(JET_METHODS)}, got {method!r}")
-    return method
+    return current_settings().jets
 
 
 def _time_scale(*rates: float) -> float:

@@ -201,7 +201,8 @@ def jet_report(robot: RobotModel, gains: GainSet, scenario: Scenario, y0: np.nda
         fd = desired_torque_jet(robot, gains, traj, force, 0.0, q, v, tau, tau_dot, method="differences")
         out["backend"] = jet.backend
         if jet.backend == "differences":
-            out["reason"] = autodiff.jet_support(robot, gains, force) or "differences requested (FLEXCERT_JETS)"
+            out["reason"] = (autodiff.jet_support(robot, gains, force)
+                             or "differences requested (the jets setting; FLEXCERT_JETS at the command line)")
             err = desired_torque_jet_error(robot, gains, traj, force, 0.0, q, v, tau, tau_dot)
             out["relative_error_tau_d_ddot"] = err["relative_tau_d_ddot"]
         else:   # the exact jet against the differences, beside the differences' own error estimate

@@ -134,3 +134,12 @@ def default_sigint() -> None:
     background of a non-interactive shell (``cmd &``, as a load script or CI wrapper may) ignores SIGINT, and a child
     inherits that: it would never see the test's Ctrl-C."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def set_flexcert(monkeypatch, **changes):
+    """flexcert.sim's settings changed for one test (``jets``, ``compile``, ``cache``), restored after it."""
+    import dataclasses
+
+    from flexcert.sim import settings
+
+    monkeypatch.setattr(settings, "_CURRENT", [dataclasses.replace(settings.current_settings(), **changes)])

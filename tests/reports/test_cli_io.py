@@ -529,3 +529,24 @@ def test_a_refused_config_is_refused_before_python_control_is_imported(tmp_path)
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.stdout.strip() == "2 []", proc.stderr
     assert proc.stderr == "flexcert: error: region.sampels: unknown key (did you mean samples?)\n"
+
+
+def test_the_environment_is_read_at_the_command_line_only(tmp_path, capsys, monkeypatch):
+    """FLEXCERT_JETS and friends configure the `flexcert` command; the library reads its settings, not the
+    environment; a bad value is refused by the variable's name, exit 2, one line."""
+    from flexcert import sim
+
+    monkeypatch.setenv("FLEXCERT_JETS", "differences")
+    robot = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5)
+    step = sim.Scenario(sim.ConstantTarget([0.17453]), [0.15708], 0.05, samples=6)
+    from helpers import table1_gains
+
+    assert sim.simulate(robot, table1_gains(), "decoupling", step).rhs.startswith("casadi")   # the API: not read
+    out = tmp_path / "s.json"
+    assert main(["simulate", str(SINGLE), "--controller", "decoupling", "--json", str(out), "-q"]) == 0
+    assert json.loads(out.read_text())["results"][0]["rhs"].startswith("python: differences requested")
+    assert sim.current_settings().jets == "auto"                     # restored after the command
+    monkeypatch.setenv("FLEXCERT_JETS", "fast")
+    assert main(["simulate", str(SINGLE), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert err == "flexcert: error: FLEXCERT_JETS: expected one of auto, exact, differences, got 'fast'\n"

@@ -7,7 +7,7 @@ import pytest
 from flexcert import sim
 from flexcert.sim import autodiff
 from flexcert.sim.autodiff import symbolic_model
-from helpers import sympy_2r_states, torque_gains
+from helpers import sympy_2r_states, torque_gains, set_flexcert
 
 pytestmark = pytest.mark.skipif(not autodiff.casadi_available(), reason="CasADi is not installed")
 
@@ -118,15 +118,18 @@ def test_unsupported_cases_fall_back_to_differences_and_say_why():
         sim.desired_torque_jet(*args, method="exact")
 
 
-def test_unknown_jet_method_is_an_input_error(monkeypatch):
-    monkeypatch.setenv("FLEXCERT_JETS", "fast")
-    with pytest.raises(sim.InputError, match="FLEXCERT_JETS: expected one of auto, exact, differences"):
-        sim.jet_method()
+def test_unknown_jet_method_is_an_input_error():
+    """Configured by a parameter (``jets``) or, at the command line, by FLEXCERT_JETS: each refused by its name."""
+    with pytest.raises(sim.InputError, match="^FLEXCERT_JETS: expected one of auto, exact, differences, got 'fast'"):
+        sim.from_environment({"FLEXCERT_JETS": "fast"})
+    with pytest.raises(sim.InputError, match="^jets: expected one of auto, exact, differences, got 'fast'"):
+        sim.configure(jets="fast")
+    assert sim.jet_method() == "auto"
 
 
 @pytest.mark.skipif(autodiff.compiler() is None, reason="no C compiler")
 def test_compiled_code_equals_the_evaluator_and_is_cached(monkeypatch, tmp_path):
-    monkeypatch.setenv("FLEXCERT_CACHE", str(tmp_path))
+    set_flexcert(monkeypatch, cache=str(tmp_path))
     robot = _robots()["planar-3r"]
     sym = symbolic_model(robot)
     compiled = autodiff.TorqueJetFunction(sym, "none", True)
@@ -148,7 +151,7 @@ def test_compiled_code_equals_the_evaluator_and_is_cached(monkeypatch, tmp_path)
 
 
 def test_without_a_compiler_the_evaluator_runs(monkeypatch):
-    monkeypatch.setenv("FLEXCERT_COMPILE", "0")
+    set_flexcert(monkeypatch, compile=False)
     fn = autodiff.TorqueJetFunction(symbolic_model(_robots()["single-joint"]), "none", False)
     assert fn.backend == "casadi" and autodiff.compiler() is None
 

@@ -8,7 +8,7 @@ import pytest
 from flexcert import sim
 from flexcert.sim import autodiff, closed_loop
 from flexcert.sim.controllers import Measurement
-from helpers import UR5_Q0, torque_gains
+from helpers import UR5_Q0, torque_gains, set_flexcert
 
 pytestmark = pytest.mark.skipif(not autodiff.casadi_available(), reason="CasADi is not installed")
 
@@ -198,7 +198,7 @@ def test_where_the_compiled_loop_does_not_apply(monkeypatch):
     assert support(plant, sampled, scenario).startswith("a sampled controller")
     varying = sim.GainSet(gains.Kd, gains.Dd, gains.Ks, gains.Kt, damping_of_q=lambda qq: gains.Dd)
     assert "configuration-dependent" in support(plant, sim.make_controller("decoupling", model, varying), scenario)
-    monkeypatch.setenv("FLEXCERT_JETS", "differences")
+    set_flexcert(monkeypatch, jets="differences")
     assert support(plant, sim.make_controller("decoupling", model, gains), scenario).startswith("differences")
     assert closed_loop.closed_loop_function(plant, sim.make_controller("decoupling", model, gains), scenario) is None
 
@@ -210,9 +210,9 @@ def test_simulate_reports_what_it_integrated(monkeypatch):
     scenario = sim.Scenario(sim.ConstantTarget([0.3]), [0.1], 0.2, samples=21, torque_offset=[5.0])
     fast = sim.simulate(robot, gains, "decoupling", scenario)
     assert fast.rhs.startswith("casadi") and fast.summary()["rhs"] == fast.rhs
-    monkeypatch.setenv("FLEXCERT_JETS", "differences")
+    set_flexcert(monkeypatch, jets="differences")
     slow = sim.simulate(robot, gains, "decoupling", scenario)
-    assert slow.rhs == "python: differences requested (FLEXCERT_JETS)"
+    assert slow.rhs == "python: differences requested (the jets setting; FLEXCERT_JETS at the command line)"
     np.testing.assert_allclose(fast.q, slow.q, rtol=0, atol=1e-7)          # the differences' own error
     assert fast.max_torque_error > 4.0
 
@@ -272,6 +272,6 @@ def test_the_law_has_no_compiled_form_for_a_controller_it_does_not_know():
 
 
 def test_without_a_compiler_the_commanded_torques_come_from_the_python_law(monkeypatch):
-    monkeypatch.setenv("FLEXCERT_COMPILE", "0")
+    set_flexcert(monkeypatch, compile=False)
     _, model, gains, scenario, _ = _case("single-target")
     assert closed_loop.compiled_law(sim.make_controller("decoupling", model, gains), scenario) is None

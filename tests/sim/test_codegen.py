@@ -7,7 +7,7 @@ import pytest
 
 from flexcert import sim
 from flexcert.sim import autodiff, closed_loop, codegen
-from helpers import torque_gains
+from helpers import torque_gains, set_flexcert
 
 pytestmark = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")
 
@@ -33,7 +33,7 @@ def _build_refused(*args, **kwargs):
 
 
 def test_a_second_process_loads_the_loop_by_its_definition_without_building_it(loop_case, tmp_path, monkeypatch):
-    monkeypatch.setenv("FLEXCERT_CACHE", str(tmp_path))
+    set_flexcert(monkeypatch, cache=str(tmp_path))
     robot, gains, scenario = loop_case
     first = closed_loop.ClosedLoopFunction(robot, robot, "decoupling", "none", False)
     assert first.backend == "casadi-compiled"
@@ -53,7 +53,7 @@ def test_a_second_process_loads_the_loop_by_its_definition_without_building_it(l
 def test_a_different_definition_builds_its_own_functions(loop_case, tmp_path, monkeypatch, change):
     """What the expressions are made of is in the index's name: the law, the force kind, tracking, the sim
     package's source and the CasADi version (the models' numbers: the next test)."""
-    monkeypatch.setenv("FLEXCERT_CACHE", str(tmp_path))
+    set_flexcert(monkeypatch, cache=str(tmp_path))
     robot, _, _ = loop_case
     closed_loop.ClosedLoopFunction(robot, robot, "decoupling", "none", False)
     args = {"law": "decoupling", "force": "none", "tracking": False}
@@ -74,7 +74,7 @@ def test_a_different_definition_builds_its_own_functions(loop_case, tmp_path, mo
 
 def test_the_models_numbers_are_in_the_definition(tmp_path, monkeypatch):
     """A URDF arm and the same arm with a 0.5 kg payload get their own jet functions (the numbers' key)."""
-    monkeypatch.setenv("FLEXCERT_CACHE", str(tmp_path))
+    set_flexcert(monkeypatch, cache=str(tmp_path))
     ur5 = sim.UrdfRobot("builtin:ur5", [15000.0] * 6, [0.5] * 6, "cartesian", "tool0")
     heavier = ur5.dynamics.with_payload(0.5)
     assert heavier is not None
@@ -88,7 +88,7 @@ def test_the_models_numbers_are_in_the_definition(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("damage", ["garbage", "missing-library", "wrong-sizes"])
 def test_a_damaged_index_is_built_again_not_trusted(loop_case, tmp_path, monkeypatch, damage):
-    monkeypatch.setenv("FLEXCERT_CACHE", str(tmp_path))
+    set_flexcert(monkeypatch, cache=str(tmp_path))
     robot, gains, scenario = loop_case
     reference = _rhs_at(closed_loop.ClosedLoopFunction(robot, robot, "decoupling", "none", False), robot, gains,
                         scenario)
@@ -110,10 +110,10 @@ def test_a_damaged_index_is_built_again_not_trusted(loop_case, tmp_path, monkeyp
 
 
 def test_without_a_compiler_no_index_is_read_or_written(loop_case, tmp_path, monkeypatch):
-    monkeypatch.setenv("FLEXCERT_CACHE", str(tmp_path))
+    set_flexcert(monkeypatch, cache=str(tmp_path))
     robot, _, _ = loop_case
     closed_loop.ClosedLoopFunction(robot, robot, "decoupling", "none", False)
-    monkeypatch.setenv("FLEXCERT_COMPILE", "0")
+    set_flexcert(monkeypatch, compile=False)
     fn = closed_loop.ClosedLoopFunction(robot, robot, "decoupling", "none", False)
     assert fn.backend == "casadi"
     assert len(list((tmp_path / "casadi").glob("definition_*.json"))) == 1
@@ -123,7 +123,7 @@ def test_two_arms_that_differ_in_one_joint_axis_get_their_own_functions(tmp_path
     """Found in review: the URDF numbers' key held the joints' placements and inertias but not their axes, so an
     arm whose elbow turns about another axis loaded the first arm's compiled functions (from the index across
     processes, from the in-process caches within one) and simulated the wrong robot, reporting success."""
-    monkeypatch.setenv("FLEXCERT_CACHE", str(tmp_path / "cache"))
+    set_flexcert(monkeypatch, cache=str(tmp_path / "cache"))
     text = sim.builtin_urdf("ur5").read_text()
     elbow = text.index('<joint name="elbow_joint"')
     turned = text[:elbow] + text[elbow:].replace('<axis xyz="0 1 0"/>', '<axis xyz="1 0 0"/>', 1)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from flexcert import sim
-from helpers import UR5_Q0, table1_gains, torque_gains
+from helpers import UR5_Q0, table1_gains, torque_gains, set_flexcert
 
 STEP = sim.ConstantTarget([np.deg2rad(10.0)])
 
@@ -309,7 +309,7 @@ def test_the_decoupling_cascade_holds_through_a_smooth_contact(jets, monkeypatch
     """DESIGN §8: with the difference stencils the C¹ onset keeps the cascade residual below 1e-6 through
     contact (2.8e-6 with C⁰: the stencils straddle the kink); exact jets differentiate each piece of
     the contact law and hold it below 1e-7 with either onset."""
-    monkeypatch.setenv("FLEXCERT_JETS", jets)
+    set_flexcert(monkeypatch, jets=jets)
     residual = {}
     for onset in (0.0, 1e-4):
         robot, gains, wall, res = _push_into_a_wall(onset)
@@ -467,7 +467,7 @@ def test_the_post_processing_keeps_the_jet_method_asked_for(monkeypatch):
     from flexcert.sim.simulate import _post_process
 
     robot, gains, sc, controller, times, Y = _post_process_case()
-    monkeypatch.setenv("FLEXCERT_JETS", "differences")
+    set_flexcert(monkeypatch, jets="differences")
     out = _post_process(robot, controller, sc, times, Y)
     differences = _per_sample_rates(robot, gains, sc, times, Y, "differences")
     np.testing.assert_array_equal(out["tau_d_dot"], differences)

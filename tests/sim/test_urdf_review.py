@@ -404,14 +404,10 @@ def test_a_mixed_effort_vector_acts_alike_in_every_backend(tmp_path, monkeypatch
     plant = cfgmod.true_plant(cfg, robot)
     assert plant.actuation.torque_limit == [6.0, np.inf]
     runs = {}
-    for label, env in (("compiled", {}), ("casadi", {"FLEXCERT_COMPILE": "0"}),
-                       ("python", {"FLEXCERT_JETS": "differences"})):
-        monkeypatch.delenv("FLEXCERT_COMPILE", raising=False)
-        monkeypatch.delenv("FLEXCERT_JETS", raising=False)
-        for k, v in env.items():
-            monkeypatch.setenv(k, v)
-        controller = sim.make_controller("decoupling", robot, gains, None)
-        runs[label] = sim.simulate(plant, controller, scenario)
+    for label, settings in (("compiled", {}), ("casadi", {"compile": False}), ("python", {"jets": "differences"})):
+        with sim.configured(**settings):
+            controller = sim.make_controller("decoupling", robot, gains, None)
+            runs[label] = sim.simulate(plant, controller, scenario)
     assert runs["python"].rhs.startswith("python")
     for label in ("compiled", "casadi"):
         assert np.all(np.isfinite(runs[label].q))
