@@ -206,19 +206,38 @@ def _wrap(val):
 
 
 def _units(robot: dict) -> dict:
-    """Units of the gains for the robot's task coordinates."""
-    if robot.get("task") != "cartesian":
-        kd, dd = "N m/rad", "N m s/rad"
-    elif robot.get("model") == "planar-3r":
-        kd, dd = "N/m (x, y), N m/rad (φ)", "N s/m (x, y), N m s/rad (φ)"
-    elif robot.get("n") == 6:
-        kd, dd = "N/m (position), N m/rad (orientation)", "N s/m (position), N m s/rad (orientation)"
-    elif robot.get("n") == 7:
-        kd, dd = ("N/m (position), N m/rad (orientation, self-motion joint)",
-                  "N s/m (position), N m s/rad (orientation, self-motion joint)")
-    else:
-        kd, dd = "N/m", "N s/m"
-    return {"Kd": kd, "Dd": dd, "Ks": "1/s", "Kt": "1/s²", "K": "N m/rad", "B": "kg m²"}
+    """Units of the gains for the robot's task coordinates, from what its task declares: its named runs of
+    coordinates (``coordinate_groups``) and which coordinates are angles (``angular``). A certificate of an
+    earlier version without the runs: one run, angular for a joint-space task."""
+    m = int(robot.get("task_dim") or robot.get("n") or 1)
+    angular = set(robot.get("angular", range(m) if robot.get("task") != "cartesian" else ()))
+    groups = robot.get("coordinate_groups")
+    if not groups:                   # coordinates x₁…x_m, in runs of linear and angular ones
+        groups = [[f"x{k + 1}", 1] for k in range(m)]
+    runs, start = [], 0
+    for label, count in groups:
+        runs.append((label, all(k in angular for k in range(start, start + int(count)))))
+        start += int(count)
+
+    def unit(linear: str, rotary: str) -> str:
+        if len(runs) == 1 or len({r for _, r in runs}) == 1:
+            return rotary if runs[0][1] else linear
+        return ", ".join(f"{rotary if r else linear} ({label})" for label, r in _merged(runs))
+
+    return {"Kd": unit("N/m", "N m/rad"), "Dd": unit("N s/m", "N m s/rad"), "Ks": "1/s", "Kt": "1/s²",
+            "K": "N m/rad", "B": "kg m²"}
+
+
+def _merged(runs: list) -> list:
+    """Adjacent runs of the same kind as one: ``[("orientation", True), ("self-motion joint", True)]`` →
+    ``[("orientation, self-motion joint", True)]``."""
+    out = []
+    for label, rotary in runs:
+        if out and out[-1][1] == rotary:
+            out[-1] = (f"{out[-1][0]}, {label}", rotary)
+        else:
+            out.append((label, rotary))
+    return out
 
 
 #: the formulas of the printed guarantees, by their first words: the plain text in the certificate's sentence

@@ -238,8 +238,10 @@ class FlexiblePlant:
 
     def describe(self) -> dict:
         """Plain description for reports and certificates."""
+        groups = getattr(self.task_map, "coordinate_groups", None) or (("coordinates", self.task_dim),)
         d = {"model": self.name, "n": self.n, "task": self.task, "task_dim": self.task_dim,
-             "angular": list(self.angular), "stiffness": self.K.tolist(), "motor_inertia": self.B.tolist()}
+             "angular": list(self.angular), "coordinate_groups": [[str(a), int(b)] for a, b in groups],
+             "stiffness": self.K.tolist(), "motor_inertia": self.B.tolist()}
         d.update(self.dynamics.describe())
         return d
 

@@ -168,6 +168,12 @@ class _TaskBase:
     chart = None
     angular: tuple = ()
 
+    @property
+    def coordinate_groups(self) -> tuple:
+        """``((label, count), ...)``: the task coordinates in named runs, in order (for the units of the gains:
+        a run is angular when its coordinates are in ``angular``)."""
+        return ((self.space == "joint" and "joints" or "position", self.m),)
+
     @staticmethod
     def _frame(frame):
         if frame is None:
@@ -235,6 +241,7 @@ class PlanarPoseTask(_TaskBase):
     space = "cartesian"
     m = 3
     angular = (2,)
+    coordinate_groups = (("x, y", 2), ("φ", 1))
 
     def map(self, qs, vs, frame, need_dot=False):
         x = np.concatenate([frame.position, frame.angle[:, None]], axis=1)
@@ -277,6 +284,7 @@ class ZyxPoseTask(_TaskBase):
     space = "cartesian"
     m = 6
     angular = (3, 4, 5)
+    coordinate_groups = (("position", 3), ("orientation", 3))
     chart = "ZYX Euler angles"
 
     def map(self, qs, vs, frame, need_dot=False):
@@ -337,6 +345,7 @@ class ExtendedPoseTask(ZyxPoseTask):
 
     m = 7
     angular = (3, 4, 5, 6)
+    coordinate_groups = (("position", 3), ("orientation", 3), ("self-motion joint", 1))
     chart = "ZYX Euler angles"
 
     def __init__(self, extra_joint: int, n: int = 7):

@@ -319,7 +319,10 @@ def _printed_items(cert: dict, robot, gains, P: np.ndarray) -> CheckItem:
         if theirs is None or isinstance(theirs, str) or theirs.shape != mine.shape or \
                 not np.linalg.norm(theirs - mine) <= 1e-9 * max(np.linalg.norm(mine), 1e-300):
             return CheckItem("printed", False, f"matrices.{name} is not the one the config and P give")
-    if json.loads(json.dumps(plain_data(robot.describe()))) != cert.get("robot"):
+    mine = json.loads(json.dumps(plain_data(robot.describe())))
+    if isinstance(cert.get("robot"), dict) and "coordinate_groups" not in cert["robot"]:
+        mine.pop("coordinate_groups", None)        # a certificate of an earlier version: its units from `angular`
+    if mine != cert.get("robot"):
         return CheckItem("printed", False, "robot (the model, K, B printed in the report) is not the config's robot")
     gamma = cert.get("gamma")
     for text in cert.get("guarantees") or []:

@@ -409,3 +409,23 @@ def test_pdf_matrices_are_typeset_at_reading_size(certified_report, tmp_path):
     entry = "%.4g" % P[0][1]
     heights = [float(b) - float(a) for a, b, w in words if w == entry]
     assert heights and min(heights) >= 8.9, (entry, heights)
+
+
+def test_the_units_of_the_gains_come_from_the_task():
+    """Each task declares its runs of coordinates and which are angles; the units follow (they were guessed from
+    the joint count: a UR5 with a position task printed "N m/rad (orientation)")."""
+    from flexcert import sim
+    from flexcert.reports import render
+
+    ur5 = sim.UrdfRobot("builtin:ur5", [15000.0] * 6, [0.5] * 6, "cartesian", "tool0")
+    position = sim.FlexiblePlant(ur5.dynamics, sim.PositionTask(3), ur5.K, ur5.B)
+    joint = sim.UrdfRobot("builtin:ur5", [15000.0] * 6, [0.5] * 6, "joint")
+    cases = {"pose": (ur5, "N/m (position), N m/rad (orientation)"), "position": (position, "N/m"),
+             "joint": (joint, "N m/rad"), "planar-3r": (sim.planar_3r(task="cartesian"), "N/m (x, y), N m/rad (φ)")}
+    for name, (robot, kd) in cases.items():
+        units = render._units(robot.describe())
+        assert units["Kd"] == kd, name
+        assert units["Dd"] == kd.replace("N/m", "N s/m").replace("N m/rad", "N m s/rad"), name
+    old = ur5.describe()
+    del old["coordinate_groups"]                       # a certificate of an earlier version: runs from `angular`
+    assert render._units(old)["Kd"] == "N/m (x1, x2, x3), N m/rad (x4, x5, x6)"

@@ -337,6 +337,18 @@ def test_printed_joint_stiffness_differs_from_the_config_is_refused(planar):
     assert not run(d, planar, full=True).valid
 
 
+def test_the_printed_coordinate_runs_are_checked_and_may_be_absent_in_an_earlier_certificate(planar):
+    """The robot's coordinate runs (the units of the gains) are part of the printed robot: changed, refused;
+    absent (a certificate written before they were recorded), accepted, and the units come from `angular`."""
+    assert run(copy.deepcopy(planar[0]), planar, full=True).valid
+    d = copy.deepcopy(planar[0])
+    d["robot"]["coordinate_groups"] = [["position", 1], ["orientation", 1]]
+    assert not run(d, planar, full=True).valid
+    d = copy.deepcopy(planar[0])
+    del d["robot"]["coordinate_groups"]
+    assert run(d, planar, full=True).valid
+
+
 def test_a_guarantee_text_with_a_wrong_gamma_is_refused(planar):
     data = planar[0]
     g = _np_gamma(data["matrices"]["P"], data["gains"]["Kd"])
