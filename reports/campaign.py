@@ -37,6 +37,7 @@ never dropped.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import json
@@ -346,8 +347,7 @@ def campaign_run(config_json: str, config_path: str, sha256: str, index: int, ru
     start = time.perf_counter()
     record = {"index": int(index), "parameters": None, "results": [], "wall_time": None, "error": None}
     try:
-        with sim.configured(**sim.from_environment()):        # a worker's entry: FLEXCERT_* as the command's
-            _campaign_run(record, config_json, config_path, sha256, index, runs, seed, cfgmod)
+        _campaign_run(record, config_json, config_path, sha256, index, runs, seed, cfgmod)
     except (sim.FlexcertError, ValueError, np.linalg.LinAlgError, ArithmeticError) as exc:
         record["error"] = f"{type(exc).__name__}: {exc}"
     record["wall_time"] = time.perf_counter() - start
@@ -606,6 +606,13 @@ def _payload(cfg) -> tuple:
     return json.dumps(cfg.data), str(cfg.path) if cfg.path else "", cfg.sha256
 
 
+def _configured_task(task, settings: dict, *args):
+    """``task(*args)`` under the caller's simulator settings (:func:`flexcert.sim.configured`): a worker process
+    starts with the defaults, and nothing below the command line reads the environment."""
+    with sim.configured(**settings):
+        return task(*args)
+
+
 def _run_distributed(task, todo, payload, spec, workers, scheduler, client, finished) -> str:
     import dask
     from distributed import Client, LocalCluster, as_completed
@@ -632,8 +639,9 @@ def _run_distributed(task, todo, payload, spec, workers, scheduler, client, fini
             else:
                 how = "client " + str(client.scheduler.address)
             tag = hashlib.sha256(payload[0].encode()).hexdigest()[:12]
-            futures = [client.submit(task, *payload, i, spec.runs, spec.seed, key=f"flexcert-run-{tag}-{i}",
-                                     retries=1, pure=False) for i in todo]
+            settings = dataclasses.asdict(sim.current_settings())       # the caller's, for the worker processes
+            futures = [client.submit(_configured_task, task, settings, *payload, i, spec.runs, spec.seed,
+                                     key=f"flexcert-run-{tag}-{i}", retries=1, pure=False) for i in todo]
             index_of = {f.key: i for f, i in zip(futures, todo)}
             try:
                 for fut in as_completed(futures):

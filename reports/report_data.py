@@ -245,9 +245,13 @@ def report_data(cert, cfg=None, robot=None, gains=None, *, simulate: bool = True
     d["generated"] = timestamp or datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
     d["command"] = command
     d["versions"] = {"flexcert": d["toolkit_version"], "numpy": np.__version__, "cvxpy": cvxpy.__version__,
-                     "clarabel": d["solver"].get("solver_version", ""), "control": control.__version__,
-                     "pinocchio": pinocchio.__version__, "python-flint": flint.__version__, "casadi": casadi.__version__,
-                     "scipy": scipy.__version__}
+                     "control": control.__version__, "pinocchio": pinocchio.__version__,
+                     "python-flint": flint.__version__, "casadi": casadi.__version__, "scipy": scipy.__version__}
+    from flexcert.verify import SDP_SOLVERS
+
+    solver = SDP_SOLVERS.get(d["solver"].get("solver") or "clarabel")      # the SDP solver that ran, by its name
+    if solver is not None:
+        d["versions"][solver.name] = d["solver"].get("solver_version") or solver.version()
     if robot is not None and gains is not None:
         q_nom = nominal_pose(cfg, robot)
         if analyses:

@@ -25,6 +25,7 @@ from .control import (desired_torque, desired_torque_batch, external_torque, com
 from .timing import Timing, zero_order_hold
 from .settings import Settings, current_settings, configure, configured, from_environment
 from .controllers import (Measurement, ControlOutput, Controller, Decoupling, SingularPerturbation, CONTROLLERS,
+                          output_is_law, has_cascade_certificate,
                           make_controller)
 from .simulate import SimResult, SIGNAL_UNITS, simulate, simulate_ideal, initial_state, jet_report, torque_limit_excess
 from . import closed_loop
@@ -45,7 +46,7 @@ __all__ = [
     "decoupling_torque_control", "torque_loop_matrix", "TorqueJet", "desired_torque_jet", "desired_torque_jet_error",
     "JET_METHODS", "jet_method",
     "Timing", "zero_order_hold", "Settings", "current_settings", "configure", "configured", "from_environment",
-    "Measurement", "ControlOutput", "Controller", "Decoupling", "SingularPerturbation", "CONTROLLERS", "make_controller",
+    "Measurement", "ControlOutput", "Controller", "Decoupling", "SingularPerturbation", "CONTROLLERS", "output_is_law", "has_cascade_certificate", "make_controller",
     "SimResult", "torque_limit_excess", "SIGNAL_UNITS", "simulate", "simulate_ideal", "initial_state", "jet_report",
     "CascadeCheck", "LyapunovCheck", "PassivityCheck", "ConvergenceCheck", "predicted_torque_error",
     "cascade_residual", "lyapunov_matrix", "lyapunov_function", "lyapunov_decrease", "passivity_balance",

@@ -53,12 +53,14 @@ def closed_loop_support(plant, controller, scenario) -> str | None:
 def _law_support(plant, controller, scenario) -> str | None:
     """Whether the controller's law, its model and the plant have expressions (any timing)."""
     from .control import jet_method
-    from .controllers import CONTROLLERS
+    from .controllers import CONTROLLERS, output_is_law
     from .plant import MotorActuation
 
     if CONTROLLERS.get(getattr(controller, "name", None)) is not type(controller):
         return (f"the controller {type(controller).__name__} is not a registered torque law (its law has no "
                 f"expression)")
+    if not output_is_law(type(controller)):
+        return f"the controller {type(controller).__name__} computes its output otherwise than by its law"
     if jet_method() == "differences":
         return "differences requested (the jets setting; FLEXCERT_JETS at the command line)"
     reason = autodiff.jet_support(controller.model, controller.gains, scenario.force)
@@ -345,7 +347,7 @@ def _cached(cache: dict, cls, plant, controller, scenario, *extra):
     kind = _force_kind(scenario.force)
     tracking = not bool(getattr(scenario.trajectory, "constant", False))
     key = (symbolic_model(model).key, "same" if plant is model else symbolic_model(plant).key, _angular(model),
-           _angular(plant), controller.name, kind, tracking, *extra)
+           _angular(plant), controller.name, kind, tracking, compiler() is not None, *extra)
     fn = cache.get(key)
     if fn is None:
         fn = cache[key] = cls(plant, model, controller.name, kind, tracking)

@@ -117,8 +117,9 @@ def singular_perturbation_torque_control(robot: RobotModel, gains: GainSet, tau_
     """
     from .controllers import SingularPerturbation
 
-    return SingularPerturbation.law(tau_d, None, None, z + tau_d, tau_dot, gains.Ks, gains.Kt,
-                                    lambda x: (robot.B / robot.K) * x, np.matmul)
+    zero = np.zeros_like(np.asarray(z, dtype=float))       # u − τ_d is the law at τ_d = 0 with τ = z: exact
+    return tau_d + SingularPerturbation.law(zero, None, None, z, tau_dot, gains.Ks, gains.Kt,
+                                            lambda x: (robot.B / robot.K) * x, np.matmul)
 
 
 def decoupling_torque_control(robot: RobotModel, gains: GainSet, tau_d, tau_d_ddot, z, z_dot) -> np.ndarray:
@@ -129,9 +130,9 @@ def decoupling_torque_control(robot: RobotModel, gains: GainSet, tau_d, tau_d_dd
     """
     from .controllers import Decoupling
 
-    zero = np.zeros_like(np.asarray(z, dtype=float))       # the law reads ż = τ̇ − τ̇_d: pass τ̇ = ż, τ̇_d = 0
-    return Decoupling.law(tau_d, zero, tau_d_ddot, z + tau_d, z_dot, gains.Ks, gains.Kt,
-                          lambda x: (robot.B / robot.K) * x, np.matmul)
+    zero = np.zeros_like(np.asarray(z, dtype=float))       # u − τ_d is the law at τ_d = τ̇_d = 0 with τ = z, τ̇ = ż
+    return tau_d + Decoupling.law(zero, zero, tau_d_ddot, z, z_dot, gains.Ks, gains.Kt,
+                                  lambda x: (robot.B / robot.K) * x, np.matmul)
 
 
 def torque_loop_matrix(robot: RobotModel, gains: GainSet) -> np.ndarray:

@@ -27,7 +27,7 @@ from .gains import GainSet
 from .timing import Timing
 
 __all__ = ["Measurement", "ControlOutput", "Controller", "Decoupling", "SingularPerturbation", "CONTROLLERS",
-           "make_controller"]
+           "make_controller", "output_is_law", "has_cascade_certificate"]
 
 
 @dataclass(frozen=True)
@@ -149,6 +149,8 @@ class Decoupling(_TorqueController):
         tau_m = u + compensation(model, m.q, m.v, m.tau, jet.tau_ext, qddot=jet.qddot)
         return ControlOutput(tau_m, jet.tau_ext, jet.F_ext, jet.qddot, jet.tau_d)
 
+    output.from_law = True           # the output is the law with the compensation (6): the compiled paths match it
+
 
 class SingularPerturbation(_TorqueController):
     """The singular-perturbation torque controller (10): ``u = τ_d + BK⁻¹(−K_s τ̇ − K_t z)`` (coupled to the links)."""
@@ -171,9 +173,25 @@ class SingularPerturbation(_TorqueController):
                      np.matmul)
         return ControlOutput(u + compensation(model, m.q, m.v, m.tau, tau_ext, qddot=qdd), tau_ext, F, qdd, tau_d)
 
+    output.from_law = True
+
 
 #: torque laws by name; register a new one by adding its class
 CONTROLLERS: dict = {cls.name: cls for cls in (Decoupling, SingularPerturbation)}
+
+
+def output_is_law(cls) -> bool:
+    """Whether a controller class's ``output`` is its :meth:`law` with the compensation (6) (a built-in output, not
+    overridden), so that the compiled paths, which are built from the law, compute what it computes."""
+    return bool(getattr(getattr(cls, "output", None), "from_law", False)) and \
+        getattr(cls, "law", None) is not _TorqueController.law
+
+
+def has_cascade_certificate(cls) -> bool:
+    """Whether the class's law is the decoupling law (11) itself, whose continuous loop is the exact cascade (13)
+    with the UGAS certificate of (28); any other law (10), or one of a user's, is certified by its implemented loop
+    alone."""
+    return cls is not None and getattr(cls, "law", None) is Decoupling.law and output_is_law(cls)
 
 
 def make_controller(name: str, model, gains: GainSet, timing: Timing | None = None):

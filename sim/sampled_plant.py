@@ -337,7 +337,7 @@ def plant_step_function(plant, scenario) -> PlantStepFunction | None:
     if sampled_plant_support(plant, scenario) is not None:
         return None
     kind = _force_kind(scenario.force)
-    key = (symbolic_model(plant).key, kind, plant.actuation is not None)
+    key = (symbolic_model(plant).key, kind, plant.actuation is not None, compiler() is not None)
     fn = _STEPS.get(key)
     if fn is None:
         fn = _STEPS[key] = PlantStepFunction(plant, kind)

@@ -16,7 +16,7 @@ import numpy as np
 from .control import (desired_torque, desired_torque_batch, desired_torque_jet, desired_torque_jet_error,
                       external_torque, jet_method)
 from .controllers import Measurement, make_controller
-from .errors import InputError, require_type
+from .errors import InputError, counted, require_type
 from .gains import GainSet
 from .robots import RobotModel
 from .task import solve_jacobian, task_difference, unwrap_angles, wrapped_angles
@@ -390,6 +390,10 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
     Y, times = (np.vstack([sol.y.T, sol.y_events[0][0]]), np.append(sol.t, sol.t_events[0][0])) if hit else \
         (sol.y.T, sol.t)
     signals = _post_process(plant, controller, scenario, times, Y)
+    singular = int(np.sum(np.all(np.isfinite(Y), axis=1) & ~np.all(np.isfinite(signals["x"]), axis=1)))
+    if singular:                 # the post-processing's NaN rows: say why, the peaks and checks are NaN too
+        message += (f"; the task Jacobian is exactly singular at {counted(singular, 'output sample')} (their signals "
+                    f"are NaN)")
     x_ideal = simulate_ideal(robot, gains, scenario, times, rtol=rtol, atol=atol) if ideal else None
     jets = jet_report(robot, gains, scenario, y0[:4 * n]) if controller.name == "decoupling" else {}
     return SimResult(controller.name, not diverged, 1 if hit else (-1 if sol.status == -1 else 0), message, diverged,

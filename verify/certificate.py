@@ -251,32 +251,43 @@ def _scope(coverage: str, rate_hz, samples: int, n: int, implemented: dict | Non
             "time": time_model, "model": model, "configurations": configurations}
 
 
-def _singular_perturbation_certificate(robot, gains, region, samples, sigma_floor, global_case, A, opts,
-                                       input_sha256, start, progress) -> Certificate:
-    """The certificate that exists for the singular-perturbation controller (10) (DESIGN §13): no LMI and no UGAS,
-    only the implemented loop — its linearization at every set point of the box is exponentially stable for
-    every plant of the set (continuous or sampled, with the delay), proven cell by cell."""
+def _has_cascade(controller: str) -> bool:
+    """Whether the law is (11), with the continuous certificate (UGAS by (28)); see sim.has_cascade_certificate."""
+    from flexcert.sim import CONTROLLERS, has_cascade_certificate
+
+    return has_cascade_certificate(CONTROLLERS.get(controller))
+
+
+def _implemented_only_certificate(robot, gains, region, samples, sigma_floor, global_case, A, opts,
+                                  input_sha256, start, progress) -> Certificate:
+    """The certificate that exists for the singular-perturbation controller (10), or any law but (11) (DESIGN §13):
+    no LMI and no UGAS, only the implemented loop — its linearization at every set point of the box is
+    exponentially stable for every plant of the set (continuous or sampled, with the delay), proven cell by cell."""
+    law = _law_text(opts.controller)
     conds = _input_conditions(robot, gains, samples) + torque_loop_conditions(robot, gains, opts.rate_hz)
     implemented, imp_conds = implementation_stage(robot, gains, samples, region, global_case, opts, progress,
                                                   prove=_holds(conds))
     conds += imp_conds
     verdict = ("certified" if _proven(implemented) else "samples-only") if _holds(conds) else "not-certified"
     coverage = implemented["coverage"] if implemented["coverage"] != "none" else "none"
-    lmi = {"status": SolverStatus.NOT_RUN, "solver": None, "message": "not run: the singular-perturbation controller "
-           "has no UGAS certificate (no Lyapunov function V_c of (28)); its certificate is the implemented loop's"}
+    lmi = {"status": SolverStatus.NOT_RUN, "solver": None, "message": f"not run: the {law} controller has no UGAS "
+           "certificate (no Lyapunov function V_c of (28)); its certificate is the implemented loop's"}
     lam1, lam2 = float(np.min(samples.lam_min)), float(np.max(samples.lam_max))
     region_summary = {"box": region.to_dict(), "samples": int(samples.count), "sigma_floor": sigma_floor,
                       "samples_data": _figure_samples(robot, gains, samples, None),
                       "sigma_lower": float(np.min(samples.sigma_min)), "lambda_1": lam1, "lambda_2": lam2,
                       "worst": _worst_configurations(samples, None), "coverage": {"coverage": coverage}}
-    guarantees = [f"Implemented loop (local, linearized): the singular-perturbation (10) loop as implemented "
+    guarantees = [f"Implemented loop (local, linearized): the {law} loop as implemented "
                   f"({implemented['time']}): {_implemented_claim(implemented)}. No UGAS, passivity or error bound is "
                   f"claimed for this controller."] if verdict == "certified" else \
         [f"Evidence only: the implemented loop passed at {implemented['configurations']} points; this is not a "
          f"proof for the set points and plants between them, and no stability guarantee is given."] \
         if verdict == "samples-only" else []
-    scope = {"controller": "singular-perturbation torque controller (10) with the impedance law (21) after the "
-                           "compensation (6)",
+    from flexcert.sim import CONTROLLERS
+
+    equation = CONTROLLERS[opts.controller].equation
+    scope = {"controller": f"{opts.controller} torque controller {equation}".rstrip()
+                           + " with the impedance law (21) after the compensation (6)",
              "time": f"the loop as implemented ({implemented['time']}), locally: {_implemented_claim(implemented)}",
              "model": f"true plant with {implemented['plant_text']} (the controller uses the model)",
              "configurations": implemented["set_points"] if _proven(implemented) else
@@ -459,7 +470,7 @@ class CertifyOptions:
         from flexcert.sim import Timing
         from flexcert.sim import PlantError
 
-        if self.rate_hz is None and self.plant is None and self.controller == "decoupling":
+        if self.rate_hz is None and self.plant is None and _has_cascade(self.controller):
             return None
         timing = Timing(self.rate_hz, self.delay_samples) if self.rate_hz is not None else Timing()
         return timing, self.plant or PlantError()
@@ -486,9 +497,9 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
     _check_target(opts.target_q, region, robot.n)
     samples, sigma_floor = region_stage(robot, gains, region, global_case, opts, progress)
     A = torque_loop_matrix(robot, gains)
-    if opts.controller == "singular-perturbation":
-        return _singular_perturbation_certificate(robot, gains, region, samples, sigma_floor, global_case, A, opts,
-                                                  input_sha256, start, progress)
+    if not _has_cascade(opts.controller):             # (10), or a user's law: the implemented loop's certificate
+        return _implemented_only_certificate(robot, gains, region, samples, sigma_floor, global_case, A, opts,
+                                             input_sha256, start, progress)
     conds = (_input_conditions(robot, gains, samples) + torque_loop_conditions(robot, gains, opts.rate_hz)
              + _region_conditions(robot, samples, sigma_floor, opts.chart_floor))
     lmi, gamma_inf = lmi_stage(A, samples, gains, conds, global_case, opts, progress)

@@ -467,3 +467,20 @@ def test_the_worst_runs_say_why_a_run_has_no_observed_growth_rate(serial_result)
     table = page[page.index('id="worst-table"'):page.index("</table>", page.index('id="worst-table"'))]
     observed = re.findall(r"<td>([^<]*)</td></tr>", table)
     assert "— (diverged)" in observed and f"— (settled: joint speeds below {camp.SETTLED_SPEED:g} rad/s)" in observed
+
+
+def _report_settings(config_json, config_path, sha256, index, runs=None, seed=None):
+    s = sim.current_settings()
+    return {"index": index, "parameters": None, "results": [], "wall_time": 0.0, "error": None,
+            "settings": [s.jets, s.compile]}
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_the_workers_run_with_the_callers_settings(workers, monkeypatch):
+    """From review: a worker process starts with the default settings; the caller's (configure) reach each task,
+    in-process and on a cluster, and the environment does not override them."""
+    monkeypatch.setenv("FLEXCERT_JETS", "exact")
+    cfg = cfgmod.load_config(EXAMPLE)
+    with sim.configured(jets="differences", compile=False):
+        res = camp.run_campaign(cfg, runs=2, workers=workers, task=_report_settings)
+    assert [r["settings"] for r in res.records] == [["differences", False]] * 2

@@ -343,3 +343,48 @@ def test_model_error_has_one_home():
     plant, ref = error.plant(model), sim.true_plant(model, 0.9, link_mass_scale=1.2)
     np.testing.assert_array_equal(plant.K, ref.K)
     np.testing.assert_array_equal(plant.mass_matrix([0.3]), ref.mass_matrix([0.3]))
+
+
+def test_a_registered_subclass_with_its_own_output_is_simulated_by_that_output(single_joint, monkeypatch):
+    """From review: the compiled loop is built from the class's law, so a subclass that changes ``output`` (here a
+    saturation) and inherits the law was simulated with the parent's law. It now takes the Python path, which
+    calls its output, and says why."""
+    from flexcert.sim import closed_loop
+
+    class Clipped(sim.Decoupling):
+        name = "clipped"
+
+        def output(self, t, m, scenario):
+            out = super().output(t, m, scenario)
+            return sim.ControlOutput(np.clip(out.tau_m, -9.0, 9.0), out.tau_ext, out.F_ext, out.qddot, out.tau_d)
+
+    monkeypatch.setitem(sim.CONTROLLERS, Clipped.name, Clipped)
+    assert not sim.output_is_law(Clipped) and sim.output_is_law(NoFeedforward) and sim.output_is_law(sim.Decoupling)
+    scenario = sim.Scenario(sim.ConstantTarget([0.17453]), [0.15708], 0.2, samples=41)
+    clipped = sim.simulate(single_joint, table1_gains(), "clipped", scenario)
+    assert clipped.rhs == "python: the controller Clipped computes its output otherwise than by its law"
+    free = sim.simulate(single_joint, table1_gains(), "decoupling", scenario)
+    assert np.abs(clipped.q - free.q).max() > 1e-3                      # the clip binds: another motion
+    with monkeypatch.context() as m:
+        m.setattr(closed_loop, "closed_loop_function", lambda *a: None)
+        np.testing.assert_array_equal(sim.simulate(single_joint, table1_gains(), "clipped", scenario).q, clipped.q)
+
+
+@pytest.mark.parametrize("law", ["sp-clone", "no-feedforward"])
+def test_only_the_decoupling_law_gets_the_continuous_certificate(single_joint, monkeypatch, law):
+    """From review: any registered law but "singular-perturbation" went down the decoupling path (the LMI of (13),
+    UGAS). A law other than (11) itself gets the implemented loop's certificate, as (10) does."""
+    class SPClone(sim.SingularPerturbation):
+        name = "sp-clone"
+
+    cls = {"sp-clone": SPClone, "no-feedforward": NoFeedforward}[law]
+    monkeypatch.setitem(sim.CONTROLLERS, cls.name, cls)
+    assert not sim.has_cascade_certificate(cls) and sim.has_cascade_certificate(sim.Decoupling)
+    region = verify.Region([-1.0], [1.0], samples=50)
+    cert = verify.certify(single_joint, table1_gains(), region, controller=law, implemented_cells=200)
+    sp = verify.certify(single_joint, table1_gains(), region, controller="singular-perturbation",
+                        implemented_cells=200)
+    assert cert.lmi["status"] == "not_run" and cert.P is None and cert.implemented is not None
+    assert [g.split(":")[0] for g in cert.guarantees] == [g.split(":")[0] for g in sp.guarantees]
+    assert all(g.startswith(("Implemented loop", "Evidence only")) for g in cert.guarantees)
+    assert f"the {law} " in cert.guarantees[0] and "No UGAS, passivity or error bound is claimed" in cert.guarantees[0]
