@@ -139,3 +139,67 @@ def test_the_implemented_proof_takes_its_lyapunov_matrices_from_either_solver(mo
     assert {name for name, _ in seen} == {"clarabel", "scs"} and all(kw == {"proposal": True} for _, kw in seen)
     assert covs["clarabel"].coverage == covs["scs"].coverage == "box"
     assert covs["scs"].margin == pytest.approx(covs["clarabel"].margin, rel=1e-9)
+
+
+# -- from mutation testing of verify/sdp.py (mutmut) and a review: what reaches cvxpy, what comes back ---------
+
+@pytest.fixture
+def solve_calls(monkeypatch):
+    seen = []
+    real = cp.Problem.solve
+
+    def spy(self, *args, **kwargs):
+        seen.append(dict(kwargs))
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(cp.Problem, "solve", spy)
+    return seen
+
+
+def _small_sdp():
+    X = cp.Variable((2, 2), symmetric=True)
+    return cp.Problem(cp.Minimize(cp.trace(X)), [X >> np.eye(2)])
+
+
+def test_clarabel_gets_no_accuracy_options_and_scs_is_loose_only_where_a_proof_checks(solve_calls):
+    clarabel, scs = sdp.sdp_solver("clarabel"), sdp.sdp_solver("scs")
+    sdp.solve_problem(_small_sdp(), clarabel)
+    sdp.solve_problem(_small_sdp(), clarabel, max_iters=7)
+    sdp.solve_problem(_small_sdp(), clarabel, proposal=True)
+    assert solve_calls == [{"solver": "CLARABEL", "verbose": False},
+                           {"solver": "CLARABEL", "verbose": False, "max_iter": 7},
+                           {"solver": "CLARABEL", "verbose": False}]
+    solve_calls.clear()
+    robot, gains = joint_space_2r()
+    verify.solve_lmi(sim.torque_loop_matrix(robot, gains), 2 * gains.Dd[None], gains.Kd, solver="scs")
+    assert solve_calls and all(c["eps_abs"] == 1e-9 and c["eps_rel"] == 1e-9 and c["max_iters"] == 200000
+                               for c in solve_calls)                   # the LMI's P: strict
+    solve_calls.clear()
+    from flexcert.verify import implemented
+
+    A = np.array([[-1.0, 0.5], [0.0, -2.0]])
+    implemented._robust_lyapunov([A, A + 0.01], 0.1, sim.Timing(), scs)
+    assert solve_calls == [{"solver": "SCS", "verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "max_iters": 20000}]
+
+
+@pytest.mark.parametrize("name", list(verify.SDP_SOLVERS))
+def test_the_solvers_iterations_and_version_are_reported_as_they_are(name):
+    import importlib
+
+    solver = sdp.sdp_solver(name)
+    problem = _small_sdp()
+    status, iterations = sdp.solve_problem(problem, solver)
+    assert status in ("optimal", "optimal_inaccurate")
+    assert iterations == problem.solver_stats.num_iters > 1
+    assert solver.version() == importlib.import_module(solver.module).__version__
+
+
+def test_a_crash_without_a_message_says_so_and_a_non_string_name_is_refused(monkeypatch):
+    def crash(self, *args, **kwargs):
+        raise cp.error.SolverError("")
+
+    monkeypatch.setattr(cp.Problem, "solve", crash)
+    with pytest.raises(sim.SolverError, match="^SCS failed: no message$"):
+        sdp.solve_problem(_small_sdp(), sdp.sdp_solver("scs"))
+    with pytest.raises(sim.InputError, match=r"^solver: expected one of clarabel, scs, got \['scs'\]$"):
+        sdp.sdp_solver(["scs"])
