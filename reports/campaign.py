@@ -342,20 +342,19 @@ def campaign_run(config_json: str, config_path: str, sha256: str, index: int, ru
     workers import it). Returns the store record: ``index``, ``parameters``, ``results`` (one
     :class:`RunOutcome` dict per controller), ``wall_time`` and ``error`` (None, or the message
     of an exception raised by this run, which is then a recorded failure, not a lost run)."""
-    from . import config as cfgmod
-
     start = time.perf_counter()
     record = {"index": int(index), "parameters": None, "results": [], "wall_time": None, "error": None}
     try:
-        _campaign_run(record, config_json, config_path, sha256, index, runs, seed, cfgmod)
+        _campaign_run(record, config_json, config_path, sha256, index, runs, seed)
     except (sim.FlexcertError, ValueError, np.linalg.LinAlgError, ArithmeticError) as exc:
         record["error"] = f"{type(exc).__name__}: {exc}"
     record["wall_time"] = time.perf_counter() - start
     return sim.plain_data(record)
 
 
-def _campaign_run(record: dict, config_json, config_path, sha256, index, runs, seed, cfgmod) -> None:
+def _campaign_run(record: dict, config_json, config_path, sha256, index, runs, seed) -> None:
     """The body of :func:`campaign_run`: fills ``record``'s parameters and results (an error propagates)."""
+    from . import config as cfgmod
     from .schema import validate
 
     cfg, robot, gains = _base(config_json, config_path, sha256)

@@ -149,8 +149,8 @@ def certificate_claims(cfg: Config, robot: sim.RobotModel):
     controller = opts.get("controller", "decoupling")
     timing, error = controller_timing(cfg), opts.get("plant")
     region = build_region(cfg, robot)
-    cascade = sim.has_cascade_certificate(sim.CONTROLLERS.get(controller))
-    return Claims(controller, timing.rate_hz is not None or error is not None or not cascade,
+    return Claims(controller, timing.rate_hz is not None or error is not None or
+                  not sim.has_cascade_certificate(controller),
                   timing, error, None if region is None else region.q_min.tolist(),
                   None if region is None else region.q_max.tolist())
 

@@ -187,10 +187,11 @@ def output_is_law(cls) -> bool:
         getattr(cls, "law", None) is not _TorqueController.law
 
 
-def has_cascade_certificate(cls) -> bool:
-    """Whether the class's law is the decoupling law (11) itself, whose continuous loop is the exact cascade (13)
-    with the UGAS certificate of (28); any other law (10), or one of a user's, is certified by its implemented loop
-    alone."""
+def has_cascade_certificate(law) -> bool:
+    """Whether a controller class, or the registered one of that name, has the decoupling law (11) itself, whose
+    continuous loop is the exact cascade (13) with the UGAS certificate of (28); any other law (10), or one of a
+    user's, is certified by its implemented loop alone (an unknown name: False)."""
+    cls = CONTROLLERS.get(law) if isinstance(law, str) else law
     return cls is not None and getattr(cls, "law", None) is Decoupling.law and output_is_law(cls)
 
 

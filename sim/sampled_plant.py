@@ -31,6 +31,7 @@ from .scenarios import PassiveWall
 __all__ = ["sampled_plant_support", "PlantStepFunction", "plant_step_function"]
 
 _SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 10.0         # scipy.integrate._ivp.rk
+_TOO_SMALL_STEP = "the step size fell below scipy's smallest (TOO_SMALL_STEP)"
 _ERROR_EXPONENT = -1.0 / 8.0                                  # DOP853: error estimator of order 7
 
 
@@ -230,9 +231,6 @@ class PlantStepFunction:
         driver = None if timed else _period_driver(self._calls["step"], step_constants, n)
 
         def period(t0, t1, y, tau_m, excess, outputs):
-            if driver is not None and t1 > t0:
-                f, h_abs = start_call(y, tau_m, excess, np.array([t1 - t0]))
-                return driver(t0, t1, y, f, float(h_abs[0]), tau_m, excess, outputs)
             if timed or t1 == t0:
                 f = rhs(t0, y, tau_m, excess)
                 h_abs, used = _initial_step(lambda t, yy: rhs(t, yy, tau_m, excess), t0, y, t1, f, rtol, atol)
@@ -240,6 +238,8 @@ class PlantStepFunction:
                 f, h_abs = start_call(y, tau_m, excess, np.array([t1 - t0]))
                 h_abs, used = float(h_abs[0]), 1
             nfev = 1 + used
+            if driver is not None and t1 > t0:
+                return driver(t0, t1, y, f, h_abs, tau_m, excess, outputs, nfev)
             t, ends, out = t0, list(outputs) + [t1], []
             for end in ends:
                 while t < end:
@@ -248,7 +248,7 @@ class PlantStepFunction:
                     rejected = False
                     while True:
                         if h_abs < min_step:      # a failed period gives no outputs (the caller stops)
-                            return y, [], nfev, "the step size fell below scipy's smallest (TOO_SMALL_STEP)"
+                            return y, [], nfev, _TOO_SMALL_STEP
                         t_new = min(t + h_abs, end)
                         h = t_new - t
                         y_new, f_new, err = step(t, y, f, h, tau_m, excess)
@@ -268,8 +268,9 @@ class PlantStepFunction:
 
 
 def _period_driver(step, constants: dict, n: int):
-    """``period(t0, t1, y, f, h_abs, τ_m, excess, outputs)`` by :data:`_PERIOD_C` in the step's library (one C
-    call a period), or None when the step is not compiled with it."""
+    """``period(t0, t1, y, f, h_abs, τ_m, excess, outputs, nfev)`` by :data:`_PERIOD_C` in the step's library (one C
+    call a period; ``f``, ``h_abs`` and ``nfev`` from the period's start), or None when the step is not compiled
+    with it."""
     import ctypes
 
     lib = getattr(step, "library", None)
@@ -295,16 +296,16 @@ def _period_driver(step, constants: dict, n: int):
     nfev = ctypes.c_longlong()
     fixed_ptrs = (ctypes.addressof(table), iw.ctypes.data, w.ctypes.data)
 
-    def period(t0, t1, y, f, h_abs, tau, exc, outputs, _keep=(inputs, table, iw, w)):
+    def period(t0, t1, y, f, h_abs, tau, exc, outputs, start_nfev, _keep=(inputs, table, iw, w)):
         tau_m[:], excess[:] = tau, exc
         ends = np.append(np.asarray(outputs, dtype=float), t1)
         state, rate = np.array(y, dtype=float), np.array(f, dtype=float)
         out = np.empty((len(ends) - 1, size))
-        nfev.value = 2
+        nfev.value = start_nfev
         status = run(t0, ends.ctypes.data, len(ends), state.ctypes.data, rate.ctypes.data, h_abs, fixed_ptrs[0],
                      out.ctypes.data, fixed_ptrs[1], fixed_ptrs[2], size, ctypes.byref(nfev))
         if status == 1:
-            return state, [], int(nfev.value), "the step size fell below scipy's smallest (TOO_SMALL_STEP)"
+            return state, [], int(nfev.value), _TOO_SMALL_STEP
         if status != 0:
             raise RuntimeError("the compiled plant step failed")
         return state, list(out), int(nfev.value), None

@@ -172,7 +172,7 @@ class _TaskBase:
     def coordinate_groups(self) -> tuple:
         """``((label, count), ...)``: the task coordinates in named runs, in order (for the units of the gains:
         a run is angular when its coordinates are in ``angular``)."""
-        return ((self.space == "joint" and "joints" or "position", self.m),)
+        return (("joints" if self.space == "joint" else "position", self.m),)
 
     @staticmethod
     def _frame(frame):

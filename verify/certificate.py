@@ -14,7 +14,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from flexcert.sim import GainSet, InputError, RobotModel, SolverError, plain_data, require_type, torque_loop_matrix
+from flexcert.sim import (GainSet, InputError, RobotModel, SolverError, has_cascade_certificate, plain_data,
+                          require_type, torque_loop_matrix)
 
 from . import exact as ex
 from .conditions import Condition, check, definiteness_condition, float_tolerance
@@ -251,13 +252,6 @@ def _scope(coverage: str, rate_hz, samples: int, n: int, implemented: dict | Non
             "time": time_model, "model": model, "configurations": configurations}
 
 
-def _has_cascade(controller: str) -> bool:
-    """Whether the law is (11), with the continuous certificate (UGAS by (28)); see sim.has_cascade_certificate."""
-    from flexcert.sim import CONTROLLERS, has_cascade_certificate
-
-    return has_cascade_certificate(CONTROLLERS.get(controller))
-
-
 def _implemented_only_certificate(robot, gains, region, samples, sigma_floor, global_case, A, opts,
                                   input_sha256, start, progress) -> Certificate:
     """The certificate that exists for the singular-perturbation controller (10), or any law but (11) (DESIGN §13):
@@ -470,7 +464,7 @@ class CertifyOptions:
         from flexcert.sim import Timing
         from flexcert.sim import PlantError
 
-        if self.rate_hz is None and self.plant is None and _has_cascade(self.controller):
+        if self.rate_hz is None and self.plant is None and has_cascade_certificate(self.controller):
             return None
         timing = Timing(self.rate_hz, self.delay_samples) if self.rate_hz is not None else Timing()
         return timing, self.plant or PlantError()
@@ -497,7 +491,7 @@ def certify(robot: RobotModel, gains: GainSet, region: Region | None = None, *, 
     _check_target(opts.target_q, region, robot.n)
     samples, sigma_floor = region_stage(robot, gains, region, global_case, opts, progress)
     A = torque_loop_matrix(robot, gains)
-    if not _has_cascade(opts.controller):             # (10), or a user's law: the implemented loop's certificate
+    if not has_cascade_certificate(opts.controller):        # (10), or a user's law: the implemented loop's certificate
         return _implemented_only_certificate(robot, gains, region, samples, sigma_floor, global_case, A, opts,
                                              input_sha256, start, progress)
     conds = (_input_conditions(robot, gains, samples) + torque_loop_conditions(robot, gains, opts.rate_hz)

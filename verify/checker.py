@@ -58,7 +58,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from flint import arb, arb_mat, fmpq, fmpq_mat
 
-from flexcert.sim import counted
+from flexcert.sim import counted, has_cascade_certificate
 
 __all__ = ["CheckItem", "CheckResult", "Claims", "check_certificate", "VERDICTS", "GAMMA_TOLERANCE", "GAINS_TOLERANCE"]
 
@@ -254,7 +254,7 @@ def _claims_item(cert: dict, claims: Claims | None) -> CheckItem:
                                               f"{'none' if not isinstance(imp, dict) else imp.get('controller')}")
     elif imp is not None:
         return CheckItem("claims", False, "the certificate has an implemented-loop part the config does not ask for")
-    if _has_cascade(claims.controller) and cert["verdict"] != "not-certified" \
+    if has_cascade_certificate(claims.controller) and cert["verdict"] != "not-certified" \
             and (cert.get("matrices") or {}).get("P") is None:
         return CheckItem("claims", False, "a decoupling certificate without P")
     box = (cert.get("region") or {}).get("box") or {}
@@ -632,7 +632,7 @@ def check_certificate(certificate: dict, robot, gains, inputs: dict | None, clai
               _verdict_item(certificate)]
     Q = None
     claimed = certificate["verdict"] != "not-certified"            # a refusal claims nothing
-    if claimed and claims is not None and _has_cascade(claims.controller):
+    if claimed and claims is not None and has_cascade_certificate(claims.controller):
         items, Q = _lyapunov_items(certificate, robot, gains)       # an SP certificate has no P: its loop's proof only
         checks += items
         if Q is not None and all(c.passed for c in items):
@@ -649,9 +649,3 @@ def check_certificate(certificate: dict, robot, gains, inputs: dict | None, clai
              + "; not re-checked: the implemented loop's cells and the region of attraction")
     return CheckResult(all(c.passed for c in checks), checks, scope)
 
-
-def _has_cascade(controller: str) -> bool:
-    """Whether the certificate of this controller is the continuous one with P (the decoupling law (11))."""
-    from flexcert.sim import CONTROLLERS, has_cascade_certificate
-
-    return has_cascade_certificate(CONTROLLERS.get(controller))
