@@ -69,7 +69,7 @@ def main() -> None:
     q0 = np.array([0.0, -1.2, 1.4, -1.6, 1.5, -1.57])
     for half, backoff in ((0.03, 1.0), (0.06, 3.0)):
         run(f"UR5 ±{half} rad box (region_backoff {backoff})", robot, gains,
-            verify.Region(q0 - half, q0 + half, samples=200), region_backoff=backoff)
+            verify.Box(q0 - half, q0 + half, samples=200), region_backoff=backoff)
     if args.quick:
         return
     for backoff in (2.0, 1.0):
@@ -78,7 +78,7 @@ def main() -> None:
     robot, gains, region, opts = _example("panda_cartesian.toml")
     run("Panda example box (±0.02 rad)", robot, gains, region, **opts)
     c, h = 0.5 * (region.q_min + region.q_max), 0.5 * (region.q_max - region.q_min)
-    run("Panda box doubled (±0.04 rad)", robot, gains, verify.Region(c - 2 * h, c + 2 * h, samples=region.samples),
+    run("Panda box doubled (±0.04 rad)", robot, gains, verify.Box(c - 2 * h, c + 2 * h, samples=region.samples),
         **dict(opts, max_cells=args.full_budget))
 
 

@@ -46,7 +46,7 @@ def flexible(path: Path, duration: float, method: str, rtol: float, atol: float,
     sc.duration, sc.samples = duration, 11
     with sim.configured(jets=jets):
         t0 = time.perf_counter()
-        res = sim.simulate(robot, gains, "decoupling", sc, method=method, rtol=rtol, atol=atol, ideal=False)
+        res = sim.simulate(robot, sim.Decoupling(robot, gains), sc, method=method, rtol=rtol, atol=atol, ideal=False)
         total = time.perf_counter() - t0
     return res.wall_time, total, res.nfev, res.success
 

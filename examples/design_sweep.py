@@ -41,7 +41,7 @@ def sweep(bandwidths):
         cert = verify.certify(ROBOT, g)
         dev = {}
         for controller in sim.CONTROLLERS:
-            res = sim.simulate(ROBOT, g, controller, STEP)
+            res = sim.simulate(ROBOT, sim.make_controller(controller, ROBOT, g), STEP)
             dev[controller] = math.inf if res.diverged else res.ideal_deviation
         rows.append({"bandwidth_hz": f, "certified": cert.certified, "gamma": cert.gamma, **dev})
     return rows

@@ -22,7 +22,7 @@ from ._version import __version__
 
 #: public name -> the package that defines it
 _EXPORTS = {
-    "certify": "flexcert.verify", "Certificate": "flexcert.verify", "Region": "flexcert.verify",
+    "certify": "flexcert.verify", "Certificate": "flexcert.verify", "Region": "flexcert.verify", "Box": "flexcert.verify",
     "design": "flexcert.verify", "DesignResult": "flexcert.verify",
     "tune": "flexcert.tuning", "sp_stability_limit": "flexcert.tuning",
     "simulate": "flexcert.sim", "SimResult": "flexcert.sim", "Scenario": "flexcert.sim", "GainSet": "flexcert.sim",

@@ -229,11 +229,8 @@ def run_config(cfg, params: dict) -> dict:
 def _base(config_json: str, config_path: str, sha256: str):
     """Config, model and gains of a campaign config (its data as JSON), checked and built once per process."""
     from . import config as cfgmod
-    from .schema import validate
 
-    data = json.loads(config_json)
-    validate(data)
-    cfg = cfgmod.Config(data, Path(config_path) if config_path else None, sha256)
+    cfg = cfgmod.config_from_data(json.loads(config_json), Path(config_path) if config_path else None, sha256)
     robot = cfgmod.build_robot(cfg)
     return cfg, robot, cfgmod.build_gains(cfg, robot)
 
@@ -355,15 +352,13 @@ def campaign_run(config_json: str, config_path: str, sha256: str, index: int, ru
 def _campaign_run(record: dict, config_json, config_path, sha256, index, runs, seed) -> None:
     """The body of :func:`campaign_run`: fills ``record``'s parameters and results (an error propagates)."""
     from . import config as cfgmod
-    from .schema import validate
 
     cfg, robot, gains = _base(config_json, config_path, sha256)
     spec = campaign_spec(cfg, runs, seed)
     params = run_parameters(spec, robot.n, robot.task_dim, index)
     record["parameters"] = params
     data = run_config(cfg, params)
-    validate(data)
-    run_cfg = cfgmod.Config(data, cfg.path, hashlib.sha256(toml_dumps(data).encode()).hexdigest())
+    run_cfg = cfgmod.config_from_data(data, cfg.path, hashlib.sha256(toml_dumps(data).encode()).hexdigest())
     for name in spec.controllers:
         record["results"].append(_one_controller(name, robot, gains, run_cfg, spec.settle_window).to_dict())
 

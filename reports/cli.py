@@ -188,7 +188,7 @@ def _inputs(cfg) -> list:
     files = [cfg.path]
     if cfg.section("robot").get("model") == "urdf" and not cfg.section("robot")["urdf"].startswith("builtin:"):
         files.append(cfgmod.urdf_path(cfg))
-    return files
+    return files + [str((cfg.base_dir / name).resolve()) for name in cfg.plugins]
 
 
 def _cmd_simulate(args) -> int:
@@ -483,9 +483,14 @@ def _gains_toml(cfg, gains, robot, source: str, command: str, output: str) -> st
     rate = cfg.section("torque").get("rate_hz")
     if rate is not None:  # the spec's controller rate stays the rate the certificate checks
         out.setdefault("verify", {})["rate_hz"] = rate
+    def moved(name: str) -> str:               # a file the config names, relative to the written config's folder
+        path = os.path.abspath(os.path.join(str(cfg.base_dir), name))
+        return Path(os.path.relpath(path, os.path.dirname(os.path.abspath(output)))).as_posix()
+
     if out["robot"].get("model") == "urdf" and not out["robot"]["urdf"].startswith("builtin:"):
-        urdf = os.path.abspath(os.path.join(str(cfg.base_dir), out["robot"]["urdf"]))
-        out["robot"]["urdf"] = Path(os.path.relpath(urdf, os.path.dirname(os.path.abspath(output)))).as_posix()
+        out["robot"]["urdf"] = moved(out["robot"]["urdf"])
+    if "plugins" in out:
+        out["plugins"]["modules"] = [moved(name) for name in out["plugins"]["modules"]]
     spec = {k: cfg.section(k) for k in ("impedance", "torque")}
     header = [f"# Explicit gains written by `{command}` (flexcert {__version__})",
               f"# from {source} (sha256 {cfg.sha256[:16]}…), tuned from:"]

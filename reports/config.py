@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import importlib.util
+import sys
 import tomllib
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -22,10 +24,11 @@ import numpy as np
 from flexcert import sim
 from flexcert.sim import InputError
 
-from .schema import SCHEMA, impedance_mode, torque_mode, validate
+from .schema import SCHEMA, impedance_mode, plugin_modules, torque_mode, validate
 
 __all__ = ["Config", "load_config", "parse_config", "build_robot", "build_gains", "bandwidth_family", "build_scenario", "build_region",
-           "certify_options", "simulation_controllers", "input_files", "certificate_claims", "has_gain_spec", "gain_spec", "urdf_path"]
+           "certify_options", "simulation_controllers", "input_files", "certificate_claims", "has_gain_spec", "gain_spec", "urdf_path",
+           "ROBOT_MODELS", "load_plugins", "config_from_data"]
 
 
 @dataclass
@@ -39,11 +42,14 @@ class Config:
     path : Path or None
     sha256 : str
         Hash of the file's bytes (the certificate's input hash).
+    plugins : dict
+        The ``[plugins]`` files as the config writes them, with the SHA-256 of their content.
     """
 
     data: dict
     path: Path | None
     sha256: str
+    plugins: dict = dataclasses.field(default_factory=dict)
 
     @property
     def base_dir(self) -> Path:
@@ -74,8 +80,54 @@ def parse_config(raw: bytes | str, path: Path | None = None) -> Config:
         data = tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise InputError("config", f"not valid TOML: {str(exc).splitlines()[0]}") from None
-    validate(data)
-    return Config(data, path, hashlib.sha256(raw).hexdigest())
+    return config_from_data(data, path, hashlib.sha256(raw).hexdigest())
+
+
+def config_from_data(data: dict, path: Path | None, sha256: str) -> Config:
+    """A :class:`Config` of parsed TOML data: its plugins imported (:func:`load_plugins`), then checked against the
+    schema with the names they register (a campaign's worker rebuilds its config this way)."""
+    plugins = load_plugins(plugin_modules(data), path.parent if path else Path.cwd())
+    validate(data, {"laws": tuple(sim.CONTROLLERS), "robot_models": tuple(ROBOT_MODELS)})
+    return Config(data, path, sha256, plugins)
+
+
+#: the plugin files imported so far, by resolved path: (SHA-256 of the content, module); a file is imported once
+_PLUGINS: dict = {}
+
+
+def load_plugins(modules: list[str], base_dir: Path) -> dict:
+    """Import the ``[plugins] modules`` files (relative to ``base_dir``), each once: their registrations
+    (:data:`flexcert.sim.CONTROLLERS`, :data:`ROBOT_MODELS`) make their names usable in the config.
+
+    Returns ``{file as the config writes it: SHA-256 of its content}``, part of the certificate's inputs. A
+    plugin runs as the user's own code (as a conftest.py does): a config names only files its author trusts.
+    """
+    out = {}
+    for name in modules:
+        path = (base_dir / name).resolve()
+        if not path.is_file() or path.suffix != ".py":
+            raise InputError("plugins.modules", f"{name}: expected a Python file (.py) relative to the config, "
+                                                f"{'not found' if not path.exists() else 'got something else'}: {path}")
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+        if path not in _PLUGINS:
+            _PLUGINS[path] = (digest, _import_file(path, name))
+        elif _PLUGINS[path][0] != digest:
+            raise InputError("plugins.modules", f"{name}: changed since it was imported in this process")
+        out[name] = digest
+    return out
+
+
+def _import_file(path: Path, name: str):
+    module_name = f"flexcert_plugin_{hashlib.sha256(str(path).encode()).hexdigest()[:12]}_{path.stem}"
+    spec = importlib.util.spec_from_file_location(module_name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[module_name] = module
+    try:
+        spec.loader.exec_module(module)
+    except Exception as exc:                     # the user's code: one line naming the file, no traceback
+        del sys.modules[module_name]
+        raise InputError("plugins.modules", f"{name}: {type(exc).__name__}: {exc}") from None
+    return module
 
 
 @contextmanager
@@ -135,8 +187,10 @@ def input_files(cfg: Config) -> dict:
     rob = cfg.data.get("robot", {})
     if rob.get("model") == "urdf":
         out["urdf"] = {"path": rob["urdf"], "sha256": hashlib.sha256(_urdf_file(cfg).read_bytes()).hexdigest()}
-    out["sha256"] = hashlib.sha256(" ".join(out[k]["sha256"] for k in ("config", "urdf") if k in out)
-                                   .encode()).hexdigest()
+    if cfg.plugins:
+        out["plugins"] = [{"path": name, "sha256": digest} for name, digest in cfg.plugins.items()]
+    hashes = [out[k]["sha256"] for k in ("config", "urdf") if k in out] + [p["sha256"] for p in out.get("plugins", [])]
+    out["sha256"] = hashlib.sha256(" ".join(hashes).encode()).hexdigest()
     return out
 
 
@@ -177,30 +231,52 @@ _ROBOT_FIELDS = {"stiffness": "joints.stiffness", "motor_inertia": "joints.motor
                  "extra_joint": "task.extra_joint"}
 
 
+def _single_joint(cfg: Config, task: str):
+    rob = cfg.section("robot")
+    return 1, None, lambda K, B: sim.SingleJoint(rob["link_inertia"], rob["gravity_moment"], K, B, task)
+
+
+def _planar_chain(n: int):
+    def prepare(cfg: Config, task: str):
+        rob = cfg.section("robot")
+        lengths, masses = vector(rob, "lengths", "robot.lengths", n), vector(rob, "masses", "robot.masses", n)
+        gravity = float(rob.get("gravity", sim.robots.STANDARD_GRAVITY))
+        return n, None, lambda K, B: sim.PlanarChain(lengths, masses, K, B, task, gravity)
+    return prepare
+
+
+def _urdf_robot(cfg: Config, task: str):
+    rob, task_sec = cfg.section("robot"), cfg.section("task", required=False)
+    with _fields("robot"):
+        urdf = sim.load_urdf(urdf_path(cfg), rob.get("locked_joints"))   # parsed once: joint count and model
+    return urdf.n, urdf.joint_names, lambda K, B: sim.UrdfRobot(urdf, K, B, task, rob.get("tip"),
+                                                                task_sec.get("extra_joint"))
+
+
+#: robot models by the name ``[robot] model`` gives: ``prepare(cfg, task) -> (n, joint names or None,
+#: build(K, B) -> RobotModel)``. A plugin registers its own (docs/extending.md); its ``[robot] parameters`` are
+#: its to read (``cfg.section("robot").get("parameters", {})``)
+ROBOT_MODELS: dict = {"single-joint": _single_joint, "planar-2r": _planar_chain(2), "planar-3r": _planar_chain(3),
+                      "urdf": _urdf_robot}
+
+
 def build_robot(cfg: Config) -> sim.RobotModel:
-    """The robot model of ``[robot]``, ``[joints]`` and ``[task]`` (the URDF is parsed once)."""
+    """The robot model of ``[robot]``, ``[joints]`` and ``[task]``, built by its entry of :data:`ROBOT_MODELS`."""
     rob, joints = cfg.section("robot"), cfg.section("joints")
-    model = rob["model"]
     task_sec = cfg.section("task", required=False)
     task = task_sec.get("space", "joint")
-    if "extra_joint" in task_sec and model != "urdf":
+    if "extra_joint" in task_sec and rob["model"] != "urdf":
         raise InputError("task.extra_joint", "only for a Cartesian task on a 7-joint URDF arm")
-    urdf, names = None, None
-    if model == "urdf":
-        with _fields("robot"):
-            urdf = sim.load_urdf(urdf_path(cfg), rob.get("locked_joints"))   # parsed once: joint count and model
-        n, names = urdf.n, urdf.joint_names
-    else:
-        n = {"single-joint": 1, "planar-2r": 2, "planar-3r": 3}[model]
+    with _fields("robot", **_ROBOT_FIELDS):
+        n, names, build = ROBOT_MODELS[rob["model"]](cfg, task)
     K = vector(joints, "stiffness", "joints.stiffness", n, names=names)
     B = vector(joints, "motor_inertia", "joints.motor_inertia", n, names=names)
     with _fields("robot", **_ROBOT_FIELDS):
-        if model == "single-joint":
-            return sim.SingleJoint(rob["link_inertia"], rob["gravity_moment"], K, B, task)
-        if model in ("planar-2r", "planar-3r"):
-            return sim.PlanarChain(vector(rob, "lengths", "robot.lengths", n), vector(rob, "masses", "robot.masses", n),
-                                   K, B, task, float(rob.get("gravity", sim.robots.STANDARD_GRAVITY)))
-        return sim.UrdfRobot(urdf, K, B, task, rob.get("tip"), task_sec.get("extra_joint"))
+        robot = build(K, B)
+    if not isinstance(robot, sim.RobotModel):
+        raise InputError("robot.model", f"the model {rob['model']!r} built a {type(robot).__name__}, expected a "
+                                        f"flexcert.sim.RobotModel")
+    return robot
 
 
 def has_gain_spec(cfg: Config) -> bool:
@@ -355,7 +431,7 @@ def build_region(cfg: Config, robot: sim.RobotModel):
         if outside is not None:
             raise InputError(f"region.{outside[1]}", outside[0])
     with _fields("region"):
-        return verify.Region(q_min, q_max, samples=int(reg.get("samples", 2000)), seed=int(reg.get("seed", 0)))
+        return verify.Box(q_min, q_max, samples=int(reg.get("samples", 2000)), seed=int(reg.get("seed", 0)))
 
 
 def certify_config(cfg: Config, robot: sim.RobotModel, gains: sim.GainSet, progress=None):

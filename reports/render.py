@@ -16,7 +16,8 @@ from .figures import report_figures
 
 __all__ = ["REPORT_FORMATS", "DESIGN_FORMAT", "design_certificate", "load_certificate", "render_html", "render_pdf", "verdict_text", "ASSUMPTIONS"]
 
-REPORT_FORMATS = ("flexcert-certificate/1", "flexcert-certificate/2", "flexcert-certificate/3")
+REPORT_FORMATS = ("flexcert-certificate/1", "flexcert-certificate/2", "flexcert-certificate/3",
+                  "flexcert-certificate/4")
 #: the JSON of ``flexcert design``: the search, and the certificate of the gains it returned
 DESIGN_FORMAT = "flexcert-design/1"
 
@@ -240,39 +241,23 @@ def _merged(runs: list) -> list:
     return out
 
 
-#: the formulas of the printed guarantees, by their first words: the plain text in the certificate's sentence
-#: and its typeset form (Typst math), which replaces it in the PDF so that nothing is stated twice
-_GUARANTEE_FORMULAS = {
-    "Passivity": [("V_c(t) − V_c(0) ≤ ∫ ė_xᵀF_ext dt", '$V_c (t) - V_c (0) <= integral_0^t dot(e)_x^T F_"ext" dif s$')],
-    "Error bound": [("‖e_x(t)‖ ≤ sqrt(2 V_c(0) / λ_min(K_d))",
-                     '$norm(e_x (t)) <= sqrt(2 V_c (0) \\/ lambda_"min" (K_d))$')],
-    "Torque-error gain": [("‖e_x(t)‖ ≤ γ ‖z₀‖", "$norm(e_x (t)) <= gamma norm(z_0)$")],
-    "Torque-error gain from rest": [("‖e_x(t)‖ ≤ γ_rest ‖z₀‖", '$norm(e_x (t)) <= gamma_"rest" norm(z_0)$')],
-}
-#: an equation after the sentence, where the sentence names a quantity without its formula
-_GUARANTEE_DISPLAY = {
-    "UGAS": "$dot(V)_c = -xi^T N(q) xi < 0 quad (xi != 0)$",
-    "Lyapunov decrease": "$dot(V)_c = -xi^T N(q) xi < 0 quad (xi != 0, q in R)$",
-    "Torque-error gain": '$gamma = sqrt(lambda_"max" (P_(z z)) \\/ lambda_"min" (K_d))$',
-    "Task inertia bounds used by V_c": "$lambda_1 I prec.eq Lambda(q) prec.eq lambda_2 I$",
-}
-
-
 def _guarantees(d: dict) -> list[dict]:
-    """The guarantees as ``head``, ``text`` (the certificate's words, for the HTML) and ``typst`` (the same sentence
-    with its formulas typeset, for the PDF) and ``display`` (an equation after it, or None)."""
+    """The guarantees as ``head``, ``text`` (the sentence, for the HTML), ``typst`` (the same sentence with its
+    formulas typeset, for the PDF) and ``display`` (an equation after it, or None), from the certificate's
+    structured ``statements``. A certificate before format 4 has only the sentences: they are printed as they are
+    (a sentence is never parsed for its formulas)."""
+    statements = d.get("statements")
+    if statements is None:
+        return [{"head": None, "text": str(g), "typst": _typ_sentence(g), "display": None}
+                for g in d.get("guarantees") or []]
     out = []
-    for g in d.get("guarantees") or []:
-        head, _, rest = g.partition(":")
-        rest = rest.strip()
-        pieces, tail = [], rest
-        for plain, typeset in _GUARANTEE_FORMULAS.get(head, []):
-            before, found, after = tail.partition(plain)
-            if found:
-                pieces += [_typ_sentence(before), typeset]
-                tail = after
-        out.append({"head": head, "text": rest, "typst": "".join(pieces) + _typ_sentence(tail),
-                    "display": _GUARANTEE_DISPLAY.get(head)})
+    for st in statements:
+        parts = st.get("parts") or []
+        text = "".join(p["plain"] if "plain" in p else p["text"] for p in parts)
+        typst = "".join(p["typst"] if "typst" in p else _typ_sentence(p["text"]) for p in parts)
+        display = st.get("display")
+        out.append({"head": st["title"], "text": text, "typst": typst,
+                    "display": None if display is None else display["typst"]})
     return out
 
 

@@ -74,8 +74,7 @@ def run_simulations(robot, gains, scenario, controllers, P=None, progress=None, 
         if progress:
             progress("simulate", k, len(controllers))
         controller = sim.make_controller(name, robot, gains, timing)
-        res = sim.simulate(robot, gains, name, scenario) if continuous and model_itself else \
-            sim.simulate(plant, controller, scenario)
+        res = sim.simulate(robot if plant is None else plant, controller, scenario)
         if P is None:
             P = default_lyapunov_matrix(robot, gains, scenario.q0)
         saturated = torque_limit_hits(robot, plant, controller, scenario, res)

@@ -62,7 +62,12 @@ class Key:
     maximum : float, optional
         Upper bound (inclusive): for a count, the largest that fits the memory or time of a run.
     models : tuple of str
-        For ``[robot]`` keys: the models that use the key (empty: every model).
+        For ``[robot]`` keys: the models that use the key (empty: every model; ``("registered",)``: the models a
+        plugin registers).
+    registry : str
+        The choices are the names of a registry, as the config reads it (``laws``: :data:`flexcert.sim.CONTROLLERS`;
+        ``robot_models``: :data:`flexcert.reports.config.ROBOT_MODELS`), with a plugin's names; ``choices`` are the
+        built-in ones, for the reference page.
     """
 
     kind: str
@@ -76,6 +81,7 @@ class Key:
     exclusive: bool = False
     models: tuple = ()
     maximum: float | None = None
+    registry: str = ""
 
 
 @dataclass(frozen=True)
@@ -249,7 +255,10 @@ def _simulation_rules(sec: dict) -> None:
 
 SCHEMA: dict = {t.name: t for t in [
     Table("robot", "The rigid-body model of (1) and the task map.", {
-        "model": Key("string", "robot model", choices=MODELS, required=True),
+        "model": Key("string", "robot model (or one a plugin registers)", choices=MODELS, required=True,
+                     registry="robot_models"),
+        "parameters": Key("parameters", "the parameters of a model a plugin registers: { name = number or list, ... }",
+                          models=("registered",)),
         "link_inertia": Key("number", "link-side inertia m", "kg m²", required=True, models=("single-joint",),
                             **_POS),
         "gravity_moment": Key("number", "m g l; g(q) = mgl sin q (q = 0 hangs down)", "N m", required=True,
@@ -266,6 +275,11 @@ SCHEMA: dict = {t.name: t for t in [
                                              "a mimic joint and the joint it follows are locked together): { joint_name = value, ... }",
                              "rad or m", models=("urdf",)),
     }, required=True),
+    Table("plugins", "Python files that register a torque law or a robot model (docs/extending.md), imported "
+                     "before the rest of the config is read: the config then names them like built-in ones.", {
+        "modules": Key("strings", "the files, relative to the config file (each is part of the certificate's "
+                                  "inputs, by its SHA-256)", required=True),
+    }),
     Table("joints", "Joint elasticity (2)-(3): τ = K(θ − q), B θ̈ + τ = τ_m.", {
         "stiffness": Key("numbers", "joint stiffness K (diagonal)", "N m/rad", "n", required=True, **_POS),
         "motor_inertia": Key("numbers", "reflected motor inertia B (diagonal)", "kg m²", "n", required=True, **_POS),
@@ -347,7 +361,7 @@ SCHEMA: dict = {t.name: t for t in [
                                    "default its centre)", "rad", "n"),
         "controller": Key("string", "the torque controller certified; singular-perturbation has no UGAS certificate, "
                                     "only the implemented loop's (local exponential stability at every set point)",
-                          default="decoupling", choices=LAWS),
+                          default="decoupling", choices=LAWS, registry="laws"),
         "implemented_cells": Key("integer", "cell budget of the implemented loop's proof over the box × [plant] set",
                                  default=5000, minimum=1, maximum=MAX_CELLS),
         "parameter_scaling": Key("bool", "after a proof over [plant] intervals, bisect for the largest factor by "
@@ -359,7 +373,7 @@ SCHEMA: dict = {t.name: t for t in [
     }),
     Table("design", "The search of flexcert design: the fastest certified impedance bandwidth (DESIGN §14).", {
         "controller": Key("string", "the torque controller the gains are designed and certified for",
-                          default="decoupling", choices=LAWS),
+                          default="decoupling", choices=LAWS, registry="laws"),
         "impedance_bandwidth_hz": Key("numbers", "[lo, hi]: the range of the fastest impedance mode searched (the "
                                                  "spec's bandwidths keep their ratios)", "Hz", "2", required=True,
                                       **_POS),
@@ -376,7 +390,7 @@ SCHEMA: dict = {t.name: t for t in [
                              "", "k", default=[0.0, 0.5, 1.0, 1.5, 2.0], minimum=0.0),
     }),
     Table("simulation", "The scenario of flexcert simulate (and of the report's simulations).", {
-        "controller": Key("string", "torque controller(s) to simulate", default="both", choices=CONTROLLERS),
+        "controller": Key("string", "torque controller(s) to simulate", default="both", choices=CONTROLLERS, registry="laws_or_both"),
         "duration": Key("number", "simulated time", "s", required=True, **_POS),
         "q0": Key("numbers", "initial link position (at rest, torque at equilibrium)", "rad", "n", required=True),
         "v0": Key("numbers", "initial link velocity", "rad/s", "n"),
@@ -393,7 +407,7 @@ SCHEMA: dict = {t.name: t for t in [
         "seed": Key("integer", "seed; run i draws from (seed, i), whatever the workers and their order", default=0,
                     minimum=0),
         "controllers": Key("string", "torque controller(s) of each run (default: simulation.controller)",
-                           choices=CONTROLLERS),
+                           choices=CONTROLLERS, registry="laws_or_both"),
         "settle_window": Key("number", "length W of the two windows at the end of each run whose peak joint speeds "
                                        "give the observed growth rate", "s", **_POS),
     }),
@@ -444,14 +458,27 @@ def _check_bound(field_name: str, key: Key, values) -> None:
         _check_magnitude(field_name, values, positive=key.minimum == 0.0 and key.exclusive)
 
 
-def _check_value(field_name: str, key: Key, val) -> None:
-    """Type, finiteness, choices and bounds of one value."""
+def _check_value(field_name: str, key: Key, val, context_choices: dict | None = None) -> None:
+    """Type, finiteness, choices and bounds of one value (``context_choices``: the registries' names)."""
+    context_choices = context_choices or {}
     kind = key.kind
     if kind == "string":
         if not isinstance(val, str):
             raise InputError(field_name, f"expected a string, got {_describe(val)}")
-        if key.choices and val not in key.choices:
-            raise InputError(field_name, f"expected one of {', '.join(key.choices)}, got {val!r}")
+        choices = context_choices.get(key.registry, key.choices) if key.registry else key.choices
+        if choices and val not in choices:
+            raise InputError(field_name, f"expected one of {', '.join(choices)}, got {val!r}")
+    elif kind == "strings":
+        if not isinstance(val, list) or not all(isinstance(x, str) and x for x in val):
+            raise InputError(field_name, f"expected a list of strings, got {_describe(val)}")
+    elif kind == "parameters":
+        if not isinstance(val, dict):
+            raise InputError(field_name, f"expected an inline table {{ name = value, ... }}, got {_describe(val)}")
+        for name, x in val.items():
+            items = x if isinstance(x, list) else [x]
+            if not items or not all(_is_number(v) and math.isfinite(v) for v in items):
+                raise InputError(f"{field_name}.{name}", f"expected a finite number or a list of them, got "
+                                                         f"{_describe(x)}")
     elif kind == "bool":
         if not isinstance(val, bool):
             raise InputError(field_name, f"expected true or false, got {_describe(val)}")
@@ -601,7 +628,7 @@ def _validate_table(table: Table, sec, context: dict) -> None:
         kind = sec.get("type")
         if kind is None:
             raise InputError(f"{name}.type", f"missing (expected one of {', '.join(table.variants)})")
-        _check_value(f"{name}.type", table.keys["type"], kind)
+        _check_value(f"{name}.type", table.keys["type"], kind, context.get("choices"))
         keys.update(table.variants[kind])
     subtables = {k: t for (parent, k), t in _SUBTABLES.items() if parent == name}
     model = context.get("model")
@@ -620,8 +647,8 @@ def _validate_table(table: Table, sec, context: dict) -> None:
         spec = keys[key]
         if spec.models and model is not None and model not in spec.models:
             own = [k for k, s in keys.items() if k != "model" and (not s.models or model in s.models)]
-            raise InputError(fname, f"not used by model {model!r} (its keys: {', '.join(own)})")
-        _check_value(fname, spec, val)
+            raise InputError(fname, f"not used by model {context['model_name']!r} (its keys: {', '.join(own)})")
+        _check_value(fname, spec, val, context.get("choices"))
     for key, spec in keys.items():
         if spec.required and key not in sec and not (spec.models and model not in spec.models):
             raise InputError(f"{name}.{key}", "missing" + (f" ({spec.doc})" if spec.doc else ""))
@@ -629,14 +656,25 @@ def _validate_table(table: Table, sec, context: dict) -> None:
         rule(sec)
 
 
-def validate(data: dict) -> None:
+def plugin_modules(data: dict) -> list[str]:
+    """The ``[plugins] modules`` of a parsed config, checked (they are imported before the rest is validated)."""
+    if "plugins" not in data:
+        return []
+    _validate_table(SCHEMA["plugins"], data["plugins"], {"model": None, "model_name": None})
+    return list(data["plugins"]["modules"])
+
+
+def validate(data: dict, registries: dict | None = None) -> None:
     """Check a parsed config against :data:`SCHEMA`; raise :class:`InputError` on the first problem.
 
     Checked: unknown tables and keys (with a did-you-mean), types, finiteness,
     choices and bounds, required keys, keys of another robot model or
     trajectory/force type, and conflicting keys. Lengths that depend on the
-    robot are checked when it is built.
+    robot are checked when it is built. ``registries`` gives the names of each registry a key's choices come
+    from (``laws``, ``robot_models``; default: the built-in ones and flexcert.sim.CONTROLLERS as it is now).
     """
+    choices = {"laws": tuple(_LAWS), "robot_models": MODELS, **(registries or {})}
+    choices["laws_or_both"] = choices["laws"] + ("both",)
     for name, sec in data.items():
         if name not in _TOP:
             kind = "table" if isinstance(sec, dict) else "key"
@@ -646,7 +684,8 @@ def validate(data: dict) -> None:
             raise InputError(name, f"missing table [{name}]")
     robot_table = data.get("robot")
     model = robot_table.get("model") if isinstance(robot_table, dict) else None
-    context = {"model": model if model in MODELS else None}
+    kind = model if model in MODELS else "registered" if model in choices["robot_models"] else None
+    context = {"model": kind, "model_name": model, "choices": choices}
     for name in _TOP:
         if name in data:
             _validate_table(SCHEMA[name], data[name], context)
@@ -673,7 +712,8 @@ def _type_text(key: Key) -> str:
             "numbers": "number or list", "gain": "list or matrix",
             "distribution": "number or {uniform\\|normal\\|lognormal = [a, b]}",
             "scale": "number or {interval = [lo, hi]}", "scales": "number, {interval = [lo, hi]} or a list of them",
-            "joint_values": "{name = number, ...}"}[key.kind]
+            "joint_values": "{name = number, ...}", "strings": "list of strings",
+            "parameters": "{name = number or list, ...}"}[key.kind]
     if key.choices:
         base += ": " + " \\| ".join(f"`{c}`" for c in key.choices)
     if key.minimum is not None:

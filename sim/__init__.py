@@ -19,13 +19,15 @@ from .robots import (SingleJoint, PlanarChain, UrdfRobot, planar_2r, planar_3r,
 from .gains import GainSet, as_matrix
 from .scenarios import (ConstantTarget, RestToRest, Sinusoid, NoForce, ConstantForce, SmoothRandomForce,
                         PassiveWall, ForcePulse, Scenario)
-from .control import (desired_torque, desired_torque_batch, external_torque, compensation, singular_perturbation_torque_control,
-                      decoupling_torque_control, torque_loop_matrix, TorqueJet, desired_torque_jet,
+from .torque_jet import TorqueJet
+from .control import (desired_torque, desired_torque_batch, external_torque, compensation, torque_loop_matrix,
+                      desired_torque_jet,
                       desired_torque_jet_error, JET_METHODS, jet_method)
 from .timing import Timing, zero_order_hold
 from .settings import Settings, current_settings, configure, configured, from_environment
 from .controllers import (Measurement, ControlOutput, Controller, Decoupling, SingularPerturbation, CONTROLLERS,
-                          output_is_law, has_cascade_certificate,
+                          output_is_law, has_cascade_certificate, singular_perturbation_torque_control,
+                          decoupling_torque_control,
                           make_controller)
 from .simulate import SimResult, SIGNAL_UNITS, simulate, simulate_ideal, initial_state, jet_report, torque_limit_excess
 from . import closed_loop

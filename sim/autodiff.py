@@ -38,6 +38,7 @@ import numpy as np
 
 from .codegen import cache_dir, compiled_functions, compiler
 from .scenarios import PassiveWall
+from .torque_jet import TorqueJet
 
 __all__ = ["casadi_available", "jet_support", "SymbolicModel", "symbolic_model", "TorqueJetFunction",
            "torque_jet_function", "exact_torque_jet", "exact_torque_rates", "exact_desired_torque", "compiler",
@@ -464,10 +465,8 @@ def exact_torque_rates(robot, gains, trajectory, force, times, qs, vs, taus, Xs)
 
 
 def exact_torque_jet(robot, gains, trajectory, force, t: float, q, v, tau, tau_dot):
-    """The exact :class:`~flexcert.sim.control.TorqueJet` at one state, or None when not supported
+    """The exact :class:`~flexcert.sim.TorqueJet` at one state, or None when not supported
     (:func:`jet_support`)."""
-    from .control import TorqueJet
-
     if jet_support(robot, gains, force) is not None:
         return None
     kind = _force_kind(force)

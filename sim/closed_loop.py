@@ -36,7 +36,10 @@ import numpy as np
 from . import autodiff
 from .autodiff import _force_kind, _jet_stages, symbolic_model
 from .codegen import compiled_functions, compiler
+from .control import jet_method
+from .controllers import CONTROLLERS, Decoupling, output_is_law
 from .scenarios import PassiveWall
+from .plant import MotorActuation
 from .task import wrapped_angles
 
 __all__ = ["closed_loop_support", "ClosedLoopFunction", "closed_loop_function", "rigid_loop_function",
@@ -52,10 +55,6 @@ def closed_loop_support(plant, controller, scenario) -> str | None:
 
 def _law_support(plant, controller, scenario) -> str | None:
     """Whether the controller's law, its model and the plant have expressions (any timing)."""
-    from .control import jet_method
-    from .controllers import CONTROLLERS, output_is_law
-    from .plant import MotorActuation
-
     if CONTROLLERS.get(getattr(controller, "name", None)) is not type(controller):
         return (f"the controller {type(controller).__name__} is not a registered torque law (its law has no "
                 f"expression)")
@@ -173,8 +172,6 @@ def _torque_law(ca, model_sym, stages, law: str, q, v, tau, tau_dot, X, F, F_dot
     """The motor torque τ_m of the registered controller ``law`` at a measured ``(q, q̇, τ, τ̇)``: its
     :meth:`~flexcert.sim.controllers.Decoupling.law` ((11), (10), ...) on SX, with the compensation (6); and
     ``(τ_d, q̈, τ_ext, F_ext)`` of the model on the way."""
-    from .controllers import CONTROLLERS
-
     controller = CONTROLLERS[law]
     tau_d, d1, d2, qdd, tau_ext, F_ext = _model_side(ca, model_sym, stages, q, v, tau, tau_dot, X, F, F_dot, wall,
                                                      Kd, Dd, angular_model, force_kind, tracking,
@@ -357,8 +354,6 @@ def _cached(cache: dict, cls, plant, controller, scenario, *extra):
 def rigid_loop_function(robot, gains, scenario):
     """``rigid(t, y)`` of the loop with ``z ≡ 0`` (the desired impedance (20) on ``robot``), or None when the
     compiled path does not apply."""
-    from .controllers import Decoupling
-
     controller = Decoupling(robot, gains)
     fn = closed_loop_function(robot, controller, scenario)
     return None if fn is None else fn.bind(robot, controller, scenario)[2]

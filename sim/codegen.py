@@ -24,14 +24,14 @@ from pathlib import Path
 
 import numpy as np
 
+from .settings import current_settings
+
 __all__ = ["compiler", "cache_dir", "compiled_functions"]
 
 
 def compiler() -> str | None:
     """The C compiler used for generated code (``$CC`` or ``cc``/``gcc``), or None (then no compilation), also
     when :func:`flexcert.sim.settings` turns compilation off (``compile=False``)."""
-    from .settings import current_settings
-
     if not current_settings().compile:
         return None
     return _find_compiler(os.environ.get("CC"), os.environ.get("PATH", ""))
@@ -47,8 +47,6 @@ def _find_compiler(cc: str | None, path: str) -> str | None:
 
 def cache_dir() -> Path:
     """Where compiled functions are kept: the settings' ``cache`` (default ``~/.cache/flexcert``), ``/casadi``."""
-    from .settings import current_settings
-
     return Path(current_settings().cache or Path.home() / ".cache" / "flexcert") / "casadi"
 
 

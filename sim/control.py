@@ -21,24 +21,22 @@ one variable along the Taylor arc of the motion (:func:`desired_torque_jet`);
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from . import autodiff
 from .gains import GainSet
 from .robots import RobotModel
-from .settings import JET_METHODS
+from .errors import InputError
+from .settings import JET_METHODS, current_settings
 from .task import solve_jacobian
+from .torque_jet import TorqueJet
 
 __all__ = [
     "desired_torque",
     "desired_torque_batch",
     "external_torque",
     "compensation",
-    "singular_perturbation_torque_control",
-    "decoupling_torque_control",
     "torque_loop_matrix",
-    "TorqueJet",
     "desired_torque_jet",
     "desired_torque_jet_error",
     "JET_METHODS",
@@ -108,33 +106,6 @@ def compensation(robot: RobotModel, q, v, tau, tau_ext, qddot=None) -> np.ndarra
     return robot.B * qddot
 
 
-def singular_perturbation_torque_control(robot: RobotModel, gains: GainSet, tau_d, tau_dot, z) -> np.ndarray:
-    """New input ``u`` of the singular-perturbation torque controller (10).
-
-    ``u = τ_d + B K⁻¹(−K_s τ̇ − K_t z)``; the torque error then obeys
-    ``z̈ + K_s ż + (K_t + K B⁻¹) z = −(τ̈_d + K_s τ̇_d)``, coupled to the link motion. The law is
-    :meth:`flexcert.sim.SingularPerturbation.law` (written once there).
-    """
-    from .controllers import SingularPerturbation
-
-    zero = np.zeros_like(np.asarray(z, dtype=float))       # u − τ_d is the law at τ_d = 0 with τ = z: exact
-    return tau_d + SingularPerturbation.law(zero, None, None, z, tau_dot, gains.Ks, gains.Kt,
-                                            lambda x: (robot.B / robot.K) * x, np.matmul)
-
-
-def decoupling_torque_control(robot: RobotModel, gains: GainSet, tau_d, tau_d_ddot, z, z_dot) -> np.ndarray:
-    """New input ``u`` of the decoupling torque controller (11).
-
-    ``u = τ_d + B K⁻¹(τ̈_d − K_s ż − K_t z)``, which with (8) gives (13),
-    ``z̈ + K_s ż + (K_t + K B⁻¹) z = 0``. The law is :meth:`flexcert.sim.Decoupling.law` (written once there).
-    """
-    from .controllers import Decoupling
-
-    zero = np.zeros_like(np.asarray(z, dtype=float))       # u − τ_d is the law at τ_d = τ̇_d = 0 with τ = z, τ̇ = ż
-    return tau_d + Decoupling.law(zero, zero, tau_d_ddot, z, z_dot, gains.Ks, gains.Kt,
-                                  lambda x: (robot.B / robot.K) * x, np.matmul)
-
-
 def torque_loop_matrix(robot: RobotModel, gains: GainSet) -> np.ndarray:
     """System matrix A of the torque-error dynamics (13) in ``w = (z, ż)``.
 
@@ -149,40 +120,9 @@ def torque_loop_matrix(robot: RobotModel, gains: GainSet) -> np.ndarray:
     return A
 
 
-@dataclass
-class TorqueJet:
-    """``τ_d`` with its time derivatives at one state, and what they used.
-
-    Attributes
-    ----------
-    tau_d, tau_d_dot, tau_d_ddot : ndarray (n,)
-    qddot, qdddot : ndarray (n,)
-        ``q̈`` from (1) and its time derivative.
-    tau_ext, F_ext : ndarray
-        External torque and task force at the state.
-    step : float
-        Difference step (s) used for ``τ̇_d, τ̈_d`` (0 for exact jets).
-    backend : str
-        How the jets were computed: ``casadi-compiled`` or ``casadi`` (exact, automatic
-        differentiation), ``model`` (the backend's own exact jets) or ``differences``.
-    """
-
-    tau_d: np.ndarray
-    tau_d_dot: np.ndarray
-    tau_d_ddot: np.ndarray
-    qddot: np.ndarray
-    qdddot: np.ndarray
-    tau_ext: np.ndarray
-    F_ext: np.ndarray
-    step: float
-    backend: str = "differences"
-
-
 def jet_method() -> str:
     """The jet method in force (:func:`flexcert.sim.settings`; ``auto`` unless configured): ``auto`` (exact where
     :func:`flexcert.sim.autodiff.jet_support` allows, else differences), ``exact`` or ``differences``."""
-    from .settings import current_settings
-
     return current_settings().jets
 
 
@@ -231,14 +171,10 @@ def desired_torque_jet(robot: RobotModel, gains: GainSet, trajectory, force, t: 
         exact = robot.dynamics.torque_jet(gains, trajectory, force, t, q, v, tau, tau_dot)
         if exact is not None:
             return exact
-        from . import autodiff
-
         jet = autodiff.exact_torque_jet(robot, gains, trajectory, force, t, q, v, tau, tau_dot)
         if jet is not None:
             return jet
         if method == "exact":
-            from .errors import InputError
-
             raise InputError("jets", "no exact jets here: " + str(autodiff.jet_support(robot, gains, force)))
     constant = bool(getattr(trajectory, "constant", False))
     has_force = bool(getattr(force, "present", False))

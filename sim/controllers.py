@@ -24,10 +24,12 @@ import numpy as np
 from .control import compensation, desired_torque, desired_torque_jet, external_torque
 from .errors import InputError
 from .gains import GainSet
+from .plant import RobotModel
 from .timing import Timing
 
 __all__ = ["Measurement", "ControlOutput", "Controller", "Decoupling", "SingularPerturbation", "CONTROLLERS",
-           "make_controller", "output_is_law", "has_cascade_certificate"]
+           "make_controller", "output_is_law", "has_cascade_certificate",
+           "singular_perturbation_torque_control", "decoupling_torque_control"]
 
 
 @dataclass(frozen=True)
@@ -201,3 +203,26 @@ def make_controller(name: str, model, gains: GainSet, timing: Timing | None = No
     if cls is None:
         raise InputError("controller", f"expected one of {', '.join(CONTROLLERS)}, got {name!r}")
     return cls(model, gains, timing)
+
+
+def singular_perturbation_torque_control(robot: RobotModel, gains: GainSet, tau_d, tau_dot, z) -> np.ndarray:
+    """New input ``u`` of the singular-perturbation torque controller (10).
+
+    ``u = τ_d + B K⁻¹(−K_s τ̇ − K_t z)``; the torque error then obeys
+    ``z̈ + K_s ż + (K_t + K B⁻¹) z = −(τ̈_d + K_s τ̇_d)``, coupled to the link motion. The law is
+    :meth:`flexcert.sim.SingularPerturbation.law` (written once there).
+    """
+    zero = np.zeros_like(np.asarray(z, dtype=float))       # u − τ_d is the law at τ_d = 0 with τ = z: exact
+    return tau_d + SingularPerturbation.law(zero, None, None, z, tau_dot, gains.Ks, gains.Kt,
+                                            lambda x: (robot.B / robot.K) * x, np.matmul)
+
+
+def decoupling_torque_control(robot: RobotModel, gains: GainSet, tau_d, tau_d_ddot, z, z_dot) -> np.ndarray:
+    """New input ``u`` of the decoupling torque controller (11).
+
+    ``u = τ_d + B K⁻¹(τ̈_d − K_s ż − K_t z)``, which with (8) gives (13),
+    ``z̈ + K_s ż + (K_t + K B⁻¹) z = 0``. The law is :meth:`flexcert.sim.Decoupling.law` (written once there).
+    """
+    zero = np.zeros_like(np.asarray(z, dtype=float))       # u − τ_d is the law at τ_d = τ̇_d = 0 with τ = z, τ̇ = ż
+    return tau_d + Decoupling.law(zero, zero, tau_d_ddot, z, z_dot, gains.Ks, gains.Kt,
+                                  lambda x: (robot.B / robot.K) * x, np.matmul)

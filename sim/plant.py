@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import autodiff
+from .dynamics import ScaledDynamics
 from .errors import InputError, counted
 from .task import solve_jacobian
 
@@ -156,8 +158,6 @@ class FlexiblePlant:
         """``(x, J, M)`` at many configurations: arrays (N, m), (N, m, n), (N, n, n). The compiled expressions of
         :func:`flexcert.sim.autodiff.batch_kinematics` where there is a compiler (built from the same model data
         and tested against the backend), else the backend."""
-        from . import autodiff
-
         qs = np.asarray(qs, dtype=float)
         fast = autodiff.batch_kinematics(self)
         if fast is None:
@@ -331,8 +331,6 @@ def true_plant(model: "FlexiblePlant", stiffness_scale=1.0, motor_inertia_scale=
     """The robot as it is: the model × the ``[plant]`` scales, plus a point ``payload_mass`` (kg) at the
     task frame, with the motors' ``actuation`` (limit, friction) and the torque ``sensor`` (DESIGN §7).
     The controller keeps the model."""
-    from .dynamics import ScaledDynamics
-
     for name, v in (("stiffness_scale", stiffness_scale), ("motor_inertia_scale", motor_inertia_scale)):
         if np.size(v) not in (1, model.n):
             raise InputError(name, f"expected 1 or {model.n} numbers, got {np.size(v)}")

@@ -26,6 +26,7 @@ import numpy as np
 from .autodiff import _force_kind, symbolic_model
 from .closed_loop import _actuation_inputs, _factor, _wall_inputs
 from .codegen import compiled_functions, compiler
+from .plant import MotorActuation
 from .scenarios import PassiveWall
 
 __all__ = ["sampled_plant_support", "PlantStepFunction", "plant_step_function"]
@@ -44,8 +45,6 @@ def _coefficients():
 
 def sampled_plant_support(plant, scenario) -> str | None:
     """None when :func:`plant_step_function` handles this plant and scenario, else the reason."""
-    from .plant import MotorActuation
-
     if compiler() is None:
         return "no C compiler (or FLEXCERT_COMPILE=0)"
     if _force_kind(scenario.force) is None:

@@ -13,9 +13,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import autodiff, closed_loop, sampled_plant
 from .control import (desired_torque, desired_torque_batch, desired_torque_jet, desired_torque_jet_error,
                       external_torque, jet_method)
-from .controllers import Measurement, make_controller
+from .controllers import Controller, Measurement
 from .errors import InputError, counted, require_type
 from .gains import GainSet
 from .robots import RobotModel
@@ -189,8 +190,6 @@ def jet_report(robot: RobotModel, gains: GainSet, scenario: Scenario, y0: np.nda
     estimate of :func:`~flexcert.sim.control.desired_torque_jet_error`; for exact jets the relative
     difference to the differences' estimate (a consistency check: the differences' own error).
     """
-    from . import autodiff
-
     n = robot.n
     q, v, th, thd = y0[:n], y0[n:2 * n], y0[2 * n:3 * n], y0[3 * n:4 * n]
     tau, tau_dot = robot.K * (th - q), robot.K * (thd - v)
@@ -237,24 +236,21 @@ def _divergence_limit(robot, scenario, y0, limit):
     return 100.0 * max(e0, span, 1e-2)
 
 
-def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenario | None = None, *legacy,
-             robot: RobotModel | None = None, gains: GainSet | None = None, method: str = "LSODA", rtol: float = 1e-10,
+def simulate(plant: RobotModel, controller, scenario: Scenario, *, method: str = "LSODA", rtol: float = 1e-10,
              atol: float = 1e-12, max_step: float = np.inf, divergence_limit: float | None = None,
              torque_error_limit: float | None = None, speed_limit: float = 100.0, ideal: bool = True) -> SimResult:
     """Simulate the flexible-joint plant under a torque controller (its impedance law (21) and (10) or (11)).
 
-    ``simulate(plant, controller, scenario)`` takes a :class:`~flexcert.sim.controllers.Controller`,
-    which holds its own model, gains and timing; the plant follows its own dynamics.
-    The paper's setting, where the controller's model is the plant, is also
-    ``simulate(robot, gains, "decoupling", scenario)`` (any name of
-    :data:`~flexcert.sim.controllers.CONTROLLERS`, positional or as the keywords
-    ``robot``, ``gains``, ``controller``, ``scenario``).
+    The controller (a :class:`~flexcert.sim.controllers.Controller`) holds its own model, gains and timing; the
+    plant follows its own dynamics. The paper's setting, where the controller's model is the plant, is
+    ``simulate(robot, Decoupling(robot, gains), scenario)``, or for a law by its name
+    ``simulate(robot, make_controller(name, robot, gains), scenario)`` (:data:`~flexcert.sim.controllers.CONTROLLERS`).
 
     Parameters
     ----------
     plant : RobotModel
         The true robot.
-    controller : Controller (or GainSet, followed by a controller name)
+    controller : Controller
     scenario : Scenario
     method : str
         ``solve_ivp`` method; the default LSODA switches to BDF when the
@@ -280,19 +276,11 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
     -------
     SimResult
     """
-    if gains is None and isinstance(controller, GainSet):    # simulate(robot, gains, name, scenario)
-        gains, controller, scenario = controller, scenario, (legacy[0] if legacy else None)
-    if gains is not None:                                   # the controller's model is the plant
-        plant = robot if robot is not None else plant
-        require_type(plant, RobotModel, "robot")
-        require_type(gains, GainSet, "gains")
-        require_type(controller, str, "controller")
-        controller = make_controller(controller, plant, gains)
     require_type(plant, RobotModel, "plant")
+    if not isinstance(controller, Controller):
+        raise InputError("controller", f"expected a Controller, such as Decoupling(model, gains) or "
+                                       f"make_controller(name, model, gains), got {type(controller).__name__}")
     require_type(scenario, Scenario, "scenario")
-    if not hasattr(controller, "output") or not hasattr(controller, "model"):
-        raise InputError("controller", f"expected a Controller (or a GainSet and a controller name), got "
-                                       f"{type(controller).__name__}")
     _check_inputs(plant, controller, scenario)
     robot, gains, n = controller.model, controller.gains, plant.n
     y0 = np.concatenate([initial_state(plant, scenario), [0.0], np.zeros(plant.n)])   # + energy, limit excess
@@ -306,8 +294,6 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
                if torque_error_limit is None else float(torque_error_limit))
     same_model = controller.model is plant
     excess_of = _excess_function(plant)
-    from . import autodiff, closed_loop
-
     fast = jet_method() != "differences" and autodiff.jet_support(robot, gains, force) is None
     loop = closed_loop.closed_loop_function(plant, controller, scenario)
     stepper = sampled_law = loop_event = None
@@ -315,15 +301,13 @@ def simulate(plant: RobotModel | None = None, controller=None, scenario: Scenari
         loop_rhs, loop_event, _ = loop.bind(plant, controller, scenario)
         rhs_backend = loop.backend
     elif not controller.timing.continuous:
-        from .sampled_plant import plant_step_function, sampled_plant_support
-
-        stepper = plant_step_function(plant, scenario)
+        stepper = sampled_plant.plant_step_function(plant, scenario)
         law = closed_loop.sampled_law_function(plant, controller, scenario) if stepper is not None else None
         if law is not None:
             sampled_law, loop_event = law.bind(plant, controller, scenario)
         rhs_backend = (f"{stepper.backend}: the plant between samples (DOP853 steps), the law "
                        f"{'compiled' if law is not None else 'in Python'}" if stepper is not None else
-                       "python: the plant between samples (" + str(sampled_plant_support(plant, scenario)) + ")")
+                       f"python: the plant between samples ({sampled_plant.sampled_plant_support(plant, scenario)})")
     else:
         rhs_backend = "python: " + str(closed_loop.closed_loop_support(plant, controller, scenario))
 
@@ -583,8 +567,6 @@ def _torque_rates(robot, gains, traj, force, times, qs, vs, taus, tau_dots, X):
     if any(own(gains, traj, force, float(t), q, v, tau, tau_dot) is not None
            for t, q, v, tau, tau_dot in zip(times, qs, vs, taus, tau_dots)):
         return None
-    from . import autodiff
-
     try:
         return autodiff.exact_torque_rates(robot, gains, traj, force, times, qs, vs, taus, X)
     except np.linalg.LinAlgError:
@@ -606,9 +588,7 @@ def simulate_ideal(robot: RobotModel, gains: GainSet, scenario: Scenario, times:
     traj, force = scenario.trajectory, scenario.force
     constant = bool(getattr(traj, "constant", False))
     y0 = initial_state(robot, scenario)[:2 * n]
-    from .closed_loop import rigid_loop_function
-
-    compiled = rigid_loop_function(robot, gains, scenario)
+    compiled = closed_loop.rigid_loop_function(robot, gains, scenario)
 
     def rhs(t, y):
         q, v = y[:n], y[n:]

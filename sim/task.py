@@ -21,6 +21,7 @@ import numpy as np
 
 from .chain import CellJacobian, geometric_cell_jacobian, zyx_cell_jacobian
 from .expressions import zyx_angles
+from .errors import InputError
 
 __all__ = ["Task", "JointTask", "PositionTask", "PlanarPoseTask", "ZyxPoseTask", "ExtendedPoseTask", "solve_jacobian",
            "euler_zyx_rate_matrix", "euler_zyx_from_rotation", "wrap_angle", "wrapped_angles", "task_difference",
@@ -349,8 +350,6 @@ class ExtendedPoseTask(ZyxPoseTask):
     chart = "ZYX Euler angles"
 
     def __init__(self, extra_joint: int, n: int = 7):
-        from .errors import InputError
-
         if isinstance(extra_joint, bool) or not isinstance(extra_joint, (int, np.integer)) or not 1 <= extra_joint <= n:
             raise InputError("extra_joint", f"expected a joint number 1..{n}, got {extra_joint!r}")
         self.extra_joint = int(extra_joint)

@@ -36,13 +36,27 @@ def test_certify_with_robot_and_gains_swapped_names_the_robot(joint):
 def test_simulate_names_a_missing_scenario_and_a_wrong_plant(joint):
     robot, gains = joint
     with pytest.raises(InputError, match="^scenario: expected a Scenario, got NoneType$"):
-        sim.simulate(robot, gains, "decoupling", None)
-    with pytest.raises(InputError, match="^robot: expected a RobotModel, got str$"):
-        sim.simulate("robot", gains, "decoupling", None)
-    with pytest.raises(InputError, match="^controller: expected a str, got int$"):
-        sim.simulate(robot, gains, 3, None)
+        sim.simulate(robot, sim.Decoupling(robot, gains), None)
+    with pytest.raises(InputError, match="^plant: expected a RobotModel, got str$"):
+        sim.simulate("robot", sim.Decoupling(robot, gains), None)
     with pytest.raises(InputError, match="^plant: expected a RobotModel, got NoneType$"):
         sim.simulate(None, None, None)
+
+
+@pytest.mark.parametrize("controller, got", [("decoupling", "str"), (None, "NoneType")])
+def test_simulate_takes_one_form_and_names_a_controller_that_is_not_one(joint, controller, got):
+    robot, gains = joint
+    with pytest.raises(InputError, match=f"^controller: expected a Controller, such as Decoupling\\(model, gains\\) "
+                                         f"or make_controller\\(name, model, gains\\), got {got}$"):
+        sim.simulate(robot, controller, sim.Scenario(sim.ConstantTarget([0.1]), [0.0], 0.1))
+    with pytest.raises(TypeError):                       # the earlier (robot, gains, name, scenario) form is gone
+        sim.simulate(robot, gains, "decoupling", sim.Scenario(sim.ConstantTarget([0.1]), [0.0], 0.1))
+
+
+def test_make_controller_names_a_law_that_is_not_a_name(joint):
+    robot, gains = joint
+    with pytest.raises(InputError, match="^controller: expected one of decoupling, singular-perturbation, got 3$"):
+        sim.make_controller(3, robot, gains)
 
 
 def test_design_names_a_wrong_robot_and_family(joint):

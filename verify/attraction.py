@@ -205,7 +205,7 @@ def region_of_attraction(robot, gains, region, P: np.ndarray, target_q=None, max
     """
     from .region import evaluate_chunk
 
-    lo, hi = region.q_min, region.q_max
+    lo, hi = region.bounds()
     qd = 0.5 * (lo + hi) if target_q is None else np.asarray(target_q, dtype=float).reshape(-1)
     xd = robot.kinematics_batch(qd[None])[0][0]
     base = {"target_q": qd.tolist(), "target_x": xd.tolist()}

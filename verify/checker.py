@@ -182,7 +182,17 @@ def _inputs_item(cert: dict, inputs: dict | None) -> CheckItem:
             return CheckItem("inputs", False, f"the {key} file {inputs[key]['path']} has SHA-256 "
                                               f"{inputs[key]['sha256'][:16]}…, the certificate was made for "
                                               f"{recorded[key]['sha256'][:16]}… (the file changed)")
-    names = " and ".join(f"{k} {inputs[k]['path']}" for k in ("config", "urdf") if k in inputs)
+    mine = {p["path"]: p["sha256"] for p in inputs.get("plugins") or []}
+    theirs = {p["path"]: p["sha256"] for p in recorded.get("plugins") or []}
+    if sorted(mine) != sorted(theirs):
+        return CheckItem("inputs", False, f"the certificate was made with the plugins {sorted(theirs)}, the config "
+                                          f"names {sorted(mine)}")
+    for path, digest in theirs.items():
+        if mine[path] != digest:
+            return CheckItem("inputs", False, f"the plugin {path} has SHA-256 {mine[path][:16]}…, the certificate was "
+                                              f"made for {digest[:16]}… (the file changed)")
+    names = " and ".join([f"{k} {inputs[k]['path']}" for k in ("config", "urdf") if k in inputs]
+                         + [f"plugin {path}" for path in mine])
     return CheckItem("inputs", True, f"SHA-256 of {names} as recorded")
 
 
@@ -329,7 +339,35 @@ def _printed_items(cert: dict, robot, gains, P: np.ndarray) -> CheckItem:
         for printed in re.findall(r"γ = ([-+0-9.eE]+)", str(text)):
             if gamma is None or float(printed.rstrip(".")) != float(f"{gamma:.6g}"):
                 return CheckItem("printed", False, f"a guarantee prints γ = {printed}, the certificate's γ is {gamma}")
+    wrong = _statements_mismatch(cert)
+    if wrong:
+        return CheckItem("printed", False, wrong)
     return CheckItem("printed", True, "A, Q, the robot and the γ of the guarantees are the ones checked")
+
+
+def _statements_mismatch(cert: dict) -> str:
+    """Why the structured ``statements`` (format 4) do not say what the printed ``guarantees`` say, or ''.
+
+    A report typesets the statements, a reader of the JSON reads the guarantees: each statement's words and
+    formulas must make its guarantee, and the γ it carries must be the certificate's."""
+    statements = cert.get("statements")
+    if statements is None:
+        return ""                                   # a certificate before format 4: the sentences only
+    texts = cert.get("guarantees") or []
+    if not isinstance(statements, list) or len(statements) != len(texts):
+        return "statements: not one statement per printed guarantee"
+    for k, (st, text) in enumerate(zip(statements, texts)):
+        try:
+            words = "".join(p["plain"] if "plain" in p else p["text"] for p in st["parts"])
+            made = f"{st['title']}: {words}"
+        except (KeyError, TypeError):
+            return f"statements[{k}]: not a statement (title and parts)"
+        if made != text:
+            return f"statements[{k}] does not read as guarantees[{k}]"
+        value = (st.get("values") or {}).get("gamma")
+        if value is not None and value != cert.get("gamma"):
+            return f"statements[{k}] carries γ = {value}, the certificate's γ is {cert.get('gamma')}"
+    return ""
 
 
 _GLOBAL_TEXT = {True: "global: a joint-space task with constant D_d",

@@ -24,7 +24,9 @@ import numpy as np
 
 from flexcert.sim import GainSet, InputError, RobotModel, require_type
 
-from .certificate import Certificate, CertifyOptions, _implemented_box, certify, claimed_set
+from .certificate import Certificate, certify
+from .options import CertifyOptions
+from .stages import claimed_set, implemented_box
 from .implemented import implemented_samples
 from .region import Region
 
@@ -409,7 +411,7 @@ class _Screen:
 
     def box(self, gains):
         region, global_case = claimed_set(self.robot, gains, self.region)
-        lo, hi = _implemented_box(self.robot, region, global_case)
+        lo, hi = implemented_box(self.robot, region, global_case)
         rng = np.random.default_rng(0)
         return lo, hi, rng.uniform(lo, hi, (_SCREEN_SAMPLES, self.robot.n))
 

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import itertools
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from scipy.stats import qmc
@@ -13,13 +15,41 @@ from flexcert.sim import GainSet, InputError, RobotModel
 
 from .spectra import sample_pass
 
-__all__ = ["Region", "RegionSamples", "sample_region", "evaluate_chunk", "evaluate_samples", "lmi_blocks",
+__all__ = ["Region", "Box", "RegionSamples", "sample_region", "evaluate_chunk", "evaluate_samples", "lmi_blocks",
            "rest_rates", "CHUNK_FIELDS"]
 
 
+@runtime_checkable
+class Region(Protocol):
+    """A set R of joint configurations that a verdict is about (docs/architecture.md, "Regions").
+
+    The sampled stages (the LMI's samples, the evidence) draw their configurations from the region itself:
+    :meth:`fixed_points` and :meth:`sample_points`. The rigorous stages (the coverage between samples, the region
+    of attraction, the implemented loop's proof) work on :meth:`bounds`, the smallest box that contains R: what they
+    prove holds on that box, hence on R, and the certificate names that box. :class:`Box` is the first region;
+    another shape is one class with these members.
+    """
+
+    samples: int
+    seed: int
+
+    @property
+    def n(self) -> int: ...
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def fixed_points(self) -> np.ndarray: ...
+
+    def sample_points(self, chunk: int) -> Iterator[np.ndarray]: ...
+
+    def contains(self, qs) -> np.ndarray: ...
+
+    def to_dict(self) -> dict: ...
+
+
 @dataclass
-class Region:
-    """A box ``q_min ≤ q ≤ q_max`` in joint space.
+class Box:
+    """The box ``q_min ≤ q ≤ q_max`` in joint space, a :class:`Region`.
 
     Parameters
     ----------
@@ -52,32 +82,44 @@ class Region:
     def n(self) -> int:
         return self.q_min.size
 
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The box itself."""
+        return self.q_min, self.q_max
+
+    def contains(self, qs) -> np.ndarray:
+        """Whether each configuration of ``qs`` (..., n) lies in the box."""
+        qs = np.asarray(qs, dtype=float)
+        return np.all((qs >= self.q_min) & (qs <= self.q_max), axis=-1)
+
+    def fixed_points(self) -> np.ndarray:
+        """The centre and (up to 10 joints) the 2ⁿ corners of the box, without repeats."""
+        lo, hi = self.q_min, self.q_max
+        fixed = [0.5 * (lo + hi)]
+        if self.n <= 10:
+            fixed += [np.where(np.array(c, dtype=bool), hi, lo) for c in itertools.product((0, 1), repeat=self.n)]
+        return np.unique(np.array(fixed), axis=0)
+
+    def sample_points(self, chunk: int = 4096) -> Iterator[np.ndarray]:
+        """``samples`` scrambled Sobol points of the box, in chunks of at most ``chunk``."""
+        lo, hi = self.q_min, self.q_max
+        sobol = qmc.Sobol(d=self.n, scramble=True, seed=self.seed)
+        left = self.samples
+        while left > 0:
+            m = min(chunk, left)
+            with warnings.catch_warnings():  # the last chunk need not be a power of two
+                warnings.simplefilter("ignore", UserWarning)
+                pts = sobol.random(m)
+            yield lo + pts * (hi - lo)          # a zero-width range is a fixed coordinate
+            left -= m
+
     def to_dict(self) -> dict:
         return {"q_min": self.q_min.tolist(), "q_max": self.q_max.tolist(), "samples": self.samples, "seed": self.seed}
 
 
-def _fixed_points(region: Region) -> np.ndarray:
-    """The centre and (up to 10 joints) the 2ⁿ corners of the box, without repeats."""
-    lo, hi = region.q_min, region.q_max
-    fixed = [0.5 * (lo + hi)]
-    if region.n <= 10:
-        fixed += [np.where(np.array(c, dtype=bool), hi, lo) for c in itertools.product((0, 1), repeat=region.n)]
-    return np.unique(np.array(fixed), axis=0)
-
-
 def sample_region(region: Region, chunk: int = 4096):
-    """Yield chunks of configurations: the centre, the corners, then scrambled Sobol points."""
-    lo, hi = region.q_min, region.q_max
-    yield _fixed_points(region)
-    sobol = qmc.Sobol(d=region.n, scramble=True, seed=region.seed)
-    left = region.samples
-    while left > 0:
-        m = min(chunk, left)
-        with warnings.catch_warnings():  # the last chunk need not be a power of two
-            warnings.simplefilter("ignore", UserWarning)
-            pts = sobol.random(m)
-        yield lo + pts * (hi - lo)          # a zero-width range is a fixed coordinate
-        left -= m
+    """Yield chunks of configurations: the region's fixed points (a box's centre and corners), then its samples."""
+    yield region.fixed_points()
+    yield from region.sample_points(chunk)
 
 
 @dataclass
@@ -173,7 +215,7 @@ def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: i
     if region.n != robot.n:
         raise InputError("region", f"expected a box of {robot.n} joints (one per joint), got {region.n}")
     n = robot.n
-    total = len(_fixed_points(region)) + region.samples
+    total = len(region.fixed_points()) + region.samples
     # preallocated, so the peak memory is the arrays themselves plus one chunk
     shapes = {"q": (n,), "S": (n, n), "X": (n, n)}
     fields = [key for key in CHUNK_FIELDS if rest_rate or key != "X"]

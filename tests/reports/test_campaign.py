@@ -322,8 +322,10 @@ def test_interrupt_exits_130_and_resume_completes(tmp_path, workers, serial_resu
     deadline = time.time() + 900
     while time.time() < deadline and proc.poll() is None and not two_runs_stored():
         time.sleep(0.05)
+    proc.send_signal(signal.SIGSTOP)          # frozen before it can store the rest: the interrupt lands mid-campaign
     assert two_runs_stored() and proc.poll() is None, proc.communicate()
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(signal.SIGINT)           # pending while stopped, handled first on continuing
+    proc.send_signal(signal.SIGCONT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "add --resume" in err

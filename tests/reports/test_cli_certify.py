@@ -12,7 +12,7 @@ def test_certify_paper_example(tmp_path, capsys):
     out = tmp_path / "cert.json"
     assert main(["certify", str(EXAMPLES / "single_joint.toml"), "--json", str(out), "--quiet"]) == 0
     d = json.loads(out.read_text())
-    assert d["format"] == "flexcert-certificate/3" and d["verdict"] == "certified" and d["certified"] is True and d["coverage"] == "global"
+    assert d["format"] == "flexcert-certificate/4" and d["verdict"] == "certified" and d["certified"] is True and d["coverage"] == "global"
     assert len(d["input_sha256"]) == 64 and d["toolkit_version"]
     assert d["solver"]["solver"] == "lemma-2 closed form" and d["solver"]["status"] == "optimal"
     assert d["solver"]["cross_check"]["status"] == "optimal"

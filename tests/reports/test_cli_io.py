@@ -541,7 +541,8 @@ def test_the_environment_is_read_at_the_command_line_only(tmp_path, capsys, monk
     step = sim.Scenario(sim.ConstantTarget([0.17453]), [0.15708], 0.05, samples=6)
     from helpers import table1_gains
 
-    assert sim.simulate(robot, table1_gains(), "decoupling", step).rhs.startswith("casadi")   # the API: not read
+    assert sim.simulate(robot, sim.Decoupling(robot, table1_gains()),
+                        step).rhs.startswith("casadi")   # the API: not read
     out = tmp_path / "s.json"
     assert main(["simulate", str(SINGLE), "--controller", "decoupling", "--json", str(out), "-q"]) == 0
     assert json.loads(out.read_text())["results"][0]["rhs"].startswith("python: differences requested")

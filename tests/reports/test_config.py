@@ -23,7 +23,7 @@ def build(text):
 
 
 @pytest.mark.parametrize("api_call, api_field", [
-    (lambda: verify.Region([0.0, 1.0], [1.0, 0.5]), "q_max"),
+    (lambda: verify.Box([0.0, 1.0], [1.0, 0.5]), "q_max"),
     (lambda: sim.PlanarChain([0.5, 0.4], [1.0], [1e4, 1e4], [0.5, 0.5]), "masses"),
     (lambda: tuning.torque_loop_gains(sim.SingleJoint(2.5, 49.05, 12000.0, 0.5), 18.0, 0.2, rate_hz=60.0),
      "bandwidth_hz"),

@@ -267,7 +267,7 @@ def test_report_renders_from_the_bare_certificate_dict(tmp_path):
 
     robot = sim.planar_2r(task="cartesian")
     gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], [45.24] * 2, [-7209.0, -3876.0])
-    d = verify.certify(robot, gains, verify.Region([-0.6, 0.6], [0.9, 2.2], samples=200)).to_dict()
+    d = verify.certify(robot, gains, verify.Box([-0.6, 0.6], [0.9, 2.2], samples=200)).to_dict()
     html = render_html(json.loads(json.dumps(d)))
     assert "carries no linearized analysis" in html and "No simulation is embedded" in html
     assert "— (not recorded)" in html

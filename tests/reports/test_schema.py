@@ -168,7 +168,7 @@ def test_every_key_has_a_doc_and_a_known_kind():
         for keys in [table.keys, *table.variants.values()]:
             for name, key in keys.items():
                 assert key.doc and key.kind in ("string", "number", "integer", "bool", "numbers", "gain", "distribution",
-                                                  "scale", "scales", "joint_values"), name
+                                                  "scale", "scales", "joint_values", "strings", "parameters"), name
                 if key.default is not None:
                     schema._check_value(name, key, key.default)   # a default passes its own check
 

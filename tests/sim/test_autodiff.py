@@ -166,7 +166,7 @@ def test_ur5_step_with_a_real_torque_error_has_a_cascade_residual_below_1e_9(ur5
     q0 = np.array([0.0, -1.2, 1.4, -1.6, 1.5, -1.57])
     target = robot.task_position(q0) + np.array([0.03, -0.02, 0.02, 0.05, -0.03, 0.04])
     sc = sim.Scenario(sim.ConstantTarget(target), q0, 0.4, torque_offset=[8.0, -6.0, 5.0, 2.0, -2.0, 1.5], samples=201)
-    res = sim.simulate(robot, gains, "decoupling", sc, ideal=False)
+    res = sim.simulate(robot, sim.Decoupling(robot, gains), sc, ideal=False)
     assert res.success and res.jets["backend"].startswith("casadi")
     assert np.linalg.norm(res.z[0]) > 10.0
     assert sim.cascade_residual(res, robot, gains).residual < 1e-9
@@ -180,7 +180,7 @@ def test_2r_pushing_into_a_wall_has_a_cascade_residual_below_1e_7():
     x0 = robot.task_position(q0)
     wall = sim.PassiveWall([-1.0, 0.0], offset=-(x0[0] + 0.02), stiffness=5000.0, damping=200.0)
     sc = sim.Scenario(sim.ConstantTarget(x0 + [0.06, 0.0]), q0, 1.0, force=wall, samples=1001)
-    res = sim.simulate(robot, gains, "decoupling", sc, ideal=False)
+    res = sim.simulate(robot, sim.Decoupling(robot, gains), sc, ideal=False)
     assert max(wall.penetration(x) for x in res.x) > 1e-3 and res.jets["backend"].startswith("casadi")
     assert sim.cascade_residual(res, robot, gains).residual < 1e-7
 

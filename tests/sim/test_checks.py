@@ -69,8 +69,8 @@ def test_a_simulation_and_its_claim_checks_do_not_import_python_control(tmp_path
     code = ("import sys, numpy as np\nfrom flexcert import sim\n"
             "r = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5)\n"
             "g = sim.GainSet([100.0], [10.0], [45.0], [-20000.0])\n"
-            "res = sim.simulate(r, g, 'decoupling', sim.Scenario(sim.ConstantTarget([0.2]), [0.0], 0.1, samples=51),"
-            " ideal=False)\n"
+            "res = sim.simulate(r, sim.Decoupling(r, g), sim.Scenario(sim.ConstantTarget([0.2]), [0.0], 0.1,"
+            " samples=51), ideal=False)\n"
             "print(sim.cascade_residual(res, r, g).residual < 1e-6, sim.lyapunov_matrix(r, g, np.eye(2)).shape,"
             " sorted(m for m in ('control', 'matplotlib', 'scipy.signal') if m in sys.modules))\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=tmp_path)

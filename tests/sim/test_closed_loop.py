@@ -208,10 +208,10 @@ def test_simulate_reports_what_it_integrated(monkeypatch):
     Ks, Kt = torque_gains(robot)
     gains = sim.GainSet([1200.0], [77.0], Ks, Kt)
     scenario = sim.Scenario(sim.ConstantTarget([0.3]), [0.1], 0.2, samples=21, torque_offset=[5.0])
-    fast = sim.simulate(robot, gains, "decoupling", scenario)
+    fast = sim.simulate(robot, sim.Decoupling(robot, gains), scenario)
     assert fast.rhs.startswith("casadi") and fast.summary()["rhs"] == fast.rhs
     set_flexcert(monkeypatch, jets="differences")
-    slow = sim.simulate(robot, gains, "decoupling", scenario)
+    slow = sim.simulate(robot, sim.Decoupling(robot, gains), scenario)
     assert slow.rhs == "python: differences requested (the jets setting; FLEXCERT_JETS at the command line)"
     np.testing.assert_allclose(fast.q, slow.q, rtol=0, atol=1e-7)          # the differences' own error
     assert fast.max_torque_error > 4.0

@@ -57,7 +57,7 @@ def test_erratum_matrix_A_blocks(single_joint):
     assert np.abs(np.sort_complex(np.linalg.eigvals(printed)) - np.sort_complex(np.roots([1.0, ks, w2]))).max() > 1.0
     # and the simulated torque error follows exp(A t), not exp(A_printed t)
     sc = sim.Scenario(sim.ConstantTarget([0.17453]), [0.15708], 0.2, samples=201)
-    res = sim.simulate(single_joint, gains, "decoupling", sc, ideal=False)
+    res = sim.simulate(single_joint, sim.Decoupling(single_joint, gains), sc, ideal=False)
     w0 = np.array([res.z[0, 0], res.z_dot[0, 0]])
     z_ok = np.array([(scipy.linalg.expm(A * t) @ w0)[0] for t in res.t])
     z_printed = np.array([(scipy.linalg.expm(printed * t) @ w0)[0] for t in res.t])
@@ -124,7 +124,7 @@ def test_erratum_Kt_may_be_negative(single_joint):
     gains = table1_gains()
     assert gains.Kt[0, 0] < 0
     assert np.linalg.eigvals(sim.torque_loop_matrix(single_joint, gains)).real.max() < 0
-    res = sim.simulate(single_joint, gains, "decoupling",
+    res = sim.simulate(single_joint, sim.Decoupling(single_joint, gains),
                        sim.Scenario(sim.ConstantTarget([0.17453]), [0.15708], 1.0, samples=101), ideal=False)
     assert res.success and res.final_error < 1e-4 * res.max_error
 
@@ -150,8 +150,8 @@ def test_erratum_trajectory_must_be_C4(single_joint):
     traj = sim.Sinusoid([0.2], [0.1], [2.0])
     sc_full = sim.Scenario(traj, [0.15], 0.5, samples=201)
     sc_trunc = sim.Scenario(_TruncatedJet(traj), [0.15], 0.5, samples=201)
-    full = sim.simulate(single_joint, gains, "decoupling", sc_full, ideal=False)
-    trunc = sim.simulate(single_joint, gains, "decoupling", sc_trunc, ideal=False)
+    full = sim.simulate(single_joint, sim.Decoupling(single_joint, gains), sc_full, ideal=False)
+    trunc = sim.simulate(single_joint, sim.Decoupling(single_joint, gains), sc_trunc, ideal=False)
     # measure both against the true τ_d (post-processing of the truncated run used the truncated ẍ_d too, so redo it)
     def zsim(res):
         return np.array([res.tau[k] - sim.desired_torque(single_joint, gains, res.q[k], res.q_dot[k], traj.jet(t))

@@ -109,7 +109,7 @@ def test_an_augmented_jacobian_singularity_between_samples_is_found():
                         [75.4] * 7, [-10000.0] * 7)
     lo, hi = Q_NOM - 0.02, Q_NOM + 0.02
     lo[1], hi[1] = -0.15, 0.05                         # the samples (centre q2 = −0.05) miss q2 = 0
-    region = verify.Region(lo, hi, samples=3)
+    region = verify.Box(lo, hi, samples=3)
     cert = verify.certify(robot, gains, region)
     assert cert.verdict == "not-certified" and "region_between_samples" in [c.name for c in cert.failed]
     assert abs(cert.region["coverage"]["violation"]["q"][1]) < 0.03
@@ -142,7 +142,7 @@ def test_the_seven_joint_step_with_a_torque_error_keeps_the_cascade():
     gains = cfgmod.build_gains(cfg, robot)
     sc = cfgmod.build_scenario(cfg, robot)
     sc.duration, sc.samples = 0.3, 151
-    res = sim.simulate(robot, gains, "decoupling", sc, ideal=False)
+    res = sim.simulate(robot, sim.Decoupling(robot, gains), sc, ideal=False)
     assert res.success and np.linalg.norm(res.z[0]) > 1.0
     assert sim.cascade_residual(res, robot, gains).residual < 1e-6
 
@@ -161,7 +161,7 @@ def test_the_seven_joint_arm_against_a_wall():
     target = x0.copy()
     target[0] += 0.015
     sc = sim.Scenario(sim.ConstantTarget(target), Q_NOM, 0.4, force=wall, samples=201)
-    res = sim.simulate(robot, gains, "decoupling", sc, ideal=False)
+    res = sim.simulate(robot, sim.Decoupling(robot, gains), sc, ideal=False)
     assert res.success and res.jets["backend"].startswith("casadi")
     assert max(wall.penetration(x) for x in res.x) > 1e-4
     assert sim.cascade_residual(res, robot, gains).residual < 1e-6

@@ -114,7 +114,7 @@ def test_a_toy_plant_simulates_with_the_exact_cascade(toy):
     plant, gains = toy
     scenario = sim.Scenario(sim.ConstantTarget([0.05, 0.02]), [0.0, 0.0], 1.5, samples=151,
                             theta0=[0.01, -0.01])             # an initial torque error
-    res = sim.simulate(plant, gains, "decoupling", scenario)
+    res = sim.simulate(plant, sim.Decoupling(plant, gains), scenario)
     assert res.success and np.max(np.linalg.norm(res.z, axis=1)) > 10.0
     assert sim.cascade_residual(res, plant, gains).residual < 1e-6
     assert np.linalg.norm(res.e[-1]) < 1e-2 * np.linalg.norm(res.e[0])
@@ -122,7 +122,7 @@ def test_a_toy_plant_simulates_with_the_exact_cascade(toy):
 
 def test_a_toy_plant_certifies_on_a_box_and_matches_the_one_block_sdp(toy):
     plant, gains = toy
-    cert = verify.certify(plant, gains, verify.Region([-1.0, -1.0], [1.0, 1.0], samples=50))
+    cert = verify.certify(plant, gains, verify.Box([-1.0, -1.0], [1.0, 1.0], samples=50))
     assert cert.verdict == "certified" and cert.coverage == "box"
     S = 2 * ToyTask.A.T @ gains.Dd @ ToyTask.A          # J ≡ A everywhere: one LMI block
     ref = verify.solve_lmi(sim.torque_loop_matrix(plant, gains), S[None], gains.Kd)
@@ -136,8 +136,8 @@ def test_a_controller_registered_by_a_user_is_usable_by_name(single_joint, monke
     monkeypatch.setitem(sim.CONTROLLERS, QuietDecoupling.name, QuietDecoupling)
     gains = table1_gains()
     scenario = sim.Scenario(sim.ConstantTarget([0.17453]), [0.15708], 0.1, samples=21)
-    mine = sim.simulate(single_joint, gains, "quiet-decoupling", scenario)
-    ref = sim.simulate(single_joint, gains, "decoupling", scenario)
+    mine = sim.simulate(single_joint, sim.make_controller("quiet-decoupling", single_joint, gains), scenario)
+    ref = sim.simulate(single_joint, sim.Decoupling(single_joint, gains), scenario)
     assert mine.controller == "quiet-decoupling"
     # a registered subclass inherits the law, and with it the compiled closed loop: the same motion
     assert mine.rhs.startswith("casadi") and ref.rhs.startswith("casadi")
@@ -153,9 +153,7 @@ def test_the_plant_follows_its_own_dynamics_when_it_differs_from_the_model(singl
     gains = table1_gains()
     scenario = sim.Scenario(sim.ConstantTarget([0.17453]), [0.15708], 0.3, samples=61)
     controller = sim.Decoupling(single_joint, gains)
-    same = sim.simulate(single_joint, controller, scenario)
-    legacy = sim.simulate(single_joint, gains, "decoupling", scenario)
-    np.testing.assert_array_equal(same.q, legacy.q)                        # the paper's case, two spellings
+    same = sim.simulate(single_joint, controller, scenario)                # the paper's case
     stiffer = sim.SingleJoint(2.5, 49.05, 12000.0 * 1.2, 0.5)               # the true joint is 20 % stiffer
     other = sim.simulate(stiffer, controller, scenario)
     assert other.success
@@ -302,10 +300,10 @@ def test_a_new_law_written_once_gets_the_compiled_loop_and_the_linearizations(si
     monkeypatch.setitem(sim.CONTROLLERS, NoFeedforward.name, NoFeedforward)
     gains = table1_gains()
     scenario = sim.Scenario(sim.ConstantTarget([0.17453]), [0.15708], 0.2, samples=41, theta0=[0.1575])
-    compiled = sim.simulate(single_joint, gains, "no-feedforward", scenario)
+    compiled = sim.simulate(single_joint, sim.make_controller("no-feedforward", single_joint, gains), scenario)
     with monkeypatch.context() as m:
         m.setattr(closed_loop, "closed_loop_function", lambda *a: None)
-        python = sim.simulate(single_joint, gains, "no-feedforward", scenario)
+        python = sim.simulate(single_joint, sim.make_controller("no-feedforward", single_joint, gains), scenario)
     assert compiled.rhs.startswith("casadi") and python.rhs.startswith("python")
     np.testing.assert_allclose(compiled.q, python.q, rtol=0, atol=1e-9)
     q_eq = np.array([0.2])
@@ -361,13 +359,14 @@ def test_a_registered_subclass_with_its_own_output_is_simulated_by_that_output(s
     monkeypatch.setitem(sim.CONTROLLERS, Clipped.name, Clipped)
     assert not sim.output_is_law(Clipped) and sim.output_is_law(NoFeedforward) and sim.output_is_law(sim.Decoupling)
     scenario = sim.Scenario(sim.ConstantTarget([0.17453]), [0.15708], 0.2, samples=41)
-    clipped = sim.simulate(single_joint, table1_gains(), "clipped", scenario)
+    clipped = sim.simulate(single_joint, sim.make_controller("clipped", single_joint, table1_gains()), scenario)
     assert clipped.rhs == "python: the controller Clipped computes its output otherwise than by its law"
-    free = sim.simulate(single_joint, table1_gains(), "decoupling", scenario)
+    free = sim.simulate(single_joint, sim.Decoupling(single_joint, table1_gains()), scenario)
     assert np.abs(clipped.q - free.q).max() > 1e-3                      # the clip binds: another motion
     with monkeypatch.context() as m:
         m.setattr(closed_loop, "closed_loop_function", lambda *a: None)
-        np.testing.assert_array_equal(sim.simulate(single_joint, table1_gains(), "clipped", scenario).q, clipped.q)
+        again = sim.simulate(single_joint, sim.make_controller("clipped", single_joint, table1_gains()), scenario)
+        np.testing.assert_array_equal(again.q, clipped.q)
 
 
 @pytest.mark.parametrize("law", ["sp-clone", "no-feedforward"])
@@ -380,11 +379,11 @@ def test_only_the_decoupling_law_gets_the_continuous_certificate(single_joint, m
     cls = {"sp-clone": SPClone, "no-feedforward": NoFeedforward}[law]
     monkeypatch.setitem(sim.CONTROLLERS, cls.name, cls)
     assert not sim.has_cascade_certificate(cls) and sim.has_cascade_certificate(sim.Decoupling)
-    region = verify.Region([-1.0], [1.0], samples=50)
+    region = verify.Box([-1.0], [1.0], samples=50)
     cert = verify.certify(single_joint, table1_gains(), region, controller=law, implemented_cells=200)
     sp = verify.certify(single_joint, table1_gains(), region, controller="singular-perturbation",
                         implemented_cells=200)
     assert cert.lmi["status"] == "not_run" and cert.P is None and cert.implemented is not None
-    assert [g.split(":")[0] for g in cert.guarantees] == [g.split(":")[0] for g in sp.guarantees]
-    assert all(g.startswith(("Implemented loop", "Evidence only")) for g in cert.guarantees)
-    assert f"the {law} " in cert.guarantees[0] and "No UGAS, passivity or error bound is claimed" in cert.guarantees[0]
+    assert [g.split(":")[0] for g in (s.text for s in cert.guarantees)] == [g.split(":")[0] for g in (s.text for s in sp.guarantees)]
+    assert all(g.startswith(("Implemented loop", "Evidence only")) for g in (s.text for s in cert.guarantees))
+    assert f"the {law} " in cert.guarantees[0].text and "No UGAS, passivity or error bound is claimed" in cert.guarantees[0].text

@@ -14,7 +14,8 @@ STEP = sim.ConstantTarget([np.deg2rad(10.0)])
 @pytest.mark.parametrize("wq_hz", [3.5, 6.0])
 def test_single_joint_decoupling_is_an_exact_cascade(single_joint, wq_hz):
     gains = table1_gains(wq_hz=wq_hz)
-    res = sim.simulate(single_joint, gains, "decoupling", sim.Scenario(STEP, [np.deg2rad(9.0)], 1.0, samples=1001))
+    res = sim.simulate(single_joint, sim.Decoupling(single_joint, gains),
+                       sim.Scenario(STEP, [np.deg2rad(9.0)], 1.0, samples=1001))
     assert res.success and res.status == 0 and not res.diverged
     check = sim.cascade_residual(res, single_joint, gains)
     assert check.residual < 1e-6
@@ -25,18 +26,20 @@ def test_single_joint_decoupling_is_an_exact_cascade(single_joint, wq_hz):
 
 def test_singular_perturbation_stable_at_table1_and_diverges_at_6hz(single_joint):
     sc = sim.Scenario(STEP, [np.deg2rad(9.0)], 2.0, samples=401)
-    stable = sim.simulate(single_joint, table1_gains(wq_hz=3.5), "singular-perturbation", sc)
+    sp = lambda wq_hz: sim.SingularPerturbation(single_joint, table1_gains(wq_hz=wq_hz))  # noqa: E731
+    stable = sim.simulate(single_joint, sp(3.5), sc)
     assert stable.success and not stable.diverged and stable.final_error < 1e-3 * np.deg2rad(1.0)
-    unstable = sim.simulate(single_joint, table1_gains(wq_hz=6.0), "singular-perturbation", sc)
+    unstable = sim.simulate(single_joint, sp(6.0), sc)
     assert unstable.diverged and not unstable.success and unstable.status == 1
     assert unstable.message.startswith("diverged:") and "singular-perturbation" in unstable.message
-    decoupled = sim.simulate(single_joint, table1_gains(wq_hz=6.0), "decoupling", sc)
+    decoupled = sim.simulate(single_joint, sim.Decoupling(single_joint, table1_gains(wq_hz=6.0)), sc)
     assert decoupled.success and decoupled.final_error < 1e-6
 
 
 def test_singular_perturbation_is_not_a_cascade(single_joint):
     gains = table1_gains()
-    res = sim.simulate(single_joint, gains, "singular-perturbation", sim.Scenario(STEP, [np.deg2rad(9.0)], 0.6))
+    res = sim.simulate(single_joint, sim.SingularPerturbation(single_joint, gains),
+                       sim.Scenario(STEP, [np.deg2rad(9.0)], 0.6))
     assert sim.cascade_residual(res, single_joint, gains).residual > 0.1
 
 
@@ -51,7 +54,7 @@ def test_planar_2r_tracking_c4_trajectory_is_an_exact_cascade():
     q0 = np.array([0.2, 1.4])
     x0 = robot.task_position(q0)
     traj = sim.RestToRest(x0 + [-0.02, 0.02], x0 + [0.08, -0.1], 0.8, t0=0.1)   # starts with an error
-    res = sim.simulate(robot, gains, "decoupling", sim.Scenario(traj, q0, 1.2, samples=601))
+    res = sim.simulate(robot, sim.Decoupling(robot, gains), sim.Scenario(traj, q0, 1.2, samples=601))
     assert res.success
     assert sim.cascade_residual(res, robot, gains).residual < 1e-6
     assert res.ideal_deviation < 5e-3 and res.final_error < 1e-5
@@ -65,7 +68,8 @@ def test_ur5_cartesian_tracking_is_an_exact_cascade(ur5_cartesian, exhaustive):
     offset = np.array([0.01, -0.01, 0.01, 0.02, -0.02, 0.02])
     traj = sim.RestToRest(x0 + offset, x0 + np.array([0.05, -0.04, 0.03, 0.1, -0.05, 0.08]), 0.5, t0=0.05)
     duration = 0.8 if exhaustive else 0.3
-    res = sim.simulate(robot, gains, "decoupling", sim.Scenario(traj, UR5_Q0, duration, samples=151), ideal=False)
+    res = sim.simulate(robot, sim.Decoupling(robot, gains),
+                       sim.Scenario(traj, UR5_Q0, duration, samples=151), ideal=False)
     assert res.success
     assert np.linalg.norm(res.z[0]) > 10.0
     assert sim.cascade_residual(res, robot, gains).residual < 1e-6
@@ -91,7 +95,7 @@ def test_lyapunov_function_never_increases_from_random_states(exhaustive):
         v0 = rng.normal(size=2)
         theta0 = q0 + (robot.gravity(q0) + rng.normal(scale=20, size=2)) / robot.K
         sc = sim.Scenario(sim.ConstantTarget(rng.uniform(-1, 1, 2)), q0, 1.0, v0=v0, theta0=theta0, samples=801)
-        res = sim.simulate(robot, gains, "decoupling", sc, ideal=False)
+        res = sim.simulate(robot, sim.Decoupling(robot, gains), sc, ideal=False)
         check = sim.lyapunov_decrease(res, P)
         assert res.success
         assert check.max_increase < 1e-7
@@ -103,7 +107,8 @@ def test_lyapunov_check_detects_an_increase():
     robot = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5)
     gains = table1_gains()
     P = joint_space_P(robot, gains)
-    res = sim.simulate(robot, gains, "singular-perturbation", sim.Scenario(STEP, [np.deg2rad(9.0)], 0.3, samples=601),
+    res = sim.simulate(robot, sim.SingularPerturbation(robot, gains),
+                       sim.Scenario(STEP, [np.deg2rad(9.0)], 0.3, samples=601),
                        ideal=False)
     assert sim.lyapunov_decrease(res, P).max_increase > 1e-3
 
@@ -116,7 +121,7 @@ def test_passivity_with_random_external_force(seed):
     P = joint_space_P(robot, gains)
     force = sim.SmoothRandomForce(2, amplitude=10.0, max_frequency_hz=3.0, seed=seed)
     sc = sim.Scenario(sim.ConstantTarget([0.3, 0.8]), [0.2, 0.9], 1.5, force=force, samples=751)
-    res = sim.simulate(robot, gains, "decoupling", sc, ideal=False)
+    res = sim.simulate(robot, sim.Decoupling(robot, gains), sc, ideal=False)
     check = sim.passivity_balance(res, P)
     assert res.success
     assert check.max_violation < 1e-6 * check.scale          # joules, on every interval
@@ -132,7 +137,7 @@ def _push_into_a_wall(onset=1e-4):
     x0 = robot.task_position(q0)
     wall = sim.PassiveWall([-1.0, 0.0], offset=-(x0[0] + 0.02), stiffness=5000.0, damping=200.0, onset=onset)
     sc = sim.Scenario(sim.ConstantTarget(x0 + [0.06, 0.0]), q0, 1.0, force=wall, samples=1001)
-    return robot, gains, wall, sim.simulate(robot, gains, "decoupling", sc, ideal=False)
+    return robot, gains, wall, sim.simulate(robot, sim.Decoupling(robot, gains), sc, ideal=False)
 
 
 def test_passivity_in_contact_with_a_passive_wall():
@@ -155,14 +160,15 @@ def test_divergence_detected_in_a_cartesian_task():
     gains = sim.GainSet([900.0, 900.0, 40.0], [60.0, 60.0, 3.0], Ks, Kt)
     q0 = np.array([0.2, 1.2, -1.0])
     sc = sim.Scenario(sim.ConstantTarget([0.72, 0.50, 0.45]), q0, 1.0, samples=101)
-    res = sim.simulate(robot, gains, "singular-perturbation", sc, ideal=False)
+    res = sim.simulate(robot, sim.SingularPerturbation(robot, gains), sc, ideal=False)
     assert res.diverged and res.t[-1] < 0.5
-    ok = sim.simulate(robot, gains, "decoupling", sc, ideal=False)
+    ok = sim.simulate(robot, sim.Decoupling(robot, gains), sc, ideal=False)
     assert ok.success and sim.cascade_residual(ok, robot, gains).residual < 1e-6
 
 
 def test_result_is_plain_json(single_joint):
-    res = sim.simulate(single_joint, table1_gains(), "decoupling", sim.Scenario(STEP, [np.deg2rad(9.0)], 0.1, samples=11))
+    res = sim.simulate(single_joint, sim.Decoupling(single_joint, table1_gains()),
+                       sim.Scenario(STEP, [np.deg2rad(9.0)], 0.1, samples=11))
     d = json.loads(json.dumps(res.to_dict()))
     for key in ("controller", "success", "status", "message", "diverged", "final_error", "max_error",
                 "max_torque_error", "ideal_deviation"):
@@ -171,17 +177,24 @@ def test_result_is_plain_json(single_joint):
 
 
 @pytest.mark.parametrize("kwargs, field", [
-    (dict(controller="pid"), "controller"),
     (dict(scenario=sim.Scenario(STEP, [0.1, 0.2], 0.1)), "scenario.q0"),
     (dict(scenario=sim.Scenario(sim.ConstantTarget([0.1, 0.2]), [0.1], 0.1)), "scenario.trajectory"),
-    (dict(gains=sim.GainSet([1.0, 1.0], [1.0, 1.0], [1.0], [1.0])), "Kd"),
 ])
 def test_simulate_rejects_bad_input(single_joint, kwargs, field):
-    args = dict(robot=single_joint, gains=table1_gains(), controller="decoupling",
+    args = dict(plant=single_joint, controller=sim.Decoupling(single_joint, table1_gains()),
                 scenario=sim.Scenario(STEP, [0.1], 0.1))
     args.update(kwargs)
     with pytest.raises(sim.InputError, match=f"^{field}: "):
         sim.simulate(**args)
+
+
+@pytest.mark.parametrize("law, gains, field", [
+    ("pid", table1_gains(), "controller"),
+    ("decoupling", sim.GainSet([1.0, 1.0], [1.0, 1.0], [1.0], [1.0]), "Kd"),
+])
+def test_a_controller_is_refused_when_it_is_made(single_joint, law, gains, field):
+    with pytest.raises(sim.InputError, match=f"^{field}: "):
+        sim.make_controller(law, single_joint, gains)
 
 
 @pytest.mark.parametrize("kwargs, field", [
@@ -214,7 +227,8 @@ def test_rest_to_rest_is_c4():
 
 
 def test_simresult_repr_is_a_short_summary(single_joint):
-    res = sim.simulate(single_joint, table1_gains(), "decoupling", sim.Scenario(STEP, [0.15708], 0.05, samples=11))
+    res = sim.simulate(single_joint, sim.Decoupling(single_joint, table1_gains()),
+                       sim.Scenario(STEP, [0.15708], 0.05, samples=11))
     text = repr(res)
     assert text.startswith("SimResult('decoupling', ok, t_end=0.05 s, final_error=") and len(text) < 200
     assert "message='reached the end of the simulation'" in text
@@ -229,7 +243,7 @@ def test_passivity_check_fails_for_the_sp_controller_against_a_wall():
     sc = sim.Scenario(sim.ConstantTarget([0.1]), [0.0], 1.0, force=wall, samples=2001)
     checks = {}
     for name in ("decoupling", "singular-perturbation"):
-        res = sim.simulate(robot, gains, name, sc, ideal=False)
+        res = sim.simulate(robot, sim.make_controller(name, robot, gains), sc, ideal=False)
         assert res.success and np.max([wall.penetration(x) for x in res.x]) > 1e-3
         checks[name] = sim.passivity_balance(res, P)
     assert checks["decoupling"].max_violation < 1e-6 * checks["decoupling"].scale
@@ -263,7 +277,8 @@ class _OffByOnePercent(sim.Decoupling):
     name = "decoupling"
 
     def output(self, t, m, scenario):
-        from flexcert.sim.control import compensation, decoupling_torque_control, desired_torque_jet
+        from flexcert.sim.control import compensation, desired_torque_jet
+        from flexcert.sim.controllers import decoupling_torque_control
 
         model, gains = self.model, self.gains
         jet = desired_torque_jet(model, gains, scenario.trajectory, scenario.force, t, m.q, m.v, m.tau, m.tau_dot)
@@ -349,7 +364,7 @@ def tool_down():
     on_cut = sim.ConstantTarget(np.r_[x0[:3] + [0.02, 0.01, -0.01], -np.pi, x0[4], np.pi])
     across = sim.RestToRest(x0 + [0.01, 0.0, 0.0, 0.01, 0.0, -0.01], x0 + [0.03, -0.02, 0.02, -0.03, 0.01, 0.03],
                             0.4, t0=0.05)
-    return {name: sim.simulate(robot, gains, "decoupling", sim.Scenario(traj, UR5_TOOL_DOWN, 0.6, samples=301))
+    return {name: sim.simulate(robot, sim.Decoupling(robot, gains), sim.Scenario(traj, UR5_TOOL_DOWN, 0.6, samples=301))
             for name, traj in (("on_cut", on_cut), ("across", across))}
 
 
@@ -421,7 +436,7 @@ def test_the_batched_post_processing_is_the_per_sample_evaluation(case, ur5_cart
         x0 = plant.task_position(UR5_Q0)
         sc = sim.Scenario(sim.RestToRest(x0, x0 + np.array([0.05, -0.04, 0.03, 0.1, -0.05, 0.08]), 0.2, t0=0.02),
                           UR5_Q0, 0.25, samples=41)
-        res = sim.simulate(plant, gains, "decoupling", sc, ideal=False)
+        res = sim.simulate(plant, sim.Decoupling(plant, gains), sc, ideal=False)
     else:
         plant, gains, _, res = _push_into_a_wall()
         sc = sim.Scenario(sim.ConstantTarget(plant.task_position(res.q[0]) + [0.06, 0.0]), res.q[0], 1.0,

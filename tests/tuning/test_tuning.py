@@ -76,8 +76,10 @@ def test_sp_limit_between_3_5_and_6_hz_and_agrees_with_simulation(single_joint):
     # the decoupling controller stays stable over the whole scan
     assert max(lim.decoupling_max_real) < 0
     step = sim.Scenario(sim.ConstantTarget([np.deg2rad(10)]), [np.deg2rad(9)], 4.0, samples=201)
-    below = sim.simulate(single_joint, make(0.9 * f_lim), "singular-perturbation", step, ideal=False)
-    above = sim.simulate(single_joint, make(1.1 * f_lim), "singular-perturbation", step, ideal=False)
+    below = sim.simulate(single_joint, sim.make_controller("singular-perturbation", single_joint, make(0.9 * f_lim)),
+                         step, ideal=False)
+    above = sim.simulate(single_joint, sim.make_controller("singular-perturbation", single_joint, make(1.1 * f_lim)),
+                         step, ideal=False)
     assert below.success and not below.diverged
     assert above.diverged
 

@@ -32,10 +32,10 @@ def test_to_dict_is_plain_json_with_the_scope(single_joint):
 def test_scope_of_a_sampled_box_says_samples_are_not_a_proof():
     robot = sim.UrdfRobot("builtin:ur5", [1e4] * 6, [0.5] * 6, "cartesian", "tool0")
     gains = sim.GainSet(np.diag([1500.0] * 3 + [60.0] * 3), np.diag([90.0] * 3 + [3.0] * 3), [75.4] * 6, [-9208.8] * 6)
-    region = verify.Region([-0.3, -1.5, 1.1, -1.9, 1.2, -1.87], [0.3, -0.9, 1.7, -1.3, 1.8, -1.27], samples=200)
+    region = verify.Box([-0.3, -1.5, 1.1, -1.9, 1.2, -1.87], [0.3, -0.9, 1.7, -1.3, 1.8, -1.27], samples=200)
     cert = verify.certify(robot, gains, region, max_cells=2000)
     assert cert.coverage == "samples"
-    assert cert.scope["configurations"] == f"the {cert.region['samples']} sampled configurations of the box only: " \
+    assert cert.scope.configurations == f"the {cert.region['samples']} sampled configurations of the box only: " \
                                            "evidence, not a proof between samples"
 
 
@@ -52,20 +52,20 @@ def planar_2r_varying_damping():
 def test_passing_at_samples_is_not_a_certificate():
     """The red team's false certificate: J is singular at q2 = 0 between the samples of this box."""
     robot, gains = planar_2r_varying_damping()
-    region = verify.Region([-1.0, -0.4], [1.0, 0.6], samples=1)
+    region = verify.Box([-1.0, -0.4], [1.0, 0.6], samples=1)
     assert abs(robot.task_jacobian(np.array([0.3, 0.0]))).max() > 0        # a real robot ...
     assert np.linalg.svd(robot.task_jacobian(np.array([0.3, 0.0])), compute_uv=False)[-1] < 1e-12  # ... singular
     cert = verify.certify(robot, gains, region)
-    assert cert.verdict == "not-certified" and not cert.certified and cert.guarantees == []
+    assert cert.verdict == "not-certified" and not cert.certified and cert.guarantees == ()
     assert [c.name for c in cert.failed] == ["region_coverage"]
     cond = cert.failed[0]
     assert cond.finding == cert.region["coverage"]["reason"] and cond.finding.startswith("configuration-dependent D_d")
     assert cond.detail == "every point of the box covered by the cell bounds (Taylor models, bisection)" and cond.in_verdict
     evidence = verify.certify(robot, gains, region, accept_samples=True)
     assert evidence.verdict == "samples-only" and not evidence.certified
-    assert len(evidence.guarantees) == 1 and evidence.guarantees[0].startswith("Evidence only")
+    assert len(evidence.guarantees) == 1 and evidence.guarantees[0].text.startswith("Evidence only")
     assert not {c.name: c for c in evidence.conditions}["region_coverage"].in_verdict
-    assert not any("UGAS" in g for g in evidence.guarantees)
+    assert not any("UGAS" in g for g in (s.text for s in evidence.guarantees))
 
 
 @pytest.mark.heavy
@@ -94,7 +94,7 @@ def test_samples_only_verdict_exits_3_with_an_amber_banner(tmp_path, capsys):
 def test_a_refusal_before_the_lmi_covers_nothing(single_joint):
     cert = verify.certify(single_joint, table1_gains(), rate_hz=60.0)
     assert cert.coverage == "none" and cert.verdict == "not-certified"
-    assert cert.scope["configurations"].startswith("none: a condition before the LMI failed")
+    assert cert.scope.configurations.startswith("none: a condition before the LMI failed")
 
 
 def test_certify_rechecks_the_robot_numbers(single_joint):
@@ -123,38 +123,38 @@ def _lying_solver(P):
 
 
 def test_solver_says_optimal_but_Q_is_indefinite(monkeypatch):
-    import flexcert.verify.certificate as certificate
+    from flexcert.verify import stages
 
     robot = sim.planar_2r(task="cartesian")
     gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], [45.24, 45.24], [-7209.0, -3876.0])
-    region = verify.Region([-0.6, 0.6], [0.9, 2.2], samples=50)
+    region = verify.Box([-0.6, 0.6], [0.9, 2.2], samples=50)
     P = np.eye(4)                                          # P ≻ 0, but AᵀP + PA is indefinite here
     A = sim.torque_loop_matrix(robot, gains)
     assert np.linalg.eigvalsh(-(A.T @ P + P @ A)).min() < 0
-    monkeypatch.setattr(certificate, "solve_lmi", _lying_solver(P))
+    monkeypatch.setattr(stages, "solve_lmi", _lying_solver(P))
     cert = verify.certify(robot, gains, region)
     assert cert.verdict == "not-certified"
     assert "lyapunov_Q_positive" in [c.name for c in cert.failed]
     # and the exact re-check alone refuses it too
     lmi = _lying_solver(P)(A, None, gains.Kd)
     samples = verify.evaluate_samples(robot, gains, region)
-    data, condition = certificate.exact_stage(A, lmi, samples, np.arange(3), certificate.CertifyOptions())
+    data, condition = stages.exact_stage(A, lmi, samples, np.arange(3), verify.CertifyOptions())
     assert not condition.passed and data["Q_positive_definite"] is False and data["P_positive_definite"] is True
 
 
 @pytest.mark.parametrize("coverage, proven", [("box", True), ("global", True), ("samples", False), ("none", False),
                                               (None, False)])
 def test_only_a_box_or_global_implemented_coverage_is_a_proof(coverage, proven):
-    from flexcert.verify.certificate import _proven
+    from flexcert.verify.statements import implemented_proven
 
-    assert _proven({"coverage": coverage}) is proven
-    assert _proven({}) is False
+    assert implemented_proven({"coverage": coverage}) is proven
+    assert implemented_proven({}) is False
 
 
 def test_a_failed_exact_recheck_is_not_certified_though_the_lmi_and_every_float_check_pass(monkeypatch):
     """The exact stage runs last, after every float condition held; when it finds a pivot ≤ 0 (forced here: its
     LDLᵀ of Q is made to fail) the verdict is not-certified, naming exact_recheck."""
-    from flexcert.verify import certificate as cmod
+    from flexcert.verify import stages as cmod
     from flexcert.verify import exact as ex
 
     real = ex.exact_positive_definite

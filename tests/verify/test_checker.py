@@ -69,7 +69,7 @@ def _scaled(data, c):
     d["matrices"]["P"] = (c * np.asarray(data["matrices"]["P"])).tolist()
     d["matrices"]["Q"] = (c * np.asarray(data["matrices"]["Q"])).tolist()
     d["gamma"] = data["gamma"] * np.sqrt(c)          # γ kept consistent: only the LMI can catch it
-    d["guarantees"] = []
+    d["guarantees"] = d["statements"] = []
     return d
 
 
@@ -87,6 +87,10 @@ def test_P_scaled_below_the_knife_edge_fails_the_blocks_and_just_above_passes(pl
     assert "lmi_blocks" not in [c.name for c in above.failed]     # the samples hold; the box may not
 
 
+def _statement(d, kind):
+    return next(st for st in d["statements"] if st["kind"] == kind)
+
+
 @pytest.mark.parametrize("forge, failed", [
     (lambda d: d["matrices"].update(P=(-np.asarray(d["matrices"]["P"])).tolist()), "P_positive_definite"),
     (lambda d: d["gains"].update(Kd=(np.asarray(d["gains"]["Kd"]) * 1.001).tolist()), "gains"),
@@ -94,10 +98,16 @@ def test_P_scaled_below_the_knife_edge_fails_the_blocks_and_just_above_passes(pl
     (lambda d: d.update(gamma=d["gamma"] * 0.999), "gamma"),
     (lambda d: d["inputs"]["config"].update(sha256="0" * 64), "inputs"),
     (lambda d: d.pop("inputs"), "inputs"),
+    (lambda d: d["inputs"].update(plugins=[{"path": "law.py", "sha256": "0" * 64}]), "inputs"),
     (lambda d: d.update(coverage="samples"), "verdict"),
     (lambda d: d["conditions"][0].update(passed=False), "verdict"),
     (lambda d: d["rechecks"]["exact"]["blocks"][0].update(q=[9.0, 9.0]), "lmi_blocks"),
     (lambda d: d["rechecks"]["exact"].update(blocks=[]), "lmi_blocks"),
+    (lambda d: d["statements"][0]["parts"][0].update(text="the closed loop is stable everywhere."), "printed"),
+    (lambda d: d["guarantees"].__setitem__(2, d["guarantees"][2] + " Always."), "printed"),
+    (lambda d: d["statements"].pop(), "printed"),
+    (lambda d: _statement(d, "torque-error-gain")["values"].update(gamma=d["gamma"] * 0.5), "printed"),
+    (lambda d: _statement(d, "passivity").update(parts=None), "printed"),
 ])
 def test_each_forgery_fails_on_its_check(planar, forge, failed):
     d = copy.deepcopy(planar[0])

@@ -25,7 +25,7 @@ def test_the_certificate_Q_is_the_lyapunov_residual_of_its_P(case):
     else:
         robot = sim.planar_2r(task="cartesian")
         gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], [45.24, 45.24], [-7209.0, -3876.0])
-        region = verify.Region([-0.6, 0.6], [0.9, 2.2], samples=100)
+        region = verify.Box([-0.6, 0.6], [0.9, 2.2], samples=100)
     cert = verify.certify(robot, gains, region)
     assert cert.verdict == "certified"
     A = cert.A

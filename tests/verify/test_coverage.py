@@ -23,11 +23,11 @@ def ur5():
 def test_2r_singularity_between_sparse_samples_is_found():
     robot = sim.planar_2r(task="cartesian")
     gains = sim.GainSet(np.diag([900.0, 900.0]), np.diag([60.0, 60.0]), [45.24] * 2, [-7209.0, -3876.0])
-    region = verify.Region([-1.0, -0.4], [1.0, 0.6], samples=1)       # J singular at q2 = 0, between samples
+    region = verify.Box([-1.0, -0.4], [1.0, 0.6], samples=1)       # J singular at q2 = 0, between samples
     samples = verify.evaluate_samples(robot, gains, region)
     assert samples.sigma_min.min() > 20 * 1e-3 * np.median(samples.J_norm)   # every sample above the floor
     cert = verify.certify(robot, gains, region)
-    assert cert.verdict == "not-certified" and cert.guarantees == []
+    assert cert.verdict == "not-certified" and cert.guarantees == ()
     assert [c.name for c in cert.failed] == ["region_between_samples"]
     assert abs(cert.region["coverage"]["violation"]["q"][1]) < 0.05
     bad, v = cert.failed[0], cert.region["coverage"]["violation"]
@@ -41,7 +41,7 @@ def test_ur5_wrist_singularity_between_sparse_samples_is_found(ur5):
     robot, gains = ur5
     lo, hi = UR5_Q0 - 0.05, UR5_Q0 + 0.05
     lo[4], hi[4] = -0.3, 0.5                                             # q5 = 0 is the wrist singularity
-    region = verify.Region(lo, hi, samples=3)
+    region = verify.Box(lo, hi, samples=3)
     assert verify.evaluate_samples(robot, gains, region).sigma_min.min() > 0.01
     cert = verify.certify(robot, gains, region)
     assert cert.verdict == "not-certified" and "region_between_samples" in [c.name for c in cert.failed]
@@ -50,7 +50,7 @@ def test_ur5_wrist_singularity_between_sparse_samples_is_found(ur5):
 
 def test_a_small_ur5_box_is_covered_rigorously(ur5):
     robot, gains = ur5
-    cert = verify.certify(robot, gains, verify.Region(UR5_Q0 - 0.03, UR5_Q0 + 0.03, samples=50), region_backoff=1.0)
+    cert = verify.certify(robot, gains, verify.Box(UR5_Q0 - 0.03, UR5_Q0 + 0.03, samples=50), region_backoff=1.0)
     assert cert.verdict == "certified" and cert.coverage == "box"
     cov = cert.region["coverage"]
     assert cov["covered_cells"] >= 1 and cov["margin_lower"] > 0 and cov["chart_lower"] > 0.05
@@ -63,7 +63,7 @@ def test_a_small_ur5_box_is_covered_rigorously(ur5):
 
 def test_coverage_bounds_hold_at_random_points_of_covered_cells(ur5):
     robot, gains = ur5
-    cert = verify.certify(robot, gains, verify.Region(UR5_Q0 - 0.03, UR5_Q0 + 0.03, samples=20), region_backoff=1.0)
+    cert = verify.certify(robot, gains, verify.Box(UR5_Q0 - 0.03, UR5_Q0 + 0.03, samples=20), region_backoff=1.0)
     W_L, W_R = verify.coverage_weights(gains.Dd, cert.Q)
     rng = np.random.default_rng(2)
     qs = rng.uniform(UR5_Q0 - 0.03, UR5_Q0 + 0.03, (300, 6))
@@ -73,7 +73,7 @@ def test_coverage_bounds_hold_at_random_points_of_covered_cells(ur5):
 
 def test_the_budget_leaves_the_box_uncovered(ur5):
     robot, gains = ur5
-    cert = verify.certify(robot, gains, verify.Region(UR5_Q0 - 0.2, UR5_Q0 + 0.2, samples=20), region_backoff=1.0,
+    cert = verify.certify(robot, gains, verify.Box(UR5_Q0 - 0.2, UR5_Q0 + 0.2, samples=20), region_backoff=1.0,
                           max_cells=20)
     assert cert.verdict == "not-certified" and cert.coverage == "samples"
     assert "cell budget of 20 reached" in cert.region["coverage"]["reason"]
@@ -180,7 +180,7 @@ def test_a_sigma_floor_violation_between_samples_is_reported_as_such():
     """The condition of a σ_min(J) violation found between the samples carries σ_min and the floor."""
     robot = sim.planar_2r(task="cartesian")
     gains = sim.GainSet(np.diag([900.0, 900.0]), np.diag([60.0, 60.0]), [45.24] * 2, [-7209.0, -3876.0])
-    region = verify.Region([-1.0, -0.4], [1.0, 0.6], samples=1)       # J singular at q2 = 0
+    region = verify.Box([-1.0, -0.4], [1.0, 0.6], samples=1)       # J singular at q2 = 0
     cert = verify.certify(robot, gains, region, sigma_floor=0.01)
     bad = {c.name: c for c in cert.failed}["region_between_samples"]
     v = cert.region["coverage"]["violation"]
@@ -192,7 +192,7 @@ def test_a_sigma_floor_violation_between_samples_is_reported_as_such():
 def test_an_lmi_failure_on_a_box_adds_no_coverage_condition():
     robot = sim.planar_2r(task="cartesian")
     gains = sim.GainSet(np.diag([900.0, 900.0]), np.diag([60.0, 60.0]), [-1.0, 45.24], [-7209.0, -3876.0])
-    cert = verify.certify(robot, gains, verify.Region([-0.6, 0.6], [0.9, 2.2], samples=10))
+    cert = verify.certify(robot, gains, verify.Box([-0.6, 0.6], [0.9, 2.2], samples=10))
     assert [c.name for c in cert.failed] == ["torque_damping_Ks", "torque_loop_hurwitz", "lmi_solver_status"]
     assert "region_coverage" not in [c.name for c in cert.conditions] and cert.coverage == "none"
 
@@ -354,7 +354,7 @@ def test_a_budget_failure_counts_the_cells_that_pass_and_names_the_failing_bound
     import re
 
     robot, gains = ur5
-    cert = verify.certify(robot, gains, verify.Region(UR5_Q0 - 0.15, UR5_Q0 + 0.15, samples=20), region_backoff=3.0)
+    cert = verify.certify(robot, gains, verify.Box(UR5_Q0 - 0.15, UR5_Q0 + 0.15, samples=20), region_backoff=3.0)
     Q = cert.Q
     res = verify.cover_box(robot, gains.Dd, Q, UR5_Q0 - 0.15, UR5_Q0 + 0.15, 1e-3, max_cells=60, batch=4)
     assert res.coverage == "samples"

@@ -16,7 +16,7 @@ from helpers import decode_design_gains, design_family
 design_module = importlib.import_module("flexcert.verify.design")   # the module (verify.design is the function)
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 ROBOT = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5)
-REGION = verify.Region([-3.1416], [3.1416], samples=200)
+REGION = verify.Box([-3.1416], [3.1416], samples=200)
 STIFFNESS = tuning.Interval(0.8, 1.2)
 IMPLEMENTED = dict(rate_hz=1000.0, delay_samples=1, plant=tuning.PlantError(stiffness_scale=STIFFNESS))
 

@@ -40,7 +40,7 @@ def test_plain_gamma_is_exceeded_from_rest_and_gamma_at_rest_is_not():
     assert peak_rest > 1.1 * cert.gamma                  # ... but not from rest
     assert peak_rest <= cert.gamma_at_rest               # γ at rest does
     assert cert.gamma_at_rest < 3 * peak_rest            # and is not vacuous
-    assert any(g.startswith("Torque-error gain from rest") and "every configuration" in g for g in cert.guarantees)
+    assert any(g.startswith("Torque-error gain from rest") and "every configuration" in g for g in (s.text for s in cert.guarantees))
 
 
 def test_gamma_at_rest_bounds_the_2r_joint_space_linearizations():

@@ -29,8 +29,8 @@ def test_a_gain_set_too_fast_for_the_sampled_loop_is_not_certified(joint):
     # the worst configuration's margin is the linear analysis there
     ref = tuning.loop_stability(joint, table1_gains(wq_hz=60.0), "decoupling", imp["worst_q"], sim.Timing(1000.0, 1))
     assert imp["margin_min"] == pytest.approx(ref.margin, rel=1e-12)
-    assert "not UGAS" in ok.scope["time"]
-    assert any(g.startswith("Implemented loop (local, linearized)") for g in ok.guarantees)
+    assert "not UGAS" in ok.scope.time
+    assert any(g.startswith("Implemented loop (local, linearized)") for g in (s.text for s in ok.guarantees))
 
 
 def test_a_stiffer_true_joint_fails_where_the_model_passes(joint):
@@ -44,7 +44,7 @@ def test_a_stiffer_true_joint_fails_where_the_model_passes(joint):
 def test_the_continuous_perfect_model_adds_no_implemented_condition(joint):
     cert = verify.certify(joint, table1_gains())
     assert "implemented_loop_stable" not in [c.name for c in cert.conditions]
-    assert cert.margins["implemented_loop"] is None and cert.scope["model"].startswith("perfect model")
+    assert cert.margins["implemented_loop"] is None and cert.scope.model.startswith("perfect model")
 
 
 @pytest.mark.parametrize("kwargs,match", [(dict(delay_samples=1), "delay_samples: a delay needs a controller rate"),
@@ -58,7 +58,7 @@ def test_implementation_options_are_validated(joint, kwargs, match):
 def test_the_scope_names_the_implementation_even_when_the_lmi_is_not_solved(joint):
     cert = verify.certify(joint, table1_gains(), rate_hz=60.0)       # the sampled torque loop fails first
     assert cert.verdict == "not-certified" and cert.P is None
-    assert "not UGAS" in cert.scope["time"] and cert.margins["implemented_loop"]["margin_min"] < 0
+    assert "not UGAS" in cert.scope.time and cert.margins["implemented_loop"]["margin_min"] < 0
     assert cert.gamma_at_rest is None and cert.margins["gamma_at_rest"] is None
 
 
@@ -173,7 +173,7 @@ def stiff_2r():
     robot = sim.planar_2r(task="cartesian")
     s = 10.775
     gains = sim.GainSet(np.diag([900.0 * s * s] * 2), np.diag([60.0 * s] * 2), [45.24, 45.24], [-7209.0, -3876.0])
-    return robot, gains, verify.Region([-0.6, 0.6], [0.9, 2.2], samples=2000)
+    return robot, gains, verify.Box([-0.6, 0.6], [0.9, 2.2], samples=2000)
 
 
 def test_a_box_stable_at_the_thinned_samples_but_unstable_at_a_corner_is_not_certified(stiff_2r):
@@ -255,7 +255,7 @@ def test_a_samples_only_implemented_loop_never_certifies(joint):
     assert cert.verdict == "not-certified" and [c.name for c in cert.failed] == ["implemented_loop_coverage"]
     assert cert.implemented["coverage"] == "samples" and "cell budget" in cert.implemented["reason"]
     lenient = verify.certify(joint, gains, accept_samples=True, **kwargs)
-    assert lenient.verdict == "samples-only" and not lenient.certified and lenient.guarantees[0].startswith("Evidence")
+    assert lenient.verdict == "samples-only" and not lenient.certified and lenient.guarantees[0].text.startswith("Evidence")
 
 
 def test_a_decoupling_certificate_with_its_implemented_loop_at_samples_only_is_samples_only(joint):
@@ -266,8 +266,8 @@ def test_a_decoupling_certificate_with_its_implemented_loop_at_samples_only_is_s
     cert = verify.certify(joint, gains, accept_samples=True, **kwargs)
     assert cert.coverage == "global" and cert.implemented["coverage"] == "samples"
     assert cert.verdict == "samples-only" and not cert.certified
-    assert cert.guarantees[0].startswith("Evidence only") and "implemented loop at its evidence points" in \
-        cert.guarantees[0]
+    assert cert.guarantees[0].text.startswith("Evidence only") and "implemented loop at its evidence points" in \
+        cert.guarantees[0].text
 
 
 @pytest.mark.heavy
@@ -275,10 +275,10 @@ def test_the_singular_perturbation_certificate_says_local_and_claims_no_ugas(joi
     cert = verify.certify(joint, table1_gains(wq_hz=4.0), rate_hz=1000.0, delay_samples=1,
                           controller="singular-perturbation", plant=STIFFNESS_20, parameter_scaling=False)
     assert cert.verdict == "certified" and cert.P is None and cert.gamma is None
-    text = " ".join(cert.guarantees)
+    text = " ".join(g.text for g in cert.guarantees)
     assert "No UGAS, passivity or error bound is claimed" in text and "UGAS:" not in text
     assert "stiffness × [0.8, 1.2]" in text and "1000 Hz, delay 1" in text and "every set point" in text
-    assert cert.scope["controller"].startswith("singular-perturbation torque controller (10)")
+    assert cert.scope.controller.startswith("singular-perturbation torque controller (10)")
     d = cert.to_dict()
     assert d["implemented"]["controller"] == "singular-perturbation" and d["coverage"] == "global"
 

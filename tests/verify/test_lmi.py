@@ -78,7 +78,7 @@ def test_no_valid_joint_space_gain_set_is_refused(model):
 def planar_2r_setup(samples=500, q_min=(-0.6, 0.6), q_max=(0.9, 2.2)):
     robot = sim.planar_2r(task="cartesian")
     gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], [45.24, 45.24], [-7209.0, -3876.0])
-    region = verify.Region(q_min, q_max, samples=samples)
+    region = verify.Box(q_min, q_max, samples=samples)
     return robot, gains, region
 
 
@@ -123,7 +123,7 @@ def test_refuses_bad_gains_with_the_right_condition(change, failed):
     cert = verify.certify(robot, sim.GainSet(**args), region)
     assert not cert.certified
     assert cert.failed[0].name == failed
-    assert cert.guarantees == []
+    assert cert.guarantees == ()
 
 
 def test_refuses_a_region_containing_a_singularity():
@@ -217,7 +217,7 @@ def test_cartesian_task_needs_a_region():
 ])
 def test_region_rejects_bad_input(kwargs, field):
     with pytest.raises(sim.InputError, match=f"^{field}: "):
-        verify.Region(**kwargs)
+        verify.Box(**kwargs)
 
 
 # -- the Schur (epigraph) form of the sample constraints ---------------------------------------------------------

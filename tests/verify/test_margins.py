@@ -115,7 +115,7 @@ def test_the_condition_ratio_of_a_global_certificate_is_the_generalized_eigenval
 def test_a_samples_only_certificate_says_its_jacobian_tolerance_holds_at_the_samples_only():
     robot = sim.planar_2r(task="cartesian")
     gains = sim.GainSet(np.diag([900.0, 900.0]), np.diag([60.0, 60.0]), [45.24, 45.24], [-7209.0, -3876.0])
-    cert = verify.certify(robot, gains, verify.Region([-0.6, 0.6], [0.9, 2.2], samples=300), max_cells=3,
+    cert = verify.certify(robot, gains, verify.Box([-0.6, 0.6], [0.9, 2.2], samples=300), max_cells=3,
                           accept_samples=True)
     assert cert.verdict == "samples-only" and cert.coverage == "samples"
     assert cert.margins["tolerated_jacobian_change"]["ratio_from"] == "at the samples only"

@@ -3,6 +3,7 @@
 import pickle
 
 import numpy as np
+import pytest
 
 from flexcert import sim, verify
 
@@ -10,7 +11,7 @@ from flexcert import sim, verify
 def test_chunked_evaluation_is_independent_of_the_chunk_size():
     robot = sim.planar_2r(task="cartesian")
     gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], [45.24] * 2, [-7209.0, -3876.0])
-    region = verify.Region([-0.6, 0.6], [0.9, 2.2], samples=300)
+    region = verify.Box([-0.6, 0.6], [0.9, 2.2], samples=300)
     whole = verify.evaluate_samples(robot, gains, region, chunk=4096)
     small = verify.evaluate_samples(robot, gains, region, chunk=7)
     for field in ("q", "S", "sigma_min", "J_norm", "lam_min", "lam_max", "chart_margin"):
@@ -26,7 +27,7 @@ def test_chunked_evaluation_is_independent_of_the_chunk_size():
 def test_simulation_series_carry_their_units(single_joint):
     from helpers import table1_gains
 
-    res = sim.simulate(single_joint, table1_gains(), "decoupling",
+    res = sim.simulate(single_joint, sim.Decoupling(single_joint, table1_gains()),
                        sim.Scenario(sim.ConstantTarget([0.1]), [0.09], 0.02, samples=5))
     d = res.to_dict(series=True)
     assert set(d["units"]) == set(d["series"]) and d["units"]["z"] == "N m" and d["units"]["t"] == "s"
@@ -35,7 +36,7 @@ def test_simulation_series_carry_their_units(single_joint):
 def test_a_zero_width_range_is_a_fixed_coordinate():
     robot = sim.planar_2r(task="cartesian")
     gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], [45.24] * 2, [-7209.0, -3876.0])
-    region = verify.Region([0.3, 0.6], [0.3, 2.2], samples=64)           # q1 fixed at 0.3
+    region = verify.Box([0.3, 0.6], [0.3, 2.2], samples=64)           # q1 fixed at 0.3
     samples = verify.evaluate_samples(robot, gains, region)
     assert np.all(samples.q[:, 0] == 0.3) and np.ptp(samples.q[:, 1]) > 1.5
     cert = verify.certify(robot, gains, region)
@@ -57,3 +58,70 @@ def test_the_simulation_start_plays_no_part_in_certify(tmp_path):
 
     nominal = json.loads(out.read_text())["sp_scan"]["nominal_q"]
     np.testing.assert_allclose(nominal, [0.5 * (-0.6 + 0.9), 0.5 * (0.6 + 2.2)], rtol=1e-15)   # the region centre
+
+
+class Disc:
+    """A region that is not a box: the joint-space disc ‖q − c‖ ≤ r (the Region protocol, defined outside flexcert)."""
+
+    def __init__(self, centre, radius, samples=200, seed=0):
+        self.centre, self.radius = np.asarray(centre, dtype=float), float(radius)
+        self.samples, self.seed = samples, seed
+
+    @property
+    def n(self):
+        return self.centre.size
+
+    def bounds(self):
+        return self.centre - self.radius, self.centre + self.radius
+
+    def contains(self, qs):
+        return np.linalg.norm(np.asarray(qs, dtype=float) - self.centre, axis=-1) <= self.radius
+
+    def fixed_points(self):
+        return self.centre[None]
+
+    def sample_points(self, chunk=4096):
+        rng = np.random.default_rng(self.seed)
+        angle, rho = rng.uniform(0, 2 * np.pi, self.samples), self.radius * np.sqrt(rng.uniform(0, 1, self.samples))
+        yield self.centre + np.stack([rho * np.cos(angle), rho * np.sin(angle)], axis=1)
+
+    def to_dict(self):
+        return {"centre": self.centre.tolist(), "radius": self.radius, "samples": self.samples, "seed": self.seed}
+
+
+def test_a_region_of_another_shape_is_sampled_inside_and_proven_over_its_bounds():
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], [45.24] * 2, [-7209.0, -3876.0])
+    disc = Disc([0.15, 1.4], 0.3)
+    assert isinstance(disc, verify.Region) and isinstance(verify.Box([0.0], [1.0]), verify.Region)
+    samples = verify.evaluate_samples(robot, gains, disc)
+    assert samples.count == 201 and np.all(disc.contains(samples.q))
+    cert = verify.certify(robot, gains, disc)
+    assert cert.verdict == "certified" and cert.coverage == "box"
+    lo, hi = disc.bounds()
+    assert cert.region["box"]["q_min"] == lo.tolist() and cert.region["box"]["q_max"] == hi.tolist()
+    assert cert.region["sampled_region"] == disc.to_dict() and cert.region["samples"] == 201
+    assert cert.scope.configurations.startswith("every configuration of the joint-space box q_min ≤ q ≤ q_max")
+
+
+def test_a_box_is_its_own_bounds_and_records_no_other_region():
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], [45.24] * 2, [-7209.0, -3876.0])
+    box = verify.Box([-0.15, 1.1], [0.45, 1.7], samples=100)
+    cert = verify.certify(robot, gains, box)
+    assert cert.region["box"] == box.to_dict() and "sampled_region" not in cert.region
+    np.testing.assert_array_equal(box.bounds()[0], box.q_min)
+    assert box.contains([[0.0, 1.5], [0.5, 1.5]]).tolist() == [True, False]
+
+
+def test_an_object_without_the_region_members_is_refused():
+    class Corners:
+        samples, seed = 10, 0
+
+        def fixed_points(self):
+            return np.zeros((1, 2))
+
+    robot = sim.planar_2r(task="cartesian")
+    gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], [45.24] * 2, [-7209.0, -3876.0])
+    with pytest.raises(sim.InputError, match="^region: expected a Region, got Corners$"):
+        verify.certify(robot, gains, Corners())

@@ -7,7 +7,7 @@ import pytest
 
 from flexcert import sim, verify
 from flexcert.sim import autodiff
-from flexcert.verify import certificate, lmi, margins
+from flexcert.verify import lmi, margins, stages
 from helpers import UR5_Q0, torque_gains
 
 
@@ -25,7 +25,7 @@ def _ur5():
                           [0.6, 0.6, 0.4, 0.12, 0.12, 0.12], "cartesian", "tool0")
     Ks, Kt = torque_gains(robot)
     gains = sim.GainSet(np.diag([1500.0] * 3 + [60.0] * 3), np.diag([90.0] * 3 + [3.0] * 3), Ks, Kt)
-    return robot, gains, verify.Region(UR5_Q0 - 0.05, UR5_Q0 + 0.05, samples=300)
+    return robot, gains, verify.Box(UR5_Q0 - 0.05, UR5_Q0 + 0.05, samples=300)
 
 
 @pytest.mark.skipif(autodiff.compiler() is None, reason="no C compiler")
@@ -76,17 +76,17 @@ def test_per_block_passes_equal_the_whole_batch(monkeypatch):
     A = sim.torque_loop_matrix(robot, gains)
     res = verify.solve_lmi(A, s.S, gains.Kd)
     whole_m = verify.sample_margins(s.S, res.Q)
-    whole_rest = certificate.rest_gain_stage(robot, gains, res, s, False)["value"]
+    whole_rest = stages.rest_gain_stage(robot, gains, res, s, False)["value"]
     P = res.P
     X = verify.rest_rates(robot, gains, s.q)
     assert whole_rest == pytest.approx(lmi.gamma_at_rest(P, X, gains.Kd)[0], rel=1e-14)
     kept = verify.evaluate_samples(robot, gains, region, rest_rate=True)       # small regions keep X
-    assert certificate.rest_gain_stage(robot, gains, res, kept, False)["value"] == pytest.approx(whole_rest, rel=1e-13)
+    assert stages.rest_gain_stage(robot, gains, res, kept, False)["value"] == pytest.approx(whole_rest, rel=1e-13)
     monkeypatch.setattr(lmi, "BLOCK", 7)
-    monkeypatch.setattr(certificate, "BLOCK", 7)
+    monkeypatch.setattr(stages, "BLOCK", 7)
     np.testing.assert_array_equal(verify.sample_margins(s.S, res.Q), whole_m)
     assert lmi.per_sample(lambda a: a.sum(axis=(1, 2)), s.S).shape == (s.count,)
-    assert certificate.rest_gain_stage(robot, gains, res, s, False)["value"] == pytest.approx(whole_rest, rel=1e-14)
+    assert stages.rest_gain_stage(robot, gains, res, s, False)["value"] == pytest.approx(whole_rest, rel=1e-14)
     # the scale of the margins is S's, not a copy of S scaled
     np.testing.assert_allclose(verify.sample_margins(s.S, res.Q, 0.5),
                                np.linalg.eigvalsh(0.5 * s.S - np.linalg.inv(res.Q)[:6, :6])[:, 0], rtol=1e-10)
@@ -121,7 +121,7 @@ def test_the_batched_N_eigenvalues_are_the_N_matrix():
     res = verify.solve_lmi(sim.torque_loop_matrix(robot, gains), s.S, gains.Kd)
     qs = s.q[:9]
     ref = [np.linalg.eigvalsh(verify.N_matrix(gains.Dd, robot.task_jacobian(q), res.Q)).min() for q in qs]
-    np.testing.assert_allclose(certificate._N_min_eigs(robot, gains, qs, res.Q), ref, rtol=1e-10)
+    np.testing.assert_allclose(stages.N_min_eigenvalues(robot, gains, qs, res.Q), ref, rtol=1e-10)
 
 
 def test_the_batched_vertex_check_is_the_loop_over_vertices():
@@ -162,7 +162,7 @@ def test_a_per_sample_pass_that_disagrees_with_the_backend_is_not_certified(monk
 def test_gamma_at_rest_is_the_same_whether_the_samples_keep_X_or_not(monkeypatch):
     robot, gains, region = _ur5()
     kept = verify.certify(robot, gains, region, max_cells=1, accept_samples=True)
-    monkeypatch.setattr(certificate, "REST_RATE_BYTES", 0)                 # as for 10⁶ samples: X evaluated again
+    monkeypatch.setattr(stages, "REST_RATE_BYTES", 0)                 # as for 10⁶ samples: X evaluated again
     lean = verify.certify(robot, gains, region, max_cells=1, accept_samples=True)
     assert kept.verdict == lean.verdict == "samples-only"
     assert lean.gamma_at_rest == pytest.approx(kept.gamma_at_rest, rel=1e-13) and kept.gamma_at_rest > 0
@@ -213,9 +213,9 @@ def test_the_cross_check_is_relative_for_small_S_and_says_why_it_fails():
     small = sim.GainSet(gains.Kd, gains.Dd * 1e-6, gains.Ks, gains.Kt)          # S of order 1e-6
     s = verify.evaluate_samples(robot, small, region)
     worst = np.arange(5)
-    assert certificate._kinematics_cross_check(robot, small, s, worst).passed
+    assert stages.kinematics_cross_check(robot, small, s, worst).passed
     s.S[worst] *= 1.0 + 1e-6
-    cond = certificate._kinematics_cross_check(robot, small, s, worst)
+    cond = stages.kinematics_cross_check(robot, small, s, worst)
     assert not cond.passed and -cond.value == pytest.approx(1e-6, rel=1e-3)
     assert "kinematics disagree" in cond.violation and "relative difference" in cond.detail
 
@@ -269,12 +269,12 @@ def test_gamma_at_rest_says_what_it_covers():
     g2 = sim.GainSet([300.0, 200.0], [40.0, 25.0], Ks, Kt)
     two = verify.certify(arm, g2)
     rest = two.margins["gamma_at_rest"]
-    assert rest["proven_everywhere"] is False and rest["configurations"] == certificate.REST_SAMPLES + 4 + 1
-    assert rest["where"] == f"at any of {certificate.REST_SAMPLES + 5} sampled configurations of [−π, π]ⁿ"
-    torus = verify.Region([-np.pi] * 2, [np.pi] * 2, samples=certificate.REST_SAMPLES)
+    assert rest["proven_everywhere"] is False and rest["configurations"] == stages.REST_SAMPLES + 4 + 1
+    assert rest["where"] == f"at any of {stages.REST_SAMPLES + 5} sampled configurations of [−π, π]ⁿ"
+    torus = verify.Box([-np.pi] * 2, [np.pi] * 2, samples=stages.REST_SAMPLES)
     X = verify.rest_rates(arm, g2, verify.evaluate_samples(arm, g2, torus).q)
     assert two.gamma_at_rest == pytest.approx(lmi.gamma_at_rest(two.P, X, g2.Kd)[0], rel=1e-12)
-    assert "evidence, not a proof" in two.guarantees[-1] or any("evidence" in g for g in two.guarantees)
+    assert "evidence, not a proof" in two.guarantees[-1].text or any("evidence" in g for g in (s.text for s in two.guarantees))
 
 
 def test_the_backoff_and_the_slack_reach_the_certificate():
@@ -319,19 +319,19 @@ def test_gamma_at_rest_only_for_an_optimal_lmi_and_from_the_torus_in_the_global_
     Ks, Kt = torque_gains(arm)
     gains = sim.GainSet([300.0, 200.0], [40.0, 25.0], Ks, Kt)
     res = verify.solve_lmi(sim.torque_loop_matrix(arm, gains), 2.0 * gains.Dd[None], gains.Kd)
-    box = verify.evaluate_samples(arm, gains, verify.Region([0.4, 1.0], [0.6, 1.2], samples=8),
+    box = verify.evaluate_samples(arm, gains, verify.Box([0.4, 1.0], [0.6, 1.2], samples=8),
                                   rest_rate=True).subset([0])
-    rest = certificate.rest_gain_stage(arm, gains, res, box, True)
-    torus = verify.Region([-np.pi] * 2, [np.pi] * 2, samples=certificate.REST_SAMPLES)
+    rest = stages.rest_gain_stage(arm, gains, res, box, True)
+    torus = verify.Box([-np.pi] * 2, [np.pi] * 2, samples=stages.REST_SAMPLES)
     X = verify.rest_rates(arm, gains, verify.evaluate_samples(arm, gains, torus).q)
     assert rest["value"] == pytest.approx(lmi.gamma_at_rest(res.P, X, gains.Kd)[0], rel=1e-12)
     assert rest["value"] > 1.001 * lmi.gamma_at_rest(res.P, box.rest_rate, gains.Kd)[0]
-    assert rest["statement"].endswith("between them it is evidence, not a proof).")
-    assert certificate.rest_gain_stage(arm, gains, replace(res, status=verify.SolverStatus.USER_LIMIT), box, True) is None
+    assert rest["statement"].text.endswith("between them it is evidence, not a proof).")
+    assert stages.rest_gain_stage(arm, gains, replace(res, status=verify.SolverStatus.USER_LIMIT), box, True) is None
     single = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5)
     Ks, Kt = torque_gains(single)
     one = verify.certify(single, sim.GainSet([1200.0], [77.0], Ks, Kt))
-    assert any(g.endswith("for every configuration (M constant).") for g in one.guarantees)
+    assert any(g.endswith("for every configuration (M constant).") for g in (s.text for s in one.guarantees))
 
 
 def test_the_task_inertia_bounds_of_a_heavy_planar_arm_and_at_a_singularity():
@@ -355,7 +355,7 @@ def test_gamma_at_rest_counts_the_first_sample():
     first = int(np.argmax(each))
     others = [i for i in range(s.count) if each[i] < (1 - 1e-9) * each[first]]   # (two samples tie for the maximum)
     worst_first = s.subset([first] + others)                 # the first sample alone holds the maximum
-    assert certificate.rest_gain_stage(robot, gains, res, worst_first, False)["value"] == pytest.approx(each.max(),
+    assert stages.rest_gain_stage(robot, gains, res, worst_first, False)["value"] == pytest.approx(each.max(),
                                                                                                        rel=1e-13)
     assert len(others) > s.count // 2
 
