@@ -608,50 +608,26 @@ def _configured_task(task, settings: dict, *args):
 
 
 def _run_distributed(task, todo, payload, spec, workers, scheduler, client, finished) -> str:
-    import dask
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import as_completed
 
-    cluster = own = None
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1,
-                          "distributed.worker.daemon": False}):
+    from flexcert.verify.distributed import dask_client
+
+    with dask_client(workers, scheduler, client) as (client, how):
+        tag = hashlib.sha256(payload[0].encode()).hexdigest()[:12]
+        settings = dataclasses.asdict(sim.current_settings())       # the caller's, for the worker processes
+        futures = [client.submit(_configured_task, task, settings, *payload, i, spec.runs, spec.seed,
+                                 key=f"flexcert-run-{tag}-{i}", retries=1, pure=False) for i in todo]
+        index_of = {f.key: i for f, i in zip(futures, todo)}
         try:
-            if client is None:
-                if scheduler is not None:
-                    try:
-                        own = Client(scheduler, timeout=30)
-                    except (OSError, ValueError, TypeError) as exc:
-                        raise InputError("--scheduler", f"cannot connect to {scheduler!r}: {exc}") from None
-                    how = f"scheduler {scheduler}"
-                else:
-                    import logging
-
-                    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                           dashboard_address=":0", silence_logs=logging.ERROR)
-                    own = Client(cluster)
-                    how = f"LocalCluster, {workers} workers"
-                client = own
-            else:
-                how = "client " + str(client.scheduler.address)
-            tag = hashlib.sha256(payload[0].encode()).hexdigest()[:12]
-            settings = dataclasses.asdict(sim.current_settings())       # the caller's, for the worker processes
-            futures = [client.submit(_configured_task, task, settings, *payload, i, spec.runs, spec.seed,
-                                     key=f"flexcert-run-{tag}-{i}", retries=1, pure=False) for i in todo]
-            index_of = {f.key: i for f, i in zip(futures, todo)}
-            try:
-                for fut in as_completed(futures):
-                    try:
-                        rec = fut.result()
-                    except Exception as exc:          # KilledWorker, a crash inside a task: failed twice
-                        rec = _error_record(index_of[fut.key], f"{type(exc).__name__}: {exc}")
-                    finished(rec)
-            except BaseException:
-                client.cancel(futures)
-                raise
-        finally:
-            if own is not None:
-                own.close()
-            if cluster is not None:
-                cluster.close()
+            for fut in as_completed(futures):
+                try:
+                    rec = fut.result()
+                except Exception as exc:          # KilledWorker, a crash inside a task: failed twice
+                    rec = _error_record(index_of[fut.key], f"{type(exc).__name__}: {exc}")
+                finished(rec)
+        except BaseException:
+            client.cancel(futures)
+            raise
     return how
 
 

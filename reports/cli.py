@@ -72,6 +72,12 @@ def _parser():
     c.add_argument("--analyses", action="store_true",
                    help="embed the report's analyses in the JSON: the singular-perturbation scan and, with "
                         "[controller] or [plant], the stability maps (not part of the certificate)")
+    cw = c.add_mutually_exclusive_group()
+    cw.add_argument("--workers", type=int, metavar="W", default=1,
+                    help="evaluate the box coverage's cells on a local Dask cluster of W worker processes (default "
+                         "1: in this process); the certificate is the same")
+    cw.add_argument("--scheduler", metavar="ADDRESS", help="evaluate them on an existing Dask cluster "
+                                                           "(tcp://host:8786)")
     _quiet(c)
     r = _sub(sub, "report", "render the HTML/PDF report of a saved certificate JSON",
              "Render the report of a certificate JSON written by `flexcert certify --json`, after `flexcert check` "
@@ -193,7 +199,7 @@ def _inputs(cfg) -> list:
 
 def _cmd_simulate(args) -> int:
     from . import config as cfgmod
-    from .output import atomic_write, figure_format, toolkit_version, write_json
+    from .output import toolkit_version, write_figure, write_json
     from .report_data import run_simulations
 
     cfg, robot, gains = _load(args.config, {"--json": args.json, "--plot": args.plot}, figures=("--plot",))
@@ -210,9 +216,7 @@ def _cmd_simulate(args) -> int:
     if args.plot:
         from .plots import simulation_figure
 
-        fig = simulation_figure(results, angular=robot.angular)
-        fmt = figure_format("--plot", args.plot)
-        atomic_write(args.plot, b"", writer=lambda tmp: fig.savefig(tmp, format=fmt, dpi=120))
+        write_figure(args.plot, simulation_figure(results, angular=robot.angular), "--plot")
     for r in results:
         s = r.summary()
         slow = (not s["diverged"] and s.get("linear_margin_final_pose") is not None
@@ -272,7 +276,7 @@ def _cmd_certify(args) -> int:
     if cfg.section("simulation", required=False):    # checked even when not simulated: a bad table is an error
         cfgmod.build_scenario(cfg, robot)
     progress = _Progress(args.quiet)
-    cert = cfgmod.certify_config(cfg, robot, gains, progress)
+    cert = cfgmod.certify_config(cfg, robot, gains, progress, workers=args.workers, scheduler=args.scheduler)
     reports = bool(args.html or args.pdf)
     data = report_data(cert, cfg, robot, gains, simulate=bool(args.simulate or reports),
                        analyses=bool(args.analyses or reports), command=args.command_line, progress=progress)
@@ -671,7 +675,7 @@ def _write_maps(path: str, robot, kwargs, q_nom, timing) -> dict:
     from flexcert import tuning
     from flexcert.sim import InputError
 
-    from .output import atomic_write, figure_format
+    from .output import write_figure
     from .plots import stability_map_figure
 
     bw = kwargs.get("impedance_bandwidth_hz")
@@ -684,9 +688,7 @@ def _write_maps(path: str, robot, kwargs, q_nom, timing) -> dict:
                                  np.linspace(0.5, 1.5, 21), timing,
                                  delay_samples=timing.delay_samples if not timing.continuous else 1)
     maps.update(gains_bandwidth_hz=fastest, gains_rate_hz=None if timing.continuous else timing.rate_hz)
-    fig = stability_map_figure(maps)
-    fmt = figure_format("--maps", path)
-    atomic_write(path, b"", writer=lambda tmp: fig.savefig(tmp, format=fmt, dpi=120))
+    write_figure(path, stability_map_figure(maps), "--maps")
     return maps
 
 

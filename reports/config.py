@@ -272,11 +272,11 @@ def build_robot(cfg: Config) -> sim.RobotModel:
     K = vector(joints, "stiffness", "joints.stiffness", n, names=names)
     B = vector(joints, "motor_inertia", "joints.motor_inertia", n, names=names)
     with _fields("robot", **_ROBOT_FIELDS):
-        robot = build(K, B)
-    if not isinstance(robot, sim.RobotModel):
-        raise InputError("robot.model", f"the model {rob['model']!r} built a {type(robot).__name__}, expected a "
+        built = build(K, B)
+    if not isinstance(built, sim.RobotModel):     # a plugin's builder: what it returns is checked once, here
+        raise InputError("robot.model", f"the model {rob['model']!r} built a {type(built).__name__}, expected a "
                                         f"flexcert.sim.RobotModel")
-    return robot
+    return built
 
 
 def has_gain_spec(cfg: Config) -> bool:
@@ -410,9 +410,9 @@ def build_scenario(cfg: Config, robot: sim.RobotModel) -> sim.Scenario:
 
 
 def simulation_controllers(cfg: Config, override: str | None = None) -> list[str]:
-    """Controllers to simulate: ``decoupling``, ``singular-perturbation`` or ``both``."""
+    """Controllers to simulate: a registered law's name, or ``both`` (the paper's two, (11) and (10))."""
     choice = override or cfg.section("simulation").get("controller", "both")
-    return list(sim.CONTROLLERS) if choice == "both" else [choice]
+    return list(sim.BUILT_IN_CONTROLLERS) if choice == "both" else [choice]
 
 
 def build_region(cfg: Config, robot: sim.RobotModel):
@@ -434,9 +434,11 @@ def build_region(cfg: Config, robot: sim.RobotModel):
         return verify.Box(q_min, q_max, samples=int(reg.get("samples", 2000)), seed=int(reg.get("seed", 0)))
 
 
-def certify_config(cfg: Config, robot: sim.RobotModel, gains: sim.GainSet, progress=None):
+def certify_config(cfg: Config, robot: sim.RobotModel, gains: sim.GainSet, progress=None, **where):
     """:func:`flexcert.verify.certify` on the config's region and options; an API error about an
-    option is re-raised naming its TOML field (``verify.target_q``, ``region.max_cells``)."""
+    option is re-raised naming its TOML field (``verify.target_q``, ``region.max_cells``). ``where``: where the
+    box coverage's cells run (``workers``, ``scheduler``, ``client``; not part of the config, nor of the
+    certificate)."""
     from flexcert import verify
 
     region = build_region(cfg, robot)
@@ -445,9 +447,10 @@ def certify_config(cfg: Config, robot: sim.RobotModel, gains: sim.GainSet, progr
                  delay_samples="controller.delay_samples", stiffness_scale="plant.stiffness_scale",
                  motor_inertia_scale="plant.motor_inertia_scale", link_mass_scale="plant.link_mass_scale",
                  payload_mass="plant.payload_mass", controller="verify.controller",
-                 implemented_cells="verify.implemented_cells", parameter_scaling="verify.parameter_scaling"):
+                 implemented_cells="verify.implemented_cells", parameter_scaling="verify.parameter_scaling",
+                 workers="--workers", scheduler="--scheduler"):
         cert = verify.certify(robot, gains, region, input_sha256=cfg.sha256, progress=progress,
-                              **certify_options(cfg))
+                              **certify_options(cfg), **where)
     return dataclasses.replace(cert, inputs=input_files(cfg))
 
 

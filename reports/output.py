@@ -12,7 +12,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 __all__ = ["atomic_write", "write_json", "plain_json", "read_input", "toolkit_version", "check_outputs", "STDOUT",
-           "FIGURE_FORMATS", "figure_format", "written_through", "staging_folder",
+           "FIGURE_FORMATS", "figure_format", "write_figure", "written_through", "staging_folder",
            "interrupt_handler", "cancel_deferred_interrupt", "check_interrupt", "INTERRUPTED"]
 
 #: set by :func:`interrupt_handler`: a Ctrl-C was received in this run, even if the KeyboardInterrupt it raised
@@ -196,6 +196,18 @@ def read_input(path, field: str) -> bytes:
         return path.read_bytes()
     except OSError as exc:
         raise InputError(field, f"cannot read {path}: {exc.strerror or exc}") from None
+
+
+def write_figure(path, fig, option: str) -> Path:
+    """Save a matplotlib figure to ``path`` in the format its suffix names (``option`` names the flag in an
+    error), atomically, and close it: a figure left open stays in pyplot's memory for the whole process."""
+    import matplotlib.pyplot as plt
+
+    fmt = figure_format(option, path)
+    try:
+        return atomic_write(path, b"", writer=lambda tmp: fig.savefig(tmp, format=fmt, dpi=120))
+    finally:
+        plt.close(fig)
 
 
 def atomic_write(path, data: bytes | str, writer=None) -> Path:

@@ -216,7 +216,7 @@ def simulation_data(robot, gains, scenario, P, progress=None, timing=None, plant
     if P is None:
         P = default_lyapunov_matrix(robot, gains, scenario.q0)
     out = []
-    for res in run_simulations(robot, gains, scenario, list(sim.CONTROLLERS), P=P, progress=progress, timing=timing,
+    for res in run_simulations(robot, gains, scenario, list(sim.BUILT_IN_CONTROLLERS), P=P, progress=progress, timing=timing,
                                plant=plant, error=error):
         V = sim.lyapunov_function(res, P)
         series = {"t": res.t, "x": res.x, "x_d": res.x_d, "z": res.z, "V_c": V, "supplied_energy": res.supplied_energy}

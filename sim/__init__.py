@@ -5,7 +5,7 @@ first use of one of their names, and the simulator imports scipy.integrate when 
 that refuses its config does so sooner.
 """
 
-from .errors import FlexcertError, InputError, SolverError, counted, renamed_fields, require_type
+from .errors import FlexcertError, InputError, SolverError, WorkerError, counted, renamed_fields, require_type
 from . import chain
 from . import autodiff
 from .chain import SerialChain, CellJacobian
@@ -26,6 +26,7 @@ from .control import (desired_torque, desired_torque_batch, external_torque, com
 from .timing import Timing, zero_order_hold
 from .settings import Settings, current_settings, configure, configured, from_environment
 from .controllers import (Measurement, ControlOutput, Controller, Decoupling, SingularPerturbation, CONTROLLERS,
+                          BUILT_IN_CONTROLLERS,
                           output_is_law, has_cascade_certificate, singular_perturbation_torque_control,
                           decoupling_torque_control,
                           make_controller)
@@ -35,7 +36,7 @@ from .serialization import plain_data
 
 __all__ = [
     "chain", "autodiff", "closed_loop", "SerialChain", "CellJacobian",
-    "FlexcertError", "InputError", "SolverError", "renamed_fields", "counted", "require_type",
+    "FlexcertError", "InputError", "SolverError", "WorkerError", "renamed_fields", "counted", "require_type",
     "Dynamics", "FrameKinematics", "SingleJointDynamics", "PlanarChainDynamics", "PinocchioDynamics", "ScaledDynamics",
     "Task", "JointTask", "PositionTask", "PlanarPoseTask", "ZyxPoseTask", "ExtendedPoseTask", "solve_jacobian",
     "wrap_angle", "wrapped_angles", "task_difference", "unwrap_angles",
@@ -48,7 +49,7 @@ __all__ = [
     "decoupling_torque_control", "torque_loop_matrix", "TorqueJet", "desired_torque_jet", "desired_torque_jet_error",
     "JET_METHODS", "jet_method",
     "Timing", "zero_order_hold", "Settings", "current_settings", "configure", "configured", "from_environment",
-    "Measurement", "ControlOutput", "Controller", "Decoupling", "SingularPerturbation", "CONTROLLERS", "output_is_law", "has_cascade_certificate", "make_controller",
+    "Measurement", "ControlOutput", "Controller", "Decoupling", "SingularPerturbation", "CONTROLLERS", "BUILT_IN_CONTROLLERS", "output_is_law", "has_cascade_certificate", "make_controller",
     "SimResult", "torque_limit_excess", "SIGNAL_UNITS", "simulate", "simulate_ideal", "initial_state", "jet_report",
     "CascadeCheck", "LyapunovCheck", "PassivityCheck", "ConvergenceCheck", "predicted_torque_error",
     "cascade_residual", "lyapunov_matrix", "lyapunov_function", "lyapunov_decrease", "passivity_balance",

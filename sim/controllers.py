@@ -28,6 +28,7 @@ from .plant import RobotModel
 from .timing import Timing
 
 __all__ = ["Measurement", "ControlOutput", "Controller", "Decoupling", "SingularPerturbation", "CONTROLLERS",
+           "BUILT_IN_CONTROLLERS",
            "make_controller", "output_is_law", "has_cascade_certificate",
            "singular_perturbation_torque_control", "decoupling_torque_control"]
 
@@ -180,6 +181,9 @@ class SingularPerturbation(_TorqueController):
 
 #: torque laws by name; register a new one by adding its class
 CONTROLLERS: dict = {cls.name: cls for cls in (Decoupling, SingularPerturbation)}
+
+#: the paper's two laws, (11) and (10), as registered by flexcert itself (a config's ``both`` simulates these)
+BUILT_IN_CONTROLLERS: tuple = tuple(CONTROLLERS)
 
 
 def output_is_law(cls) -> bool:

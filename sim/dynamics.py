@@ -285,6 +285,14 @@ class PinocchioDynamics:
         self.name = name
         self._upper = np.triu_indices(self.n, 1)
 
+    def __getstate__(self) -> dict:
+        """Pickled as its Pinocchio model (which pickles), its frame and its name: a worker process rebuilds the
+        data and the module reference."""
+        return {"model": self.model, "frame": self.frame, "name": self.name}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["model"], state["frame"], state["name"])
+
     def _symmetric(self, M):
         M[..., self._upper[1], self._upper[0]] = M[..., self._upper[0], self._upper[1]]  # crba fills the upper triangle
         return M

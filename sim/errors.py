@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 
-__all__ = ["FlexcertError", "InputError", "SolverError", "renamed_fields", "counted", "require_type"]
+__all__ = ["FlexcertError", "InputError", "SolverError", "WorkerError", "renamed_fields", "counted", "require_type"]
 
 
 #: classes whose public name differs (``RobotModel`` is the documented name of ``FlexiblePlant``)
@@ -35,6 +35,10 @@ class FlexcertError(Exception):
 
 class SolverError(FlexcertError, RuntimeError):
     """A numerical solver crashed (not a result such as "infeasible", which is reported, not raised)."""
+
+
+class WorkerError(FlexcertError, RuntimeError):
+    """Work sent to other processes (Dask workers) failed on each worker it was given."""
 
 
 class InputError(FlexcertError, ValueError):

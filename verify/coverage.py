@@ -86,6 +86,9 @@ class CoverageResult:
         For a ``box`` coverage, the bisection tree of the covered cells in preorder (``_cell_tree``):
         the split joint (``0``–``9``, then ``a``…) of each inner node, ``.`` for a covered leaf. A checker
         rebuilds the cells from the box and this string (``flexcert check --full``).
+    evaluated_on : str
+        Where the cells' bounds were evaluated: ``this process``, or the Dask cluster (``--workers``,
+        ``--scheduler``); the result does not depend on it.
     """
 
     coverage: str
@@ -101,13 +104,15 @@ class CoverageResult:
     elapsed: float = 0.0
     weights: dict | None = None
     cells: str | None = None
+    evaluated_on: str = "this process"
 
     def to_dict(self):
         return {"coverage": self.coverage, "covered_cells": self.covered_cells, "open_cells": self.open_cells,
                 "cells": self.cells,
                 "evaluated_cells": self.evaluated_cells, "violation": self.violation,
                 "sigma_lower": self.sigma_lower, "margin_lower": self.margin_lower, "chart_lower": self.chart_lower,
-                "elapsed": self.elapsed, "reason": self.reason, "open_examples": self.open_examples}
+                "elapsed": self.elapsed, "reason": self.reason, "open_examples": self.open_examples,
+                "evaluated_on": self.evaluated_on}
 
 
 def _sqrtm(M: np.ndarray, power: float) -> np.ndarray:
@@ -277,14 +282,31 @@ def share_in_parts(share: float) -> int:
     return int(min(PARTS, max(0, math.floor(share * PARTS))))
 
 
+#: cells per chunk of a round's evaluation: the chunks are the same in one process and on Dask workers, so the
+#: bounds, the cell tree and the margins are too (a chunk's floats do not depend on where it runs)
+CELL_CHUNK = 128
+
+
+def _evaluate_in_chunks(cells, c: np.ndarray, h: np.ndarray, cell_map) -> dict | None:
+    """The bounds of the cells ``c, h`` in chunks of :data:`CELL_CHUNK`, by ``cell_map`` (None: here), joined."""
+    chunks = [(c[i:i + CELL_CHUNK], h[i:i + CELL_CHUNK]) for i in range(0, c.shape[0], CELL_CHUNK)]
+    parts = [cells.evaluate(*chunk) for chunk in chunks] if cell_map is None else cell_map(cells, chunks)
+    if any(part is None for part in parts):
+        return None
+    return {key: np.concatenate([part[key] for part in parts]) for key in parts[0]}
+
+
 def cover_box(robot: RobotModel, Dd: np.ndarray, Q: np.ndarray, q_min, q_max, sigma_floor: float,
-              max_cells: int = 50000, chart_floor: float = 0.0, batch: int = 512, progress=None) -> CoverageResult:
+              max_cells: int = 50000, chart_floor: float = 0.0, batch: int = 512, progress=None,
+              cell_map=None) -> CoverageResult:
     """Carry the σ_min(J), N and chart margins from cell centres to the whole box by bisection.
 
     Cells are refined weakest-first in batches of ``batch`` (a priority queue on the lowest
     margin), so a failing configuration inside the box is approached directly; ``progress(
     "coverage", evaluated, max_cells)`` and ``progress("coverage-proven", ppm, 1_000_000)`` (the covered share
-    of the box's volume, in parts per million, rounded down) are called after each batch.
+    of the box's volume, in parts per million, rounded down) are called after each batch. ``cell_map(cells,
+    chunks)`` evaluates a round's chunks elsewhere (:class:`flexcert.verify.distributed.DaskCellMap`): the
+    queue stays here, and the result is the same as without it.
     """
     start = time.perf_counter()
     weights = coverage_weights(Dd, Q)
@@ -293,7 +315,7 @@ def cover_box(robot: RobotModel, Dd: np.ndarray, Q: np.ndarray, q_min, q_max, si
     cells = _Cells(robot, weights[0], weights[1], sigma_floor, chart_floor)
     lo, hi = np.asarray(q_min, float), np.asarray(q_max, float)
     c0, h0 = (0.5 * (lo + hi))[None], (0.5 * (hi - lo))[None]
-    ev = cells.evaluate(c0, h0)
+    ev = _evaluate_in_chunks(cells, c0, h0, cell_map)
     if ev is None:
         return CoverageResult("samples", reason=f"no rigorous bound on J over a cell is implemented for {robot.name} "
                                                 f"({robot.task} task): only the samples are checked")
@@ -314,7 +336,8 @@ def cover_box(robot: RobotModel, Dd: np.ndarray, Q: np.ndarray, q_min, q_max, si
         return CoverageResult(kind, covered, len(heap), violation, float(low["J"]), float(low["G"] - 1.0), reason,
                               list(examples), evaluated, float(low["C"]), time.perf_counter() - start,
                               {"W_L": weights[0], "W_R": weights[1], "eta": WEIGHT_SLACK},
-                              _cell_tree(children) if kind == "box" else None)
+                              _cell_tree(children) if kind == "box" else None,
+                              getattr(cell_map, "how", None) or "this process")
 
     push(c0, h0, ev)
     while heap:
@@ -359,7 +382,7 @@ def cover_box(robot: RobotModel, Dd: np.ndarray, Q: np.ndarray, q_min, q_max, si
         kids_c[m + np.arange(m), r] += Hw[np.arange(m), r]
         for i, it in enumerate(split):
             children[it[1]] = (int(r[i]), counter + i, counter + m + i)
-        ev = cells.evaluate(kids_c, kids_h)
+        ev = _evaluate_in_chunks(cells, kids_c, kids_h, cell_map)
         evaluated += kids_c.shape[0]
         push(kids_c, kids_h, ev)
     return result("box", reason=f"every point of the box is covered by {counted(covered, 'cell')} "

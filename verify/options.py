@@ -68,6 +68,13 @@ class CertifyOptions:
         The certified P is backed off from the γ-optimal boundary by up to this relative
         increase of γ (default 1 %): more slack, more tolerance to parameter changes
         (``margins.tolerated_relative_change``).
+    workers : int
+        Worker processes of a local Dask cluster that evaluate the box coverage's cells (1: in this process). The
+        verdict, the cells and the margins are the same (:mod:`flexcert.verify.distributed`).
+    scheduler : str, optional
+        The address of a running Dask scheduler to evaluate them on instead.
+    client : distributed.Client, optional
+        A client the caller holds, to evaluate them on instead.
     target_q : sequence of float, optional
         Configuration of the set point ``x_d = f(q_d)`` of the region of attraction (box
         coverage); default the centre of the box. It must lie inside the box.
@@ -95,12 +102,15 @@ class CertifyOptions:
     implemented_cells: int = 5000
     parameter_scaling: bool = False
     solver: str = "clarabel"
+    workers: int = 1
+    scheduler: str | None = None
+    client: object = None
 
     def __post_init__(self):
         for name, low, strict in (("rate_hz", 0.0, True), ("sigma_floor", 0.0, True), ("chart_floor", 0.0, False),
                                   ("margin", 0.0, True), ("max_cells", 1, False), ("max_iters", 1, False),
                                   ("region_backoff", 0.0, False), ("gamma_slack", 0.0, True),
-                                  ("implemented_cells", 1, False)):
+                                  ("implemented_cells", 1, False), ("workers", 1, False)):
             val = getattr(self, name)
             if val is None and name in ("rate_hz", "sigma_floor", "max_iters"):
                 continue
@@ -108,6 +118,10 @@ class CertifyOptions:
                     not math.isfinite(val) or (val <= low if strict else val < low):
                 raise InputError(name, f"expected a finite number {'>' if strict else '>='} {low:g}, got {val!r}")
         sdp_solver(self.solver)                       # InputError("solver", ...) naming the choices
+        if not isinstance(self.workers, (int, np.integer)) or isinstance(self.workers, bool):
+            raise InputError("workers", f"expected a whole number >= 1, got {self.workers!r}")
+        if self.scheduler is not None and (not isinstance(self.scheduler, str) or not self.scheduler):
+            raise InputError("scheduler", f"expected an address such as tcp://host:8786, got {self.scheduler!r}")
         if self.controller not in CONTROLLERS:
             raise InputError("controller", f"expected one of {', '.join(CONTROLLERS)}, got {self.controller!r}")
         if not isinstance(self.parameter_scaling, bool):
@@ -127,6 +141,11 @@ class CertifyOptions:
             if not np.all(np.isfinite(q)):
                 raise InputError("target_q", "expected finite numbers")
             object.__setattr__(self, "target_q", tuple(q.tolist()))
+
+    @property
+    def distributed(self) -> bool:
+        """Whether the box coverage's cells are evaluated on Dask workers."""
+        return self.workers > 1 or self.scheduler is not None or self.client is not None
 
     @property
     def implemented_loop(self):

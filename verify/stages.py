@@ -18,6 +18,7 @@ from flexcert.sim import GainSet, InputError, RobotModel, SolverError
 from . import exact as ex
 from .conditions import Condition, check, definiteness_condition, float_tolerance
 from .coverage import CoverageResult, cover_box
+from .distributed import DaskCellMap, dask_client
 from .lmi import BLOCK, LMIResult, gamma_at_rest, lemma2_lmi, sample_margins, solve_lmi
 from .options import CertifyOptions
 from .region import Box, Region, RegionSamples, evaluate_samples, lmi_blocks, rest_rates
@@ -300,8 +301,12 @@ def coverage_stage(robot, gains, region: Region, lmi: LMIResult, sigma_floor: fl
         return CoverageResult("global", reason="joint-space task with constant D_d: J ≡ I everywhere")
     if gains.damping_of_q is not None:
         return CoverageResult("samples", reason="configuration-dependent D_d: no Lipschitz bound on D_d(q), samples only")
-    return cover_box(robot, gains.Dd, lmi.Q, *region.bounds(), sigma_floor, opts.max_cells,
-                     chart_floor=opts.chart_floor, progress=progress)
+    if not opts.distributed:
+        return cover_box(robot, gains.Dd, lmi.Q, *region.bounds(), sigma_floor, opts.max_cells,
+                         chart_floor=opts.chart_floor, progress=progress)
+    with dask_client(opts.workers, opts.scheduler, opts.client) as (client, how):
+        return cover_box(robot, gains.Dd, lmi.Q, *region.bounds(), sigma_floor, opts.max_cells,
+                         chart_floor=opts.chart_floor, progress=progress, cell_map=DaskCellMap(client, how))
 
 
 def coverage_conditions(coverage: CoverageResult, sigma_floor: float, global_case: bool,

@@ -37,9 +37,13 @@ samples = 101
 
 
 def test_simulate_paper_example_writes_json_and_plot(tmp_path):
+    import matplotlib.pyplot as plt
+
     out, png = tmp_path / "sim.json", tmp_path / "sim.png"
+    open_before = set(plt.get_fignums())
     code = main(["simulate", str(EXAMPLES / "single_joint.toml"), "--json", str(out), "--plot", str(png), "--quiet"])
     assert code == 0
+    assert set(plt.get_fignums()) == open_before               # the figure written is closed, not kept in memory
     data = json.loads(out.read_text())
     assert data["format"] == "flexcert-simulation/1" and len(data["input_sha256"]) == 64
     by_name = {r["controller"]: r for r in data["results"]}

@@ -41,6 +41,16 @@ sim.CONTROLLERS[Quiet.name] = Quiet
 '''
 
 
+@pytest.fixture(autouse=True)
+def registries():
+    """What a plugin registers stays in its test: the registries and the imported plugins as they were."""
+    laws, models, imported = dict(sim.CONTROLLERS), dict(cfgmod.ROBOT_MODELS), dict(cfgmod._PLUGINS)
+    yield
+    for registry, before in ((sim.CONTROLLERS, laws), (cfgmod.ROBOT_MODELS, models), (cfgmod._PLUGINS, imported)):
+        registry.clear()
+        registry.update(before)
+
+
 def _config(tmp_path, plugins, robot):
     text = SINGLE.replace('model = "single-joint"\nlink_inertia = 2.5\ngravity_moment = 49.05', robot)
     assert text != SINGLE

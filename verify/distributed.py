@@ -1,0 +1,91 @@
+"""Work spread over Dask workers: the cluster a command asks for, and the box coverage's cells on it.
+
+:func:`dask_client` opens what ``--workers N`` (a local cluster of N worker processes) or ``--scheduler ADDRESS``
+(a running cluster) names, and closes what it opened. :class:`DaskCellMap` evaluates the chunks of cells of one
+round of the box coverage (:func:`flexcert.verify.coverage.cover_box`) on the workers, in order. The coverage
+itself stays on the caller: it pops the same cells, gets the same bounds (a chunk's bounds do not depend on where
+it is evaluated) and so builds the same cell tree with the same margins as in one process. A task whose worker
+dies is run again on another (``retries``); one whose workers die twice is a :class:`~flexcert.sim.WorkerError`.
+"""
+
+from __future__ import annotations
+
+import logging
+from contextlib import contextmanager
+
+from flexcert.sim import InputError, WorkerError
+
+__all__ = ["dask_client", "DaskCellMap", "evaluate_cells", "CONNECT_TIMEOUT"]
+
+#: seconds to wait for a scheduler named by ``--scheduler``
+CONNECT_TIMEOUT = 30.0
+
+
+@contextmanager
+def dask_client(workers: int | None = None, scheduler: str | None = None, client=None):
+    """Yield ``(client, how)``: ``client`` as given, a client of ``scheduler``, or a local cluster of ``workers``
+    processes (one thread each); ``how`` says which, for the record. What it opened is closed on exit."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    cluster = own = None
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1, "distributed.worker.daemon": False}):
+        try:
+            if client is not None:
+                how = "client " + str(client.scheduler.address)
+            elif scheduler is not None:
+                try:
+                    own = client = Client(scheduler, timeout=CONNECT_TIMEOUT)
+                except (OSError, ValueError, TypeError) as exc:
+                    raise InputError("--scheduler", f"cannot connect to {scheduler!r}: {exc}") from None
+                how = f"scheduler {scheduler}"
+            else:
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=":0", silence_logs=logging.ERROR)
+                own = client = Client(cluster)
+                how = f"LocalCluster, {workers} workers"
+            yield client, how
+        finally:
+            if own is not None:
+                own.close()
+            if cluster is not None:
+                cluster.close()
+
+
+def evaluate_cells(cells, c, h):
+    """The bounds of one chunk of cells (a worker's task): ``cells.evaluate(c, h)``."""
+    return cells.evaluate(c, h)
+
+
+class DaskCellMap:
+    """``cell_map(cells, chunks) -> [bounds of each chunk]`` on a Dask client's workers (for
+    :func:`~flexcert.verify.coverage.cover_box`).
+
+    Parameters
+    ----------
+    client : distributed.Client
+    how : str
+        Where the cells run, as :func:`dask_client` says it (recorded in the coverage).
+    task : callable
+        The worker's function, ``task(cells, c, h)`` (:func:`evaluate_cells`; a test passes one that dies).
+    """
+
+    def __init__(self, client, how: str = "", task=evaluate_cells):
+        self.client, self.how, self.task = client, how, task
+        self._cells = None
+        self._scattered = None
+
+    def __call__(self, cells, chunks) -> list:
+        if cells is not self._cells:            # the evaluator (robot, weights) once per coverage, to every worker
+            self._cells, self._scattered = cells, self.client.scatter(cells, broadcast=True, hash=False)
+        from distributed import KilledWorker
+
+        futures = [self.client.submit(self.task, self._scattered, c, h, retries=1, pure=False) for c, h in chunks]
+        try:
+            return self.client.gather(futures)
+        except KilledWorker as exc:             # each worker it was given died: not the cells' error
+            self.client.cancel(futures)
+            raise WorkerError(f"the box coverage's cells were lost with their Dask workers: {exc}") from exc
+        except BaseException:                   # the task's own error (a bug) as it is, an interrupt
+            self.client.cancel(futures)
+            raise
