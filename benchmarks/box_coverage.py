@@ -11,7 +11,12 @@ ZYX pose task) on boxes of half-width 0.03 and 0.06 rad around the example's q0,
 example's full box (half-widths 0.3 rad) at the back-offs κ = 1 and 2 (the example uses 2); the
 Panda example (±0.02 rad) and its box doubled (±0.04 rad).
 
-Usage: python benchmarks/box_coverage.py [--full-budget 300000] [--quick]
+Workers: the same coverage (the certified Q of a box) in this process and on a warm local Dask cluster of W worker
+processes (verify/distributed.py, as `flexcert certify --workers W` runs it): cells per second, the speedup, and
+whether the cell tree and margins are the same (they must be). The cluster's start and the workers' first imports
+are timed apart (a command pays them once).
+
+Usage: python benchmarks/box_coverage.py [--full-budget 300000] [--quick] [--workers 2] [--scaling-only]
 """
 
 from __future__ import annotations
@@ -58,11 +63,47 @@ def run(label, robot, gains, region, **options):
     return cert
 
 
+def scaling(label, robot, gains, region, workers, **options) -> None:
+    """Cells per second of one coverage in this process and on ``workers`` Dask workers, side by side."""
+    from flexcert.verify import coverage
+    from flexcert.verify.distributed import DaskCellMap, dask_client
+
+    cert = verify.certify(robot, gains, region, **dict(options, max_cells=1, accept_samples=True))
+    args = (robot, gains.Dd, cert.Q, region.q_min, region.q_max, cert.region["sigma_floor"],
+            options.get("max_cells", 50000))
+    start = time.perf_counter()
+    here = coverage.cover_box(*args)
+    t_here = time.perf_counter() - start
+    print(f"{label}: {here.evaluated_cells} cells evaluated ({here.coverage}); this process {t_here:.2f} s, "
+          f"{here.evaluated_cells / t_here:.0f} cells/s")
+    for w in workers:
+        start = time.perf_counter()
+        with dask_client(workers=w) as (client, how):
+            cells = DaskCellMap(client, how)
+            coverage.cover_box(robot, gains.Dd, cert.Q, region.q_min, region.q_max, cert.region["sigma_floor"], 2)
+            warm = time.perf_counter() - start            # the cluster's start and the workers' first imports
+            start = time.perf_counter()
+            there = coverage.cover_box(*args, cell_map=cells)
+            t = time.perf_counter() - start
+        same = (there.cells, there.covered_cells, there.evaluated_cells, there.margin_lower, there.sigma_lower) == \
+            (here.cells, here.covered_cells, here.evaluated_cells, here.margin_lower, here.sigma_lower)
+        print(f"    {how}: {t:.2f} s, {there.evaluated_cells / t:.0f} cells/s, {t_here / t:.2f}x this process "
+              f"(start and first imports {warm:.1f} s apart); same cells and margins: {same}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--full-budget", type=int, default=300000, help="cell budget of the full UR5 and Panda boxes")
     ap.add_argument("--quick", action="store_true", help="only the small boxes")
+    ap.add_argument("--workers", type=int, nargs="*", default=[2], help="Dask worker counts of the scaling rows")
+    ap.add_argument("--scaling-only", action="store_true", help="only the workers' rows")
     args = ap.parse_args()
+    robot, gains, region, opts = _example("ur5_cartesian.toml")
+    q0 = np.array([0.0, -1.2, 1.4, -1.6, 1.5, -1.57])
+    scaling("UR5 ±0.2 rad box, workers", robot, gains, verify.Box(q0 - 0.2, q0 + 0.2, samples=2000), args.workers,
+            **dict(opts, region_backoff=2.0))
+    if args.scaling_only:
+        return
     robot, gains, region, opts = _example("planar_2r.toml")
     run("planar 2R example box", robot, gains, region, **opts)
     robot, gains, region, opts = _example("ur5_cartesian.toml")

@@ -503,9 +503,11 @@ def _campaign_sha(cfg) -> str:
 
     data = copy.deepcopy(cfg.data)
     data.get("campaign", {}).pop("runs", None)
-    urdf = input_files(cfg).get("urdf")        # a changed URDF is a different campaign (DESIGN §15)
-    if urdf:
-        data["urdf_sha256"] = urdf["sha256"]
+    files = input_files(cfg)                   # a changed URDF or plugin is a different campaign (DESIGN §15)
+    if files.get("urdf"):
+        data["urdf_sha256"] = files["urdf"]["sha256"]
+    if files.get("plugins"):
+        data["plugins_sha256"] = [p["sha256"] for p in files["plugins"]]
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
 

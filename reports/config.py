@@ -110,11 +110,27 @@ def load_plugins(modules: list[str], base_dir: Path) -> dict:
                                                 f"{'not found' if not path.exists() else 'got something else'}: {path}")
         digest = hashlib.sha256(path.read_bytes()).hexdigest()
         if path not in _PLUGINS:
-            _PLUGINS[path] = (digest, _import_file(path, name))
+            _PLUGINS[path] = (digest, _import_keeping_names(path, name))
         elif _PLUGINS[path][0] != digest:
             raise InputError("plugins.modules", f"{name}: changed since it was imported in this process")
         out[name] = digest
     return out
+
+
+def _import_keeping_names(path: Path, name: str):
+    """Import a plugin; a name already registered (a built-in law or model, or another plugin's) may not be given
+    another meaning: its law would be certified under the name the config and the certificate print."""
+    registries = {"law": sim.CONTROLLERS, "robot model": ROBOT_MODELS}
+    before = {kind: dict(registry) for kind, registry in registries.items()}
+    module = _import_file(path, name)
+    for kind, registry in registries.items():
+        changed = [key for key, value in before[kind].items() if registry.get(key) is not value]
+        if changed:
+            registry.clear()
+            registry.update(before[kind])           # as it was: the plugin's other registrations are undone too
+            raise InputError("plugins.modules", f"{name}: redefines the {kind} {changed[0]!r}, which is already "
+                                                f"registered (a plugin adds names, it does not change them)")
+    return module
 
 
 def _import_file(path: Path, name: str):
@@ -124,9 +140,13 @@ def _import_file(path: Path, name: str):
     sys.modules[module_name] = module
     try:
         spec.loader.exec_module(module)
-    except Exception as exc:                     # the user's code: one line naming the file, no traceback
+    except KeyboardInterrupt:
         del sys.modules[module_name]
-        raise InputError("plugins.modules", f"{name}: {type(exc).__name__}: {exc}") from None
+        raise
+    except BaseException as exc:                 # the user's code (a sys.exit too): one line naming the file
+        del sys.modules[module_name]
+        first = (str(exc).splitlines() or [""])[0]
+        raise InputError("plugins.modules", f"{name}: {type(exc).__name__}: {first}") from None
     return module
 
 

@@ -11,6 +11,7 @@ import jinja2
 import numpy as np
 
 from flexcert.sim import InputError
+from flexcert.verify.statements import FORMULAS
 
 from .figures import report_figures
 
@@ -109,10 +110,30 @@ def _check_structure(d: dict) -> None:
     if imp is not None and not (isinstance(imp, dict) and all(isinstance(imp.get(k), str)
                                                               for k in ("controller", "time", "coverage"))):
         raise InputError("certificate.implemented", "expected a table with controller, time and coverage (or null)")
+    statements = d.get("statements")
+    if statements is not None and not (isinstance(statements, list) and all(_is_statement(st) for st in statements)):
+        raise InputError("certificate.statements", "expected a list of statements (kind, title, parts of text or "
+                                                   "plain and typst, display)")
+    plugins = (d.get("inputs") or {}).get("plugins") if isinstance(d.get("inputs"), dict) else None
+    if plugins is not None and not (isinstance(plugins, list) and all(
+            isinstance(x, dict) and isinstance(x.get("path"), str) and isinstance(x.get("sha256"), str)
+            for x in plugins)):
+        raise InputError("certificate.inputs.plugins", "expected a list of files with path and sha256")
     for name, M in d["matrices"].items():
         if M is not None and not (isinstance(M, list) and all(isinstance(r, list) and all(
                 x is None or (isinstance(x, (int, float)) and not isinstance(x, bool)) for x in r) for r in M)):
             raise InputError(f"certificate.matrices.{name}", "expected a matrix of numbers (null for NaN)")
+
+
+def _is_statement(st) -> bool:
+    def part(p):
+        return isinstance(p, dict) and (isinstance(p.get("text"), str) or (
+            isinstance(p.get("plain"), str) and isinstance(p.get("typst"), str)))
+
+    display = st.get("display") if isinstance(st, dict) else None
+    return (isinstance(st, dict) and isinstance(st.get("kind"), str) and isinstance(st.get("title"), str)
+            and isinstance(st.get("parts"), list) and all(part(p) for p in st["parts"])
+            and (display is None or (isinstance(display, dict) and isinstance(display.get("plain"), str))))
 
 
 def _num(x, fmt: str = "%.6g"):
@@ -244,20 +265,26 @@ def _merged(runs: list) -> list:
 def _guarantees(d: dict) -> list[dict]:
     """The guarantees as ``head``, ``text`` (the sentence, for the HTML), ``typst`` (the same sentence with its
     formulas typeset, for the PDF) and ``display`` (an equation after it, or None), from the certificate's
-    structured ``statements``. A certificate before format 4 has only the sentences: they are printed as they are
-    (a sentence is never parsed for its formulas)."""
+    structured ``statements``. A formula is typeset only through flexcert's own table
+    (:data:`flexcert.verify.statements.FORMULAS`), whatever typeset form the JSON holds, and words are always
+    escaped; a formula the table does not know is printed as its plain text. A certificate before format 4 has
+    only the sentences: they are printed as they are (a sentence is never parsed for its formulas)."""
     statements = d.get("statements")
     if statements is None:
         return [{"head": None, "text": str(g), "typst": _typ_sentence(g), "display": None}
                 for g in d.get("guarantees") or []]
+
+    def typeset(plain: str) -> str:
+        return FORMULAS.get(plain) or _typ_sentence(plain)
+
     out = []
     for st in statements:
         parts = st.get("parts") or []
         text = "".join(p["plain"] if "plain" in p else p["text"] for p in parts)
-        typst = "".join(p["typst"] if "typst" in p else _typ_sentence(p["text"]) for p in parts)
+        typst = "".join(typeset(p["plain"]) if "plain" in p else _typ_sentence(p["text"]) for p in parts)
         display = st.get("display")
         out.append({"head": st["title"], "text": text, "typst": typst,
-                    "display": None if display is None else display["typst"]})
+                    "display": None if display is None else typeset(display["plain"])})
     return out
 
 

@@ -193,12 +193,22 @@ def output_is_law(cls) -> bool:
         getattr(cls, "law", None) is not _TorqueController.law
 
 
+#: what a class may define and still be the decoupling controller (11) under another name
+_NAMING = frozenset({"name", "equation", "__module__", "__qualname__", "__doc__", "__firstlineno__",
+                     "__static_attributes__", "__dict__", "__weakref__", "__annotations__"})
+
+
 def has_cascade_certificate(law) -> bool:
-    """Whether a controller class, or the registered one of that name, has the decoupling law (11) itself, whose
-    continuous loop is the exact cascade (13) with the UGAS certificate of (28); any other law (10), or one of a
-    user's, is certified by its implemented loop alone (an unknown name: False)."""
+    """Whether a controller class, or the registered one of that name, is the decoupling controller (11) itself,
+    whose continuous loop is the exact cascade (13) with the UGAS certificate of (28): :class:`Decoupling`, or a
+    subclass that gives it only another name (one that changes anything else — its gains in ``__init__``, its
+    output, its linearization — is not). Any other law (10), or one of a user's, is certified by its implemented
+    loop alone; an unknown name: False."""
     cls = CONTROLLERS.get(law) if isinstance(law, str) else law
-    return cls is not None and getattr(cls, "law", None) is Decoupling.law and output_is_law(cls)
+    if not (isinstance(cls, type) and issubclass(cls, Decoupling)) or not output_is_law(cls):
+        return False
+    own = cls.__mro__[:cls.__mro__.index(Decoupling)]
+    return all(set(vars(k)) <= _NAMING for k in own)
 
 
 def make_controller(name: str, model, gains: GainSet, timing: Timing | None = None):

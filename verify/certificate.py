@@ -26,8 +26,7 @@ from .stages import (N_min_eigenvalues, attraction_stage, check_target, claimed_
                      coverage_conditions, coverage_stage, cross_check_conditions, exact_stage, float_recheck_stage, holds,
                      implementation_stage, input_conditions, lmi_stage, region_conditions, region_stage, rest_gain_stage,
                      solver_condition)
-from .statements import (Scope, continuous_guarantees, continuous_scope, evidence_guarantees,
-                         implemented_only_guarantees, implemented_only_scope, implemented_proven, law_text)
+from .statements import Scope, continuous_scope, guarantees, implemented_only_scope, implemented_proven, law_text
 from .torque_loop import torque_loop_conditions
 
 __all__ = ["CERTIFICATE_FORMAT", "Certificate", "certify"]
@@ -200,13 +199,11 @@ def _implemented_only_certificate(robot, gains, region, samples, sigma_floor, gl
                       "samples_data": _figure_samples(robot, gains, samples, None),
                       "sigma_lower": float(np.min(samples.sigma_min)), "lambda_1": lam1, "lambda_2": lam2,
                       "worst": _worst_configurations(samples, None), "coverage": {"coverage": coverage}}
-    guarantees = implemented_only_guarantees(implemented) if verdict == "certified" else \
-        evidence_guarantees(f"the implemented loop passed at {implemented['configurations']} points",
-                            "set points and plants") if verdict == "samples-only" else ()
+    said = guarantees(verdict, False, coverage=coverage, samples=int(samples.count), implemented=implemented)
     scope = implemented_only_scope(opts.controller, implemented)
     margins = {"gamma_at_rest": None, "implemented_loop": implemented, "gamma_to_infimum": None}
     return Certificate(verdict == "certified", coverage, conds, None, A, None, None, region_summary, lmi,
-                       {"float": None, "exact": None}, guarantees, robot.describe(), gains.to_dict(), input_sha256,
+                       {"float": None, "exact": None}, said, robot.describe(), gains.to_dict(), input_sha256,
                        time.perf_counter() - start, scope, verdict, None, margins, None, implemented)
 
 
@@ -224,19 +221,12 @@ def _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, con
     solver = lmi.to_dict()
     solver.pop("P"), solver.pop("Q")
     solver["gamma_samples_infimum"] = gamma_inf
-    if verdict == "certified":
-        guarantees = continuous_guarantees(lmi.gamma, lam1, lam2, coverage.coverage, rest and rest["statement"],
-                                           implemented, attraction)
-    elif verdict == "samples-only":
-        guarantees = evidence_guarantees(
-            f"every condition passed at the {samples.count} sampled configurations"
-            + ("" if implemented is None or implemented_proven(implemented) else
-               " (and the implemented loop at its evidence points only)"))
-    else:
-        guarantees = ()
+    said = guarantees(verdict, True, coverage=coverage.coverage, samples=int(samples.count), gamma=lmi.gamma,
+                      lambda_1=lam1, lambda_2=lam2, rest=rest, implemented=implemented,
+                      attraction=None if attraction is None else attraction.to_dict())
     scope = continuous_scope(coverage.coverage, opts.rate_hz, int(samples.count), robot.n, implemented)
     return Certificate(verdict == "certified", coverage.coverage, conds, lmi.gamma, A, lmi.P, lmi.Q, region_summary,
-                       solver, {"float": floats.data, "exact": exact}, guarantees, robot.describe(), gains.to_dict(),
+                       solver, {"float": floats.data, "exact": exact}, said, robot.describe(), gains.to_dict(),
                        input_sha256, elapsed, scope, verdict, rest and rest["value"],
                        _margins(robot, gains, samples, lmi, coverage, rest, implemented, verdict),
                        None if attraction is None else attraction.to_dict(), implemented)
@@ -278,7 +268,7 @@ def _margins(robot, gains, samples, lmi, coverage, rest: dict | None, implemente
     from .coverage import coverage_weights
     from .margins import tolerated_changes
 
-    out = {"gamma_at_rest": None if rest is None else {k: v for k, v in rest.items() if k != "statement"},
+    out = {"gamma_at_rest": None if rest is None else dict(rest),
            "implemented_loop": implemented,
            "gamma_to_infimum": None if not lmi.gamma or not lmi.gamma_infimum else lmi.gamma / lmi.gamma_infimum}
     if verdict == "not-certified" or lmi.Q is None:

@@ -5,7 +5,8 @@ built from the config it names, and the input files' fresh hashes, and re-derive
 verdict rests on. It imports numpy, python-flint, the robot model (:mod:`flexcert.sim`) and, for
 ``full``, the generic ball evaluator of CasADi expressions (:class:`flexcert.verify.balls.BallProgram`);
 none of the prover's bound code (``verify/coverage.py``, ``sim/chain.py``, ``verify/lmi.py``,
-``verify/exact.py``, ``verify/certificate.py``), which a test enforces.
+``verify/exact.py``, ``verify/certificate.py``), which a test enforces. It uses the words flexcert prints
+(``verify/statements.py``, no bound in them) to make the guarantees again from the certificate's fields.
 
 What it checks, each a named :class:`CheckItem`:
 
@@ -52,13 +53,16 @@ the region of attraction; the result's ``scope`` says so.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from flint import arb, arb_mat, fmpq, fmpq_mat
 
-from flexcert.sim import counted, has_cascade_certificate
+from flexcert.sim import counted, has_cascade_certificate, plain_data
+
+from .statements import guarantees
 
 __all__ = ["CheckItem", "CheckResult", "Claims", "check_certificate", "VERDICTS", "GAMMA_TOLERANCE", "GAINS_TOLERANCE"]
 
@@ -182,8 +186,17 @@ def _inputs_item(cert: dict, inputs: dict | None) -> CheckItem:
             return CheckItem("inputs", False, f"the {key} file {inputs[key]['path']} has SHA-256 "
                                               f"{inputs[key]['sha256'][:16]}…, the certificate was made for "
                                               f"{recorded[key]['sha256'][:16]}… (the file changed)")
-    mine = {p["path"]: p["sha256"] for p in inputs.get("plugins") or []}
-    theirs = {p["path"]: p["sha256"] for p in recorded.get("plugins") or []}
+    def files(listed):
+        if listed is None:
+            return {}
+        if not isinstance(listed, list) or not all(isinstance(x, dict) and isinstance(x.get("path"), str) and
+                                                   isinstance(x.get("sha256"), str) for x in listed):
+            return None
+        return {x["path"]: x["sha256"] for x in listed}
+
+    mine, theirs = files(inputs.get("plugins")), files(recorded.get("plugins"))
+    if mine is None or theirs is None:
+        return CheckItem("inputs", False, "the plugins are not a list of files with path and sha256")
     if sorted(mine) != sorted(theirs):
         return CheckItem("inputs", False, f"the certificate was made with the plugins {sorted(theirs)}, the config "
                                           f"names {sorted(mine)}")
@@ -339,35 +352,45 @@ def _printed_items(cert: dict, robot, gains, P: np.ndarray) -> CheckItem:
         for printed in re.findall(r"γ = ([-+0-9.eE]+)", str(text)):
             if gamma is None or float(printed.rstrip(".")) != float(f"{gamma:.6g}"):
                 return CheckItem("printed", False, f"a guarantee prints γ = {printed}, the certificate's γ is {gamma}")
-    wrong = _statements_mismatch(cert)
-    if wrong:
-        return CheckItem("printed", False, wrong)
     return CheckItem("printed", True, "A, Q, the robot and the γ of the guarantees are the ones checked")
 
 
-def _statements_mismatch(cert: dict) -> str:
-    """Why the structured ``statements`` (format 4) do not say what the printed ``guarantees`` say, or ''.
+#: the certificate format from which the guarantees carry their statements
+STATEMENTS_FORMAT = 4
 
-    A report typesets the statements, a reader of the JSON reads the guarantees: each statement's words and
-    formulas must make its guarantee, and the γ it carries must be the certificate's."""
-    statements = cert.get("statements")
-    if statements is None:
-        return ""                                   # a certificate before format 4: the sentences only
-    texts = cert.get("guarantees") or []
-    if not isinstance(statements, list) or len(statements) != len(texts):
-        return "statements: not one statement per printed guarantee"
-    for k, (st, text) in enumerate(zip(statements, texts)):
-        try:
-            words = "".join(p["plain"] if "plain" in p else p["text"] for p in st["parts"])
-            made = f"{st['title']}: {words}"
-        except (KeyError, TypeError):
-            return f"statements[{k}]: not a statement (title and parts)"
-        if made != text:
-            return f"statements[{k}] does not read as guarantees[{k}]"
-        value = (st.get("values") or {}).get("gamma")
-        if value is not None and value != cert.get("gamma"):
-            return f"statements[{k}] carries γ = {value}, the certificate's γ is {cert.get('gamma')}"
-    return ""
+
+def _statements_item(cert: dict, claims) -> CheckItem:
+    """The guarantees are what flexcert says for this verdict and these numbers (format 4 on): the statements are
+    made again from the certificate's own fields (:func:`flexcert.verify.statements.guarantees`) and must be the
+    recorded ones, kind, words, formulas (typeset as the table gives them) and numbers, and the sentences their
+    texts. A statement no verdict has (a UGAS on a box, any guarantee on a refusal) is refused with them."""
+    version = str(cert.get("format", "")).rpartition("/")[2]
+    if not version.isdigit() or int(version) < STATEMENTS_FORMAT:
+        return CheckItem("statements", True, f"format {cert.get('format')}: the guarantees carry no statements")
+    recorded = cert.get("statements")
+    if not isinstance(recorded, list):
+        return CheckItem("statements", False, "the certificate's statements are missing or not a list")
+    law = claims.controller if claims is not None else (cert.get("implemented") or {}).get("controller", "decoupling")
+    region, margins = cert.get("region") or {}, cert.get("margins") or {}
+    try:
+        mine = guarantees(cert["verdict"], has_cascade_certificate(law), coverage=cert.get("coverage"),
+                          samples=region.get("samples"), gamma=cert.get("gamma"), lambda_1=region.get("lambda_1"),
+                          lambda_2=region.get("lambda_2"), rest=margins.get("gamma_at_rest"),
+                          implemented=cert.get("implemented"), attraction=cert.get("attraction"))
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        return CheckItem("statements", False, f"the certificate's fields do not make its guarantees "
+                                              f"({type(exc).__name__}: {exc})")
+    expected = json.loads(json.dumps(plain_data([st.to_dict() for st in mine])))
+    for k in range(max(len(expected), len(recorded))):
+        if k >= len(recorded) or k >= len(expected) or recorded[k] != expected[k]:
+            what = (expected[k]["kind"] if k < len(expected) else f"no statement (the certificate has "
+                                                                   f"{len(recorded)})")
+            return CheckItem("statements", False, f"statements[{k}] is not what flexcert says for this verdict and "
+                                                  f"these numbers (expected: {what})")
+    if cert.get("guarantees") != [st["text"] for st in expected]:
+        return CheckItem("statements", False, "the printed guarantees are not the statements' sentences")
+    return CheckItem("statements", True, f"the {counted(len(expected), 'guarantee')} are what flexcert says for "
+                                         f"this verdict and these numbers")
 
 
 _GLOBAL_TEXT = {True: "global: a joint-space task with constant D_d",
@@ -678,10 +701,11 @@ def check_certificate(certificate: dict, robot, gains, inputs: dict | None, clai
             checks.append(_cell_centres_item(certificate, robot, gains, Q))
     if claimed and claims is not None and claims.implemented and certificate.get("implemented"):
         checks.append(_implemented_evidence_item(certificate, robot, gains, claims))
+    checks.append(_statements_item(certificate, claims))
     if full:
         checks.append(_coverage_item(certificate, robot, gains, Q, progress))
     scope = ("inputs, gains, the config's claims, verdict, P, Q, the LMI blocks at the critical samples, γ, the "
-             "printed matrices, the cell centres, the implemented loop at the corners"
+             "printed matrices, the cell centres, the implemented loop at the corners, the guarantees' statements"
              + (", and the coverage again (every cell of a box; the premise of a global one)" if full else
                 "; the box coverage's cells only with full=True (--full)")
              + "; not re-checked: the implemented loop's cells and the region of attraction")

@@ -15,7 +15,7 @@ from flexcert.sim import GainSet, InputError, RobotModel
 
 from .spectra import sample_pass
 
-__all__ = ["Region", "Box", "RegionSamples", "sample_region", "evaluate_chunk", "evaluate_samples", "lmi_blocks",
+__all__ = ["Region", "Box", "RegionSamples", "region_bounds", "sample_region", "evaluate_chunk", "evaluate_samples", "lmi_blocks",
            "rest_rates", "CHUNK_FIELDS"]
 
 
@@ -24,10 +24,11 @@ class Region(Protocol):
     """A set R of joint configurations that a verdict is about (docs/architecture.md, "Regions").
 
     The sampled stages (the LMI's samples, the evidence) draw their configurations from the region itself:
-    :meth:`fixed_points` and :meth:`sample_points`. The rigorous stages (the coverage between samples, the region
-    of attraction, the implemented loop's proof) work on :meth:`bounds`, the smallest box that contains R: what they
-    prove holds on that box, hence on R, and the certificate names that box. :class:`Box` is the first region;
-    another shape is one class with these members.
+    :meth:`fixed_points` and :meth:`sample_points`, every one of them inside :meth:`bounds` and :meth:`contains`
+    (checked: a point outside is an input error). The rigorous stages (the coverage between samples, the region
+    of attraction, the implemented loop's proof) work on :meth:`bounds`, the smallest box that contains the region.
+    The guarantees are about that box: it is the R they name, and the certificate records it as ``region.box``.
+    :class:`Box` is the first region; another shape is one class with these members.
     """
 
     samples: int
@@ -114,6 +115,21 @@ class Box:
 
     def to_dict(self) -> dict:
         return {"q_min": self.q_min.tolist(), "q_max": self.q_max.tolist(), "samples": self.samples, "seed": self.seed}
+
+
+def region_bounds(region: Region, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The region's bounds, checked: two arrays of ``n`` finite numbers with ``lo ≤ hi`` (an
+    :class:`~flexcert.sim.InputError` naming ``region`` otherwise)."""
+    if region.n != n:
+        raise InputError("region", f"expected a region of {n} joints (one per joint), got {region.n}")
+    try:
+        lo, hi = (np.asarray(b, dtype=float) for b in region.bounds())
+    except (TypeError, ValueError):
+        raise InputError("region", "its bounds() are not two arrays of numbers") from None
+    if lo.shape != (n,) or hi.shape != (n,) or not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))) \
+            or np.any(hi < lo):
+        raise InputError("region", f"its bounds() are not two arrays of {n} finite numbers with lower ≤ upper")
+    return lo, hi
 
 
 def sample_region(region: Region, chunk: int = 4096):
@@ -212,8 +228,7 @@ def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: i
     each chunk (stage ``"region"``). S is the only per-sample matrix kept (288 MB at 10⁶ samples of
     six joints); ``rest_rate`` keeps X = JᵀD_dJM⁻¹ too (else :func:`rest_rates` evaluates it again).
     """
-    if region.n != robot.n:
-        raise InputError("region", f"expected a box of {robot.n} joints (one per joint), got {region.n}")
+    lo, hi = region_bounds(region, robot.n)
     n = robot.n
     total = len(region.fixed_points()) + region.samples
     # preallocated, so the peak memory is the arrays themselves plus one chunk
@@ -223,6 +238,15 @@ def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: i
     out.setdefault("X", None)
     done = 0
     for qs in sample_region(region, chunk):
+        qs = np.asarray(qs, dtype=float)
+        if qs.ndim != 2 or qs.shape[1] != n or done + qs.shape[0] > total:
+            raise InputError("region", f"its points are not the {total} configurations of {n} joints it declares "
+                                       f"(its fixed points and samples)")
+        outside = ~(np.all((qs >= lo) & (qs <= hi), axis=1) & np.asarray(region.contains(qs), dtype=bool))
+        if np.any(outside):
+            raise InputError("region", f"the point q = {np.round(qs[np.argmax(outside)], 6).tolist()} it gives is "
+                                       f"not in the region (its bounds and contains): the guarantees would be "
+                                       f"about configurations outside it")
         data = evaluate_chunk(robot, gains, qs, rest_rate)
         for key in fields:
             out[key][done:done + qs.shape[0]] = data[key]

@@ -21,10 +21,10 @@ from .coverage import CoverageResult, cover_box
 from .distributed import DaskCellMap, dask_client
 from .lmi import BLOCK, LMIResult, gamma_at_rest, lemma2_lmi, sample_margins, solve_lmi
 from .options import CertifyOptions
-from .region import Box, Region, RegionSamples, evaluate_samples, lmi_blocks, rest_rates
+from .region import Box, Region, RegionSamples, evaluate_samples, lmi_blocks, region_bounds, rest_rates
 from .sdp import SolverStatus
 from .spectra import smallest_eigenvalues
-from .statements import law_text, rest_gain_statement, set_point_text
+from .statements import law_text, set_point_text
 
 __all__ = ["EXACT_WORST", "REST_RATE_BYTES", "REST_SAMPLES", "IMPLEMENTED_SAMPLES", "KINEMATICS_TOLERANCE",
            "FloatRecheck", "claimed_set", "check_target", "holds", "input_conditions", "region_conditions",
@@ -121,6 +121,7 @@ def claimed_set(robot: RobotModel, gains: GainSet, region: Region | None) -> tup
         if not global_case:
             raise InputError("region", "a Cartesian task (or configuration-dependent D_d) needs a region box")
         region = Box(np.zeros(robot.n), np.zeros(robot.n), samples=1)
+    region_bounds(region, robot.n)
     return region, global_case
 
 
@@ -144,7 +145,8 @@ def check_target(target_q, region: Region, n: int) -> None:
     if len(target_q) != n:
         raise InputError("target_q", f"expected {n} numbers (one per joint), got {len(target_q)}")
     q = np.asarray(target_q)
-    if not region.contains(q):
+    lo, hi = region.bounds()
+    if not (region.contains(q) and np.all(q >= lo) and np.all(q <= hi)):
         raise InputError("target_q", "expected a configuration inside the region box q_min ≤ q ≤ q_max")
 
 
@@ -352,8 +354,7 @@ def rest_gain_stage(robot, gains: GainSet, lmi: LMIResult, samples: RegionSample
     else:   # X = JᵀD_dJM⁻¹ again, block by block (the samples keep S only): the largest value over all blocks
         value = max(gamma_at_rest(lmi.P, rest_rates(robot, gains, qs[i:i + BLOCK]), gains.Kd)[0]
                     for i in range(0, qs.shape[0], BLOCK))
-    return {"value": value, "proven_everywhere": proven, "configurations": int(qs.shape[0]), "where": where,
-            "statement": rest_gain_statement(value, where, proven)}
+    return {"value": value, "proven_everywhere": proven, "configurations": int(qs.shape[0]), "where": where}
 
 
 #: configurations of the region's samples at which the implemented loop is evaluated as evidence (evenly thinned;

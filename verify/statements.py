@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Formula", "Statement", "Scope", "continuous_guarantees", "implemented_only_guarantees",
-           "evidence_guarantees", "rest_gain_statement", "implemented_claim", "implemented_proven", "law_text",
-           "set_point_text", "continuous_scope", "implemented_only_scope"]
+__all__ = ["Formula", "Statement", "Scope", "FORMULAS", "guarantees", "continuous_guarantees",
+           "implemented_only_guarantees", "evidence_guarantees", "rest_gain_statement", "implemented_claim",
+           "implemented_proven", "law_text", "set_point_text", "continuous_scope", "implemented_only_scope"]
 
 
 @dataclass(frozen=True)
@@ -93,6 +93,12 @@ _DECREASE_ON_R = Formula("V̇_c = −ξᵀN(q)ξ < 0 (ξ ≠ 0, q ∈ R)", "$dot
 _GAMMA = Formula("γ = sqrt(λ_max(P_zz) / λ_min(K_d))", '$gamma = sqrt(lambda_"max" (P_(z z)) \\/ lambda_"min" (K_d))$')
 _INERTIA = Formula("λ₁ I ⪯ Λ(q) ⪯ λ₂ I", "$lambda_1 I prec.eq Lambda(q) prec.eq lambda_2 I$")
 
+#: every formula a statement may print, plain → typeset: a report typesets a formula only through this table (a
+#: formula it does not know is printed as its plain text), and the checker refuses a statement whose typeset form
+#: is not the table's
+FORMULAS = {f.plain: f.typst for f in (_PASSIVITY, _ERROR_BOUND, _GAIN, _GAIN_FROM_REST, _DECREASE, _DECREASE_ON_R,
+                                       _GAMMA, _INERTIA)}
+
 
 def law_text(name: str) -> str:
     """A registered torque law as the certificate names it: ``decoupling (11)``."""
@@ -141,26 +147,55 @@ def rest_gain_statement(value: float, where: str, proven: bool) -> Statement:
                       f" with γ_rest = {value:.6g} (m or rad per N m), {where}{tail}"), values={"gamma_rest": value})
 
 
-def _attraction_statement(att) -> Statement:
-    q = np.round(att.target_q, 6).tolist()
-    if att.c_star is None:
+def _attraction_statement(att: dict) -> Statement:
+    """The region of attraction (``AttractionResult.to_dict()``) in words."""
+    q = np.round(att["target_q"], 6).tolist()
+    if att["c_star"] is None:
         return Statement("region-of-attraction", "Region of attraction",
-                         (f"none claimed for the set point at q_d = {q}: {att.reason}.",))
-    limit = ("the target q_d (f is one-to-one on R)" if att.one_to_one else
+                         (f"none claimed for the set point at q_d = {q}: {att['reason']}.",))
+    limit = ("the target q_d (f is one-to-one on R)" if att["one_to_one"] else
              "an equilibrium with f(q) = x_d, ė = 0, z = ż = 0 in R (f is not proven one-to-one on R, so it may be "
              "another configuration with the same task coordinates)")
-    torque = ("" if att.max_torque_error is None else
-              f" — for example a start at rest on the target with torque error ‖z₀‖ < {att.max_torque_error:.6g} N m")
+    torque = ("" if att["max_torque_error"] is None else
+              f" — for example a start at rest on the target with torque error ‖z₀‖ < {att['max_torque_error']:.6g} "
+              f"N m")
     return Statement("region-of-attraction", "Region of attraction", (
         f"for the set point x_d = f(q_d), q_d = {q}, every initial state with q(0) in R and "
-        f"V_c(0) < c* = {att.c_star:.6g} J stays in R and converges to {limit}{torque}, or a start with ė = 0, "
-        f"w = 0 and ‖e_x(0)‖ < {att.max_position_error:.6g} (m or rad). c* is a rigorous lower bound of the "
-        f"minimum of ½eᵀK_de over the boundary of R (≤ {att.c_upper:.6g}).",),
-        values={"c_star": att.c_star, "c_upper": att.c_upper})
+        f"V_c(0) < c* = {att['c_star']:.6g} J stays in R and converges to {limit}{torque}, or a start with ė = 0, "
+        f"w = 0 and ‖e_x(0)‖ < {att['max_position_error']:.6g} (m or rad). c* is a rigorous lower bound of the "
+        f"minimum of ½eᵀK_de over the boundary of R (≤ {att['c_upper']:.6g}).",),
+        values={"c_star": att["c_star"], "c_upper": att["c_upper"]})
+
+
+def guarantees(verdict: str, cascade: bool, *, coverage: str, samples: int, gamma=None, lambda_1=None,
+               lambda_2=None, rest: dict | None = None, implemented: dict | None = None,
+               attraction: dict | None = None) -> tuple[Statement, ...]:
+    """What a certificate guarantees, from its verdict and its numbers: the one place that decides which statements
+    a certificate has. :func:`flexcert.verify.certify` calls it with what it found; the checker calls it with the
+    certificate's JSON fields and requires the same statements.
+
+    ``cascade``: the controller is the decoupling law (11) (:func:`flexcert.sim.has_cascade_certificate`);
+    ``rest``: γ at rest (``value``, ``where``, ``proven_everywhere``); ``implemented``: the implemented loop's record;
+    ``attraction``: ``AttractionResult.to_dict()``.
+    """
+    if verdict == "certified" and not cascade:
+        return implemented_only_guarantees(implemented)
+    if verdict == "certified":
+        rest_statement = None if rest is None else rest_gain_statement(rest["value"], rest["where"],
+                                                                       rest["proven_everywhere"])
+        return continuous_guarantees(gamma, lambda_1, lambda_2, coverage, rest_statement, implemented, attraction)
+    if verdict == "samples-only" and not cascade:
+        return evidence_guarantees(f"the implemented loop passed at {implemented['configurations']} points",
+                                   "set points and plants")
+    if verdict == "samples-only":
+        return evidence_guarantees(f"every condition passed at the {samples} sampled configurations"
+                                   + ("" if implemented is None or implemented_proven(implemented) else
+                                      " (and the implemented loop at its evidence points only)"))
+    return ()
 
 
 def continuous_guarantees(gamma, lam1, lam2, coverage: str, rest: Statement | None, implemented: dict | None,
-                          attraction=None) -> tuple[Statement, ...]:
+                          attraction: dict | None = None) -> tuple[Statement, ...]:
     """The guarantees of a certified continuous certificate (Prop. 1, Prop. 2 and the bounds of DESIGN §6)."""
     everywhere = coverage == "global"
     if everywhere:

@@ -144,3 +144,89 @@ def test_a_plugin_changed_within_a_process_is_refused(tmp_path):
     plugin.write_text(plugin.read_text() + "\n# edited\n")
     with pytest.raises(sim.InputError, match="^plugins.modules: twin_d.py: changed since it was imported"):
         cfgmod.load_config(path)
+
+
+def _certify_cli(tmp_path, plugin_text, name="cli_plugin.py"):
+    (tmp_path / name).write_text(plugin_text)
+    path = _config(tmp_path, [name], 'model = "single-joint"\nlink_inertia = 2.5\ngravity_moment = 49.05\n#')
+    return subprocess.run([sys.executable, "-m", "flexcert", "certify", str(path), "--json", str(tmp_path / "c.json"),
+                           "--quiet"], capture_output=True, text=True, cwd=tmp_path)
+
+
+@pytest.mark.parametrize("plugin, reason", [
+    ("import sys\nsys.exit(0)\n", "cli_plugin.py: SystemExit: 0"),
+    ('raise ValueError("first\\nsecond")\n', "cli_plugin.py: ValueError: first"),
+    ("from flexcert import sim\nsim.CONTROLLERS['decoupling'] = sim.SingularPerturbation\n",
+     "cli_plugin.py: redefines the law 'decoupling', which is already registered"),
+    ("import numpy as np\nfrom flexcert import sim\n"
+     "class Hot(sim.Decoupling):\n    name = 'decoupling'\n"
+     "    def __init__(self, model, gains, timing=None):\n"
+     "        super().__init__(model, sim.GainSet(10 * np.diag(gains.Kd), np.diag(gains.Dd), np.diag(gains.Ks),"
+     " np.diag(gains.Kt)), timing)\n"
+     "sim.CONTROLLERS['decoupling'] = Hot\n", "cli_plugin.py: redefines the law 'decoupling'"),
+    ("from flexcert.reports import config\nconfig.ROBOT_MODELS['single-joint'] = config.ROBOT_MODELS['planar-2r']\n",
+     "cli_plugin.py: redefines the robot model 'single-joint'"),
+], ids=["exits-0", "two-lines", "law-rebound", "law-rebound-to-its-subclass", "model-rebound"])
+def test_a_plugin_that_exits_or_redefines_a_name_is_one_line_and_exit_2(tmp_path, plugin, reason):
+    proc = _certify_cli(tmp_path, plugin)
+    assert proc.returncode == 2 and not (tmp_path / "c.json").exists(), (proc.returncode, proc.stdout)
+    assert proc.stderr.startswith(f"flexcert: error: plugins.modules: {reason}"), proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_a_refused_plugin_leaves_the_registries_as_they_were(tmp_path):
+    (tmp_path / "rebinds.py").write_text(
+        "from flexcert import sim\nclass Mine(sim.Decoupling):\n    name = 'mine-e'\n"
+        "sim.CONTROLLERS['mine-e'] = Mine\nsim.CONTROLLERS['singular-perturbation'] = Mine\n")
+    before = dict(sim.CONTROLLERS)
+    path = _config(tmp_path, ["rebinds.py"], 'model = "single-joint"\nlink_inertia = 2.5\ngravity_moment = 49.05\n#')
+    with pytest.raises(sim.InputError, match="redefines the law 'singular-perturbation'"):
+        cfgmod.load_config(path)
+    assert sim.CONTROLLERS == before
+
+
+def test_a_subclass_that_changes_more_than_its_name_is_not_the_decoupling_controller():
+    class Renamed(sim.Decoupling):
+        name = "renamed"
+        equation = "(11)"
+
+    class Hot(sim.Decoupling):
+        name = "hot"
+
+        def __init__(self, model, gains, timing=None):
+            super().__init__(model, gains, timing)
+
+    assert sim.has_cascade_certificate(Renamed) and not sim.has_cascade_certificate(Hot)
+    assert not sim.has_cascade_certificate(sim.SingularPerturbation) and not sim.has_cascade_certificate("nothing")
+
+
+def test_the_input_hash_binds_each_plugins_content(tmp_path):
+    plugin = tmp_path / "twin_h.py"
+    plugin.write_text(TWIN_JOINT.replace("{tag}", "h"))
+    path = _config(tmp_path, ["twin_h.py"], 'model = "twin-joint-h"\nparameters = { inertia = 2.5, moment = 49.05 }')
+    first = cfgmod.input_files(cfgmod.load_config(path))
+    cfgmod._PLUGINS.clear()                                          # as a new process would
+    sim_models = dict(cfgmod.ROBOT_MODELS)
+    cfgmod.ROBOT_MODELS.pop("twin-joint-h")
+    plugin.write_text(plugin.read_text() + "\n# another version\n")
+    second = cfgmod.input_files(cfgmod.load_config(path))
+    assert first["config"] == second["config"] and first["sha256"] != second["sha256"]
+    assert first["plugins"][0]["sha256"] != second["plugins"][0]["sha256"]
+    assert set(sim_models) == set(cfgmod.ROBOT_MODELS)
+
+
+def test_a_campaign_with_a_changed_plugin_is_another_campaign(tmp_path):
+    from flexcert.reports import campaign
+
+    plugin = tmp_path / "camp_law.py"
+    plugin.write_text(QUIET_LAW.replace("{tag}", "camp"))
+    text = (EXAMPLES / "single_joint_campaign.toml").read_text()
+    path = tmp_path / "c.toml"
+    path.write_text('[plugins]\nmodules = ["camp_law.py"]\n' + text)
+    first = campaign._campaign_sha(cfgmod.load_config(path))
+    assert first == campaign._campaign_sha(cfgmod.load_config(path))
+    cfgmod._PLUGINS.clear()                                          # as a new process would import it
+    sim.CONTROLLERS.pop("quiet-camp")
+    plugin.write_text(plugin.read_text().replace('    name = "quiet-camp"', '    name = "quiet-camp"\n'
+                                                 "    law = staticmethod(sim.SingularPerturbation.law)"))
+    assert campaign._campaign_sha(cfgmod.load_config(path)) != first      # a resumed store is refused

@@ -41,7 +41,7 @@ def test_an_honest_certificate_is_valid_with_every_cell_reproven(planar):
     assert res.valid, res.message
     names = [c.name for c in res.checks]
     assert names == ["inputs", "gains", "claims", "verdict", "P_positive_definite", "Q_positive_definite",
-                     "lmi_blocks", "gamma", "printed", "cell_centres", "coverage"]
+                     "lmi_blocks", "gamma", "printed", "cell_centres", "statements", "coverage"]
     assert f"every one of the {planar[0]['region']['coverage']['covered_cells']} cells" in res.checks[-1].detail
 
 
@@ -103,11 +103,27 @@ def _statement(d, kind):
     (lambda d: d["conditions"][0].update(passed=False), "verdict"),
     (lambda d: d["rechecks"]["exact"]["blocks"][0].update(q=[9.0, 9.0]), "lmi_blocks"),
     (lambda d: d["rechecks"]["exact"].update(blocks=[]), "lmi_blocks"),
-    (lambda d: d["statements"][0]["parts"][0].update(text="the closed loop is stable everywhere."), "printed"),
-    (lambda d: d["guarantees"].__setitem__(2, d["guarantees"][2] + " Always."), "printed"),
-    (lambda d: d["statements"].pop(), "printed"),
-    (lambda d: _statement(d, "torque-error-gain")["values"].update(gamma=d["gamma"] * 0.5), "printed"),
-    (lambda d: _statement(d, "passivity").update(parts=None), "printed"),
+    (lambda d: d["statements"][0]["parts"][0].update(text="the closed loop is stable everywhere."), "statements"),
+    (lambda d: d["guarantees"].__setitem__(2, d["guarantees"][2] + " Always."), "statements"),
+    (lambda d: d["statements"].pop(), "statements"),
+    (lambda d: d.update(statements=[]), "statements"),
+    (lambda d: d.pop("statements"), "statements"),
+    (lambda d: d.update(statements={"ugas": 1}), "statements"),
+    (lambda d: _statement(d, "torque-error-gain")["values"].update(gamma=d["gamma"] * (1 + 1e-12)), "statements"),
+    (lambda d: _statement(d, "torque-error-gain")["values"].clear(), "statements"),
+    (lambda d: _statement(d, "passivity").update(parts=None), "statements"),
+    (lambda d: _statement(d, "passivity").pop("kind"), "statements"),
+    (lambda d: _statement(d, "lyapunov-decrease").update(kind="ugas"), "statements"),
+    (lambda d: _statement(d, "lyapunov-decrease").update(title="UGAS"), "statements"),
+    (lambda d: _statement(d, "region-of-attraction")["values"].update(c_star=1e9), "statements"),
+    (lambda d: _statement(d, "torque-error-gain-from-rest")["values"].update(gamma_rest=1e-9), "statements"),
+    (lambda d: _statement(d, "task-inertia-bounds")["values"].update(lambda_1=1e9), "statements"),
+    (lambda d: next(p for p in _statement(d, "torque-error-gain")["parts"] if "typst" in p).update(
+        typst="$norm(e_x (t)) <= 0$"), "statements"),
+    (lambda d: _statement(d, "lyapunov-decrease")["parts"][0].update(typst="UGAS for every configuration"),
+     "statements"),
+    (lambda d: _statement(d, "torque-error-gain")["display"].update(typst="$gamma = 0$"), "statements"),
+    (lambda d: d["statements"].append(copy.deepcopy(d["statements"][0])), "statements"),
 ])
 def test_each_forgery_fails_on_its_check(planar, forge, failed):
     d = copy.deepcopy(planar[0])
@@ -197,7 +213,7 @@ def test_the_checker_imports_none_of_the_provers_bound_code():
         elif isinstance(node, ast.ImportFrom):
             imported.add(("." * node.level) + (node.module or ""))
     allowed = {"__future__", "math", "dataclasses", "itertools", "json", "re", "numpy", "flint", "casadi",
-               "flexcert.sim", "flexcert.sim.autodiff", "flexcert.tuning", ".balls"}
+               "flexcert.sim", "flexcert.sim.autodiff", "flexcert.tuning", ".balls", ".statements"}
     imported = {name for name in imported if not name.startswith("mutmut")}   # mutmut's trampolines, when mutated
     assert imported <= allowed, imported - allowed
 
@@ -371,3 +387,76 @@ def test_the_cells_of_a_configuration_dependent_damping_are_not_claimed_reproven
     cert = _one_cell(robot, [0.2, 1.0], [0.4, 1.2], 1e-6)
     item = checker._coverage_item(cert, robot, gains, _Q_with_R(1e-9 * np.eye(2)))
     assert not item.passed and "configuration-dependent D_d(q)" in item.detail
+
+
+# -- the guarantees of a certificate without a P (the singular-perturbation law), and malformed parts ----------------
+
+@pytest.fixture(scope="module")
+def sp_planar(tmp_path_factory):
+    """The single joint certified with the singular-perturbation law (its implemented loop's certificate)."""
+    text = (ROOT / "examples" / "single_joint.toml").read_text().split("[simulation]")[0]
+    path = tmp_path_factory.mktemp("sp") / "sp.toml"
+    path.write_text(text + '\n[verify]\ncontroller = "singular-perturbation"\n')
+    cfg = cfgmod.load_config(path)
+    robot = cfgmod.build_robot(cfg)
+    gains = cfgmod.build_gains(cfg, robot)
+    cert = cfgmod.certify_config(cfg, robot, gains)
+    assert cert.verdict == "certified" and [g.kind for g in cert.guarantees] == ["implemented-loop"]
+    data = json.loads(json.dumps(cert.to_dict(), allow_nan=False))
+    return data, robot, gains, cfgmod.input_files(cfg), cfgmod.certificate_claims(cfg, robot)
+
+
+@pytest.mark.parametrize("forge", [
+    lambda d: d["statements"][0].update(title="UGAS", parts=[{"text": "uniformly globally asymptotically stable."}]),
+    lambda d: d["statements"].append({"kind": "ugas", "title": "UGAS", "parts": [{"text": "for every q."}],
+                                      "display": None, "values": {}}),
+    lambda d: d["guarantees"].__setitem__(0, "UGAS: uniformly globally asymptotically stable."),
+    lambda d: d.update(statements={"UGAS": 1}),
+], ids=["statement-replaced", "statement-added", "sentence-replaced", "not-a-list"])
+def test_the_guarantees_of_a_certificate_without_a_P_are_checked_too(sp_planar, forge):
+    assert run(sp_planar[0], sp_planar).valid
+    d = copy.deepcopy(sp_planar[0])
+    forge(d)
+    res = run(d, sp_planar)
+    assert not res.valid and [c.name for c in res.failed] == ["statements"], res.message
+
+
+def test_a_refusal_states_no_guarantee(planar):
+    d = copy.deepcopy(planar[0])
+    d.update(verdict="not-certified", certified=False)
+    res = run(d, planar)
+    assert "statements" in [c.name for c in res.failed]          # the guarantees of a certified one, on a refusal
+
+
+@pytest.mark.parametrize("plugins", [[{"sha256": "0" * 64}], "law.py", [["law.py"]]])
+def test_a_malformed_plugins_input_is_refused_not_a_crash(planar, plugins):
+    d = copy.deepcopy(planar[0])
+    d["inputs"]["plugins"] = plugins
+    res = run(d, planar)
+    assert not res.valid and res.failed[0].name == "inputs"
+
+
+@pytest.mark.parametrize("recorded, named", [
+    ([], [{"path": "law.py", "sha256": "1" * 64}]),                                   # the config names one more
+    ([{"path": "a.py", "sha256": "1" * 64}], [{"path": "b.py", "sha256": "1" * 64}]),  # another file, same content
+    ([{"path": "a.py", "sha256": "1" * 64}], [{"path": "a.py", "sha256": "2" * 64}]),  # the file changed
+], ids=["config-names-an-extra-plugin", "another-name", "changed"])
+def test_the_plugins_the_config_names_are_the_ones_recorded(planar, recorded, named):
+    data, robot, gains, inputs, claims = planar
+    d = copy.deepcopy(data)
+    d["inputs"]["plugins"] = recorded
+    res = checker.check_certificate(d, robot, gains, {**inputs, "plugins": named}, claims)
+    assert not res.valid and res.failed[0].name == "inputs", res.message
+
+
+@pytest.mark.parametrize("statements", [{"UGAS": 1}, [{"kind": "ugas"}], [{"kind": "x", "title": "X", "parts": [1]}]])
+def test_statements_that_are_not_statements_are_bad_input_for_report(planar, tmp_path, statements):
+    from flexcert import sim
+    from flexcert.reports.render import load_certificate
+
+    d = copy.deepcopy(planar[0])
+    d["statements"] = statements
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps(d))
+    with pytest.raises(sim.InputError, match="^certificate.statements: expected a list of statements"):
+        load_certificate(path)

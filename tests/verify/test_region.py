@@ -125,3 +125,68 @@ def test_an_object_without_the_region_members_is_refused():
     gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], [45.24] * 2, [-7209.0, -3876.0])
     with pytest.raises(sim.InputError, match="^region: expected a Region, got Corners$"):
         verify.certify(robot, gains, Corners())
+
+
+class Lying(Disc):
+    """Points from one box, bounds() another (or bounds that are not bounds)."""
+
+    def __init__(self, bounds, sampled, samples=200):
+        self._bounds, self._box = bounds, verify.Box(*sampled, samples=samples)
+        self.samples, self.seed = samples, 0
+
+    n = property(lambda self: 2)
+
+    def bounds(self):
+        return self._bounds
+
+    def contains(self, qs):
+        return np.ones(np.shape(qs)[:-1], dtype=bool)
+
+    def fixed_points(self):
+        return self._box.fixed_points()
+
+    def sample_points(self, chunk=4096):
+        return self._box.sample_points(chunk)
+
+
+_2R = (sim.planar_2r(task="cartesian"), sim.GainSet([900.0, 900.0], [60.0, 60.0], [45.24] * 2, [-7209.0, -3876.0]))
+
+
+@pytest.mark.parametrize("bounds, sampled", [
+    (([0.2, 1.5], [0.9, 2.2]), ([-0.6, 0.6], [0.1, 1.4])),        # disjoint
+    (([0.15, 1.4], [0.15, 1.4]), ([-0.6, 0.6], [0.9, 2.2])),      # a point, sampled around
+], ids=["disjoint", "zero-width-bounds"])
+def test_a_region_whose_points_are_outside_its_bounds_is_refused(bounds, sampled):
+    with pytest.raises(sim.InputError, match=r"^region: the point q = \[.*\] it gives is not in the region"):
+        verify.certify(*_2R, Lying(tuple(np.asarray(b) for b in bounds), sampled))
+
+
+@pytest.mark.parametrize("bounds", [([0.6], [2.2]), ([-0.6, 0.6, 0.0], [0.9, 2.2, 1.0]), ([-0.6, np.nan], [0.9, 2.2]),
+                                    ([0.9, 2.2], [-0.6, 0.6]), "no bounds"])
+def test_bounds_not_of_n_finite_ordered_numbers_are_an_input_error(bounds):
+    with pytest.raises(sim.InputError, match="^region: its bounds"):
+        verify.certify(*_2R, Lying(bounds, ([-0.6, 0.6], [0.9, 2.2])))
+
+
+def test_a_region_of_other_joints_is_refused():
+    with pytest.raises(sim.InputError, match="^region: expected a region of 2 joints"):
+        verify.certify(*_2R, verify.Box([0.0], [1.0]))
+
+
+def test_a_box_samples_its_centre_its_corners_and_its_seed():
+    box = verify.Box([0.0, 1.0], [1.0, 3.0], samples=64, seed=3)
+    fixed = box.fixed_points()
+    assert fixed.shape == (5, 2) and [0.5, 2.0] in fixed.tolist()
+    assert {tuple(q) for q in fixed} >= {(0.0, 1.0), (0.0, 3.0), (1.0, 1.0), (1.0, 3.0)}
+    points = np.concatenate(list(box.sample_points(16)))
+    assert points.shape == (64, 2) and np.all(box.contains(points))
+    assert np.ptp(points[:, 0]) > 0.9 and np.ptp(points[:, 1]) > 1.8                 # the whole box, not a part
+    again = np.concatenate(list(verify.Box([0.0, 1.0], [1.0, 3.0], samples=64, seed=3).sample_points(64)))
+    other = np.concatenate(list(verify.Box([0.0, 1.0], [1.0, 3.0], samples=64, seed=4).sample_points(64)))
+    np.testing.assert_array_equal(points, again)
+    assert not np.allclose(points, other)
+    assert verify.Box(**box.to_dict()).to_dict() == box.to_dict() == {"q_min": [0.0, 1.0], "q_max": [1.0, 3.0],
+                                                                      "samples": 64, "seed": 3}
+    assert box.contains([[0.0, 1.0], [1.0, 3.0], [1.0 + 1e-12, 2.0]]).tolist() == [True, True, False]
+    with pytest.raises(sim.InputError, match="^q_max: expected q_max >= q_min in every joint"):
+        verify.Box([1.0], [0.0])

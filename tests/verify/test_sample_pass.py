@@ -8,6 +8,7 @@ import pytest
 from flexcert import sim, verify
 from flexcert.sim import autodiff
 from flexcert.verify import lmi, margins, stages
+from flexcert.verify.statements import rest_gain_statement
 from helpers import UR5_Q0, torque_gains
 
 
@@ -326,7 +327,8 @@ def test_gamma_at_rest_only_for_an_optimal_lmi_and_from_the_torus_in_the_global_
     X = verify.rest_rates(arm, gains, verify.evaluate_samples(arm, gains, torus).q)
     assert rest["value"] == pytest.approx(lmi.gamma_at_rest(res.P, X, gains.Kd)[0], rel=1e-12)
     assert rest["value"] > 1.001 * lmi.gamma_at_rest(res.P, box.rest_rate, gains.Kd)[0]
-    assert rest["statement"].text.endswith("between them it is evidence, not a proof).")
+    said = rest_gain_statement(rest["value"], rest["where"], rest["proven_everywhere"]).text
+    assert rest["proven_everywhere"] is False and said.endswith("between them it is evidence, not a proof).")
     assert stages.rest_gain_stage(arm, gains, replace(res, status=verify.SolverStatus.USER_LIMIT), box, True) is None
     single = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5)
     Ks, Kt = torque_gains(single)

@@ -123,3 +123,95 @@ def test_the_scope_is_typed_and_flattened_only_in_the_json(box_certificate):
     assert box_certificate.to_dict()["scope"] == box_certificate.scope.to_dict()
     assert box_certificate.scope.configurations == "every configuration of the joint-space box q_min ≤ q ≤ q_max " \
                                                    "(2 joints)"
+
+
+#: the typeset formulas as the report printed them before the statements (reports/render.py of 0b9a455), by hand
+OLD_TYPST = {
+    "‖e_x(t)‖ ≤ sqrt(2 V_c(0) / λ_min(K_d))": '$norm(e_x (t)) <= sqrt(2 V_c (0) \\/ lambda_"min" (K_d))$',
+    "‖e_x(t)‖ ≤ γ ‖z₀‖": "$norm(e_x (t)) <= gamma norm(z_0)$",
+    "‖e_x(t)‖ ≤ γ_rest ‖z₀‖": '$norm(e_x (t)) <= gamma_"rest" norm(z_0)$',
+    "V_c(t) − V_c(0) ≤ ∫ ė_xᵀF_ext dt": '$V_c (t) - V_c (0) <= integral_0^t dot(e)_x^T F_"ext" dif s$',
+}
+OLD_DISPLAY = {
+    "UGAS": "$dot(V)_c = -xi^T N(q) xi < 0 quad (xi != 0)$",
+    "Lyapunov decrease": "$dot(V)_c = -xi^T N(q) xi < 0 quad (xi != 0, q in R)$",
+    "Torque-error gain": '$gamma = sqrt(lambda_"max" (P_(z z)) \\/ lambda_"min" (K_d))$',
+    "Task inertia bounds used by V_c": "$lambda_1 I prec.eq Lambda(q) prec.eq lambda_2 I$",
+}
+
+
+@pytest.mark.parametrize("which", ["box", "global"])
+def test_each_formula_is_typeset_as_before(box_certificate, global_certificate, which):
+    cert = box_certificate if which == "box" else global_certificate
+    seen = 0
+    for st in cert.to_dict()["statements"]:
+        for p in st["parts"]:
+            if "plain" in p:
+                assert p["typst"] == OLD_TYPST[p["plain"]], p
+                seen += 1
+        if st["display"] is not None:
+            assert st["display"]["typst"] == OLD_DISPLAY[st["title"]]
+    assert seen == 4
+
+
+def test_a_box_certificate_limits_each_guarantee_to_R(box_certificate):
+    st = {g.kind: g for g in box_certificate.guarantees}
+    assert st["passivity"].text.endswith(", while q stays in R.")
+    assert st["error-bound"].text.endswith(" while q stays in R (in particular inside the region of attraction).")
+    assert st["lyapunov-decrease"].display.plain.endswith("(ξ ≠ 0, q ∈ R)")
+    assert st["lyapunov-decrease"].text.startswith("Lyapunov decrease: with F_ext = 0, V_c of (28) with the certified "
+                                                    "P decreases at every state with q in the box R")
+
+
+def test_a_global_certificate_states_its_bounds_for_all_time(global_certificate):
+    st = {g.kind: g for g in global_certificate.guarantees}
+    assert st["passivity"].text.endswith("V_c(t) − V_c(0) ≤ ∫ ė_xᵀF_ext dt.")
+    assert st["error-bound"].text == "Error bound: ‖e_x(t)‖ ≤ sqrt(2 V_c(0) / λ_min(K_d)) for all t ≥ 0."
+    assert st["ugas"].display.plain == "V̇_c = −ξᵀN(q)ξ < 0 (ξ ≠ 0)"
+
+
+def _attraction(**changes):
+    att = {"c_star": 2.5, "c_upper": 3.0, "target_q": [0.1, 1.2], "max_position_error": 0.05,
+           "max_torque_error": None, "one_to_one": True, "reason": ""}
+    return {**att, **changes}
+
+
+@pytest.mark.parametrize("one_to_one, says", [
+    (True, "converges to the target q_d (f is one-to-one on R)"),
+    (False, "converges to an equilibrium with f(q) = x_d, ė = 0, z = ż = 0 in R (f is not proven one-to-one on R, "
+            "so it may be another configuration with the same task coordinates)"),
+])
+def test_the_region_of_attraction_converges_to_the_target_only_where_f_is_one_to_one(one_to_one, says):
+    said = verify.statements.guarantees("certified", True, coverage="box", samples=10, gamma=0.1, lambda_1=1.0,
+                                        lambda_2=2.0, attraction=_attraction(one_to_one=one_to_one))
+    roa = next(g for g in said if g.kind == "region-of-attraction")
+    assert says in roa.text and roa.values == {"c_star": 2.5, "c_upper": 3.0}
+    assert roa.text.startswith("Region of attraction: for the set point x_d = f(q_d), q_d = [0.1, 1.2], every "
+                               "initial state with q(0) in R and V_c(0) < c* = 2.5 J stays in R")
+
+
+def test_the_implemented_loop_is_never_said_to_be_ugas():
+    imp = {"coverage": "box", "controller": "singular-perturbation", "time": "1000 Hz, delay 1", "margin": 0.01,
+           "set_points": "every set point q of the joint-space box q_min ≤ q ≤ q_max (1 joints)",
+           "plant_text": "stiffness × [0.8, 1.2]", "cells": 4}
+    (only,) = verify.statements.guarantees("certified", False, coverage="box", samples=10, implemented=imp)
+    assert only.kind == "implemented-loop" and "not UGAS" in only.text
+    assert only.text.endswith("No UGAS, passivity or error bound is claimed for this controller.")
+    assert "spectral radius ≤ 1 − 0.01" in only.text
+
+
+@pytest.mark.parametrize("verdict", ["not-certified"])
+def test_a_refusal_says_nothing(verdict):
+    assert verify.statements.guarantees(verdict, True, coverage="box", samples=10) == ()
+    assert verify.statements.guarantees(verdict, False, coverage="box", samples=10) == ()
+
+
+def test_the_report_typesets_only_from_its_own_table(box_certificate):
+    d = json.loads(json.dumps(box_certificate.to_dict()))
+    gain = next(s for s in d["statements"] if s["kind"] == "torque-error-gain")
+    next(p for p in gain["parts"] if "typst" in p)["typst"] = "$norm(e_x (t)) <= 0$"      # forged typeset forms
+    gain["display"]["typst"] = "$gamma = 0$"
+    gain["parts"][0]["typst"] = "*UGAS*"                                                  # on words
+    row = next(r for r in render._guarantees(d) if r["head"] == "Torque-error gain")
+    assert "<= 0" not in row["typst"] and "*UGAS*" not in row["typst"] and row["display"] != "$gamma = 0$"
+    assert "$norm(e_x (t)) <= gamma norm(z_0)$" in row["typst"]
