@@ -654,8 +654,8 @@ def _cmd_tune(args) -> int:
             print(f"  omega = {mde['omega_hz']:10.4f} Hz   xi = {mde['damping_ratio']:.4f}")
     if not args.quiet:
         where = implemented["implementation"]
-        for name in ("singular-perturbation", "decoupling"):
-            lim = implemented["sp_limit_hz" if name == "singular-perturbation" else "decoupling_limit_hz"]
+        for name, key in (("singular-perturbation", "sp_limit_hz"), ("decoupling", "decoupling_limit_hz")):
+            lim = implemented[key]
             text = (f"none below {tuning.BANDWIDTH_SCAN_HZ:g} Hz" if lim is None else
                     "0 Hz: unstable at every bandwidth scanned" if lim == 0 else f"{lim:.4g} Hz")
             print(f"{name}: impedance bandwidth limit {text} ({where})")

@@ -82,7 +82,7 @@ def run_simulations(robot, gains, scenario, controllers, P=None, progress=None, 
             "torque_limit_hit": saturated,
             "velocity_limit_exceeded": velocity_limit_excursions(robot, res),
             "cascade_residual": sim.cascade_residual(res, robot, gains).residual,
-            "cascade_expected_to_vanish": bool(ideal and name == "decoupling" and not saturated),
+            "cascade_expected_to_vanish": bool(ideal and sim.has_cascade_certificate(name) and not saturated),
             "linear_margin_final_pose": _final_pose_margin(robot, gains, name, res, timing, error),
             "lyapunov_max_increase": sim.lyapunov_decrease(res, P).max_increase,
             "passivity_max_violation": sim.passivity_balance(res, P).max_violation}))

@@ -379,7 +379,7 @@ def simulate(plant: RobotModel, controller, scenario: Scenario, *, method: str =
         message += (f"; the task Jacobian is exactly singular at {counted(singular, 'output sample')} (their signals "
                     f"are NaN)")
     x_ideal = simulate_ideal(robot, gains, scenario, times, rtol=rtol, atol=atol) if ideal else None
-    jets = jet_report(robot, gains, scenario, y0[:4 * n]) if controller.name == "decoupling" else {}
+    jets = jet_report(robot, gains, scenario, y0[:4 * n]) if getattr(controller, "needs_jets", False) else {}
     return SimResult(controller.name, not diverged, 1 if hit else (-1 if sol.status == -1 else 0), message, diverged,
                      int(sol.nfev), wall, x_ideal=x_ideal, jets=jets, rhs=rhs_backend,
                      wrapped_angles=wrapped_angles(plant.task_map), **signals)

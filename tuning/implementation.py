@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexcert.sim import CONTROLLERS, GainSet, InputError, Interval, PlantError, RobotModel, Timing, zero_order_hold
+from flexcert.sim import BUILT_IN_CONTROLLERS, CONTROLLERS, GainSet, InputError, Interval, PlantError, RobotModel, Timing, zero_order_hold
 
 __all__ = ["Interval", "PlantError", "LoopStability", "controller_feedback", "impedance_terms", "feedback_matrix",
            "plant_matrices",
@@ -241,7 +241,7 @@ def stability_maps(model, make_gains, q_eq, bandwidths_hz, rates_hz, stiffness_s
            "stiffness_scale": np.asarray(stiffness_scales, float).tolist(), "delay_samples": int(delay_samples),
            "timing": "continuous" if (timing is None or timing.continuous) else
            f"{timing.rate_hz:g} Hz, delay {timing.delay_samples}", "maps": {}}
-    for controller in ("singular-perturbation", "decoupling"):
+    for controller in BUILT_IN_CONTROLLERS:             # the paper's two laws
         by_rate = [[loop_stability(model, make_gains(b), controller, q_eq, Timing(float(r), delay_samples)).margin
                     for b in bws] for r in out["rate_hz"]]
         by_k = [[loop_stability(model, make_gains(b), controller, q_eq, timing, PlantError(stiffness_scale=float(s))).margin

@@ -204,6 +204,23 @@ def test_the_library_asks_capabilities_and_never_inverts_a_jacobian():
     assert offenders == []
 
 
+def test_no_module_switches_on_a_laws_name():
+    """A law is asked what it is (``needs_jets``, :func:`flexcert.sim.has_cascade_certificate`), never compared with
+    a built-in law's name outside sim/controllers.py (issue 26): a user's law then takes the same paths."""
+    switch = re.compile(r"""(==|!=|\bis|\bin)\s*\(?\s*["'](decoupling|singular-perturbation)["']"""
+                        r"""|["'](decoupling|singular-perturbation)["']\s*(==|!=)""")
+    offenders = []
+    for folder in ("sim", "tuning", "verify", "reports"):
+        for path in (ROOT / folder).glob("*.py"):
+            if (folder, path.name) == ("sim", "controllers.py"):
+                continue
+            for k, line in enumerate(path.read_text().splitlines(), 1):
+                if switch.search(line.split("#")[0]):
+                    offenders.append(f"{folder}/{path.name}:{k}: {line.strip()}")
+    assert offenders == []
+    assert switch.search('if controller.name == "decoupling" else {}') and switch.search("x in ('decoupling', 'a')")
+
+
 #: the variants whose twins (symbolic, compiled) live with them, and the module each lives in
 _VARIANTS = {"dynamics.py": ("SingleJointDynamics", "PlanarChainDynamics", "PinocchioDynamics", "ScaledDynamics"),
              "task.py": ("JointTask", "PositionTask", "PlanarPoseTask", "ZyxPoseTask", "ExtendedPoseTask"),
