@@ -14,7 +14,9 @@ Panda example (±0.02 rad) and its box doubled (±0.04 rad).
 Workers: the same coverage (the certified Q of a box) in this process and on a warm local Dask cluster of W worker
 processes (verify/distributed.py, as `flexcert certify --workers W` runs it): cells per second, the speedup, and
 whether the cell tree and margins are the same (they must be). The cluster's start and the workers' first imports
-are timed apart (a command pays them once).
+are timed apart (a command pays them once). Each worker is one process on one thread (Dask sets its BLAS to one
+thread); run the script with OMP_NUM_THREADS=1 for a one-core baseline (else this process's BLAS already uses
+every core for the batched matrix products, and a 2-core machine has nothing left to spread).
 
 Usage: python benchmarks/box_coverage.py [--full-budget 300000] [--quick] [--workers 2] [--scaling-only]
 """
@@ -102,6 +104,9 @@ def main() -> None:
     q0 = np.array([0.0, -1.2, 1.4, -1.6, 1.5, -1.57])
     scaling("UR5 ±0.2 rad box, workers", robot, gains, verify.Box(q0 - 0.2, q0 + 0.2, samples=2000), args.workers,
             **dict(opts, region_backoff=2.0))
+    if not args.quick:
+        scaling("UR5 example box (±0.3 rad), workers", robot, gains, region, args.workers,
+                **dict(opts, max_cells=args.full_budget))
     if args.scaling_only:
         return
     robot, gains, region, opts = _example("planar_2r.toml")

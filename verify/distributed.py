@@ -20,6 +20,10 @@ __all__ = ["dask_client", "DaskCellMap", "evaluate_cells", "CONNECT_TIMEOUT"]
 #: seconds to wait for a scheduler named by ``--scheduler``
 CONNECT_TIMEOUT = 30.0
 
+#: glibc's trim threshold in the local cluster's worker processes (bytes; glibc's own default is 128 KiB growing
+#: with use, Dask's 64 KiB)
+MALLOC_TRIM = 128 * 2 ** 20
+
 
 @contextmanager
 def dask_client(workers: int | None = None, scheduler: str | None = None, client=None):
@@ -29,7 +33,12 @@ def dask_client(workers: int | None = None, scheduler: str | None = None, client
     from distributed import Client, LocalCluster
 
     cluster = own = None
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1, "distributed.worker.daemon": False}):
+    # Dask starts a worker with glibc's trim threshold at 64 KiB, which hands every numpy temporary of the cell
+    # bounds back to the system and makes them 2-3x slower; one BLAS thread per worker process is kept
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ"), MALLOC_TRIM_THRESHOLD_=MALLOC_TRIM)
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1, "distributed.worker.daemon": False,
+                          "distributed.nanny.pre-spawn-environ": environ,
+                          "distributed.worker.profile.enabled": False}):    # its stack sampling slows the cells
         try:
             if client is not None:
                 how = "client " + str(client.scheduler.address)
@@ -73,14 +82,17 @@ class DaskCellMap:
     def __init__(self, client, how: str = "", task=evaluate_cells):
         self.client, self.how, self.task = client, how, task
         self._cells = None
-        self._scattered = None
 
     def __call__(self, cells, chunks) -> list:
-        if cells is not self._cells:            # the evaluator (robot, weights) once per coverage, to every worker
-            self._cells, self._scattered = cells, self.client.scatter(cells, broadcast=True, hash=False)
+        if cells is not self._cells:            # every worker imports and compiles now, side by side
+            self._cells = cells
+            c, h = chunks[0]
+            self.client.run(evaluate_cells, cells, c[:1], h[:1])
         from distributed import KilledWorker
 
-        futures = [self.client.submit(self.task, self._scattered, c, h, retries=1, pure=False) for c, h in chunks]
+        # each task carries the evaluator (robot, weights: some 20 kB), not a scattered copy, which a dead worker
+        # could take with it
+        futures = [self.client.submit(self.task, cells, c, h, retries=1, pure=False) for c, h in chunks]
         try:
             return self.client.gather(futures)
         except KilledWorker as exc:             # each worker it was given died: not the cells' error
