@@ -60,7 +60,7 @@ def run(label, robot, gains, region, **options):
           f"({cov['elapsed'] / max(base, 1e-9):.1f}x the {base:.2f} s of as many plain samples)")
     print(f"    σ_min(J) ≥ {cov['sigma_lower']:.4g}, σ_min(G) − 1 ≥ {cov['margin_lower']:.4g}, "
           f"|cos β| ≥ {cov['chart_lower']:.4g}; γ = {cert.gamma:.4g}"
-          + (f", c* = {cert.attraction['c_star']:.4g}" if cert.attraction and cert.attraction["c_star"] else "")
+          + (f", c* = {cert.attraction.c_star:.4g}" if cert.attraction and cert.attraction.c_star else "")
           + f"; {cov['reason']}")
     return cert
 

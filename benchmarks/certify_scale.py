@@ -134,7 +134,7 @@ def main():
     per_sample = (t_cert - t_small) / (count - count_small)
     per_floor = (t_floor - t_floor_small) / (count - count_small)
     print(f"(a) certify UR5 Cartesian, {count} samples, the per-sample pipeline: {t_cert:.2f} s  (verdict {cert.verdict}, "
-          f"{len(cert.lmi['critical'])} critical samples, {cert.lmi['iterations']} rounds); at {count_small}: "
+          f"{len(cert.lmi.critical)} critical samples, {cert.lmi.iterations} rounds); at {count_small}: "
           f"{t_small:.2f} s; per extra sample {per_sample * 1e6:.2f} µs")
     print(f"(b) bare Pinocchio J and M at the same samples: {t_floor:.2f} s ({per_floor * 1e6:.2f} µs per sample); "
           f"the compiled J, M of the per-sample pass: "

@@ -315,10 +315,10 @@ def _summary_lines(cert) -> list[str]:
     if cert.gamma_at_rest is not None:
         line = (f"γ = {cert.gamma:.4g} for w(0) = (z₀, 0); γ_rest = {cert.gamma_at_rest:.4g} from rest "
                 f"({m['gamma_at_rest']['where']}); γ/γ* = {m['gamma_to_infimum']:.4f}")
-        solver = cert.lmi or {}
-        if solver.get("region_backoff") and solver.get("gamma_samples_infimum"):
-            line += (f" (γ* with the back-off κ = {solver['region_backoff']:g}; without it γ* = "
-                     f"{solver['gamma_samples_infimum']:.4g}, γ/γ* = {cert.gamma / solver['gamma_samples_infimum']:.3g})")
+        lmi = cert.lmi
+        if lmi.backoff and lmi.gamma_samples_infimum:
+            line += (f" (γ* with the back-off κ = {lmi.backoff:g}; without it γ* = "
+                     f"{lmi.gamma_samples_infimum:.4g}, γ/γ* = {cert.gamma / lmi.gamma_samples_infimum:.3g})")
         lines.append(line)
     tol = m.get("tolerated_relative_change")
     if tol:
@@ -326,12 +326,12 @@ def _summary_lines(cert) -> list[str]:
         lines.append(f"the certified P tolerates per-joint relative changes of {parts}; "
                      f"‖ΔJ‖₂ ≤ {m['tolerated_jacobian_change']['absolute']:.3g}")
     att = cert.attraction
-    if att and att.get("c_star"):
-        lines.append(f"region of attraction around q_d = {[round(x, 4) for x in att['target_q']]}: V_c(0) < c* = "
-                     f"{att['c_star']:.4g} J (admits ‖z₀‖ < {att['max_torque_error']:.4g} N m at rest on the target, "
-                     f"or ‖e(0)‖ < {att['max_position_error']:.4g} with ė = 0, w = 0)")
+    if att and att.c_star:
+        lines.append(f"region of attraction around q_d = {[round(x, 4) for x in att.target_q]}: V_c(0) < c* = "
+                     f"{att.c_star:.4g} J (admits ‖z₀‖ < {att.max_torque_error:.4g} N m at rest on the target, "
+                     f"or ‖e(0)‖ < {att.max_position_error:.4g} with ė = 0, w = 0)")
     elif att:
-        lines.append(f"region of attraction: none claimed ({att['reason']})")
+        lines.append(f"region of attraction: none claimed ({att.reason})")
     return lines
 
 

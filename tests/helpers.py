@@ -143,3 +143,13 @@ def set_flexcert(monkeypatch, **changes):
     from flexcert.sim import settings
 
     monkeypatch.setattr(settings, "_CURRENT", [dataclasses.replace(settings.current_settings(), **changes)])
+
+
+def certify_config_file(path):
+    """``(cfg, robot, gains, certificate)`` of a config file, as ``flexcert certify`` builds and certifies it."""
+    from flexcert.reports import config as cfgmod
+
+    cfg = cfgmod.load_config(path)
+    robot = cfgmod.build_robot(cfg)
+    gains = cfgmod.build_gains(cfg, robot)
+    return cfg, robot, gains, cfgmod.certify_config(cfg, robot, gains)

@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from flexcert.sim import GainSet, RobotModel, has_cascade_certificate, plain_data, require_type, torque_loop_matrix
 
+from .attraction import AttractionResult
 from .coverage import CoverageResult
 from .options import CertifyOptions
 from .lmi import LMIResult, per_sample, sample_margins
@@ -29,11 +30,23 @@ from .stages import (N_min_eigenvalues, attraction_stage, check_target, claimed_
 from .statements import Scope, continuous_scope, guarantees, implemented_only_scope, implemented_proven, law_text
 from .torque_loop import torque_loop_conditions
 
-__all__ = ["CERTIFICATE_FORMAT", "Certificate", "certify"]
+__all__ = ["CERTIFICATE_FORMAT", "Certificate", "Rechecks", "certify"]
 
 #: version 2 added ``verdict`` (certified | samples-only | not-certified) and ``scope``; 3 the inputs bound by hash
 #: and the cell tree; 4 ``statements``, the guarantees with their kind, formulas and printed numbers
 CERTIFICATE_FORMAT = "flexcert-certificate/4"
+
+
+@dataclass(frozen=True)
+class Rechecks:
+    """The re-checks of the solver's answer: ``float_recheck`` (float64: P, Q, N at every sample) and ``exact``
+    (exact rationals at the critical and worst samples, and the box coverage's weights); None where not run."""
+
+    float_recheck: dict | None
+    exact: dict | None
+
+    def to_dict(self) -> dict:
+        return {"float": self.float_recheck, "exact": self.exact}
 
 
 @dataclass(frozen=True)
@@ -57,7 +70,7 @@ class Certificate:
     margins : dict
         How far the certified P is from failing: γ against its infimum, the relative changes of
         K, B, K_s, K_t it tolerates, the tolerated change of J.
-    attraction : dict or None
+    attraction : AttractionResult or None
         The region of attraction of a box certificate (:class:`~flexcert.verify.attraction.AttractionResult`):
         ``c_star``, the target, the admitted position and torque errors.
     implemented : dict or None
@@ -67,10 +80,12 @@ class Certificate:
     A, P, Q : ndarray
     region : dict
         Samples, worst configurations, σ̲, λ₁, λ₂.
-    lmi : dict
-        Solver name, version, status, iterations, critical samples.
-    rechecks : dict
-        Float and exact re-check results.
+    lmi : LMIResult
+        The SDP's answer as the solver gave it (:class:`~flexcert.verify.lmi.LMIResult`: status, solver and
+        version, rounds, critical samples, γ* with and without the back-off); never trusted: the conditions
+        re-check it.
+    rechecks : Rechecks
+        The float and the exact re-check results.
     guarantees : tuple of Statement
         What is guaranteed (:class:`~flexcert.verify.statements.Statement`: kind, sentence, formulas, numbers);
         empty unless certified, one ``evidence-only`` statement for a samples-only verdict.
@@ -89,8 +104,8 @@ class Certificate:
     P: np.ndarray | None
     Q: np.ndarray | None
     region: dict
-    lmi: dict
-    rechecks: dict
+    lmi: LMIResult
+    rechecks: "Rechecks"
     guarantees: tuple
     robot: dict = field(default_factory=dict)
     gains: dict = field(default_factory=dict)
@@ -100,7 +115,7 @@ class Certificate:
     verdict: str = "not-certified"
     gamma_at_rest: float | None = None
     margins: dict = field(default_factory=dict)
-    attraction: dict | None = None
+    attraction: AttractionResult | None = None
     implemented: dict | None = None
     inputs: dict | None = None
 
@@ -121,12 +136,14 @@ class Certificate:
         return plain_data({"format": CERTIFICATE_FORMAT, "toolkit_version": tv, "input_sha256": self.input_sha256,
                 "inputs": self.inputs, "verdict": self.verdict, "certified": self.certified, "coverage": self.coverage,
                 "gamma": self.gamma,
-                "gamma_at_rest": self.gamma_at_rest, "margins": self.margins, "attraction": self.attraction,
+                "gamma_at_rest": self.gamma_at_rest, "margins": self.margins,
+                "attraction": None if self.attraction is None else self.attraction.to_dict(),
                 "implemented": self.implemented,
                 "conditions": [c.to_dict() for c in self.conditions],
                 "failed": [c.name for c in self.failed],
                 "matrices": {"A": mat(self.A), "P": mat(self.P), "Q": mat(self.Q)},
-                "solver": self.lmi, "region": self.region, "rechecks": self.rechecks,
+                "solver": {k: v for k, v in self.lmi.to_dict().items() if k not in ("P", "Q")},
+                "region": self.region, "rechecks": self.rechecks.to_dict(),
                 "guarantees": [g.text for g in self.guarantees], "statements": [g.to_dict() for g in self.guarantees],
                 "scope": None if self.scope is None else self.scope.to_dict(), "robot": self.robot, "gains": self.gains,
                 "elapsed": self.elapsed})
@@ -192,8 +209,9 @@ def _implemented_only_certificate(robot, gains, region, samples, sigma_floor, gl
     conds += imp_conds
     verdict = ("certified" if implemented_proven(implemented) else "samples-only") if holds(conds) else "not-certified"
     coverage = implemented["coverage"] if implemented["coverage"] != "none" else "none"
-    lmi = {"status": SolverStatus.NOT_RUN, "solver": None, "message": f"not run: the {law} controller has no UGAS "
-           "certificate (no Lyapunov function V_c of (28)); its certificate is the implemented loop's"}
+    lmi = LMIResult(SolverStatus.NOT_RUN, None, None, None, solver=None,
+                    message=f"not run: the {law} controller has no UGAS certificate (no Lyapunov function V_c of "
+                            f"(28)); its certificate is the implemented loop's")
     lam1, lam2 = float(np.min(samples.lam_min)), float(np.max(samples.lam_max))
     region_summary = {**_claimed_region(region), "samples": int(samples.count), "sigma_floor": sigma_floor,
                       "samples_data": _figure_samples(robot, gains, samples, None),
@@ -203,7 +221,7 @@ def _implemented_only_certificate(robot, gains, region, samples, sigma_floor, gl
     scope = implemented_only_scope(opts.controller, implemented)
     margins = {"gamma_at_rest": None, "implemented_loop": implemented, "gamma_to_infimum": None}
     return Certificate(verdict == "certified", coverage, conds, None, A, None, None, region_summary, lmi,
-                       {"float": None, "exact": None}, said, robot.describe(), gains.to_dict(), input_sha256,
+                       Rechecks(None, None), said, robot.describe(), gains.to_dict(), input_sha256,
                        time.perf_counter() - start, scope, verdict, None, margins, None, implemented)
 
 
@@ -218,18 +236,16 @@ def _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, con
                       "samples_data": _figure_samples(robot, gains, samples, lmi.Q if floats.ran else None),
                       "sigma_lower": float(np.min(samples.sigma_min)), "lambda_1": lam1, "lambda_2": lam2,
                       "worst": _worst_configurations(samples, floats.margins), "coverage": coverage.to_dict()}
-    solver = lmi.to_dict()
-    solver.pop("P"), solver.pop("Q")
-    solver["gamma_samples_infimum"] = gamma_inf
+    lmi = replace(lmi, gamma_samples_infimum=gamma_inf)
     said = guarantees(verdict, True, coverage=coverage.coverage, samples=int(samples.count), gamma=lmi.gamma,
                       lambda_1=lam1, lambda_2=lam2, rest=rest, implemented=implemented,
                       attraction=None if attraction is None else attraction.to_dict())
     scope = continuous_scope(coverage.coverage, opts.rate_hz, int(samples.count), robot.n, implemented)
     return Certificate(verdict == "certified", coverage.coverage, conds, lmi.gamma, A, lmi.P, lmi.Q, region_summary,
-                       solver, {"float": floats.data, "exact": exact}, said, robot.describe(), gains.to_dict(),
+                       lmi, Rechecks(floats.data, exact), said, robot.describe(), gains.to_dict(),
                        input_sha256, elapsed, scope, verdict, rest and rest["value"],
                        _margins(robot, gains, samples, lmi, coverage, rest, implemented, verdict),
-                       None if attraction is None else attraction.to_dict(), implemented)
+                       attraction, implemented)
 
 
 def _claimed_region(region: Region) -> dict:

@@ -64,6 +64,8 @@ class LMIResult:
     solver_iterations : int
         Interior-point iterations summed over rounds.
     message : str
+    gamma_samples_infimum : float or None
+        γ* of the samples without the region back-off κ (set by certify's LMI stage).
     """
 
     status: str
@@ -81,6 +83,7 @@ class LMIResult:
     gamma_infimum: float | None = None
     cross_check: dict | None = None
     formulation: str = "blocks"
+    gamma_samples_infimum: float | None = None
 
     def to_dict(self) -> dict:
         return {"status": self.status, "P": None if self.P is None else self.P.tolist(),
@@ -88,7 +91,8 @@ class LMIResult:
                 "iterations": self.iterations, "solver_iterations": self.solver_iterations,
                 "solve_time": self.solve_time, "message": self.message, "solver": self.solver,
                 "solver_version": self.solver_version, "region_backoff": self.backoff,
-                "gamma_infimum": self.gamma_infimum, "cross_check": self.cross_check, "formulation": self.formulation}
+                "gamma_infimum": self.gamma_infimum, "cross_check": self.cross_check, "formulation": self.formulation,
+                "gamma_samples_infimum": self.gamma_samples_infimum}
 
 
 def N_matrix(Dd: np.ndarray, J: np.ndarray, Q: np.ndarray) -> np.ndarray:

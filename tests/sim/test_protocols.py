@@ -126,7 +126,7 @@ def test_a_toy_plant_certifies_on_a_box_and_matches_the_one_block_sdp(toy):
     assert cert.verdict == "certified" and cert.coverage == "box"
     S = 2 * ToyTask.A.T @ gains.Dd @ ToyTask.A          # J ≡ A everywhere: one LMI block
     ref = verify.solve_lmi(sim.torque_loop_matrix(plant, gains), S[None], gains.Kd)
-    assert cert.lmi["gamma_samples_infimum"] == pytest.approx(ref.gamma_infimum, rel=1e-4)
+    assert cert.lmi.gamma_samples_infimum == pytest.approx(ref.gamma_infimum, rel=1e-4)
 
 
 def test_a_controller_registered_by_a_user_is_usable_by_name(single_joint, monkeypatch):
@@ -400,7 +400,7 @@ def test_only_the_decoupling_law_gets_the_continuous_certificate(single_joint, m
     cert = verify.certify(single_joint, table1_gains(), region, controller=law, implemented_cells=200)
     sp = verify.certify(single_joint, table1_gains(), region, controller="singular-perturbation",
                         implemented_cells=200)
-    assert cert.lmi["status"] == "not_run" and cert.P is None and cert.implemented is not None
+    assert cert.lmi.status == "not_run" and cert.P is None and cert.implemented is not None
     assert [g.split(":")[0] for g in (s.text for s in cert.guarantees)] == [g.split(":")[0] for g in (s.text for s in sp.guarantees)]
     assert all(g.startswith(("Implemented loop", "Evidence only")) for g in (s.text for s in cert.guarantees))
     assert f"the {law} " in cert.guarantees[0].text and "No UGAS, passivity or error bound is claimed" in cert.guarantees[0].text

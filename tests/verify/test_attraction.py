@@ -35,7 +35,7 @@ def test_c_star_is_a_tight_lower_bound_of_the_boundary_minimum(task, lo, hi):
     region = verify.Box(lo, hi, samples=300)
     cert = verify.certify(robot, gains, region)
     assert cert.verdict == "certified" and cert.coverage == "box"
-    att = cert.attraction
+    att = cert.attraction.to_dict()
     ref = _boundary_min_by_grid(robot, gains, region.q_min, region.q_max, np.array(att["target_x"]))
     assert att["c_star"] <= ref <= att["c_upper"] + 1e-12
     assert att["c_star"] >= 0.5 * ref                      # branch and bound stops within a factor 2
@@ -81,7 +81,7 @@ def test_a_start_inside_the_region_of_attraction_stays_in_the_box():
     gains = _gains()
     region = verify.Box([-0.6, 0.6], [0.9, 2.2], samples=300)
     cert = verify.certify(robot, gains, region)
-    att = cert.attraction
+    att = cert.attraction.to_dict()
     # a start at rest on the target with 95 % of the admitted torque error: the simulated motion stays in R
     qd = np.array(att["target_q"])
     for direction in (np.array([0.6, -0.8]), np.array([1.0, 0.0]), np.array([0.0, 1.0])):
@@ -129,8 +129,8 @@ def test_certify_refuses_a_box_whose_wrapped_error_jumps():
     assert "wrapped angle errors stay below π" in cert.failed[0].detail
     # the same robot on a box that stays on one side of the cut is certified with a region of attraction
     cert = verify.certify(robot, gains, verify.Box([0.0, 0.4, -1.0], [0.3, 1.0, 1.0], samples=200))
-    assert cert.verdict == "certified" and cert.attraction["error_continuous"] is True
-    assert cert.attraction["c_star"] > 0
+    assert cert.verdict == "certified" and cert.attraction.error_continuous is True
+    assert cert.attraction.c_star > 0
 
 
 def test_directional_lower_bound_is_the_documented_formula():

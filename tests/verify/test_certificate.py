@@ -168,8 +168,8 @@ def test_a_failed_exact_recheck_is_not_certified_though_the_lmi_and_every_float_
     monkeypatch.setattr(cmod.ex, "exact_positive_definite", failing_on_Q)
     robot, gains = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5), table1_gains()
     cert = verify.certify(robot, gains)
-    assert cert.rechecks["exact"] is not None and not cert.rechecks["exact"]["Q_positive_definite"]
-    assert cert.lmi["status"] == "optimal"
+    assert cert.rechecks.exact is not None and not cert.rechecks.exact["Q_positive_definite"]
+    assert cert.lmi.status == "optimal"
     assert [c.name for c in cert.failed] == ["exact_recheck"]
     assert cert.verdict == "not-certified" and not cert.certified
 

@@ -16,16 +16,15 @@ from flint import fmpq, fmpq_mat
 from flexcert.reports import config as cfgmod
 from flexcert.verify import checker
 
+from helpers import certify_config_file
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
 def planar(tmp_path_factory):
     """The certified 2R example (box coverage) as JSON, with its robot, gains and input hashes."""
-    cfg = cfgmod.load_config(ROOT / "examples" / "planar_2r.toml")
-    robot = cfgmod.build_robot(cfg)
-    gains = cfgmod.build_gains(cfg, robot)
-    cert = cfgmod.certify_config(cfg, robot, gains)
+    cfg, robot, gains, cert = certify_config_file(ROOT / "examples" / "planar_2r.toml")
     assert cert.verdict == "certified" and cert.coverage == "box"
     data = json.loads(json.dumps(cert.to_dict(), allow_nan=False))
     return data, robot, gains, cfgmod.input_files(cfg), cfgmod.certificate_claims(cfg, robot)
@@ -303,10 +302,7 @@ def test_a_tree_without_its_cell_count_is_refused():
 
 @pytest.fixture(scope="module")
 def single():
-    cfg = cfgmod.load_config(ROOT / "examples" / "single_joint.toml")
-    robot = cfgmod.build_robot(cfg)
-    gains = cfgmod.build_gains(cfg, robot)
-    cert = cfgmod.certify_config(cfg, robot, gains)
+    cfg, robot, gains, cert = certify_config_file(ROOT / "examples" / "single_joint.toml")
     assert cert.verdict == "certified" and cert.coverage == "global"
     return (json.loads(json.dumps(cert.to_dict(), allow_nan=False)), robot, gains, cfgmod.input_files(cfg),
             cfgmod.certificate_claims(cfg, robot))
@@ -325,10 +321,7 @@ def test_an_honest_samples_only_certificate_is_valid(tmp_path):
     assert not re.search(r"^\[verify\]", text, flags=re.M) and "max_cells" not in text
     text = re.sub(r"^\[region\].*$", lambda m: m.group(0) + "\nmax_cells = 3", text, count=1, flags=re.M)
     (tmp_path / "p.toml").write_text(text + "\n[verify]\naccept_samples = true\n")
-    cfg = cfgmod.load_config(tmp_path / "p.toml")
-    robot = cfgmod.build_robot(cfg)
-    gains = cfgmod.build_gains(cfg, robot)
-    cert = cfgmod.certify_config(cfg, robot, gains)
+    cfg, robot, gains, cert = certify_config_file(tmp_path / "p.toml")
     assert cert.verdict == "samples-only" and cert.coverage == "samples"
     data = json.loads(json.dumps(cert.to_dict(), allow_nan=False))
     res = checker.check_certificate(data, robot, gains, cfgmod.input_files(cfg), cfgmod.certificate_claims(cfg, robot),
@@ -397,10 +390,7 @@ def sp_planar(tmp_path_factory):
     text = (ROOT / "examples" / "single_joint.toml").read_text().split("[simulation]")[0]
     path = tmp_path_factory.mktemp("sp") / "sp.toml"
     path.write_text(text + '\n[verify]\ncontroller = "singular-perturbation"\n')
-    cfg = cfgmod.load_config(path)
-    robot = cfgmod.build_robot(cfg)
-    gains = cfgmod.build_gains(cfg, robot)
-    cert = cfgmod.certify_config(cfg, robot, gains)
+    cfg, robot, gains, cert = certify_config_file(path)
     assert cert.verdict == "certified" and [g.kind for g in cert.guarantees] == ["implemented-loop"]
     data = json.loads(json.dumps(cert.to_dict(), allow_nan=False))
     return data, robot, gains, cfgmod.input_files(cfg), cfgmod.certificate_claims(cfg, robot)

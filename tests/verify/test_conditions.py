@@ -32,4 +32,4 @@ def test_the_certificate_Q_is_the_lyapunov_residual_of_its_P(case):
     Q = -(A.T @ cert.P + cert.P @ A)
     np.testing.assert_allclose(cert.Q, 0.5 * (Q + Q.T), rtol=0, atol=1e-12 * np.linalg.norm(Q))
     np.testing.assert_allclose(cert.to_dict()["matrices"]["Q"], cert.Q, rtol=0, atol=0)
-    assert cert.lmi["iterations"] >= 1
+    assert cert.lmi.iterations >= 1

@@ -54,7 +54,7 @@ def test_a_small_ur5_box_is_covered_rigorously(ur5):
     assert cert.verdict == "certified" and cert.coverage == "box"
     cov = cert.region["coverage"]
     assert cov["covered_cells"] >= 1 and cov["margin_lower"] > 0 and cov["chart_lower"] > 0.05
-    assert cert.rechecks["exact"]["coverage_weights"]["passed"]
+    assert cert.rechecks.exact["coverage_weights"]["passed"]
     cond = {c.name: c for c in cert.conditions}["region_coverage"]
     assert cond.passed and cond.detail == cov["reason"] and cond.in_verdict
     # the covered lower bound is below every sampled value, as a bound must be

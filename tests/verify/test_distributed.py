@@ -13,6 +13,8 @@ from flexcert.reports import config as cfgmod
 from flexcert.verify import coverage
 from flexcert.verify.distributed import DaskCellMap, dask_client, evaluate_cells
 
+from helpers import certify_config_file
+
 ROOT = Path(__file__).resolve().parents[2]
 
 #: what may differ between two runs of the same coverage: the time and where it ran
@@ -29,10 +31,7 @@ def client():
 @pytest.fixture(scope="module")
 def planar_3r():
     """The planar 3R example's robot, gains and the Q of its certificate."""
-    cfg = cfgmod.load_config(ROOT / "examples" / "planar_3r.toml")
-    robot = cfgmod.build_robot(cfg)
-    gains = cfgmod.build_gains(cfg, robot)
-    cert = cfgmod.certify_config(cfg, robot, gains)
+    cfg, robot, gains, cert = certify_config_file(ROOT / "examples" / "planar_3r.toml")
     assert cert.verdict == "certified"
     box = cfgmod.build_region(cfg, robot)
     return robot, gains, cert.Q, box, cert.region["sigma_floor"]

@@ -27,14 +27,14 @@ def test_single_joint_gamma_matches_closed_form(single_joint):
     assert cert.certified and cert.coverage == "global"
     ref = closed_form_gamma_single_joint(gains.Kd[0, 0], gains.Dd[0, 0], gains.Ks[0, 0], gains.Kt[0, 0] + 24000.0)
     # Lemma 2: the closed-form infimum, and a certified P backed off to within 1 % of it
-    assert cert.lmi["solver"] == "lemma-2 closed form" and cert.lmi["status"] == "optimal"
-    assert cert.lmi["iterations"] == 1 and cert.lmi["solver_iterations"] == 0 and 0 <= cert.lmi["solve_time"] < 5
-    assert cert.lmi["message"].startswith("closed form (Lemma 2): P* from the Lyapunov equation with "
+    assert cert.lmi.solver == "lemma-2 closed form" and cert.lmi.status == "optimal"
+    assert cert.lmi.iterations == 1 and cert.lmi.solver_iterations == 0 and 0 <= cert.lmi.solve_time < 5
+    assert cert.lmi.message.startswith("closed form (Lemma 2): P* from the Lyapunov equation with "
                                           "Q* = E₁(2D_d)⁻¹E₁ᵀ, backed off by ε = 0.01")
-    assert cert.lmi["gamma_infimum"] == pytest.approx(ref, rel=1e-9)
+    assert cert.lmi.gamma_infimum == pytest.approx(ref, rel=1e-9)
     assert ref * (1 + 1e-3) < cert.gamma <= ref * 1.01
     # the SDP, run as a cross-check, reaches the same infimum
-    assert cert.lmi["cross_check"]["ratio_to_infimum"] == pytest.approx(1.0, abs=1e-4)
+    assert cert.lmi.cross_check["ratio_to_infimum"] == pytest.approx(1.0, abs=1e-4)
 
 
 def test_joint_space_gamma_matches_lemma_2_path():
@@ -45,8 +45,8 @@ def test_joint_space_gamma_matches_lemma_2_path():
     E1 = np.vstack([np.eye(2), np.zeros((2, 2))])
     Pstar = scipy.linalg.solve_continuous_lyapunov(A.T, -E1 @ np.linalg.inv(2 * gains.Dd) @ E1.T)
     ref = math.sqrt(np.linalg.eigvalsh(Pstar[:2, :2]).max() / np.linalg.eigvalsh(gains.Kd).min())
-    assert cert.lmi["gamma_infimum"] == pytest.approx(ref, rel=1e-9) and ref < cert.gamma <= 1.01 * ref
-    assert cert.lmi["cross_check"]["ratio_to_infimum"] == pytest.approx(1.0, abs=1e-4)
+    assert cert.lmi.gamma_infimum == pytest.approx(ref, rel=1e-9) and ref < cert.gamma <= 1.01 * ref
+    assert cert.lmi.cross_check["ratio_to_infimum"] == pytest.approx(1.0, abs=1e-4)
 
 
 def _random_joint_space_gains(rng, robot):
@@ -72,7 +72,7 @@ def test_no_valid_joint_space_gain_set_is_refused(model):
         Ti = np.linalg.inv(verify.scaling_matrix(cert.A))
         Qs = Ti.T @ cert.Q @ Ti
         assert np.linalg.eigvalsh(Qs).min() > 1e-4 * np.linalg.norm(Qs, 2)
-        assert cert.gamma <= 1.01 * cert.lmi["gamma_infimum"]
+        assert cert.gamma <= 1.01 * cert.lmi.gamma_infimum
 
 
 def planar_2r_setup(samples=500, q_min=(-0.6, 0.6), q_max=(0.9, 2.2)):
@@ -100,13 +100,13 @@ def test_planar_2r_box_is_covered_and_exactly_rechecked():
     robot, gains, region = planar_2r_setup(2000)
     cert = verify.certify(robot, gains, region)
     assert cert.certified and cert.coverage == "box"
-    assert cert.rechecks["exact"]["all_passed"] and len(cert.rechecks["exact"]["blocks"]) >= 1
+    assert cert.rechecks.exact["all_passed"] and len(cert.rechecks.exact["blocks"]) >= 1
     # independent float check of N at random points of the box (not samples of the certificate)
     rng = np.random.default_rng(9)
     for q in rng.uniform(region.q_min, region.q_max, size=(200, 2)):
         N = verify.N_matrix(gains.Dd, robot.task_jacobian(q), cert.Q)
         assert np.linalg.eigvalsh(N).min() > 0
-    assert cert.gamma >= cert.lmi["gamma_samples_infimum"]
+    assert cert.gamma >= cert.lmi.gamma_samples_infimum
 
 
 @pytest.mark.parametrize("change, failed", [
@@ -148,7 +148,7 @@ def test_inaccurate_solver_answer_is_not_certified():
     robot, gains, region = planar_2r_setup(200)
     cert = verify.certify(robot, gains, region, max_iters=2)
     assert not cert.certified
-    assert cert.lmi["status"] != "optimal"
+    assert cert.lmi.status != "optimal"
     assert "lmi_solver_status" in [c.name for c in cert.failed]
 
 

@@ -179,8 +179,8 @@ def test_the_infimum_without_back_off_is_the_scaled_optimum(kappa):
     free = verify.solve_lmi(A, s.S, gains.Kd)
     assert backed.gamma_infimum / np.sqrt(1.0 + kappa) == pytest.approx(free.gamma_infimum, rel=2e-5)
     cert = verify.certify(robot, gains, region, region_backoff=kappa, max_cells=1, accept_samples=True)
-    assert cert.lmi["gamma_samples_infimum"] == pytest.approx(free.gamma_infimum, rel=2e-5)
-    assert cert.gamma / cert.lmi["gamma_samples_infimum"] == pytest.approx(np.sqrt(1.0 + kappa), rel=0.02)
+    assert cert.lmi.gamma_samples_infimum == pytest.approx(free.gamma_infimum, rel=2e-5)
+    assert cert.gamma / cert.lmi.gamma_samples_infimum == pytest.approx(np.sqrt(1.0 + kappa), rel=0.02)
 
 
 @pytest.mark.parametrize("group", margins.PARAMETER_GROUPS)
@@ -281,7 +281,7 @@ def test_gamma_at_rest_says_what_it_covers():
 def test_the_backoff_and_the_slack_reach_the_certificate():
     robot, gains, region = _ur5()
     cert = verify.certify(robot, gains, region, region_backoff=1.5, gamma_slack=0.05, max_cells=1, accept_samples=True)
-    assert cert.lmi["region_backoff"] == 1.5
+    assert cert.lmi.backoff == 1.5
     assert cert.margins["gamma_to_infimum"] == pytest.approx(1.05, abs=0.01)
 
 

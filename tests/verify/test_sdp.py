@@ -66,15 +66,15 @@ def test_certify_with_scs_is_decided_by_the_rechecks_and_agrees_with_clarabel():
     a = verify.certify(robot, gains, region)
     b = verify.certify(robot, gains, region, solver="scs")
     assert a.verdict == b.verdict == "certified"
-    assert (a.lmi["solver"], b.lmi["solver"]) == ("clarabel", "scs") and b.lmi["solver_version"]
-    assert b.rechecks["exact"]["all_passed"]
+    assert (a.lmi.solver, b.lmi.solver) == ("clarabel", "scs") and b.lmi.solver_version
+    assert b.rechecks.exact["all_passed"]
     assert b.gamma == pytest.approx(a.gamma, rel=1e-3)
 
 
 def test_an_scs_answer_cut_short_is_not_certified():
     robot, gains, region = planar_2r_setup(200)
     cert = verify.certify(robot, gains, region, solver="scs", max_iters=5)
-    assert cert.verdict == "not-certified" and cert.lmi["status"] in ("user_limit", "optimal_inaccurate")
+    assert cert.verdict == "not-certified" and cert.lmi.status in ("user_limit", "optimal_inaccurate")
     assert "lmi_solver_status" in [c.name for c in cert.failed]
 
 

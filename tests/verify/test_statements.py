@@ -68,7 +68,7 @@ def test_the_bounds_printed_are_the_certificates_numbers(box_certificate):
     rest = box_certificate.margins["gamma_at_rest"]["value"]
     assert by_kind["torque-error-gain-from-rest"].values == {"gamma_rest": rest}
     assert f"γ_rest = {rest:.6g} " in by_kind["torque-error-gain-from-rest"].text
-    c_star = box_certificate.attraction["c_star"]
+    c_star = box_certificate.attraction.c_star
     assert by_kind["region-of-attraction"].values["c_star"] == c_star and f"c* = {c_star:.6g} J" in \
         by_kind["region-of-attraction"].text
     lam1, lam2 = box_certificate.region["lambda_1"], box_certificate.region["lambda_2"]
