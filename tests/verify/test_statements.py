@@ -215,3 +215,33 @@ def test_the_report_typesets_only_from_its_own_table(box_certificate):
     row = next(r for r in render._guarantees(d) if r["head"] == "Torque-error gain")
     assert "<= 0" not in row["typst"] and "*UGAS*" not in row["typst"] and row["display"] != "$gamma = 0$"
     assert "$norm(e_x (t)) <= gamma norm(z_0)$" in row["typst"]
+
+
+@pytest.mark.parametrize("proven, tail", [
+    (True, "for every configuration (M constant)."),
+    (False, "at any of the 7 sampled configurations (the maximum over those configurations; between them it is "
+            "evidence, not a proof)."),
+])
+def test_gamma_from_rest_says_where_it_is_a_bound(proven, tail):
+    where = "for every configuration (M constant)" if proven else "at any of the 7 sampled configurations"
+    said = verify.statements.rest_gain_statement(0.25, where, proven)
+    assert said.text == ("Torque-error gain from rest: starting at rest (q̇ = θ̇ = 0) on the target with torque error "
+                         f"z₀, ‖e_x(t)‖ ≤ γ_rest ‖z₀‖ with γ_rest = 0.25 (m or rad per N m), {tail}")
+
+
+@pytest.mark.parametrize("coverage, says", [
+    ("global", "every configuration (joint-space task: J ≡ I, constant D_d)"),
+    ("box", "every configuration of the joint-space box q_min ≤ q ≤ q_max (3 joints)"),
+    ("samples", "the 40 sampled configurations of the box only: evidence, not a proof between samples"),
+    ("none", "none: a condition before the LMI failed, so no configuration was certified"),
+])
+def test_the_scope_names_the_configurations_proven(coverage, says):
+    assert verify.statements.continuous_scope(coverage, None, 40, 3).configurations == says
+
+
+@pytest.mark.parametrize("lo, hi, says", [
+    ([0.0, 1.0], [0.5, 1.0], "every set point q of the joint-space box q_min ≤ q ≤ q_max (2 joints)"),  # one fixed
+    ([0.2, 1.0], [0.2, 1.0], "the set point q = [0.2, 1.0]"),
+])
+def test_the_implemented_set_points_are_the_box_unless_it_is_a_point(lo, hi, says):
+    assert verify.statements.set_point_text(2, lo, hi, "box") == says
