@@ -38,6 +38,7 @@ import numpy as np
 from flexcert.sim.chain import taylor_deviation_bound
 
 from .lmi import gamma_at_rest
+from .region import evaluate_chunk
 
 __all__ = ["AttractionResult", "region_of_attraction"]
 
@@ -203,8 +204,6 @@ def region_of_attraction(robot, gains, region, P: np.ndarray, target_q=None, max
     attraction is claimed: a fixed coordinate (R has no interior), a target outside R, a wrapped
     angle error that can reach ±π, or no cell bound on J for this task.
     """
-    from .region import evaluate_chunk
-
     lo, hi = region.bounds()
     qd = 0.5 * (lo + hi) if target_q is None else np.asarray(target_q, dtype=float).reshape(-1)
     xd = robot.kinematics_batch(qd[None])[0][0]

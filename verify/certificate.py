@@ -14,12 +14,14 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from flexcert._version import __version__ as toolkit_version
 from flexcert.sim import GainSet, RobotModel, has_cascade_certificate, plain_data, require_type, torque_loop_matrix
 
 from .attraction import AttractionResult
-from .coverage import CoverageResult
+from .coverage import CoverageResult, coverage_weights
 from .options import CertifyOptions
 from .lmi import LMIResult, per_sample, sample_margins
+from .margins import tolerated_changes
 from .region import Box, Region, RegionSamples
 from .sdp import SolverStatus
 from .spectra import smallest_eigenvalues
@@ -130,10 +132,8 @@ class Certificate:
 
     def to_dict(self) -> dict:
         """The versioned JSON certificate (README)."""
-        from flexcert._version import __version__ as tv
-
         mat = lambda M: None if M is None else np.asarray(M).tolist()  # noqa: E731
-        return plain_data({"format": CERTIFICATE_FORMAT, "toolkit_version": tv, "input_sha256": self.input_sha256,
+        return plain_data({"format": CERTIFICATE_FORMAT, "toolkit_version": toolkit_version, "input_sha256": self.input_sha256,
                 "inputs": self.inputs, "verdict": self.verdict, "certified": self.certified, "coverage": self.coverage,
                 "gamma": self.gamma,
                 "gamma_at_rest": self.gamma_at_rest, "margins": self.margins,
@@ -272,8 +272,6 @@ def _worst_configurations(samples: RegionSamples, margins: np.ndarray | None, k:
 def _proven_ratio(samples: RegionSamples, lmi: LMIResult, coverage: CoverageResult) -> tuple[float, str]:
     """c with ``S(q) ⪰ c (Q⁻¹)_zz`` on the claimed set (global: the one block; otherwise the samples), and where
     it comes from (a box coverage reports no tolerated changes, :func:`_margins`)."""
-    from .coverage import coverage_weights
-
     _, W_R = coverage_weights(np.eye(samples.S.shape[1]), lmi.Q)
     c = float(per_sample(lambda Sb: smallest_eigenvalues(W_R.T @ Sb @ W_R), samples.S).min())
     return c, ("every configuration (one block)" if coverage.coverage == "global" else "at the samples only")
@@ -281,9 +279,6 @@ def _proven_ratio(samples: RegionSamples, lmi: LMIResult, coverage: CoverageResu
 
 def _margins(robot, gains, samples, lmi, coverage, rest: dict | None, implemented: dict | None, verdict) -> dict:
     """γ against its infimum, γ at rest, and the parameter changes the certified P tolerates."""
-    from .coverage import coverage_weights
-    from .margins import tolerated_changes
-
     out = {"gamma_at_rest": None if rest is None else dict(rest),
            "implemented_loop": implemented,
            "gamma_to_infimum": None if not lmi.gamma or not lmi.gamma_infimum else lmi.gamma / lmi.gamma_infimum}

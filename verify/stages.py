@@ -16,9 +16,12 @@ import numpy as np
 from flexcert.sim import GainSet, InputError, RobotModel, SolverError
 
 from . import exact as ex
+from .attraction import region_of_attraction
 from .conditions import Condition, check, definiteness_condition, float_tolerance
 from .coverage import CoverageResult, cover_box
 from .distributed import DaskCellMap, dask_client
+from .implemented import (ImplementedCoverage, cover_implemented, implemented_samples, largest_parameter_scaling,
+                          periodic_box)
 from .lmi import BLOCK, LMIResult, gamma_at_rest, lemma2_lmi, sample_margins, solve_lmi
 from .options import CertifyOptions
 from .region import Box, Region, RegionSamples, evaluate_samples, lmi_blocks, region_bounds, rest_rates
@@ -365,8 +368,6 @@ IMPLEMENTED_SAMPLES = 400
 def implemented_box(robot, region: Region, global_case: bool) -> tuple[np.ndarray, np.ndarray]:
     """The set points of the implemented-loop claim: the region's box, or (joint space without a box) a whole
     period of every joint."""
-    from .implemented import periodic_box
-
     q_lo, q_hi = region.bounds()
     if global_case and not np.any(q_hi > q_lo):
         return periodic_box(robot.n)
@@ -386,8 +387,6 @@ def implementation_stage(robot, gains, samples: RegionSamples, region: Region, g
     the decoupling controller in continuous time with the perfect model (the certificate of the paper covers
     that loop).
     """
-    from .implemented import ImplementedCoverage, cover_implemented, implemented_samples, largest_parameter_scaling
-
     controller = opts.controller
     if opts.implemented_loop is None:
         return None, []
@@ -452,8 +451,6 @@ def exact_stage(A, lmi: LMIResult, samples: RegionSamples, worst, opts: CertifyO
 def attraction_stage(robot, gains, region: Region, lmi: LMIResult, coverage: CoverageResult, conds, exact,
                      opts: CertifyOptions):
     """The region of attraction inside a covered box (:mod:`.attraction`), or None."""
-    from .attraction import region_of_attraction
-
     if coverage.coverage != "box" or exact is None or not holds(conds):
         return None
     return region_of_attraction(robot, gains, region, lmi.P, opts.target_q, max_cells=opts.max_cells)

@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from flexcert.sim import CONTROLLERS
+
 __all__ = ["Formula", "Statement", "Scope", "FORMULAS", "guarantees", "continuous_guarantees",
            "implemented_only_guarantees", "evidence_guarantees", "rest_gain_statement", "implemented_claim",
            "implemented_proven", "law_text", "set_point_text", "continuous_scope", "implemented_only_scope"]
@@ -102,8 +104,6 @@ FORMULAS = {f.plain: f.typst for f in (_PASSIVITY, _ERROR_BOUND, _GAIN, _GAIN_FR
 
 def law_text(name: str) -> str:
     """A registered torque law as the certificate names it: ``decoupling (11)``."""
-    from flexcert.sim import CONTROLLERS
-
     return f"{name} {CONTROLLERS[name].equation}".strip()
 
 
@@ -263,8 +263,6 @@ def continuous_scope(coverage: str, rate_hz, samples: int, n: int, implemented: 
 
 def implemented_only_scope(controller: str, implemented: dict) -> Scope:
     """What the verdict of a law without a UGAS certificate is about: its implemented loop."""
-    from flexcert.sim import CONTROLLERS
-
     equation = CONTROLLERS[controller].equation
     return Scope(f"{controller} torque controller {equation}".rstrip()
                  + " with the impedance law (21) after the compensation (6)",
