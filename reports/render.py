@@ -11,6 +11,7 @@ import jinja2
 import numpy as np
 
 from flexcert.sim import InputError
+from flexcert.verify.checker import recorded_plugins
 from flexcert.verify.statements import FORMULAS
 
 from .figures import report_figures
@@ -115,9 +116,7 @@ def _check_structure(d: dict) -> None:
         raise InputError("certificate.statements", "expected a list of statements (kind, title, parts of text or "
                                                    "plain and typst, display)")
     plugins = (d.get("inputs") or {}).get("plugins") if isinstance(d.get("inputs"), dict) else None
-    if plugins is not None and not (isinstance(plugins, list) and all(
-            isinstance(x, dict) and isinstance(x.get("path"), str) and isinstance(x.get("sha256"), str)
-            for x in plugins)):
+    if recorded_plugins(plugins) is None:
         raise InputError("certificate.inputs.plugins", "expected a list of files with path and sha256")
     for name, M in d["matrices"].items():
         if M is not None and not (isinstance(M, list) and all(isinstance(r, list) and all(

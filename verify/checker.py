@@ -64,7 +64,7 @@ from flexcert.sim import counted, has_cascade_certificate, plain_data
 
 from .statements import guarantees
 
-__all__ = ["CheckItem", "CheckResult", "Claims", "check_certificate", "VERDICTS", "GAMMA_TOLERANCE", "GAINS_TOLERANCE"]
+__all__ = ["CheckItem", "CheckResult", "Claims", "check_certificate", "recorded_plugins", "VERDICTS", "GAMMA_TOLERANCE", "GAINS_TOLERANCE"]
 
 #: the verdicts a certificate can state
 VERDICTS = ("certified", "not-certified", "samples-only")
@@ -171,6 +171,17 @@ def _lmi_block(S: fmpq_mat, Q: fmpq_mat) -> fmpq_mat:
 
 # --- the checks ------------------------------------------------------------------------------------------------------
 
+def recorded_plugins(listed) -> dict | None:
+    """``inputs.plugins`` (a list of ``{path, sha256}``) as ``{path: sha256}``; ``{}`` when absent, None when it
+    is not such a list."""
+    if listed is None:
+        return {}
+    if not isinstance(listed, list) or not all(isinstance(x, dict) and isinstance(x.get("path"), str) and
+                                               isinstance(x.get("sha256"), str) for x in listed):
+        return None
+    return {x["path"]: x["sha256"] for x in listed}
+
+
 def _inputs_item(cert: dict, inputs: dict | None) -> CheckItem:
     recorded = cert.get("inputs")
     if not recorded:
@@ -186,15 +197,7 @@ def _inputs_item(cert: dict, inputs: dict | None) -> CheckItem:
             return CheckItem("inputs", False, f"the {key} file {inputs[key]['path']} has SHA-256 "
                                               f"{inputs[key]['sha256'][:16]}…, the certificate was made for "
                                               f"{recorded[key]['sha256'][:16]}… (the file changed)")
-    def files(listed):
-        if listed is None:
-            return {}
-        if not isinstance(listed, list) or not all(isinstance(x, dict) and isinstance(x.get("path"), str) and
-                                                   isinstance(x.get("sha256"), str) for x in listed):
-            return None
-        return {x["path"]: x["sha256"] for x in listed}
-
-    mine, theirs = files(inputs.get("plugins")), files(recorded.get("plugins"))
+    mine, theirs = recorded_plugins(inputs.get("plugins")), recorded_plugins(recorded.get("plugins"))
     if mine is None or theirs is None:
         return CheckItem("inputs", False, "the plugins are not a list of files with path and sha256")
     if sorted(mine) != sorted(theirs):

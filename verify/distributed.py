@@ -15,7 +15,7 @@ from contextlib import contextmanager
 
 from flexcert.sim import InputError, WorkerError
 
-__all__ = ["dask_client", "DaskCellMap", "evaluate_cells", "CONNECT_TIMEOUT"]
+__all__ = ["dask_client", "cell_map", "DaskCellMap", "evaluate_cells", "CONNECT_TIMEOUT"]
 
 #: seconds to wait for a scheduler named by ``--scheduler``
 CONNECT_TIMEOUT = 30.0
@@ -59,6 +59,17 @@ def dask_client(workers: int | None = None, scheduler: str | None = None, client
                 own.close()
             if cluster is not None:
                 cluster.close()
+
+
+@contextmanager
+def cell_map(workers: int = 1, scheduler: str | None = None, client=None):
+    """Yield the ``cell_map`` of :func:`~flexcert.verify.coverage.cover_box` that certify's options ask for: None (the
+    cells here) for one worker and no cluster, else a :class:`DaskCellMap` on :func:`dask_client`'s cluster."""
+    if workers <= 1 and scheduler is None and client is None:
+        yield None
+        return
+    with dask_client(workers, scheduler, client) as (client, how):
+        yield DaskCellMap(client, how)
 
 
 def evaluate_cells(cells, c, h):

@@ -143,11 +143,6 @@ class CertifyOptions:
             object.__setattr__(self, "target_q", tuple(q.tolist()))
 
     @property
-    def distributed(self) -> bool:
-        """Whether the box coverage's cells are evaluated on Dask workers."""
-        return self.workers > 1 or self.scheduler is not None or self.client is not None
-
-    @property
     def implemented_loop(self):
         """``(timing, plant error)`` of the loop as implemented that the verdict includes, or None when there is
         none (the continuous decoupling loop with the perfect model: the continuous certificate alone)."""

@@ -19,7 +19,7 @@ from . import exact as ex
 from .attraction import region_of_attraction
 from .conditions import Condition, check, definiteness_condition, float_tolerance
 from .coverage import CoverageResult, cover_box
-from .distributed import DaskCellMap, dask_client
+from .distributed import cell_map
 from .implemented import (ImplementedCoverage, cover_implemented, implemented_samples, largest_parameter_scaling,
                           periodic_box)
 from .lmi import BLOCK, LMIResult, gamma_at_rest, lemma2_lmi, sample_margins, solve_lmi
@@ -306,12 +306,9 @@ def coverage_stage(robot, gains, region: Region, lmi: LMIResult, sigma_floor: fl
         return CoverageResult("global", reason="joint-space task with constant D_d: J ≡ I everywhere")
     if gains.damping_of_q is not None:
         return CoverageResult("samples", reason="configuration-dependent D_d: no Lipschitz bound on D_d(q), samples only")
-    if not opts.distributed:
+    with cell_map(opts.workers, opts.scheduler, opts.client) as cells_elsewhere:
         return cover_box(robot, gains.Dd, lmi.Q, *region.bounds(), sigma_floor, opts.max_cells,
-                         chart_floor=opts.chart_floor, progress=progress)
-    with dask_client(opts.workers, opts.scheduler, opts.client) as (client, how):
-        return cover_box(robot, gains.Dd, lmi.Q, *region.bounds(), sigma_floor, opts.max_cells,
-                         chart_floor=opts.chart_floor, progress=progress, cell_map=DaskCellMap(client, how))
+                         chart_floor=opts.chart_floor, progress=progress, cell_map=cells_elsewhere)
 
 
 def coverage_conditions(coverage: CoverageResult, sigma_floor: float, global_case: bool,
