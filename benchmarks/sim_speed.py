@@ -18,8 +18,18 @@ stencils (jets = "differences", the old path). "incl. setup" adds building the e
       the whole simulate (with the post-processing at the 601 output samples) and with the ideal twin too;
       beside it the reference path (solve_ivp per period on the Python right-hand side).
 
-Target: (2) at least 3x real time on a 2-core machine, 10x the goal; (4) at least 5x (issue 29).
-Usage: python benchmarks/sim_speed.py [--rtol 1e-10] [--method LSODA]
+  (5) the whole simulate of the UR5 example (its default method: CVODES on the compiled loop, sim/integrator.py;
+      the post-processing at the output samples and the ideal twin included), CPU seconds, at several tolerances,
+      each with its trajectory error (max |q - q_ref| over 1001 samples) against a tight reference (DOP853,
+      rtol 1e-13); beside it MuJoCo on the same flexible-joint arm (benchmarks/mujoco_arm.py: the MJCF generated
+      from the URDF, a rotor and a joint spring per joint, RK4): (a) the same closed loop, flexcert's decoupling law
+      (its generated C) as MuJoCo's control callback; (b) a PD servo per rotor in MuJoCo's C loop (mujoco.rollout),
+      a far cheaper controller. MuJoCo's errors are against its own run at a step of 1.25e-5 s (and, for (a),
+      against flexcert's reference). Needs `pip install mujoco` (skipped without).
+
+Target: (2) at least 3x real time on a 2-core machine, 10x the goal; (4) at least 5x (issue 29); (5) the whole
+simulate at least 10x real time and ahead of MuJoCo at matched accuracy (issue 27).
+Usage: python benchmarks/sim_speed.py [--rtol 1e-10] [--method LSODA] [--only-mujoco]
 """
 
 from __future__ import annotations
@@ -95,13 +105,69 @@ def rigid_aba(duration: float, method: str, rtol: float, atol: float):
     return time.perf_counter() - t0, sol.nfev, sol.success
 
 
+def whole_simulate_against_mujoco():
+    """(5): rows (label, simulated s per CPU s, error against flexcert's reference, error against its own)."""
+    cfg = cfgmod.load_config(ROOT / "examples/ur5_cartesian.toml")
+    robot = cfgmod.build_robot(cfg)
+    gains = cfgmod.build_gains(cfg, robot)
+    sc = cfgmod.build_scenario(cfg, robot)
+    sc.samples = 1001
+    T = sc.duration
+    controller = sim.Decoupling(robot, gains)
+    ref = sim.simulate(robot, controller, sc, ideal=False, method="DOP853", rtol=1e-13, atol=1e-15)
+    rows = []
+    sim.simulate(robot, controller, sc)                                             # build, compile, warm
+    for rtol in (1e-6, 1e-8, 1e-10, 1e-12):
+        t0 = time.process_time()
+        res = sim.simulate(robot, controller, sc, rtol=rtol, atol=rtol * 1e-2)
+        cpu = time.process_time() - t0
+        err = float(np.max(np.abs(res.q - ref.q)))
+        rows.append((f"flexcert simulate (whole), rtol {rtol:g}, {res.integrator}", T / cpu, err, err))
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        return rows, "mujoco is not installed (pip install mujoco): its rows skipped"
+    import mujoco_arm                                              # beside this script
+    from flexcert.sim import closed_loop
+
+    urdf = sim.builtin_urdf("ur5")
+    arm = mujoco_arm.MujocoArm(urdf.read_text(), pin.buildModelFromUrdf(str(urdf)), robot.K, robot.B, sc.q0,
+                               ref.q[-1], 0.6)
+    law = closed_loop.compiled_law(controller, sc)
+    _, own = arm.run_law(1.25e-5, T, law)
+    for dt in (2.5e-4, 1e-4):
+        cpu, q = arm.run_law(dt, T, law)
+        rows.append((f"MuJoCo RK4 dt {dt:g}, flexcert's law as its callback", T / cpu,
+                     float(np.max(np.abs(q - ref.q))), float(np.max(np.abs(q - own)))))
+    _, own_pd = arm.run(1.25e-5, T)
+    for dt in (2e-4, 1e-4):
+        cpu, q = arm.run(dt, T)
+        rows.append((f"MuJoCo RK4 dt {dt:g}, PD servo, C loop (another controller)", T / cpu, float("nan"),
+                     float(np.max(np.abs(q - own_pd)))))
+    return rows, ""
+
+
+def print_whole_simulate_against_mujoco():
+    rows, note = whole_simulate_against_mujoco()
+    print("UR5 example, the whole simulate (post-processing and ideal twin) against MuJoCo; simulated s per CPU s")
+    print(f"{'case':72} {'sim-s/CPU-s':>11} {'err vs ref':>11} {'err vs own':>11}")
+    for name, speed, err, own in rows:
+        print(f"{name:72} {speed:11.2f} {err:11.2e} {own:11.2e}")
+    if note:
+        print(note)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only-mujoco", action="store_true", help="only (5), the whole simulate against MuJoCo")
     ap.add_argument("--method", default="LSODA")
     ap.add_argument("--rtol", type=float, default=1e-10)
     ap.add_argument("--atol", type=float, default=1e-12)
     ap.add_argument("--duration", type=float, default=1.0)
     args = ap.parse_args()
+    if args.only_mujoco:
+        print_whole_simulate_against_mujoco()
+        return
     T = args.duration
     rows = []
     for jets in ("auto", "differences"):
@@ -132,6 +198,8 @@ def main():
             label = "reference: solve_ivp per period" if reference else "compiled: a period a C call"
             print(f"{f'delay {delay}, {label}':56} {T_s / wall:12.2f} {T_s / cpu:9.2f} {T_s / cpu_ideal:8.2f} "
                   f"{nfev:8d}")
+    print()
+    print_whole_simulate_against_mujoco()
 
 
 if __name__ == "__main__":

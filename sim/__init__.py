@@ -32,6 +32,7 @@ from .controllers import (Measurement, ControlOutput, Controller, Decoupling, Si
                           make_controller)
 from .simulate import SimResult, SIGNAL_UNITS, simulate, simulate_ideal, initial_state, jet_report, torque_limit_excess
 from . import closed_loop
+from .integrator import GridSolution, grid_integration
 from .serialization import plain_data
 
 __all__ = [
@@ -51,6 +52,7 @@ __all__ = [
     "Timing", "zero_order_hold", "Settings", "current_settings", "configure", "configured", "from_environment",
     "Measurement", "ControlOutput", "Controller", "Decoupling", "SingularPerturbation", "CONTROLLERS", "BUILT_IN_CONTROLLERS", "output_is_law", "has_cascade_certificate", "make_controller",
     "SimResult", "torque_limit_excess", "SIGNAL_UNITS", "simulate", "simulate_ideal", "initial_state", "jet_report",
+    "GridSolution", "grid_integration",
     "CascadeCheck", "LyapunovCheck", "PassivityCheck", "ConvergenceCheck", "predicted_torque_error",
     "cascade_residual", "lyapunov_matrix", "lyapunov_function", "lyapunov_decrease", "passivity_balance",
     "convergence", "plain_data",

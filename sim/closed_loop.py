@@ -42,7 +42,7 @@ from .scenarios import PassiveWall
 from .plant import MotorActuation
 from .task import wrapped_angles
 
-__all__ = ["closed_loop_support", "ClosedLoopFunction", "closed_loop_function", "rigid_loop_function",
+__all__ = ["closed_loop_support", "ClosedLoopFunction", "closed_loop_function", "rigid_loop_function", "rigid_loop_ode",
            "SampledLawFunction", "sampled_law_function", "compiled_law"]
 
 
@@ -171,13 +171,13 @@ def _torque_law(ca, model_sym, stages, law: str, q, v, tau, tau_dot, X, F, F_dot
                 B_model, angular_model, force_kind: str, tracking: bool):
     """The motor torque τ_m of the registered controller ``law`` at a measured ``(q, q̇, τ, τ̇)``: its
     :meth:`~flexcert.sim.controllers.Decoupling.law` ((11), (10), ...) on SX, with the compensation (6); and
-    ``(τ_d, q̈, τ_ext, F_ext)`` of the model on the way."""
+    ``(τ_d, τ̇_d, q̈, τ_ext, F_ext)`` of the model on the way (τ̇_d only for a law that reads the jets, else None)."""
     controller = CONTROLLERS[law]
     tau_d, d1, d2, qdd, tau_ext, F_ext = _model_side(ca, model_sym, stages, q, v, tau, tau_dot, X, F, F_dot, wall,
                                                      Kd, Dd, angular_model, force_kind, tracking,
                                                      controller.needs_jets)
     u = controller.law(tau_d, d1, d2, tau, tau_dot, Ks, Kt, lambda x: (B_model / K_model) * x, ca.mtimes)
-    return u + B_model * qdd, tau_d, qdd, tau_ext, F_ext             # (6)
+    return u + B_model * qdd, tau_d, d1 if controller.needs_jets else None, qdd, tau_ext, F_ext      # (6)
 
 
 def _divergence_event(ca, name: str, model_sym, plant_sym, stages, y, X, F, F_dot, wall, Kd, Dd, K_plant,
@@ -211,8 +211,9 @@ def _loop_expressions(model_sym, plant_sym, law: str, force_kind: str, tracking:
     actuation = SX.sym("actuation", 3 * n + 1)
     q, v, th, thd = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:]
     tau, tau_dot = K_plant * (th - q), K_plant * (thd - v)
-    tau_m, _, qdd, tau_ext, F_ext = _torque_law(ca, model_sym, stages, law, q, v, tau, tau_dot, X, F, F_dot, wall,
-                                                Kd, Dd, Ks, Kt, K_model, B_model, angular_model, force_kind, tracking)
+    tau_m, tau_d, tau_d_dot, qdd, tau_ext, F_ext = _torque_law(
+        ca, model_sym, stages, law, q, v, tau, tau_dot, X, F, F_dot, wall, Kd, Dd, Ks, Kt, K_model, B_model,
+        angular_model, force_kind, tracking)
     if plant_sym is None:
         qdd_plant, tau_ext_plant = qdd, tau_ext
     else:
@@ -226,8 +227,13 @@ def _loop_expressions(model_sym, plant_sym, law: str, force_kind: str, tracking:
         excess = SX.zeros(n)
     power = ca.dot(v, tau_ext_plant) - ca.dot(X[m:2 * m], F_ext) if force_kind != "none" else SX(0)
     ydot = ca.vertcat(v, qdd_plant, thd, (tau_m - tau) / B_plant, power, excess)
+    # the divergence event's norms at the state, as _divergence_event gives them (the grid integration's guard), and
+    # for a law that reads the jets the model's τ_d and τ̇_d (the post-processing's, the numbers the law used)
+    e = _wrapped(ca, (plant_sym or model_sym).task_map(q) - X[:m], angular_plant)
+    norms = ca.vertcat(ca.norm_2(e), ca.norm_2(tau - tau_d), ca.mmax(ca.fabs(v)))
+    signals = [] if tau_d_dot is None else [ca.densify(tau_d), ca.densify(tau_d_dot)]
     loop = ca.Function("closed_loop", [y, X, F, F_dot, wall, Kd, Dd, Ks, Kt, K_model, B_model, K_plant, B_plant,
-                                       actuation], [ca.cse(ca.densify(ydot))])
+                                       actuation], ca.cse([ca.densify(ydot), norms] + signals))
     event = _divergence_event(ca, "loop_event", model_sym, plant_sym, stages, y, X, F, F_dot, wall, Kd, Dd, K_plant,
                               angular_model, angular_plant, force_kind, tracking)
     # the rigid loop M q̈ + C q̇ + g = τ_d + τ_ext on the model (the desired impedance (20))
@@ -281,24 +287,35 @@ class ClosedLoopFunction:
             definition, lambda: _loop_expressions(model_sym, plant_sym, law, force_kind, tracking, actuated,
                                                   angular_model, angular_plant))
 
+    def _inputs(self, plant, controller, scenario) -> tuple[dict, dict]:
+        """The numbers the loop and the rigid loop take besides the state and the scenario's time inputs: the
+        gains, the joint data and the force's (by input position), with F = Ḟ = 0 fixed when no force is of time."""
+        model, gains = controller.model, controller.gains
+        n, m = self.n, self.m
+        wall, act = _wall_inputs(scenario.force, self.force_kind, m), _actuation_inputs(plant, n)
+        Kd, Dd = np.asarray(gains.Kd, dtype=float), np.asarray(gains.damping(None), dtype=float)
+        loop = {4: wall, 5: Kd, 6: Dd, 7: gains.Ks, 8: gains.Kt, 9: model.K, 10: model.B, 11: plant.K, 12: plant.B,
+                13: act}
+        rigid = {3: wall, 4: Kd, 5: Dd}
+        if self.force_kind != "time":                    # no force of time: F = Ḟ = 0 once and for all
+            zero_m = np.zeros(m)
+            loop.update({2: zero_m, 3: zero_m})
+            rigid[2] = zero_m
+        return loop, rigid
+
     def bind(self, plant, controller, scenario):
         """``(rhs, event, rigid)``: functions of ``(t, y)`` with the gains, the joint data and the scenario's
         force fixed. ``rhs`` gives ``ẏ`` of ``(q, q̇, θ, θ̇, supplied energy, ∫max(0, |τ_m| − limit))``; ``event`` gives
         ``(‖e‖, ‖z‖, max|q̇|)`` at ``(q, q̇, θ, θ̇)``; ``rigid`` gives ``(q̇, q̈)`` of the rigid loop at ``(q, q̇)``."""
-        model, gains = controller.model, controller.gains
         n, m = self.n, self.m
         traj, force = scenario.trajectory, scenario.force
-        wall, act = _wall_inputs(force, self.force_kind, m), _actuation_inputs(plant, n)
-        Kd, Dd = np.asarray(gains.Kd, dtype=float), np.asarray(gains.damping(None), dtype=float)
-        constants = {4: wall, 5: Kd, 6: Dd, 7: gains.Ks, 8: gains.Kt, 9: model.K, 10: model.B, 11: plant.K,
-                     12: plant.B, 13: act}
+        constants, rigid_constants = self._inputs(plant, controller, scenario)
+        Kd, Dd = constants[5], constants[6]
         zero_m = np.zeros(m)
         timed = self.force_kind == "time"
-        if not timed:                                   # no force of time: F = Ḟ = 0 once and for all
-            constants.update({2: zero_m, 3: zero_m})
         loop = self._calls["loop"].bound(constants)
         event = self._calls["event"].bound({2: Kd, 3: Dd, 4: plant.K})
-        rigid = self._calls["rigid"].bound({3: wall, 4: Kd, 5: Dd} if timed else {2: zero_m, 3: wall, 4: Kd, 5: Dd})
+        rigid = self._calls["rigid"].bound(rigid_constants)
         has_rate = hasattr(force, "derivative")
         jet = traj.jet
         end = 4 * n
@@ -324,6 +341,62 @@ class ClosedLoopFunction:
             return event(y[:end], jet(t).ravel())[0]
 
         return rhs, event_norms, rigid_rhs
+
+    def grid_support(self, scenario) -> str | None:
+        """None when :meth:`grid_odes` gives the loop to CasADi's integrators, else the reason."""
+        if not all(hasattr(self._calls[k], "casadi_function") for k in ("loop", "rigid")):
+            return "the loop is not compiled"
+        if not hasattr(scenario.trajectory, "expression"):
+            return f"the trajectory {type(scenario.trajectory).__name__} has no expression"
+        if self.force_kind == "time":
+            return f"the external force {type(scenario.force).__name__} is given in Python"
+        return None
+
+    def grid_odes(self, plant, controller, scenario, bounds: tuple | None = None):
+        """``(ode, rigid_ode, model_torques)``: the loop's and the rigid loop's ``ẏ`` as CasADi functions of
+        ``(t, y)``, the compiled functions with the gains, the joint data and the trajectory's expression
+        (``scenario.trajectory.expression``) in them, for :func:`flexcert.sim.integrator.grid_integration`; and
+        ``model_torques(times, Y) ↦ (τ_d, τ̇_d)``, the controller model's at the states ``Y`` (rows
+        ``(q, q̇, θ, θ̇, …)``) as the compiled loop computes them for its law (one call of CasADi's map over the
+        samples), or None when the law does not read the jets (the loop does not give them). Only where
+        :meth:`grid_support` says None.
+
+        ``bounds = (limit, z_limit, speed_limit)``, the simulator's divergence bounds on ‖e‖, ‖z‖ and max|q̇|:
+        ``ode`` is ``ẏ`` inside them and 0 outside (or where a norm is not finite), so that a run that leaves them
+        stays where it left instead of spending CVODES' steps on a divergence (the caller sees the bound crossed at
+        an output sample and locates the crossing otherwise)."""
+        import casadi as ca
+
+        n = self.n
+        constants, rigid_constants = self._inputs(plant, controller, scenario)
+        ts = ca.SX.sym("t")
+        reference = ca.Function("x_d", [ts], [scenario.trajectory.expression(ca, ts)])
+        t = ca.MX.sym("t")
+        X = reference(t)
+
+        def call(fn, y, fixed):
+            out = fn.casadi_function()(y, X, *[ca.DM(np.asarray(fixed[i], dtype=float)) for i in sorted(fixed)])
+            return out if isinstance(out, (tuple, list)) else (out,)
+
+        y, yr, yq = ca.MX.sym("y", 5 * n + 1), ca.MX.sym("y", 2 * n), ca.MX.sym("y", 4 * n)
+        ydot, norms = call(self._calls["loop"], y[:4 * n], constants)[:2]
+        if bounds is not None:
+            limit, z_limit, speed_limit = (float(b) for b in bounds)
+            margin = ca.fmin(ca.fmin(1.0 - norms[0] / limit, 1.0 - norms[1] / z_limit), 1.0 - norms[2] / speed_limit)
+            ydot = ca.if_else(margin > 0, ydot, ca.MX.zeros(ydot.shape))       # a NaN margin is not > 0
+        ode = ca.Function("closed_loop_ode", [t, y], [ydot])
+        rigid = ca.Function("rigid_loop_ode", [t, yr], [call(self._calls["rigid"], yr, rigid_constants)[0]])
+        out = call(self._calls["loop"], yq, constants)
+        if len(out) < 4:
+            return ode, rigid, None
+        torques = ca.Function("model_torques", [t, yq], [out[2], out[3]])
+
+        def model_torques(times, Y):
+            batch = torques.map(len(times))
+            tau_d, tau_d_dot = batch(ca.DM(np.asarray(times, dtype=float)).T, ca.DM(np.asarray(Y[:, :4 * n]).T))
+            return np.asarray(tau_d.full()).T, np.asarray(tau_d_dot.full()).T
+
+        return ode, rigid, model_torques
 
 
 _LOOPS: dict = {}
@@ -357,6 +430,16 @@ def rigid_loop_function(robot, gains, scenario):
     controller = Decoupling(robot, gains)
     fn = closed_loop_function(robot, controller, scenario)
     return None if fn is None else fn.bind(robot, controller, scenario)[2]
+
+
+def rigid_loop_ode(robot, gains, scenario):
+    """The rigid loop's ``ẏ`` as a CasADi function of ``(t, y)`` (:meth:`ClosedLoopFunction.grid_odes`), or None
+    where :meth:`ClosedLoopFunction.grid_support` refuses."""
+    controller = Decoupling(robot, gains)
+    fn = closed_loop_function(robot, controller, scenario)
+    if fn is None or fn.grid_support(scenario) is not None:
+        return None
+    return fn.grid_odes(robot, controller, scenario)[1]
 
 
 

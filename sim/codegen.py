@@ -116,6 +116,14 @@ class _CFunction:
             raise RuntimeError("a compiled jet function failed")
         return [o.copy() for o in self._out]
 
+    def casadi_function(self):
+        """The compiled function as a CasADi ``external`` (the same library), for CasADi's own solvers: its
+        derivatives by forward differences (enough for an implicit integrator's Newton matrix)."""
+        import casadi as ca
+
+        return ca.external(self.signature["name"], str(cache_dir() / self.path),
+                           {"enable_fd": True, "fd_method": "forward"})
+
     def bound(self, constants: dict):
         """A caller of the other inputs, in order, with the inputs at the positions of ``constants`` written
         once into buffers of its own (the per-call cost is then the varying inputs' copies and the C call)."""

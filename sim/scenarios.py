@@ -42,6 +42,10 @@ class ConstantTarget:
         out[0] = self.target
         return out
 
+    def expression(self, ca, t):
+        """:meth:`jet` as a CasADi expression of ``t``: the (5, m) jet by rows, as ``jet(t).ravel()``."""
+        return ca.vertcat(ca.DM(self.target), ca.DM.zeros(4 * self.target.size))
+
 
 class RestToRest:
     """Rest-to-rest motion from ``start`` to ``goal`` in ``duration`` seconds.
@@ -85,6 +89,21 @@ class RestToRest:
         out[0] += self.start
         return out
 
+    def expression(self, ca, t):
+        """:meth:`jet` as a CasADi expression of ``t`` (the same polynomial, held at 0 before the start and at the
+        goal after the end): the (5, m) jet by rows, as ``jet(t).ravel()``."""
+        tau = (t - self.t0) / self.T
+        rows = []
+        for k in range(5):
+            powers, coefficients = self._pow[k].astype(int), self._coef[k]
+            s = 0.0                                     # Horner: Σ_j c_j τ^p_j, p_j = p_0 + j
+            for c in coefficients[::-1]:
+                s = s * tau + float(c)
+            s = s * tau ** int(powers[0])
+            rows.append(ca.if_else(tau <= 0, 0.0, ca.if_else(tau >= 1, 1.0 if k == 0 else 0.0, s)))
+        step = ca.DM(self._step)
+        return ca.vertcat(ca.DM(self.start) + rows[0] * step, *[r * step for r in rows[1:]])
+
 
 class Sinusoid:
     """``x_d(t) = center + amplitude ⊙ sin(ω t + phase)`` (C^∞)."""
@@ -103,6 +122,13 @@ class Sinusoid:
         s, c = np.sin(arg), np.cos(arg)
         w, a = self.omega, self.amplitude
         return np.array([self.center + a * s, a * w * c, -a * w ** 2 * s, -a * w ** 3 * c, a * w ** 4 * s])
+
+    def expression(self, ca, t):
+        """:meth:`jet` as a CasADi expression of ``t``: the (5, m) jet by rows, as ``jet(t).ravel()``."""
+        arg = ca.DM(self.omega) * t + ca.DM(self.phase)
+        s, c = ca.sin(arg), ca.cos(arg)
+        w, a = ca.DM(self.omega), ca.DM(self.amplitude)
+        return ca.vertcat(ca.DM(self.center) + a * s, a * w * c, -a * w ** 2 * s, -a * w ** 3 * c, a * w ** 4 * s)
 
 
 class NoForce:

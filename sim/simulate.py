@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import autodiff, closed_loop, sampled_plant
+from . import autodiff, closed_loop, integrator, sampled_plant
 from .control import (desired_torque, desired_torque_batch, desired_torque_jet, desired_torque_jet_error,
                       external_torque, jet_method)
 from .controllers import Controller, Measurement
@@ -72,6 +72,10 @@ class SimResult:
         What was integrated: ``casadi-compiled`` (the closed loop as one generated C function,
         :mod:`flexcert.sim.closed_loop`), ``casadi`` (the same, CasADi's evaluator) or ``python: <reason>``
         (the controller objects called from Python, and why).
+    integrator : str
+        What integrated it: ``CVODES BDF`` (:mod:`flexcert.sim.integrator`), ``solve_ivp <method>`` (``, the
+        divergence located`` when the grid integration crossed a bound or failed and this located it), or the
+        sampled-data path's.
     wrapped_angles : tuple of int
         The task coordinates that are angles on the circle (:func:`~flexcert.sim.task.wrapped_angles`):
         differences of them (``e``, ``ideal_deviation``) are taken modulo 2π.
@@ -109,6 +113,7 @@ class SimResult:
     metrics: dict = field(default_factory=dict)
     jets: dict = field(default_factory=dict)
     rhs: str = "python"
+    integrator: str = ""
     wrapped_angles: tuple = ()
     torque_limit_excess: np.ndarray | None = None
 
@@ -145,7 +150,8 @@ class SimResult:
                "message": self.message, "diverged": self.diverged, "final_error": self.final_error,
                "max_error": self.max_error, "max_torque_error": self.max_torque_error,
                "ideal_deviation": self.ideal_deviation, "t_end": float(self.t[-1]), "nfev": self.nfev,
-               "wall_time": self.wall_time, "jets": dict(self.jets), "rhs": self.rhs}
+               "wall_time": self.wall_time, "jets": dict(self.jets), "rhs": self.rhs,
+               "integrator": self.integrator}
         out.update(self.metrics)
         return out
 
@@ -236,7 +242,7 @@ def _divergence_limit(robot, scenario, y0, limit):
     return 100.0 * max(e0, span, 1e-2)
 
 
-def simulate(plant: RobotModel, controller, scenario: Scenario, *, method: str = "LSODA", rtol: float = 1e-10,
+def simulate(plant: RobotModel, controller, scenario: Scenario, *, method: str = "auto", rtol: float = 1e-10,
              atol: float = 1e-12, max_step: float = np.inf, divergence_limit: float | None = None,
              torque_error_limit: float | None = None, speed_limit: float = 100.0, ideal: bool = True) -> SimResult:
     """Simulate the flexible-joint plant under a torque controller (its impedance law (21) and (10) or (11)).
@@ -253,8 +259,12 @@ def simulate(plant: RobotModel, controller, scenario: Scenario, *, method: str =
     controller : Controller
     scenario : Scenario
     method : str
-        ``solve_ivp`` method; the default LSODA switches to BDF when the
-        problem turns stiff. Radau and BDF work too.
+        Continuous time: ``"auto"`` integrates the compiled closed loop by CVODES' BDF in C
+        (:func:`~flexcert.sim.integrator.grid_integration`) where :meth:`ClosedLoopFunction.grid_support
+        <flexcert.sim.closed_loop.ClosedLoopFunction.grid_support>` allows, and otherwise (or to locate a
+        divergence) by ``solve_ivp``'s LSODA, which switches to BDF when the problem turns stiff. A
+        ``solve_ivp`` method by name (LSODA, Radau, BDF, DOP853, ...) runs ``solve_ivp`` alone. Sampled-data
+        control has its own integration (DOP853 between samples).
     rtol, atol : float
         Integration tolerances (the torque is ``K(θ − q)``, so angle errors are
         amplified by K: keep ``atol`` small).
@@ -331,7 +341,7 @@ def simulate(plant: RobotModel, controller, scenario: Scenario, *, method: str =
             return -1.0
         if loop_event is not None:
             e, z, speed = loop_event(t, y)
-            return min(1.0 - e / limit, 1.0 - z / z_limit, 1.0 - speed / speed_limit)
+            return float(_margin(e, z, speed, limit, z_limit, speed_limit))
         e = float(np.linalg.norm(plant.task_error(plant.task_position(q), traj.jet(t)[0])))
         tau = K * (y[2 * n:3 * n] - q)
         if tau_d is None and fast:
@@ -339,7 +349,7 @@ def simulate(plant: RobotModel, controller, scenario: Scenario, *, method: str =
         if tau_d is None:
             tau_d = desired_torque(robot, gains, q, v, traj.jet(t), constant)
         z = float(np.linalg.norm(tau - tau_d))
-        return min(1.0 - e / limit, 1.0 - z / z_limit, 1.0 - float(np.max(np.abs(v))) / speed_limit)
+        return float(_margin(e, z, float(np.max(np.abs(v))), limit, z_limit, speed_limit))
 
     diverging.terminal = True
     diverging.direction = -1
@@ -347,22 +357,47 @@ def simulate(plant: RobotModel, controller, scenario: Scenario, *, method: str =
     t_eval = np.linspace(0.0, scenario.duration, scenario.samples)
     start = time.perf_counter()
     failure = ""
-    with np.errstate(all="ignore"):
-        try:
-            if controller.timing.continuous:
-                sol = solve_ivp(rhs if loop is None else loop_rhs, (0.0, scenario.duration), y0, method=method,
-                                t_eval=t_eval, rtol=rtol, atol=atol, max_step=max_step, events=diverging)
-            else:
-                sol = _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol,
-                                    stepper.bind(plant, scenario, rtol, atol) if stepper is not None else None,
-                                    sampled_law)
-        except np.linalg.LinAlgError as exc:
-            sol = None
-            failure = f"integration failed: {exc}"
-    wall = time.perf_counter() - start
-    if sol is None or sol.t.size == 0:
-        return _failed_result(plant, controller.name, y0, failure if sol is None else sol.message, wall)
-    hit = sol.status == 1 and len(sol.t_events[0]) > 0
+    grid_reason = None if loop is None else loop.grid_support(scenario)
+    use_grid = controller.timing.continuous and method == "auto" and loop is not None and grid_reason is None
+    integrated_by = "DOP853 between samples" if not controller.timing.continuous else \
+        f"solve_ivp {'LSODA' if method == 'auto' else method}"
+    if method == "auto" and controller.timing.continuous and loop is not None and grid_reason is not None:
+        integrated_by += f" ({grid_reason})"
+
+    def integrate(on_grid: bool):
+        with np.errstate(all="ignore"):
+            try:
+                if on_grid:
+                    return _grid_solution(odes, y0, t_eval, rtol, atol, max_step), ""
+                if controller.timing.continuous:
+                    return solve_ivp(rhs if loop is None else loop_rhs, (0.0, scenario.duration), y0,
+                                     method="LSODA" if method == "auto" else method, t_eval=t_eval, rtol=rtol,
+                                     atol=atol, max_step=max_step, events=diverging), ""
+                return _sampled_data(plant, controller, scenario, y0, t_eval, diverging, rtol, atol,
+                                     stepper.bind(plant, scenario, rtol, atol) if stepper is not None else None,
+                                     sampled_law), ""
+            except np.linalg.LinAlgError as exc:
+                return None, f"integration failed: {exc}"
+
+    wall = 0.0
+    odes = loop.grid_odes(plant, controller, scenario, (limit, z_limit, speed_limit)) if use_grid else None
+    for on_grid in ((True, False) if use_grid else (False,)):
+        start = time.perf_counter()
+        sol, failure = integrate(on_grid)
+        wall += time.perf_counter() - start
+        if on_grid and sol is None:          # CVODES failed: solve_ivp locates where
+            continue
+        if sol is None or sol.t.size == 0:
+            return _failed_result(plant, controller.name, y0, failure if sol is None else sol.message, wall)
+        hit = sol.status == 1 and len(sol.t_events[0]) > 0
+        Y, times = (np.vstack([sol.y.T, sol.y_events[0][0]]), np.append(sol.t, sol.t_events[0][0])) if hit else \
+            (sol.y.T, sol.t)
+        signals = _post_process(plant, controller, scenario, times, Y,
+                                odes[2](times, Y) if on_grid and odes[2] is not None else None)
+        if on_grid and not np.all(_bound_margin(signals, limit, z_limit, speed_limit) > 0):
+            continue                          # an output sample outside the bounds: solve_ivp's event locates it
+        break
+    integrated_by = "CVODES BDF" if on_grid else integrated_by + (", the divergence located" if use_grid else "")
     diverged = bool(hit or sol.status == -1 or not np.all(np.isfinite(sol.y)))
     if hit:
         message = (f"diverged: the state left the bounds (|e| < {limit:.3g}, |z| < {z_limit:.3g} N m, "
@@ -371,18 +406,36 @@ def simulate(plant: RobotModel, controller, scenario: Scenario, *, method: str =
         message = f"diverged: the integrator failed at t = {sol.t[-1]:.3f} s ({sol.message})"
     else:
         message = "reached the end of the simulation"
-    Y, times = (np.vstack([sol.y.T, sol.y_events[0][0]]), np.append(sol.t, sol.t_events[0][0])) if hit else \
-        (sol.y.T, sol.t)
-    signals = _post_process(plant, controller, scenario, times, Y)
     singular = int(np.sum(np.all(np.isfinite(Y), axis=1) & ~np.all(np.isfinite(signals["x"]), axis=1)))
     if singular:                 # the post-processing's NaN rows: say why, the peaks and checks are NaN too
         message += (f"; the task Jacobian is exactly singular at {counted(singular, 'output sample')} (their signals "
                     f"are NaN)")
-    x_ideal = simulate_ideal(robot, gains, scenario, times, rtol=rtol, atol=atol) if ideal else None
+    x_ideal = _ideal(robot, gains, scenario, times, rtol, atol, odes[1] if on_grid and same_model else None) \
+        if ideal else None
     jets = jet_report(robot, gains, scenario, y0[:4 * n]) if getattr(controller, "needs_jets", False) else {}
     return SimResult(controller.name, not diverged, 1 if hit else (-1 if sol.status == -1 else 0), message, diverged,
-                     int(sol.nfev), wall, x_ideal=x_ideal, jets=jets, rhs=rhs_backend,
+                     int(sol.nfev), wall, x_ideal=x_ideal, jets=jets, rhs=rhs_backend, integrator=integrated_by,
                      wrapped_angles=wrapped_angles(plant.task_map), **signals)
+
+
+def _bound_margin(signals: dict, limit: float, z_limit: float, speed_limit: float) -> np.ndarray:
+    """The divergence bounds' margin at each output sample (> 0 inside; NaN where a signal is not finite), as
+    :func:`simulate`'s event takes it at a state: ``min(1 − ‖e‖/limit, 1 − ‖z‖/z_limit, 1 − max|q̇|/speed_limit)``."""
+    return _margin(np.linalg.norm(signals["e"], axis=1), np.linalg.norm(signals["z"], axis=1),
+                   np.max(np.abs(signals["q_dot"]), axis=1), limit, z_limit, speed_limit)
+
+
+def _margin(e, z, speed, limit: float, z_limit: float, speed_limit: float):
+    """``min(1 − ‖e‖/limit, 1 − ‖z‖/z_limit, 1 − max|q̇|/speed_limit)``, elementwise (NaN stays NaN)."""
+    return np.minimum(np.minimum(1.0 - e / limit, 1.0 - z / z_limit), 1.0 - speed / speed_limit)
+
+
+def _grid_solution(odes, y0, t_eval, rtol, atol, max_step):
+    """The loop by CVODES at the output samples (:func:`~flexcert.sim.integrator.grid_integration`; ``odes`` from
+    :meth:`~flexcert.sim.closed_loop.ClosedLoopFunction.grid_odes`), shaped like a ``solve_ivp`` result; None when
+    CVODES failed (then ``solve_ivp`` with its terminal event integrates again)."""
+    grid = integrator.grid_integration(odes[0], y0, t_eval, rtol=rtol, atol=atol, max_step=max_step)
+    return _SampledSolution(grid.t, grid.y.T, None, None, 0, grid.nfev, "") if grid.success else None
 
 
 class _SampledSolution:
@@ -484,8 +537,10 @@ def _failed_result(robot, controller, y0, message, wall):
                      np.zeros(1))
 
 
-def _post_process(plant, controller, scenario, times, Y) -> dict:
-    """The controller's signals at the output samples, evaluated from the states alone (its model's τ_d).
+def _post_process(plant, controller, scenario, times, Y, model_torques=None) -> dict:
+    """The controller's signals at the output samples, evaluated from the states alone (its model's τ_d;
+    ``model_torques``: its τ_d and τ̇_d at every sample, when the compiled loop gave them,
+    :meth:`~flexcert.sim.closed_loop.ClosedLoopFunction.model_torques`).
 
     By batches over the finite samples (τ_d of (21) and τ̇_d, the plant's x, J, M and the energies); per sample only
     a force's law. A sample with a non-finite state, or where the task Jacobian is exactly singular (the
@@ -512,14 +567,16 @@ def _post_process(plant, controller, scenario, times, Y) -> dict:
         if idx.size:
             X = np.array([traj.jet(t) for t in times[idx]])                      # (P, 5, m): x_d and its rates
             qi, vi = q[idx], v[idx]
-            arrays["tau_d"][idx] = desired_torque_batch(robot, gains, qi, vi, X[:, :3], constant)
+            arrays["tau_d"][idx] = desired_torque_batch(robot, gains, qi, vi, X[:, :3], constant) \
+                if model_torques is None else model_torques[0][idx]
             e = plant.task_error(x, X[:, 0])
             edot = np.einsum("pij,pj->pi", J, vi) - X[:, 1]
             joint_rate = solve_jacobian(J, edot[..., None])[..., 0]     # ½ ėᵀΛė = ½ (J⁻¹ė)ᵀ M (J⁻¹ė)
             kin[idx] = 0.5 * np.einsum("pi,pij,pj->p", joint_rate, plant.mass_matrix_batch(qi), joint_rate)
             pot[idx] = 0.5 * np.einsum("pi,ij,pj->p", e, gains.Kd, e)
             arrays["x"][idx], arrays["x_d"][idx], arrays["e"][idx], arrays["e_dot"][idx] = x, X[:, 0], e, edot
-            rates = _torque_rates(robot, gains, traj, force, times[idx], qi, vi, tau[idx], tau_dot[idx], X)
+            rates = _torque_rates(robot, gains, traj, force, times[idx], qi, vi, tau[idx], tau_dot[idx], X) \
+                if model_torques is None else model_torques[1][idx]
             if rates is not None:
                 arrays["tau_d_dot"][idx] = rates
         for j, k in enumerate(idx):
@@ -580,14 +637,43 @@ def simulate_ideal(robot: RobotModel, gains: GainSet, scenario: Scenario, times:
     Integrates the rigid robot ``M q̈ + C q̇ + g = τ_d + τ_ext`` under the same
     impedance law (21) from the same ``(q0, q̇0)``, which in task coordinates
     is (20). Returns ``x_ideal`` at ``times`` (NaN after a failure), its angles unwrapped along time on
-    the branch of ``x_d(0)`` (as :func:`simulate` stores ``x``). LSODA, which switches to a
-    stiff method where the problem is stiff (a wall contact, stiff impedance gains): on the UR5
-    example 12× faster than DOP853, the same trajectory to 3e-11.
+    the branch of ``x_d(0)`` (as :func:`simulate` stores ``x``). The compiled rigid loop by CVODES' BDF
+    (:func:`~flexcert.sim.integrator.grid_integration`) where it applies, else LSODA (which switches to a
+    stiff method where the problem is stiff: a wall contact, stiff impedance gains; on the UR5 example 12×
+    faster than DOP853, the same trajectory to 3e-11).
     """
+    return _ideal(robot, gains, scenario, times, rtol, atol)
+
+
+def _ideal(robot, gains, scenario, times, rtol, atol, ode=None) -> np.ndarray:
+    """:func:`simulate_ideal`; ``ode``: the rigid loop's CasADi function when the caller has it."""
+    n = robot.n
+    traj = scenario.trajectory
+    y0 = initial_state(robot, scenario)[:2 * n]
+    times = np.asarray(times, dtype=float)
+    out = np.full((len(times), robot.task_dim), np.nan)
+    on_grid = times.size > 1 and times[0] == 0.0 and bool(np.all(np.diff(times) > 0))
+    if on_grid and ode is None:
+        ode = closed_loop.rigid_loop_ode(robot, gains, scenario)
+    with np.errstate(all="ignore"):
+        states = None
+        if on_grid and ode is not None:
+            grid = integrator.grid_integration(ode, y0, times, rtol=rtol, atol=atol)
+            states = grid.y if grid.success else None
+        if states is None:
+            states = _rigid_by_solve_ivp(robot, gains, scenario, times, y0, rtol, atol)
+        finite = np.flatnonzero(np.all(np.isfinite(states), axis=1))
+        if finite.size:
+            out[finite] = robot.kinematics_batch(states[finite, :n])[0]
+    return unwrap_angles(out, wrapped_angles(robot.task_map), reference=traj.jet(0.0)[0])
+
+
+def _rigid_by_solve_ivp(robot, gains, scenario, times, y0, rtol, atol) -> np.ndarray:
+    """The rigid loop's states at ``times`` by LSODA (the compiled right-hand side where it applies); NaN rows
+    from where it failed."""
     n = robot.n
     traj, force = scenario.trajectory, scenario.force
     constant = bool(getattr(traj, "constant", False))
-    y0 = initial_state(robot, scenario)[:2 * n]
     compiled = closed_loop.rigid_loop_function(robot, gains, scenario)
 
     def rhs(t, y):
@@ -598,13 +684,11 @@ def simulate_ideal(robot: RobotModel, gains: GainSet, scenario: Scenario, times:
 
     from scipy.integrate import solve_ivp
 
-    out = np.full((len(times), robot.task_dim), np.nan)
-    with np.errstate(all="ignore"):
-        try:
-            sol = solve_ivp(rhs if compiled is None else compiled, (0.0, float(times[-1])), y0, method="LSODA",
-                            t_eval=times, rtol=rtol, atol=atol)
-        except np.linalg.LinAlgError:
-            return out
-    for k in range(sol.t.size):
-        out[k] = robot.task_position(sol.y[:n, k])
-    return unwrap_angles(out, wrapped_angles(robot.task_map), reference=traj.jet(0.0)[0])
+    states = np.full((len(times), 2 * n), np.nan)
+    try:
+        sol = solve_ivp(rhs if compiled is None else compiled, (0.0, float(times[-1])), y0, method="LSODA",
+                        t_eval=times, rtol=rtol, atol=atol)
+    except np.linalg.LinAlgError:
+        return states
+    states[:sol.t.size] = sol.y.T
+    return states

@@ -451,7 +451,9 @@ def test_the_batched_post_processing_is_the_per_sample_evaluation(case, ur5_cart
         for name, ref in _signals_one_sample_at_a_time(plant, gains, sc, res, k).items():
             np.testing.assert_allclose(out[name][k], ref, rtol=1e-10, atol=1e-10 * max(1.0, np.max(np.abs(ref))),
                                        err_msg=f"{name} at sample {k}")
-    np.testing.assert_allclose(out["z"][picks], res.z[picks], rtol=1e-9, atol=1e-9 * np.abs(res.z).max())
+    # res.z's τ_d is the compiled loop's (the grid integration's post-processing), out's the backend's: the two
+    # agree to the rounding of τ_d, which z = τ − τ_d (near zero) shows
+    np.testing.assert_allclose(out["z"][picks], res.z[picks], rtol=1e-9, atol=1e-12 * np.abs(res.tau_d).max())
     for name in ("tau_d", "tau_d_dot", "e", "x", "tau_ext", "kinetic_energy", "power"):
         assert np.all(np.isnan(out[name][3])), name
     if case == "planar-wall":
