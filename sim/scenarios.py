@@ -46,6 +46,12 @@ class ConstantTarget:
         """:meth:`jet` as a CasADi expression of ``t``: the (5, m) jet by rows, as ``jet(t).ravel()``."""
         return ca.vertcat(ca.DM(self.target), ca.DM.zeros(4 * self.target.size))
 
+    def jets(self, times) -> np.ndarray:
+        """:meth:`jet` at each of ``times``: shape (P, 5, m)."""
+        out = np.zeros((len(times), 5, self.target.size))
+        out[:, 0] = self.target
+        return out
+
 
 class RestToRest:
     """Rest-to-rest motion from ``start`` to ``goal`` in ``duration`` seconds.
@@ -104,6 +110,18 @@ class RestToRest:
         step = ca.DM(self._step)
         return ca.vertcat(ca.DM(self.start) + rows[0] * step, *[r * step for r in rows[1:]])
 
+    def jets(self, times) -> np.ndarray:
+        """:meth:`jet` at each of ``times``: shape (P, 5, m)."""
+        tau = (np.asarray(times, dtype=float) - self.t0) / self.T
+        inside = np.clip(tau, 0.0, 1.0)
+        s = (self._coef[None] * inside[:, None, None] ** self._pow[None]).sum(axis=2)              # (P, 5)
+        s[tau <= 0.0] = 0.0
+        s[tau >= 1.0] = 0.0
+        s[tau >= 1.0, 0] = 1.0
+        out = s[:, :, None] * self._step
+        out[:, 0] += self.start
+        return out
+
 
 class Sinusoid:
     """``x_d(t) = center + amplitude ⊙ sin(ω t + phase)`` (C^∞)."""
@@ -129,6 +147,13 @@ class Sinusoid:
         s, c = ca.sin(arg), ca.cos(arg)
         w, a = ca.DM(self.omega), ca.DM(self.amplitude)
         return ca.vertcat(ca.DM(self.center) + a * s, a * w * c, -a * w ** 2 * s, -a * w ** 3 * c, a * w ** 4 * s)
+
+    def jets(self, times) -> np.ndarray:
+        """:meth:`jet` at each of ``times``: shape (P, 5, m)."""
+        arg = self.omega * np.asarray(times, dtype=float)[:, None] + self.phase
+        s, c = np.sin(arg), np.cos(arg)
+        w, a = self.omega, self.amplitude
+        return np.stack([self.center + a * s, a * w * c, -a * w ** 2 * s, -a * w ** 3 * c, a * w ** 4 * s], axis=1)
 
 
 class NoForce:

@@ -561,25 +561,29 @@ def _post_process(plant, controller, scenario, times, Y, model_torques=None) -> 
     rates = None
     with np.errstate(all="ignore"):
         if idx.size:
-            x, J = plant.kinematics_batch(q[idx])
+            x, J, M = plant.kinematics_mass_batch(q[idx])
             keep = _invertible(J) & (_invertible(robot.kinematics_batch(q[idx])[1]) if robot is not plant else True)
-            idx, x, J = idx[keep], x[keep], J[keep]
+            idx, x, J, M = idx[keep], x[keep], J[keep], M[keep]
         if idx.size:
-            X = np.array([traj.jet(t) for t in times[idx]])                      # (P, 5, m): x_d and its rates
+            X = trajectory_jets(traj, times[idx])                                 # (P, 5, m): x_d and its rates
             qi, vi = q[idx], v[idx]
             arrays["tau_d"][idx] = desired_torque_batch(robot, gains, qi, vi, X[:, :3], constant) \
                 if model_torques is None else model_torques[0][idx]
             e = plant.task_error(x, X[:, 0])
             edot = np.einsum("pij,pj->pi", J, vi) - X[:, 1]
             joint_rate = solve_jacobian(J, edot[..., None])[..., 0]     # ½ ėᵀΛė = ½ (J⁻¹ė)ᵀ M (J⁻¹ė)
-            kin[idx] = 0.5 * np.einsum("pi,pij,pj->p", joint_rate, plant.mass_matrix_batch(qi), joint_rate)
+            kin[idx] = 0.5 * np.einsum("pi,pij,pj->p", joint_rate, M, joint_rate)
             pot[idx] = 0.5 * np.einsum("pi,ij,pj->p", e, gains.Kd, e)
             arrays["x"][idx], arrays["x_d"][idx], arrays["e"][idx], arrays["e_dot"][idx] = x, X[:, 0], e, edot
             rates = _torque_rates(robot, gains, traj, force, times[idx], qi, vi, tau[idx], tau_dot[idx], X) \
                 if model_torques is None else model_torques[1][idx]
             if rates is not None:
                 arrays["tau_d_dot"][idx] = rates
-        for j, k in enumerate(idx):
+        present = bool(getattr(force, "present", False))
+        if not present and idx.size:        # no force: τ_ext = F_ext = 0 and no power (external_torque's)
+            arrays["tau_ext"][idx], arrays["F_ext"][idx], power[idx] = 0.0, 0.0, 0.0
+            env[idx] = [force.energy(xj) for xj in x]
+        for j, k in enumerate(idx if rates is None or present else ()):
             t = float(times[k])
             if rates is None:
                 try:
@@ -587,9 +591,10 @@ def _post_process(plant, controller, scenario, times, Y, model_torques=None) -> 
                     arrays["tau_d_dot"][k] = jet.tau_d_dot
                 except np.linalg.LinAlgError:
                     arrays["tau_d_dot"][k] = np.nan
-            arrays["tau_ext"][k], arrays["F_ext"][k] = external_torque(plant, force, t, q[k], v[k])
-            env[k] = force.energy(x[j])
-            power[k] = edot[j] @ arrays["F_ext"][k]
+            if present:
+                arrays["tau_ext"][k], arrays["F_ext"][k] = external_torque(plant, force, t, q[k], v[k])
+                env[k] = force.energy(x[j])
+                power[k] = edot[j] @ arrays["F_ext"][k]
     x = unwrap_angles(arrays["x"], wrapped_angles(plant.task_map), reference=traj.jet(0.0)[0])
     return dict(t=np.asarray(times), q=q, q_dot=v, theta=th, theta_dot=thd, tau=tau, tau_d=arrays["tau_d"],
                 tau_d_dot=arrays["tau_d_dot"], z=tau - arrays["tau_d"], z_dot=tau_dot - arrays["tau_d_dot"],
@@ -597,6 +602,15 @@ def _post_process(plant, controller, scenario, times, Y, model_torques=None) -> 
                 F_ext=arrays["F_ext"], power=power, supplied_energy=Y[:, 4 * n], kinetic_energy=kin,
                 potential_energy=pot, environment_energy=env,
                 torque_limit_excess=Y[-1, 4 * n + 1:4 * n + 1 + n].copy() if Y.shape[1] > 4 * n + 1 else None)
+
+
+def trajectory_jets(trajectory, times) -> np.ndarray:
+    """The trajectory's ``jet`` at each of ``times``, shape (P, 5, m): its own batch ``jets(times)`` where it has
+    one (the built-in trajectories), else one ``jet`` call a time."""
+    batch = getattr(trajectory, "jets", None)
+    if batch is not None:
+        return np.asarray(batch(np.asarray(times, dtype=float)), dtype=float)
+    return np.array([trajectory.jet(float(t)) for t in times])
 
 
 def _invertible(J: np.ndarray) -> np.ndarray:
