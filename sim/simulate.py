@@ -410,7 +410,7 @@ def simulate(plant: RobotModel, controller, scenario: Scenario, *, method: str =
     if singular:                 # the post-processing's NaN rows: say why, the peaks and checks are NaN too
         message += (f"; the task Jacobian is exactly singular at {counted(singular, 'output sample')} (their signals "
                     f"are NaN)")
-    x_ideal = _ideal(robot, gains, scenario, times, rtol, atol, odes[1] if on_grid and same_model else None) \
+    x_ideal = _ideal(robot, gains, scenario, times, rtol, atol, odes[1] if on_grid else None) \
         if ideal else None
     jets = jet_report(robot, gains, scenario, y0[:4 * n]) if getattr(controller, "needs_jets", False) else {}
     return SimResult(controller.name, not diverged, 1 if hit else (-1 if sol.status == -1 else 0), message, diverged,

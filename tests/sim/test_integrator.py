@@ -55,12 +55,16 @@ def test_output_times_must_increase(times):
     sim.Sinusoid([0.1, 0.0, 0.2], [0.05, 0.02, 0.1], [1.5, 0.5, 3.0], phase=[0.0, 0.3, 1.0]),
 ])
 def test_each_trajectory_expression_is_its_jet(trajectory):
-    """The CasADi twin of a trajectory gives ``jet(t).ravel()``, before the start, inside and after the end."""
+    """The CasADi twin of a trajectory gives ``jet(t).ravel()``, before the start, inside and after the end; its
+    ``jets`` batch gives ``jet`` exactly."""
     t = ca.SX.sym("t")
     fn = ca.Function("x_d", [t], [trajectory.expression(ca, t)])
-    for tt in np.linspace(-0.1, 0.9, 201):
+    times = np.linspace(-0.1, 0.9, 201)
+    for tt in times:
         ref = trajectory.jet(tt).ravel()
         np.testing.assert_allclose(np.asarray(fn(tt)).ravel(), ref, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(ref).max()))
+    # and its batch, the post-processing's: the same numbers as one jet a time
+    assert np.array_equal(trajectory.jets(times), np.array([trajectory.jet(tt) for tt in times]))
 
 
 @pytest.fixture
