@@ -18,7 +18,7 @@ from .robots import (SingleJoint, PlanarChain, UrdfRobot, planar_2r, planar_3r,
                      builtin_urdf, load_urdf, UrdfModel, euler_zyx_rate_matrix)
 from .gains import GainSet, as_matrix
 from .scenarios import (ConstantTarget, RestToRest, Sinusoid, NoForce, ConstantForce, SmoothRandomForce,
-                        PassiveWall, ForcePulse, Scenario)
+                        PassiveWall, ForcePulse, Scenario, own_twin)
 from .torque_jet import TorqueJet
 from .control import (desired_torque, desired_torque_batch, external_torque, compensation, torque_loop_matrix,
                       desired_torque_jet,
@@ -45,7 +45,7 @@ __all__ = [
     "builtin_urdf", "load_urdf", "UrdfModel", "euler_zyx_rate_matrix",
     "GainSet", "as_matrix",
     "ConstantTarget", "RestToRest", "Sinusoid", "NoForce", "ConstantForce", "SmoothRandomForce", "PassiveWall",
-    "ForcePulse", "Scenario",
+    "ForcePulse", "Scenario", "own_twin",
     "desired_torque", "desired_torque_batch", "external_torque", "compensation", "singular_perturbation_torque_control",
     "decoupling_torque_control", "torque_loop_matrix", "TorqueJet", "desired_torque_jet", "desired_torque_jet_error",
     "JET_METHODS", "jet_method",

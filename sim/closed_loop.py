@@ -38,7 +38,7 @@ from .autodiff import _force_kind, _jet_stages, symbolic_model
 from .codegen import compiled_functions, compiler
 from .control import jet_method
 from .controllers import CONTROLLERS, Decoupling, output_is_law
-from .scenarios import PassiveWall
+from .scenarios import PassiveWall, own_twin
 from .plant import MotorActuation
 from .task import wrapped_angles
 
@@ -346,7 +346,7 @@ class ClosedLoopFunction:
         """None when :meth:`grid_odes` gives the loop to CasADi's integrators, else the reason."""
         if not all(hasattr(self._calls[k], "casadi_function") for k in ("loop", "rigid")):
             return "the loop is not compiled"
-        if not hasattr(scenario.trajectory, "expression"):
+        if own_twin(scenario.trajectory, "expression") is None:
             return f"the trajectory {type(scenario.trajectory).__name__} has no expression"
         if self.force_kind == "time":
             return f"the external force {type(scenario.force).__name__} is given in Python"
@@ -361,32 +361,39 @@ class ClosedLoopFunction:
         samples), or None when the law does not read the jets (the loop does not give them). Only where
         :meth:`grid_support` says None.
 
-        ``bounds = (limit, z_limit, speed_limit)``, the simulator's divergence bounds on ‖e‖, ‖z‖ and max|q̇|:
-        ``ode`` is ``ẏ`` inside them and 0 outside (or where a norm is not finite), so that a run that leaves them
-        stays where it left instead of spending CVODES' steps on a divergence (the caller sees the bound crossed at
-        an output sample and locates the crossing otherwise)."""
+        ``bounds = (limit, z_limit, speed_limit)``, the simulator's divergence bounds on ‖e‖, ‖z‖ and max|q̇|: the
+        state gets one more entry, a latch ``s`` (start it at 0), and ``ode`` is ``(ẏ, 0)`` while the state is
+        inside them and ``s`` is 0, and ``(0, 1)`` from the first time it is not (or a norm is not finite): a run
+        that leaves the bounds stays where it left (instead of spending CVODES' steps on a divergence) and ends
+        with ``s > 0`` even if the moving target comes back to it, so the caller knows to locate the crossing
+        otherwise. None when CasADi cannot load the compiled libraries."""
         import casadi as ca
 
         n = self.n
+        externals = {k: self._calls[k].casadi_function() for k in ("loop", "rigid")}
+        if any(f is None for f in externals.values()):
+            return None
         constants, rigid_constants = self._inputs(plant, controller, scenario)
         ts = ca.SX.sym("t")
-        reference = ca.Function("x_d", [ts], [scenario.trajectory.expression(ca, ts)])
+        reference = ca.Function("x_d", [ts], [own_twin(scenario.trajectory, "expression")(ca, ts)])
         t = ca.MX.sym("t")
         X = reference(t)
 
-        def call(fn, y, fixed):
-            out = fn.casadi_function()(y, X, *[ca.DM(np.asarray(fixed[i], dtype=float)) for i in sorted(fixed)])
+        def call(key, y, fixed):
+            out = externals[key](y, X, *[ca.DM(np.asarray(fixed[i], dtype=float)) for i in sorted(fixed)])
             return out if isinstance(out, (tuple, list)) else (out,)
 
-        y, yr, yq = ca.MX.sym("y", 5 * n + 1), ca.MX.sym("y", 2 * n), ca.MX.sym("y", 4 * n)
-        ydot, norms = call(self._calls["loop"], y[:4 * n], constants)[:2]
+        size = 5 * n + 1 + (bounds is not None)
+        y, yr, yq = ca.MX.sym("y", size), ca.MX.sym("y", 2 * n), ca.MX.sym("y", 4 * n)
+        ydot, norms = call("loop", y[:4 * n], constants)[:2]
         if bounds is not None:
             limit, z_limit, speed_limit = (float(b) for b in bounds)
-            margin = ca.fmin(ca.fmin(1.0 - norms[0] / limit, 1.0 - norms[1] / z_limit), 1.0 - norms[2] / speed_limit)
-            ydot = ca.if_else(margin > 0, ydot, ca.MX.zeros(ydot.shape))       # a NaN margin is not > 0
+            inside = ca.logic_and(ca.logic_and(norms[0] < limit, norms[1] < z_limit),     # a NaN norm is not <
+                                  ca.logic_and(norms[2] < speed_limit, y[-1] == 0))
+            ydot = ca.vertcat(ca.if_else(inside, ydot, ca.MX.zeros(ydot.shape)), ca.if_else(inside, 0.0, 1.0))
         ode = ca.Function("closed_loop_ode", [t, y], [ydot])
-        rigid = ca.Function("rigid_loop_ode", [t, yr], [call(self._calls["rigid"], yr, rigid_constants)[0]])
-        out = call(self._calls["loop"], yq, constants)
+        rigid = ca.Function("rigid_loop_ode", [t, yr], [call("rigid", yr, rigid_constants)[0]])
+        out = call("loop", yq, constants)
         if len(out) < 4:
             return ode, rigid, None
         torques = ca.Function("model_torques", [t, yq], [out[2], out[3]])
@@ -439,7 +446,8 @@ def rigid_loop_ode(robot, gains, scenario):
     fn = closed_loop_function(robot, controller, scenario)
     if fn is None or fn.grid_support(scenario) is not None:
         return None
-    return fn.grid_odes(robot, controller, scenario)[1]
+    odes = fn.grid_odes(robot, controller, scenario)
+    return None if odes is None else odes[1]
 
 
 

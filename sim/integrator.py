@@ -22,8 +22,10 @@ import numpy as np
 __all__ = ["GridSolution", "grid_integration"]
 
 #: CVODES' limit of internal steps between two output times (its default, 500, is too few for a stiff transient
-#: at tight tolerances; a diverging run spends them all before it fails, and solve_ivp then locates the divergence)
+#: at tight tolerances): at least this, and more for long intervals (:data:`MAX_STEPS_PER_SECOND` of the longest)
+#: or a ``max_step`` that needs more
 MAX_STEPS_BETWEEN_OUTPUTS = 20_000
+MAX_STEPS_PER_SECOND = 100_000
 
 
 @dataclass
@@ -83,8 +85,11 @@ def grid_integration(ode, y0: np.ndarray, times: np.ndarray, *, rtol: float, ato
     if times.ndim != 1 or times.size < 2 or not np.all(np.diff(times) > 0):
         raise ValueError("times: expected at least two increasing output times")
     t, y = ca.MX.sym("t"), ca.MX.sym("y", y0.size)
+    longest = float(np.max(np.diff(times)))
+    steps = max(MAX_STEPS_BETWEEN_OUTPUTS, MAX_STEPS_PER_SECOND * longest,
+                2.0 * longest / max_step if np.isfinite(max_step) and max_step > 0 else 0.0)
     options = {"abstol": float(atol), "reltol": float(rtol), "linear_multistep_method": "bdf",
-               "max_num_steps": MAX_STEPS_BETWEEN_OUTPUTS, "disable_internal_warnings": True}
+               "max_num_steps": int(min(steps, 2 ** 31 - 1)), "disable_internal_warnings": True}
     if np.isfinite(max_step):
         options["max_step_size"] = float(max_step)
     solver = ca.integrator("closed_loop_cvodes", "cvodes", {"x": y, "t": t, "ode": ode(t, y)}, float(times[0]),

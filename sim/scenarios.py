@@ -24,7 +24,20 @@ __all__ = [
     "PassiveWall",
     "ForcePulse",
     "Scenario",
+    "own_twin",
 ]
+
+
+def own_twin(trajectory, name: str):
+    """The trajectory's ``name`` (``expression``, ``jets``) when it is the twin of its own ``jet``: defined by the
+    class that defines ``jet`` or by one below it; None otherwise (a subclass that overrides ``jet`` alone would
+    inherit its parent's twin, of another trajectory)."""
+    mro = type(trajectory).__mro__
+    defines = lambda attr: next((k for k, c in enumerate(mro) if attr in vars(c)), None)     # noqa: E731
+    twin, jet = defines(name), defines("jet")
+    if twin is None or (jet is not None and twin > jet):
+        return None
+    return getattr(trajectory, name, None)
 
 
 class ConstantTarget:

@@ -21,7 +21,7 @@ from .errors import InputError, counted, require_type
 from .gains import GainSet
 from .robots import RobotModel
 from .task import solve_jacobian, task_difference, unwrap_angles, wrapped_angles
-from .scenarios import Scenario
+from .scenarios import Scenario, own_twin
 
 __all__ = ["SimResult", "SIGNAL_UNITS", "simulate", "simulate_ideal", "initial_state"]
 
@@ -73,8 +73,9 @@ class SimResult:
         :mod:`flexcert.sim.closed_loop`), ``casadi`` (the same, CasADi's evaluator) or ``python: <reason>``
         (the controller objects called from Python, and why).
     integrator : str
-        What integrated it: ``CVODES BDF`` (:mod:`flexcert.sim.integrator`), ``solve_ivp <method>`` (``, the
-        divergence located`` when the grid integration crossed a bound or failed and this located it), or the
+        What integrated it: ``CVODES BDF`` (:mod:`flexcert.sim.integrator`), ``solve_ivp <method>`` (with why
+        not CVODES: ``(after CVODES: a divergence bound crossed)`` when its run left the bounds and ``solve_ivp``'s
+        event located where, ``(after CVODES: CVODES failed: …)``, or a reason it does not apply), or the
         sampled-data path's.
     wrapped_angles : tuple of int
         The task coordinates that are angles on the circle (:func:`~flexcert.sim.task.wrapped_angles`):
@@ -368,7 +369,7 @@ def simulate(plant: RobotModel, controller, scenario: Scenario, *, method: str =
         with np.errstate(all="ignore"):
             try:
                 if on_grid:
-                    return _grid_solution(odes, y0, t_eval, rtol, atol, max_step), ""
+                    return _grid_solution(odes, y0, t_eval, rtol, atol, max_step)
                 if controller.timing.continuous:
                     return solve_ivp(rhs if loop is None else loop_rhs, (0.0, scenario.duration), y0,
                                      method="LSODA" if method == "auto" else method, t_eval=t_eval, rtol=rtol,
@@ -381,11 +382,14 @@ def simulate(plant: RobotModel, controller, scenario: Scenario, *, method: str =
 
     wall = 0.0
     odes = loop.grid_odes(plant, controller, scenario, (limit, z_limit, speed_limit)) if use_grid else None
+    if use_grid and odes is None:
+        use_grid, integrated_by = False, integrated_by + " (CasADi cannot load the compiled loop's library)"
     for on_grid in ((True, False) if use_grid else (False,)):
         start = time.perf_counter()
         sol, failure = integrate(on_grid)
         wall += time.perf_counter() - start
-        if on_grid and sol is None:          # CVODES failed: solve_ivp locates where
+        if on_grid and sol is None:          # CVODES failed or a bound was crossed: solve_ivp locates where
+            integrated_by += f" (after CVODES: {failure})"
             continue
         if sol is None or sol.t.size == 0:
             return _failed_result(plant, controller.name, y0, failure if sol is None else sol.message, wall)
@@ -395,9 +399,10 @@ def simulate(plant: RobotModel, controller, scenario: Scenario, *, method: str =
         signals = _post_process(plant, controller, scenario, times, Y,
                                 odes[2](times, Y) if on_grid and odes[2] is not None else None)
         if on_grid and not np.all(_bound_margin(signals, limit, z_limit, speed_limit) > 0):
-            continue                          # an output sample outside the bounds: solve_ivp's event locates it
+            integrated_by += " (after CVODES: a divergence bound crossed at an output sample)"
+            continue                          # solve_ivp's event locates it
         break
-    integrated_by = "CVODES BDF" if on_grid else integrated_by + (", the divergence located" if use_grid else "")
+    integrated_by = "CVODES BDF" if on_grid else integrated_by
     diverged = bool(hit or sol.status == -1 or not np.all(np.isfinite(sol.y)))
     if hit:
         message = (f"diverged: the state left the bounds (|e| < {limit:.3g}, |z| < {z_limit:.3g} N m, "
@@ -410,7 +415,7 @@ def simulate(plant: RobotModel, controller, scenario: Scenario, *, method: str =
     if singular:                 # the post-processing's NaN rows: say why, the peaks and checks are NaN too
         message += (f"; the task Jacobian is exactly singular at {counted(singular, 'output sample')} (their signals "
                     f"are NaN)")
-    x_ideal = _ideal(robot, gains, scenario, times, rtol, atol, odes[1] if on_grid else None) \
+    x_ideal = _ideal(robot, gains, scenario, times, rtol, atol, method, odes[1] if on_grid else None) \
         if ideal else None
     jets = jet_report(robot, gains, scenario, y0[:4 * n]) if getattr(controller, "needs_jets", False) else {}
     return SimResult(controller.name, not diverged, 1 if hit else (-1 if sol.status == -1 else 0), message, diverged,
@@ -432,10 +437,15 @@ def _margin(e, z, speed, limit: float, z_limit: float, speed_limit: float):
 
 def _grid_solution(odes, y0, t_eval, rtol, atol, max_step):
     """The loop by CVODES at the output samples (:func:`~flexcert.sim.integrator.grid_integration`; ``odes`` from
-    :meth:`~flexcert.sim.closed_loop.ClosedLoopFunction.grid_odes`), shaped like a ``solve_ivp`` result; None when
-    CVODES failed (then ``solve_ivp`` with its terminal event integrates again)."""
-    grid = integrator.grid_integration(odes[0], y0, t_eval, rtol=rtol, atol=atol, max_step=max_step)
-    return _SampledSolution(grid.t, grid.y.T, None, None, 0, grid.nfev, "") if grid.success else None
+    :meth:`~flexcert.sim.closed_loop.ClosedLoopFunction.grid_odes` with the divergence bounds), shaped like a
+    ``solve_ivp`` result; None when CVODES failed or the state left the bounds at any time CVODES evaluated it
+    (its latch; then ``solve_ivp`` with its terminal event integrates again and locates the crossing)."""
+    grid = integrator.grid_integration(odes[0], np.append(y0, 0.0), t_eval, rtol=rtol, atol=atol, max_step=max_step)
+    if not grid.success:
+        return None, grid.message
+    if grid.y[-1, -1] != 0.0:                               # the latch: a bound was crossed
+        return None, "a divergence bound crossed"
+    return _SampledSolution(grid.t, grid.y[:, :-1].T, None, None, 0, grid.nfev, ""), ""
 
 
 class _SampledSolution:
@@ -606,8 +616,9 @@ def _post_process(plant, controller, scenario, times, Y, model_torques=None) -> 
 
 def trajectory_jets(trajectory, times) -> np.ndarray:
     """The trajectory's ``jet`` at each of ``times``, shape (P, 5, m): its own batch ``jets(times)`` where it has
-    one (the built-in trajectories), else one ``jet`` call a time."""
-    batch = getattr(trajectory, "jets", None)
+    one (the built-in trajectories; not one inherited by a class that overrides ``jet``), else one ``jet`` call a
+    time."""
+    batch = own_twin(trajectory, "jets")
     if batch is not None:
         return np.asarray(batch(np.asarray(times, dtype=float)), dtype=float)
     return np.array([trajectory.jet(float(t)) for t in times])
@@ -645,28 +656,28 @@ def _torque_rates(robot, gains, traj, force, times, qs, vs, taus, tau_dots, X):
 
 
 def simulate_ideal(robot: RobotModel, gains: GainSet, scenario: Scenario, times: np.ndarray, *,
-                   rtol: float = 1e-10, atol: float = 1e-12) -> np.ndarray:
+                   rtol: float = 1e-10, atol: float = 1e-12, method: str = "auto") -> np.ndarray:
     """Task trajectory of the desired impedance (20), i.e. the loop with ``z ≡ 0``.
 
     Integrates the rigid robot ``M q̈ + C q̇ + g = τ_d + τ_ext`` under the same
     impedance law (21) from the same ``(q0, q̇0)``, which in task coordinates
     is (20). Returns ``x_ideal`` at ``times`` (NaN after a failure), its angles unwrapped along time on
     the branch of ``x_d(0)`` (as :func:`simulate` stores ``x``). The compiled rigid loop by CVODES' BDF
-    (:func:`~flexcert.sim.integrator.grid_integration`) where it applies, else LSODA (which switches to a
-    stiff method where the problem is stiff: a wall contact, stiff impedance gains; on the UR5 example 12×
-    faster than DOP853, the same trajectory to 3e-11).
+    (:func:`~flexcert.sim.integrator.grid_integration`) where it applies and ``method`` is ``"auto"``, else
+    LSODA (which switches to a stiff method where the problem is stiff: a wall contact, stiff impedance gains; on
+    the UR5 example 12× faster than DOP853, the same trajectory to 3e-11).
     """
-    return _ideal(robot, gains, scenario, times, rtol, atol)
+    return _ideal(robot, gains, scenario, times, rtol, atol, method)
 
 
-def _ideal(robot, gains, scenario, times, rtol, atol, ode=None) -> np.ndarray:
+def _ideal(robot, gains, scenario, times, rtol, atol, method, ode=None) -> np.ndarray:
     """:func:`simulate_ideal`; ``ode``: the rigid loop's CasADi function when the caller has it."""
     n = robot.n
     traj = scenario.trajectory
     y0 = initial_state(robot, scenario)[:2 * n]
     times = np.asarray(times, dtype=float)
     out = np.full((len(times), robot.task_dim), np.nan)
-    on_grid = times.size > 1 and times[0] == 0.0 and bool(np.all(np.diff(times) > 0))
+    on_grid = method == "auto" and times.size > 1 and times[0] == 0.0 and bool(np.all(np.diff(times) > 0))
     if on_grid and ode is None:
         ode = closed_loop.rigid_loop_ode(robot, gains, scenario)
     with np.errstate(all="ignore"):

@@ -129,7 +129,8 @@ def test_a_divergence_is_located_by_solve_ivp(single_joint):
     controller = sim.SingularPerturbation(single_joint, table1_gains(wq_hz=6.0))
     res = sim.simulate(single_joint, controller, sc)
     ref = sim.simulate(single_joint, controller, sc, method="LSODA")
-    assert res.diverged and res.status == 1 and res.integrator == "solve_ivp LSODA, the divergence located"
+    assert res.diverged and res.status == 1
+    assert res.integrator == "solve_ivp LSODA (after CVODES: a divergence bound crossed)"
     assert res.message == ref.message and res.t[-1] == ref.t[-1]
 
 
@@ -143,7 +144,7 @@ def test_a_bound_crossed_at_one_output_sample_is_located(ur5_example):
     limit = 0.5 * float(np.max(np.abs(free.q_dot)))
     res = sim.simulate(plant, controller, sc, ideal=False, speed_limit=limit)
     ref = sim.simulate(plant, controller, sc, ideal=False, speed_limit=limit, method="LSODA")
-    assert res.diverged and res.integrator == "solve_ivp LSODA, the divergence located"
+    assert res.diverged and res.integrator.startswith("solve_ivp LSODA (after CVODES: ")
     assert res.message == ref.message and f"|q_dot| < {limit:.3g} rad/s" in res.message
     assert 0.02 < res.t[-1] < 0.2
 
@@ -153,7 +154,7 @@ def test_a_diverging_loop_fails_cvodes_quietly(ur5_example, capfd):
     reference path reports the divergence."""
     plant, gains, sc = ur5_example
     res = sim.simulate(plant, sim.SingularPerturbation(plant, gains), sc, ideal=False)
-    assert res.diverged and res.integrator == "solve_ivp LSODA, the divergence located"
+    assert res.diverged and res.integrator.startswith("solve_ivp LSODA (after CVODES: ")
     captured = capfd.readouterr()
     assert captured.out == "" and captured.err == ""
 
@@ -176,3 +177,54 @@ def test_where_the_grid_does_not_apply_solve_ivp_says_why(single_joint):
     named = sim.simulate(single_joint, sim.Decoupling(single_joint, gains),
                          sim.Scenario(STEP, [np.deg2rad(9.0)], 0.2, samples=21), method="Radau")
     assert named.integrator == "solve_ivp Radau"
+
+
+def test_a_crossing_between_output_samples_is_not_lost_when_the_target_comes_back():
+    """Three output samples over 2 s and a sinusoidal target: the error leaves a tight bound at once and the frozen
+    state is inside it again at every output sample; the latch still sends the run to solve_ivp, which stops
+    where LSODA alone stops (a review's case)."""
+    one = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5)
+    sc = sim.Scenario(sim.Sinusoid([0.2], [0.3], 2.0), [0.2], 2.0, samples=3)
+    gains = table1_gains()
+    res = sim.simulate(one, sim.Decoupling(one, gains), sc, divergence_limit=0.0635, ideal=False)
+    ref = sim.simulate(one, sim.Decoupling(one, gains), sc, divergence_limit=0.0635, ideal=False, method="LSODA")
+    assert ref.diverged and ref.t[-1] < 0.1
+    assert res.diverged and res.integrator == "solve_ivp LSODA (after CVODES: a divergence bound crossed)"
+    assert res.message == ref.message and res.t[-1] == ref.t[-1]
+
+
+def test_the_loop_still_runs_when_its_cache_directory_changes_or_is_emptied(single_joint, tmp_path, monkeypatch):
+    """CasADi loads the library the loop was loaded from, not the current cache directory's; where that file is
+    gone, solve_ivp runs and says why (a review's case: both raised)."""
+    gains = table1_gains()
+    sc = sim.Scenario(sim.RestToRest([0.1], [0.4], 0.3), [0.1], 0.5, samples=11)
+    controller = sim.Decoupling(single_joint, gains)
+    assert sim.simulate(single_joint, controller, sc).integrator == "CVODES BDF"
+    with sim.configured(cache=str(tmp_path / "elsewhere")):          # the loop stays loaded from where it was
+        assert sim.simulate(single_joint, controller, sc).integrator == "CVODES BDF"
+        assert sim.simulate(single_joint, controller, sc, method="LSODA").success
+    loop = closed_loop.closed_loop_function(single_joint, controller, sc)._calls["loop"]
+    monkeypatch.setattr(loop, "file", str(tmp_path / "emptied" / "closed_loop.so"))   # its file removed
+    res = sim.simulate(single_joint, controller, sc)
+    assert res.success and res.integrator == "solve_ivp LSODA (CasADi cannot load the compiled loop's library)"
+
+
+def test_a_trajectory_that_overrides_jet_does_not_inherit_its_parents_twins(single_joint):
+    """A subclass of a built-in trajectory that changes ``jet`` alone: its parent's expression and batch are of
+    another trajectory, so solve_ivp and the per-sample jets run, and the result is the subclass's (a review's
+    case: the target was the parent's)."""
+
+    class Raised(sim.ConstantTarget):
+        def jet(self, t):
+            out = super().jet(t)
+            out[0] += 0.2
+            return out
+
+    target = Raised([0.1])
+    assert sim.own_twin(target, "expression") is None and sim.own_twin(target, "jets") is None
+    assert sim.own_twin(sim.ConstantTarget([0.1]), "jets") is not None
+    sc = sim.Scenario(target, [0.25], 1.0, samples=51)
+    res = sim.simulate(single_joint, sim.Decoupling(single_joint, table1_gains()), sc)
+    assert res.integrator == "solve_ivp LSODA (the trajectory Raised has no expression)"
+    np.testing.assert_allclose(res.x_d[:, 0], 0.3, rtol=0, atol=1e-15)
+    assert abs(res.q[-1, 0] - 0.3) < 1e-6 and res.final_error < 1e-6
