@@ -268,7 +268,8 @@ def simulate(plant: RobotModel, controller, scenario: Scenario, *, method: str =
         control has its own integration (DOP853 between samples).
     rtol, atol : float
         Integration tolerances (the torque is ``K(θ − q)``, so angle errors are
-        amplified by K: keep ``atol`` small).
+        amplified by K: keep ``atol`` small). CVODES runs at :data:`CVODES_TOLERANCE` times them, so that
+        its global error is about LSODA's at these.
     max_step : float
     divergence_limit : float, optional
         Stop and report divergence when ‖e_x‖ exceeds this (default: 100 times
@@ -435,12 +436,19 @@ def _margin(e, z, speed, limit: float, z_limit: float, speed_limit: float):
     return np.minimum(np.minimum(1.0 - e / limit, 1.0 - z / z_limit), 1.0 - speed / speed_limit)
 
 
+#: CVODES runs at this fraction of ``simulate``'s tolerances: its global error is then about the reference path's
+#: (LSODA's) at the tolerances asked for. At rtol 1e-10: a UR5 step with ‖z(0)‖ = 38 N m has a cascade residual of
+#: 4.4e-10 (1.5e-9 at the full tolerances; LSODA 4e-10), for 7 % more time on the UR5 example
+CVODES_TOLERANCE = 0.3
+
+
 def _grid_solution(odes, y0, t_eval, rtol, atol, max_step):
     """The loop by CVODES at the output samples (:func:`~flexcert.sim.integrator.grid_integration`; ``odes`` from
     :meth:`~flexcert.sim.closed_loop.ClosedLoopFunction.grid_odes` with the divergence bounds), shaped like a
     ``solve_ivp`` result; None when CVODES failed or the state left the bounds at any time CVODES evaluated it
     (its latch; then ``solve_ivp`` with its terminal event integrates again and locates the crossing)."""
-    grid = integrator.grid_integration(odes[0], np.append(y0, 0.0), t_eval, rtol=rtol, atol=atol, max_step=max_step)
+    grid = integrator.grid_integration(odes[0], np.append(y0, 0.0), t_eval, rtol=CVODES_TOLERANCE * rtol,
+                                       atol=CVODES_TOLERANCE * atol, max_step=max_step)
     if not grid.success:
         return None, grid.message
     if grid.y[-1, -1] != 0.0:                               # the latch: a bound was crossed
@@ -683,7 +691,8 @@ def _ideal(robot, gains, scenario, times, rtol, atol, method, ode=None) -> np.nd
     with np.errstate(all="ignore"):
         states = None
         if on_grid and ode is not None:
-            grid = integrator.grid_integration(ode, y0, times, rtol=rtol, atol=atol)
+            grid = integrator.grid_integration(ode, y0, times, rtol=CVODES_TOLERANCE * rtol,
+                                               atol=CVODES_TOLERANCE * atol)
             states = grid.y if grid.success else None
         if states is None:
             states = _rigid_by_solve_ivp(robot, gains, scenario, times, y0, rtol, atol)
