@@ -23,6 +23,10 @@ numbers only. The divergence event and the rigid loop of :func:`~flexcert.sim.si
 own (small) functions. :func:`closed_loop_support` says when this path does not apply (then the
 simulator runs its Python right-hand side, and says so).
 
+Where the trajectory has a CasADi expression (``expression(ca, t)``: the built-in ones) and no force is given as
+a function of time in Python, :meth:`ClosedLoopFunction.grid_odes` composes the compiled loop with it for CasADi's
+own integrators (:mod:`flexcert.sim.integrator`, CVODES): the whole integration in C.
+
 Sampled-data control compiles the same law alone (:func:`sampled_law_function`: τ_m at a sample from the
 measured ``(q, q̇, τ, τ̇)``, and the divergence check there) while :mod:`flexcert.sim.sampled_plant` integrates
 the plant between samples; :func:`compiled_law` gives the law at any measurement (the reports' commanded
@@ -197,7 +201,8 @@ def _divergence_event(ca, name: str, model_sym, plant_sym, stages, y, X, F, F_do
 
 def _loop_expressions(model_sym, plant_sym, law: str, force_kind: str, tracking: bool, actuated: bool,
                       angular_model: tuple, angular_plant: tuple):
-    """The three CasADi functions: ``loop`` (``ẏ`` of ``(q, q̇, θ, θ̇, energy)``), ``event`` (‖e‖, ‖z‖, max|q̇|) and
+    """The three CasADi functions: ``loop`` (``ẏ`` of ``(q, q̇, θ, θ̇, energy)``, then the event's norms at the
+    state, then, for a law that reads the jets, the model's τ_d and τ̇_d), ``event`` (‖e‖, ‖z‖, max|q̇|) and
     ``rigid`` (the loop with ``z ≡ 0`` on the model, for :func:`~flexcert.sim.simulate_ideal`)."""
     import casadi as ca
 

@@ -357,8 +357,6 @@ def simulate(plant: RobotModel, controller, scenario: Scenario, *, method: str =
     diverging.direction = -1
     from scipy.integrate import solve_ivp      # on first use: most of flexcert.sim's import time
     t_eval = np.linspace(0.0, scenario.duration, scenario.samples)
-    start = time.perf_counter()
-    failure = ""
     grid_reason = None if loop is None else loop.grid_support(scenario)
     use_grid = controller.timing.continuous and method == "auto" and loop is not None and grid_reason is None
     integrated_by = "DOP853 between samples" if not controller.timing.continuous else \
@@ -557,8 +555,8 @@ def _failed_result(robot, controller, y0, message, wall):
 
 def _post_process(plant, controller, scenario, times, Y, model_torques=None) -> dict:
     """The controller's signals at the output samples, evaluated from the states alone (its model's τ_d;
-    ``model_torques``: its τ_d and τ̇_d at every sample, when the compiled loop gave them,
-    :meth:`~flexcert.sim.closed_loop.ClosedLoopFunction.model_torques`).
+    ``model_torques``: its τ_d and τ̇_d at every sample, when the compiled loop gave them, the third function of
+    :meth:`~flexcert.sim.closed_loop.ClosedLoopFunction.grid_odes`).
 
     By batches over the finite samples (τ_d of (21) and τ̇_d, the plant's x, J, M and the energies); per sample only
     a force's law. A sample with a non-finite state, or where the task Jacobian is exactly singular (the
