@@ -351,6 +351,10 @@ class ClosedLoopFunction:
         """None when :meth:`grid_odes` gives the loop to CasADi's integrators, else the reason."""
         if not all(hasattr(self._calls[k], "casadi_function") for k in ("loop", "rigid")):
             return "the loop is not compiled"
+        import casadi as ca
+
+        if not ca.has_integrator("cvodes"):
+            return "this CasADi has no CVODES"
         if own_twin(scenario.trajectory, "expression") is None:
             return f"the trajectory {type(scenario.trajectory).__name__} has no expression"
         if self.force_kind == "time":

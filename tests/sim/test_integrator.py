@@ -228,3 +228,10 @@ def test_a_trajectory_that_overrides_jet_does_not_inherit_its_parents_twins(sing
     assert res.integrator == "solve_ivp LSODA (the trajectory Raised has no expression)"
     np.testing.assert_allclose(res.x_d[:, 0], 0.3, rtol=0, atol=1e-15)
     assert abs(res.q[-1, 0] - 0.3) < 1e-6 and res.final_error < 1e-6
+
+
+def test_without_cvodes_solve_ivp_runs_and_says_why(single_joint, monkeypatch):
+    monkeypatch.setattr(ca, "has_integrator", lambda name: False)
+    sc = sim.Scenario(STEP, [np.deg2rad(9.0)], 0.2, samples=21)
+    res = sim.simulate(single_joint, sim.Decoupling(single_joint, table1_gains()), sc)
+    assert res.success and res.integrator == "solve_ivp LSODA (this CasADi has no CVODES)"
