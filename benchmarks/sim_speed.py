@@ -187,8 +187,8 @@ def main():
     print(f"{'case':56} {'sim-s/wall-s':>13} {'incl. setup':>12} {'nfev':>8} {'ok':>4}")
     for name, ratio, ratio_total, nfev, ok in rows:
         print(f"{name:56} {ratio:13.2f} {ratio_total:12.2f} {nfev:8d} {str(ok):>4}")
-    print(f"UR5 flexible decoupling vs real time: {arm:.2f}x (required >= 3, goal 10); vs rigid ABA baseline: "
-          f"{arm / base:.3f}x")
+    print(f"UR5 flexible decoupling vs real time: {arm:.2f}x through solve_ivp {args.method} (required >= 3); vs "
+          f"rigid ABA baseline: {arm / base:.3f}x (simulate's default, CVODES, and the goal of 10x: the last table)")
     print()
     print("UR5 example, sampled-data decoupling at 1 kHz (simulated s per CPU s; integration per wall s)")
     print(f"{'case':56} {'integration':>12} {'simulate':>9} {'+ ideal':>8} {'nfev':>8}")
