@@ -17,6 +17,8 @@ decoupling law with its exact jets: the comparison favours MuJoCo.
 
 from __future__ import annotations
 
+import os
+import tempfile
 import time
 import xml.etree.ElementTree as ET
 
@@ -36,9 +38,10 @@ def flexible_mjcf(urdf: str, K, B) -> str:
     import mujoco
 
     rigid = mujoco.MjModel.from_xml_string(urdf)
-    path = "/tmp/flexcert_mujoco_rigid.xml"
-    mujoco.mj_saveLastXML(path, rigid)
-    root = ET.parse(path).getroot()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "rigid.xml")
+        mujoco.mj_saveLastXML(path, rigid)
+        root = ET.parse(path).getroot()
     joints = [j.get("name") for j in root.iter("joint")]
     world = root.find("worldbody")
     tendon, actuator = ET.SubElement(root, "tendon"), ET.SubElement(root, "actuator")

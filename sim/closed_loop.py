@@ -189,14 +189,21 @@ def _divergence_event(ca, name: str, model_sym, plant_sym, stages, y, X, F, F_do
     """``name(y, X, K_d, D_d, K_plant) ↦ (‖e‖, ‖τ − τ_d‖, max|q̇|)`` at the true state ``y = (q, q̇, θ, θ̇)``: the
     plant's task error (angles wrapped) and the torque error against the model's τ_d (21), for the simulator's
     divergence bounds."""
-    n, m = model_sym.n, model_sym.m
+    n = model_sym.n
     q, v, th = y[:n], y[n:2 * n], y[2 * n:3 * n]
     zero_n = ca.SX.zeros(n)
     tau_d = _model_side(ca, model_sym, stages, q, v, zero_n, zero_n, X, F, F_dot, wall, Kd, Dd, angular_model,
                         force_kind, tracking, False)[0]
-    e = _wrapped(ca, (plant_sym or model_sym).task_map(q) - X[:m], angular_plant)
     return ca.Function(name, [y, X, Kd, Dd, K_plant],
-                       [ca.cse(ca.vertcat(ca.norm_2(e), ca.norm_2(K_plant * (th - q) - tau_d), ca.mmax(ca.fabs(v))))])
+                       [ca.cse(_divergence_norms(ca, model_sym, plant_sym, q, v, K_plant * (th - q), tau_d, X,
+                                                 angular_plant))])
+
+
+def _divergence_norms(ca, model_sym, plant_sym, q, v, tau, tau_d, X, angular_plant):
+    """``(‖e‖, ‖τ − τ_d‖, max|q̇|)``: the plant's task error against x_d (angles wrapped), the torque error against
+    the model's τ_d and the largest joint speed, the norms the simulator's divergence bounds read."""
+    e = _wrapped(ca, (plant_sym or model_sym).task_map(q) - X[:model_sym.m], angular_plant)
+    return ca.vertcat(ca.norm_2(e), ca.norm_2(tau - tau_d), ca.mmax(ca.fabs(v)))
 
 
 def _loop_expressions(model_sym, plant_sym, law: str, force_kind: str, tracking: bool, actuated: bool,
@@ -232,10 +239,9 @@ def _loop_expressions(model_sym, plant_sym, law: str, force_kind: str, tracking:
         excess = SX.zeros(n)
     power = ca.dot(v, tau_ext_plant) - ca.dot(X[m:2 * m], F_ext) if force_kind != "none" else SX(0)
     ydot = ca.vertcat(v, qdd_plant, thd, (tau_m - tau) / B_plant, power, excess)
-    # the divergence event's norms at the state, as _divergence_event gives them (the grid integration's guard), and
-    # for a law that reads the jets the model's τ_d and τ̇_d (the post-processing's, the numbers the law used)
-    e = _wrapped(ca, (plant_sym or model_sym).task_map(q) - X[:m], angular_plant)
-    norms = ca.vertcat(ca.norm_2(e), ca.norm_2(tau - tau_d), ca.mmax(ca.fabs(v)))
+    # the divergence event's norms at the state (the grid integration's guard), and for a law that reads the jets
+    # the model's τ_d and τ̇_d (the post-processing's, the numbers the law used)
+    norms = _divergence_norms(ca, model_sym, plant_sym, q, v, tau, tau_d, X, angular_plant)
     signals = [] if tau_d_dot is None else [ca.densify(tau_d), ca.densify(tau_d_dot)]
     loop = ca.Function("closed_loop", [y, X, F, F_dot, wall, Kd, Dd, Ks, Kt, K_model, B_model, K_plant, B_plant,
                                        actuation], ca.cse([ca.densify(ydot), norms] + signals))
@@ -379,30 +385,22 @@ class ClosedLoopFunction:
         import casadi as ca
 
         n = self.n
-        externals = {k: self._calls[k].casadi_function() for k in ("loop", "rigid")}
-        if any(f is None for f in externals.values()):
+        loop = self._calls["loop"].casadi_function()
+        t, X = self._reference(scenario)
+        rigid = self.rigid_ode(controller, scenario, (t, X))
+        if loop is None or rigid is None:
             return None
-        constants, rigid_constants = self._inputs(plant, controller, scenario)
-        ts = ca.SX.sym("t")
-        reference = ca.Function("x_d", [ts], [own_twin(scenario.trajectory, "expression")(ca, ts)])
-        t = ca.MX.sym("t")
-        X = reference(t)
-
-        def call(key, y, fixed):
-            out = externals[key](y, X, *[ca.DM(np.asarray(fixed[i], dtype=float)) for i in sorted(fixed)])
-            return out if isinstance(out, (tuple, list)) else (out,)
-
-        size = 5 * n + 1 + (bounds is not None)
-        y, yr, yq = ca.MX.sym("y", size), ca.MX.sym("y", 2 * n), ca.MX.sym("y", 4 * n)
-        ydot, norms = call("loop", y[:4 * n], constants)[:2]
+        constants, _ = self._inputs(plant, controller, scenario)
+        fixed = [ca.DM(np.asarray(constants[i], dtype=float)) for i in sorted(constants)]       # inputs 2, 3, ...
+        y, yq = ca.MX.sym("y", 5 * n + 1 + (bounds is not None)), ca.MX.sym("y", 4 * n)
+        ydot, norms = loop(y[:4 * n], X, *fixed)[:2]
         if bounds is not None:
             limit, z_limit, speed_limit = (float(b) for b in bounds)
             inside = ca.logic_and(ca.logic_and(norms[0] < limit, norms[1] < z_limit),     # a NaN norm is not <
                                   ca.logic_and(norms[2] < speed_limit, y[-1] == 0))
             ydot = ca.vertcat(ca.if_else(inside, ydot, ca.MX.zeros(ydot.shape)), ca.if_else(inside, 0.0, 1.0))
         ode = ca.Function("closed_loop_ode", [t, y], [ydot])
-        rigid = ca.Function("rigid_loop_ode", [t, yr], [call("rigid", yr, rigid_constants)[0]])
-        out = call("loop", yq, constants)
+        out = loop(yq, X, *fixed)
         if len(out) < 4:
             return ode, rigid, None
         torques = ca.Function("model_torques", [t, yq], [out[2], out[3]])
@@ -413,6 +411,31 @@ class ClosedLoopFunction:
             return np.asarray(tau_d.full()).T, np.asarray(tau_d_dot.full()).T
 
         return ode, rigid, model_torques
+
+    def rigid_ode(self, controller, scenario, reference: tuple | None = None):
+        """The rigid loop's ``ẏ`` (the model's, whatever the plant) as a CasADi function of ``(t, y)``, as
+        :meth:`grid_odes` gives it (``reference``: its ``(t, x_d(t))``, when the caller has built it); None when
+        CasADi cannot load its library. Only where :meth:`grid_support` says None."""
+        import casadi as ca
+
+        rigid = self._calls["rigid"].casadi_function()
+        if rigid is None:
+            return None
+        _, constants = self._inputs(controller.model, controller, scenario)
+        t, X = self._reference(scenario) if reference is None else reference
+        y = ca.MX.sym("y", 2 * self.n)
+        out = rigid(y, X, *[ca.DM(np.asarray(constants[i], dtype=float)) for i in sorted(constants)])
+        return ca.Function("rigid_loop_ode", [t, y], [out])
+
+    @staticmethod
+    def _reference(scenario):
+        """``(t, x_d(t))``: an MX time and the trajectory's expression at it (a jet by rows, as the loop reads X)."""
+        import casadi as ca
+
+        ts = ca.SX.sym("t")
+        reference = ca.Function("x_d", [ts], [own_twin(scenario.trajectory, "expression")(ca, ts)])
+        t = ca.MX.sym("t")
+        return t, reference(t)
 
 
 _LOOPS: dict = {}
@@ -455,8 +478,7 @@ def rigid_loop_ode(robot, gains, scenario):
     fn = closed_loop_function(robot, controller, scenario)
     if fn is None or fn.grid_support(scenario) is not None:
         return None
-    odes = fn.grid_odes(robot, controller, scenario)
-    return None if odes is None else odes[1]
+    return fn.rigid_ode(controller, scenario)
 
 
 

@@ -79,14 +79,14 @@ class _CFunction:
     """A generated and compiled CasADi function called through ctypes with preallocated buffers
     (a few µs per call, against tens for a call through CasADi's Python layer)."""
 
-    def __init__(self, lib, signature: dict, path: str = "", file: str = ""):
+    def __init__(self, lib, signature: dict, file: str):
         """``signature``: the function's ``name`` and the sizes of its inputs and outputs (``nnz_in``, ``nnz_out``;
-        :func:`_signature`), so a cached library is called without building the CasADi function again. ``path``:
-        the library's name in the cache; ``file``: where it was loaded from."""
+        :func:`_signature`), so a cached library is called without building the CasADi function again. ``file``:
+        where the library was loaded from (``path``: its name in the cache)."""
         import ctypes
 
         name = signature["name"]
-        self._lib, self.signature, self.path, self.file = lib, signature, path, file
+        self._lib, self.signature, self.file, self.path = lib, signature, str(file), Path(file).name
         self.library = lib                  # the loaded library: the function's symbols and any appended driver's
         self._f = getattr(lib, name)
         work = getattr(lib, name + "_work")
@@ -124,7 +124,7 @@ class _CFunction:
         cannot load it)."""
         import casadi as ca
 
-        if not self.file or not os.path.isfile(self.file):
+        if not os.path.isfile(self.file):
             return None
         try:
             return ca.external(self.signature["name"], self.file, {"enable_fd": True, "fd_method": "forward"})
@@ -134,7 +134,7 @@ class _CFunction:
     def bound(self, constants: dict):
         """A caller of the other inputs, in order, with the inputs at the positions of ``constants`` written
         once into buffers of its own (the per-call cost is then the varying inputs' copies and the C call)."""
-        own = _CFunction(self._lib, self.signature, self.path, self.file)
+        own = _CFunction(self._lib, self.signature, self.file)
         for i, value in constants.items():
             value = np.asarray(value, dtype=float)
             own._in[i][:] = value.ravel(order="F") if value.ndim > 1 else value
@@ -186,7 +186,7 @@ def _compiled(fn, model_key: str, appended: str = ""):
         except (OSError, subprocess.SubprocessError):
             return None
     try:
-        return _CFunction(ctypes.CDLL(str(lib)), _signature(fn), lib.name, str(lib))
+        return _CFunction(ctypes.CDLL(str(lib)), _signature(fn), lib)
     except (OSError, AttributeError, RuntimeError):
         return None
 
@@ -237,8 +237,8 @@ def _from_index(path: Path) -> dict | None:
 
     try:
         entries = json.loads(path.read_text())["functions"]
-        return {key: _CFunction(ctypes.CDLL(str(cache_dir() / e["library"])), e, e["library"],
-                                str(cache_dir() / e["library"])) for key, e in entries.items()}
+        return {key: _CFunction(ctypes.CDLL(str(cache_dir() / e["library"])), e, cache_dir() / e["library"])
+                for key, e in entries.items()}
     except (OSError, ValueError, KeyError, TypeError, AttributeError, RuntimeError):
         return None
 

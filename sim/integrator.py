@@ -5,12 +5,13 @@ link gives real eigenvalues of −D/M, about −10⁴ s⁻¹ on the UR5 example.
 that size (DOP853: 28 000 right-hand sides a simulated second at ``rtol = 1e-10``, whatever the tolerance); an
 implicit one is not. :func:`grid_integration` runs CVODES' variable-order BDF (orders 1–5, Newton iterations with a
 dense Newton matrix from forward differences of the compiled function) from the first output time to the last and
-returns the state at each output time, with no Python between: on the UR5 example 800 right-hand sides and about
-a tenth of LSODA's time through ``solve_ivp``.
+returns the state at each output time, with no Python between: on the UR5 example about a fifth of LSODA's time
+through ``solve_ivp``.
 
-It has no events. :func:`flexcert.sim.simulate` checks the divergence bounds at the output samples afterwards and,
-where one is crossed or CVODES fails, integrates again by ``solve_ivp`` with its terminal event (the reference
-path), so a divergence is located and reported as before.
+It has no events. :func:`flexcert.sim.simulate` gives it a loop that freezes, and sets a latch state, once the state
+leaves the divergence bounds (:meth:`flexcert.sim.closed_loop.ClosedLoopFunction.grid_odes`), checks the latch and
+the bounds at the output samples afterwards and, where one is crossed or CVODES fails, integrates again by
+``solve_ivp`` with its terminal event (the reference path), so a divergence is located and reported as before.
 """
 
 from __future__ import annotations

@@ -581,7 +581,7 @@ def _post_process(plant, controller, scenario, times, Y, model_torques=None) -> 
             keep = _invertible(J) & (_invertible(robot.kinematics_batch(q[idx])[1]) if robot is not plant else True)
             idx, x, J, M = idx[keep], x[keep], J[keep], M[keep]
         if idx.size:
-            X = trajectory_jets(traj, times[idx])                                 # (P, 5, m): x_d and its rates
+            X = _trajectory_jets(traj, times[idx])                                 # (P, 5, m): x_d and its rates
             qi, vi = q[idx], v[idx]
             arrays["tau_d"][idx] = desired_torque_batch(robot, gains, qi, vi, X[:, :3], constant) \
                 if model_torques is None else model_torques[0][idx]
@@ -620,7 +620,7 @@ def _post_process(plant, controller, scenario, times, Y, model_torques=None) -> 
                 torque_limit_excess=Y[-1, 4 * n + 1:4 * n + 1 + n].copy() if Y.shape[1] > 4 * n + 1 else None)
 
 
-def trajectory_jets(trajectory, times) -> np.ndarray:
+def _trajectory_jets(trajectory, times) -> np.ndarray:
     """The trajectory's ``jet`` at each of ``times``, shape (P, 5, m): its own batch ``jets(times)`` where it has
     one (the built-in trajectories; not one inherited by a class that overrides ``jet``), else one ``jet`` call a
     time."""
