@@ -235,3 +235,39 @@ def test_without_cvodes_solve_ivp_runs_and_says_why(single_joint, monkeypatch):
     sc = sim.Scenario(STEP, [np.deg2rad(9.0)], 0.2, samples=21)
     res = sim.simulate(single_joint, sim.Decoupling(single_joint, table1_gains()), sc)
     assert res.success and res.integrator == "solve_ivp LSODA (this CasADi has no CVODES)"
+
+
+def test_a_speed_crossing_between_output_samples_is_located():
+    """A cosine target whose joint speed is zero at each of the three output samples and peaks between them: a
+    speed limit at half the peak is crossed only between samples, so only CVODES' latch sees it; solve_ivp then
+    stops where LSODA alone stops."""
+    one = sim.SingleJoint(2.5, 49.05, 12000.0, 0.5)
+    target = sim.Sinusoid([0.2], [0.3], 2.0, phase=np.pi / 2)
+    sc = sim.Scenario(target, [0.5], 2.0, samples=3)
+    gains = table1_gains()
+    free = sim.simulate(one, sim.Decoupling(one, gains), sc, ideal=False, method="LSODA")
+    assert free.success and np.max(np.abs(free.q_dot)) < 0.1            # at the samples the arm is (nearly) at rest
+    limit = 0.5 * 0.3 * 2 * np.pi * 2.0                                  # half the target's peak speed
+    res = sim.simulate(one, sim.Decoupling(one, gains), sc, ideal=False, speed_limit=limit)
+    ref = sim.simulate(one, sim.Decoupling(one, gains), sc, ideal=False, speed_limit=limit, method="LSODA")
+    assert ref.diverged and res.diverged and res.message == ref.message
+    assert res.integrator == "solve_ivp LSODA (after CVODES: a divergence bound crossed)"
+
+
+def test_a_torque_error_crossing_between_output_samples_is_located(single_joint):
+    """ż(0) ≠ 0 from a motor speed, z(0) = 0, and the run ends half a period of the torque loop (13) later, where z is
+    0 again: both output samples have z ≈ 0 and the peak between them crosses a torque-error limit at half of it,
+    which only CVODES' latch sees; solve_ivp then stops where LSODA alone stops."""
+    gains = table1_gains()
+    period = 2 * np.pi / abs(np.linalg.eigvals(sim.torque_loop_matrix(single_joint, gains))[0].imag)
+    q0 = np.deg2rad(10.0)
+    sc = sim.Scenario(sim.ConstantTarget([q0]), [q0], period / 2, theta_dot0=[0.05], samples=2)
+    dense = sim.Scenario(sim.ConstantTarget([q0]), [q0], period / 2, theta_dot0=[0.05], samples=401)
+    peak = np.abs(sim.simulate(single_joint, sim.Decoupling(single_joint, gains), dense, ideal=False).z).max()
+    ends = sim.simulate(single_joint, sim.Decoupling(single_joint, gains), sc, ideal=False, method="LSODA")
+    assert np.abs(ends.z).max() < 1e-6 * peak and peak > 1.0
+    res = sim.simulate(single_joint, sim.Decoupling(single_joint, gains), sc, ideal=False, torque_error_limit=peak / 2)
+    ref = sim.simulate(single_joint, sim.Decoupling(single_joint, gains), sc, ideal=False, torque_error_limit=peak / 2,
+                       method="LSODA")
+    assert ref.diverged and res.diverged and res.message == ref.message
+    assert res.integrator == "solve_ivp LSODA (after CVODES: a divergence bound crossed)"
