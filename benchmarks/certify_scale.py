@@ -6,16 +6,18 @@
     with the box coverage given one cell (it does not depend on N; benchmarks/box_coverage.py times it)
     and accept_samples, so that every later stage runs;
     per sample: the slope between N/10 and N samples;
-(b) the floor: bare Pinocchio evaluation of J and M at the same samples (and the compiled J, M of
-    the per-sample pass, sim.autodiff.batch_kinematics, beside it);
+(b) the floor: the compiled batch evaluation of J and M at the same samples (sim.autodiff.batch_kinematics, what
+    the per-sample pass calls), and bare Pinocchio from Python beside it;
 (c) the all-samples SDP at 500 samples against constraint generation at 500 samples, and the
     Schur (epigraph) form of the sample LMIs (the default) against the 3n×3n blocks;
-(d) peak resident memory of the same certify at 10^6 samples (in a subprocess).
+(d) peak resident memory of the same certify at 10^6 samples (in a subprocess, after a certify at 10^3 that loads
+    the compiled kernels).
 (e) for reference: certify as `flexcert certify examples/ur5_cartesian.toml` runs it (box coverage).
 (f) the per-sample eigenvalue kernel (verify.spectra) against numpy's batched eigvalsh (LAPACK) on the
     JᵀJ of 32 768 samples of the same region: µs per matrix, one extreme and both.
 
-Targets: (a)/(b) <= 5 (3 the goal), per sample too; (c) constraint generation >= 20x faster; (d) < 1 GB.
+Targets: (a) / the compiled floor (b) <= 5 (3 the goal), in total and per sample; (c) constraint generation >= 20x
+faster; (d) < 600 MB.
 Usage: python benchmarks/certify_scale.py [--samples 100000] [--memory-samples 1000000] [--no-full]
 """
 
@@ -106,9 +108,23 @@ def eigenvalue_kernel(robot, region):
 
 def memory_child(samples: int) -> None:
     robot, gains, region = load()
+    pipeline(robot, gains, region, 1000)
     seconds, cert = pipeline(robot, gains, region, samples)
     print(seconds, cert.verdict)
-    print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
+    print(peak_resident_mb())
+
+
+def peak_resident_mb() -> float:
+    """This process's peak resident memory in MB: VmHWM of /proc/self/status where there is one. Linux keeps
+    getrusage's ru_maxrss across fork and exec, so in a child of a large parent it reports the parent's peak."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def main():
@@ -131,16 +147,24 @@ def main():
     t_floor_small, count_small = floor(robot, region)
     region.samples = args.samples
     t_compiled = compiled_floor(robot, region)
+    region.samples = small
+    t_compiled_small = compiled_floor(robot, region)
+    region.samples = args.samples
     per_sample = (t_cert - t_small) / (count - count_small)
     per_floor = (t_floor - t_floor_small) / (count - count_small)
     print(f"(a) certify UR5 Cartesian, {count} samples, the per-sample pipeline: {t_cert:.2f} s  (verdict {cert.verdict}, "
           f"{len(cert.lmi.critical)} critical samples, {cert.lmi.iterations} rounds); at {count_small}: "
           f"{t_small:.2f} s; per extra sample {per_sample * 1e6:.2f} µs")
-    print(f"(b) bare Pinocchio J and M at the same samples: {t_floor:.2f} s ({per_floor * 1e6:.2f} µs per sample); "
-          f"the compiled J, M of the per-sample pass: "
-          + ("n/a (no compiler)" if t_compiled is None else f"{t_compiled:.3f} s"))
-    print(f"    ratio (a)/(b) = {t_cert / t_floor:.2f} total, {per_sample / per_floor:.2f} per sample   "
-          f"(required <= 5, goal 3)")
+    if t_compiled is None:
+        print("(b) the compiled J, M: n/a (no compiler)")
+    else:
+        per_compiled = (t_compiled - t_compiled_small) / (count - count_small)
+        print(f"(b) the compiled J and M of the per-sample pass at the same samples: {t_compiled:.3f} s "
+              f"({per_compiled * 1e6:.2f} µs per extra sample)")
+        print(f"    ratio (a)/(b) = {t_cert / t_compiled:.1f} total, {per_sample / per_compiled:.1f} per sample   "
+              f"(required <= 5, goal 3)")
+    print(f"    for reference, bare Pinocchio J and M from Python: {t_floor:.2f} s ({per_floor * 1e6:.2f} µs per "
+          f"sample); (a) is {t_cert / t_floor:.2f}x that, {per_sample / per_floor:.2f}x per sample")
     region.samples = 500
     s = verify.evaluate_samples(robot, gains, region, progress=False)
     A = sim.torque_loop_matrix(robot, gains)
@@ -164,7 +188,7 @@ def main():
                              capture_output=True, text=True, check=True)
         lines = out.stdout.strip().splitlines()
         mb = float(lines[-1])
-        print(f"(d) peak resident memory of certify at {args.memory_samples} samples: {mb:.0f} MB (target < 1024 MB); "
+        print(f"(d) peak resident memory of certify at {args.memory_samples} samples: {mb:.0f} MB (target < 600 MB); "
               f"{float(lines[-2].split()[0]):.1f} s")
     times, rel = eigenvalue_kernel(robot, region)
     print(f"(f) 6×6 JᵀJ: eigvalsh {times['eigvalsh']:.2f} µs, kernel λ_min {times['smallest']:.2f} µs "

@@ -54,10 +54,12 @@ def test_import_flexcert_loads_no_heavy_library(tmp_path):
         heavy = [m for m in ("numpy", "scipy", "cvxpy", "pinocchio", "control", "matplotlib") if m in sys.modules]
         print(heavy)
         flexcert.certify
-        print("cvxpy" in sys.modules, "numpy" in sys.modules)
+        print("flexcert.verify.certificate" in sys.modules, "numpy" in sys.modules,
+              [m for m in ("cvxpy", "control", "matplotlib") if m in sys.modules])
     """, tmp_path)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.splitlines() == ["[]", "True True"]
+    # certify's default path needs neither cvxpy (the blocks form of the SDP only) nor python-control
+    assert proc.stdout.splitlines() == ["[]", "True True []"]
 
 
 def test_public_names_resolve_and_unknown_names_raise():

@@ -38,7 +38,7 @@ import numpy as np
 from flexcert.sim.chain import taylor_deviation_bound
 
 from .lmi import gamma_at_rest
-from .region import evaluate_chunk
+from .region import rest_rates
 
 __all__ = ["AttractionResult", "region_of_attraction"]
 
@@ -225,7 +225,7 @@ def region_of_attraction(robot, gains, region, P: np.ndarray, target_q=None, max
     ellJ, _ = _cell_spread(robot, centre, (0.5 * (hi - lo))[None])
     sJ = float(np.linalg.svd(robot.kinematics_batch(centre)[1][0], compute_uv=False)[-1])
     one_to_one = bool(np.isfinite(ellJ[0]) and ellJ[0] < sJ)
-    X = evaluate_chunk(robot, gains, qd[None])["X"]
+    X = rest_rates(robot, gains, qd[None])
     g_rest, _ = gamma_at_rest(P, X, gains.Kd)
     kd = np.linalg.eigvalsh(0.5 * (gains.Kd + gains.Kd.T))
     top_rest = g_rest ** 2 * kd.min()                                    # λ_max(T_dᵀ P T_d)

@@ -20,15 +20,15 @@ from flexcert.sim import GainSet, RobotModel, has_cascade_certificate, plain_dat
 from .attraction import AttractionResult
 from .coverage import CoverageResult, coverage_weights
 from .options import CertifyOptions
-from .lmi import LMIResult, per_sample, sample_margins
+from .lmi import LMIResult, sample_margins
 from .margins import tolerated_changes
 from .region import Box, Region, RegionSamples
 from .sdp import SolverStatus
-from .spectra import smallest_eigenvalues
+from .spectra import lowest_samples
 from .stages import (N_min_eigenvalues, attraction_stage, check_target, claimed_set, continuity_conditions,
                      coverage_conditions, coverage_stage, cross_check_conditions, exact_stage, float_recheck_stage, holds,
                      implementation_stage, input_conditions, lmi_stage, region_conditions, region_stage, rest_gain_stage,
-                     solver_condition)
+                     solver_condition, FloatRecheck)
 from .statements import Scope, continuous_scope, guarantees, implemented_only_scope, implemented_proven, law_text
 from .torque_loop import torque_loop_conditions
 
@@ -235,7 +235,7 @@ def _assemble(robot, gains, region, samples, sigma_floor, A, lmi, gamma_inf, con
     region_summary = {**_claimed_region(region), "samples": int(samples.count), "sigma_floor": sigma_floor,
                       "samples_data": _figure_samples(robot, gains, samples, lmi.Q if floats.ran else None),
                       "sigma_lower": float(np.min(samples.sigma_min)), "lambda_1": lam1, "lambda_2": lam2,
-                      "worst": _worst_configurations(samples, floats.margins), "coverage": coverage.to_dict()}
+                      "worst": _worst_configurations(samples, floats, lmi.Q), "coverage": coverage.to_dict()}
     lmi = replace(lmi, gamma_samples_infimum=gamma_inf)
     said = guarantees(verdict, True, coverage=coverage.coverage, samples=int(samples.count), gamma=lmi.gamma,
                       lambda_1=lam1, lambda_2=lam2, rest=rest, implemented=implemented,
@@ -257,23 +257,35 @@ def _claimed_region(region: Region) -> dict:
     return {"box": box} if shape == box else {"box": box, "sampled_region": shape}
 
 
-def _worst_configurations(samples: RegionSamples, margins: np.ndarray | None, k: int = 5) -> list[dict]:
+def _worst_configurations(samples: RegionSamples, floats: FloatRecheck | None, Q=None, k: int = 5) -> list[dict]:
     out = []
-    for i in np.argsort(samples.sigma_min)[:k]:
+    low = _smallest(samples.sigma_min, k)
+    margins = sample_margins(samples.S[low], Q) if Q is not None and floats is not None and floats.margins is not None \
+        else [None] * len(low)
+    for i, margin in zip(low, margins):
         out.append({"q": samples.q[i].tolist(), "sigma_min": float(samples.sigma_min[i]),
-                    "lmi_margin": None if margins is None else float(margins[i]), "why": "smallest σ_min(J)"})
-    if margins is not None:
-        for i in np.argsort(margins)[:k]:
+                    "lmi_margin": None if margin is None else float(margin), "why": "smallest σ_min(J)"})
+    if floats is not None and floats.margins is not None:
+        for i, margin in zip(floats.worst[:k], floats.margins[:k]):
             out.append({"q": samples.q[i].tolist(), "sigma_min": float(samples.sigma_min[i]),
-                        "lmi_margin": float(margins[i]), "why": "smallest LMI margin"})
+                        "lmi_margin": float(margin), "why": "smallest LMI margin"})
     return out
+
+
+def _smallest(values: np.ndarray, k: int) -> np.ndarray:
+    """Indices of the ``k`` smallest ``values``, ascending (NaN last, as argsort)."""
+    if len(values) <= k:
+        return np.argsort(values, kind="stable")
+    part = np.argpartition(values, k - 1)[:k]
+    return part[np.argsort(values[part], kind="stable")]
 
 
 def _proven_ratio(samples: RegionSamples, lmi: LMIResult, coverage: CoverageResult) -> tuple[float, str]:
     """c with ``S(q) ⪰ c (Q⁻¹)_zz`` on the claimed set (global: the one block; otherwise the samples), and where
-    it comes from (a box coverage reports no tolerated changes, :func:`_margins`)."""
+    it comes from (a box coverage reports no tolerated changes, :func:`_margins`): the smallest
+    ``λ_min(W_RᵀS_iW_R)``, screened (:func:`~flexcert.verify.spectra.lowest_samples`)."""
     _, W_R = coverage_weights(np.eye(samples.S.shape[1]), lmi.Q)
-    c = float(per_sample(lambda Sb: smallest_eigenvalues(W_R.T @ Sb @ W_R), samples.S).min())
+    c = float(lowest_samples(samples.S.packed, samples.S.n, 1, B=W_R)[1][0])
     return c, ("every configuration (one block)" if coverage.coverage == "global" else "at the samples only")
 
 
@@ -312,8 +324,8 @@ FIGURE_SAMPLES = 2000
 def _figure_samples(robot, gains, samples: RegionSamples, Q) -> dict:
     """A subsample (the worst first, then evenly spread) with σ_min(J) and λ_min(N) for the report's figures."""
     N = samples.count
-    order = np.argsort(samples.sigma_min)
-    keep = np.unique(np.concatenate([order[:50], np.linspace(0, N - 1, min(N, FIGURE_SAMPLES)).astype(int)]))
+    keep = np.unique(np.concatenate([_smallest(samples.sigma_min, 50),
+                                     np.linspace(0, N - 1, min(N, FIGURE_SAMPLES)).astype(int)]))
     n_min = None
     if Q is not None:
         n_min = N_min_eigenvalues(robot, gains, samples.q[keep], Q).tolist()

@@ -6,7 +6,7 @@ import numpy as np
 from flint import fmpq, fmpq_mat
 
 __all__ = ["to_rational", "exact_ldl_pivots", "exact_positive_definite", "exact_lyapunov_Q", "exact_lmi_block",
-           "exact_coverage_weights"]
+           "exact_zz_inverse", "exact_lmi_block_definite", "exact_coverage_weights"]
 
 
 def to_rational(M: np.ndarray) -> fmpq_mat:
@@ -73,6 +73,27 @@ def exact_lmi_block(S: fmpq_mat, Q: fmpq_mat) -> fmpq_mat:
         for j in range(Q.nrows()):
             rows[n + i][n + j] = Q[i, j]
     return fmpq_mat(rows)
+
+
+def exact_zz_inverse(Q: fmpq_mat) -> fmpq_mat:
+    """``(Q⁻¹)_zz``: the leading n×n block of the exact inverse of the 2n×2n ``Q`` (Q invertible)."""
+    n = Q.nrows() // 2
+    R = Q.inv()
+    return fmpq_mat([[R[i, j] for j in range(n)] for i in range(n)])
+
+
+def exact_lmi_block_definite(S: fmpq_mat, R: fmpq_mat, Q_definite: bool, Q_smallest_pivot: fmpq) -> tuple[bool, fmpq]:
+    """Exact test of ``[[S, E₁ᵀ], [E₁, Q]] ≻ 0`` given Q's own exact test and ``R = (Q⁻¹)_zz``.
+
+    The LDLᵀ factorization of the block with Q's rows first has Q's pivots and then the pivots of the Schur
+    complement ``S − E₁ᵀQ⁻¹E₁ = S − R``: the block is positive definite iff Q is and ``S − R`` is (exactly; the
+    same verdict as the LDLᵀ of :func:`exact_lmi_block`, tests/verify/test_exact.py). Returns (result, the smallest
+    pivot of that factorization, or Q's when Q is not positive definite).
+    """
+    if not Q_definite:
+        return False, Q_smallest_pivot
+    ok, piv = exact_positive_definite(S - R)
+    return ok, min(piv, Q_smallest_pivot)
 
 
 def exact_coverage_weights(W_L: np.ndarray, W_R: np.ndarray, Dd: np.ndarray, Q: fmpq_mat, eta: float) -> dict:

@@ -27,15 +27,15 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import cvxpy as cp
 import numpy as np
 
 from flexcert.sim import SolverError
 
 from .sdp import SDP_SOLVERS, SolverStatus, sdp_solver, solve_problem
-from .spectra import largest_eigenvalues, smallest_eigenvalues
+from .packed import SymmetricBatch
+from .spectra import largest_eigenvalues, lowest_samples, smallest_eigenvalues, smallest_pivots
 
-__all__ = ["LMIResult", "N_matrix", "sample_margins", "sample_pivots", "solve_lmi", "joint_space_lyapunov_bound", "scaling_matrix",
+__all__ = ["LMIResult", "N_matrix", "sample_margins", "lowest_sample_margins", "sample_pivots", "solve_lmi", "joint_space_lyapunov_bound", "scaling_matrix",
            "lyapunov_solution", "strict_backoff", "lemma2_lmi", "GAMMA_SLACK", "gamma_at_rest"]
 
 #: relative margin added to the strict inequalities
@@ -117,8 +117,8 @@ def per_sample(fn, *arrays) -> np.ndarray:
     """``fn`` applied to consecutive blocks of :data:`BLOCK` samples of the leading axis of ``arrays``, results
     concatenated: a vectorised per-sample pass whose temporaries are one block's, not the whole batch's."""
     N = arrays[0].shape[0]
-    if N <= BLOCK:
-        return fn(*arrays)
+    if N <= BLOCK:                 # a[:N] is a view of an array, the full matrices of a SymmetricBatch
+        return fn(*(a[:N] for a in arrays))
     return np.concatenate([fn(*(a[i:i + BLOCK] for a in arrays)) for i in range(0, N, BLOCK)])
 
 
@@ -134,53 +134,29 @@ def sample_margins(S: np.ndarray, Q: np.ndarray, scale: float = 1.0) -> np.ndarr
     return per_sample(lambda Sb: smallest_eigenvalues(scale * Sb - R), S)
 
 
-def sample_pivots(S: np.ndarray, Q: np.ndarray, scale: float = 1.0) -> np.ndarray:
-    """Smallest LDLᵀ pivot of ``scale·S_i − (Q⁻¹)_zz`` per sample (vectorised): > 0 iff N(q_i) ≻ 0.
+def lowest_sample_margins(S, Q: np.ndarray, k: int, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """The ``k`` samples with the smallest margin ``λ_min(scale·S_i − (Q⁻¹)_zz)`` and those margins, ascending: the
+    same as the k smallest of :func:`sample_margins` (to rounding), screened by a Cholesky factorization per sample
+    (:func:`~flexcert.verify.spectra.lowest_samples`)."""
+    S = SymmetricBatch.from_full(S)
+    return lowest_samples(S.packed, S.n, k, C=-_zz_inverse(Q), a=scale)
+
+
+def sample_pivots(S, Q: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    """Smallest LDLᵀ pivot of ``scale·S_i − (Q⁻¹)_zz`` per sample (compiled): > 0 iff N(q_i) ≻ 0.
 
     Cheaper than eigenvalues; used to find violated samples in constraint generation.
     """
-    R = _zz_inverse(Q)
-    return per_sample(lambda Sb: _smallest_pivots(scale * Sb - R), S)
+    S = SymmetricBatch.from_full(S)
+    return smallest_pivots(S.packed, S.n, -_zz_inverse(Q), scale)
 
 
-#: matrices per batched Cholesky attempt in :func:`_violated_samples`
-_CHOLESKY_BLOCK = 512
-
-
-def _smallest_pivots(W: np.ndarray) -> np.ndarray:
-    """Smallest LDLᵀ pivot of each symmetric matrix of the batch W (N, n, n)."""
-    n = W.shape[1]
-    W = np.array(W, dtype=float)          # the caller's block is not changed
-    piv = np.full(W.shape[0], np.inf)
-    for k in range(n):
-        d = W[:, k, k].copy()
-        piv = np.minimum(piv, d)
-        safe = np.where(d > 0, d, 1.0)
-        col = W[:, k + 1:, k] / safe[:, None]
-        W[:, k + 1:, k + 1:] -= col[:, :, None] * W[:, k, k + 1:][:, None, :]
-    return piv
-
-
-def _violated_samples(S: np.ndarray, Q: np.ndarray, scale: float) -> np.ndarray:
+def _violated_samples(S: SymmetricBatch, Q: np.ndarray, scale: float) -> np.ndarray:
     """The samples where ``scale·S_i − (Q⁻¹)_zz`` is not positive definite, most violated first (smallest LDLᵀ
-    pivot): a batched Cholesky skips each block where none is, the pivots find them in the others."""
-    R = _zz_inverse(Q)
-    found, pivots = [], []
-    for start in range(0, S.shape[0], _CHOLESKY_BLOCK):
-        W = scale * S[start:start + _CHOLESKY_BLOCK] - R
-        try:
-            np.linalg.cholesky(W)
-            continue
-        except np.linalg.LinAlgError:
-            pass
-        piv = _smallest_pivots(W)
-        bad = np.flatnonzero(~(piv > 0))
-        found.append(bad + start)
-        pivots.append(piv[bad])
-    if not found:
-        return np.zeros(0, dtype=int)
-    found, pivots = np.concatenate(found), np.concatenate(pivots)
-    return found[np.argsort(pivots)]
+    pivot; NaN first)."""
+    piv = sample_pivots(S, Q, scale)
+    bad = np.flatnonzero(~(piv > 0))
+    return bad[np.argsort(np.where(np.isnan(piv[bad]), -np.inf, piv[bad]), kind="stable")]
 
 
 def scaling_matrix(A: np.ndarray) -> np.ndarray:
@@ -203,10 +179,13 @@ def joint_space_lyapunov_bound(A: np.ndarray, S: np.ndarray) -> np.ndarray:
 
 
 def lyapunov_solution(A: np.ndarray, Q: np.ndarray) -> np.ndarray:
-    """The P of ``AᵀP + PA = −Q`` (A Hurwitz), symmetrized; ``control.lyap(A.T, Q)``."""
-    import control
+    """The P of ``AᵀP + PA = −Q`` (A Hurwitz), symmetrized: ``scipy.linalg.solve_continuous_lyapunov(A.T, −Q)``,
+    what ``control.lyap(A.T, Q)`` calls without slycot (DESIGN §4 names both). certify does not import python-control
+    for it: that import alone is ~120 MB of resident memory (benchmarks/certify_scale.py (d))."""
+    from scipy.linalg import solve_continuous_lyapunov
 
-    P = control.lyap(A.T, 0.5 * (Q + Q.T))
+    Qs = 0.5 * (Q + Q.T)
+    P = solve_continuous_lyapunov(np.asarray(A, dtype=float).T, -Qs)
     return 0.5 * (P + P.T)
 
 
@@ -265,6 +244,8 @@ def _solve_sdp(A_s, S_list, margin, max_iters, verbose=False, form="blocks", sol
     q0 = float(np.linalg.norm(A_s.T @ np.eye(m) + A_s, 2))
     if form == "schur":
         return _solve_schur(A_s, S_list, margin, max_iters, verbose, p0, q0)
+    import cvxpy as cp            # the blocks only: certify's default path does not load cvxpy (~80 MB)
+
     Ph = cp.Variable((m, m), symmetric=True)
     t = cp.Variable()
     Qh = -(A_s.T @ Ph + Ph @ A_s)
@@ -361,6 +342,7 @@ def _solve_schur(A_s, S_list, margin, max_iters, verbose, p0, q0):
     q[-1] = 1.0
     settings = clarabel.DefaultSettings()
     settings.verbose = bool(verbose)
+    settings.max_threads = 1      # a problem this small is slower on threads (0.112 against 0.146 s for the UR5's rounds)
     if max_iters is not None:
         settings.max_iter = int(max_iters)
     built = f"Schur form: {len(S_list)} {n}×{n} cone(s)"
@@ -453,6 +435,7 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
     Tinv = np.linalg.inv(T)
     A_s = T @ A @ Tinv
     kd_min = float(np.linalg.eigvalsh(0.5 * (Kd + Kd.T)).min())
+    S = SymmetricBatch.from_full(S)
     N = S.shape[0]
     if all_samples:
         active = list(range(N))

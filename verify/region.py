@@ -13,6 +13,7 @@ from scipy.stats import qmc
 
 from flexcert.sim import GainSet, InputError, RobotModel
 
+from .packed import SymmetricBatch
 from .spectra import sample_pass
 
 __all__ = ["Region", "Box", "RegionSamples", "region_bounds", "sample_region", "evaluate_chunk", "evaluate_samples", "lmi_blocks",
@@ -145,31 +146,37 @@ class RegionSamples:
     Attributes
     ----------
     q : ndarray (N, n)
-    S : ndarray (N, n, n)
-        ``2 Jᵀ D_d J`` at each sample (the data of the LMI).
+    S : SymmetricBatch (N, n, n)
+        ``2 Jᵀ D_d J`` at each sample (the data of the LMI), kept as lower triangles; ``S[i]`` is a full matrix.
     sigma_min : ndarray (N,)
         Smallest singular value of J.
     J_norm : ndarray (N,)
         ``‖J‖₂``.
-    lam_min, lam_max : ndarray (N,)
-        Eigenvalue bounds of Λ = J⁻ᵀMJ⁻¹ (inf where J is singular).
+    lam_min, lam_max : float
+        Bounds of the eigenvalues of Λ = J⁻ᵀMJ⁻¹ over the samples: the smallest λ_min(Λ) and the largest λ_max(Λ)
+        (inf where a J is singular).
     chart_margin : ndarray (N,)
         ``|cos β|`` for a ZYX Euler task (distance to the Euler singularity), else 1.
-    rest_rate : ndarray (N, n, n)
-        ``X = JᵀD_dJ M⁻¹``: a start at rest on the target with torque error z₀ has ``ż(0) = X z₀``
-        (DESIGN §6, γ at rest).
+    rest_rate_norm : ndarray (N,)
+        ``‖X‖_F`` of ``X = JᵀD_dJ M⁻¹``: a start at rest on the target with torque error z₀ has ``ż(0) = X z₀``
+        (DESIGN §6, γ at rest; X itself is evaluated again where it is needed, :func:`rest_rates`). NaN where M is
+        not positive definite.
     """
 
     q: np.ndarray
-    S: np.ndarray
+    S: SymmetricBatch
     sigma_min: np.ndarray
     J_norm: np.ndarray
-    lam_min: np.ndarray
-    lam_max: np.ndarray
+    lam_min: float
+    lam_max: float
     chart_margin: np.ndarray
-    rest_rate: np.ndarray | None = None
+    rest_rate_norm: np.ndarray | None = None
     evaluations: int = 0
     extra: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if not isinstance(self.S, SymmetricBatch):
+            self.S = SymmetricBatch.from_full(self.S)
 
     @property
     def count(self) -> int:
@@ -177,35 +184,32 @@ class RegionSamples:
 
     def subset(self, keep) -> "RegionSamples":
         """The samples ``keep`` (the LMI data); the inertia bounds stay those of all samples."""
-        return RegionSamples(self.q[keep], self.S[keep], self.sigma_min[keep], self.J_norm[keep], self.lam_min,
+        return RegionSamples(self.q[keep], self.S.take(keep), self.sigma_min[keep], self.J_norm[keep], self.lam_min,
                              self.lam_max, self.chart_margin[keep],
-                             None if self.rest_rate is None else self.rest_rate[keep], self.evaluations,
+                             None if self.rest_rate_norm is None else self.rest_rate_norm[keep], self.evaluations,
                              dict(self.extra))
 
 
-#: per-sample fields of one evaluated chunk
-CHUNK_FIELDS = ("q", "S", "sigma_min", "J_norm", "lam_min", "lam_max", "chart", "X")
+#: fields of one evaluated chunk: per sample, except the Λ bounds (the chunk's extremes)
+CHUNK_FIELDS = ("q", "S", "sigma_min", "J_norm", "lam_min", "lam_max", "chart", "X_norm")
 
 
-def evaluate_chunk(robot: RobotModel, gains: GainSet, qs: np.ndarray, rest_rate: bool = True) -> dict:
+def evaluate_chunk(robot: RobotModel, gains: GainSet, qs: np.ndarray) -> dict:
     """The per-sample data at the configurations ``qs`` (N, n): one independent, picklable unit of work.
 
-    Returns a dict of arrays with the keys :data:`CHUNK_FIELDS`: ``S = 2JᵀD_dJ``,
-    σ_min(J) and ‖J‖₂ (square roots of the extreme eigenvalues of JᵀJ), the eigenvalue bounds of
-    Λ = J⁻ᵀMJ⁻¹ (inf where J is singular), the distance to the task chart's singularity and (with
-    ``rest_rate``) ``X = JᵀD_dJM⁻¹``. J and M come in one pass (:meth:`~flexcert.sim.FlexiblePlant.kinematics_mass_batch`).
+    Returns a dict with the keys :data:`CHUNK_FIELDS`: ``S = 2JᵀD_dJ`` as packed lower triangles (N, n(n+1)/2),
+    σ_min(J) and ‖J‖₂ (square roots of the extreme eigenvalues of JᵀJ), the chunk's eigenvalue bounds of
+    Λ = J⁻ᵀMJ⁻¹ (floats; inf where a J is singular), the distance to the task chart's singularity and
+    ``‖X‖_F`` of ``X = JᵀD_dJM⁻¹``. J and M come in one pass (:meth:`~flexcert.sim.FlexiblePlant.kinematics_mass_batch`).
     """
     qs = np.asarray(qs, dtype=float)
     xs, Js, Ms = robot.kinematics_mass_batch(qs)
-    S, ev_J, ev, X = sample_pass(Js, Ms, gains.damping_batch(qs), rest_rate)
-    with np.errstate(divide="ignore", invalid="ignore"):   # eig(Λ) = 1 / eig(J M⁻¹ Jᵀ)
-        lam_min = np.where(ev[:, 1] > 0, 1.0 / ev[:, 1], np.inf)
-        lam_max = np.where(ev[:, 0] > 0, 1.0 / ev[:, 0], np.inf)
-    out = {"q": qs, "S": S, "sigma_min": np.sqrt(np.maximum(ev_J[:, 0], 0.0)), "J_norm": np.sqrt(ev_J[:, 1]),
-           "lam_min": lam_min, "lam_max": lam_max, "chart": robot.task_map.chart_margin(xs)}
-    if rest_rate:
-        out["X"] = X
-    return out
+    S, ev_J, ev, X_norm = sample_pass(Js, Ms, gains.damping_batch(qs))
+    lam_min = 1.0 / ev[1] if ev[1] > 0 else np.inf        # eig(Λ) = 1 / eig(J M⁻¹ Jᵀ)
+    lam_max = 1.0 / ev[0] if ev[0] > 0 else np.inf
+    return {"q": qs, "S": S, "sigma_min": np.sqrt(np.maximum(ev_J[:, 0], 0.0)), "J_norm": np.sqrt(ev_J[:, 1]),
+            "lam_min": float(lam_min), "lam_max": float(lam_max), "chart": robot.task_map.chart_margin(xs),
+            "X_norm": X_norm}
 
 
 def lmi_blocks(Js: np.ndarray, Ds: np.ndarray) -> np.ndarray:
@@ -214,28 +218,30 @@ def lmi_blocks(Js: np.ndarray, Ds: np.ndarray) -> np.ndarray:
 
 
 def rest_rates(robot: RobotModel, gains: GainSet, qs: np.ndarray) -> np.ndarray:
-    """``X = JᵀD_dJM⁻¹`` at the configurations ``qs`` (N, n) (evaluated again where the samples do not keep it)."""
-    _, Js, Ms = robot.kinematics_mass_batch(np.asarray(qs, dtype=float))
-    return sample_pass(Js, Ms, gains.damping_batch(qs), rest_rate=True)[3]
+    """``X = JᵀD_dJM⁻¹`` (N, n, n) at the configurations ``qs`` (N, n), from the same J, M as the region pass."""
+    qs = np.asarray(qs, dtype=float)
+    _, Js, Ms = robot.kinematics_mass_batch(qs)
+    S = lmi_blocks(Js, gains.damping_batch(qs))
+    return 0.5 * np.swapaxes(np.linalg.solve(Ms, S), 1, 2)      # X = ½SM⁻¹ = (½M⁻¹S)ᵀ
 
 
 def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: int = 4096,
-                     progress=None, rest_rate: bool = False) -> RegionSamples:
-    """J, σ_min(J), Λ bounds and ``S = 2JᵀD_dJ`` at every sample of the region, chunk by chunk.
+                     progress=None) -> RegionSamples:
+    """J, σ_min(J), Λ bounds, ``S = 2JᵀD_dJ`` and ‖X‖_F at every sample of the region, chunk by chunk.
 
     Each chunk of :func:`sample_region` is an independent :func:`evaluate_chunk` (so a
     campaign can map them on workers); ``progress(stage, done, total)`` is called after
-    each chunk (stage ``"region"``). S is the only per-sample matrix kept (288 MB at 10⁶ samples of
-    six joints); ``rest_rate`` keeps X = JᵀD_dJM⁻¹ too (else :func:`rest_rates` evaluates it again).
+    each chunk (stage ``"region"``). S is the only per-sample matrix kept, as lower triangles (168 MB at 10⁶
+    samples of six joints).
     """
     lo, hi = region_bounds(region, robot.n)
     n = robot.n
     total = len(region.fixed_points()) + region.samples
     # preallocated, so the peak memory is the arrays themselves plus one chunk
-    shapes = {"q": (n,), "S": (n, n), "X": (n, n)}
-    fields = [key for key in CHUNK_FIELDS if rest_rate or key != "X"]
-    out = {key: np.empty((total,) + shapes.get(key, ())) for key in fields}
-    out.setdefault("X", None)
+    shapes = {"q": (n,), "S": (n * (n + 1) // 2,)}
+    per_sample = [key for key in CHUNK_FIELDS if key not in ("lam_min", "lam_max")]
+    out = {key: np.empty((total,) + shapes.get(key, ())) for key in per_sample}
+    lam_min, lam_max = np.inf, -np.inf
     done = 0
     for qs in sample_region(region, chunk):
         qs = np.asarray(qs, dtype=float)
@@ -247,12 +253,13 @@ def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: i
             raise InputError("region", f"the point q = {np.round(qs[np.argmax(outside)], 6).tolist()} it gives is "
                                        f"not in the region (its bounds and contains): the guarantees would be "
                                        f"about configurations outside it")
-        data = evaluate_chunk(robot, gains, qs, rest_rate)
-        for key in fields:
+        data = evaluate_chunk(robot, gains, qs)
+        for key in per_sample:
             out[key][done:done + qs.shape[0]] = data[key]
+        lam_min, lam_max = min(lam_min, data["lam_min"]), max(lam_max, data["lam_max"])
         done += qs.shape[0]
         if progress:
             progress("region", done, total)
-    return RegionSamples(out["q"][:done], out["S"][:done], out["sigma_min"][:done], out["J_norm"][:done],
-                         out["lam_min"][:done], out["lam_max"][:done], out["chart"][:done],
-                         None if out["X"] is None else out["X"][:done], evaluations=done)
+    return RegionSamples(out["q"][:done], SymmetricBatch(out["S"][:done], n), out["sigma_min"][:done],
+                         out["J_norm"][:done], float(lam_min), float(lam_max), out["chart"][:done],
+                         out["X_norm"][:done], evaluations=done)

@@ -27,7 +27,10 @@ import os
 
 import numpy as np
 
-__all__ = ["smallest_eigenvalues", "largest_eigenvalues", "eigenvalue_range", "sample_pass"]
+from .packed import SymmetricBatch
+
+__all__ = ["smallest_eigenvalues", "largest_eigenvalues", "eigenvalue_range", "sample_pass", "smallest_pivots",
+           "lowest_samples", "SCREEN_CANDIDATES"]
 
 _compiled_kernels: dict = {}
 
@@ -47,8 +50,8 @@ def eigenvalue_range(A: np.ndarray) -> np.ndarray:
     return _extremes(A, True, True)
 
 
-def sample_pass(Js: np.ndarray, Ms: np.ndarray, Ds: np.ndarray, rest_rate: bool = False):
-    """The per-sample matrices of certify's region pass in one compiled loop, no batch temporaries.
+def sample_pass(Js: np.ndarray, Ms: np.ndarray, Ds: np.ndarray):
+    """The per-sample data of certify's region pass in one compiled loop, no batch temporaries.
 
     Parameters
     ----------
@@ -58,18 +61,22 @@ def sample_pass(Js: np.ndarray, Ms: np.ndarray, Ds: np.ndarray, rest_rate: bool 
         Joint inertia matrices M(q_i) (symmetric positive definite; read by a Cholesky factor).
     Ds : ndarray (m, m) or (N, m, m)
         Cartesian damping D_d (constant or per sample).
-    rest_rate : bool
-        Also return ``X = JᵀD_dJM⁻¹``.
 
     Returns
     -------
-    S : ndarray (N, n, n)
-        ``2JᵀD_dJ`` (the LMI's data, exactly symmetric).
-    J_range, G_range : ndarray (N, 2)
-        ``[λ_min, λ_max]`` of JᵀJ and of ``G = J M⁻¹ Jᵀ`` (= ``BᵀB``, ``B = L⁻¹Jᵀ``, ``M = LLᵀ``). NaN where
-        M is not positive definite to working precision (its Cholesky factor fails) or an entry is not finite.
-    X : ndarray (N, n, n) or None
-        ``(½M⁻¹S)ᵀ`` by the same factor, with ``rest_rate``.
+    S : ndarray (N, n(n+1)/2)
+        ``2JᵀD_dJ`` (the LMI's data), its lower triangle row by row (:class:`~flexcert.verify.packed.SymmetricBatch`).
+    J_range : ndarray (N, 2)
+        ``[λ_min, λ_max]`` of JᵀJ per sample.
+    G_bounds : ndarray (2,)
+        ``[min_i λ_min(G_i), max_i λ_max(G_i)]`` of ``G = J M⁻¹ Jᵀ`` (= ``BᵀB``, ``B = L⁻¹Jᵀ``, ``M = LLᵀ``) over the
+        batch: the extremes are kept as running records, and a sample's eigenvalue is computed only where a
+        Cholesky test of ``G_i − record·I`` (shifted by the test's rounding bound) does not show it inside the
+        records. −inf for the minimum where some M is not positive definite to working precision (its Cholesky
+        factor fails) or an entry is not finite.
+    X_norm : ndarray (N,)
+        ``‖X_i‖_F`` of ``X = JᵀD_dJM⁻¹ = ½SM⁻¹`` (the start at rest's ż(0) = Xz₀, DESIGN §6), by the same factor;
+        NaN where the factor fails.
     """
     Js, Ms = np.ascontiguousarray(Js, dtype=float), np.ascontiguousarray(Ms, dtype=float)
     N, m, n = Js.shape
@@ -79,10 +86,90 @@ def sample_pass(Js: np.ndarray, Ms: np.ndarray, Ds: np.ndarray, rest_rate: bool 
     Ds = Ds[None] if Ds.shape == (m, m) else Ds            # one D_d for all samples: (1, m, m)
     if Ds.shape not in ((1, m, m), (N, m, m)):
         raise ValueError(f"expected D_d of shape {(m, m)} or {(N, m, m)}, got {Ds.shape}")
-    S, X = np.empty((N, n, n)), np.empty((N, n, n) if rest_rate else (0, n, n))
-    J_range, G_range = np.empty((N, 2)), np.empty((N, 2))
-    _jit("_sample_pass_kernel")(Js, Ms, Ds, S, J_range, G_range, X, rest_rate, LAGUERRE_ITERATIONS)
-    return S, J_range, G_range, (X if rest_rate else None)
+    S = np.empty((N, n * (n + 1) // 2))
+    J_range, G_bounds, X_norm = np.empty((N, 2)), np.array([np.inf, -np.inf]), np.empty(N)
+    _jit("_sample_pass_kernel")(Js, Ms, Ds, S, J_range, G_bounds, X_norm, LAGUERRE_ITERATIONS)
+    return S, J_range, G_bounds, X_norm
+
+
+def smallest_pivots(S_packed: np.ndarray, n: int, C: np.ndarray, a: float = 1.0,
+                    relative_shift: float = 0.0) -> np.ndarray:
+    """Smallest LDLᵀ pivot of ``W_i = a·S_i + C − ρ·max|W_i|·I`` per sample (ρ the relative shift), from packed
+    lower triangles ``S_packed`` (N, n(n+1)/2). A pivot that is not positive is kept and replaced by 1 to carry on (so
+    the result is the factorization's smallest); all positive iff W_i ≻ 0 in floating point. NaN for a matrix with
+    a NaN pivot."""
+    S_packed = np.ascontiguousarray(S_packed, dtype=float)
+    C = np.ascontiguousarray(C, dtype=float)
+    if S_packed.ndim != 2 or S_packed.shape[1] != n * (n + 1) // 2 or C.shape != (n, n):
+        raise ValueError(f"expected packed matrices (N, {n * (n + 1) // 2}) and C of shape {(n, n)}")
+    out = np.empty(S_packed.shape[0])
+    _jit("_pivot_kernel")(S_packed, float(a), C, float(relative_shift), out)
+    return out
+
+
+def _screen_shift(n: int) -> float:
+    """Relative shift of a screening test: a Cholesky factorization that succeeds in floating point shows the matrix
+    positive definite to within this times its largest entry (the factorization's backward error, ~n²ε)."""
+    return 8.0 * n * n * _EPS
+
+
+#: samples whose eigenvalue is computed before the threshold of the screening pass is set
+SCREEN_CANDIDATES = 64
+
+
+def lowest_samples(S_packed: np.ndarray, n: int, k: int, C: np.ndarray | None = None, a: float = 1.0,
+                   B: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The ``k`` samples with the smallest ``λ_min(W_i)``, ``W_i = a·BᵀS_iB + C`` (B = I when None; an invertible
+    B), and those eigenvalues, ascending.
+
+    The same samples and values (to rounding) as the eigenvalue of every sample, at about one LDLᵀ factorization per
+    sample. ``λ_min(W_i) > t`` iff ``a·S_i + B⁻ᵀ(C − tI)B⁻¹ ≻ 0``, a test without the congruence. A first pass ranks
+    the samples by the smallest LDLᵀ pivot of that matrix at ``t₀`` (the smallest eigenvalue among the region's first
+    samples), and the eigenvalues of the :data:`SCREEN_CANDIDATES` lowest set the threshold t, their k-th smallest.
+    Every sample is then tested at t by a Cholesky factorization shifted by its rounding bound, and the eigenvalue
+    is computed where that does not succeed: a sample that passes has λ_min(W_i) > t, so the k smallest are among
+    those computed. NaN counts as the lowest.
+    """
+    S_packed = np.ascontiguousarray(S_packed, dtype=float)
+    N = S_packed.shape[0]
+    C = np.zeros((n, n)) if C is None else np.asarray(C, dtype=float)
+    if N == 0 or k <= 0:
+        return np.zeros(0, dtype=int), np.zeros(0)
+    k = min(k, N)
+    Binv = np.eye(n) if B is None else np.linalg.inv(B)
+
+    def eig(indices):
+        batch = SymmetricBatch(S_packed[indices], n)[:]
+        W = a * (batch if B is None else np.swapaxes(B, 0, 1)[None] @ batch @ B[None]) + C
+        return smallest_eigenvalues(W)
+
+    def test_matrix(t):
+        T = Binv.T @ (C - t * np.eye(n)) @ Binv
+        return 0.5 * (T + T.T)
+
+    first_count = max(SCREEN_CANDIDATES, 2 * k)
+    if N <= first_count:
+        indices = np.arange(N)
+        values = eig(indices)
+    else:
+        t0 = float(np.min(_lowest_first(eig(np.arange(SCREEN_CANDIDATES)))))
+        piv = smallest_pivots(S_packed, n, test_matrix(t0) if np.isfinite(t0) else C, a)
+        first = np.argpartition(np.where(np.isnan(piv), -np.inf, piv), first_count - 1)[:first_count]
+        first_values = eig(first)
+        t = float(np.partition(_lowest_first(first_values), k - 1)[k - 1])
+        if not np.isfinite(t):                             # a non-finite sample: every one is computed
+            others = np.setdiff1d(np.arange(N), first)
+        else:
+            passed = smallest_pivots(S_packed, n, test_matrix(t), a, _screen_shift(n)) > 0
+            others = np.setdiff1d(np.flatnonzero(~passed), first)
+        indices = np.concatenate([first, others])
+        values = np.concatenate([first_values, eig(others) if len(others) else np.zeros(0)])
+    order = np.argsort(_lowest_first(values), kind="stable")[:k]
+    return indices[order], values[order]
+
+
+def _lowest_first(values: np.ndarray) -> np.ndarray:
+    return np.where(np.isnan(values), -np.inf, values)
 
 
 def _extremes(A: np.ndarray, low: bool, high: bool) -> np.ndarray:
@@ -99,7 +186,7 @@ def _extremes(A: np.ndarray, low: bool, high: bool) -> np.ndarray:
 #: the kernel's functions, callees first (numba compiles each once, cached on disk; the cache of a function
 #: is invalidated by a change of this file, which holds all of them)
 _KERNEL_FUNCTIONS = ("_tridiagonalise", "_count_below", "_smallest", "_symmetric_extremes", "_cholesky", "_gram",
-                     "_extremes_kernel", "_sample_pass_kernel")
+                     "_definite", "_ldl_smallest_pivot", "_extremes_kernel", "_sample_pass_kernel", "_pivot_kernel")
 
 
 def _jit(name: str):
@@ -185,11 +272,12 @@ def _cholesky(M, s, L, n):
         if not acc > 0.0:
             return False
         L[j, j] = np.sqrt(acc)
+        inv = 1.0 / L[j, j]
         for i in range(j + 1, n):
             acc = M[s, i, j]
             for k in range(j):
                 acc -= L[i, k] * L[j, k]
-            L[i, j] = acc / L[j, j]
+            L[i, j] = acc * inv
     return True
 
 
@@ -204,70 +292,163 @@ def _gram(A, rows, cols, out):
             out[j, i] = acc
 
 
-def _sample_pass_kernel(Js, Ms, Ds, S, J_range, G_range, X, rest_rate, iterations):
+def _definite(W, n, L):
+    """True when the Cholesky factorization of the symmetric ``W`` (lower triangle read) succeeds into ``L``."""
+    for j in range(n):
+        acc = W[j, j]
+        for k in range(j):
+            acc -= L[j, k] * L[j, k]
+        if not acc > 0.0:
+            return False
+        L[j, j] = np.sqrt(acc)
+        inv = 1.0 / L[j, j]
+        for i in range(j + 1, n):
+            acc = W[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc * inv
+    return True
+
+
+def _ldl_smallest_pivot(W, n):
+    """Smallest pivot of the LDLᵀ factorization of the symmetric ``W`` (lower triangle; overwritten); a pivot that
+    is not positive is kept as the result and divided by 1 to carry on; NaN when one is NaN."""
+    piv = np.inf
+    for k in range(n):
+        d = W[k, k]
+        if d != d:
+            return np.nan
+        if d < piv:
+            piv = d
+        inv = 1.0 / d if d > 0.0 else 1.0
+        for i in range(k + 1, n):
+            f = W[i, k] * inv
+            for j in range(k + 1, i + 1):
+                W[i, j] -= f * W[j, k]
+    return piv
+
+
+def _pivot_kernel(Sp, a, C, rel, out):
+    N = Sp.shape[0]
+    n = C.shape[0]
+    W = np.empty((n, n))
+    for s in range(N):
+        p = 0
+        big = 0.0
+        for i in range(n):
+            for j in range(i + 1):                          # W = a·S + C, lower triangle
+                x = a * Sp[s, p] + C[i, j]
+                W[i, j] = x
+                if abs(x) > big:
+                    big = abs(x)
+                p += 1
+        if rel > 0.0:
+            for i in range(n):
+                W[i, i] -= rel * big
+        out[s] = _ldl_smallest_pivot(W, n)
+
+
+def _sample_pass_kernel(Js, Ms, Ds, Sp, J_range, G_bounds, X_norm, iterations):
     N, m, n = Js.shape
     J = np.empty((m, n))
     D = Ds[0].copy()
     DJ = np.empty((m, n))
+    S = np.empty((n, n))
     L = np.zeros((n, n))
+    Linv = np.empty(n)
     B = np.empty((n, m))
     W = np.empty((n, n))
     a, work_n = np.empty((n, n)), np.empty((4, n))
-    g, work_m = np.empty((m, m)), np.empty((4, m))
+    g, h, Lg, work_m = np.empty((m, m)), np.empty((m, m)), np.zeros((m, m)), np.empty((4, m))
+    rel = 8.0 * m * m * _EPS
+    g_lo, g_hi = G_bounds[0], G_bounds[1]
     for s in range(N):
         J[:, :] = Js[s]
         if Ds.shape[0] > 1:
             D[:, :] = Ds[s]
-        # S = 2Jᵀ(D_dJ), filled symmetric from the lower triangle
+        # S = 2Jᵀ(D_dJ), its lower triangle packed row by row
         for i in range(m):
             for j in range(n):
                 acc = 0.0
                 for k in range(m):
                     acc += D[i, k] * J[k, j]
                 DJ[i, j] = acc
+        p = 0
         for i in range(n):
             for j in range(i + 1):
                 acc = 0.0
                 for k in range(m):
                     acc += J[k, i] * DJ[k, j]
-                S[s, i, j] = 2.0 * acc
-                S[s, j, i] = 2.0 * acc
+                S[i, j] = 2.0 * acc
+                S[j, i] = 2.0 * acc
+                Sp[s, p] = 2.0 * acc
+                p += 1
         _gram(J, m, n, a)                                  # JᵀJ
         lo, hi, _ = _symmetric_extremes(a, n, work_n, True, True, iterations)
         J_range[s, 0] = lo
         J_range[s, 1] = hi
         if not _cholesky(Ms, s, L, n):
-            G_range[s, 0] = np.nan
-            G_range[s, 1] = np.nan
-            if rest_rate:
-                X[s] = np.nan
+            g_lo = -np.inf
+            X_norm[s] = np.nan
             continue
+        for i in range(n):
+            Linv[i] = 1.0 / L[i, i]
         # B = L⁻¹Jᵀ (forward substitution), G = BᵀB
         for c in range(m):
             for i in range(n):
                 acc = J[c, i]
                 for k in range(i):
                     acc -= L[i, k] * B[k, c]
-                B[i, c] = acc / L[i, i]
+                B[i, c] = acc * Linv[i]
         _gram(B, n, m, g)
-        lo, hi, _ = _symmetric_extremes(g, m, work_m, True, True, iterations)
-        G_range[s, 0] = lo
-        G_range[s, 1] = hi
-        if rest_rate:
-            # X = (½M⁻¹S)ᵀ: W = L⁻¹S, then Lᵀ V = W (back substitution), X = ½Vᵀ
-            for c in range(n):
-                for i in range(n):
-                    acc = S[s, i, c]
-                    for k in range(i):
-                        acc -= L[i, k] * W[k, c]
-                    W[i, c] = acc / L[i, i]
-                for i in range(n - 1, -1, -1):
-                    acc = W[i, c]
-                    for k in range(i + 1, n):
-                        acc -= L[k, i] * W[k, c]
-                    W[i, c] = acc / L[i, i]
-                for i in range(n):
-                    X[s, c, i] = 0.5 * W[i, c]
+        # the records of λ(G): a sample is inside them when record·I − G (above) and G − record·I (below) factor,
+        # with the shift of the factorization's rounding bound; otherwise its eigenvalues are computed
+        big = 0.0
+        for i in range(m):
+            if g[i, i] > big or g[i, i] != g[i, i]:
+                big = g[i, i]
+        inside_hi = False
+        if g_hi > -np.inf:
+            for i in range(m):
+                for j in range(i + 1):
+                    h[i, j] = -g[i, j]
+                h[i, i] += g_hi - rel * max(big, abs(g_hi))
+            inside_hi = _definite(h, m, Lg)
+        inside_lo = False
+        if g_lo < np.inf and g_lo > -np.inf:
+            for i in range(m):
+                for j in range(i + 1):
+                    h[i, j] = g[i, j]
+                h[i, i] -= g_lo + rel * max(big, abs(g_lo))
+            inside_lo = _definite(h, m, Lg)
+        elif g_lo == -np.inf:
+            inside_lo = True                               # the minimum is already −inf
+        if not (inside_hi and inside_lo):
+            lo, hi, _ = _symmetric_extremes(g, m, work_m, not inside_lo, not inside_hi, iterations)
+            if not inside_lo:
+                if lo != lo:
+                    g_lo = -np.inf
+                elif lo < g_lo:
+                    g_lo = lo
+            if not inside_hi and hi == hi and hi > g_hi:
+                g_hi = hi
+        # ‖X‖_F of X = ½SM⁻¹ = (½M⁻¹S)ᵀ: W = L⁻¹S, then LᵀV = W (back substitution)
+        total = 0.0
+        for c in range(n):
+            for i in range(n):
+                acc = S[i, c]
+                for k in range(i):
+                    acc -= L[i, k] * W[k, c]
+                W[i, c] = acc * Linv[i]
+            for i in range(n - 1, -1, -1):
+                acc = W[i, c]
+                for k in range(i + 1, n):
+                    acc -= L[k, i] * W[k, c]
+                W[i, c] = acc * Linv[i]
+                total += W[i, c] * W[i, c]
+        X_norm[s] = 0.5 * np.sqrt(total)
+    G_bounds[0] = g_lo
+    G_bounds[1] = g_hi
 
 
 def _tridiagonalise(a, n, v, p, d, e2):

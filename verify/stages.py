@@ -22,14 +22,14 @@ from .coverage import CoverageResult, cover_box
 from .distributed import cell_map
 from .implemented import (ImplementedCoverage, cover_implemented, implemented_samples, largest_parameter_scaling,
                           periodic_box)
-from .lmi import BLOCK, LMIResult, gamma_at_rest, lemma2_lmi, sample_margins, solve_lmi
+from .lmi import LMIResult, lemma2_lmi, lowest_sample_margins, solve_lmi
 from .options import CertifyOptions
 from .region import Box, Region, RegionSamples, evaluate_samples, lmi_blocks, region_bounds, rest_rates
 from .sdp import SolverStatus
-from .spectra import smallest_eigenvalues
+from .spectra import largest_eigenvalues, smallest_eigenvalues
 from .statements import law_text, set_point_text
 
-__all__ = ["EXACT_WORST", "REST_RATE_BYTES", "REST_SAMPLES", "IMPLEMENTED_SAMPLES", "KINEMATICS_TOLERANCE",
+__all__ = ["EXACT_WORST", "REST_BATCH", "REST_SAMPLES", "largest_rest_value", "IMPLEMENTED_SAMPLES", "KINEMATICS_TOLERANCE",
            "FloatRecheck", "claimed_set", "check_target", "holds", "input_conditions", "region_conditions",
            "region_stage", "lmi_stage", "solver_condition", "cross_check_conditions", "float_recheck_stage",
            "kinematics_cross_check", "N_min_eigenvalues", "coverage_stage", "coverage_conditions", "rest_gain_stage",
@@ -91,9 +91,10 @@ def _exact_recheck(A, P, Q, samples: RegionSamples, indices, Dd=None, weights: d
     p_ok, p_piv = ex.exact_positive_definite(Pr)
     q_ok, q_piv = ex.exact_positive_definite(Qr)
     blocks = []
+    R = ex.exact_zz_inverse(Qr) if q_ok else None       # the blocks by their Schur complement S − (Q⁻¹)_zz
     for i in indices:
         S = samples.S[i]
-        ok, piv = ex.exact_positive_definite(ex.exact_lmi_block(ex.to_rational(0.5 * (S + S.T)), Qr))
+        ok, piv = ex.exact_lmi_block_definite(ex.to_rational(S), R, q_ok, q_piv)
         blocks.append({"sample": int(i), "q": samples.q[i].tolist(), "positive_definite": bool(ok),
                        "smallest_pivot": float(piv)})
     cover = None if weights is None else ex.exact_coverage_weights(weights["W_L"], weights["W_R"], Dd, Qr,
@@ -104,7 +105,8 @@ def _exact_recheck(A, P, Q, samples: RegionSamples, indices, Dd=None, weights: d
             "all_passed": bool(p_ok and q_ok and all(b["positive_definite"] for b in blocks)
                                and (cover is None or cover["passed"])),
             "method": "P rounded to its exact binary rational value; Q = −(AᵀP + PA) and the LMI blocks "
-                      "[[2JᵀD_dJ, E₁ᵀ], [E₁, Q]] in exact rationals (python-flint), LDLᵀ pivots"}
+                      "[[2JᵀD_dJ, E₁ᵀ], [E₁, Q]] in exact rationals (python-flint), LDLᵀ pivots with Q's rows "
+                      "first (Q's, then those of the Schur complement 2JᵀD_dJ − (Q⁻¹)_zz, Q⁻¹ exact)"}
 
 
 def _exact_violation(exact: dict) -> str:
@@ -159,8 +161,7 @@ def holds(conds) -> bool:
 
 def region_stage(robot, gains, region: Region, global_case: bool, opts: CertifyOptions, progress=None):
     """Samples of the region (one block when J ≡ I and D_d is constant) and the σ̲ floor."""
-    keep_rest = (region.samples + 2 ** min(region.n, 10) + 1) * robot.n ** 2 * 8 <= REST_RATE_BYTES
-    samples = evaluate_samples(robot, gains, region, progress=progress, rest_rate=keep_rest)
+    samples = evaluate_samples(robot, gains, region, progress=progress)
     if global_case:  # J ≡ I and constant D_d: one block for every configuration
         samples = samples.subset([0])
     floor = 1e-3 * float(np.median(samples.J_norm)) if opts.sigma_floor is None else float(opts.sigma_floor)
@@ -238,6 +239,7 @@ class FloatRecheck:
     ran: bool
     conditions: list
     data: dict | None = None
+    #: the smallest margins λ_min(2JᵀD_dJ − (Q⁻¹)_zz), ascending, at the samples ``worst`` (:data:`EXACT_WORST`)
     margins: np.ndarray | None = None
     worst: np.ndarray | None = None
 
@@ -247,8 +249,7 @@ def float_recheck_stage(robot, gains, samples: RegionSamples, lmi: LMIResult) ->
     P, Q = lmi.P, lmi.Q
     if P is None or lmi.status != SolverStatus.OPTIMAL:
         return FloatRecheck(False, [])
-    margins = sample_margins(samples.S, Q)
-    worst = np.argsort(margins)[:EXACT_WORST]
+    worst, margins = lowest_sample_margins(samples.S, Q, EXACT_WORST)   # the worst samples, screened
     tol = max(float_tolerance(S) for S in samples.S[worst])
     n_eigs = N_min_eigenvalues(robot, gains, samples.q[worst], Q).tolist()
     conds = [definiteness_condition("lyapunov_P_positive", P, "P ≻ 0 (float64 re-check)"),
@@ -328,13 +329,53 @@ def coverage_conditions(coverage: CoverageResult, sigma_floor: float, global_cas
     return [check("region_coverage", True, coverage.reason)]
 
 
-#: the samples keep X = JᵀD_dJM⁻¹ for γ at rest when it takes at most this many bytes (10⁵ samples of six joints:
-#: 29 MB); above, γ at rest evaluates X again block by block, so that S stays the only per-sample matrix
-REST_RATE_BYTES = 64 * 2 ** 20
-
-
 #: configurations of the torus at which γ at rest is evaluated for a global certificate with M(q) varying
 REST_SAMPLES = 4096
+
+#: configurations whose X = JᵀD_dJM⁻¹ is evaluated at a time by :func:`largest_rest_value`
+REST_BATCH = 256
+
+
+def _kd_min(Kd) -> float:
+    return float(np.linalg.eigvalsh(0.5 * (Kd + Kd.T)).min())
+
+
+def largest_rest_value(robot, gains: GainSet, P: np.ndarray, qs: np.ndarray, norms: np.ndarray) -> float:
+    """``max_i λ_max(T_iᵀPT_i)``, ``T_i = [I; X_i]``, over the configurations ``qs`` whose ``‖X_i‖_F`` are ``norms``.
+
+    ``λ_max(TᵀPT) ≤ b(x) = λ_max(P_zz) + 2‖P_zḋ‖₂x + λ_max(P_ḋḋ)x²`` for any ``x ≥ ‖X‖₂``, increasing in x. X is
+    evaluated again (:func:`rest_rates`) at the :data:`REST_BATCH` configurations of largest ``‖X_i‖_F`` first, then
+    at every configuration whose bound ``b(‖X_i‖_F)`` is not below the largest value found: the others cannot reach
+    it, so the maximum is every configuration's (NaN norms are always evaluated; the bound is raised by 1e-12
+    relative for its own rounding).
+    """
+    n = P.shape[0] // 2
+    Pzz, Pzd, Pdd = P[:n, :n], P[:n, n:], P[n:, n:]
+    a0 = float(np.linalg.eigvalsh(0.5 * (Pzz + Pzz.T)).max())
+    a1 = float(np.linalg.norm(Pzd, 2))
+    a2 = max(float(np.linalg.eigvalsh(0.5 * (Pdd + Pdd.T)).max()), 0.0)
+    x = np.where(np.isnan(norms), np.inf, norms)
+
+    def largest(indices):
+        top = -np.inf
+        for start in range(0, len(indices), REST_BATCH):
+            X = rest_rates(robot, gains, qs[indices[start:start + REST_BATCH]])
+            PX = Pzd @ X
+            TPT = Pzz + PX + np.swapaxes(PX, 1, 2) + np.swapaxes(X, 1, 2) @ (Pdd @ X)
+            values = largest_eigenvalues(0.5 * (TPT + np.swapaxes(TPT, 1, 2)))
+            if np.any(np.isnan(values)):
+                return float("nan")
+            top = max(top, float(values.max()))
+        return top
+
+    first = np.argpartition(-x, REST_BATCH - 1)[:REST_BATCH] if len(x) > REST_BATCH else np.arange(len(x))
+    best = largest(first)
+    if not np.isfinite(best):
+        return best
+    with np.errstate(over="ignore", invalid="ignore"):
+        bound = (a0 + 2.0 * a1 * x + a2 * x * x) * (1.0 + 1e-12) + 1e-300
+    rest = np.setdiff1d(np.flatnonzero(~(bound < best)), first)
+    return max(best, largest(rest)) if len(rest) else best
 
 
 def rest_gain_stage(robot, gains: GainSet, lmi: LMIResult, samples: RegionSamples, global_case: bool) -> dict | None:
@@ -346,14 +387,12 @@ def rest_gain_stage(robot, gains: GainSet, lmi: LMIResult, samples: RegionSample
     if global_case and getattr(robot.dynamics, "mass_matrix_is_constant", False):
         where, proven = "for every configuration (M constant)", True
     elif global_case:
-        torus = Box(np.full(robot.n, -np.pi), np.full(robot.n, np.pi), samples=REST_SAMPLES)
-        qs = evaluate_samples(robot, gains, torus).q
+        torus = evaluate_samples(robot, gains, Box(np.full(robot.n, -np.pi), np.full(robot.n, np.pi),
+                                                   samples=REST_SAMPLES))
+        qs = torus.q
         where = f"at any of {qs.shape[0]} sampled configurations of [−π, π]ⁿ"
-    if qs is samples.q and samples.rest_rate is not None:
-        value = gamma_at_rest(lmi.P, samples.rest_rate, gains.Kd)[0]
-    else:   # X = JᵀD_dJM⁻¹ again, block by block (the samples keep S only): the largest value over all blocks
-        value = max(gamma_at_rest(lmi.P, rest_rates(robot, gains, qs[i:i + BLOCK]), gains.Kd)[0]
-                    for i in range(0, qs.shape[0], BLOCK))
+    norms = samples.rest_rate_norm if qs is samples.q else torus.rest_rate_norm
+    value = math.sqrt(max(largest_rest_value(robot, gains, lmi.P, qs, norms), 0.0) / _kd_min(gains.Kd))
     return {"value": value, "proven_everywhere": proven, "configurations": int(qs.shape[0]), "where": where}
 
 

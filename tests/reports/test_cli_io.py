@@ -41,7 +41,8 @@ def _wait_until_loaded(proc, library: str) -> bool:
 @pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="needs /proc to synchronise on the child")
 @pytest.mark.parametrize("library, after", [
     ("_multiarray_umath", 0.0),      # numpy's extension is initialising: imports in progress
-    ("ft2font", 0.0),                # matplotlib's font extension initialising (it runs Python code)
+    ("pinocchio_pywrap", 0.0),       # Pinocchio's extension initialising (its package runs Python code); matplotlib's
+                                     # ft2font was here, but certify no longer loads matplotlib before the report
     ("clarabel", 0.0),               # the solver loaded: the region samples, the SDP
     ("clarabel", 1.5),               # well into the computation
 ])

@@ -24,7 +24,7 @@ def test_ldl_pivots_agree_with_the_float_batch_version():
         X = rng.normal(size=(5, 4, 4))
         W = scale * (X @ np.swapaxes(X, 1, 2) + 0.1 * np.eye(4))
         W[3] -= 0.5 * scale * np.eye(4) * 40                        # one indefinite matrix
-        floats = verify.lmi._smallest_pivots(W)
+        floats = verify.smallest_pivots(verify.SymmetricBatch.from_full(W).packed, 4, np.zeros((4, 4)))   # compiled
         for i in range(5):
             piv = ex.exact_ldl_pivots(ex.to_rational(W[i]))       # stops at the first pivot ≤ 0
             if min(piv) > 0:
@@ -64,3 +64,43 @@ def test_ldl_eliminates_every_row_below_a_zero_entry():
     assert np.linalg.eigvalsh(np.array(M, float)).min() < 0
     assert ex.exact_ldl_pivots(fmpq_mat(M)) == [1, 1, -3]
     assert not ex.exact_positive_definite(fmpq_mat(M))[0]
+
+
+@pytest.mark.parametrize("seed, shift", [(0, 0.0), (1, 0.0), (2, 0.9), (3, -0.5)])
+def test_the_schur_test_of_a_block_is_the_ldl_of_the_whole_block(seed, shift):
+    """``[[S, E₁ᵀ], [E₁, Q]] ≻ 0`` exactly by Q's factorization and ``S − (Q⁻¹)_zz``, against the LDLᵀ of the whole
+    3n×3n block: the same verdict on blocks that hold, that fail by S (shift) and whose Q is not positive definite."""
+    rng = np.random.default_rng(seed)
+    n = 3
+    C = rng.normal(size=(2 * n, 2 * n))
+    Q = C @ C.T + (0.05 if shift >= 0 else -3.0) * np.eye(2 * n)
+    Qr = ex.to_rational(0.5 * (Q + Q.T))
+    q_ok, q_piv = ex.exact_positive_definite(Qr)
+    R = ex.exact_zz_inverse(Qr) if q_ok else None
+    for _ in range(6):
+        X = rng.normal(size=(n, n))
+        S = X @ X.T + np.linalg.inv(Q)[:n, :n] * (1.0 - shift) + 1e-3 * np.eye(n)
+        Sr = ex.to_rational(0.5 * (S + S.T))
+        whole, whole_piv = ex.exact_positive_definite(ex.exact_lmi_block(Sr, Qr))
+        ok, piv = ex.exact_lmi_block_definite(Sr, R, q_ok, q_piv)
+        assert ok == whole
+        if ok:
+            assert piv > 0 and whole_piv > 0
+        else:
+            assert piv <= 0
+    if shift == 0.9:      # S below (Q⁻¹)_zz in some direction: some blocks must fail
+        S = 0.5 * np.linalg.inv(Q)[:n, :n]
+        Sr = ex.to_rational(0.5 * (S + S.T))
+        assert not ex.exact_lmi_block_definite(Sr, R, q_ok, q_piv)[0]
+        assert not ex.exact_positive_definite(ex.exact_lmi_block(Sr, Qr))[0]
+    if shift < 0:
+        assert not q_ok
+
+
+def test_the_exact_zz_inverse_is_the_block_of_the_inverse():
+    Q = np.array([[4.0, 1.0, 0.5, 0.0], [1.0, 3.0, 0.0, 0.25], [0.5, 0.0, 2.0, 0.0], [0.0, 0.25, 0.0, 1.0]])
+    R = ex.exact_zz_inverse(ex.to_rational(Q))
+    np.testing.assert_allclose(np.array([[float(R[i, j]) for j in range(2)] for i in range(2)]),
+                               np.linalg.inv(Q)[:2, :2], rtol=1e-15)
+    product = ex.to_rational(Q) * ex.to_rational(Q).inv()
+    assert all(product[i, j] == (1 if i == j else 0) for i in range(4) for j in range(4))

@@ -445,3 +445,18 @@ def test_a_solution_with_non_finite_entries_gives_no_P(monkeypatch):
     monkeypatch.setattr(clarabel, "DefaultSolver", Fake)
     status, P, t, _, _ = lmi._solve_schur(np.diag([-1.0, -2.0]), [np.eye(1)], lmi.MARGIN, None, False, 1.0, 1.0)
     assert status == "optimal" and P is None and t is None
+
+
+def test_the_lyapunov_solution_is_python_controls():
+    """scipy's solver, as control.lyap calls it: the same P, with a residual at rounding."""
+    import control
+
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(6, 6)) - 4.0 * np.eye(6)
+    assert np.linalg.eigvals(A).real.max() < 0
+    Q = rng.normal(size=(6, 6))
+    Q = Q @ Q.T + np.eye(6)
+    P = verify.lyapunov_solution(A, Q)
+    np.testing.assert_allclose(P, control.lyap(A.T, Q), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(A.T @ P + P @ A, -Q, atol=1e-12 * np.abs(Q).max())
+    np.testing.assert_array_equal(P, P.T)

@@ -19,9 +19,10 @@ def test_chunked_evaluation_is_independent_of_the_chunk_size():
     # one chunk is a picklable unit of work (what a worker process would receive and return)
     job = pickle.loads(pickle.dumps((robot, gains, whole.q[:5])))
     data = verify.evaluate_chunk(*job)
-    np.testing.assert_allclose(data["S"], whole.S[:5], rtol=1e-13)
+    np.testing.assert_allclose(data["S"], whole.S.packed[:5], rtol=1e-13)     # lower triangles, row by row
     J = robot.task_jacobian(whole.q[3])
-    np.testing.assert_allclose(data["S"][3], 2 * J.T @ gains.Dd @ J, rtol=1e-12)
+    np.testing.assert_allclose(verify.SymmetricBatch(data["S"], 2)[3], 2 * J.T @ gains.Dd @ J, rtol=1e-12)
+    np.testing.assert_allclose(data["S"][3], (2 * J.T @ gains.Dd @ J)[[0, 1, 1], [0, 0, 1]], rtol=1e-12)
 
 
 def test_simulation_series_carry_their_units(single_joint):

@@ -59,16 +59,18 @@ def test_sigma_and_the_norm_of_J_match_the_svd():
     np.testing.assert_allclose(data["J_norm"], sv[:, 0], rtol=1e-13)
 
 
-def test_the_samples_keep_S_only_and_the_rest_rates_are_evaluated_again():
+def test_the_samples_keep_S_as_lower_triangles_and_the_norm_of_X_only():
     robot, gains, region = _ur5()
-    kept = verify.evaluate_samples(robot, gains, region, rest_rate=True)
     lean = verify.evaluate_samples(robot, gains, region)
-    assert lean.rest_rate is None and kept.rest_rate.shape == (kept.count, 6, 6)
-    np.testing.assert_allclose(verify.rest_rates(robot, gains, lean.q), kept.rest_rate, rtol=1e-12, atol=0)
+    assert isinstance(lean.S, verify.SymmetricBatch) and lean.S.packed.shape == (lean.count, 21)
+    assert lean.S.nbytes == lean.count * 21 * 8 and lean.rest_rate_norm.shape == (lean.count,)
+    X = verify.rest_rates(robot, gains, lean.q)
+    np.testing.assert_allclose(lean.rest_rate_norm, np.sqrt((X ** 2).sum(axis=(1, 2))), rtol=1e-12)
     i = 17
     _, J = robot.kinematics_batch(lean.q[i:i + 1])
-    X = J[0].T @ gains.Dd @ J[0] @ np.linalg.inv(robot.mass_matrix(lean.q[i]))
-    np.testing.assert_allclose(kept.rest_rate[i], X, rtol=1e-10)
+    X_hand = J[0].T @ gains.Dd @ J[0] @ np.linalg.inv(robot.mass_matrix(lean.q[i]))
+    np.testing.assert_allclose(X[i], X_hand, rtol=1e-10)
+    np.testing.assert_allclose(lean.S[i], 2 * J[0].T @ gains.Dd @ J[0], rtol=1e-12)
 
 
 def test_per_block_passes_equal_the_whole_batch(monkeypatch):
@@ -78,19 +80,41 @@ def test_per_block_passes_equal_the_whole_batch(monkeypatch):
     res = verify.solve_lmi(A, s.S, gains.Kd)
     whole_m = verify.sample_margins(s.S, res.Q)
     whole_rest = stages.rest_gain_stage(robot, gains, res, s, False)["value"]
-    P = res.P
     X = verify.rest_rates(robot, gains, s.q)
-    assert whole_rest == pytest.approx(lmi.gamma_at_rest(P, X, gains.Kd)[0], rel=1e-14)
-    kept = verify.evaluate_samples(robot, gains, region, rest_rate=True)       # small regions keep X
-    assert stages.rest_gain_stage(robot, gains, res, kept, False)["value"] == pytest.approx(whole_rest, rel=1e-13)
+    assert whole_rest == pytest.approx(lmi.gamma_at_rest(res.P, X, gains.Kd)[0], rel=1e-14)
     monkeypatch.setattr(lmi, "BLOCK", 7)
-    monkeypatch.setattr(stages, "BLOCK", 7)
+    monkeypatch.setattr(stages, "REST_BATCH", 7)
     np.testing.assert_array_equal(verify.sample_margins(s.S, res.Q), whole_m)
     assert lmi.per_sample(lambda a: a.sum(axis=(1, 2)), s.S).shape == (s.count,)
     assert stages.rest_gain_stage(robot, gains, res, s, False)["value"] == pytest.approx(whole_rest, rel=1e-14)
     # the scale of the margins is S's, not a copy of S scaled
     np.testing.assert_allclose(verify.sample_margins(s.S, res.Q, 0.5),
-                               np.linalg.eigvalsh(0.5 * s.S - np.linalg.inv(res.Q)[:6, :6])[:, 0], rtol=1e-10)
+                               np.linalg.eigvalsh(0.5 * np.asarray(s.S) - np.linalg.inv(res.Q)[:6, :6])[:, 0],
+                               rtol=1e-10)
+    # the screened worst margins are the smallest of every sample's
+    idx, low = verify.lowest_sample_margins(s.S, res.Q, 8)
+    np.testing.assert_array_equal(np.sort(idx), np.sort(np.argsort(whole_m)[:8]))
+    np.testing.assert_allclose(low, np.sort(whole_m)[:8], rtol=1e-12)
+
+
+def test_the_largest_rest_value_is_found_beyond_the_first_batch(monkeypatch):
+    """The norms are only upper bounds: a configuration whose bound is inflated comes first and is not the largest;
+    the second pass (every bound not below the value found) must reach the true maximum."""
+    robot, gains, region = _ur5()
+    s = verify.evaluate_samples(robot, gains, region)
+    res = verify.solve_lmi(sim.torque_loop_matrix(robot, gains), s.S, gains.Kd)
+    X = verify.rest_rates(robot, gains, s.q)
+    n = 6
+    P = res.P
+    each = verify.largest_eigenvalues(P[:n, :n] + P[:n, n:] @ X + np.swapaxes(P[:n, n:] @ X, 1, 2)
+                                      + np.swapaxes(X, 1, 2) @ P[n:, n:] @ X)
+    top = int(np.argmax(each))
+    decoy = int(np.argmin(each))
+    norms = s.rest_rate_norm.copy()
+    norms[decoy] *= 1e3                                     # still a valid bound, now the largest
+    monkeypatch.setattr(stages, "REST_BATCH", 1)
+    got = stages.largest_rest_value(robot, gains, P, s.q, norms)
+    assert got == pytest.approx(each[top], rel=1e-13) and each[decoy] < 0.9 * each[top]
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -160,13 +184,12 @@ def test_a_per_sample_pass_that_disagrees_with_the_backend_is_not_certified(monk
     assert bad.verdict == "not-certified" and "sample_kinematics_cross_check" in bad.to_dict()["failed"]
 
 
-def test_gamma_at_rest_is_the_same_whether_the_samples_keep_X_or_not(monkeypatch):
+def test_gamma_at_rest_of_a_certificate_is_the_maximum_over_every_sample():
     robot, gains, region = _ur5()
-    kept = verify.certify(robot, gains, region, max_cells=1, accept_samples=True)
-    monkeypatch.setattr(stages, "REST_RATE_BYTES", 0)                 # as for 10⁶ samples: X evaluated again
-    lean = verify.certify(robot, gains, region, max_cells=1, accept_samples=True)
-    assert kept.verdict == lean.verdict == "samples-only"
-    assert lean.gamma_at_rest == pytest.approx(kept.gamma_at_rest, rel=1e-13) and kept.gamma_at_rest > 0
+    cert = verify.certify(robot, gains, region, max_cells=1, accept_samples=True)
+    qs = np.vstack(list(verify.sample_region(region)))
+    brute = lmi.gamma_at_rest(cert.P, verify.rest_rates(robot, gains, qs), gains.Kd)[0]
+    assert cert.verdict == "samples-only" and cert.gamma_at_rest == pytest.approx(brute, rel=1e-13) and brute > 0
 
 
 @pytest.mark.parametrize("kappa", [1.0, 2.0, 5.0])
@@ -215,7 +238,7 @@ def test_the_cross_check_is_relative_for_small_S_and_says_why_it_fails():
     s = verify.evaluate_samples(robot, small, region)
     worst = np.arange(5)
     assert stages.kinematics_cross_check(robot, small, s, worst).passed
-    s.S[worst] *= 1.0 + 1e-6
+    s.S.packed[worst] *= 1.0 + 1e-6
     cond = stages.kinematics_cross_check(robot, small, s, worst)
     assert not cond.passed and -cond.value == pytest.approx(1e-6, rel=1e-3)
     assert "kinematics disagree" in cond.violation and "relative difference" in cond.detail
@@ -226,10 +249,18 @@ def test_rest_rates_and_pivots_with_their_defaults():
     varying = sim.GainSet(gains.Kd, gains.Dd, gains.Ks, gains.Kt,
                           damping_of_q=lambda q: gains.Dd * (1.0 + 0.5 * np.sin(q[0])))
     qs = next(iter(verify.sample_region(region)))[:20]
-    np.testing.assert_allclose(verify.rest_rates(robot, varying, qs), verify.evaluate_chunk(robot, varying, qs)["X"],
-                               rtol=1e-13)
+    X = verify.rest_rates(robot, varying, qs)
+    np.testing.assert_allclose(np.sqrt((X ** 2).sum(axis=(1, 2))), verify.evaluate_chunk(robot, varying, qs)["X_norm"],
+                               rtol=1e-12)
     S, Q, R = _random_blocks(0, 50)
-    np.testing.assert_allclose(verify.sample_pivots(S, Q), lmi._smallest_pivots(S - 0.5 * (R + R.T)), rtol=1e-12)
+    W = S - 0.5 * (R + R.T)
+    minors = np.stack([np.linalg.det(W[:, :k, :k]) for k in range(1, W.shape[1] + 1)], axis=1)
+    pivots = minors / np.concatenate([np.ones((len(W), 1)), minors[:, :-1]], axis=1)   # pivot k = Δ_k / Δ_(k−1)
+    piv = verify.sample_pivots(S, Q)
+    definite = np.all(minors > 0, axis=1)
+    assert definite.any() and (~definite).any()
+    np.testing.assert_allclose(piv[definite], pivots[definite].min(axis=1), rtol=1e-9)
+    assert np.all(piv[~definite] <= 0)
 
 
 def test_per_sample_works_block_by_block(monkeypatch):
@@ -289,9 +320,9 @@ def test_the_task_inertia_bounds_are_the_eigenvalues_of_lambda():
     robot, gains, region = _ur5()
     qs = next(iter(verify.sample_region(region)))[:12]
     data = verify.evaluate_chunk(robot, gains, qs)
-    for q, lo, hi in zip(qs, data["lam_min"], data["lam_max"]):
-        ev = np.linalg.eigvalsh(robot.task_inertia(q))
-        assert lo == pytest.approx(ev[0], rel=1e-9) and hi == pytest.approx(ev[-1], rel=1e-9)
+    ev = np.array([np.linalg.eigvalsh(robot.task_inertia(q)) for q in qs])
+    assert data["lam_min"] == pytest.approx(ev[:, 0].min(), rel=1e-9)
+    assert data["lam_max"] == pytest.approx(ev[:, -1].max(), rel=1e-9)
 
 
 def test_the_default_sigma_floor_is_a_thousandth_of_the_median_norm():
@@ -320,13 +351,12 @@ def test_gamma_at_rest_only_for_an_optimal_lmi_and_from_the_torus_in_the_global_
     Ks, Kt = torque_gains(arm)
     gains = sim.GainSet([300.0, 200.0], [40.0, 25.0], Ks, Kt)
     res = verify.solve_lmi(sim.torque_loop_matrix(arm, gains), 2.0 * gains.Dd[None], gains.Kd)
-    box = verify.evaluate_samples(arm, gains, verify.Box([0.4, 1.0], [0.6, 1.2], samples=8),
-                                  rest_rate=True).subset([0])
+    box = verify.evaluate_samples(arm, gains, verify.Box([0.4, 1.0], [0.6, 1.2], samples=8)).subset([0])
     rest = stages.rest_gain_stage(arm, gains, res, box, True)
     torus = verify.Box([-np.pi] * 2, [np.pi] * 2, samples=stages.REST_SAMPLES)
     X = verify.rest_rates(arm, gains, verify.evaluate_samples(arm, gains, torus).q)
     assert rest["value"] == pytest.approx(lmi.gamma_at_rest(res.P, X, gains.Kd)[0], rel=1e-12)
-    assert rest["value"] > 1.001 * lmi.gamma_at_rest(res.P, box.rest_rate, gains.Kd)[0]
+    assert rest["value"] > 1.001 * lmi.gamma_at_rest(res.P, verify.rest_rates(arm, gains, box.q), gains.Kd)[0]
     said = rest_gain_statement(rest["value"], rest["where"], rest["proven_everywhere"]).text
     assert rest["proven_everywhere"] is False and said.endswith("between them it is evidence, not a proof).")
     assert stages.rest_gain_stage(arm, gains, replace(res, status=verify.SolverStatus.USER_LIMIT), box, True) is None
@@ -341,11 +371,12 @@ def test_the_task_inertia_bounds_of_a_heavy_planar_arm_and_at_a_singularity():
     robot = sim.planar_2r(task="cartesian")
     gains = sim.GainSet([900.0, 700.0], [60.0, 40.0], [45.0, 45.0], [-7000.0, -3000.0])
     qs = np.array([[0.3, 1.2], [-0.4, 2.0], [0.9, 0.7], [0.0, 0.0]])
+    regular = verify.evaluate_chunk(robot, gains, qs[:3])
+    ev = np.array([np.linalg.eigvalsh(robot.task_inertia(q)) for q in qs[:3]])
+    assert ev.max() < 30 and regular["lam_min"] == pytest.approx(ev[:, 0].min(), rel=1e-9)
+    assert regular["lam_max"] == pytest.approx(ev[:, -1].max(), rel=1e-9)
     data = verify.evaluate_chunk(robot, gains, qs)
-    for q, lo, hi in zip(qs[:3], data["lam_min"], data["lam_max"]):
-        ev = np.linalg.eigvalsh(robot.task_inertia(q))
-        assert ev[-1] < 30 and lo == pytest.approx(ev[0], rel=1e-9) and hi == pytest.approx(ev[-1], rel=1e-9)
-    assert data["lam_max"][3] == np.inf and np.isfinite(data["lam_min"][3])
+    assert data["lam_max"] == np.inf and data["lam_min"] == pytest.approx(regular["lam_min"], rel=1e-12)
 
 
 def test_gamma_at_rest_counts_the_first_sample():
@@ -371,14 +402,14 @@ def test_the_task_inertia_bounds_from_the_extremes_of_G(monkeypatch):
     gains = sim.GainSet([900.0, 900.0], [60.0, 60.0], [45.24, 45.24], [-7209.0, -3876.0])
     qs = np.array([[0.3, 0.9], [0.1, 1.2], [0.2, 0.4], [0.0, 0.0]])
     real = region.sample_pass
-    ranges = np.array([[0.25, 4.0], [-1e-18, 2.0], [0.0, 0.5], [-3e-17, 0.0]])
+    expected = {(0.25, 4.0): (0.25, 4.0), (-1e-18, 2.0): (0.5, np.inf), (0.0, 0.5): (2.0, np.inf),
+                (-3e-17, 0.0): (np.inf, np.inf)}
+    for bounds, (lam_min, lam_max) in expected.items():
+        def crafted(Js, Ms, Ds):
+            S, J_range, _, X_norm = real(Js, Ms, Ds)
+            return S, J_range, np.array(bounds), X_norm
 
-    def crafted(Js, Ms, Ds, rest_rate):
-        S, J_range, _, X = real(Js, Ms, Ds, rest_rate)
-        return S, J_range, ranges, X
-
-    monkeypatch.setattr(region, "sample_pass", crafted)
-    out = verify.evaluate_chunk(robot, gains, qs, rest_rate=False)
-    np.testing.assert_array_equal(out["lam_min"], [0.25, 0.5, 2.0, np.inf])
-    np.testing.assert_array_equal(out["lam_max"], [4.0, np.inf, np.inf, np.inf])
-    assert out["lam_min"].dtype == float and out["lam_max"].dtype == float
+        monkeypatch.setattr(region, "sample_pass", crafted)
+        out = verify.evaluate_chunk(robot, gains, qs)
+        assert (out["lam_min"], out["lam_max"]) == (lam_min, lam_max)
+        assert type(out["lam_min"]) is float and type(out["lam_max"]) is float

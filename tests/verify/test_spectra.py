@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from flexcert.verify import spectra
+from flexcert.verify.packed import SymmetricBatch
 
 RNG = np.random.default_rng(20261217)
 
@@ -222,52 +223,154 @@ def _pass_inputs(N=300, m=6, n=6, per_sample_D=False, rng=RNG):
     return Js, Ms, Ds
 
 
+def _unpacked(S_packed, n):
+    return np.asarray(SymmetricBatch(S_packed, n))
+
+
 @pytest.mark.parametrize("N, m, n, per_sample_D", [(200, 6, 6, False), (200, 6, 6, True), (2, 6, 6, True),
                                                    (200, 2, 2, False), (200, 3, 7, True), (200, 7, 7, False)])
 def test_the_sample_pass_matches_numpy(N, m, n, per_sample_D):
-    """S = 2JᵀD_dJ, the extremes of JᵀJ and of J M⁻¹ Jᵀ, and X = JᵀD_dJM⁻¹, each against numpy's own
-    product, inverse and LAPACK eigenvalues."""
+    """S = 2JᵀD_dJ, the extremes of JᵀJ, the extremes of J M⁻¹ Jᵀ over the batch and ‖X‖_F of X = JᵀD_dJM⁻¹, each
+    against numpy's own product, inverse and LAPACK eigenvalues."""
     Js, Ms, Ds = _pass_inputs(N, m, n, per_sample_D)
-    S, J_range, G_range, X = spectra.sample_pass(Js, Ms, Ds, rest_rate=True)
+    S_packed, J_range, G_bounds, X_norm = spectra.sample_pass(Js, Ms, Ds)
+    S = _unpacked(S_packed, n)
     Jt = np.swapaxes(Js, 1, 2)
     S_ref = 2.0 * Jt @ (Ds @ Js)
     np.testing.assert_allclose(S, S_ref, rtol=0, atol=1e-12 * np.abs(S_ref).max())
-    np.testing.assert_array_equal(S, np.swapaxes(S, 1, 2))                 # exactly symmetric
     ev_J = np.linalg.eigvalsh(Jt @ Js)
     np.testing.assert_allclose(J_range, ev_J[:, [0, -1]], rtol=0, atol=1e-12 * ev_J[:, -1:].max())
     G = Js @ np.linalg.solve(Ms, Jt)
     ev_G = np.linalg.eigvalsh(0.5 * (G + np.swapaxes(G, 1, 2)))
-    np.testing.assert_allclose(G_range, ev_G[:, [0, -1]], rtol=1e-9, atol=1e-12 * np.abs(ev_G).max())
+    np.testing.assert_allclose(G_bounds, [ev_G[:, 0].min(), ev_G[:, -1].max()], rtol=1e-9,
+                               atol=1e-12 * np.abs(ev_G).max())
     X_ref = np.swapaxes(np.linalg.solve(Ms, 0.5 * S_ref), 1, 2)
-    np.testing.assert_allclose(X, X_ref, rtol=1e-9, atol=1e-12 * np.abs(X_ref).max())
-    S2, J2, G2, none = spectra.sample_pass(Js, Ms, Ds)
-    assert none is None
-    np.testing.assert_array_equal(S2, S)
-    np.testing.assert_array_equal(J2, J_range)
-    np.testing.assert_array_equal(G2, G_range)
+    np.testing.assert_allclose(X_norm, np.sqrt((X_ref ** 2).sum(axis=(1, 2))), rtol=1e-9)
+
+
+@pytest.mark.parametrize("order", ["rising", "falling", "shuffled", "ties"])
+def test_the_extremes_of_G_are_those_of_every_sample_whatever_the_order(order):
+    """The running records of λ(G) skip a sample only when its Cholesky test puts it inside them: samples that raise
+    the record at each step, that lower it, in random order, and equal up to a relative 1e-12 (a test that skipped
+    on rounding would miss the last one) all give the batch's true extremes."""
+    n, N = 4, 60
+    rng = np.random.default_rng(5)
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    scales = np.linspace(1.0, 3.0, N)
+    if order == "falling":
+        scales = scales[::-1]
+    elif order == "shuffled":
+        scales = rng.permutation(scales)
+    elif order == "ties":
+        scales = np.ones(N) + 1e-12 * (np.arange(N) == N - 1)        # the last one is above by 1e-12
+    Js = np.stack([np.sqrt(s) * Q @ np.diag([1.0, 2.0, 3.0, 4.0]) for s in scales])
+    Ms = np.broadcast_to(np.eye(n), (N, n, n)).copy()
+    _, _, G_bounds, _ = spectra.sample_pass(Js, Ms, np.eye(n))
+    ev = np.linalg.eigvalsh(Js @ np.swapaxes(Js, 1, 2))
+    assert G_bounds[1] == pytest.approx(ev[:, -1].max(), rel=1e-14)
+    assert G_bounds[0] == pytest.approx(ev[:, 0].min(), rel=1e-14)
+    if order == "ties":
+        assert G_bounds[1] >= 16.0 * (1 + 0.5e-12)                      # the 1e-12 above is found
 
 
 @pytest.mark.parametrize("bad_M", [np.diag([1.0, 2.0, -1e-3, 1.0, 1.0, 1.0]), np.diag([1.0, 2.0, 0.0, 1.0, 1.0, 1.0])])
 def test_a_mass_matrix_that_is_not_positive_definite_gives_nan(bad_M):
     Js, Ms, Ds = _pass_inputs(4)
-    good = spectra.sample_pass(Js, Ms, Ds, rest_rate=True)
+    good = spectra.sample_pass(Js, Ms, Ds)
     Ms[1] = bad_M
-    S, J_range, G_range, X = spectra.sample_pass(Js, Ms, Ds, rest_rate=True)
-    assert np.isnan(G_range[1]).all() and np.isnan(X[1]).all()
-    for got, ref in zip((S, J_range, G_range, X), good):       # the other samples are evaluated as before
-        np.testing.assert_array_equal(got[[0, 2, 3]], ref[[0, 2, 3]])
-    np.testing.assert_array_equal(S[1], good[0][1])              # S and σ(J) do not need M
-    np.testing.assert_array_equal(J_range[1], good[1][1])
+    S, J_range, G_bounds, X_norm = spectra.sample_pass(Js, Ms, Ds)
+    assert np.isnan(X_norm[1]) and G_bounds[0] == -np.inf            # λ_max(Λ) unbounded
+    np.testing.assert_array_equal(X_norm[[0, 2, 3]], good[3][[0, 2, 3]])
+    np.testing.assert_array_equal(S, good[0])                   # S and σ(J) do not need M
+    np.testing.assert_array_equal(J_range, good[1])
+    assert G_bounds[1] <= good[2][1]                            # the largest of the other samples
 
 
 def test_the_uncompiled_sample_pass_agrees():
     Js, Ms, Ds = _pass_inputs(10, per_sample_D=True)
-    S, J_range, G_range, X = spectra.sample_pass(Js, Ms, Ds, rest_rate=True)
-    out = [np.empty((10, 6, 6)), np.empty((10, 2)), np.empty((10, 2)), np.empty((10, 6, 6))]
+    S, J_range, G_bounds, X_norm = spectra.sample_pass(Js, Ms, Ds)
+    out = [np.empty((10, 21)), np.empty((10, 2)), np.array([np.inf, -np.inf]), np.empty(10)]
     with _uncompiled():
-        spectra._sample_pass_kernel(Js, Ms, Ds, out[0], out[1], out[2], out[3], True, spectra.LAGUERRE_ITERATIONS)
-    for got, ref in zip(out, (S, J_range, G_range, X)):
+        spectra._sample_pass_kernel(Js, Ms, Ds, out[0], out[1], out[2], out[3], spectra.LAGUERRE_ITERATIONS)
+    for got, ref in zip(out, (S, J_range, G_bounds, X_norm)):
         np.testing.assert_allclose(got, ref, rtol=1e-14, atol=1e-14 * np.abs(ref).max())
+
+
+# -- the screened extremes over samples -------------------------------------------------------------------------------
+
+def _random_packed(N, n, rng, spread=1.0):
+    X = rng.standard_normal((N, n, n))
+    A = X @ np.swapaxes(X, 1, 2) * np.exp(spread * rng.standard_normal(N))[:, None, None]
+    return SymmetricBatch.from_full(A).packed, A
+
+
+@pytest.mark.parametrize("k", [1, 5, 64, 200])
+@pytest.mark.parametrize("transform", [False, True])
+def test_the_lowest_samples_are_those_of_every_eigenvalue(k, transform):
+    rng = np.random.default_rng(k + 10 * transform)
+    n, N = 6, 3000
+    Sp, A = _random_packed(N, n, rng)
+    C = -np.diag(rng.uniform(0.1, 1.0, n))
+    B = rng.standard_normal((n, n)) + 3 * np.eye(n) if transform else None
+    W = (np.swapaxes(B, 0, 1)[None] @ A @ B[None] if transform else A) * 0.7 + C
+    ref = np.linalg.eigvalsh(W)[:, 0]
+    idx, vals = spectra.lowest_samples(Sp, n, k, C=C, a=0.7, B=B)
+    order = np.argsort(ref, kind="stable")[:k]
+    np.testing.assert_array_equal(np.sort(idx), np.sort(order))
+    np.testing.assert_allclose(vals, ref[order], rtol=1e-10, atol=1e-12 * np.abs(ref).max())
+    assert np.all(np.diff(vals) >= 0)
+
+
+def test_a_lowest_sample_far_from_the_first_guesses_is_found():
+    """The worst sample has a large pivot (an eigenvector that the factorization's last pivot does not see) and is
+    the last of the batch: the threshold test, not the ranking, finds it."""
+    rng = np.random.default_rng(3)
+    n, N = 6, 5000
+    A = np.broadcast_to(np.diag([10.0, 10, 10, 10, 10, 10.0]), (N, n, n)).copy()
+    A += 0.01 * np.eye(n) * rng.uniform(0, 1, N)[:, None, None]
+    v = np.ones(n) / np.sqrt(n)
+    A[-1] = 10 * np.eye(n) - 9.99 * np.outer(v, v)                    # λ_min 0.01, diagonal 8.3
+    idx, vals = spectra.lowest_samples(SymmetricBatch.from_full(A).packed, n, 1)
+    assert idx[0] == N - 1 and vals[0] == pytest.approx(0.01, rel=1e-10)
+
+
+def test_near_ties_at_the_threshold_are_all_computed():
+    """1000 samples within 1e-13 (relative) of the k-th value: none that is lower may be skipped."""
+    n, N, k = 4, 4000, 8
+    rng = np.random.default_rng(9)
+    base = np.diag([1.0, 2.0, 3.0, 4.0])
+    A = np.broadcast_to(base, (N, n, n)).copy()
+    A[:, 0, 0] += 1e-13 * rng.uniform(-1, 1, N)
+    A[: N // 4, 0, 0] += 1.0                                          # clearly above
+    ref = np.linalg.eigvalsh(A)[:, 0]
+    idx, vals = spectra.lowest_samples(SymmetricBatch.from_full(A).packed, n, k)
+    np.testing.assert_array_equal(np.sort(idx), np.sort(np.argsort(ref, kind="stable")[:k]))
+
+
+def test_a_nan_sample_is_the_lowest():
+    rng = np.random.default_rng(2)
+    Sp, _ = _random_packed(500, 3, rng)
+    Sp[123, 2] = np.nan
+    idx, vals = spectra.lowest_samples(Sp, 3, 2)
+    assert idx[0] == 123 and np.isnan(vals[0]) and np.isfinite(vals[1])
+
+
+def test_the_pivot_kernel_is_the_ldl_of_the_shifted_matrix():
+    rng = np.random.default_rng(1)
+    Sp, A = _random_packed(50, 5, rng)
+    C = -0.3 * np.eye(5)
+    piv = spectra.smallest_pivots(Sp, 5, C, a=2.0)
+    for i in range(50):
+        W = 2.0 * A[i] + C
+        ref = [np.linalg.det(W[:j + 1, :j + 1]) / (np.linalg.det(W[:j, :j]) if j else 1.0) for j in range(5)]
+        if min(ref) > 0:
+            assert piv[i] == pytest.approx(min(ref), rel=1e-8)
+        else:
+            assert piv[i] <= 0
+    shifted = spectra.smallest_pivots(Sp, 5, C, a=2.0, relative_shift=0.1)
+    assert np.all(shifted[piv > 0] < piv[piv > 0])                     # a shift lowers every pivot
+    with pytest.raises(ValueError, match=r"expected packed matrices \(N, 15\)"):
+        spectra.smallest_pivots(Sp[:, :10], 5, C)
 
 
 @pytest.mark.parametrize("M_shape, D_shape, match", [((5, 6, 6), (6, 6), r"expected M of shape \(4, 6, 6\)"),
