@@ -88,12 +88,12 @@ def exact_lmi_block_definite(S: fmpq_mat, R: fmpq_mat, Q_definite: bool, Q_small
     The LDLᵀ factorization of the block with Q's rows first has Q's pivots and then the pivots of the Schur
     complement ``S − E₁ᵀQ⁻¹E₁ = S − R``: the block is positive definite iff Q is and ``S − R`` is (exactly; the
     same verdict as the LDLᵀ of :func:`exact_lmi_block`, tests/verify/test_exact.py). Returns (result, the smallest
-    pivot of that factorization, or Q's when Q is not positive definite).
+    pivot of ``S − R``: the block's own, Q's being common to every block), or (False, Q's smallest pivot) when Q is
+    not positive definite.
     """
     if not Q_definite:
         return False, Q_smallest_pivot
-    ok, piv = exact_positive_definite(S - R)
-    return ok, min(piv, Q_smallest_pivot)
+    return exact_positive_definite(S - R)
 
 
 def exact_coverage_weights(W_L: np.ndarray, W_R: np.ndarray, Dd: np.ndarray, Q: fmpq_mat, eta: float) -> dict:

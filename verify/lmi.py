@@ -396,8 +396,8 @@ def solve_lmi(A: np.ndarray, S: np.ndarray, Kd: np.ndarray, *, initial: list[int
     ----------
     A : ndarray (2n, 2n)
         Torque-loop matrix.
-    S : ndarray (N, n, n)
-        ``2 J_iᵀ D_d(q_i) J_i`` at the samples.
+    S : ndarray (N, n, n) or SymmetricBatch
+        ``2 J_iᵀ D_d(q_i) J_i`` at the samples (lower triangles read).
     Kd : ndarray (m, m)
     initial : list of int, optional
         Samples to start with (default: the sample with the largest ``‖S⁻¹‖``).

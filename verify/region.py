@@ -218,11 +218,25 @@ def lmi_blocks(Js: np.ndarray, Ds: np.ndarray) -> np.ndarray:
 
 
 def rest_rates(robot: RobotModel, gains: GainSet, qs: np.ndarray) -> np.ndarray:
-    """``X = JᵀD_dJM⁻¹`` (N, n, n) at the configurations ``qs`` (N, n), from the same J, M as the region pass."""
+    """``X = JᵀD_dJM⁻¹`` (N, n, n) at the configurations ``qs`` (N, n), from the same J, M as the region pass; NaN
+    where M is not positive definite (its Cholesky factor fails), as in the pass's ‖X‖_F."""
     qs = np.asarray(qs, dtype=float)
     _, Js, Ms = robot.kinematics_mass_batch(qs)
+    Ms = np.array(Ms, dtype=float)
     S = lmi_blocks(Js, gains.damping_batch(qs))
-    return 0.5 * np.swapaxes(np.linalg.solve(Ms, S), 1, 2)      # X = ½SM⁻¹ = (½M⁻¹S)ᵀ
+    definite = np.ones(len(Ms), dtype=bool)
+    try:
+        np.linalg.cholesky(Ms)
+    except np.linalg.LinAlgError:                          # find which (rare): one factorization each
+        for i, M in enumerate(Ms):
+            try:
+                np.linalg.cholesky(M)
+            except np.linalg.LinAlgError:
+                definite[i] = False
+        Ms[~definite] = np.eye(Ms.shape[1])
+    X = 0.5 * np.swapaxes(np.linalg.solve(Ms, S), 1, 2)      # X = ½SM⁻¹ = (½M⁻¹S)ᵀ
+    X[~definite] = np.nan
+    return X
 
 
 def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: int = 4096,

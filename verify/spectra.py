@@ -185,7 +185,7 @@ def _extremes(A: np.ndarray, low: bool, high: bool) -> np.ndarray:
 
 #: the kernel's functions, callees first (numba compiles each once, cached on disk; the cache of a function
 #: is invalidated by a change of this file, which holds all of them)
-_KERNEL_FUNCTIONS = ("_tridiagonalise", "_count_below", "_smallest", "_symmetric_extremes", "_cholesky", "_gram",
+_KERNEL_FUNCTIONS = ("_tridiagonalise", "_count_below", "_smallest", "_symmetric_extremes", "_gram",
                      "_definite", "_ldl_smallest_pivot", "_extremes_kernel", "_sample_pass_kernel", "_pivot_kernel")
 
 
@@ -261,24 +261,6 @@ def _symmetric_extremes(a, n, work, low, high, iterations):
         bisected += 0 if ok else 1
         hi = -x * big
     return lo, hi, bisected
-
-
-def _cholesky(M, s, L, n):
-    """Lower Cholesky factor of ``M[s]`` into ``L``; False when a pivot is not positive."""
-    for j in range(n):
-        acc = M[s, j, j]
-        for k in range(j):
-            acc -= L[j, k] * L[j, k]
-        if not acc > 0.0:
-            return False
-        L[j, j] = np.sqrt(acc)
-        inv = 1.0 / L[j, j]
-        for i in range(j + 1, n):
-            acc = M[s, i, j]
-            for k in range(j):
-                acc -= L[i, k] * L[j, k]
-            L[i, j] = acc * inv
-    return True
 
 
 def _gram(A, rows, cols, out):
@@ -387,7 +369,7 @@ def _sample_pass_kernel(Js, Ms, Ds, Sp, J_range, G_bounds, X_norm, iterations):
         lo, hi, _ = _symmetric_extremes(a, n, work_n, True, True, iterations)
         J_range[s, 0] = lo
         J_range[s, 1] = hi
-        if not _cholesky(Ms, s, L, n):
+        if not _definite(Ms[s], n, L):
             g_lo = -np.inf
             X_norm[s] = np.nan
             continue

@@ -106,7 +106,8 @@ def _exact_recheck(A, P, Q, samples: RegionSamples, indices, Dd=None, weights: d
                                and (cover is None or cover["passed"])),
             "method": "P rounded to its exact binary rational value; Q = −(AᵀP + PA) and the LMI blocks "
                       "[[2JᵀD_dJ, E₁ᵀ], [E₁, Q]] in exact rationals (python-flint), LDLᵀ pivots with Q's rows "
-                      "first (Q's, then those of the Schur complement 2JᵀD_dJ − (Q⁻¹)_zz, Q⁻¹ exact)"}
+                      "first: Q's (Q_smallest_pivot), then those of the Schur complement 2JᵀD_dJ − (Q⁻¹)_zz with Q⁻¹ "
+                      "exact (each block's smallest_pivot)"}
 
 
 def _exact_violation(exact: dict) -> str:
@@ -375,7 +376,8 @@ def largest_rest_value(robot, gains: GainSet, P: np.ndarray, qs: np.ndarray, nor
     with np.errstate(over="ignore", invalid="ignore"):
         bound = (a0 + 2.0 * a1 * x + a2 * x * x) * (1.0 + 1e-12) + 1e-300
     rest = np.setdiff1d(np.flatnonzero(~(bound < best)), first)
-    return max(best, largest(rest)) if len(rest) else best
+    top = largest(rest) if len(rest) else best
+    return top if math.isnan(top) else max(best, top)       # max(best, nan) would be best
 
 
 def rest_gain_stage(robot, gains: GainSet, lmi: LMIResult, samples: RegionSamples, global_case: bool) -> dict | None:

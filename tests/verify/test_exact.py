@@ -104,3 +104,39 @@ def test_the_exact_zz_inverse_is_the_block_of_the_inverse():
                                np.linalg.inv(Q)[:2, :2], rtol=1e-15)
     product = ex.to_rational(Q) * ex.to_rational(Q).inv()
     assert all(product[i, j] == (1 if i == j else 0) for i in range(4) for j in range(4))
+
+
+def _q_first_block(S, Q):
+    """``[[Q, E₁], [E₁ᵀ, S]]`` in exact rationals (the LMI block with Q's rows first)."""
+    from flint import fmpq_mat
+
+    n, m = S.nrows(), Q.nrows()
+    rows = [[fmpq(0)] * (m + n) for _ in range(m + n)]
+    for i in range(m):
+        for j in range(m):
+            rows[i][j] = Q[i, j]
+    for i in range(n):
+        rows[i][m + i] = rows[m + i][i] = fmpq(1)
+        for j in range(n):
+            rows[m + i][m + j] = S[i, j]
+    return fmpq_mat(rows)
+
+
+@pytest.mark.parametrize("margin", [5.0, 1e-3, -0.5])
+def test_the_block_pivot_is_the_schur_part_of_the_q_first_ldl(margin):
+    """The pivot a block reports is the smallest of the pivots after Q's in the exact LDLᵀ of ``[[Q, E₁], [E₁ᵀ, S]]``
+    (a fresh-context review: it had been Q's own smallest pivot, the same number for every block)."""
+    rng = np.random.default_rng(0)
+    n = 2
+    C = rng.standard_normal((2 * n, 2 * n))
+    Q = C @ C.T + 1e-3 * np.eye(2 * n)                          # a small pivot in Q
+    R = np.linalg.inv(Q)[:n, :n]
+    S = R + margin * np.eye(n)
+    Qr, Sr = ex.to_rational(0.5 * (Q + Q.T)), ex.to_rational(0.5 * (S + S.T))
+    q_ok, q_piv = ex.exact_positive_definite(Qr)
+    ok, piv = ex.exact_lmi_block_definite(Sr, ex.exact_zz_inverse(Qr), q_ok, q_piv)
+    whole = ex.exact_ldl_pivots(_q_first_block(Sr, Qr))
+    assert q_ok and ok == (margin > 0) and ok == (min(whole) > 0)
+    assert piv == min(whole[2 * n:]) and (piv != q_piv)
+    if margin > 0:
+        assert float(piv) == pytest.approx(margin, rel=1e-6)    # S − R = margin·I up to the rounding of R

@@ -7,7 +7,7 @@ import pytest
 
 from flexcert import sim, verify
 from flexcert.sim import autodiff
-from flexcert.verify import lmi, margins, stages
+from flexcert.verify import lmi, margins, spectra, stages
 from flexcert.verify.statements import rest_gain_statement
 from helpers import UR5_Q0, torque_gains
 
@@ -413,3 +413,103 @@ def test_the_task_inertia_bounds_from_the_extremes_of_G(monkeypatch):
         out = verify.evaluate_chunk(robot, gains, qs)
         assert (out["lam_min"], out["lam_max"]) == (lam_min, lam_max)
         assert type(out["lam_min"]) is float and type(out["lam_max"]) is float
+
+
+# -- γ at rest's screen: a fresh-context review's attacks (its killing tests of unsound edits) ---------------------
+
+class _IndexedRobot:
+    """J, M looked up by q[:, 0] (the configuration's index)."""
+    def __init__(self, Js, Ms):
+        self.Js, self.Ms = Js, Ms
+
+    def kinematics_mass_batch(self, qs):
+        i = np.asarray(qs)[:, 0].astype(int)
+        return None, self.Js[i], self.Ms[i]
+
+
+class _ConstantDamping:
+    def __init__(self, D):
+        self.D = D
+
+    def damping_batch(self, qs):
+        return np.broadcast_to(self.D, (len(qs),) + self.D.shape).copy()
+
+
+def _every_value(robot, gains, P, qs):
+    X = verify.rest_rates(robot, gains, qs)
+    n = X.shape[1]
+    T = np.concatenate([np.broadcast_to(np.eye(n), X.shape), X], axis=1)
+    TPT = np.swapaxes(T, 1, 2) @ P @ T
+    return np.linalg.eigvalsh(0.5 * (TPT + np.swapaxes(TPT, 1, 2)))[:, -1]
+
+
+def _qs(N):
+    return np.stack([np.arange(N), np.zeros(N)], axis=1).astype(float)
+
+
+def test_the_cross_term_of_the_bound_counts_twice():
+    """300 configurations X = diag(3, 1e-3) (‖X‖ ≈ 3, value 4.6) fill the first batch; the largest value, 5.71, is at
+    X = diag(1e-3, 1.45) (‖X‖ ≈ 1.45), on the axis where P's coupling is positive. Its bound
+    1 + 2·0.9·1.45 + 1.45² = 5.71 is above 4.6; with the factor 2 dropped it is 4.41 and the configuration is skipped."""
+    N = 301
+    P = np.block([[np.eye(2), np.diag([-0.9, 0.9])], [np.diag([-0.9, 0.9]), np.eye(2)]])
+    Js = np.broadcast_to(np.eye(2), (N, 2, 2)).copy()
+    Ms = np.broadcast_to(np.diag([1 / 3, 1e3]), (N, 2, 2)).copy()
+    Ms[-1] = np.diag([1e3, 1 / 1.45])                                   # X = JᵀD_dJM⁻¹ = M⁻¹
+    robot, gains = _IndexedRobot(Js, Ms), _ConstantDamping(np.eye(2))
+    norms = spectra.sample_pass(Js, Ms, np.eye(2))[3]
+    every = _every_value(robot, gains, P, _qs(N))
+    assert np.argmax(every) == N - 1 and every[-1] > 5.7 and every[0] < 4.7
+    assert stages.largest_rest_value(robot, gains, P, _qs(N), norms) == pytest.approx(every.max(), rel=1e-12)
+
+
+def _nan_case(N=2000, n=3, negative=0, nan=(), seed=4):
+    rng = np.random.default_rng(seed)
+    U = np.linalg.qr(rng.standard_normal((N, n, n)))[0]
+    Ms = U @ (np.exp(rng.uniform(0, np.log(10), (N, n)))[:, :, None] * np.swapaxes(U, 1, 2))
+    Js = rng.standard_normal((N, n, n))
+    C = rng.standard_normal((2 * n, 2 * n))
+    P = C @ C.T + np.eye(2 * n)
+    Ms[:negative] = -Ms[:negative]              # not positive definite: NaN ‖X‖, finite X
+    Ms[list(nan)] = np.nan                      # NaN ‖X‖ and NaN X
+    return _IndexedRobot(Js, Ms), _ConstantDamping(np.eye(n)), P, spectra.sample_pass(Js, Ms, np.eye(n))[3]
+
+
+def test_a_few_nan_mass_matrices_give_nan():
+    """kills M8: the NaN norms (bound unknown) must be evaluated in the first batch."""
+    robot, gains, P, norms = _nan_case(nan=(1500, 1700))
+    assert np.isnan(stages.largest_rest_value(robot, gains, P, _qs(2000), norms))
+
+
+def test_a_nan_value_in_the_second_pass_is_not_dropped(monkeypatch):
+    """A NaN met in the second pass (a configuration whose norm was finite but whose X is not: the pass's and numpy's
+    factorizations of an M at the edge of definiteness can disagree) makes the value NaN; max(best, nan) is best,
+    which dropped it and every value of that pass (a fresh-context review's finding)."""
+    robot, gains, P, norms = _nan_case(nan=(1999,))
+    finite = np.sort(norms[np.isfinite(norms)])
+    norms[1999] = finite[-2]                                 # second largest: outside a first batch of one
+    monkeypatch.setattr(stages, "REST_BATCH", 1)
+    assert np.isnan(stages.largest_rest_value(robot, gains, P, _qs(2000), norms))
+
+
+def test_a_mass_matrix_that_is_not_positive_definite_gives_nan_rest_rates():
+    robot, gains, P, norms = _nan_case(N=10, negative=3)
+    X = verify.rest_rates(robot, gains, _qs(10))
+    assert np.isnan(X[:3]).all() and np.isfinite(X[3:]).all() and np.isnan(norms[:3]).all()
+    assert np.isnan(stages.largest_rest_value(robot, gains, P, _qs(10), norms))
+
+
+def test_the_quadratic_term_of_the_bound_is_the_largest_eigenvalue_of_P_dd():
+    """kills M24 (a2 = λ_min(P_ḋḋ)): 300 configurations X = diag(6, 1e-3) on the axis with P_ḋḋ = 0.2 (value 3.4) fill
+    the first batch; the largest, 3.8, is at X = diag(1e-3, 1) where P_ḋḋ = 1; its bound 1 + 1.8 + 1 = 3.8 is above
+    3.4, with λ_min(P_ḋḋ) = 0.2 it would be 3.0 and the configuration skipped."""
+    N = 301
+    P = np.block([[np.eye(2), np.diag([-0.4, 0.9])], [np.diag([-0.4, 0.9]), np.diag([0.2, 1.0])]])
+    Js = np.broadcast_to(np.eye(2), (N, 2, 2)).copy()
+    Ms = np.broadcast_to(np.diag([1 / 6, 1e3]), (N, 2, 2)).copy()
+    Ms[-1] = np.diag([1e3, 1.0])
+    robot, gains = _IndexedRobot(Js, Ms), _ConstantDamping(np.eye(2))
+    norms = spectra.sample_pass(Js, Ms, np.eye(2))[3]
+    every = _every_value(robot, gains, P, _qs(N))
+    assert np.argmax(every) == N - 1 and every[-1] > 3.79 and every[0] < 3.41
+    assert stages.largest_rest_value(robot, gains, P, _qs(N), norms) == pytest.approx(every.max(), rel=1e-12)

@@ -409,3 +409,96 @@ def test_without_a_writable_cache_the_kernel_compiles_in_memory(monkeypatch):
             setattr(spectra, name, fn)
         spectra._compiled_kernels.clear()
         spectra._compiled_kernels.update(saved_compiled)
+
+
+# -- a fresh-context review's attacks on the screens (its killing tests of one-line unsound edits) --------------------
+
+#: a 6×6 matrix whose unshifted LDLᵀ succeeds although λ_min ≈ −5e-15 by both eigenvalue routines
+WITNESS = [float.fromhex(h) for h in [
+    '0x1.ac4f2d8e5f62bp+1', '-0x1.19e9a96f1a74ap-1', '0x1.c9e7c9bcc1db2p+1', '0x1.88532e0d7c987p-1',
+    '-0x1.13bd188b4eb08p-1', '0x1.45687dcc42f86p+3', '-0x1.50c85202a2da7p-1', '0x1.19258afd4dcf0p+2',
+    '0x1.708e8cbc4c64dp+2', '0x1.3e0affa685439p+3', '-0x1.c2224a53f41e5p-2', '0x1.2d49f3d550756p+1',
+    '0x1.17f93c8a41670p+1', '0x1.6100e4354157ep+2', '0x1.443965ccf4b50p+2', '-0x1.a19ea05888a3dp-2',
+    '0x1.63ee7f0b9d8aap+1', '-0x1.46287f97e1273p+2', '0x1.2be9f4cebb720p+0', '0x1.69717b2343d20p+0',
+    '0x1.060305277977cp+3']]
+
+
+def test_a_sample_that_passes_an_unshifted_cholesky_but_is_below_the_threshold_is_computed():
+    n = 6
+    w = np.array(WITNESS)
+    assert spectra.smallest_pivots(w[None], n, np.zeros((n, n)))[0] > 0           # unshifted: "definite"
+    decoy = SymmetricBatch.from_full(np.diag([0.0, 1, 2, 3, 4, 5])).packed[0]
+    Sp = np.vstack([np.tile(decoy, (100, 1)), w[None]])                            # the witness last, ranked last
+    every = spectra.smallest_eigenvalues(np.asarray(SymmetricBatch(Sp, n)))
+    assert every[-1] < 0 and np.linalg.eigvalsh(np.asarray(SymmetricBatch(w[None], n)))[0, 0] < 0
+    idx, vals = spectra.lowest_samples(Sp, n, 1)
+    assert idx[0] == 100 and vals[0] == every[-1]
+
+
+def _records_batch(trial_wanted=15, N=2000, n=6):
+    rng = np.random.default_rng(3)
+    for trial in range(trial_wanted + 1):
+        U = np.linalg.qr(rng.standard_normal((N, n, n)))[0]
+        d = rng.uniform(1, 4, (N, n))
+        d[:, 0] = 4.0 * (1 + np.exp(rng.uniform(np.log(1e-16), np.log(1e-13), N)))
+        d[0, 0] = 4.0
+    return U * np.sqrt(d)[:, None, :]
+
+
+def test_the_records_enclose_every_samples_own_extremes():
+    Js = _records_batch()
+    N, n, _ = Js.shape
+    Ms = np.broadcast_to(np.eye(n), Js.shape).copy()
+    G_bounds = spectra.sample_pass(Js, Ms, np.eye(n))[2]
+    own = np.array([spectra.sample_pass(Js[i:i + 1], Ms[i:i + 1], np.eye(n))[2] for i in range(N)])
+    assert G_bounds[1] >= own[:, 1].max() and G_bounds[0] <= own[:, 0].min()
+
+
+@pytest.mark.parametrize("size", [0.05, 0.3, 3.0])
+@pytest.mark.parametrize("k", [1, 8])
+def test_the_lowest_samples_with_a_small_or_large_B(size, k):
+    rng = np.random.default_rng(int(size * 100) + k)
+    n, N = 6, 3000
+    X = rng.standard_normal((N, n, n))
+    A = X @ np.swapaxes(X, 1, 2) * np.exp(rng.standard_normal(N))[:, None, None] + 0.1 * np.eye(n)
+    U, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    B = size * U @ np.diag(np.linspace(0.5, 2.0, n)) @ U.T          # symmetric positive definite, like W_R
+    W = np.swapaxes(B, 0, 1)[None] @ A @ B[None]
+    ref = spectra.smallest_eigenvalues(W)
+    idx, vals = spectra.lowest_samples(SymmetricBatch.from_full(A).packed, n, k, B=B)
+    order = np.argsort(ref, kind="stable")[:k]
+    np.testing.assert_array_equal(np.sort(idx), np.sort(order))
+    np.testing.assert_allclose(vals, ref[order], rtol=1e-12)
+
+
+def _batch(scales, n=4, seed=5):
+    rng = np.random.default_rng(seed)
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    Js = np.stack([np.sqrt(s) * Q @ np.diag([1.0, 2.0, 3.0, 4.0]) for s in scales])
+    Ms = np.broadcast_to(np.eye(n), (len(scales), n, n)).copy()
+    return Js, Ms
+
+
+@pytest.mark.parametrize("above", [1e-14, 3e-15])
+def test_a_sample_above_the_upper_record_by_less_than_the_shift_is_found(above):
+    N = 60
+    Js, Ms = _batch(np.ones(N) + above * (np.arange(N) == N - 1))
+    _, _, G_bounds, _ = spectra.sample_pass(Js, Ms, np.eye(4))
+    assert G_bounds[1] >= 16.0 * (1 + 0.5 * above)
+
+
+@pytest.mark.parametrize("below", [3e-14, 1e-14])
+def test_a_sample_below_the_lower_record_by_less_than_the_shift_is_found(below):
+    N = 60
+    Js, Ms = _batch(np.ones(N) - below * (np.arange(N) == N - 1))
+    _, _, G_bounds, _ = spectra.sample_pass(Js, Ms, np.eye(4))
+    assert G_bounds[0] <= 1.0 * (1 - 0.5 * below)
+
+
+def test_a_nan_jacobian_with_a_good_mass_matrix_makes_the_minimum_minus_inf():
+    rng = np.random.default_rng(0)
+    Js = rng.standard_normal((50, 6, 6))
+    Ms = np.broadcast_to(np.eye(6), (50, 6, 6)).copy()
+    Js[30, 2, 3] = np.nan
+    _, _, G_bounds, X_norm = spectra.sample_pass(Js, Ms, np.eye(6))
+    assert G_bounds[0] == -np.inf                                        # λ₂ = ∞: not certified
