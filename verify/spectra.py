@@ -116,6 +116,9 @@ def _screen_shift(n: int) -> float:
 #: samples whose eigenvalue is computed before the threshold of the screening pass is set
 SCREEN_CANDIDATES = 64
 
+#: matrices unpacked at a time where the screen computes eigenvalues
+_EIG_BLOCK = 32768
+
 
 def lowest_samples(S_packed: np.ndarray, n: int, k: int, C: np.ndarray | None = None, a: float = 1.0,
                    B: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -138,10 +141,13 @@ def lowest_samples(S_packed: np.ndarray, n: int, k: int, C: np.ndarray | None = 
     k = min(k, N)
     Binv = np.eye(n) if B is None else np.linalg.inv(B)
 
-    def eig(indices):
-        batch = SymmetricBatch(S_packed[indices], n)[:]
-        W = a * (batch if B is None else np.swapaxes(B, 0, 1)[None] @ batch @ B[None]) + C
-        return smallest_eigenvalues(W)
+    def eig(indices):                                      # block by block: no full copy of a large batch
+        out = np.empty(len(indices))
+        for start in range(0, len(indices), _EIG_BLOCK):
+            batch = SymmetricBatch(S_packed[indices[start:start + _EIG_BLOCK]], n)[:]
+            W = a * (batch if B is None else np.swapaxes(B, 0, 1)[None] @ batch @ B[None]) + C
+            out[start:start + _EIG_BLOCK] = smallest_eigenvalues(W)
+        return out
 
     def test_matrix(t):
         T = Binv.T @ (C - t * np.eye(n)) @ Binv

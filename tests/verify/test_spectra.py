@@ -502,3 +502,19 @@ def test_a_nan_jacobian_with_a_good_mass_matrix_makes_the_minimum_minus_inf():
     Js[30, 2, 3] = np.nan
     _, _, G_bounds, X_norm = spectra.sample_pass(Js, Ms, np.eye(6))
     assert G_bounds[0] == -np.inf                                        # λ₂ = ∞: not certified
+
+
+def test_a_screen_that_computes_every_sample_does_it_block_by_block(monkeypatch):
+    """A NaN among the first candidates makes every sample's eigenvalue computed; they are unpacked a block at a
+    time (no full (N, n, n) copy of a large batch) and the result is the same."""
+    rng = np.random.default_rng(6)
+    Sp, A = _random_packed(700, 4, rng)
+    Sp[0, 0] = np.nan
+    whole = spectra.lowest_samples(Sp, 4, 5)
+    monkeypatch.setattr(spectra, "_EIG_BLOCK", 64)
+    blocked = spectra.lowest_samples(Sp, 4, 5)
+    np.testing.assert_array_equal(whole[0], blocked[0])
+    np.testing.assert_array_equal(whole[1], blocked[1])
+    ref = np.linalg.eigvalsh(A[1:])[:, 0]
+    assert whole[0][0] == 0 and np.isnan(whole[1][0])
+    np.testing.assert_array_equal(np.sort(whole[0][1:]), np.sort(np.argsort(ref)[:4] + 1))
