@@ -192,7 +192,7 @@ def _extremes(A: np.ndarray, low: bool, high: bool) -> np.ndarray:
 #: the kernel's functions, callees first (numba compiles each once, cached on disk; the cache of a function
 #: is invalidated by a change of this file, which holds all of them)
 _KERNEL_FUNCTIONS = ("_tridiagonalise", "_count_below", "_smallest", "_symmetric_extremes", "_gram",
-                     "_definite", "_ldl_smallest_pivot", "_extremes_kernel", "_sample_pass_kernel", "_pivot_kernel")
+                     "_forward_substitution", "_definite", "_ldl_smallest_pivot", "_extremes_kernel", "_sample_pass_kernel", "_pivot_kernel")
 
 
 def _jit(name: str):
@@ -278,6 +278,16 @@ def _gram(A, rows, cols, out):
                 acc += A[k, i] * A[k, j]
             out[i, j] = acc
             out[j, i] = acc
+
+
+def _forward_substitution(L, Linv, R, X, n, cols):
+    """``X = L⁻¹R`` for the lower-triangular ``L`` (its diagonal's reciprocals ``Linv``) and the n × cols ``R``."""
+    for c in range(cols):
+        for i in range(n):
+            acc = R[i, c]
+            for k in range(i):
+                acc -= L[i, k] * X[k, c]
+            X[i, c] = acc * Linv[i]
 
 
 def _definite(W, n, L):
@@ -381,13 +391,7 @@ def _sample_pass_kernel(Js, Ms, Ds, Sp, J_range, G_bounds, X_norm, iterations):
             continue
         for i in range(n):
             Linv[i] = 1.0 / L[i, i]
-        # B = L⁻¹Jᵀ (forward substitution), G = BᵀB
-        for c in range(m):
-            for i in range(n):
-                acc = J[c, i]
-                for k in range(i):
-                    acc -= L[i, k] * B[k, c]
-                B[i, c] = acc * Linv[i]
+        _forward_substitution(L, Linv, J.T, B, n, m)        # B = L⁻¹Jᵀ, G = BᵀB
         _gram(B, n, m, g)
         # the records of λ(G): a sample is inside them when record·I − G (above) and G − record·I (below) factor,
         # with the shift of the factorization's rounding bound; otherwise its eigenvalues are computed
@@ -421,13 +425,9 @@ def _sample_pass_kernel(Js, Ms, Ds, Sp, J_range, G_bounds, X_norm, iterations):
             if not inside_hi and hi == hi and hi > g_hi:
                 g_hi = hi
         # ‖X‖_F of X = ½SM⁻¹ = (½M⁻¹S)ᵀ: W = L⁻¹S, then LᵀV = W (back substitution)
+        _forward_substitution(L, Linv, S, W, n, n)
         total = 0.0
         for c in range(n):
-            for i in range(n):
-                acc = S[i, c]
-                for k in range(i):
-                    acc -= L[i, k] * W[k, c]
-                W[i, c] = acc * Linv[i]
             for i in range(n - 1, -1, -1):
                 acc = W[i, c]
                 for k in range(i + 1, n):
