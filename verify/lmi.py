@@ -342,7 +342,7 @@ def _solve_schur(A_s, S_list, margin, max_iters, verbose, p0, q0):
     q[-1] = 1.0
     settings = clarabel.DefaultSettings()
     settings.verbose = bool(verbose)
-    settings.max_threads = 1      # a problem this small is slower on threads (0.112 against 0.146 s for the UR5's rounds)
+    settings.max_threads = 1      # a problem this small gains nothing from threads, which contend under -n 2
     if max_iters is not None:
         settings.max_iter = int(max_iters)
     built = f"Schur form: {len(S_list)} {n}×{n} cone(s)"
