@@ -7,7 +7,7 @@ from .sdp import SDP_SOLVERS, SdpSolver, SolverStatus, canonical_status, sdp_sol
 from .packed import SymmetricBatch, packed_size
 from .lmi import (LMIResult, N_matrix, sample_margins, lowest_sample_margins, sample_pivots, solve_lmi, joint_space_lyapunov_bound,
                   scaling_matrix, lyapunov_solution, strict_backoff, lemma2_lmi, GAMMA_SLACK,
-                  gamma_at_rest)
+                  gamma_at_rest, rest_values)
 from .spectra import (smallest_eigenvalues, largest_eigenvalues, eigenvalue_range, sample_pass, smallest_pivots,
                       lowest_samples, SCREEN_CANDIDATES)
 from .coverage import CoverageResult, cover_box, coverage_weights, FLOAT_ERROR, WEIGHT_SLACK
@@ -26,7 +26,7 @@ __all__ = [
     "SDP_SOLVERS", "SdpSolver", "SolverStatus", "canonical_status", "sdp_solver", "solve_problem",
     "SymmetricBatch", "packed_size",
     "LMIResult", "N_matrix", "sample_margins", "lowest_sample_margins", "sample_pivots", "solve_lmi", "joint_space_lyapunov_bound",
-    "scaling_matrix", "lyapunov_solution", "strict_backoff", "lemma2_lmi", "GAMMA_SLACK", "gamma_at_rest",
+    "scaling_matrix", "lyapunov_solution", "strict_backoff", "lemma2_lmi", "GAMMA_SLACK", "gamma_at_rest", "rest_values",
     "smallest_eigenvalues", "largest_eigenvalues", "eigenvalue_range", "sample_pass", "smallest_pivots",
     "lowest_samples", "SCREEN_CANDIDATES",
     "CoverageResult", "cover_box", "coverage_weights", "FLOAT_ERROR", "WEIGHT_SLACK",

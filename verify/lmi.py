@@ -36,7 +36,7 @@ from .packed import SymmetricBatch
 from .spectra import largest_eigenvalues, lowest_samples, smallest_eigenvalues, smallest_pivots
 
 __all__ = ["LMIResult", "N_matrix", "sample_margins", "lowest_sample_margins", "sample_pivots", "solve_lmi", "joint_space_lyapunov_bound", "scaling_matrix",
-           "lyapunov_solution", "strict_backoff", "lemma2_lmi", "GAMMA_SLACK", "gamma_at_rest"]
+           "lyapunov_solution", "strict_backoff", "lemma2_lmi", "GAMMA_SLACK", "gamma_at_rest", "rest_values"]
 
 #: relative margin added to the strict inequalities
 MARGIN = 1e-6
@@ -361,21 +361,26 @@ def _solve_schur(A_s, S_list, margin, max_iters, verbose, p0, q0):
     return status, p0 * Ph, p0 * float(x[-1]), int(solution.iterations), f"solver status {status} ({built})"
 
 
-def gamma_at_rest(P: np.ndarray, X: np.ndarray, Kd: np.ndarray) -> tuple[float, int]:
-    """``sqrt(max_i λ_max(T_iᵀ P T_i) / λ_min(K_d))`` with ``T_i = [I; X_i]`` over a batch X (N, n, n) of
-    ``X = JᵀD_dJ M⁻¹`` (DESIGN §6): the peak ‖e‖/‖z₀‖ bound for a start at rest on the target, where
-    ``w(0) = (z₀, X z₀)``. Returns the value and the index of the worst configuration.
-    """
+def rest_values(P: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """``λ_max(T_iᵀ P T_i)`` with ``T_i = [I; X_i]`` for each X_i of a batch (N, n, n) (DESIGN §6: ``2V_c(0)/‖z₀‖²``
+    at worst for a start at rest with ``w(0) = (z₀, X z₀)``), block by block."""
     n = P.shape[0] // 2
     Pzz, Pzd, Pdd = P[:n, :n], P[:n, n:], P[n:, n:]
-    X = np.asarray(X, dtype=float).reshape(-1, n, n)
 
     def largest(Xb):
         PX = Pzd @ Xb
         TPT = Pzz + PX + np.swapaxes(PX, 1, 2) + np.swapaxes(Xb, 1, 2) @ (Pdd @ Xb)
         return largest_eigenvalues(0.5 * (TPT + np.swapaxes(TPT, 1, 2)))
 
-    top = per_sample(largest, X)
+    return per_sample(largest, np.asarray(X, dtype=float).reshape(-1, n, n))
+
+
+def gamma_at_rest(P: np.ndarray, X: np.ndarray, Kd: np.ndarray) -> tuple[float, int]:
+    """``sqrt(max_i λ_max(T_iᵀ P T_i) / λ_min(K_d))`` with ``T_i = [I; X_i]`` over a batch X (N, n, n) of
+    ``X = JᵀD_dJ M⁻¹`` (DESIGN §6, :func:`rest_values`): the peak ‖e‖/‖z₀‖ bound for a start at rest on the target,
+    where ``w(0) = (z₀, X z₀)``. Returns the value and the index of the worst configuration.
+    """
+    top = rest_values(P, X)
     i = int(np.argmax(top))
     kd_min = float(np.linalg.eigvalsh(0.5 * (Kd + Kd.T)).min())
     return float(np.sqrt(max(top[i], 0.0) / kd_min)), i

@@ -22,7 +22,8 @@ class SymmetricBatch:
     entry (i, j), i ≥ j, of matrix s).
 
     Indexing the leading axis gives full matrices: ``batch[i]`` is (n, n), ``batch[a:b]`` and ``batch[indices]``
-    are (k, n, n); :meth:`take` gives a batch, and so does scaling by a number (``2 * batch``, ``batch / 1.2``). ``np.asarray(batch)`` is the full (N, n, n) array (use it on small
+    are (k, n, n), ``batch[:, i, j]`` indexes them further; :meth:`take` gives a batch, and so does scaling by a
+    number (``2 * batch``, ``batch / 1.2``). ``np.asarray(batch)`` is the full (N, n, n) array (use it on small
     batches only).
     """
 
@@ -94,9 +95,6 @@ class SymmetricBatch:
         if not np.isscalar(scale):
             return NotImplemented
         return SymmetricBatch(self.packed / float(scale), self.n)
-
-    def __neg__(self) -> "SymmetricBatch":
-        return SymmetricBatch(-self.packed, self.n)
 
     def __array__(self, dtype=None, copy=None):
         full = self._unpack(self.packed)

@@ -13,7 +13,7 @@ from scipy.stats import qmc
 
 from flexcert.sim import GainSet, InputError, RobotModel
 
-from .packed import SymmetricBatch
+from .packed import SymmetricBatch, packed_size
 from .spectra import sample_pass
 
 __all__ = ["Region", "Box", "RegionSamples", "region_bounds", "sample_region", "evaluate_chunk", "evaluate_samples", "lmi_blocks",
@@ -252,7 +252,7 @@ def evaluate_samples(robot: RobotModel, gains: GainSet, region: Region, chunk: i
     n = robot.n
     total = len(region.fixed_points()) + region.samples
     # preallocated, so the peak memory is the arrays themselves plus one chunk
-    shapes = {"q": (n,), "S": (n * (n + 1) // 2,)}
+    shapes = {"q": (n,), "S": (packed_size(n),)}
     per_sample = [key for key in CHUNK_FIELDS if key not in ("lam_min", "lam_max")]
     out = {key: np.empty((total,) + shapes.get(key, ())) for key in per_sample}
     lam_min, lam_max = np.inf, -np.inf

@@ -27,7 +27,7 @@ import os
 
 import numpy as np
 
-from .packed import SymmetricBatch
+from .packed import SymmetricBatch, packed_size
 
 __all__ = ["smallest_eigenvalues", "largest_eigenvalues", "eigenvalue_range", "sample_pass", "smallest_pivots",
            "lowest_samples", "SCREEN_CANDIDATES"]
@@ -86,7 +86,7 @@ def sample_pass(Js: np.ndarray, Ms: np.ndarray, Ds: np.ndarray):
     Ds = Ds[None] if Ds.shape == (m, m) else Ds            # one D_d for all samples: (1, m, m)
     if Ds.shape not in ((1, m, m), (N, m, m)):
         raise ValueError(f"expected D_d of shape {(m, m)} or {(N, m, m)}, got {Ds.shape}")
-    S = np.empty((N, n * (n + 1) // 2))
+    S = np.empty((N, packed_size(n)))
     J_range, G_bounds, X_norm = np.empty((N, 2)), np.array([np.inf, -np.inf]), np.empty(N)
     _jit("_sample_pass_kernel")(Js, Ms, Ds, S, J_range, G_bounds, X_norm, LAGUERRE_ITERATIONS)
     return S, J_range, G_bounds, X_norm
@@ -100,8 +100,8 @@ def smallest_pivots(S_packed: np.ndarray, n: int, C: np.ndarray, a: float = 1.0,
     a NaN pivot."""
     S_packed = np.ascontiguousarray(S_packed, dtype=float)
     C = np.ascontiguousarray(C, dtype=float)
-    if S_packed.ndim != 2 or S_packed.shape[1] != n * (n + 1) // 2 or C.shape != (n, n):
-        raise ValueError(f"expected packed matrices (N, {n * (n + 1) // 2}) and C of shape {(n, n)}")
+    if S_packed.ndim != 2 or S_packed.shape[1] != packed_size(n) or C.shape != (n, n):
+        raise ValueError(f"expected packed matrices (N, {packed_size(n)}) and C of shape {(n, n)}")
     out = np.empty(S_packed.shape[0])
     _jit("_pivot_kernel")(S_packed, float(a), C, float(relative_shift), out)
     return out
@@ -192,7 +192,8 @@ def _extremes(A: np.ndarray, low: bool, high: bool) -> np.ndarray:
 #: the kernel's functions, callees first (numba compiles each once, cached on disk; the cache of a function
 #: is invalidated by a change of this file, which holds all of them)
 _KERNEL_FUNCTIONS = ("_tridiagonalise", "_count_below", "_smallest", "_symmetric_extremes", "_gram",
-                     "_forward_substitution", "_definite", "_ldl_smallest_pivot", "_extremes_kernel", "_sample_pass_kernel", "_pivot_kernel")
+                     "_forward_substitution", "_definite", "_clear_of", "_ldl_smallest_pivot", "_extremes_kernel",
+                     "_sample_pass_kernel", "_pivot_kernel")
 
 
 def _jit(name: str):
@@ -308,6 +309,16 @@ def _definite(W, n, L):
     return True
 
 
+def _clear_of(g, m, sign, record, shift, h, L):
+    """True when ``sign·(g − record·I) − shift·I ≻ 0`` factors (``h``, ``L`` scratch): every eigenvalue of ``g`` is
+    above the record (sign 1) or below it (sign −1) by more than the factorization's rounding ``shift``."""
+    for i in range(m):
+        for j in range(i + 1):
+            h[i, j] = sign * g[i, j]
+        h[i, i] -= sign * record + shift
+    return _definite(h, m, L)
+
+
 def _ldl_smallest_pivot(W, n):
     """Smallest pivot of the LDLᵀ factorization of the symmetric ``W`` (lower triangle; overwritten); a pivot that
     is not positive is kept as the result and divided by 1 to carry on; NaN when one is NaN."""
@@ -399,22 +410,8 @@ def _sample_pass_kernel(Js, Ms, Ds, Sp, J_range, G_bounds, X_norm, iterations):
         for i in range(m):
             if g[i, i] > big or g[i, i] != g[i, i]:
                 big = g[i, i]
-        inside_hi = False
-        if g_hi > -np.inf:
-            for i in range(m):
-                for j in range(i + 1):
-                    h[i, j] = -g[i, j]
-                h[i, i] += g_hi - rel * max(big, abs(g_hi))
-            inside_hi = _definite(h, m, Lg)
-        inside_lo = False
-        if g_lo < np.inf and g_lo > -np.inf:
-            for i in range(m):
-                for j in range(i + 1):
-                    h[i, j] = g[i, j]
-                h[i, i] -= g_lo + rel * max(big, abs(g_lo))
-            inside_lo = _definite(h, m, Lg)
-        elif g_lo == -np.inf:
-            inside_lo = True                               # the minimum is already −inf
+        inside_hi = g_hi > -np.inf and _clear_of(g, m, -1.0, g_hi, rel * max(big, abs(g_hi)), h, Lg)
+        inside_lo = g_lo == -np.inf or (g_lo < np.inf and _clear_of(g, m, 1.0, g_lo, rel * max(big, abs(g_lo)), h, Lg))
         if not (inside_hi and inside_lo):
             lo, hi, _ = _symmetric_extremes(g, m, work_m, not inside_lo, not inside_hi, iterations)
             if not inside_lo:

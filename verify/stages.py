@@ -22,11 +22,11 @@ from .coverage import CoverageResult, cover_box
 from .distributed import cell_map
 from .implemented import (ImplementedCoverage, cover_implemented, implemented_samples, largest_parameter_scaling,
                           periodic_box)
-from .lmi import LMIResult, lemma2_lmi, lowest_sample_margins, solve_lmi
+from .lmi import LMIResult, lemma2_lmi, lowest_sample_margins, rest_values, solve_lmi
 from .options import CertifyOptions
 from .region import Box, Region, RegionSamples, evaluate_samples, lmi_blocks, region_bounds, rest_rates
 from .sdp import SolverStatus
-from .spectra import largest_eigenvalues, smallest_eigenvalues
+from .spectra import smallest_eigenvalues
 from .statements import law_text, set_point_text
 
 __all__ = ["EXACT_WORST", "REST_BATCH", "REST_SAMPLES", "largest_rest_value", "IMPLEMENTED_SAMPLES", "KINEMATICS_TOLERANCE",
@@ -351,7 +351,7 @@ def largest_rest_value(robot, gains: GainSet, P: np.ndarray, qs: np.ndarray, nor
     relative for its own rounding).
     """
     n = P.shape[0] // 2
-    Pzz, Pzd, Pdd = P[:n, :n], P[:n, n:], P[n:, n:]
+    Pzz, Pzd, Pdd = P[:n, :n], P[:n, n:], P[n:, n:]              # the bound's coefficients
     a0 = float(np.linalg.eigvalsh(0.5 * (Pzz + Pzz.T)).max())
     a1 = float(np.linalg.norm(Pzd, 2))
     a2 = max(float(np.linalg.eigvalsh(0.5 * (Pdd + Pdd.T)).max()), 0.0)
@@ -360,10 +360,7 @@ def largest_rest_value(robot, gains: GainSet, P: np.ndarray, qs: np.ndarray, nor
     def largest(indices):
         top = -np.inf
         for start in range(0, len(indices), REST_BATCH):
-            X = rest_rates(robot, gains, qs[indices[start:start + REST_BATCH]])
-            PX = Pzd @ X
-            TPT = Pzz + PX + np.swapaxes(PX, 1, 2) + np.swapaxes(X, 1, 2) @ (Pdd @ X)
-            values = largest_eigenvalues(0.5 * (TPT + np.swapaxes(TPT, 1, 2)))
+            values = rest_values(P, rest_rates(robot, gains, qs[indices[start:start + REST_BATCH]]))
             if np.any(np.isnan(values)):
                 return float("nan")
             top = max(top, float(values.max()))
