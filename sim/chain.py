@@ -31,12 +31,19 @@ x axis (turned like the axes) and ``u = 1 − x_2² = cos²β``, the analytic ro
 
     α_k = a_z − x_2 w/u,   β_k = (x_0 a_y − x_1 a_x)/√u,   γ_k = w/u,   w = x_0 a_x + x_1 a_y,
 
-for ``a = a_k``; ``1/u`` and ``u^−½`` are composed with their third derivative bounded on the
-range of u over the cell, which also gives the chart's lower bound ``cos β ≥ √(min u)``.
+for ``a = a_k``; ``1/u`` and ``u^−½`` are composed with their next derivative bounded on the range of u
+over the cell, which also gives the chart's lower bound ``cos β ≥ √(min u)``. These rows are computed in
+Taylor models of degree three (the axes and the x axis too): a degree-two model bounds the cubic terms of
+every product and of the composition by absolute values, and their cancellations are lost — on the UR5
+example's cells that made the Euler block's remainder 8–12× the true one (h = 0.05–0.1 rad), against 2.6–6×
+with the cubic terms kept exactly. The rows are then truncated to degree two (``_TaylorModel.truncated``:
+the cubic part, ``Σ|sym c3|hhh`` per entry, joins the remainder), so a ``CellJacobian`` is of degree two
+with a remainder of third order whatever the model's degree.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -128,107 +135,197 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 class _TaylorModel:
-    """Second-order Taylor models in the cell offsets δ (|δ_k| ≤ h_k), batched over cells:
-    ``c0 + c1·δ + δᵀc2δ`` (c2 symmetric) plus a remainder ``|r| ≤ rem``, for arrays of shape S:
-    c0 (N, *S), c1 (N, n, *S), c2 (N, n, n, *S), rem (N, *S), h (N, n)."""
+    """Taylor models of degree two or three in the cell offsets δ (|δ_k| ≤ h_k), batched over cells:
+    ``c0 + c1·δ + δᵀc2δ (+ Σ_ijk c3_ijk δ_iδ_jδ_k)`` (c2 symmetric, c3 in any index order) plus a remainder
+    ``|r| ≤ rem``, for arrays of shape S: c0 (N, *S), c1 (N, n, *S), c2 (N, n, n, *S), c3 (N, n, n, n, *S) or None
+    (degree two), rem (N, *S), h (N, n). A product or a composition keeps the terms up to the model's degree
+    and bounds the others over the cell."""
 
-    __slots__ = ("c0", "c1", "c2", "rem", "h")
+    __slots__ = ("c0", "c1", "c2", "c3", "rem", "h", "_bounds")
 
-    def __init__(self, c0, c1, c2, rem, h):
-        self.c0, self.c1, self.c2, self.rem, self.h = c0, c1, c2, rem, h
+    def __init__(self, c0, c1, c2, rem, h, c3=None):
+        self.c0, self.c1, self.c2, self.rem, self.h, self.c3 = c0, c1, c2, rem, h, c3
+        self._bounds = None
+
+    @property
+    def degree(self) -> int:
+        return 2 if self.c3 is None else 3
 
     @classmethod
-    def constant(cls, value: np.ndarray, h: np.ndarray) -> "_TaylorModel":
+    def constant(cls, value: np.ndarray, h: np.ndarray, degree: int = 2) -> "_TaylorModel":
         N, n = h.shape
         value = np.asarray(value, dtype=float)
         S = value.shape[1:]
-        return cls(value, np.zeros((N, n) + S), np.zeros((N, n, n) + S), np.zeros(value.shape), h)
+        c3 = np.zeros((N, n, n, n) + S) if degree == 3 else None
+        return cls(value, np.zeros((N, n) + S), np.zeros((N, n, n) + S), np.zeros(value.shape), h, c3)
 
-    def _hs(self, extra: int):
-        return self.h.reshape(self.h.shape + (1,) * extra)
-
-    def degree_bounds(self):
-        """``Σ|c1|h`` and ``Σ|c2|hh`` (bounds of the linear and quadratic parts over the cell)."""
-        k = self.c0.ndim - 1
-        h1 = self._hs(k)
-        hh = (self.h[:, :, None] * self.h[:, None, :]).reshape(self.h.shape + (self.h.shape[1],) + (1,) * k)
-        return np.sum(np.abs(self.c1) * h1, axis=1), np.sum(np.abs(self.c2) * hh, axis=(1, 2))
+    def degree_bounds(self, symmetrize: bool = False):
+        """``Σ|c1|h``, ``Σ|c2|hh`` and ``Σ|c3|hhh`` (bounds of the homogeneous parts over the cell; the last is 0
+        for a model of degree two, and with ``symmetrize`` the tighter ``Σ|sym c3|hhh``, c3 averaged over the orders
+        of its indices first, which costs more than the loss it saves inside a chain of products). Kept once
+        computed: a model's coefficients are not changed after it is made."""
+        if symmetrize and self.c3 is not None:
+            return self.degree_bounds()[:2] + (_weighted_abs_sum(_symmetrized(self.c3), self.h, 3),)
+        if self._bounds is None:
+            b3 = 0.0 if self.c3 is None else _weighted_abs_sum(self.c3, self.h, 3)
+            self._bounds = (_weighted_abs_sum(self.c1, self.h, 1), _weighted_abs_sum(self.c2, self.h, 2), b3)
+        return self._bounds
 
     def box(self) -> np.ndarray:
         """A bound of |value| over the cell."""
-        b1, b2 = self.degree_bounds()
-        return np.abs(self.c0) + b1 + b2 + self.rem
+        b1, b2, b3 = self.degree_bounds()
+        return np.abs(self.c0) + b1 + b2 + b3 + self.rem
+
+    def truncated(self) -> "_TaylorModel":
+        """The same function as a model of degree two: the cubic part moves into the remainder."""
+        if self.c3 is None:
+            return self
+        return _TaylorModel(self.c0, self.c1, self.c2, self.rem + self.degree_bounds(symmetrize=True)[2], self.h)
+
+    def _cubic(self) -> np.ndarray:
+        """c3, zeros for a model of degree two."""
+        return self.c3 if self.c3 is not None else np.zeros(self.c2.shape[:2] + self.c2.shape[1:])
 
     def __add__(self, o):
-        return _TaylorModel(self.c0 + o.c0, self.c1 + o.c1, self.c2 + o.c2, self.rem + o.rem, self.h)
+        c3 = None if self.c3 is None and o.c3 is None else self._cubic() + o._cubic()
+        return _TaylorModel(self.c0 + o.c0, self.c1 + o.c1, self.c2 + o.c2, self.rem + o.rem, self.h, c3)
 
     def __sub__(self, o):
-        return _TaylorModel(self.c0 - o.c0, self.c1 - o.c1, self.c2 - o.c2, self.rem + o.rem, self.h)
+        c3 = None if self.c3 is None and o.c3 is None else self._cubic() - o._cubic()
+        return _TaylorModel(self.c0 - o.c0, self.c1 - o.c1, self.c2 - o.c2, self.rem + o.rem, self.h, c3)
 
     def scale(self, f: np.ndarray) -> "_TaylorModel":
         """Times an array f (N, *S) that does not depend on δ."""
+        c3 = None if self.c3 is None else self.c3 * f[:, None, None, None]
         return _TaylorModel(self.c0 * f, self.c1 * f[:, None], self.c2 * f[:, None, None], self.rem * np.abs(f),
-                            self.h)
+                            self.h, c3)
 
     def shift(self, v: np.ndarray) -> "_TaylorModel":
-        return _TaylorModel(self.c0 + v, self.c1, self.c2, self.rem, self.h)
+        return _TaylorModel(self.c0 + v, self.c1, self.c2, self.rem, self.h, self.c3)
 
     def __mul__(self, o):
         a0, a1, a2, b0, b1, b2 = self.c0, self.c1, self.c2, o.c0, o.c1, o.c2
-        A1, A2 = self.degree_bounds()
-        B1, B2 = o.degree_bounds()
+        A1, A2, A3 = self.degree_bounds()
+        B1, B2, B3 = o.degree_bounds()
         c2 = a2 * b0[:, None, None] + a0[:, None, None] * b2 \
             + 0.5 * (a1[:, :, None] * b1[:, None, :] + a1[:, None, :] * b1[:, :, None])
-        high = A1 * B2 + A2 * B1 + A2 * B2                                   # degrees 3 and 4
-        pa, pb = np.abs(a0) + A1 + A2, np.abs(b0) + B1 + B2
+        if self.c3 is None and o.c3 is None:
+            c3 = None
+            high = A1 * B2 + A2 * B1 + A2 * B2                                   # degrees 3 and 4
+        else:
+            a3, b3 = self._cubic(), o._cubic()
+            c3 = a3 * b0[:, None, None, None] + a0[:, None, None, None] * b3 \
+                + a1[:, :, None, None] * b2[:, None] + a2[:, :, :, None] * b1[:, None, None]
+            high = A1 * B3 + A2 * B2 + A3 * B1 + A2 * B3 + A3 * B2 + A3 * B3      # degrees 4 to 6
+        pa, pb = np.abs(a0) + A1 + A2 + A3, np.abs(b0) + B1 + B2 + B3
         rem = high + pa * o.rem + pb * self.rem + self.rem * o.rem
-        return _TaylorModel(a0 * b0, a1 * b0[:, None] + a0[:, None] * b1, c2, rem, self.h)
+        return _TaylorModel(a0 * b0, a1 * b0[:, None] + a0[:, None] * b1, c2, rem, self.h, c3)
 
     def cross(self, a: np.ndarray) -> "_TaylorModel":
         """``a × self`` over the last axis (3 components) for a constant a (broadcast to c0's shape)."""
-        c = _cross
-        ab = np.abs(a)
-        r = self.rem
-        rem = np.stack([ab[..., 1] * r[..., 2] + ab[..., 2] * r[..., 1], ab[..., 0] * r[..., 2] + ab[..., 2] * r[..., 0],
-                        ab[..., 0] * r[..., 1] + ab[..., 1] * r[..., 0]], axis=-1)
-        return _TaylorModel(c(a, self.c0), c(a[:, None], self.c1), c(a[:, None, None], self.c2), rem, self.h)
+        if a.ndim == 2 or (a.ndim == 3 and a.shape[1] == 1):         # one axis per cell: a product by [a]×
+            K = _skew(a.reshape(-1, 3))
+            turn = lambda X: np.matmul(X.reshape(X.shape[0], -1, 3), np.swapaxes(K, 1, 2)).reshape(X.shape)
+            rem = np.matmul(self.rem.reshape(self.rem.shape[0], -1, 3), np.abs(K).swapaxes(1, 2)).reshape(self.rem.shape)
+        else:
+            turn = lambda X: _cross(a[(slice(None),) + (None,) * (X.ndim - self.c0.ndim)], X)
+            ab = np.abs(a)
+            r = self.rem
+            rem = np.stack([ab[..., 1] * r[..., 2] + ab[..., 2] * r[..., 1],
+                            ab[..., 0] * r[..., 2] + ab[..., 2] * r[..., 0],
+                            ab[..., 0] * r[..., 1] + ab[..., 1] * r[..., 0]], axis=-1)
+        c3 = None if self.c3 is None else turn(self.c3)
+        return _TaylorModel(turn(self.c0), turn(self.c1), turn(self.c2), rem, self.h, c3)
 
-    def times_univariate(self, j: int, s1: float, s2: float, rs: np.ndarray) -> "_TaylorModel":
-        """Times ``s(δ_j) = s1 δ_j + s2 δ_j² + r``, ``|r| ≤ rs`` (N,)."""
+    def times_univariate(self, j: int, s1: float, s2: float, rs: np.ndarray, s3: float = 0.0,
+                         plus: "_TaylorModel | None" = None) -> "_TaylorModel":
+        """Times ``s(δ_j) = s1 δ_j + s2 δ_j² + s3 δ_j³ + r``, ``|r| ≤ rs`` (N,), plus the model ``plus`` (of the
+        same degree and shape) if given; a model of degree two takes ``s3 = 0`` (its cubic part belongs in rs)."""
         k = self.c0.ndim - 1
         hj = self.h[:, j].reshape((-1,) + (1,) * k)
         rs = rs.reshape((-1,) + (1,) * k)
-        V1, V2 = self.degree_bounds()
-        c1 = np.zeros_like(self.c1)
-        c1[:, j] = s1 * self.c0
-        c2 = np.zeros_like(self.c2)
+        V1, V2, V3 = self.degree_bounds()
+        start = (lambda name: np.zeros_like(getattr(self, name))) if plus is None else \
+            (lambda name: getattr(plus, name).copy())
+        c0, c1, c2 = start("c0"), start("c1"), start("c2")
+        c1[:, j] += s1 * self.c0
         c2[:, j, :] += 0.5 * s1 * self.c1
         c2[:, :, j] += 0.5 * s1 * self.c1
         c2[:, j, j] += s2 * self.c0
-        s_box = abs(s1) * hj + abs(s2) * hj ** 2 + rs
-        rem = abs(s1) * hj * V2 + abs(s2) * hj ** 2 * (V1 + V2) + rs * (np.abs(self.c0) + V1 + V2) + s_box * self.rem
-        return _TaylorModel(np.zeros_like(self.c0), c1, c2, rem, self.h)
+        if self.c3 is None:
+            if s3:
+                raise ValueError("a model of degree two is multiplied by a quadratic s(δ_j): s3 must be 0")
+            c3 = None
+            high = abs(s1) * hj * V2 + abs(s2) * hj ** 2 * (V1 + V2)
+        else:
+            c3 = start("c3")
+            c3[:, j] += s1 * self.c2
+            c3[:, j, j] += s2 * self.c1
+            c3[:, j, j, j] += s3 * self.c0
+            high = abs(s1) * hj * V3 + abs(s2) * hj ** 2 * (V2 + V3) + abs(s3) * hj ** 3 * (V1 + V2 + V3)
+        s_box = abs(s1) * hj + abs(s2) * hj ** 2 + abs(s3) * hj ** 3 + rs
+        rem = high + rs * (np.abs(self.c0) + V1 + V2 + V3) + s_box * self.rem
+        if plus is not None:
+            rem = rem + plus.rem
+        return _TaylorModel(c0, c1, c2, rem, self.h, c3)
 
     def rotate(self, j: int, a: np.ndarray) -> "_TaylorModel":
-        """``R_j(δ_j) v`` about the constant unit axis a (N, 3) (vectors on the last axis)."""
+        """``R_j(δ_j) v`` about the constant unit axis a (N, 3) (vectors on the last axis), with
+        ``sin δ = δ + r`` (degree two) or ``δ − δ³/6 + r`` (degree three) and ``1 − cos δ = δ²/2 + r``."""
         hj = self.h[:, j]
-        av = self.cross(a[:, None, :] if self.c0.ndim == 3 else a)
-        aav = av.cross(a[:, None, :] if self.c0.ndim == 3 else a)
-        return self + av.times_univariate(j, 1.0, 0.0, hj ** 3 / 6.0) + aav.times_univariate(j, 0.0, 0.5, hj ** 4 / 24.0)
+        av = self.cross(a)
+        aav = av.cross(a)
+        if self.c3 is None:
+            turned = av.times_univariate(j, 1.0, 0.0, hj ** 3 / 6.0, plus=self)
+        else:
+            turned = av.times_univariate(j, 1.0, 0.0, hj ** 5 / 120.0, s3=-1.0 / 6.0, plus=self)
+        return aav.times_univariate(j, 0.0, 0.5, hj ** 4 / 24.0, plus=turned)
 
     def __getitem__(self, idx):
         """A component over the last axis."""
-        return _TaylorModel(self.c0[..., idx], self.c1[..., idx], self.c2[..., idx], self.rem[..., idx], self.h)
+        c3 = None if self.c3 is None else self.c3[..., idx]
+        return _TaylorModel(self.c0[..., idx], self.c1[..., idx], self.c2[..., idx], self.rem[..., idx], self.h, c3)
 
-    def compose(self, f0, f1, f2, f3_sup) -> "_TaylorModel":
-        """``φ(self)`` from φ, φ', φ'' at c0 and ``f3_sup(lower, upper)`` ≥ sup |φ'''| on the range of the model."""
-        delta = _TaylorModel(np.zeros_like(self.c0), self.c1, self.c2, self.rem, self.h)
+    def compose(self, derivatives, next_sup) -> "_TaylorModel":
+        """``φ(self)`` from ``derivatives``, φ and its derivatives at c0 up to the model's degree, and
+        ``next_sup(lower, upper)`` ≥ the sup of the next derivative's modulus on the range of the model."""
+        d = self.degree + 1
+        if len(derivatives) != d:
+            raise ValueError(f"a model of degree {self.degree} composes with {d} derivatives, got {len(derivatives)}")
+        delta = _TaylorModel(np.zeros_like(self.c0), self.c1, self.c2, self.rem, self.h, self.c3)
         D = delta.box()
-        sq = delta * delta
-        out = delta.scale(f1) + sq.scale(0.5 * f2)
-        out = out.shift(f0)
-        out.rem = out.rem + f3_sup(self.c0 - D, self.c0 + D) * D ** 3 / 6.0
+        power, out = delta, delta.scale(derivatives[1])
+        for k in range(2, d):
+            power = power * delta
+            out = out + power.scale(derivatives[k] / math.factorial(k))
+        out = out.shift(derivatives[0])
+        out.rem = out.rem + next_sup(self.c0 - D, self.c0 + D) * D ** d / math.factorial(d)
         return out
+
+
+def _skew(a: np.ndarray) -> np.ndarray:
+    """``[a]×`` (N, 3, 3) for axes a (N, 3): ``[a]× v = a × v``."""
+    K = np.zeros(a.shape[:1] + (3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -a[:, 2], a[:, 1], -a[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = a[:, 2], -a[:, 1], a[:, 0]
+    return K
+
+
+def _weighted_abs_sum(c: np.ndarray, h: np.ndarray, degree: int) -> np.ndarray:
+    """``Σ |c_i…| h_i⋯`` over the ``degree`` offset indices after the cell axis of c (N, n, …, n, *S), (N, *S)."""
+    N, n = h.shape
+    weights = h
+    for _ in range(degree - 1):
+        weights = (weights[:, :, None] * h[:, None, :]).reshape(N, -1)
+    flat = np.abs(c).reshape(N, n ** degree, -1)
+    return np.matmul(weights[:, None, :], flat).reshape((N,) + c.shape[1 + degree:])
+
+
+def _symmetrized(c3: np.ndarray) -> np.ndarray:
+    """The mean of c3 (N, n, n, n, *S) over the six orders of its three offset indices (the same cubic form)."""
+    rest = tuple(range(4, c3.ndim))
+    return sum(c3.transpose((0,) + perm + rest) for perm in
+               ((1, 2, 3), (1, 3, 2), (2, 1, 3), (2, 3, 1), (3, 1, 2), (3, 2, 1))) / 6.0
 
 
 def _axes_and_points(frame):
@@ -246,16 +343,18 @@ def _proximal_rotations(tm: _TaylorModel, A: np.ndarray, first_column: int = 1) 
     n = A.shape[1]
     for j in range(min(n, tm.c0.shape[1] - 1) - 1, -1, -1):
         turned = _take_columns(tm, slice(j + 1, None)).rotate(j, A[:, j])
-        tm = _TaylorModel(*(np.concatenate([getattr(tm, f)[idx], getattr(turned, f)], axis=axis)
-                            for f, idx, axis in (("c0", np.s_[:, :j + 1], 1), ("c1", np.s_[:, :, :j + 1], 2),
-                                                 ("c2", np.s_[:, :, :, :j + 1], 3), ("rem", np.s_[:, :j + 1], 1))),
-                          tm.h)
+        kept = _take_columns(tm, slice(0, j + 1))
+        tm = _TaylorModel(*(np.concatenate([getattr(kept, f), getattr(turned, f)], axis=axis)
+                            for f, axis in (("c0", 1), ("c1", 2), ("c2", 3), ("rem", 1))), tm.h,
+                          None if tm.c3 is None else np.concatenate([kept.c3, turned.c3], axis=4))
     return tm
 
 
-def chain_taylor_models(frame, h: np.ndarray):
+def chain_taylor_models(frame, h: np.ndarray, orientation_degree: int = 2):
     """Taylor models of the geometric Jacobian's columns over the cells: (linear part, axes, x axis of the
-    task frame or None), each a ``_TaylorModel`` of shape (N, n, 3) (the x axis (N, 1, 3))."""
+    task frame or None), each a ``_TaylorModel`` of shape (N, n, 3) (the x axis (N, 1, 3)); the axes and the x
+    axis of degree ``orientation_degree`` (three for the Euler rows, whose division by cos²β a degree-two model
+    bounds loosely)."""
     h = np.asarray(h, dtype=float)
     A, o, p = _axes_and_points(frame)
     N, n, _ = A.shape
@@ -271,14 +370,15 @@ def chain_taylor_models(frame, h: np.ndarray):
     lin = _proximal_rotations(rel.cross(A), A)
     rot = getattr(frame, "rotation", None)
     cols = A if rot is None else np.concatenate([A, np.asarray(rot, float)[:, None, :, 0]], axis=1)
-    ang = _proximal_rotations(_TaylorModel.constant(cols, h), A)
+    ang = _proximal_rotations(_TaylorModel.constant(cols, h, orientation_degree), A)
     if rot is None:
         return lin, ang, None
     return lin, _take_columns(ang, slice(0, n)), _take_columns(ang, slice(n, n + 1))
 
 
 def _take_columns(tm: _TaylorModel, sl) -> _TaylorModel:
-    return _TaylorModel(tm.c0[:, sl], tm.c1[:, :, sl], tm.c2[:, :, :, sl], tm.rem[:, sl], tm.h)
+    return _TaylorModel(tm.c0[:, sl], tm.c1[:, :, sl], tm.c2[:, :, :, sl], tm.rem[:, sl], tm.h,
+                        None if tm.c3 is None else tm.c3[:, :, :, :, sl])
 
 
 def _inverse_third(lo, hi):
@@ -293,8 +393,21 @@ def _rsqrt_third(lo, hi):
         return np.where(lo > 0, 1.875 / np.where(lo > 0, lo, 1.0) ** 3.5, np.inf)
 
 
+def _inverse_fourth(lo, hi):
+    """sup |d⁴/du⁴ u⁻¹| = 24/u⁵ on [lo, hi] (inf unless lo > 0)."""
+    with np.errstate(all="ignore"):
+        return np.where(lo > 0, 24.0 / np.where(lo > 0, lo, 1.0) ** 5, np.inf)
+
+
+def _rsqrt_fourth(lo, hi):
+    """sup |d⁴/du⁴ u^−½| = (105/16) u^−9/2 on [lo, hi] (inf unless lo > 0)."""
+    with np.errstate(all="ignore"):
+        return np.where(lo > 0, 6.5625 / np.where(lo > 0, lo, 1.0) ** 4.5, np.inf)
+
+
 def euler_zyx_taylor_models(ang: _TaylorModel, x_axis: _TaylorModel):
-    """Taylor models of the ZYX rows (α, β, γ), each of shape (N, n), and ``(cos β lower, cos β centre)``."""
+    """Taylor models of the ZYX rows (α, β, γ), each of shape (N, n) and of the degree of the models given, and
+    ``(cos β lower, cos β centre)``."""
     x0, x1, x2 = x_axis[0], x_axis[1], x_axis[2]                            # (N, 1)
     ax, ay, az = ang[0], ang[1], ang[2]                                     # (N, n)
     u = (x2 * x2).scale(-np.ones_like(x2.c0)).shift(1.0)                   # cos²β = 1 − x_2² (x is a unit vector)
@@ -302,8 +415,11 @@ def euler_zyx_taylor_models(ang: _TaylorModel, x_axis: _TaylorModel):
     lower = u0 - (u.box() - np.abs(u0))
     ok = (u0 > 0) & (lower > 0)
     safe = np.where(u0 > 0, u0, 1.0)
-    inv = u.compose(1.0 / safe, -1.0 / safe ** 2, 2.0 / safe ** 3, _inverse_third)
-    rsq = u.compose(safe ** -0.5, -0.5 * safe ** -1.5, 0.75 * safe ** -2.5, _rsqrt_third)
+    d = u.degree + 1                                                       # derivatives the composition takes
+    inv = u.compose((1.0 / safe, -1.0 / safe ** 2, 2.0 / safe ** 3, -6.0 / safe ** 4)[:d],
+                    {3: _inverse_third, 4: _inverse_fourth}[d])
+    rsq = u.compose((safe ** -0.5, -0.5 * safe ** -1.5, 0.75 * safe ** -2.5, -1.875 * safe ** -3.5)[:d],
+                    {3: _rsqrt_third, 4: _rsqrt_fourth}[d])
     w = x0 * ax + x1 * ay
     v = x0 * ay - x1 * ax
     gam = w * inv
@@ -348,9 +464,9 @@ def zyx_cell_jacobian(frame, h: np.ndarray) -> CellJacobian:
     """:class:`CellJacobian` of the position + ZYX Euler analytic Jacobian over cells with half-widths h (N, n):
     blocks position and Euler rows, chart distance ``cos β``."""
     with np.errstate(invalid="ignore", over="ignore"):            # unbounded cells carry inf (or nan → inf)
-        lin, ang, x_axis = chain_taylor_models(frame, h)
+        lin, ang, x_axis = chain_taylor_models(frame, h, orientation_degree=3)
         eul, c_low, c_centre = euler_zyx_taylor_models(ang, x_axis)
-    J, dJ, d2J, rem = _matrix([lin[0], lin[1], lin[2]] + eul)
+    J, dJ, d2J, rem = _matrix([lin[0], lin[1], lin[2]] + [row.truncated() for row in eul])
     blocks = (([0, 1, 2], _block_remainder(rem[:, :3])), ([3, 4, 5], _block_remainder(rem[:, 3:])))
     return CellJacobian(J, dJ, d2J, blocks, c_low, c_centre)
 

@@ -20,6 +20,20 @@ taking the side whose first-order triangle sum ``Σ_k h_k‖X∂_kG‖`` is smal
 function of δ). Measured relative to G(c), the bound does not depend on how the task coordinates
 are scaled (W_L cancels on the left side, W_R on the right), which is what lets a six-joint arm
 with metres and radians in one Jacobian be covered with cells of a few hundredths of a radian.
+A second bound, exact to first order, is taken where it is larger (``_vertex_gram_lower``). With
+``G₁ = G(c) + L(δ)`` and ``S = ½B(δ, δ) + R``,
+
+    G₁ᵀG₁ = G(c)ᵀG(c) + G(c)ᵀL(δ) + L(δ)ᵀG(c) + L(δ)ᵀL(δ) ⪰ H(δ) := G(c)ᵀG(c) + G(c)ᵀL(δ) + L(δ)ᵀG(c),
+
+and H is affine in δ, so ``λ_min(H(δ))`` is concave and its least value over the cell, μ, is taken at one of
+the 2ⁿ vertices (all of them: unlike the norm, λ_min(H(δ)) is not even in δ). By Weyl,
+
+    σ_min(G(q)) ≥ σ_min(G₁) − ‖S‖ ≥ √μ − ½ Σ_ij h_ih_j ‖∂_i∂_jG‖ − ‖R‖.
+
+To first order √λ_min(H) moves as ``uᵀL(δ)v`` (the singular vectors of σ_min), where the relative form pays
+``‖XL(δ)‖/‖X‖`` whatever direction L moves; μ is reduced by ``FLOAT_ERROR·(‖G‖² + 2‖G‖Σh_k‖∂_kG‖)`` for the
+products and the eigenvalues in float.
+
 σ_min(J) gets the larger of ``σ_min(J(c)) − ‖ΔJ‖`` (Weyl) and ``σ_min(G)/(‖W_L‖‖W_R‖)``.
 
 Rounding: every bound is enlarged by :data:`FLOAT_ERROR` times the norms it involves (a stated
@@ -150,6 +164,7 @@ class _Cells:
         rem_G = self.wr * sum(float(np.linalg.norm(W_L[:, rows], 2)) * r
                               for (rows, _), r in zip(cb.blocks, cb.block_remainders()))
         s_G, low_G, share_G = _relative_lower(G, dG, d2G, rem_G, h)
+        low_G = np.maximum(low_G, _vertex_gram_lower(G, dG, d2G, rem_G, h))
         s_J = np.linalg.svd(cb.J, compute_uv=False)[:, -1]
         ell_J = taylor_deviation_bound(cb.dJ, cb.d2J, cb.remainder(), h) * (1 + FLOAT_ERROR) + FLOAT_ERROR * s_J
         low_J = np.maximum(s_J - ell_J, low_G / (self.wl * self.wr * (1 + FLOAT_ERROR)))
@@ -215,6 +230,32 @@ def _relative_lower(M: np.ndarray, dM: np.ndarray, d2M: np.ndarray, rem: np.ndar
     pair[:, ju, iu] = y2
     share = h * (y1s + np.einsum("Nj,Nij->Ni", h, pair))
     return s_min, low, share
+
+
+def _vertex_gram_lower(M: np.ndarray, dM: np.ndarray, d2M: np.ndarray, rem: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """A second lower bound of ``σ_min(M(q))`` over each cell, exact to first order (module docstring):
+    ``√μ − ½ Σ_ij h_ih_j‖∂_i∂_jM‖ − rem`` with ``μ`` the least over the cell's 2ⁿ vertices δ of
+    ``λ_min(MᵀM + MᵀL(δ) + L(δ)ᵀM)``; ``−inf`` where μ ≤ 0 or n > 10 (too many vertices).
+
+    M (N, m, n) with m ≥ n, dM (N, n, m, n), d2M (N, n, n, m, n), rem (N,) ≥ ‖remainder‖₂, h (N, n).
+    """
+    N, n = h.shape
+    if n > 10:
+        return np.full(N, -np.inf)
+    signs = np.array(list(itertools.product((1.0, -1.0), repeat=n)))                    # (2ⁿ, n)
+    L = np.einsum("sk,Nk,Nkab->Nsab", signs, h, dM, optimize=True)                   # L(δ) at each vertex
+    cross = np.swapaxes(M, 1, 2)[:, None] @ L
+    gram = (np.swapaxes(M, 1, 2) @ M)[:, None] + cross + np.swapaxes(cross, 2, 3)
+    mu = np.linalg.eigvalsh(gram)[..., 0].min(axis=1)
+    m_norm = _spectral_norm(M)
+    lin = np.sum(h * _spectral_norm(dM), axis=1)                                       # ≥ ‖L(δ)‖₂ on the cell
+    mu = mu - FLOAT_ERROR * (m_norm ** 2 + 2.0 * m_norm * lin)                         # eigvalsh and the products
+    iu, ju = np.triu_indices(n)
+    weight = np.where(iu == ju, 0.5, 1.0)
+    quad = np.sum(weight * h[:, iu] * h[:, ju] * _spectral_norm(d2M[:, iu, ju]), axis=1)
+    with np.errstate(invalid="ignore"):
+        low = np.sqrt(np.maximum(mu, 0.0)) * (1 - FLOAT_ERROR) - (quad + rem) * (1 + FLOAT_ERROR)
+    return np.where((mu > 0) & np.isfinite(low), low, -np.inf)
 
 
 def _vertex_norm(D: np.ndarray, h: np.ndarray) -> np.ndarray:

@@ -81,9 +81,11 @@ def test_third_order_remainder_holds_and_is_not_loose(name, half):
     centres = _centres(name, rng, 20)
     worst, cb = _remainder_ratios(robot, centres, np.full(centres.shape, half), rng)
     assert np.all(worst <= 1.0)                                                # a bound
-    floor = {"planar-2r position": [0.8], "planar-3r pose": [0.6], "ur5 zyx": [0.3, 0.04],
-             "panda extended": [0.2, 0.02]}[name]
-    assert np.all(worst[:len(floor)] >= floor)                                 # and not a loose one
+    # and not a loose one: the Euler block's floors (0.2 and more) fail the degree-two Euler rows, which attain
+    # 0.13 (ur5 at 0.08), 0.17 (ur5 at 0.02) and 0.09 (panda)
+    floor = {("planar-2r position", 0.3): [0.8], ("planar-3r pose", 0.2): [0.6], ("ur5 zyx", 0.08): [0.3, 0.2],
+             ("ur5 zyx", 0.02): [0.3, 0.4], ("panda extended", 0.04): [0.2, 0.2]}[name, half]
+    assert np.all(worst[:len(floor)] >= floor)
 
 
 def test_remainder_shrinks_like_the_cube_of_the_cell():
@@ -91,8 +93,9 @@ def test_remainder_shrinks_like_the_cube_of_the_cell():
     c = np.array([[0.1, -1.2, 1.4, -1.6, 1.5, -1.57]])
     rem = [np.array([r[0] for _, r in robot.jacobian_cell_bounds(c, np.full((1, 6), half)).blocks])
            for half in (0.04, 0.02)]
-    ratio = rem[0] / rem[1]                                  # 2³ = 8, plus terms of degree four and higher
-    assert np.all((7.9 < ratio) & (ratio < 10.0))
+    ratio = rem[0] / rem[1]                  # 2³ = 8 for the position block; the Euler block's cubic part (8) plus
+    assert 7.9 < ratio[0] < 10.0             # its remainder of degree four (16): between them, and a bound of
+    assert 8.5 < ratio[1] < 16.0             # degree two (4) fails
 
 
 def test_chart_lower_bound_holds_over_the_cell():
@@ -124,7 +127,7 @@ def test_taylor_model_arithmetic_on_known_functions():
     c1 = one.times_univariate(1, 0.0, 0.5, h[:, 1] ** 4 / 24)              # 1 − cos δ_1 ≈ δ_1²/2
     prod = (s0 + one) * (one - c1)                                          # (1 + sin δ_0) cos δ_1
     u = (prod * prod).shift(np.full(N, 2.0))                                # 2 + (1 + sin δ_0)² cos² δ_1
-    inv = u.compose(1 / u.c0, -1 / u.c0 ** 2, 2 / u.c0 ** 3, lambda lo, hi: 6 / lo ** 4)
+    inv = u.compose((1 / u.c0, -1 / u.c0 ** 2, 2 / u.c0 ** 3), lambda lo, hi: 6 / lo ** 4)
     f = lambda d: 1.0 / (2.0 + ((1 + np.sin(d[..., 0])) * np.cos(d[..., 1])) ** 2)
     for tm, g in ((prod, lambda d: (1 + np.sin(d[..., 0])) * np.cos(d[..., 1])), (inv, f)):
         for _ in range(40):
@@ -176,7 +179,7 @@ def test_taylor_model_products_and_rotations_cover_large_cells():
     v = _TaylorModel.constant(np.array([[1.0, 0.0, 0.3]]), h).rotate(0, axis)
     u = _TaylorModel.constant(np.full(1, 2.0), h) + _TaylorModel(np.zeros(1), np.ones((1, 1)), np.zeros((1, 1, 1)),
                                                                   np.zeros(1), h)                   # u = 2 + δ
-    inv = u.compose(np.full(1, 0.5), np.full(1, -0.25), np.full(1, 0.25), lambda lo, hi: 6.0 / lo ** 4)
+    inv = u.compose((np.full(1, 0.5), np.full(1, -0.25), np.full(1, 0.25)), lambda lo, hi: 6.0 / lo ** 4)
     for d in np.linspace(-1.0, 1.0, 21):
         exact = np.array([np.cos(d), np.sin(d), 0.3])
         poly = v.c0[0] + v.c1[0, 0] * d + v.c2[0, 0, 0] * d * d
@@ -272,3 +275,176 @@ def test_third_derivative_bounds_against_sympy_on_the_interval(lo, hi):
     assert np.isinf(_rsqrt_third(np.array([-0.1]), np.array([1.0]))[0])
     assert np.isinf(_inverse_third(np.array([0.0]), np.array([1.0]))[0])     # the sup is unbounded at u = 0
     assert np.isinf(_rsqrt_third(np.array([0.0]), np.array([1.0]))[0])
+
+
+# --- Taylor models of degree three (the orientation rows of a ZYX task) ---------------------------------------
+
+def _cubic_value(tm, b, delta):
+    """c0 + c1·δ + δᵀc2δ + Σ c3_ijk δ_iδ_jδ_k of cell b at δ, by loops."""
+    n = delta.size
+    v = _tm_value(tm, b, delta)
+    for i in range(n):
+        for j in range(n):
+            for k in range(n):
+                v = v + tm.c3[b, i, j, k] * delta[i] * delta[j] * delta[k]
+    return v
+
+
+def test_degree_three_models_are_the_taylor_polynomial_and_their_remainders_hold():
+    """sin and 1 − cos through a rotation, a product and 1/u, u^−½ composed: the cubic polynomial is the
+    Taylor polynomial of the function (against sympy) and the remainder holds at points of the cells."""
+    import sympy as sp
+
+    from flexcert.sim.chain import _inverse_fourth, _rsqrt_fourth, _TaylorModel
+
+    rng = np.random.default_rng(11)
+    N, n = 6, 2
+    h = rng.uniform(0.05, 0.4, (N, n))
+    axis = np.tile([0.0, 0.0, 1.0], (N, 1))
+    v = _TaylorModel.constant(np.tile([1.0, 0.0, 0.3], (N, 1)), h, degree=3).rotate(0, axis)   # (cos δ0, sin δ0, .3)
+    w = _TaylorModel.constant(np.tile([0.0, 1.0, 0.0], (N, 1)), h, degree=3).rotate(1, np.tile([1.0, 0, 0], (N, 1)))
+    u = (v[0] * w[1]).shift(np.full(N, 1.5))                                   # 1.5 + cos δ0 cos δ1
+    assert u.degree == 3
+    d = 4                                                                      # derivatives up to the third
+    inv = u.compose(tuple(sp.lambdify("u", sp.diff(1 / sp.Symbol("u"), "u", k))(u.c0) for k in range(d)),
+                    _inverse_fourth)
+    rsq = u.compose(tuple(sp.lambdify("u", sp.diff(sp.Symbol("u") ** sp.Rational(-1, 2), "u", k))(u.c0)
+                          for k in range(d)), _rsqrt_fourth)
+    x, y = sp.symbols("x y")
+    exact = {"u": 1.5 + sp.cos(x) * sp.cos(y)}
+    exact["inv"], exact["rsq"] = 1 / exact["u"], exact["u"] ** sp.Rational(-1, 2)
+    for name, tm in (("u", u), ("inv", inv), ("rsq", rsq)):        # every cell has its centre at δ = 0
+        f = sp.lambdify((x, y), exact[name])
+        series = sp.Poly(sp.series(sp.series(exact[name], x, 0, 4).removeO(), y, 0, 4).removeO(), x, y)
+        taylor = sp.lambdify((x, y), sum(float(cf) * x ** i * y ** j
+                                         for (i, j), cf in zip(series.monoms(), series.coeffs()) if i + j <= 3))
+        for b in range(N):
+            for _ in range(30):
+                delta = rng.uniform(-1, 1, n) * h[b]
+                assert _cubic_value(tm, b, delta) == pytest.approx(taylor(*delta), abs=1e-13), name
+                assert abs(f(*delta) - _cubic_value(tm, b, delta)) <= tm.rem[b] * (1 + 1e-12) + 1e-15
+    # the cubic term: sin δ0 = δ0 − δ0³/6 in the second component of v
+    assert v.c3[0, 0, 0, 0, 1] == pytest.approx(-1.0 / 6.0, abs=1e-15)
+
+
+def test_the_degree_three_product_remainder_is_attained_with_every_term():
+    from flexcert.sim.chain import _TaylorModel
+
+    rng = np.random.default_rng(13)
+    N, n = 3, 2
+    h = rng.uniform(0.1, 0.4, (N, n))
+
+    def model():
+        c2 = rng.uniform(0, 1, (N, n, n))
+        return _TaylorModel(rng.uniform(0.5, 2, N), rng.uniform(0, 1, (N, n)), 0.5 * (c2 + c2.transpose(0, 2, 1)),
+                            rng.uniform(0.01, 0.2, N), h, c3=rng.uniform(0, 1, (N, n, n, n)))
+
+    a, b = model(), model()
+    prod = a * b
+    for cell in range(N):
+        # every coefficient positive, δ = +h, both remainders at +rem: the error is the bound (degrees 4 to 6
+        # bounded by products of the parts' bounds, attained there)
+        fa = _cubic_value(a, cell, h[cell]) + a.rem[cell]
+        fb = _cubic_value(b, cell, h[cell]) + b.rem[cell]
+        assert fa * fb - _cubic_value(prod, cell, h[cell]) == pytest.approx(prod.rem[cell], rel=1e-12)
+        for _ in range(100):
+            d = rng.uniform(-1, 1, n) * h[cell]
+            ra, rb = rng.uniform(-1, 1, 2) * (a.rem[cell], b.rem[cell])
+            err = (_cubic_value(a, cell, d) + ra) * (_cubic_value(b, cell, d) + rb) - _cubic_value(prod, cell, d)
+            assert abs(err) <= prod.rem[cell] * (1 + 1e-12)
+    # truncation to degree two moves Σ|sym c3|hhh into the remainder, which then holds for the cubic model
+    two = prod.truncated()
+    assert two.degree == 2 and np.all(two.rem > prod.rem)
+    for _ in range(100):
+        d = rng.uniform(-1, 1, n) * h[0]
+        assert abs(_cubic_value(prod, 0, d) - _tm_value(two, 0, d)) <= (two.rem[0] - prod.rem[0]) * (1 + 1e-12)
+
+
+def test_a_degree_three_rotation_covers_a_large_cell_and_the_degrees_do_not_mix_silently():
+    from flexcert.sim.chain import _TaylorModel
+
+    h = np.ones((1, 1))
+    v = _TaylorModel.constant(np.array([[1.0, 0.0, 0.3]]), h, degree=3).rotate(0, np.array([[0.0, 0.0, 1.0]]))
+    for d in np.linspace(-1.0, 1.0, 41):
+        exact = np.array([np.cos(d), np.sin(d), 0.3])
+        poly = v.c0[0] + v.c1[0, 0] * d + v.c2[0, 0, 0] * d * d + v.c3[0, 0, 0, 0] * d ** 3
+        assert np.all(np.abs(exact - poly) <= v.rem[0] + 1e-15)
+    # sin to degree five (1/120) and 1 − cos to degree four (1/24): the remainders of a unit vector at h = 1
+    np.testing.assert_allclose(v.rem[0], [1 / 24, 1 / 120, 0.0], atol=1e-15)
+    two = _TaylorModel.constant(np.ones(1), h)
+    with pytest.raises(ValueError, match="s3 must be 0"):
+        two.times_univariate(0, 1.0, 0.0, np.ones(1), s3=-1 / 6)
+    with pytest.raises(ValueError, match="degree 2 composes with 3 derivatives, got 4"):
+        two.shift(np.ones(1)).compose((1.0, 1.0, 1.0, 1.0), lambda lo, hi: 1.0)
+
+
+@pytest.mark.parametrize("lo, hi", [(0.3, 0.9), (0.05, 0.2), (0.7, 0.71), (1.0, 3.0)])
+def test_fourth_derivative_bounds_against_sympy_on_the_interval(lo, hi):
+    import sympy as sp
+
+    from flexcert.sim.chain import _inverse_fourth, _rsqrt_fourth
+
+    u = sp.symbols("u", positive=True)
+    for f, bound in ((1 / u, _inverse_fourth), (u ** sp.Rational(-1, 2), _rsqrt_fourth)):
+        fourth = sp.lambdify(u, sp.diff(f, u, 4))
+        true_sup = float(np.max(np.abs(fourth(np.linspace(lo, hi, 2001)))))
+        got = float(bound(np.array([lo]), np.array([hi]))[0])
+        assert true_sup <= got <= true_sup * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("degree", [2, 3])
+def test_the_univariate_factor_remainder_is_attained_with_every_term(degree):
+    """``s(δ_j)·model`` with every coefficient positive, δ = +h and both remainders at their bounds: the error of
+    the kept polynomial is the stated remainder (a dropped term of it fails), and it holds inside the cell."""
+    from flexcert.sim.chain import _TaylorModel
+
+    rng = np.random.default_rng(17)
+    N, n, j = 3, 3, 1
+    h = rng.uniform(0.2, 0.6, (N, n))
+    c2 = rng.uniform(0, 1, (N, n, n))
+    model = _TaylorModel(rng.uniform(0.5, 2, N), rng.uniform(0, 1, (N, n)), 0.5 * (c2 + c2.transpose(0, 2, 1)),
+                         rng.uniform(0.01, 0.2, N), h, c3=rng.uniform(0, 1, (N, n, n, n)) if degree == 3 else None)
+    s1, s2, s3 = 0.7, 0.4, (0.3 if degree == 3 else 0.0)
+    rs = rng.uniform(0.01, 0.1, N)
+    base = _TaylorModel.constant(rng.uniform(-1, 1, N), h, degree)
+    out = model.times_univariate(j, s1, s2, rs, s3=s3, plus=base)
+    value = _cubic_value if degree == 3 else _tm_value
+    for cell in range(N):
+        hj = h[cell, j]
+        s = s1 * hj + s2 * hj ** 2 + s3 * hj ** 3 + rs[cell]
+        exact = s * (value(model, cell, h[cell]) + model.rem[cell]) + base.c0[cell]
+        assert exact - value(out, cell, h[cell]) == pytest.approx(out.rem[cell], rel=1e-12)
+        for _ in range(100):
+            d = rng.uniform(-1, 1, n) * h[cell]
+            r, rm = rng.uniform(-1, 1) * rs[cell], rng.uniform(-1, 1) * model.rem[cell]
+            s = s1 * d[j] + s2 * d[j] ** 2 + s3 * d[j] ** 3 + r
+            err = s * (value(model, cell, d) + rm) + base.c0[cell] - value(out, cell, d)
+            assert abs(err) <= out.rem[cell] * (1 + 1e-12)
+
+
+def test_nested_degree_three_rotations_are_the_taylor_polynomial():
+    """R_z(δ0) R_x(δ1) p at degree three against sympy's series: the cubic terms of a rotation of a model that
+    already depends on δ (sin's δ³, (1 − cos)'s δ² times the first-order part) are kept exactly."""
+    import sympy as sp
+
+    from flexcert.sim.chain import _TaylorModel
+
+    h = np.array([[0.5, 0.7]])
+    p = np.array([[0.3, -0.8, 0.5]])
+    tm = _TaylorModel.constant(p, h, degree=3).rotate(1, np.array([[1.0, 0.0, 0.0]]))
+    tm = tm.rotate(0, np.array([[0.0, 0.0, 1.0]]))
+    x, y = sp.symbols("x y")
+    Rz = sp.Matrix([[sp.cos(x), -sp.sin(x), 0], [sp.sin(x), sp.cos(x), 0], [0, 0, 1]])
+    Rx = sp.Matrix([[1, 0, 0], [0, sp.cos(y), -sp.sin(y)], [0, sp.sin(y), sp.cos(y)]])
+    exact = Rz * Rx * sp.Matrix(p[0].tolist())
+    rng = np.random.default_rng(19)
+    for comp in range(3):
+        series = sp.Poly(sp.series(sp.series(exact[comp], x, 0, 4).removeO(), y, 0, 4).removeO(), x, y)
+        taylor = sp.lambdify((x, y), sum(float(cf) * x ** i * y ** j
+                                         for (i, j), cf in zip(series.monoms(), series.coeffs()) if i + j <= 3))
+        f = sp.lambdify((x, y), exact[comp])
+        for _ in range(40):
+            d = rng.uniform(-1, 1, 2) * h[0]
+            got = _cubic_value(tm, 0, d)[comp]
+            assert got == pytest.approx(taylor(*d), abs=1e-13)
+            assert abs(f(*d) - got) <= tm.rem[0, comp] * (1 + 1e-12)

@@ -126,9 +126,10 @@ def test_cell_bounds_are_valid_and_tight_on_the_planar_chain(half):
         assert ev["s_G"][b] - ev["low_G"][b] <= 1.25 * spread
 
 
-def test_cell_bound_is_the_relative_taylor_form(ur5):
-    """low_G of a cell, recomputed from the CellJacobian with explicit loops: X = G(c)⁻¹ on the side whose
-    first-order term is smaller, the vertex maximum of ‖XL(δ)‖, ½Σh_ih_j‖X∂_i∂_jG‖ and ‖X‖‖R‖."""
+def test_cell_bound_is_the_better_of_the_relative_and_the_vertex_gram_forms(ur5):
+    """low_G of a cell, recomputed from the CellJacobian with explicit loops: the larger of the relative form
+    (X = G(c)⁻¹ on the side whose first-order term is smaller, the vertex maximum of ‖XL(δ)‖,
+    ½Σh_ih_j‖X∂_i∂_jG‖ and ‖X‖‖R‖) and the vertex Gram form; each wins on some of these cells."""
     import itertools
 
     from flexcert.verify.coverage import FLOAT_ERROR, _Cells
@@ -137,11 +138,12 @@ def test_cell_bound_is_the_relative_taylor_form(ur5):
     rng = np.random.default_rng(12)
     W_L, W_R = np.sqrt(2 * gains.Dd), np.diag(rng.uniform(0.5, 2.0, 6))
     cells = _Cells(robot, W_L, W_R, 1e-6, 0.05)
-    c = rng.uniform(UR5_Q0 - 0.2, UR5_Q0 + 0.2, (4, 6))
-    h = rng.uniform(0.005, 0.02, (4, 6))
+    c = rng.uniform(UR5_Q0 - 0.2, UR5_Q0 + 0.2, (6, 6))
+    h = rng.uniform(0.005, 0.02, (6, 6)) * np.array([[1.0], [1.0], [1.0], [4.0], [4.0], [4.0]])
     ev = cells.evaluate(c, h)
     cb = robot.jacobian_cell_bounds(c, h)
-    for b in range(4):
+    wins = []
+    for b in range(6):
         G = W_L @ cb.J[b] @ W_R
         X = np.linalg.inv(G)
         dG = [W_L @ cb.dJ[b, k] @ W_R for k in range(6)]
@@ -157,9 +159,20 @@ def test_cell_bound_is_the_relative_taylor_form(ur5):
         res = np.linalg.norm(mul(G) - np.eye(6))
         xn = np.linalg.norm(X, 2) * (1 + FLOAT_ERROR)
         total = (res + lin + quad + xn * rem) * (1 + FLOAT_ERROR) + FLOAT_ERROR * xn * np.linalg.norm(G, 2)
-        assert ev["low_G"][b] == pytest.approx((1 - total) / xn, rel=1e-12)      # the rounding terms included
+        relative = (1 - total) / xn
+        # the vertex Gram bound: √μ − ½Σh_ih_j‖∂_i∂_jG‖ − ‖R‖, μ the least λ_min(GᵀG + GᵀL + LᵀG) at the 64 corners
+        gram = [G.T @ G + G.T @ L + L.T @ G for L in (sum(s[k] * h[b, k] * dG[k] for k in range(6))
+                                                       for s in itertools.product((1.0, -1.0), repeat=6))]
+        mu = min(np.linalg.eigvalsh(A)[0] for A in gram)
+        g, lin1 = np.linalg.norm(G, 2), sum(h[b, k] * np.linalg.norm(dG[k], 2) for k in range(6))
+        mu -= FLOAT_ERROR * (g ** 2 + 2 * g * lin1)
+        quad_abs = 0.5 * sum(h[b, i] * h[b, j] * np.linalg.norm(d2G[i][j], 2) for i in range(6) for j in range(6))
+        vertex = np.sqrt(mu) * (1 - FLOAT_ERROR) - (quad_abs + rem) * (1 + FLOAT_ERROR)
+        assert ev["low_G"][b] == pytest.approx(max(relative, vertex), rel=1e-12)   # the rounding terms included
+        wins.append(vertex > relative)
         assert ev["s_G"][b] == pytest.approx(np.linalg.svd(G, compute_uv=False)[-1], rel=1e-12)
         assert ev["low_C"][b] == pytest.approx(cb.chart_lower[b] - FLOAT_ERROR, abs=1e-15)
+    assert any(wins) and not all(wins)
 
 
 def test_vertex_norm_is_the_maximum_over_the_box_corners():
@@ -356,9 +369,9 @@ def test_a_budget_failure_counts_the_cells_that_pass_and_names_the_failing_bound
     robot, gains = ur5
     cert = verify.certify(robot, gains, verify.Box(UR5_Q0 - 0.15, UR5_Q0 + 0.15, samples=20), region_backoff=3.0)
     Q = cert.Q
-    res = verify.cover_box(robot, gains.Dd, Q, UR5_Q0 - 0.15, UR5_Q0 + 0.15, 1e-3, max_cells=60, batch=4)
+    res = verify.cover_box(robot, gains.Dd, Q, UR5_Q0 - 0.15, UR5_Q0 + 0.15, 1e-3, max_cells=30, batch=4)
     assert res.coverage == "samples"
-    m = re.match(r"cell budget of 60 reached: (\d+) cells pass \((\d+) covered, (\d+) still queued\), (\d+) do not; "
+    m = re.match(r"cell budget of 30 reached: (\d+) cells pass \((\d+) covered, (\d+) still queued\), (\d+) do not; "
                  r"at the weakest cell \(centre q = (\[[^]]*\]), half-widths ≤ ([0-9.]+) rad\) the bound that fails "
                  r"is σ_min\(G\) > 1 \+ η \(N\(q\) ≻ 0 through the LMI weights\): σ_min\(G\) − 1 ≥ (-[0-9.e-]+) there\. "
                  r"Try \[verify\] region_backoff", res.reason)
@@ -402,3 +415,66 @@ def test_a_share_in_parts_rounds_down_and_stays_in_range(share, parts):
     from flexcert.verify import coverage as cov
 
     assert cov.share_in_parts(share) == parts
+
+
+@pytest.mark.parametrize("dM01, dM11, h, vertex, relative", [
+    (0.0, -1.0, 2.0, 1.0, 0.8),                     # the large singular value moves: the vertex form is exact
+    (1.0, 0.0, 0.5, np.sqrt((101 - np.sqrt(99 ** 2 + 4 * 0.25)) / 2), 0.95),  # a coupling: second order only
+])
+def test_the_vertex_gram_bound_is_exact_to_first_order(dM01, dM11, h, vertex, relative):
+    """M(δ) = diag(1, 10) + δ D, one joint: λ_min(MᵀM + MᵀD δ + DᵀM δ) at δ = ±h is known by hand, and the
+    relative form, which pays ‖X D‖h whatever direction D moves, is looser."""
+    from flexcert.verify.coverage import _relative_lower, _vertex_gram_lower
+
+    M = np.diag([1.0, 10.0])[None]
+    dM = np.array([[[[0.0, dM01], [0.0, dM11]]]])
+    args = (M, dM, np.zeros((1, 1, 1, 2, 2)), np.zeros(1), np.full((1, 1), h))
+    assert _vertex_gram_lower(*args)[0] == pytest.approx(vertex, rel=1e-6)       # less the rounding allowance
+    assert _vertex_gram_lower(*args)[0] <= vertex
+    assert _relative_lower(*args)[1][0] == pytest.approx(relative, rel=1e-6)
+
+
+def test_the_vertex_gram_bound_takes_every_corner_not_half_of_them():
+    """σ_min(I + δ_0 I) = 1 + δ_0 is least at δ_0 = −h: λ_min(H(δ)) is not even in δ, so the bound must take all 2ⁿ
+    corners (the ± symmetry of the norm in the relative form does not hold here): √(1 − 2h) ≤ 1 − h."""
+    from flexcert.verify.coverage import _vertex_gram_lower
+
+    h = 0.3
+    dM = np.zeros((1, 2, 2, 2))
+    dM[0, 0] = np.eye(2)                                                    # joint 0 scales M, joint 1 does nothing
+    low = _vertex_gram_lower(np.eye(2)[None], dM, np.zeros((1, 2, 2, 2, 2)), np.zeros(1), np.full((1, 2), h))
+    assert low[0] == pytest.approx(np.sqrt(1 - 2 * h), rel=1e-8) and low[0] <= 1 - h
+    # more than 10 joints: no vertex bound
+    many = _vertex_gram_lower(np.eye(11)[None], np.zeros((1, 11, 11, 11)), np.zeros((1, 11, 11, 11, 11)),
+                              np.zeros(1), np.full((1, 11), 0.01))
+    assert many[0] == -np.inf
+
+
+@pytest.mark.parametrize("m", [3, 5])
+def test_vertex_gram_bound_holds_on_random_cells_with_a_remainder(m):
+    """For M(q) = M + Σ δ_k dM_k + ½Σ δ_kδ_l d2M_kl + R(δ), ‖R‖₂ ≤ rem (any R of that norm), the bound never
+    exceeds σ_min(M(q)) at corners and inner points: random ill-conditioned M, square and tall (m > n)."""
+    import itertools
+
+    from flexcert.verify.coverage import _vertex_gram_lower
+
+    rng = np.random.default_rng(23)
+    N, n, cols = 300, 3, 3
+    U = np.linalg.qr(rng.normal(size=(N, m, m)))[0][:, :, :cols]
+    V = np.linalg.qr(rng.normal(size=(N, cols, cols)))[0]
+    M = U * np.exp(rng.uniform(-1.0, 1.5, (N, 1, cols))) @ V
+    dM = rng.normal(size=(N, n, m, cols)) * np.exp(rng.uniform(-2.0, 1.0, (N, n, 1, 1)))
+    d2M = rng.normal(size=(N, n, n, m, cols)) * np.exp(rng.uniform(-1.0, 2.0, (N, 1, 1, 1, 1)))
+    d2M = 0.5 * (d2M + d2M.transpose(0, 2, 1, 3, 4))
+    h = rng.uniform(0.0, 0.15, (N, n))
+    rem = rng.uniform(0.0, 0.05, N)
+    low = _vertex_gram_lower(M, dM, d2M, rem, h)
+    assert np.isfinite(low).mean() > 0.5                                   # most cells get a bound to test
+    corners = np.array(list(itertools.product((-1.0, 1.0), repeat=n)))
+    pts = np.concatenate([corners, rng.uniform(-1.0, 1.0, (16, n))])
+    for b in range(N):
+        d = pts * h[b]
+        R = rng.normal(size=(len(pts), m, cols))
+        R *= rem[b] / np.linalg.norm(R, 2, axis=(1, 2))[:, None, None]
+        Mq = M[b] + np.einsum("pk,kij->pij", d, dM[b]) + 0.5 * np.einsum("pk,pl,klij->pij", d, d, d2M[b]) + R
+        assert np.linalg.svd(Mq, compute_uv=False)[:, -1].min() >= low[b] - 1e-12
