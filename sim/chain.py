@@ -37,12 +37,13 @@ Taylor models of degree three (the axes and the x axis too): a degree-two model 
 every product and of the composition by absolute values, and their cancellations are lost — on the UR5
 example's cells that made the Euler block's remainder 8–12× the true one (h = 0.05–0.1 rad), against 2.6–6×
 with the cubic terms kept exactly. The rows are then truncated to degree two (``_TaylorModel.truncated``:
-the cubic part, ``Σ|sym c3|hhh`` per entry, joins the remainder), so a ``CellJacobian`` is of degree two
+the cubic part, ``Σ_m |c3_m| h_ih_jh_k`` per entry, joins the remainder), so a ``CellJacobian`` is of degree two
 with a remainder of third order whatever the model's degree.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -136,8 +137,9 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 class _TaylorModel:
     """Taylor models of degree two or three in the cell offsets δ (|δ_k| ≤ h_k), batched over cells:
-    ``c0 + c1·δ + δᵀc2δ (+ Σ_ijk c3_ijk δ_iδ_jδ_k)`` (c2 symmetric, c3 in any index order) plus a remainder
-    ``|r| ≤ rem``, for arrays of shape S: c0 (N, *S), c1 (N, n, *S), c2 (N, n, n, *S), c3 (N, n, n, n, *S) or None
+    ``c0 + c1·δ + δᵀc2δ (+ Σ_m c3_m δ_iδ_jδ_k)`` (c2 symmetric; c3 one coefficient per monomial m = (i ≤ j ≤ k),
+    in lexicographic order, :func:`_cubic_tables`) plus a remainder ``|r| ≤ rem``, for arrays of shape S:
+    c0 (N, *S), c1 (N, n, *S), c2 (N, n, n, *S), c3 (N, n(n+1)(n+2)/6, *S) or None
     (degree two), rem (N, *S), h (N, n). A product or a composition keeps the terms up to the model's degree
     and bounds the others over the cell."""
 
@@ -156,18 +158,15 @@ class _TaylorModel:
         N, n = h.shape
         value = np.asarray(value, dtype=float)
         S = value.shape[1:]
-        c3 = np.zeros((N, n, n, n) + S) if degree == 3 else None
+        c3 = np.zeros((N, len(_cubic_tables(n).triples)) + S) if degree == 3 else None
         return cls(value, np.zeros((N, n) + S), np.zeros((N, n, n) + S), np.zeros(value.shape), h, c3)
 
-    def degree_bounds(self, symmetrize: bool = False):
-        """``Σ|c1|h``, ``Σ|c2|hh`` and ``Σ|c3|hhh`` (bounds of the homogeneous parts over the cell; the last is 0
-        for a model of degree two, and with ``symmetrize`` the tighter ``Σ|sym c3|hhh``, c3 averaged over the orders
-        of its indices first, which costs more than the loss it saves inside a chain of products). Kept once
-        computed: a model's coefficients are not changed after it is made."""
-        if symmetrize and self.c3 is not None:
-            return self.degree_bounds()[:2] + (_weighted_abs_sum(_symmetrized(self.c3), self.h, 3),)
+    def degree_bounds(self):
+        """``Σ|c1|h``, ``Σ|c2|hh`` and ``Σ_m |c3_m| h_ih_jh_k`` (bounds of the homogeneous parts over the cell; the
+        last is 0 for a model of degree two). Kept once computed: a model's coefficients are not changed after it
+        is made."""
         if self._bounds is None:
-            b3 = 0.0 if self.c3 is None else _weighted_abs_sum(self.c3, self.h, 3)
+            b3 = 0.0 if self.c3 is None else _cubic_abs_sum(self.c3, self.h)
             self._bounds = (_weighted_abs_sum(self.c1, self.h, 1), _weighted_abs_sum(self.c2, self.h, 2), b3)
         return self._bounds
 
@@ -180,11 +179,13 @@ class _TaylorModel:
         """The same function as a model of degree two: the cubic part moves into the remainder."""
         if self.c3 is None:
             return self
-        return _TaylorModel(self.c0, self.c1, self.c2, self.rem + self.degree_bounds(symmetrize=True)[2], self.h)
+        return _TaylorModel(self.c0, self.c1, self.c2, self.rem + self.degree_bounds()[2], self.h)
 
     def _cubic(self) -> np.ndarray:
         """c3, zeros for a model of degree two."""
-        return self.c3 if self.c3 is not None else np.zeros(self.c2.shape[:2] + self.c2.shape[1:])
+        if self.c3 is not None:
+            return self.c3
+        return np.zeros(self.c1.shape[:1] + (len(_cubic_tables(self.h.shape[1]).triples),) + self.c1.shape[2:])
 
     def __add__(self, o):
         c3 = None if self.c3 is None and o.c3 is None else self._cubic() + o._cubic()
@@ -196,7 +197,7 @@ class _TaylorModel:
 
     def scale(self, f: np.ndarray) -> "_TaylorModel":
         """Times an array f (N, *S) that does not depend on δ."""
-        c3 = None if self.c3 is None else self.c3 * f[:, None, None, None]
+        c3 = None if self.c3 is None else self.c3 * f[:, None]
         return _TaylorModel(self.c0 * f, self.c1 * f[:, None], self.c2 * f[:, None, None], self.rem * np.abs(f),
                             self.h, c3)
 
@@ -213,9 +214,8 @@ class _TaylorModel:
             c3 = None
             high = A1 * B2 + A2 * B1 + A2 * B2                                   # degrees 3 and 4
         else:
-            a3, b3 = self._cubic(), o._cubic()
-            c3 = a3 * b0[:, None, None, None] + a0[:, None, None, None] * b3 \
-                + a1[:, :, None, None] * b2[:, None] + a2[:, :, :, None] * b1[:, None, None]
+            c3 = self._cubic() * b0[:, None] + a0[:, None] * o._cubic() + _linear_times_quadratic(a1, b2) \
+                + _linear_times_quadratic(b1, a2)
             high = A1 * B3 + A2 * B2 + A3 * B1 + A2 * B3 + A3 * B2 + A3 * B3      # degrees 4 to 6
         pa, pb = np.abs(a0) + A1 + A2 + A3, np.abs(b0) + B1 + B2 + B3
         rem = high + pa * o.rem + pb * self.rem + self.rem * o.rem
@@ -258,10 +258,11 @@ class _TaylorModel:
             c3 = None
             high = abs(s1) * hj * V2 + abs(s2) * hj ** 2 * (V1 + V2)
         else:
+            t = _cubic_tables(self.h.shape[1])
             c3 = start("c3")
-            c3[:, j] += s1 * self.c2
-            c3[:, j, j] += s2 * self.c1
-            c3[:, j, j, j] += s3 * self.c0
+            c3[:, t.times_pair[j]] += s1 * _quadratic_coefficients(self.c2)      # s1 δ_j · δᵀc2δ
+            c3[:, t.times_linear[j]] += s2 * self.c1                            # s2 δ_j² · c1·δ
+            c3[:, t.cube[j]] += s3 * self.c0
             high = abs(s1) * hj * V3 + abs(s2) * hj ** 2 * (V2 + V3) + abs(s3) * hj ** 3 * (V1 + V2 + V3)
         s_box = abs(s1) * hj + abs(s2) * hj ** 2 + abs(s3) * hj ** 3 + rs
         rem = high + rs * (np.abs(self.c0) + V1 + V2 + V3) + s_box * self.rem
@@ -286,9 +287,10 @@ class _TaylorModel:
         c3 = None if self.c3 is None else self.c3[..., idx]
         return _TaylorModel(self.c0[..., idx], self.c1[..., idx], self.c2[..., idx], self.rem[..., idx], self.h, c3)
 
-    def compose(self, derivatives, next_sup) -> "_TaylorModel":
-        """``φ(self)`` from ``derivatives``, φ and its derivatives at c0 up to the model's degree, and
-        ``next_sup(lower, upper)`` ≥ the sup of the next derivative's modulus on the range of the model."""
+    def compose(self, derivatives, remainder_factor) -> "_TaylorModel":
+        """``φ(self)`` from ``derivatives``, φ and its derivatives at c0 up to the model's degree d − 1, and
+        ``remainder_factor(lower, upper)``, a K with ``|φ(c0 + Δ) − Σ_{k<d} φ⁽ᵏ⁾Δᵏ/k!| ≤ K|Δ|ᵈ/d!`` for
+        ``|Δ| ≤ D`` on ``[lower, upper] = [c0 − D, c0 + D]`` (the sup of |φ⁽ᵈ⁾| there is one, by Lagrange)."""
         d = self.degree + 1
         if len(derivatives) != d:
             raise ValueError(f"a model of degree {self.degree} composes with {d} derivatives, got {len(derivatives)}")
@@ -299,7 +301,7 @@ class _TaylorModel:
             power = power * delta
             out = out + power.scale(derivatives[k] / math.factorial(k))
         out = out.shift(derivatives[0])
-        out.rem = out.rem + next_sup(self.c0 - D, self.c0 + D) * D ** d / math.factorial(d)
+        out.rem = out.rem + remainder_factor(self.c0 - D, self.c0 + D) * D ** d / math.factorial(d)
         return out
 
 
@@ -321,11 +323,64 @@ def _weighted_abs_sum(c: np.ndarray, h: np.ndarray, degree: int) -> np.ndarray:
     return np.matmul(weights[:, None, :], flat).reshape((N,) + c.shape[1 + degree:])
 
 
-def _symmetrized(c3: np.ndarray) -> np.ndarray:
-    """The mean of c3 (N, n, n, n, *S) over the six orders of its three offset indices (the same cubic form)."""
-    rest = tuple(range(4, c3.ndim))
-    return sum(c3.transpose((0,) + perm + rest) for perm in
-               ((1, 2, 3), (1, 3, 2), (2, 1, 3), (2, 3, 1), (3, 1, 2), (3, 2, 1))) / 6.0
+@dataclass(frozen=True)
+class _CubicTables:
+    """Index tables of the cubic monomials δ_iδ_jδ_k (i ≤ j ≤ k, lexicographic) in n offsets: ``triples`` (M, 3);
+    ``pairs`` (P, 2) the quadratic monomials (a ≤ b); ``times_pair[j, p]`` the monomial of δ_j times pair p,
+    ``times_linear[j, a]`` that of δ_j²δ_a, ``cube[j]`` that of δ_j³; ``split_linear``, ``split_pair`` and
+    ``split_valid`` (M, 3) the ways of writing a monomial as one offset times a pair (up to three, padded)."""
+
+    triples: np.ndarray
+    pairs: np.ndarray
+    times_pair: np.ndarray
+    times_linear: np.ndarray
+    cube: np.ndarray
+    split_linear: np.ndarray
+    split_pair: np.ndarray
+    split_valid: np.ndarray
+
+
+@functools.lru_cache(maxsize=None)
+def _cubic_tables(n: int) -> _CubicTables:
+    triples = [(i, j, k) for i in range(n) for j in range(i, n) for k in range(j, n)]
+    pairs = [(a, b) for a in range(n) for b in range(a, n)]
+    monomial = {t: m for m, t in enumerate(triples)}
+    pair = {p: q for q, p in enumerate(pairs)}
+    of = lambda *ijk: monomial[tuple(sorted(ijk))]                                  # noqa: E731
+    split = np.zeros((len(triples), 3, 3))
+    for m, t in enumerate(triples):
+        for slot, single in enumerate(sorted(set(t))):            # each distinct offset once: δ_s · (the rest)
+            rest = list(t)
+            rest.remove(single)
+            split[m, slot] = (single, pair[tuple(rest)], 1.0)
+    return _CubicTables(np.array(triples), np.array(pairs),
+                        np.array([[of(j, a, b) for a, b in pairs] for j in range(n)]),
+                        np.array([[of(j, j, a) for a in range(n)] for j in range(n)]),
+                        np.array([of(j, j, j) for j in range(n)]),
+                        split[:, :, 0].astype(int), split[:, :, 1].astype(int), split[:, :, 2])
+
+
+def _quadratic_coefficients(c2: np.ndarray) -> np.ndarray:
+    """The coefficients of δᵀc2δ per quadratic monomial δ_aδ_b (a ≤ b): c2_aa, and 2c2_ab for a < b; (N, P, *S)."""
+    pairs = _cubic_tables(c2.shape[1]).pairs
+    factor = np.where(pairs[:, 0] == pairs[:, 1], 1.0, 2.0).reshape((-1,) + (1,) * (c2.ndim - 3))
+    return c2[:, pairs[:, 0], pairs[:, 1]] * factor
+
+
+def _linear_times_quadratic(c1: np.ndarray, c2: np.ndarray) -> np.ndarray:
+    """The cubic coefficients of ``(c1·δ)(δᵀc2δ)`` per monomial, (N, M, *S)."""
+    t = _cubic_tables(c1.shape[1])
+    q = _quadratic_coefficients(c2)
+    valid = t.split_valid.reshape(t.split_valid.shape + (1,) * (c1.ndim - 2))
+    return np.sum(c1[:, t.split_linear] * q[:, t.split_pair] * valid, axis=2)
+
+
+def _cubic_abs_sum(c3: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """``Σ_m |c3_m| h_ih_jh_k`` (N, *S) for cubic coefficients per monomial c3 (N, M, *S)."""
+    t = _cubic_tables(h.shape[1]).triples
+    weights = h[:, t[:, 0]] * h[:, t[:, 1]] * h[:, t[:, 2]]
+    flat = np.abs(c3).reshape(c3.shape[:2] + (-1,))
+    return np.matmul(weights[:, None, :], flat).reshape(c3.shape[:1] + c3.shape[2:])
 
 
 def _axes_and_points(frame):
@@ -346,7 +401,7 @@ def _proximal_rotations(tm: _TaylorModel, A: np.ndarray, first_column: int = 1) 
         kept = _take_columns(tm, slice(0, j + 1))
         tm = _TaylorModel(*(np.concatenate([getattr(kept, f), getattr(turned, f)], axis=axis)
                             for f, axis in (("c0", 1), ("c1", 2), ("c2", 3), ("rem", 1))), tm.h,
-                          None if tm.c3 is None else np.concatenate([kept.c3, turned.c3], axis=4))
+                          None if tm.c3 is None else np.concatenate([kept.c3, turned.c3], axis=2))
     return tm
 
 
@@ -378,7 +433,7 @@ def chain_taylor_models(frame, h: np.ndarray, orientation_degree: int = 2):
 
 def _take_columns(tm: _TaylorModel, sl) -> _TaylorModel:
     return _TaylorModel(tm.c0[:, sl], tm.c1[:, :, sl], tm.c2[:, :, :, sl], tm.rem[:, sl], tm.h,
-                        None if tm.c3 is None else tm.c3[:, :, :, :, sl])
+                        None if tm.c3 is None else tm.c3[:, :, sl])
 
 
 def _inverse_third(lo, hi):
@@ -393,16 +448,23 @@ def _rsqrt_third(lo, hi):
         return np.where(lo > 0, 1.875 / np.where(lo > 0, lo, 1.0) ** 3.5, np.inf)
 
 
-def _inverse_fourth(lo, hi):
-    """sup |d⁴/du⁴ u⁻¹| = 24/u⁵ on [lo, hi] (inf unless lo > 0)."""
+def _inverse_series_factor(lo, hi):
+    """K with ``|1/(u₀ + Δ) − Σ_{k≤3} (−Δ)^k/u₀^{k+1}| ≤ K Δ⁴/4!`` for |Δ| ≤ D, [lo, hi] = [u₀ − D, u₀ + D]: the
+    remainder is exactly ``Δ⁴/(u₀⁴(u₀ + Δ))``, so K = 24/(u₀⁴ lo) (inf unless lo > 0); the sup of the fourth
+    derivative, 24/lo⁵, is larger by (u₀/lo)⁴."""
     with np.errstate(all="ignore"):
-        return np.where(lo > 0, 24.0 / np.where(lo > 0, lo, 1.0) ** 5, np.inf)
+        u0 = 0.5 * (lo + hi)
+        return np.where(lo > 0, 24.0 / (u0 ** 4 * np.where(lo > 0, lo, 1.0)), np.inf)
 
 
-def _rsqrt_fourth(lo, hi):
-    """sup |d⁴/du⁴ u^−½| = (105/16) u^−9/2 on [lo, hi] (inf unless lo > 0)."""
+def _rsqrt_series_factor(lo, hi):
+    """K with ``|(u₀ + Δ)^−½ − (its cubic Taylor polynomial)| ≤ K Δ⁴/4!`` for |Δ| ≤ D, [lo, hi] = [u₀ − D, u₀ + D]:
+    with e = Δ/u₀ the remainder is ``u₀^−½ Σ_{k≥4} C(−½, k) e^k`` and |C(−½, k)| ≤ C(−½, 4) = 35/128, so it is at
+    most ``u₀^−½ (35/128)|e|⁴/(1 − |e|)``: K = (105/16)/(u₀^3.5 lo) (inf unless lo > 0), against the fourth
+    derivative's sup (105/16)/lo^4.5."""
     with np.errstate(all="ignore"):
-        return np.where(lo > 0, 6.5625 / np.where(lo > 0, lo, 1.0) ** 4.5, np.inf)
+        u0 = 0.5 * (lo + hi)
+        return np.where(lo > 0, 6.5625 / (u0 ** 3.5 * np.where(lo > 0, lo, 1.0)), np.inf)
 
 
 def euler_zyx_taylor_models(ang: _TaylorModel, x_axis: _TaylorModel):
@@ -417,9 +479,9 @@ def euler_zyx_taylor_models(ang: _TaylorModel, x_axis: _TaylorModel):
     safe = np.where(u0 > 0, u0, 1.0)
     d = u.degree + 1                                                       # derivatives the composition takes
     inv = u.compose((1.0 / safe, -1.0 / safe ** 2, 2.0 / safe ** 3, -6.0 / safe ** 4)[:d],
-                    {3: _inverse_third, 4: _inverse_fourth}[d])
+                    {3: _inverse_third, 4: _inverse_series_factor}[d])
     rsq = u.compose((safe ** -0.5, -0.5 * safe ** -1.5, 0.75 * safe ** -2.5, -1.875 * safe ** -3.5)[:d],
-                    {3: _rsqrt_third, 4: _rsqrt_fourth}[d])
+                    {3: _rsqrt_third, 4: _rsqrt_series_factor}[d])
     w = x0 * ax + x1 * ay
     v = x0 * ay - x1 * ax
     gam = w * inv

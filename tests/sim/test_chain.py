@@ -280,13 +280,17 @@ def test_third_derivative_bounds_against_sympy_on_the_interval(lo, hi):
 # --- Taylor models of degree three (the orientation rows of a ZYX task) ---------------------------------------
 
 def _cubic_value(tm, b, delta):
-    """c0 + c1·δ + δᵀc2δ + Σ c3_ijk δ_iδ_jδ_k of cell b at δ, by loops."""
+    """c0 + c1·δ + δᵀc2δ + Σ_{i≤j≤k} c3_m δ_iδ_jδ_k of cell b at δ, by loops (m counts the monomials in
+    lexicographic order)."""
     n = delta.size
     v = _tm_value(tm, b, delta)
+    m = 0
     for i in range(n):
-        for j in range(n):
-            for k in range(n):
-                v = v + tm.c3[b, i, j, k] * delta[i] * delta[j] * delta[k]
+        for j in range(i, n):
+            for k in range(j, n):
+                v = v + tm.c3[b, m] * delta[i] * delta[j] * delta[k]
+                m += 1
+    assert m == tm.c3.shape[1]
     return v
 
 
@@ -295,7 +299,7 @@ def test_degree_three_models_are_the_taylor_polynomial_and_their_remainders_hold
     Taylor polynomial of the function (against sympy) and the remainder holds at points of the cells."""
     import sympy as sp
 
-    from flexcert.sim.chain import _inverse_fourth, _rsqrt_fourth, _TaylorModel
+    from flexcert.sim.chain import _inverse_series_factor, _rsqrt_series_factor, _TaylorModel
 
     rng = np.random.default_rng(11)
     N, n = 6, 2
@@ -307,9 +311,9 @@ def test_degree_three_models_are_the_taylor_polynomial_and_their_remainders_hold
     assert u.degree == 3
     d = 4                                                                      # derivatives up to the third
     inv = u.compose(tuple(sp.lambdify("u", sp.diff(1 / sp.Symbol("u"), "u", k))(u.c0) for k in range(d)),
-                    _inverse_fourth)
+                    _inverse_series_factor)
     rsq = u.compose(tuple(sp.lambdify("u", sp.diff(sp.Symbol("u") ** sp.Rational(-1, 2), "u", k))(u.c0)
-                          for k in range(d)), _rsqrt_fourth)
+                          for k in range(d)), _rsqrt_series_factor)
     x, y = sp.symbols("x y")
     exact = {"u": 1.5 + sp.cos(x) * sp.cos(y)}
     exact["inv"], exact["rsq"] = 1 / exact["u"], exact["u"] ** sp.Rational(-1, 2)
@@ -324,20 +328,20 @@ def test_degree_three_models_are_the_taylor_polynomial_and_their_remainders_hold
                 assert _cubic_value(tm, b, delta) == pytest.approx(taylor(*delta), abs=1e-13), name
                 assert abs(f(*delta) - _cubic_value(tm, b, delta)) <= tm.rem[b] * (1 + 1e-12) + 1e-15
     # the cubic term: sin δ0 = δ0 − δ0³/6 in the second component of v
-    assert v.c3[0, 0, 0, 0, 1] == pytest.approx(-1.0 / 6.0, abs=1e-15)
+    assert v.c3[0, 0, 1] == pytest.approx(-1.0 / 6.0, abs=1e-15)                   # the monomial δ0³
 
 
 def test_the_degree_three_product_remainder_is_attained_with_every_term():
     from flexcert.sim.chain import _TaylorModel
 
     rng = np.random.default_rng(13)
-    N, n = 3, 2
+    N, n = 3, 3                                 # three offsets: a monomial δ_0δ_1δ_2 splits three ways
     h = rng.uniform(0.1, 0.4, (N, n))
 
     def model():
         c2 = rng.uniform(0, 1, (N, n, n))
         return _TaylorModel(rng.uniform(0.5, 2, N), rng.uniform(0, 1, (N, n)), 0.5 * (c2 + c2.transpose(0, 2, 1)),
-                            rng.uniform(0.01, 0.2, N), h, c3=rng.uniform(0, 1, (N, n, n, n)))
+                            rng.uniform(0.01, 0.2, N), h, c3=rng.uniform(0, 1, (N, n * (n + 1) * (n + 2) // 6)))
 
     a, b = model(), model()
     prod = a * b
@@ -367,7 +371,7 @@ def test_a_degree_three_rotation_covers_a_large_cell_and_the_degrees_do_not_mix_
     v = _TaylorModel.constant(np.array([[1.0, 0.0, 0.3]]), h, degree=3).rotate(0, np.array([[0.0, 0.0, 1.0]]))
     for d in np.linspace(-1.0, 1.0, 41):
         exact = np.array([np.cos(d), np.sin(d), 0.3])
-        poly = v.c0[0] + v.c1[0, 0] * d + v.c2[0, 0, 0] * d * d + v.c3[0, 0, 0, 0] * d ** 3
+        poly = v.c0[0] + v.c1[0, 0] * d + v.c2[0, 0, 0] * d * d + v.c3[0, 0] * d ** 3
         assert np.all(np.abs(exact - poly) <= v.rem[0] + 1e-15)
     # sin to degree five (1/120) and 1 − cos to degree four (1/24): the remainders of a unit vector at h = 1
     np.testing.assert_allclose(v.rem[0], [1 / 24, 1 / 120, 0.0], atol=1e-15)
@@ -378,18 +382,28 @@ def test_a_degree_three_rotation_covers_a_large_cell_and_the_degrees_do_not_mix_
         two.shift(np.ones(1)).compose((1.0, 1.0, 1.0, 1.0), lambda lo, hi: 1.0)
 
 
-@pytest.mark.parametrize("lo, hi", [(0.3, 0.9), (0.05, 0.2), (0.7, 0.71), (1.0, 3.0)])
-def test_fourth_derivative_bounds_against_sympy_on_the_interval(lo, hi):
+@pytest.mark.parametrize("u0, D", [(0.6, 0.3), (0.125, 0.075), (0.705, 0.005), (2.0, 1.0), (0.93, 0.5)])
+def test_the_degree_three_composition_remainders_hold_and_beat_the_lagrange_form(u0, D):
+    """K·D⁴/4! bounds |φ(u0 + Δ) − T₃(Δ)| over |Δ| ≤ D for φ = 1/u and u^−½ (sympy's Taylor polynomial on a fine
+    grid, Δ = −D included, where the remainder is largest), is within 1/(1 − D/u0) of it at Δ = −D (not loose),
+    and is below the Lagrange bound sup|φ⁗|·D⁴/4! on [u0 − D, u0 + D]."""
     import sympy as sp
 
-    from flexcert.sim.chain import _inverse_fourth, _rsqrt_fourth
+    from flexcert.sim.chain import _inverse_series_factor, _rsqrt_series_factor
 
-    u = sp.symbols("u", positive=True)
-    for f, bound in ((1 / u, _inverse_fourth), (u ** sp.Rational(-1, 2), _rsqrt_fourth)):
-        fourth = sp.lambdify(u, sp.diff(f, u, 4))
-        true_sup = float(np.max(np.abs(fourth(np.linspace(lo, hi, 2001)))))
-        got = float(bound(np.array([lo]), np.array([hi]))[0])
-        assert true_sup <= got <= true_sup * (1 + 1e-12)
+    u, x = sp.symbols("u x", positive=True)
+    lo, hi = np.array([u0 - D]), np.array([u0 + D])
+    for f, factor in ((1 / u, _inverse_series_factor), (u ** sp.Rational(-1, 2), _rsqrt_series_factor)):
+        taylor = sum(sp.diff(f, u, k).subs(u, u0) * x ** k / sp.factorial(k) for k in range(4))
+        err = sp.lambdify(x, f.subs(u, u0 + x) - taylor, "mpmath")
+        grid = np.linspace(-D, D, 801)
+        worst = max(abs(float(err(float(d)))) for d in grid)
+        bound = float(factor(lo, hi)[0]) * D ** 4 / 24.0
+        assert worst <= bound * (1 + 1e-12)                    # attained at Δ = −D by 1/u (to rounding)
+        assert bound <= worst / (1 - D / u0) * (1 + 1e-9)
+        lagrange = float(np.max(np.abs(sp.lambdify(u, sp.diff(f, u, 4))(np.linspace(u0 - D, u0 + D, 2001)))))
+        assert bound <= lagrange * D ** 4 / 24.0 * (1 + 1e-12)
+    assert _inverse_series_factor(np.array([0.0]), np.array([1.0]))[0] == np.inf      # u may reach 0: no bound
 
 
 @pytest.mark.parametrize("degree", [2, 3])
@@ -403,7 +417,8 @@ def test_the_univariate_factor_remainder_is_attained_with_every_term(degree):
     h = rng.uniform(0.2, 0.6, (N, n))
     c2 = rng.uniform(0, 1, (N, n, n))
     model = _TaylorModel(rng.uniform(0.5, 2, N), rng.uniform(0, 1, (N, n)), 0.5 * (c2 + c2.transpose(0, 2, 1)),
-                         rng.uniform(0.01, 0.2, N), h, c3=rng.uniform(0, 1, (N, n, n, n)) if degree == 3 else None)
+                         rng.uniform(0.01, 0.2, N), h,
+                         c3=rng.uniform(0, 1, (N, n * (n + 1) * (n + 2) // 6)) if degree == 3 else None)
     s1, s2, s3 = 0.7, 0.4, (0.3 if degree == 3 else 0.0)
     rs = rng.uniform(0.01, 0.1, N)
     base = _TaylorModel.constant(rng.uniform(-1, 1, N), h, degree)
