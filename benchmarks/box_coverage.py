@@ -9,7 +9,7 @@ samples-only check of that many points costs.
 Cases: the planar 2R Cartesian box of examples/planar_2r.toml; the UR5-class arm (builtin:ur5,
 ZYX pose task) on boxes of half-width 0.03 and 0.06 rad around the example's q0, and the shipped
 example's full box (half-widths 0.3 rad) at the back-offs κ = 1 and 2 (the example uses 2); the
-Panda example (±0.02 rad) and its box doubled (±0.04 rad).
+Panda example (±0.1 rad) and its box doubled (±0.2 rad).
 
 Workers: the same coverage (the certified Q of a box) in this process and on a warm local Dask cluster of W worker
 processes (verify/distributed.py, as `flexcert certify --workers W` runs it): cells per second, the speedup, and
@@ -122,9 +122,9 @@ def main() -> None:
         run(f"UR5 example box (±0.3 rad, region_backoff {backoff:g})", robot, gains, region,
             **dict(opts, region_backoff=backoff, max_cells=args.full_budget))
     robot, gains, region, opts = _example("panda_cartesian.toml")
-    run("Panda example box (±0.02 rad)", robot, gains, region, **opts)
+    run("Panda example box (±0.1 rad)", robot, gains, region, **opts)
     c, h = 0.5 * (region.q_min + region.q_max), 0.5 * (region.q_max - region.q_min)
-    run("Panda box doubled (±0.04 rad)", robot, gains, verify.Box(c - 2 * h, c + 2 * h, samples=region.samples),
+    run("Panda box doubled (±0.2 rad)", robot, gains, verify.Box(c - 2 * h, c + 2 * h, samples=region.samples),
         **dict(opts, max_cells=args.full_budget))
 
 

@@ -91,6 +91,10 @@ class CellJacobian:
         (``|cos β|`` for ZYX Euler angles; 1 when the chart has none).
     chart_center : ndarray (N,)
         That distance at the centre.
+    entry_remainder : ndarray (N, m, n) or None
+        Bounds of the remainder's entries, ``|R_ij| ≤ ρ_ij`` over the cell (inf where none is known), from
+        which the block bounds come; None when only the blocks are known. A weighted remainder
+        ``‖W_L R W_R‖₂ ≤ ‖|W_L| ρ |W_R|‖₂`` follows from it.
     """
 
     J: np.ndarray
@@ -99,6 +103,7 @@ class CellJacobian:
     blocks: tuple
     chart_lower: np.ndarray
     chart_center: np.ndarray
+    entry_remainder: np.ndarray | None = None
 
     def block_remainders(self) -> list:
         """Each row block's remainder bound (N,), with a bound that is not a number taken as infinite."""
@@ -511,6 +516,11 @@ def _block_remainder(rem: np.ndarray) -> np.ndarray:
     return np.where(np.isnan(out), np.inf, out) * (1 + 1e-12)
 
 
+def _entry_remainder(rem: np.ndarray) -> np.ndarray:
+    """Entry bounds with one that is not a number taken as infinite."""
+    return np.where(np.isnan(rem), np.inf, rem)
+
+
 def geometric_cell_jacobian(frame, h: np.ndarray, rows: list[int]) -> CellJacobian:
     """:class:`CellJacobian` of rows of the 6-row geometric Jacobian (0-2 linear, 3-5 angular) over cells
     with half-widths h (N, n), one block for the linear rows and one for the angular rows."""
@@ -519,7 +529,7 @@ def geometric_cell_jacobian(frame, h: np.ndarray, rows: list[int]) -> CellJacobi
     groups = [[i for i, r in enumerate(rows) if r < 3], [i for i, r in enumerate(rows) if r >= 3]]
     blocks = tuple((g, _block_remainder(rem[:, g])) for g in groups if g)
     ones = np.ones(J.shape[0])
-    return CellJacobian(J, dJ, d2J, blocks, ones, ones)
+    return CellJacobian(J, dJ, d2J, blocks, ones, ones, _entry_remainder(rem))
 
 
 def zyx_cell_jacobian(frame, h: np.ndarray) -> CellJacobian:
@@ -530,7 +540,7 @@ def zyx_cell_jacobian(frame, h: np.ndarray) -> CellJacobian:
         eul, c_low, c_centre = euler_zyx_taylor_models(ang, x_axis)
     J, dJ, d2J, rem = _matrix([lin[0], lin[1], lin[2]] + [row.truncated() for row in eul])
     blocks = (([0, 1, 2], _block_remainder(rem[:, :3])), ([3, 4, 5], _block_remainder(rem[:, 3:])))
-    return CellJacobian(J, dJ, d2J, blocks, c_low, c_centre)
+    return CellJacobian(J, dJ, d2J, blocks, c_low, c_centre, _entry_remainder(rem))
 
 
 def taylor_deviation_bound(dJ: np.ndarray, d2J: np.ndarray, remainder: np.ndarray, h: np.ndarray) -> np.ndarray:

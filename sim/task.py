@@ -383,5 +383,7 @@ class ExtendedPoseTask(ZyxPoseTask):
         dJ = np.concatenate([cell.dJ, np.zeros((N, n, 1, n))], axis=2)
         d2J = np.concatenate([cell.d2J, np.zeros((N, n, n, 1, n))], axis=3)
         blocks = tuple(cell.blocks) + (([6], np.zeros(N)),)                # a constant row: no remainder
-        return CellJacobian(J, dJ, d2J, blocks, cell.chart_lower, cell.chart_center)
+        entries = None if cell.entry_remainder is None else \
+            np.concatenate([cell.entry_remainder, np.zeros((N, 1, n))], axis=1)
+        return CellJacobian(J, dJ, d2J, blocks, cell.chart_lower, cell.chart_center, entries)
 

@@ -7,7 +7,7 @@ from the product of exponentials, the ZYX rows with a lower bound of ``cos β`` 
 every q = c + δ of the cell
 
     G(q) = G(c) + L(δ) + ½ B(δ, δ) + R,   L = Σ_k δ_k ∂_kG(c),  B = Σ_ij δ_iδ_j ∂_i∂_jG(c),
-    ‖R‖₂ ≤ ‖W_R‖ Σ_b ‖W_L[:, b]‖ ρ_b,
+    ‖R‖₂ ≤ min(‖W_R‖ Σ_b ‖W_L[:, b]‖ ρ_b, ‖|W_L| ρ_J |W_R|‖₂)   (ρ_J the entry bounds, |R_J| ≤ ρ_J),
 
 with ``R = (Q⁻¹)_zz``, ``G(q) = W_L J(q) W_R``, ``W_L = √2 D_d^½``, ``W_R = R^−½`` (N(q) ≻ 0 ⇔
 ``2J(q)ᵀD_dJ(q) ≻ R`` ⇔ ``σ_min(G(q)) > 1``). The deviation is measured relative to G(c): with
@@ -61,7 +61,7 @@ import numpy as np
 from flexcert.sim import RobotModel, counted
 from flexcert.sim.chain import taylor_deviation_bound
 
-from .spectra import largest_eigenvalues
+from .spectra import largest_eigenvalues, smallest_eigenvalues
 
 __all__ = ["CoverageResult", "cover_box", "FLOAT_ERROR", "WEIGHT_SLACK", "coverage_weights", "share_in_parts", "PARTS"]
 
@@ -163,6 +163,10 @@ class _Cells:
         d2G = W_L @ cb.d2J @ W_R
         rem_G = self.wr * sum(float(np.linalg.norm(W_L[:, rows], 2)) * r
                               for (rows, _), r in zip(cb.blocks, cb.block_remainders()))
+        if cb.entry_remainder is not None:              # ‖W_L R W_R‖₂ ≤ ‖|W_L| ρ |W_R|‖₂ for |R_ij| ≤ ρ_ij
+            with np.errstate(invalid="ignore"):
+                entries = _spectral_norm(np.abs(W_L) @ cb.entry_remainder @ np.abs(W_R)) * (1 + FLOAT_ERROR)
+            rem_G = np.minimum(rem_G, np.where(np.isfinite(entries), entries, np.inf))
         s_G, low_G, share_G = _relative_lower(G, dG, d2G, rem_G, h)
         low_G = np.maximum(low_G, _vertex_gram_lower(G, dG, d2G, rem_G, h))
         s_J = np.linalg.svd(cb.J, compute_uv=False)[:, -1]
@@ -246,10 +250,10 @@ def _vertex_gram_lower(M: np.ndarray, dM: np.ndarray, d2M: np.ndarray, rem: np.n
     L = np.einsum("sk,Nk,Nkab->Nsab", signs, h, dM, optimize=True)                   # L(δ) at each vertex
     cross = np.swapaxes(M, 1, 2)[:, None] @ L
     gram = (np.swapaxes(M, 1, 2) @ M)[:, None] + cross + np.swapaxes(cross, 2, 3)
-    mu = np.linalg.eigvalsh(gram)[..., 0].min(axis=1)
+    mu = smallest_eigenvalues(gram.reshape((-1,) + gram.shape[2:])).reshape(N, -1).min(axis=1)   # NaN stays
     m_norm = _spectral_norm(M)
     lin = np.sum(h * _spectral_norm(dM), axis=1)                                       # ≥ ‖L(δ)‖₂ on the cell
-    mu = mu - FLOAT_ERROR * (m_norm ** 2 + 2.0 * m_norm * lin)                         # eigvalsh and the products
+    mu = mu - FLOAT_ERROR * (m_norm ** 2 + 2.0 * m_norm * lin)        # the products and λ_min (within 8nε·max|H|)
     iu, ju = np.triu_indices(n)
     weight = np.where(iu == ju, 0.5, 1.0)
     quad = np.sum(weight * h[:, iu] * h[:, ju] * _spectral_norm(d2M[:, iu, ju]), axis=1)

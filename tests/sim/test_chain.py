@@ -463,3 +463,25 @@ def test_nested_degree_three_rotations_are_the_taylor_polynomial():
             got = _cubic_value(tm, 0, d)[comp]
             assert got == pytest.approx(taylor(*d), abs=1e-13)
             assert abs(f(*d) - got) <= tm.rem[0, comp] * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("name, half", [("ur5 zyx", 0.08), ("panda extended", 0.04), ("planar-3r pose", 0.2)])
+def test_the_entry_remainders_hold_entry_by_entry_and_give_the_block_bounds(name, half):
+    robot = ROBOTS[name]()
+    rng = np.random.default_rng(29)
+    centres = _centres(name, rng, 10)
+    h = np.full(centres.shape, half)
+    cb = robot.jacobian_cell_bounds(centres, h)
+    rho = cb.entry_remainder
+    assert rho.shape == cb.J.shape
+    for rows, rem in cb.blocks:                                   # ‖·‖_F of a block's entry bounds, as stated
+        np.testing.assert_allclose(rem, np.sqrt(np.sum(rho[:, rows] ** 2, axis=(1, 2))), rtol=1e-11)
+    worst = 0.0
+    for b in range(centres.shape[0]):
+        for t in range(30):
+            d = rng.choice([-1.0, 1.0], robot.n) * h[b] * (1.0 if t % 2 == 0 else rng.uniform(0, 1, robot.n))
+            taylor = cb.J[b] + np.einsum("i,imn->mn", d, cb.dJ[b]) + 0.5 * np.einsum("i,j,ijmn->mn", d, d, cb.d2J[b])
+            err = np.abs(robot.task_jacobian(centres[b] + d) - taylor)
+            assert np.all(err <= rho[b] * (1 + 1e-12) + 1e-15)
+            worst = max(worst, np.max(err / np.where(rho[b] > 0, rho[b], np.inf)))
+    assert worst > 0.3                                            # attained within a factor of three somewhere

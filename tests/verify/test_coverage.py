@@ -142,13 +142,16 @@ def test_cell_bound_is_the_better_of_the_relative_and_the_vertex_gram_forms(ur5)
     h = rng.uniform(0.005, 0.02, (6, 6)) * np.array([[1.0], [1.0], [1.0], [4.0], [4.0], [4.0]])
     ev = cells.evaluate(c, h)
     cb = robot.jacobian_cell_bounds(c, h)
-    wins = []
+    wins, rem_wins = [], []
     for b in range(6):
         G = W_L @ cb.J[b] @ W_R
         X = np.linalg.inv(G)
         dG = [W_L @ cb.dJ[b, k] @ W_R for k in range(6)]
         d2G = [[W_L @ cb.d2J[b, i, j] @ W_R for j in range(6)] for i in range(6)]
         rem = np.linalg.norm(W_R, 2) * sum(np.linalg.norm(W_L[:, rows], 2) * r[b] for rows, r in cb.blocks)
+        entrywise = np.linalg.norm(np.abs(W_L) @ cb.entry_remainder[b] @ np.abs(W_R), 2) * (1 + FLOAT_ERROR)
+        rem_wins.append(entrywise < rem)
+        rem = min(rem, entrywise)                     # the block bounds, or the entry bounds weighted: the smaller
         tri = {side: sum(h[b, k] * np.linalg.norm(X @ dG[k] if side == "left" else dG[k] @ X, 2) for k in range(6))
                for side in ("left", "right")}
         side = "left" if tri["left"] < tri["right"] else "right"
@@ -172,7 +175,34 @@ def test_cell_bound_is_the_better_of_the_relative_and_the_vertex_gram_forms(ur5)
         wins.append(vertex > relative)
         assert ev["s_G"][b] == pytest.approx(np.linalg.svd(G, compute_uv=False)[-1], rel=1e-12)
         assert ev["low_C"][b] == pytest.approx(cb.chart_lower[b] - FLOAT_ERROR, abs=1e-15)
-    assert any(wins) and not all(wins)
+    assert any(wins) and not all(wins) and any(rem_wins)
+
+
+def test_the_weighted_entry_bound_holds_for_any_remainder_within_the_entry_bounds():
+    """‖W_L R W_R‖₂ ≤ ‖|W_L| ρ |W_R|‖₂ whenever |R_ij| ≤ ρ_ij: random R at the bounds with random signs and
+    inside them, dense weights with negative entries; and an infinite entry bound makes the bound infinite."""
+    from flexcert.verify.coverage import _spectral_norm
+
+    rng = np.random.default_rng(31)
+    for _ in range(200):
+        W_L, W_R = rng.normal(size=(6, 6)), rng.normal(size=(6, 6))
+        rho = rng.uniform(0, 1, (6, 6)) * (rng.uniform(size=(6, 6)) < 0.7)
+        bound = _spectral_norm((np.abs(W_L) @ rho @ np.abs(W_R))[None])[0]
+        for scale in (1.0, rng.uniform(0, 1, (6, 6))):
+            R = rho * rng.choice([-1.0, 1.0], (6, 6)) * scale
+            assert np.linalg.norm(W_L @ R @ W_R, 2) <= bound * (1 + 1e-12)
+
+
+def test_an_infinite_entry_bound_leaves_the_block_bound(ur5):
+    """A cell whose entry bounds hold an inf (a ZYX cell reaching cos β = 0) gets the block bound, which is
+    infinite there too: no finite σ_min(G) bound, and the cell is not covered."""
+    from flexcert.verify.coverage import _Cells
+
+    robot, gains = ur5
+    cells = _Cells(robot, np.sqrt(2 * gains.Dd), np.eye(6), 1e-6, 0.0)
+    ev = cells.evaluate(UR5_Q0[None], np.full((1, 6), 2.0))
+    cb = robot.jacobian_cell_bounds(UR5_Q0[None], np.full((1, 6), 2.0))
+    assert np.isinf(cb.entry_remainder).any() and ev["low_G"][0] == -np.inf and ev["key"][0] < 0
 
 
 def test_vertex_norm_is_the_maximum_over_the_box_corners():
