@@ -189,7 +189,10 @@ def test_gamma_at_rest_of_a_certificate_is_the_maximum_over_every_sample():
     cert = verify.certify(robot, gains, region, max_cells=1, accept_samples=True)
     qs = np.vstack(list(verify.sample_region(region)))
     brute = lmi.gamma_at_rest(cert.P, verify.rest_rates(robot, gains, qs), gains.Kd)[0]
-    assert cert.verdict == "samples-only" and cert.gamma_at_rest == pytest.approx(brute, rel=1e-13) and brute > 0
+    # the ±0.05 rad box is one cell of the coverage (certified) since the vertex Gram bound; γ at rest is the
+    # samples' maximum either way
+    assert cert.verdict in ("certified", "samples-only")
+    assert cert.gamma_at_rest == pytest.approx(brute, rel=1e-13) and brute > 0
 
 
 @pytest.mark.parametrize("kappa", [1.0, 2.0, 5.0])
