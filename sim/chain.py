@@ -64,10 +64,15 @@ class SerialChain:
         joint k's origin (on its axis) to the task point.
     parallel_axes : bool
         All joint axes parallel (a planar chain).
+    orientation_degree : int
+        The degree (2 or 3) of the Taylor models of the ZYX Euler rows over a cell (:func:`zyx_cell_jacobian`):
+        three is tighter (the box coverage) and about 1.7× the cost of two; what needs only J's deviation over a
+        cell (the region of attraction's branch and bound) asks for two.
     """
 
     reach: np.ndarray
     parallel_axes: bool = False
+    orientation_degree: int = 3
 
 
 @dataclass(frozen=True)
@@ -532,11 +537,12 @@ def geometric_cell_jacobian(frame, h: np.ndarray, rows: list[int]) -> CellJacobi
     return CellJacobian(J, dJ, d2J, blocks, ones, ones, _entry_remainder(rem))
 
 
-def zyx_cell_jacobian(frame, h: np.ndarray) -> CellJacobian:
+def zyx_cell_jacobian(frame, h: np.ndarray, orientation_degree: int = 3) -> CellJacobian:
     """:class:`CellJacobian` of the position + ZYX Euler analytic Jacobian over cells with half-widths h (N, n):
-    blocks position and Euler rows, chart distance ``cos β``."""
+    blocks position and Euler rows, chart distance ``cos β``; the Euler rows computed in Taylor models of degree
+    ``orientation_degree`` (2 or 3)."""
     with np.errstate(invalid="ignore", over="ignore"):            # unbounded cells carry inf (or nan → inf)
-        lin, ang, x_axis = chain_taylor_models(frame, h, orientation_degree=3)
+        lin, ang, x_axis = chain_taylor_models(frame, h, orientation_degree=orientation_degree)
         eul, c_low, c_centre = euler_zyx_taylor_models(ang, x_axis)
     J, dJ, d2J, rem = _matrix([lin[0], lin[1], lin[2]] + [row.truncated() for row in eul])
     blocks = (([0, 1, 2], _block_remainder(rem[:, :3])), ([3, 4, 5], _block_remainder(rem[:, 3:])))

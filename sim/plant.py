@@ -9,7 +9,7 @@ and the certificate evaluates its kinematics. The built-in robots of
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -214,12 +214,18 @@ class FlexiblePlant:
         A = solve_jacobian(J, inner, transpose=True)                         # J⁻ᵀ (C − M J⁻¹ J̇)
         return solve_jacobian(J, A.T, transpose=True).T
 
-    def jacobian_cell_bounds(self, centres: np.ndarray, half_widths: np.ndarray):
+    def jacobian_cell_bounds(self, centres: np.ndarray, half_widths: np.ndarray, orientation_degree: int = 3):
         """J, ∂J/∂q at the cell centres and second-derivative bounds over the cells
-        (:class:`~flexcert.sim.chain.CellJacobian`), or None when no rigorous bound is known."""
+        (:class:`~flexcert.sim.chain.CellJacobian`), or None when no rigorous bound is known;
+        ``orientation_degree`` (2 or 3) reaches the task through its :class:`~flexcert.sim.chain.SerialChain`
+        (the degree of the ZYX rows' Taylor models: 3 is tighter, 2 cheaper)."""
+        if orientation_degree not in (2, 3):
+            raise ValueError(f"orientation_degree: expected 2 or 3, got {orientation_degree!r}")
         centres = np.atleast_2d(np.asarray(centres, dtype=float))
         frame = None if self.task_map.space == "joint" else self.dynamics.terms(centres, None, frozenset(("frame",)))[3]
         chain = None if self.task_map.space == "joint" else self.dynamics.serial_chain()
+        if chain is not None and chain.orientation_degree != orientation_degree:
+            chain = replace(chain, orientation_degree=orientation_degree)
         return self.task_map.jacobian_cell_bounds(centres, frame, chain, np.atleast_2d(half_widths))
 
     def rhs(self, t: float, y: np.ndarray, tau_m: np.ndarray, tau_ext: np.ndarray,

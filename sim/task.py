@@ -319,7 +319,7 @@ class ZyxPoseTask(_TaskBase):
     def jacobian_cell_bounds(self, qs, frame, chain, h):
         if chain is None or frame is None:
             return None
-        return zyx_cell_jacobian(frame, h)
+        return zyx_cell_jacobian(frame, h, chain.orientation_degree)
 
 
 class ExtendedPoseTask(ZyxPoseTask):

@@ -84,7 +84,7 @@ class AttractionResult:
 
 def _cell_spread(robot, c: np.ndarray, h: np.ndarray, weight: np.ndarray | None = None):
     """``ℓ_J`` and the bound ``(‖W J(c)‖₂ + ‖W‖ℓ_J)‖h‖₂`` of how far ``W e`` moves over each cell (W = I default)."""
-    cb = robot.jacobian_cell_bounds(c, h)
+    cb = robot.jacobian_cell_bounds(c, h, orientation_degree=2)     # J's deviation only: degree two suffices
     W = np.eye(cb.J.shape[1]) if weight is None else weight
     Jn = np.linalg.norm(W @ cb.J, 2, axis=(1, 2))
     ell = taylor_deviation_bound(cb.dJ, cb.d2J, cb.remainder(), h)
@@ -142,7 +142,7 @@ def _angles_continuous(robot, lo, hi, xd, max_cells) -> tuple[bool, int, str]:
 
 def _directional_lower(robot, c: np.ndarray, h: np.ndarray, xd, K_half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``‖K_d^½e(c)‖`` and a lower bound of ``‖K_d^½e(q)‖`` on each cell (module docstring), (N,) each."""
-    cb = robot.jacobian_cell_bounds(c, h)
+    cb = robot.jacobian_cell_bounds(c, h, orientation_degree=2)     # J's deviation only: degree two suffices
     a = _errors(robot, c, xd) @ K_half.T                                   # K_d^½ e(c)
     norm = np.linalg.norm(a, axis=1)
     y = a / np.where(norm > 0, norm, 1.0)[:, None]

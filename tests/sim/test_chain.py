@@ -485,3 +485,19 @@ def test_the_entry_remainders_hold_entry_by_entry_and_give_the_block_bounds(name
             assert np.all(err <= rho[b] * (1 + 1e-12) + 1e-15)
             worst = max(worst, np.max(err / np.where(rho[b] > 0, rho[b], np.inf)))
     assert worst > 0.3                                            # attained within a factor of three somewhere
+
+
+def test_the_orientation_degree_changes_only_the_euler_remainder():
+    """Degree two and three: the same J, ∂J, ∂²J and position block at the centres (exact either way), a smaller
+    Euler remainder at degree three, both bounds (the degree-two one is the region of attraction's)."""
+    robot = ROBOTS["ur5 zyx"]()
+    rng = np.random.default_rng(41)
+    c = _centres("ur5 zyx", rng, 8)
+    h = np.full(c.shape, 0.06)
+    two, three = (robot.jacobian_cell_bounds(c, h, orientation_degree=d) for d in (2, 3))
+    for field in ("J", "dJ", "d2J", "chart_center"):
+        np.testing.assert_allclose(getattr(two, field), getattr(three, field), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(two.blocks[0][1], three.blocks[0][1], rtol=1e-12)
+    assert np.all(three.blocks[1][1] < 0.7 * two.blocks[1][1])
+    with pytest.raises(ValueError, match="orientation_degree: expected 2 or 3, got 4"):
+        robot.jacobian_cell_bounds(c, h, orientation_degree=4)
