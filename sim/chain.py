@@ -90,7 +90,9 @@ class CellJacobian:
     blocks : tuple of (list of int, ndarray (N,))
         Row blocks of J with a bound on ``‖J_b(q) − J_b(c) − Σδ_k∂_kJ_b − ½Σδ_iδ_j∂_i∂_jJ_b‖₂`` over
         the cell (inf where none is known), kept apart so that a weighting of the rows, such as
-        D_d^½, weighs each block's remainder.
+        D_d^½, weighs each block's remainder. The bound is of the exact function: where the exact remainder
+        is 0 (the last joint alone turning, the tip on its axis) a float evaluation of J differs from the
+        Taylor polynomial by its rounding (~1e-16 relative), which the coverage's ``FLOAT_ERROR`` covers.
     chart_lower : ndarray (N,)
         Lower bound over the cell of the distance to the chart's singularity
         (``|cos β|`` for ZYX Euler angles; 1 when the chart has none).
@@ -477,6 +479,21 @@ def _rsqrt_series_factor(lo, hi):
         return np.where(lo > 0, 6.5625 / (u0 ** 3.5 * np.where(lo > 0, lo, 1.0)), np.inf)
 
 
+def _inverse_derivatives(u0):
+    """1/u and its first three derivatives at u0."""
+    return 1.0 / u0, -1.0 / u0 ** 2, 2.0 / u0 ** 3, -6.0 / u0 ** 4
+
+
+def _rsqrt_derivatives(u0):
+    """u^−½ and its first three derivatives at u0."""
+    return u0 ** -0.5, -0.5 * u0 ** -1.5, 0.75 * u0 ** -2.5, -1.875 * u0 ** -3.5
+
+
+#: the remainder factor of the composition with 1/u and u^−½, by the number of derivatives taken (the degree + 1)
+INVERSE_REMAINDER = {3: _inverse_third, 4: _inverse_series_factor}
+RSQRT_REMAINDER = {3: _rsqrt_third, 4: _rsqrt_series_factor}
+
+
 def euler_zyx_taylor_models(ang: _TaylorModel, x_axis: _TaylorModel):
     """Taylor models of the ZYX rows (α, β, γ), each of shape (N, n) and of the degree of the models given, and
     ``(cos β lower, cos β centre)``."""
@@ -488,10 +505,8 @@ def euler_zyx_taylor_models(ang: _TaylorModel, x_axis: _TaylorModel):
     ok = (u0 > 0) & (lower > 0)
     safe = np.where(u0 > 0, u0, 1.0)
     d = u.degree + 1                                                       # derivatives the composition takes
-    inv = u.compose((1.0 / safe, -1.0 / safe ** 2, 2.0 / safe ** 3, -6.0 / safe ** 4)[:d],
-                    {3: _inverse_third, 4: _inverse_series_factor}[d])
-    rsq = u.compose((safe ** -0.5, -0.5 * safe ** -1.5, 0.75 * safe ** -2.5, -1.875 * safe ** -3.5)[:d],
-                    {3: _rsqrt_third, 4: _rsqrt_series_factor}[d])
+    inv = u.compose(_inverse_derivatives(safe)[:d], INVERSE_REMAINDER[d])
+    rsq = u.compose(_rsqrt_derivatives(safe)[:d], RSQRT_REMAINDER[d])
     w = x0 * ax + x1 * ay
     v = x0 * ay - x1 * ax
     gam = w * inv

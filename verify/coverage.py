@@ -241,7 +241,8 @@ def _vertex_gram_lower(M: np.ndarray, dM: np.ndarray, d2M: np.ndarray, rem: np.n
     ``√μ − ½ Σ_ij h_ih_j‖∂_i∂_jM‖ − rem`` with ``μ`` the least over the cell's 2ⁿ vertices δ of
     ``λ_min(MᵀM + MᵀL(δ) + L(δ)ᵀM)``; ``−inf`` where μ ≤ 0 or n > 10 (too many vertices).
 
-    M (N, m, n) with m ≥ n, dM (N, n, m, n), d2M (N, n, n, m, n), rem (N,) ≥ ‖remainder‖₂, h (N, n).
+    M (N, m, n) with m ≥ n, dM (N, n, m, n), d2M (N, n, n, m, n) symmetric in its two joint indices (the
+    quadratic term is summed over i ≤ j), rem (N,) ≥ ‖remainder‖₂, h (N, n) ≥ 0 (as ``_relative_lower``).
     """
     N, n = h.shape
     if n > 10:

@@ -501,3 +501,107 @@ def test_the_orientation_degree_changes_only_the_euler_remainder():
     assert np.all(three.blocks[1][1] < 0.7 * two.blocks[1][1])
     with pytest.raises(ValueError, match="orientation_degree: expected 2 or 3, got 4"):
         robot.jacobian_cell_bounds(c, h, orientation_degree=4)
+
+
+@pytest.mark.parametrize("degree", [2, 3])
+@pytest.mark.parametrize("u0, D", [(0.6, 0.3), (0.2, 0.15), (0.9, 0.05)])
+def test_the_euler_compositions_on_an_exactly_linear_argument(degree, u0, D):
+    """u = u0 + δ with no remainder: 1/u and u^−½ composed with the very derivative tables and remainder factors
+    the ZYX rows use are their Taylor polynomials (sympy) and the remainder holds; 1/u's is attained at δ = −D,
+    so a factorial or a power off in the composition fails (and so does a wrong derivative in a table)."""
+    import sympy as sp
+
+    from flexcert.sim import chain
+
+    h = np.array([[D]])
+    _linear = chain._TaylorModel(np.array([u0]), np.ones((1, 1)), np.zeros((1, 1, 1)), np.zeros(1), h,
+                                 None if degree == 2 else np.zeros((1, 1)))
+    x = sp.Symbol("x")
+    d = degree + 1
+    for f, table, factors in ((1 / (u0 + x), chain._inverse_derivatives, chain.INVERSE_REMAINDER),
+                              ((u0 + x) ** sp.Rational(-1, 2), chain._rsqrt_derivatives, chain.RSQRT_REMAINDER)):
+        tm = _linear.compose(tuple(np.array([v]) for v in table(u0)[:d]), factors[d])
+        poly = sp.lambdify(x, sp.series(f, x, 0, d).removeO())
+        exact = sp.lambdify(x, f)
+        value = _cubic_value if degree == 3 else _tm_value
+        for delta in np.linspace(-D, D, 41):
+            got = value(tm, 0, np.array([delta]))
+            assert got == pytest.approx(float(poly(delta)), abs=1e-12)
+            assert abs(float(exact(delta)) - got) <= tm.rem[0] * (1 + 1e-12) + 1e-16
+        if f == 1 / (u0 + x) and degree == 3:
+            assert abs(float(exact(-D)) - value(tm, 0, np.array([-D]))) == pytest.approx(tm.rem[0], rel=1e-9)
+
+
+def test_the_degree_three_euler_rows_hold_entry_by_entry_before_truncation():
+    """The ZYX rows of degree three against the analytic Jacobian at the 64 corners of small cells, entry by entry,
+    before their cubic part joins the remainder: a wrong cubic coefficient leaves an O(h³) error that the O(h⁴)
+    remainder does not cover."""
+    import itertools
+
+    from flexcert.sim import chain
+
+    robot = ROBOTS["ur5 zyx"]()
+    rng = np.random.default_rng(2)
+    c = rng.uniform(-np.pi, np.pi, (40, 6))
+    c = c[np.abs(np.cos(robot.kinematics_batch(c)[0][:, 4])) > 0.3][:12]
+    h = np.full(c.shape, 0.02)
+    frame = robot.dynamics.terms(c, None, frozenset(("frame",)))[3]
+    _, ang, x_axis = chain.chain_taylor_models(frame, h, orientation_degree=3)
+    rows, _, _ = chain.euler_zyx_taylor_models(ang, x_axis)
+    worst = 0.0
+    for b in range(c.shape[0]):
+        for s in itertools.product((-1.0, 1.0), repeat=6):
+            d = np.array(s) * h[b]
+            J = robot.task_jacobian(c[b] + d)
+            for r, tm in enumerate(rows):
+                err = np.abs(J[3 + r] - _cubic_value(tm, b, d))
+                assert np.all(err <= tm.rem[b] * (1 + 1e-9) + 1e-14)
+                worst = max(worst, float(np.max(err / np.maximum(tm.rem[b], 1e-300))))
+    assert worst > 0.2                                        # and the remainder is not loose by more than 5×
+
+
+@pytest.mark.parametrize("moving", [(5,), (4, 5), (0,), (3, 4, 5)])
+def test_the_remainders_hold_on_cells_where_few_joints_move(moving):
+    """Cells wide in a few joints only, where the bounds are tightest (the exact remainder reaches 0.98 of the
+    bound): valid there too, up to the float rounding of J itself (1e-14; with the last joint alone the position
+    block's exact remainder is 0, the tip being on its axis, and the coverage's FLOAT_ERROR covers the rest)."""
+    robot = ROBOTS["ur5 zyx"]()
+    rng = np.random.default_rng(43)
+    centres = _centres("ur5 zyx", rng, 10)
+    h = np.zeros(centres.shape)
+    h[:, list(moving)] = 0.25
+    cb = robot.jacobian_cell_bounds(centres, h)
+    worst = 0.0
+    for b in range(centres.shape[0]):
+        for t in range(40):
+            d = rng.choice([-1.0, 1.0], robot.n) * h[b] * (1.0 if t % 2 == 0 else rng.uniform(0.0, 1.0, robot.n))
+            taylor = cb.J[b] + np.einsum("i,imn->mn", d, cb.dJ[b]) + 0.5 * np.einsum("i,j,ijmn->mn", d, d, cb.d2J[b])
+            err = robot.task_jacobian(centres[b] + d) - taylor
+            for rows, rem in cb.blocks:
+                e = np.linalg.norm(err[rows], 2)
+                assert e <= rem[b] * (1 + 1e-9) + 1e-14
+                if rem[b] > 1e-10:
+                    worst = max(worst, e / rem[b])
+    assert worst > 0.5
+
+
+def test_sums_of_degree_three_models_keep_both_cubic_parts_and_cross_keeps_the_remainder_non_negative():
+    from flexcert.sim.chain import _TaylorModel
+
+    rng = np.random.default_rng(47)
+    N, n, M = 2, 3, 10
+    h = np.full((N, n), 0.3)
+    a, b = (_TaylorModel(rng.normal(size=N), rng.normal(size=(N, n)), np.zeros((N, n, n)), np.zeros(N), h,
+                         c3=rng.normal(size=(N, M))) for _ in range(2))
+    two = _TaylorModel.constant(rng.normal(size=N), h)                   # a degree-two model joins as cubic zero
+    d = rng.uniform(-1, 1, n) * h[0]
+    for out, sign in ((a + b, 1.0), (a - b, -1.0)):
+        assert _cubic_value(out, 0, d) == pytest.approx(_cubic_value(a, 0, d) + sign * _cubic_value(b, 0, d),
+                                                        abs=1e-13)
+    assert _cubic_value(a + two, 0, d) == pytest.approx(_cubic_value(a, 0, d) + two.c0[0], abs=1e-13)
+    v = _TaylorModel.constant(np.zeros((1, 3)), np.full((1, 1), 0.1))
+    v.rem = np.array([[1.0, 1.0, 0.0]])
+    out = v.cross(np.array([[0.0, 0.0, 1.0]]))                          # one axis per cell: the product by [a]×
+    np.testing.assert_allclose(out.rem, [[1.0, 1.0, 0.0]])
+    out = v.cross(np.array([[0.0, 0.0, -1.0]]))
+    np.testing.assert_allclose(out.rem, [[1.0, 1.0, 0.0]])
