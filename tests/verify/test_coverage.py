@@ -308,14 +308,8 @@ def test_relative_bound_holds_on_random_affine_cells():
     from flexcert.verify.coverage import _relative_lower
 
     rng = np.random.default_rng(21)
-    N, n, m = 400, 3, 3
-    U = np.linalg.qr(rng.normal(size=(N, m, m)))[0]
-    V = np.linalg.qr(rng.normal(size=(N, m, m)))[0]
-    M = U * np.exp(rng.uniform(-2.0, 2.0, (N, 1, m))) @ V
-    dM = rng.normal(size=(N, n, m, m)) * np.exp(rng.uniform(-2.0, 1.0, (N, n, 1, 1)))
-    d2M = rng.normal(size=(N, n, n, m, m)) * np.exp(rng.uniform(-1.0, 2.0, (N, 1, 1, 1, 1)))
-    d2M = 0.5 * (d2M + d2M.transpose(0, 2, 1, 3, 4))
-    h = rng.uniform(0.0, 0.1, (N, n))
+    N, n = 400, 3
+    M, dM, d2M, h = _random_taylor_cells(rng, N, n, 3, 3, 2.0, 0.1)
     _, low, _ = _relative_lower(M, dM, d2M, np.zeros(N), h)
     corners = np.array(list(itertools.product((-1.0, 1.0), repeat=n)))
     pts = np.concatenate([corners, rng.uniform(-1.0, 1.0, (24, n))])
@@ -323,6 +317,17 @@ def test_relative_bound_holds_on_random_affine_cells():
         d = pts * h[b]
         Mq = M[b] + np.einsum("pk,kij->pij", d, dM[b]) + 0.5 * np.einsum("pk,pl,klij->pij", d, d, d2M[b])
         assert np.linalg.svd(Mq, compute_uv=False)[:, -1].min() >= low[b] - 1e-12
+
+
+def _random_taylor_cells(rng, N: int, n: int, m: int, cols: int, spread: float, h_max: float):
+    """Random cells of an exact quadratic Taylor model: M (N, m, cols) with singular values e^[−spread, spread]
+    (m ≥ cols: tall when m > cols), dM, d2M (symmetric in the joints) of mixed scales, h (N, n) in [0, h_max]."""
+    U = np.linalg.qr(rng.normal(size=(N, m, m)))[0][:, :, :cols]
+    V = np.linalg.qr(rng.normal(size=(N, cols, cols)))[0]
+    M = U * np.exp(rng.uniform(-spread, spread, (N, 1, cols))) @ V
+    dM = rng.normal(size=(N, n, m, cols)) * np.exp(rng.uniform(-2.0, 1.0, (N, n, 1, 1)))
+    d2M = rng.normal(size=(N, n, n, m, cols)) * np.exp(rng.uniform(-1.0, 2.0, (N, 1, 1, 1, 1)))
+    return M, dM, 0.5 * (d2M + d2M.transpose(0, 2, 1, 3, 4)), rng.uniform(0.0, h_max, (N, n))
 
 
 @pytest.mark.parametrize("key, expected", [(0.0, "box"), (-1e-12, "samples"), (-1e-300, "samples")])
@@ -490,13 +495,7 @@ def test_vertex_gram_bound_holds_on_random_cells_with_a_remainder(m):
 
     rng = np.random.default_rng(23)
     N, n, cols = 300, 3, 3
-    U = np.linalg.qr(rng.normal(size=(N, m, m)))[0][:, :, :cols]
-    V = np.linalg.qr(rng.normal(size=(N, cols, cols)))[0]
-    M = U * np.exp(rng.uniform(-1.0, 1.5, (N, 1, cols))) @ V
-    dM = rng.normal(size=(N, n, m, cols)) * np.exp(rng.uniform(-2.0, 1.0, (N, n, 1, 1)))
-    d2M = rng.normal(size=(N, n, n, m, cols)) * np.exp(rng.uniform(-1.0, 2.0, (N, 1, 1, 1, 1)))
-    d2M = 0.5 * (d2M + d2M.transpose(0, 2, 1, 3, 4))
-    h = rng.uniform(0.0, 0.15, (N, n))
+    M, dM, d2M, h = _random_taylor_cells(rng, N, n, m, cols, 1.5, 0.15)
     rem = rng.uniform(0.0, 0.05, N)
     low = _vertex_gram_lower(M, dM, d2M, rem, h)
     assert np.isfinite(low).mean() > 0.5                                   # most cells get a bound to test
