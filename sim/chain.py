@@ -35,8 +35,8 @@ for ``a = a_k``; ``1/u`` and ``u^−½`` are composed with their next derivative
 over the cell, which also gives the chart's lower bound ``cos β ≥ √(min u)``. These rows are computed in
 Taylor models of degree three (the axes and the x axis too): a degree-two model bounds the cubic terms of
 every product and of the composition by absolute values, and their cancellations are lost — on the UR5
-example's cells that made the Euler block's remainder 8–12× the true one (h = 0.05–0.1 rad), against 2.6–6×
-with the cubic terms kept exactly. The rows are then truncated to degree two (``_TaylorModel.truncated``:
+example's cells that made the Euler block's remainder 8–12× the true one (h = 0.05–0.1 rad), against
+2.5–4.8× with the cubic terms kept exactly and the remainders of 1/u and u^−½ from their series. The rows are then truncated to degree two (``_TaylorModel.truncated``:
 the cubic part, ``Σ_m |c3_m| h_ih_jh_k`` per entry, joins the remainder), so a ``CellJacobian`` is of degree two
 with a remainder of third order whatever the model's degree.
 """

@@ -50,6 +50,7 @@ out make the coverage ``samples`` instead of ``box``.
 
 from __future__ import annotations
 
+import functools
 import heapq
 import itertools
 import math
@@ -236,6 +237,14 @@ def _relative_lower(M: np.ndarray, dM: np.ndarray, d2M: np.ndarray, rem: np.ndar
     return s_min, low, share
 
 
+@functools.lru_cache(maxsize=None)
+def _corner_signs(n: int) -> np.ndarray:
+    """The 2ⁿ sign patterns of a box's corners (2ⁿ, n), the first joint's sign +1 in the first half."""
+    signs = np.array(list(itertools.product((1.0, -1.0), repeat=n)))
+    signs.setflags(write=False)
+    return signs
+
+
 def _vertex_gram_lower(M: np.ndarray, dM: np.ndarray, d2M: np.ndarray, rem: np.ndarray, h: np.ndarray) -> np.ndarray:
     """A second lower bound of ``σ_min(M(q))`` over each cell, exact to first order (module docstring):
     ``√μ − ½ Σ_ij h_ih_j‖∂_i∂_jM‖ − rem`` with ``μ`` the least over the cell's 2ⁿ vertices δ of
@@ -247,8 +256,7 @@ def _vertex_gram_lower(M: np.ndarray, dM: np.ndarray, d2M: np.ndarray, rem: np.n
     N, n = h.shape
     if n > 10:
         return np.full(N, -np.inf)
-    signs = np.array(list(itertools.product((1.0, -1.0), repeat=n)))                    # (2ⁿ, n)
-    L = np.einsum("sk,Nk,Nkab->Nsab", signs, h, dM, optimize=True)                   # L(δ) at each vertex
+    L = np.einsum("sk,Nk,Nkab->Nsab", _corner_signs(n), h, dM, optimize=True)        # L(δ) at each of the 2ⁿ
     cross = np.swapaxes(M, 1, 2)[:, None] @ L
     gram = (np.swapaxes(M, 1, 2) @ M)[:, None] + cross + np.swapaxes(cross, 2, 3)
     mu = smallest_eigenvalues(gram.reshape((-1,) + gram.shape[2:])).reshape(N, -1).min(axis=1)   # NaN stays
@@ -269,8 +277,7 @@ def _vertex_norm(D: np.ndarray, h: np.ndarray) -> np.ndarray:
     n = h.shape[1]
     if n > 10:
         return np.full(h.shape[0], np.inf)
-    signs = np.array(list(itertools.product((1.0, -1.0), repeat=n - 1)))
-    signs = np.concatenate([np.ones((signs.shape[0], 1)), signs], axis=1)          # (S, n)
+    signs = _corner_signs(n)[: 2 ** (n - 1)]                                     # the first joint's sign +1
     X = np.einsum("sk,Nk,Nkab->Nsab", signs, h, D, optimize=True)
     return _spectral_norm(X).max(axis=1)
 
