@@ -53,23 +53,29 @@ def test_centre_derivatives_match_central_differences(name):
         np.testing.assert_allclose(cb.d2J[b], np.swapaxes(cb.d2J[b], 0, 1), atol=1e-13)    # ∂_i∂_j = ∂_j∂_i
 
 
-def _remainder_ratios(robot, centres, h, rng, draws=30):
-    """Per row block, max over points of the cells (corners and inside) of
-    ‖J(q) − J(c) − Σδ_k∂_kJ(c) − ½Σδ_iδ_j∂_i∂_jJ(c)‖₂ / (the block's remainder bound)."""
-    cb = robot.jacobian_cell_bounds(centres, h)
-    worst = np.zeros(len(cb.blocks))
+def _taylor_errors(robot, cb, centres, h, rng, draws):
+    """(cell, J(q) − J(c) − Σδ_k∂_kJ(c) − ½Σδ_iδ_j∂_i∂_jJ(c)) at ``draws`` points q = c + δ of each cell, corners and
+    inner points in turn."""
     for b in range(centres.shape[0]):
         for t in range(draws):
             scale = 1.0 if t % 2 == 0 else rng.uniform(0.0, 1.0, robot.n)          # corners and inner points
             d = rng.choice([-1.0, 1.0], robot.n) * h[b] * scale
             taylor = cb.J[b] + np.einsum("i,imn->mn", d, cb.dJ[b]) + 0.5 * np.einsum("i,j,ijmn->mn", d, d, cb.d2J[b])
-            err = robot.task_jacobian(centres[b] + d) - taylor
-            for k, (rows, rem) in enumerate(cb.blocks):
-                e = np.linalg.norm(err[rows], 2)
-                if rem[b] == 0.0:                             # a constant block (the planar angle row, q_k)
-                    assert e < 1e-12
-                    continue
-                worst[k] = max(worst[k], e / rem[b])
+            yield b, robot.task_jacobian(centres[b] + d) - taylor
+
+
+def _remainder_ratios(robot, centres, h, rng, draws=30):
+    """Per row block, max over points of the cells (corners and inside) of
+    ‖J(q) − J(c) − Σδ_k∂_kJ(c) − ½Σδ_iδ_j∂_i∂_jJ(c)‖₂ / (the block's remainder bound)."""
+    cb = robot.jacobian_cell_bounds(centres, h)
+    worst = np.zeros(len(cb.blocks))
+    for b, err in _taylor_errors(robot, cb, centres, h, rng, draws):
+        for k, (rows, rem) in enumerate(cb.blocks):
+            e = np.linalg.norm(err[rows], 2)
+            if rem[b] == 0.0:                                 # a constant block (the planar angle row, q_k)
+                assert e < 1e-12
+                continue
+            worst[k] = max(worst[k], e / rem[b])
     return worst, cb
 
 
@@ -477,13 +483,10 @@ def test_the_entry_remainders_hold_entry_by_entry_and_give_the_block_bounds(name
     for rows, rem in cb.blocks:                                   # ‖·‖_F of a block's entry bounds, as stated
         np.testing.assert_allclose(rem, np.sqrt(np.sum(rho[:, rows] ** 2, axis=(1, 2))), rtol=1e-11)
     worst = 0.0
-    for b in range(centres.shape[0]):
-        for t in range(30):
-            d = rng.choice([-1.0, 1.0], robot.n) * h[b] * (1.0 if t % 2 == 0 else rng.uniform(0, 1, robot.n))
-            taylor = cb.J[b] + np.einsum("i,imn->mn", d, cb.dJ[b]) + 0.5 * np.einsum("i,j,ijmn->mn", d, d, cb.d2J[b])
-            err = np.abs(robot.task_jacobian(centres[b] + d) - taylor)
-            assert np.all(err <= rho[b] * (1 + 1e-12) + 1e-15)
-            worst = max(worst, np.max(err / np.where(rho[b] > 0, rho[b], np.inf)))
+    for b, err in _taylor_errors(robot, cb, centres, h, rng, 30):
+        err = np.abs(err)
+        assert np.all(err <= rho[b] * (1 + 1e-12) + 1e-15)
+        worst = max(worst, np.max(err / np.where(rho[b] > 0, rho[b], np.inf)))
     assert worst > 0.3                                            # attained within a factor of three somewhere
 
 
@@ -572,16 +575,12 @@ def test_the_remainders_hold_on_cells_where_few_joints_move(moving):
     h[:, list(moving)] = 0.25
     cb = robot.jacobian_cell_bounds(centres, h)
     worst = 0.0
-    for b in range(centres.shape[0]):
-        for t in range(40):
-            d = rng.choice([-1.0, 1.0], robot.n) * h[b] * (1.0 if t % 2 == 0 else rng.uniform(0.0, 1.0, robot.n))
-            taylor = cb.J[b] + np.einsum("i,imn->mn", d, cb.dJ[b]) + 0.5 * np.einsum("i,j,ijmn->mn", d, d, cb.d2J[b])
-            err = robot.task_jacobian(centres[b] + d) - taylor
-            for rows, rem in cb.blocks:
-                e = np.linalg.norm(err[rows], 2)
-                assert e <= rem[b] * (1 + 1e-9) + 1e-14
-                if rem[b] > 1e-10:
-                    worst = max(worst, e / rem[b])
+    for b, err in _taylor_errors(robot, cb, centres, h, rng, 40):
+        for rows, rem in cb.blocks:
+            e = np.linalg.norm(err[rows], 2)
+            assert e <= rem[b] * (1 + 1e-9) + 1e-14
+            if rem[b] > 1e-10:
+                worst = max(worst, e / rem[b])
     assert worst > 0.5
 
 
